@@ -1,0 +1,244 @@
+//! Controller profiles: which controller, which solver, the nominal model, targets, gains,
+//! limits and uncertainty bounds (documented key by key in `profiles/README.md`). All values
+//! are SI (m, s, kg, N).
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::error::{ConfigError, parse_toml};
+use crate::control::{
+    BarrierSpec, CartController, ConstantBound, ControlError, ControllerKind, QpSettings, SolverKind, Uncertainty,
+    UpperLimit,
+};
+use crate::model::SpringCartModel;
+
+/// The profile the console falls back to when none is given (embedded in the binary).
+pub const DEFAULT_PROFILE_NAME: &str = "robust-cbf-clf-qp.toml";
+pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/robust-cbf-clf-qp.toml");
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProfileFile {
+    controller: String,
+    #[serde(default = "default_solver")]
+    solver: String,
+    loop_rate_hz: f64,
+    model: ModelFile,
+    targets: TargetsFile,
+    clf: ClfFile,
+    barrier: BarrierFile,
+    qp: QpFile,
+    limits: LimitsFile,
+    robust: RobustFile,
+}
+
+fn default_solver() -> String {
+    "clarabel".into()
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFile {
+    mass: f64,
+    damping: f64,
+    #[serde(default)]
+    stiffness: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TargetsFile {
+    x_d: f64,
+    x_max: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ClfFile {
+    q_diag: Option<Vec<f64>>,
+    q: Option<Vec<Vec<f64>>>,
+    epsilon: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BarrierFile {
+    #[serde(default = "default_form")]
+    form: String,
+    poles: Option<Vec<f64>>,
+    lambda: Option<f64>,
+    gamma: Option<f64>,
+}
+
+fn default_form() -> String {
+    "exponential".into()
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct QpFile {
+    slack_weight: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LimitsFile {
+    u_min: f64,
+    u_max: f64,
+    a_max: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RobustFile {
+    delta1_max: f64,
+    delta2_max: f64,
+    delta2_min: Option<f64>,
+    clf_override: Option<OverrideFile>,
+    cbf_override: Option<OverrideFile>,
+    constraint_override: Option<OverrideFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OverrideFile {
+    d1_max: f64,
+    d2_max: f64,
+    d2_min: Option<f64>,
+}
+
+impl OverrideFile {
+    fn bound(&self) -> ConstantBound {
+        ConstantBound { d1_max: self.d1_max, d2_min: self.d2_min.unwrap_or(-self.d2_max), d2_max: self.d2_max }
+    }
+}
+
+/// A validated profile for the cart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Profile {
+    /// Where it came from (a path, or `embedded:NAME`).
+    pub source: PathBuf,
+    pub model: SpringCartModel,
+    /// `x_max` [m] of the barrier `h = x_max − x1`.
+    pub x_max: f64,
+    pub loop_rate_hz: f64,
+    pub settings: QpSettings,
+}
+
+impl Profile {
+    /// Reads and validates a profile file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        Self::parse(path, &text)
+    }
+
+    /// The profile embedded in the binary.
+    pub fn embedded_default() -> Result<Self, ConfigError> {
+        Self::parse(Path::new(&format!("embedded:{DEFAULT_PROFILE_NAME}")), DEFAULT_PROFILE_TOML)
+    }
+
+    /// Parses and validates profile text; `file` names it in errors.
+    pub fn parse(file: &Path, text: &str) -> Result<Self, ConfigError> {
+        let raw: ProfileFile = parse_toml(file, text)?;
+        let err = |key: &str, reason: String| ConfigError::invalid(file, key, reason);
+
+        let kind: ControllerKind = raw.controller.parse().map_err(|e: crate::control::UnknownController| err("controller", e.to_string()))?;
+        let solver = match raw.solver.as_str() {
+            "clarabel" => SolverKind::Clarabel,
+            "exact" => SolverKind::Exact,
+            other => return Err(err("solver", format!("unknown solver `{other}` (expected clarabel or exact)"))),
+        };
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(err(key, format!("must be a finite number > 0, got {v}"))) }
+        };
+        let loop_rate_hz = positive("loop_rate_hz", raw.loop_rate_hz)?;
+        let model = SpringCartModel {
+            mass_kg: positive("model.mass", raw.model.mass)?,
+            damping_n_s_per_m: finite_key(file, "model.damping", raw.model.damping)?,
+            stiffness_n_per_m: finite_key(file, "model.stiffness", raw.model.stiffness)?,
+        };
+        let x_max = finite_key(file, "targets.x_max", raw.targets.x_max)?;
+
+        let q = match (&raw.clf.q_diag, &raw.clf.q) {
+            (Some(d), None) => {
+                if d.len() != 2 {
+                    return Err(err("clf.q_diag", format!("needs 2 values (position, velocity), got {}", d.len())));
+                }
+                vec![d[0], 0.0, 0.0, d[1]]
+            }
+            (None, Some(rows)) => {
+                if rows.len() != 2 || rows.iter().any(|r| r.len() != 2) {
+                    return Err(err("clf.q", "must be a 2×2 matrix [[a, b], [b, c]]".into()));
+                }
+                rows.iter().flatten().copied().collect()
+            }
+            (Some(_), Some(_)) => return Err(err("clf.q", "give either q or q_diag, not both".into())),
+            (None, None) => return Err(err("clf.q_diag", "missing: give q_diag = [q1, q2] or q = [[..], [..]]".into())),
+        };
+
+        let barrier = match raw.barrier.form.as_str() {
+            "exponential" => {
+                let poles = raw.barrier.poles.as_ref().ok_or_else(|| err("barrier.poles", "missing: the exponential CBF needs poles = [p1, p2]".into()))?;
+                if poles.len() != 2 {
+                    return Err(err("barrier.poles", format!("needs 2 poles, got {}", poles.len())));
+                }
+                if raw.barrier.lambda.is_some() || raw.barrier.gamma.is_some() {
+                    return Err(err("barrier.lambda", "lambda and gamma belong to form = \"reciprocal\"".into()));
+                }
+                BarrierSpec::Exponential { p1: poles[0], p2: poles[1] }
+            }
+            "reciprocal" => {
+                if raw.barrier.poles.is_some() {
+                    return Err(err("barrier.poles", "poles belong to form = \"exponential\"".into()));
+                }
+                BarrierSpec::Reciprocal {
+                    lambda: raw.barrier.lambda.ok_or_else(|| err("barrier.lambda", "missing: the reciprocal CBF needs lambda".into()))?,
+                    gamma: raw.barrier.gamma.ok_or_else(|| err("barrier.gamma", "missing: the reciprocal CBF needs gamma".into()))?,
+                }
+            }
+            other => return Err(err("barrier.form", format!("unknown form `{other}` (expected exponential or reciprocal)"))),
+        };
+
+        let r = &raw.robust;
+        let uncertainty = Uncertainty {
+            delta1_max: r.delta1_max,
+            delta2_min: r.delta2_min.unwrap_or(-r.delta2_max),
+            delta2_max: r.delta2_max,
+            clf_override: r.clf_override.as_ref().map(OverrideFile::bound),
+            cbf_override: r.cbf_override.as_ref().map(OverrideFile::bound),
+            constraint_override: r.constraint_override.as_ref().map(OverrideFile::bound),
+        };
+        let settings = QpSettings {
+            kind,
+            solver,
+            y_d: vec![raw.targets.x_d],
+            q,
+            epsilon: raw.clf.epsilon,
+            barrier,
+            slack_weight: raw.qp.slack_weight,
+            u_min: vec![raw.limits.u_min],
+            u_max: vec![raw.limits.u_max],
+            a_max: raw.limits.a_max,
+            uncertainty,
+        };
+        settings.validate(1).map_err(|e| err(e.key, e.reason))?;
+        Ok(Profile { source: file.to_path_buf(), model, x_max, loop_rate_hz, settings })
+    }
+
+    /// Builds the cart controller this profile describes.
+    pub fn controller(&self) -> Result<CartController, ControlError> {
+        CartController::new(self.model, UpperLimit { output: 0, limit: self.x_max }, self.settings.clone())
+    }
+
+    /// The same profile with another controller kind (same gains and bounds).
+    pub fn with_kind(&self, kind: ControllerKind) -> Self {
+        let mut p = self.clone();
+        p.settings.kind = kind;
+        p
+    }
+}
+
+fn finite_key(file: &Path, key: &str, v: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() { Ok(v) } else { Err(ConfigError::invalid(file, key, format!("must be a finite number, got {v}"))) }
+}

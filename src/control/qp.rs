@@ -1,0 +1,363 @@
+//! The tiny quadratic programs of the controller family and the two solvers behind one
+//! interface (control-spec §5).
+//!
+//! # The scaled problem
+//!
+//! Every controller minimises `μᵀμ + p δ²` over `z = [μ, δ]` subject to linear rows
+//! `G z ≤ g` (u is eliminated through eq. (42)). In SI units these rows and the objective span
+//! many decades (`L_G V` can be 1e-4 while `k0 h` is 1e1; the objective 1e-8..1e-4 or
+//! 1e1..1e4), and an interior-point solver's absolute tolerances then stop it early. So the
+//! controller hands the solvers a *scaled* problem:
+//!
+//! * variables `z̃ = D⁻¹ z` with `D = diag(s_μ, …, s_μ, s_μ/√p)`, where `s_μ` is the largest
+//!   virtual acceleration the input bounds can produce (`max_i Σ_j |A_ij| max|u_j|`). The
+//!   objective becomes `s_μ² ‖z̃‖²`: the Hessian is the identity whatever `p`;
+//! * every row `G_i D z̃ ≤ g_i` divided by its Euclidean norm, so each row's residual is a
+//!   distance in the scaled space.
+//!
+//! The scaled QP is the projection of the origin onto a polyhedron, `min ½‖z̃‖²` s.t.
+//! `G̃ z̃ ≤ g̃`, well conditioned for any state, and both solvers below solve exactly that.
+//! `P = I` and `q = 0` are constant, so per tick only `A` and `b` change in clarabel.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use thiserror::Error;
+
+use crate::model::MAX_OUTPUTS;
+
+/// Decision variables: `μ` (one per output) and the CLF slack `δ`.
+pub const MAX_VARS: usize = MAX_OUTPUTS + 1;
+/// Rows of the largest QP (robust rows of three outputs need 2³ vertices per condition).
+pub const MAX_ROWS: usize = 128;
+
+/// Feasibility tolerance in the scaled space (rows have unit norm, so this is a distance
+/// relative to the largest virtual acceleration `s_μ`).
+pub const FEAS_TOL: f64 = 1e-9;
+
+/// A scaled QP `min ½‖z̃‖²  s.t.  G̃ z̃ ≤ g̃` (see the module docs). Buffers are allocated
+/// once with capacity [`MAX_ROWS`].
+#[derive(Debug, Clone)]
+pub struct ScaledQp {
+    /// Number of variables.
+    pub n: usize,
+    /// Number of rows in use.
+    pub rows: usize,
+    /// Row-major `rows × n` constraint matrix.
+    pub g: Vec<f64>,
+    /// Right-hand side.
+    pub rhs: Vec<f64>,
+}
+
+impl ScaledQp {
+    pub fn new(n: usize) -> Self {
+        Self { n, rows: 0, g: vec![0.0; MAX_ROWS * MAX_VARS], rhs: vec![0.0; MAX_ROWS] }
+    }
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.g[i * self.n..(i + 1) * self.n]
+    }
+    /// `G̃_i z̃ − g̃_i` (≤ 0 when row `i` holds).
+    pub fn residual(&self, i: usize, z: &[f64]) -> f64 {
+        self.row(i).iter().zip(z).map(|(a, b)| a * b).sum::<f64>() - self.rhs[i]
+    }
+}
+
+/// How a solve ended. Non-convergence and infeasibility are data, not errors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum QpStatus {
+    /// Optimal (clarabel: solved or almost solved).
+    Solved,
+    /// No `z` satisfies the rows (e.g. the hard CBF against the input bounds).
+    Infeasible,
+    /// The solver stopped without an answer (iteration limit, numerical trouble).
+    SolverFailed,
+    /// The state or model produced a non-finite number; no QP was solved.
+    InvalidState,
+}
+
+/// A solver's answer in the scaled variables.
+#[derive(Debug, Clone, Copy)]
+pub struct QpSolution {
+    pub status: QpStatus,
+    pub z: [f64; MAX_VARS],
+    /// Rows with a positive multiplier.
+    pub active: u128,
+    pub iterations: u32,
+}
+
+impl Default for QpSolution {
+    fn default() -> Self {
+        Self { status: QpStatus::Solved, z: [0.0; MAX_VARS], active: 0, iterations: 0 }
+    }
+}
+
+/// Which solver a profile selects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolverKind {
+    Clarabel,
+    Exact,
+}
+
+impl SolverKind {
+    pub const ALL: [SolverKind; 2] = [SolverKind::Clarabel, SolverKind::Exact];
+    pub fn name(self) -> &'static str {
+        match self {
+            SolverKind::Clarabel => "clarabel",
+            SolverKind::Exact => "exact",
+        }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum QpBuildError {
+    #[error("clarabel setup failed: {0}")]
+    Clarabel(String),
+    #[error("a QP needs 1..={MAX_VARS} variables and at most {MAX_ROWS} rows, got {n} and {rows}")]
+    Size { n: usize, rows: usize },
+}
+
+/// One interface for both solvers; a solver is built once for a problem shape and reused.
+pub trait QpSolver: Send {
+    fn kind(&self) -> SolverKind;
+    /// Solves `qp` (whose shape must match the one the solver was built for).
+    fn solve(&mut self, qp: &ScaledQp) -> QpSolution;
+}
+
+/// Builds the selected solver for `n` variables and `rows` rows.
+pub fn build_solver(kind: SolverKind, n: usize, rows: usize) -> Result<Box<dyn QpSolver>, QpBuildError> {
+    if n == 0 || n > MAX_VARS || rows > MAX_ROWS {
+        return Err(QpBuildError::Size { n, rows });
+    }
+    Ok(match kind {
+        SolverKind::Exact => Box::new(ExactQp),
+        SolverKind::Clarabel => Box::new(ClarabelQp::new(n, rows)?),
+    })
+}
+
+/// Active-set enumeration: the unconstrained optimum, then every set of one, two, … `n`
+/// linearly independent rows, stopping at the first point that satisfies the KKT conditions
+/// (primal feasible, multipliers ≥ 0). The QP is strictly convex so that point is *the*
+/// optimum; a KKT point always has a linearly independent active set with non-negative
+/// multipliers, so sets of at most `n` rows suffice. Allocation-free; doubles as the oracle
+/// in tests.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ExactQp;
+
+impl QpSolver for ExactQp {
+    fn kind(&self) -> SolverKind {
+        SolverKind::Exact
+    }
+
+    fn solve(&mut self, qp: &ScaledQp) -> QpSolution {
+        let mut sol = QpSolution::default();
+        let n = qp.n;
+        let rows = qp.rows;
+        let mut idx = [0usize; MAX_VARS];
+        let mut candidates = 0u32;
+        for k in 0..=n.min(rows) {
+            // lexicographic combinations of k rows out of `rows`
+            for (i, slot) in idx.iter_mut().enumerate().take(k) {
+                *slot = i;
+            }
+            loop {
+                candidates += 1;
+                if try_active_set(qp, &idx[..k], &mut sol) {
+                    sol.iterations = candidates;
+                    return sol;
+                }
+                if !next_combination(&mut idx[..k], rows) {
+                    break;
+                }
+            }
+        }
+        sol.status = QpStatus::Infeasible;
+        sol.z = [0.0; MAX_VARS];
+        sol.active = 0;
+        sol.iterations = candidates;
+        sol
+    }
+}
+
+fn next_combination(idx: &mut [usize], rows: usize) -> bool {
+    let k = idx.len();
+    if k == 0 {
+        return false;
+    }
+    let mut i = k;
+    while i > 0 {
+        i -= 1;
+        if idx[i] < rows - k + i {
+            idx[i] += 1;
+            for j in i + 1..k {
+                idx[j] = idx[j - 1] + 1;
+            }
+            return true;
+        }
+    }
+    false
+}
+
+/// KKT point for the active set `set`: `z = −G_Sᵀ λ`, `(G_S G_Sᵀ) λ = −g_S`.
+fn try_active_set(qp: &ScaledQp, set: &[usize], sol: &mut QpSolution) -> bool {
+    let k = set.len();
+    let n = qp.n;
+    let mut lambda = [0.0; MAX_VARS];
+    if k > 0 {
+        let mut gram = [[0.0; MAX_VARS]; MAX_VARS];
+        for a in 0..k {
+            for b in 0..k {
+                gram[a][b] = qp.row(set[a]).iter().zip(qp.row(set[b])).map(|(x, y)| x * y).sum();
+            }
+            lambda[a] = -qp.rhs[set[a]];
+        }
+        if !solve_small(&mut gram, &mut lambda, k) {
+            return false;
+        }
+        if lambda[..k].iter().any(|&l| l < -1e-12) {
+            return false;
+        }
+    }
+    let mut z = [0.0; MAX_VARS];
+    for (a, &row) in set.iter().enumerate() {
+        for (zj, gj) in z.iter_mut().zip(qp.row(row)) {
+            *zj -= lambda[a] * gj;
+        }
+    }
+    for i in 0..qp.rows {
+        if qp.residual(i, &z[..n]) > FEAS_TOL {
+            return false;
+        }
+    }
+    sol.status = QpStatus::Solved;
+    sol.z = z;
+    sol.active = set
+        .iter()
+        .zip(&lambda)
+        .filter(|(_, l)| **l > 1e-12)
+        .fold(0u128, |mask, (&row, _)| mask | (1u128 << row));
+    true
+}
+
+/// Gaussian elimination with partial pivoting on a `k × k` system; `false` when singular.
+fn solve_small(a: &mut [[f64; MAX_VARS]; MAX_VARS], b: &mut [f64; MAX_VARS], k: usize) -> bool {
+    for col in 0..k {
+        let mut piv = col;
+        for r in col + 1..k {
+            if a[r][col].abs() > a[piv][col].abs() {
+                piv = r;
+            }
+        }
+        // Rows are unit vectors, so a pivot this small means (near-)parallel rows: that set
+        // is not linearly independent and a smaller one covers it.
+        if a[piv][col].abs() < 1e-10 {
+            return false;
+        }
+        a.swap(col, piv);
+        b.swap(col, piv);
+        for r in col + 1..k {
+            let factor = a[r][col] / a[col][col];
+            for c in col..k {
+                a[r][c] -= factor * a[col][c];
+            }
+            b[r] -= factor * b[col];
+        }
+    }
+    for col in (0..k).rev() {
+        let mut acc = b[col];
+        for c in col + 1..k {
+            acc -= a[col][c] * b[c];
+        }
+        b[col] = acc / a[col][col];
+    }
+    b[..k].iter().all(|v| v.is_finite())
+}
+
+/// Clarabel, built once for a problem shape (dense `A`, so the sparsity pattern never
+/// changes) and updated in place each tick with `update_A`/`update_b`. Presolve, zero
+/// dropping and equilibration are off: the first two would forbid in-place updates, and
+/// clarabel re-applies the *setup-time* equilibration to updated data, which would be stale;
+/// the controller's own scaling (module docs) replaces it.
+pub struct ClarabelQp {
+    solver: DefaultSolver<f64>,
+    n: usize,
+    rows: usize,
+    a_nz: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl ClarabelQp {
+    pub fn new(n: usize, rows: usize) -> Result<Self, QpBuildError> {
+        let p = CscMatrix::identity(n);
+        let q = vec![0.0; n];
+        // Dense column-major pattern with explicit entries so every row keeps its slots.
+        let colptr: Vec<usize> = (0..=n).map(|j| j * rows).collect();
+        let rowval: Vec<usize> = (0..n).flat_map(|_| 0..rows).collect();
+        let a = CscMatrix::new(rows, n, colptr, rowval, vec![1.0; n * rows]);
+        let b = vec![1.0; rows];
+        let cones = if rows > 0 { vec![SupportedConeT::NonnegativeConeT(rows)] } else { vec![] };
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .equilibrate_enable(false)
+            // The scaled problem has O(1) data, so tight absolute tolerances are meaningful:
+            // they are what makes clarabel agree with the exact solver to ~1e-9 of s_μ.
+            .tol_gap_abs(1e-10)
+            .tol_gap_rel(1e-10)
+            .tol_feas(1e-10)
+            .tol_ktratio(1e-8)
+            .max_iter(50)
+            .build()
+            .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
+        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+            .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
+        Ok(Self { solver, n, rows, a_nz: vec![0.0; n * rows], b })
+    }
+}
+
+impl QpSolver for ClarabelQp {
+    fn kind(&self) -> SolverKind {
+        SolverKind::Clarabel
+    }
+
+    fn solve(&mut self, qp: &ScaledQp) -> QpSolution {
+        let mut sol = QpSolution::default();
+        if qp.n != self.n || qp.rows != self.rows {
+            sol.status = QpStatus::SolverFailed;
+            return sol;
+        }
+        for i in 0..self.rows {
+            for j in 0..self.n {
+                self.a_nz[j * self.rows + i] = qp.g[i * self.n + j];
+            }
+            self.b[i] = qp.rhs[i];
+        }
+        let updated = self.solver.update_A(&self.a_nz).and_then(|_| self.solver.update_b(&self.b));
+        if updated.is_err() {
+            sol.status = QpStatus::SolverFailed;
+            return sol;
+        }
+        self.solver.solve();
+        let s = &self.solver.solution;
+        sol.iterations = s.iterations;
+        sol.status = match s.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
+            _ => QpStatus::SolverFailed,
+        };
+        if sol.status == QpStatus::Solved {
+            sol.z[..self.n].copy_from_slice(&s.x);
+            let zmax = s.z.iter().fold(0.0f64, |a, &b| a.max(b));
+            sol.active = s
+                .z
+                .iter()
+                .enumerate()
+                .filter(|(_, zi)| **zi > 1e-7 * (1.0 + zmax))
+                .fold(0u128, |mask, (i, _)| mask | (1u128 << i));
+        }
+        sol
+    }
+}

@@ -1,0 +1,71 @@
+//! What every tick reports (control-spec §6). Plain `Copy` data with fixed-size arrays so a
+//! report can be handed to taps without allocating.
+
+use serde::Serialize;
+
+use super::family::ControllerKind;
+use super::qp::{QpStatus, SolverKind};
+use crate::model::MAX_OUTPUTS;
+
+/// Which condition a QP row encodes; `vertex` numbers the uncertainty vertex of a robust row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum RowLabel {
+    Clf { vertex: u8 },
+    Barrier { vertex: u8 },
+    InputMax { input: u8 },
+    InputMin { input: u8 },
+    AccelMax { output: u8, vertex: u8 },
+    AccelMin { output: u8, vertex: u8 },
+}
+
+/// One control step's outcome and every quantity the operator or a test may want to see.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TickReport {
+    pub controller: ControllerKind,
+    pub solver: SolverKind,
+    pub status: QpStatus,
+    /// The command fell back to the safest admissible input (infeasible or failed QP).
+    pub fallback: bool,
+    pub n_outputs: usize,
+    /// CLF value `V(η)`.
+    pub v: f64,
+    /// Barrier `h` (for the cart `x_max − x1`) [m].
+    pub h: f64,
+    /// `ḣ` [m/s].
+    pub h_dot: f64,
+    /// Reciprocal barrier `B = 1/h1`, when that form is in use.
+    pub b_recip: Option<f64>,
+    /// CLF slack δ.
+    pub delta_slack: f64,
+    /// Output-level virtual input μ (the commanded nominal `ÿ`) [m/s²].
+    pub mu: [f64; MAX_OUTPUTS],
+    /// Input from (42) before saturation [N].
+    pub u_qp: [f64; MAX_OUTPUTS],
+    /// Input after saturation to `[u_min, u_max]` [N].
+    pub u: [f64; MAX_OUTPUTS],
+    /// CLF virtual input `μ_v = L_G V μ`.
+    pub mu_v: f64,
+    /// Barrier virtual input `μ_b`, the nominal `ḧ` [m/s²].
+    pub mu_b: f64,
+    /// Nominal CLF condition `L_F V + L_G V μ + (c3/ε) V` (≤ δ when it holds).
+    pub clf_condition: f64,
+    /// Nominal barrier condition `μ_b + k1 ḣ + k0 h` (exponential) or its reciprocal
+    /// counterpart (≥ 0 when it holds).
+    pub barrier_condition: f64,
+    /// Bit `i` set when row `i` is active (see [`crate::control::QpController::row_labels`]).
+    pub active_rows: u128,
+    pub n_rows: usize,
+    pub iterations: u32,
+    /// Wall time of the QP solve [µs].
+    pub solve_time_us: f64,
+    /// Theorem-1 monitor `w(t) = ∫ max(δ, 0)/V dt` (control-spec §6).
+    pub w_monitor: f64,
+}
+
+impl TickReport {
+    /// Whether row `i` was active.
+    pub fn row_active(&self, i: usize) -> bool {
+        i < 128 && self.active_rows & (1u128 << i) != 0
+    }
+}
