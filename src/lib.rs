@@ -4,6 +4,11 @@
 //! for Dynamic Robotics* (see `control`); the rest of the crate runs them on a simulator or a
 //! rig, records and reviews sessions.
 
+// Index loops mirror the subscripts of the spec's equations (μ_i, A_ij); iterator chains
+// over several arrays at once would hide them.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod control;
 pub mod model;
+pub mod plant;

@@ -1,15 +1,15 @@
 //! Closed loops on an *exact* model (the nominal model is the plant): the controllers settle
 //! where the spec says they should, and never cross x_max.
 
-use std::path::Path;
+#![allow(clippy::needless_range_loop)]
+
+mod common;
 
 use cartlab::config::Profile;
 use cartlab::control::{BarrierSpec, SolverKind};
 use cartlab::model::Rk4;
 
-fn profile(name: &str) -> Profile {
-    Profile::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("profiles").join(name)).expect("shipped profile loads")
-}
+use common::profile;
 
 struct Run {
     max_x: f64,
@@ -49,9 +49,13 @@ fn default_profiles_reach_x_max_within_half_mm_in_3s_without_crossing() {
                 BarrierSpec::Exponential { p1, p2 } => p1 * p2,
                 BarrierSpec::Reciprocal { .. } => unreachable!("shipped profiles use the exponential CBF"),
             };
-            let target = if p.settings.kind.is_robust() { p.x_max - p.settings.uncertainty.delta1_max / k0 } else { p.x_max };
+            let target =
+                if p.settings.kind.is_robust() { p.x_max - p.settings.uncertainty.delta1_max / k0 } else { p.x_max };
             let r = run(&p, target, 5.0);
-            eprintln!("{name} {solver:?}: max {:.6} first {:?} final {:.6}", r.max_x, r.first_within_half_mm, r.final_x);
+            eprintln!(
+                "{name} {solver:?}: max {:.6} first {:?} final {:.6}",
+                r.max_x, r.first_within_half_mm, r.final_x
+            );
             assert!(r.max_x <= p.x_max + 1e-9, "{name}/{solver:?} crossed x_max: {}", r.max_x);
             let t = r.first_within_half_mm.expect("reaches x_max");
             assert!(t < 3.0, "{name}/{solver:?} took {t} s");

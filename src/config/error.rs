@@ -37,11 +37,12 @@ pub fn parse_toml<T: DeserializeOwned>(file: &std::path::Path, text: &str) -> Re
         let path = e.path().to_string();
         let inner = e.into_inner();
         let message = inner.message().to_string();
-        // serde reports an unknown key against its parent table; name the key itself.
-        let key = match message.strip_prefix("unknown field `").and_then(|rest| rest.split('`').next()) {
-            Some(field) if path == "." || path.is_empty() => field.to_string(),
+        // serde reports a missing key against its parent table; name the key itself.
+        let top = path == "." || path.is_empty();
+        let key = match message.strip_prefix("missing field `").and_then(|rest| rest.split('`').next()) {
+            Some(field) if top => field.to_string(),
             Some(field) => format!("{path}.{field}"),
-            None if path == "." || path.is_empty() => "(top level)".to_string(),
+            None if top => "(top level)".to_string(),
             None => path,
         };
         ConfigError::invalid(file, key, message)
@@ -49,7 +50,7 @@ pub fn parse_toml<T: DeserializeOwned>(file: &std::path::Path, text: &str) -> Re
 }
 
 fn syntax_error(file: &std::path::Path, text: &str, e: &toml::de::Error) -> ConfigError {
-    let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+    let line = e.span().map(|s| text.as_bytes()[..s.start.min(text.len())].iter().filter(|b| **b == b'\n').count() + 1);
     let key = match line {
         Some(l) => format!("line {l}"),
         None => "(syntax)".to_string(),

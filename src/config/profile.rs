@@ -129,7 +129,8 @@ pub struct Profile {
 impl Profile {
     /// Reads and validates a profile file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
         Self::parse(path, &text)
     }
 
@@ -143,14 +144,19 @@ impl Profile {
         let raw: ProfileFile = parse_toml(file, text)?;
         let err = |key: &str, reason: String| ConfigError::invalid(file, key, reason);
 
-        let kind: ControllerKind = raw.controller.parse().map_err(|e: crate::control::UnknownController| err("controller", e.to_string()))?;
+        let kind: ControllerKind =
+            raw.controller.parse().map_err(|e: crate::control::UnknownController| err("controller", e.to_string()))?;
         let solver = match raw.solver.as_str() {
             "clarabel" => SolverKind::Clarabel,
             "exact" => SolverKind::Exact,
             other => return Err(err("solver", format!("unknown solver `{other}` (expected clarabel or exact)"))),
         };
         let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(err(key, format!("must be a finite number > 0, got {v}"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(err(key, format!("must be a finite number > 0, got {v}")))
+            }
         };
         let loop_rate_hz = positive("loop_rate_hz", raw.loop_rate_hz)?;
         let model = SpringCartModel {
@@ -165,6 +171,12 @@ impl Profile {
                 if d.len() != 2 {
                     return Err(err("clf.q_diag", format!("needs 2 values (position, velocity), got {}", d.len())));
                 }
+                if let Some(bad) = d.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                    return Err(err(
+                        "clf.q_diag",
+                        format!("entries must be finite and > 0 (Q positive definite), got {bad}"),
+                    ));
+                }
                 vec![d[0], 0.0, 0.0, d[1]]
             }
             (None, Some(rows)) => {
@@ -174,12 +186,16 @@ impl Profile {
                 rows.iter().flatten().copied().collect()
             }
             (Some(_), Some(_)) => return Err(err("clf.q", "give either q or q_diag, not both".into())),
-            (None, None) => return Err(err("clf.q_diag", "missing: give q_diag = [q1, q2] or q = [[..], [..]]".into())),
+            (None, None) => {
+                return Err(err("clf.q_diag", "missing: give q_diag = [q1, q2] or q = [[..], [..]]".into()));
+            }
         };
 
         let barrier = match raw.barrier.form.as_str() {
             "exponential" => {
-                let poles = raw.barrier.poles.as_ref().ok_or_else(|| err("barrier.poles", "missing: the exponential CBF needs poles = [p1, p2]".into()))?;
+                let poles = raw.barrier.poles.as_ref().ok_or_else(|| {
+                    err("barrier.poles", "missing: the exponential CBF needs poles = [p1, p2]".into())
+                })?;
                 if poles.len() != 2 {
                     return Err(err("barrier.poles", format!("needs 2 poles, got {}", poles.len())));
                 }
@@ -193,11 +209,22 @@ impl Profile {
                     return Err(err("barrier.poles", "poles belong to form = \"exponential\"".into()));
                 }
                 BarrierSpec::Reciprocal {
-                    lambda: raw.barrier.lambda.ok_or_else(|| err("barrier.lambda", "missing: the reciprocal CBF needs lambda".into()))?,
-                    gamma: raw.barrier.gamma.ok_or_else(|| err("barrier.gamma", "missing: the reciprocal CBF needs gamma".into()))?,
+                    lambda: raw
+                        .barrier
+                        .lambda
+                        .ok_or_else(|| err("barrier.lambda", "missing: the reciprocal CBF needs lambda".into()))?,
+                    gamma: raw
+                        .barrier
+                        .gamma
+                        .ok_or_else(|| err("barrier.gamma", "missing: the reciprocal CBF needs gamma".into()))?,
                 }
             }
-            other => return Err(err("barrier.form", format!("unknown form `{other}` (expected exponential or reciprocal)"))),
+            other => {
+                return Err(err(
+                    "barrier.form",
+                    format!("unknown form `{other}` (expected exponential or reciprocal)"),
+                ));
+            }
         };
 
         let r = &raw.robust;
@@ -237,8 +264,19 @@ impl Profile {
         p.settings.kind = kind;
         p
     }
+
+    /// The same profile with another solver.
+    pub fn with_solver(&self, solver: SolverKind) -> Self {
+        let mut p = self.clone();
+        p.settings.solver = solver;
+        p
+    }
 }
 
 fn finite_key(file: &Path, key: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() { Ok(v) } else { Err(ConfigError::invalid(file, key, format!("must be a finite number, got {v}"))) }
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ConfigError::invalid(file, key, format!("must be a finite number, got {v}")))
+    }
 }

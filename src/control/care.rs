@@ -44,7 +44,7 @@ pub fn check_positive_definite(q: &DMatrix<f64>) -> Result<(), CareError> {
         return Err(CareError::BadShape { n });
     }
     let asym = (q - q.transpose()).abs().max();
-    if !(asym <= 1e-12 * q.abs().max().max(1.0)) {
+    if asym.is_nan() || asym > 1e-12 * q.abs().max().max(1.0) {
         return Err(CareError::BadShape { n });
     }
     if q.iter().any(|v| !v.is_finite()) || q.clone().cholesky().is_none() {

@@ -38,14 +38,7 @@ impl ResClf {
         // c3 = λmin(Q) / λmax(P) (control-spec §2).
         let lambda_min_q = q.clone().symmetric_eigen().eigenvalues.min();
         let lambda_max_p = p.clone().symmetric_eigen().eigenvalues.max();
-        Ok(Self {
-            m,
-            epsilon,
-            c3: lambda_min_q / lambda_max_p,
-            p,
-            p_eps,
-            p_eta: DVector::zeros(2 * m),
-        })
+        Ok(Self { m, epsilon, c3: lambda_min_q / lambda_max_p, p, p_eps, p_eta: DVector::zeros(2 * m) })
     }
 
     pub fn p(&self) -> &DMatrix<f64> {

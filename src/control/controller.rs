@@ -122,7 +122,7 @@ impl QpSettings {
         }
         positive("limits.a_max", self.a_max)?;
         let u = &self.uncertainty;
-        if !(finite("robust.delta1_max", u.delta1_max)? >= 0.0) {
+        if finite("robust.delta1_max", u.delta1_max)? < 0.0 {
             return Err(bad("robust.delta1_max", "must be ≥ 0"));
         }
         check_delta2("robust.delta2_max", "robust.delta2_min", u.delta2_min, u.delta2_max)?;
@@ -137,7 +137,7 @@ impl QpSettings {
             ),
         ] {
             if let Some(c) = ov {
-                if !(finite(key1, c.d1_max)? >= 0.0) {
+                if finite(key1, c.d1_max)? < 0.0 {
                     return Err(bad(key1, "must be ≥ 0"));
                 }
                 check_delta2(key2, key2min, c.d2_min, c.d2_max)?;
@@ -158,11 +158,17 @@ impl QpSettings {
 fn check_delta2(key_max: &'static str, key_min: &'static str, lo: f64, hi: f64) -> Result<(), SettingsError> {
     finite(key_max, hi)?;
     finite(key_min, lo)?;
+    if (lo + hi).abs() < 1e-15 && hi < 0.0 {
+        return Err(bad(key_max, format!("must be ≥ 0 (got {hi}): it bounds |Δ2|")));
+    }
     // control-spec §4: 1 + Δ2 must stay positive, else the sign of the control direction is
     // unknown and no robust row can be written.
     if lo <= -1.0 {
         if (lo + hi).abs() < 1e-15 {
-            return Err(bad(key_max, format!("must be < 1 (got {hi}): with |Δ2| ≥ 1 the control direction is unknown")));
+            return Err(bad(
+                key_max,
+                format!("must be < 1 (got {hi}): with |Δ2| ≥ 1 the control direction is unknown"),
+            ));
         }
         return Err(bad(key_min, format!("must be > −1 (got {lo}): the control direction would be unknown")));
     }
@@ -511,14 +517,16 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         let zero = [0.0; MAX_OUTPUTS];
 
         // CLF (23): L_F V + L_G V μ + (c3/ε) V ≤ δ; robust form (53)–(58).
-        let clf_rob = if kind.is_robust() { Robustness::for_condition(&unc, unc.clf_override) } else { Robustness::Nominal };
+        let clf_rob =
+            if kind.is_robust() { Robustness::for_condition(&unc, unc.clf_override) } else { Robustness::Nominal };
         let e = if kind.has_slack() { -1.0 } else { 0.0 };
         rows.push_condition(lg_v, 0.0, 1.0, e, -lf_v - rate * v, clf_rob, |vertex| RowLabel::Clf { vertex });
 
         // Barrier: μ_b + bound ≥ 0 with μ_b = ∇h μ + ẏᵀ∇²hẏ, i.e. −μ_b ≤ bound (§3); robust
         // form (67)–(73).
         if kind.has_barrier() {
-            let rob = if kind.is_robust() { Robustness::for_condition(&unc, unc.cbf_override) } else { Robustness::Nominal };
+            let rob =
+                if kind.is_robust() { Robustness::for_condition(&unc, unc.cbf_override) } else { Robustness::Nominal };
             rows.push_condition(grad, curvature, -1.0, 0.0, hdd_bound, rob, |vertex| RowLabel::Barrier { vertex });
         }
 
@@ -550,8 +558,14 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
                 let mut c = zero;
                 c[i] = 1.0;
                 let o = i as u8;
-                rows.push_condition(&c[..m], 0.0, 1.0, 0.0, self.settings.a_max, rob, |vertex| RowLabel::AccelMax { output: o, vertex });
-                rows.push_condition(&c[..m], 0.0, -1.0, 0.0, self.settings.a_max, rob, |vertex| RowLabel::AccelMin { output: o, vertex });
+                rows.push_condition(&c[..m], 0.0, 1.0, 0.0, self.settings.a_max, rob, |vertex| RowLabel::AccelMax {
+                    output: o,
+                    vertex,
+                });
+                rows.push_condition(&c[..m], 0.0, -1.0, 0.0, self.settings.a_max, rob, |vertex| RowLabel::AccelMin {
+                    output: o,
+                    vertex,
+                });
             }
         }
     }
@@ -563,8 +577,9 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         // s_μ: the largest virtual acceleration the input bounds can produce.
         let mut s_mu: f64 = 0.0;
         for i in 0..m {
-            let reach: f64 =
-                (0..m).map(|j| self.od.a[(i, j)].abs() * self.settings.u_min[j].abs().max(self.settings.u_max[j].abs())).sum();
+            let reach: f64 = (0..m)
+                .map(|j| self.od.a[(i, j)].abs() * self.settings.u_min[j].abs().max(self.settings.u_max[j].abs()))
+                .sum();
             s_mu = s_mu.max(reach);
         }
         if !(s_mu.is_finite() && s_mu > 1e-9) {

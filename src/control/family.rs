@@ -61,7 +61,9 @@ impl ControllerKind {
     pub fn is_robust(self) -> bool {
         matches!(
             self,
-            ControllerKind::RobustClfQp | ControllerKind::RobustCbfClfQp | ControllerKind::RobustCbfClfQpRobustConstraints
+            ControllerKind::RobustClfQp
+                | ControllerKind::RobustCbfClfQp
+                | ControllerKind::RobustCbfClfQpRobustConstraints
         )
     }
 
@@ -107,9 +109,6 @@ pub struct UnknownController(pub String);
 impl FromStr for ControllerKind {
     type Err = UnknownController;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        ControllerKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| UnknownController(s.to_string()))
+        ControllerKind::ALL.into_iter().find(|k| k.name() == s).ok_or_else(|| UnknownController(s.to_string()))
     }
 }

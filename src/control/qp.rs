@@ -20,9 +20,7 @@
 //! `P = I` and `q = 0` are constant, so per tick only `A` and `b` change in clarabel.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
-};
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use thiserror::Error;
 
 use crate::model::MAX_OUTPUTS;
@@ -233,11 +231,8 @@ fn try_active_set(qp: &ScaledQp, set: &[usize], sol: &mut QpSolution) -> bool {
     }
     sol.status = QpStatus::Solved;
     sol.z = z;
-    sol.active = set
-        .iter()
-        .zip(&lambda)
-        .filter(|(_, l)| **l > 1e-12)
-        .fold(0u128, |mask, (&row, _)| mask | (1u128 << row));
+    sol.active =
+        set.iter().zip(&lambda).filter(|(_, l)| **l > 1e-12).fold(0u128, |mask, (&row, _)| mask | (1u128 << row));
     true
 }
 
@@ -303,18 +298,105 @@ impl ClarabelQp {
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
             .equilibrate_enable(false)
-            // The scaled problem has O(1) data, so tight absolute tolerances are meaningful:
-            // they are what makes clarabel agree with the exact solver to ~1e-9 of s_μ.
-            .tol_gap_abs(1e-10)
-            .tol_gap_rel(1e-10)
-            .tol_feas(1e-10)
-            .tol_ktratio(1e-8)
+            // The problem is scaled so that clarabel's default tolerances are relative to ‖z*‖
+            // (see `solve`); they are enough to identify the active rows, and polishing then
+            // makes the answer exact to rounding.
+            .tol_gap_abs(1e-8)
+            .tol_gap_rel(1e-8)
+            .tol_feas(1e-8)
             .max_iter(50)
             .build()
             .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
-        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-            .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
+        let solver =
+            DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
         Ok(Self { solver, n, rows, a_nz: vec![0.0; n * rows], b })
+    }
+}
+
+/// Solution polishing (as in OSQP): take the rows clarabel's duals call active and solve the
+/// equality-constrained projection on them exactly; keep it only if it passes the full KKT
+/// check (feasible, multipliers ≥ 0), which makes it *the* optimum (the scaled problem is
+/// strictly convex). Interior-point iterates
+/// approach the optimum only to the stopping tolerance; the polished point is exact to
+/// rounding. Near-duplicate rows (a robust row beside an input bound) split their multiplier,
+/// so subsets of the candidates are tried, largest first.
+fn polish(qp: &ScaledQp, duals: &[f64], slacks: &[f64], sol: &mut QpSolution) {
+    const MAX_CANDIDATES: usize = 6;
+    let mut cand = [0usize; MAX_CANDIDATES];
+    let mut count = 0;
+    // Complementarity: at an interior-point iterate an active row's dual dominates its
+    // slack, an inactive row's slack dominates its dual.
+    for (i, (&d, &s)) in duals.iter().zip(slacks).enumerate() {
+        if d > s {
+            if count == MAX_CANDIDATES {
+                return;
+            }
+            cand[count] = i;
+            count += 1;
+        }
+    }
+    let mut trial = QpSolution { iterations: sol.iterations, ..QpSolution::default() };
+    let mut set = [0usize; MAX_VARS];
+    for k in (0..=count.min(qp.n)).rev() {
+        let mut pick = [0usize; MAX_VARS];
+        for (i, p) in pick.iter_mut().enumerate().take(k) {
+            *p = i;
+        }
+        loop {
+            for i in 0..k {
+                set[i] = cand[pick[i]];
+            }
+            if try_active_set(qp, &set[..k], &mut trial) {
+                *sol = trial;
+                return;
+            }
+            if !next_combination(&mut pick[..k], count) {
+                break;
+            }
+        }
+    }
+}
+
+/// Rows whose rhs (in units of the worst violation at the origin) exceeds this are handed to
+/// clarabel with this rhs instead: a far-away row (the reciprocal barrier's `γ h1³` can be 1e5
+/// times the others) wrecks the interior-point start. The clipped problem is a restriction of
+/// the original, so when no clipped row is active at its optimum that optimum is also the
+/// original's (same KKT multipliers); otherwise the original is solved as it is.
+const CLARABEL_RHS_CLIP: f64 = 1e4;
+
+impl ClarabelQp {
+    /// Loads `qp` scaled by `rho` (rhs clipped at `clip`) and solves; returns whether a row
+    /// was clipped.
+    fn load_and_solve(&mut self, qp: &ScaledQp, rho: f64, clip: f64) -> Result<bool, ()> {
+        let mut clipped = false;
+        for i in 0..self.rows {
+            for j in 0..self.n {
+                self.a_nz[j * self.rows + i] = qp.g[i * self.n + j];
+            }
+            let b = rho * qp.rhs[i];
+            clipped |= b > clip;
+            self.b[i] = b.min(clip);
+        }
+        self.solver.update_A(&self.a_nz).and_then(|_| self.solver.update_b(&self.b)).map_err(|_| ())?;
+        self.solver.solve();
+        Ok(clipped)
+    }
+
+    fn status(&self) -> QpStatus {
+        match self.solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
+            _ => QpStatus::SolverFailed,
+        }
+    }
+
+    /// Whether a clipped row is active (or violated) at the current solution.
+    fn clipped_row_binds(&self, clip: f64) -> bool {
+        let x = &self.solver.solution.x;
+        (0..self.rows).any(|i| {
+            self.b[i] >= clip
+                && (0..self.n).map(|j| self.a_nz[j * self.rows + i] * x[j]).sum::<f64>() >= clip * (1.0 - 1e-9)
+        })
     }
 }
 
@@ -329,34 +411,38 @@ impl QpSolver for ClarabelQp {
             sol.status = QpStatus::SolverFailed;
             return sol;
         }
-        for i in 0..self.rows {
-            for j in 0..self.n {
-                self.a_nz[j * self.rows + i] = qp.g[i * self.n + j];
-            }
-            self.b[i] = qp.rhs[i];
+        // Clarabel's relative gap is normalised by max(1, |objective|), so an optimum close
+        // to the origin would only be solved to an *absolute* gap. Rescale by the largest
+        // violation at the origin (a lower bound on ‖z̃*‖), so that ‖z*‖ ≥ 1 whenever a row
+        // is violated and the stopping rule is truly relative; when the origin is feasible
+        // (z̃* = 0), rescale so the nearest row is at distance one instead.
+        let worst = (0..self.rows).map(|i| -qp.rhs[i]).fold(f64::MIN, f64::max);
+        let reference = if worst > 0.0 { worst } else { -worst };
+        let rho = if reference > 1e-12 { (1.0 / reference).clamp(1e-6, 1e12) } else { 1.0 };
+        let mut outcome = self.load_and_solve(qp, rho, CLARABEL_RHS_CLIP);
+        if let Ok(true) = outcome
+            && (self.status() != QpStatus::Solved || self.clipped_row_binds(CLARABEL_RHS_CLIP))
+        {
+            outcome = self.load_and_solve(qp, rho, f64::INFINITY);
         }
-        let updated = self.solver.update_A(&self.a_nz).and_then(|_| self.solver.update_b(&self.b));
-        if updated.is_err() {
+        if outcome.is_err() {
             sol.status = QpStatus::SolverFailed;
             return sol;
         }
-        self.solver.solve();
+        sol.status = self.status();
         let s = &self.solver.solution;
         sol.iterations = s.iterations;
-        sol.status = match s.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
-            _ => QpStatus::SolverFailed,
-        };
         if sol.status == QpStatus::Solved {
-            sol.z[..self.n].copy_from_slice(&s.x);
+            for (zj, xj) in sol.z.iter_mut().zip(&s.x) {
+                *zj = xj / rho;
+            }
             let zmax = s.z.iter().fold(0.0f64, |a, &b| a.max(b));
-            sol.active = s
-                .z
-                .iter()
-                .enumerate()
-                .filter(|(_, zi)| **zi > 1e-7 * (1.0 + zmax))
-                .fold(0u128, |mask, (i, _)| mask | (1u128 << i));
+            sol.active =
+                s.z.iter()
+                    .enumerate()
+                    .filter(|(_, zi)| **zi > 1e-7 * (1.0 + zmax))
+                    .fold(0u128, |mask, (i, _)| mask | (1u128 << i));
+            polish(qp, &s.z, &s.s, &mut sol);
         }
         sol
     }

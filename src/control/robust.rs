@@ -82,11 +82,7 @@ impl Robustness {
     pub fn for_condition(u: &Uncertainty, override_: Option<ConstantBound>) -> Self {
         match override_ {
             Some(c) => Robustness::Constant(c),
-            None => Robustness::Mapped {
-                delta1_max: u.delta1_max,
-                delta2_min: u.delta2_min,
-                delta2_max: u.delta2_max,
-            },
+            None => Robustness::Mapped { delta1_max: u.delta1_max, delta2_min: u.delta2_min, delta2_max: u.delta2_max },
         }
     }
 

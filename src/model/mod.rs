@@ -33,12 +33,7 @@ pub struct OutputDynamics {
 impl OutputDynamics {
     /// Zeroed buffers for `m` outputs.
     pub fn zeros(m: usize) -> Self {
-        Self {
-            y: DVector::zeros(m),
-            y_dot: DVector::zeros(m),
-            a: DMatrix::zeros(m, m),
-            b: DVector::zeros(m),
-        }
+        Self { y: DVector::zeros(m), y_dot: DVector::zeros(m), a: DMatrix::zeros(m, m), b: DVector::zeros(m) }
     }
 }
 
