@@ -10,5 +10,6 @@
 
 pub mod config;
 pub mod control;
+pub mod experiment;
 pub mod model;
 pub mod plant;

@@ -130,7 +130,7 @@ pub fn build_solver(kind: SolverKind, n: usize, rows: usize) -> Result<Box<dyn Q
         return Err(QpBuildError::Size { n, rows });
     }
     Ok(match kind {
-        SolverKind::Exact => Box::new(ExactQp),
+        SolverKind::Exact => Box::new(ExactQp::default()),
         SolverKind::Clarabel => Box::new(ClarabelQp::new(n, rows)?),
     })
 }
@@ -141,8 +141,14 @@ pub fn build_solver(kind: SolverKind, n: usize, rows: usize) -> Result<Box<dyn Q
 /// optimum; a KKT point always has a linearly independent active set with non-negative
 /// multipliers, so sets of at most `n` rows suffice. Allocation-free; doubles as the oracle
 /// in tests.
+///
+/// Consecutive ticks usually share their active set, so the previous tick's set is tried
+/// first (a warm start that changes nothing about the answer: the KKT check is the same).
 #[derive(Debug, Clone, Copy, Default)]
-pub struct ExactQp;
+pub struct ExactQp {
+    last: [usize; MAX_VARS],
+    last_len: usize,
+}
 
 impl QpSolver for ExactQp {
     fn kind(&self) -> SolverKind {
@@ -153,8 +159,15 @@ impl QpSolver for ExactQp {
         let mut sol = QpSolution::default();
         let n = qp.n;
         let rows = qp.rows;
+        if self.last_len <= n && self.last[..self.last_len].iter().all(|&r| r < rows) {
+            let last = self.last;
+            if try_active_set(qp, &last[..self.last_len], &mut sol) {
+                sol.iterations = 1;
+                return sol;
+            }
+        }
         let mut idx = [0usize; MAX_VARS];
-        let mut candidates = 0u32;
+        let mut candidates = 1u32;
         for k in 0..=n.min(rows) {
             // lexicographic combinations of k rows out of `rows`
             for (i, slot) in idx.iter_mut().enumerate().take(k) {
@@ -164,6 +177,8 @@ impl QpSolver for ExactQp {
                 candidates += 1;
                 if try_active_set(qp, &idx[..k], &mut sol) {
                     sol.iterations = candidates;
+                    self.last = idx;
+                    self.last_len = k;
                     return sol;
                 }
                 if !next_combination(&mut idx[..k], rows) {
@@ -305,6 +320,9 @@ impl ClarabelQp {
             .tol_gap_rel(1e-8)
             .tol_feas(1e-8)
             .max_iter(50)
+            // Iterative refinement costs ~20 % of the solve here and buys nothing that the
+            // polishing step does not deliver exactly.
+            .iterative_refinement_enable(false)
             .build()
             .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
         let solver =

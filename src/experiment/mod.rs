@@ -1,0 +1,3 @@
+//! Headless work: benchmarks, the Fig. 7 table, Monte-Carlo sweeps.
+
+pub mod bench;
