@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
-use cartlab::experiment::bench;
+use cartlab::experiment::{bench, fig7};
 
 #[derive(Debug, Parser)]
 #[command(name = "cartlab", version, about = "Lab console for robust safety-critical control of a spring-cart rig")]
@@ -21,6 +21,31 @@ pub struct Cli {
 pub enum Command {
     /// Time one control step for every controller × solver.
     Bench(BenchArgs),
+    /// Headless experiments on the simulated rig.
+    #[command(subcommand)]
+    Experiment(ExperimentCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ExperimentCommand {
+    /// The paper's Fig. 7: nominal vs robust CBF-CLF-QP on the six simulated cases.
+    Fig7(Fig7Args),
+}
+
+#[derive(Debug, Args)]
+pub struct Fig7Args {
+    /// Control rate [Hz] (default: the profile's, 1000).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Length of each run [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Write one recording per run into this directory (CSV until MCAP recording lands).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -61,6 +86,31 @@ pub fn dispatch(cli: Cli) -> Result<()> {
                 print!("{}", report.table());
             }
         }
+        Command::Experiment(ExperimentCommand::Fig7(args)) => experiment_fig7(args)?,
     }
+    Ok(())
+}
+
+fn experiment_fig7(args: Fig7Args) -> Result<()> {
+    if let Some(dir) = &args.record {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let failures = std::sync::Mutex::new(Vec::new());
+    let write = |case: usize, profile: &Profile, ticks: &[cartlab::experiment::closed_loop::TickRow]| {
+        if let Some(dir) = &args.record {
+            let path = dir.join(format!("fig7-case{case}-{}.csv", profile.settings.kind.name()));
+            if let Err(e) = cartlab::experiment::csv::write_ticks(&path, ticks) {
+                failures.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{}: {e}", path.display()));
+            }
+        }
+    };
+    let report = fig7::run_fig7(args.rate, args.duration, Some(&write))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.table());
+    }
+    let failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
+    anyhow::ensure!(failures.is_empty(), "could not write recordings: {}", failures.join("; "));
     Ok(())
 }

@@ -8,8 +8,12 @@
 // over several arrays at once would hide them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod backend;
 pub mod config;
 pub mod control;
+pub mod estimator;
 pub mod experiment;
 pub mod model;
 pub mod plant;
+pub mod rig;
+pub mod sim;

@@ -4,5 +4,5 @@
 mod error;
 pub mod profile;
 
-pub use error::ConfigError;
+pub use error::{ConfigError, parse_toml};
 pub use profile::Profile;

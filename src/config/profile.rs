@@ -16,6 +16,8 @@ use crate::model::SpringCartModel;
 /// The profile the console falls back to when none is given (embedded in the binary).
 pub const DEFAULT_PROFILE_NAME: &str = "robust-cbf-clf-qp.toml";
 pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/robust-cbf-clf-qp.toml");
+/// The nominal CBF-CLF-QP profile with the same gains (the Fig. 7 comparison).
+pub const NOMINAL_PROFILE_TOML: &str = include_str!("../../profiles/cbf-clf-qp.toml");
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]

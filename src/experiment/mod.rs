@@ -1,3 +1,6 @@
 //! Headless work: benchmarks, the Fig. 7 table, Monte-Carlo sweeps.
 
 pub mod bench;
+pub mod closed_loop;
+pub mod csv;
+pub mod fig7;

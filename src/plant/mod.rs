@@ -47,6 +47,7 @@ pub const DEFAULT_COULOMB_SMOOTHING_M_PER_S: f64 = 1e-3;
 
 /// One cart of the chain (control-spec §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CartParams {
     /// Moving mass of the empty cart \[kg\] (for cart 0 including the reflected motor and
     /// pinion inertia, ≈ 0.77 kg on the ECP 210).
@@ -70,6 +71,7 @@ impl CartParams {
 
 /// Physical parameters of the true plant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PlantParams {
     /// 1..=3 carts; cart 0 is driven by the motor.
     pub carts: Vec<CartParams>,
@@ -87,6 +89,7 @@ pub struct PlantParams {
 
 /// One sinusoidal component of the table acceleration: `a·sin(2π f t + φ)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Sine {
     pub amplitude_m_s2: f64,
     pub freq_hz: f64,
@@ -103,6 +106,7 @@ pub struct Sine {
 /// from its stationary law, so its RMS is `noise_rms_m_s2` at every instant whatever the
 /// substep. The sample is held over each substep.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TableShake {
     pub sines: Vec<Sine>,
     /// Steady-state RMS σ of the noise [m/s²] (0 for none).
@@ -115,6 +119,7 @@ pub struct TableShake {
 /// A rectangular force pulse on one cart ("pushing cart 2", control-spec §7 case 6), active
 /// on `start_s ≤ t < start_s + duration_s`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Push {
     pub cart: usize,
     pub start_s: f64,
@@ -130,6 +135,7 @@ pub struct Push {
 /// cut short by it (one hand pushes one way at a time). The schedule is drawn lazily as time
 /// advances, in order, so it depends only on the seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RandomPushes {
     pub cart: usize,
     pub mean_interval_s: f64,
@@ -140,9 +146,13 @@ pub struct RandomPushes {
 
 /// Everything that acts on the plant besides the motor.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Disturbances {
+    #[serde(default)]
     pub table: Option<TableShake>,
+    #[serde(default)]
     pub pushes: Vec<Push>,
+    #[serde(default)]
     pub random_pushes: Option<RandomPushes>,
 }
 

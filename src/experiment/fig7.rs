@@ -1,0 +1,105 @@
+//! `cartlab experiment fig7`: the paper's Fig. 7 on the simulated rig — the nominal and the
+//! robust CBF-CLF-QP, both with the case-1 nominal model, `x_d = 2 cm`, `x_max = 1 cm`, on
+//! the six cases of control-spec §7, from rest at 0.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::closed_loop::{RunError, RunMetrics, TickRow, run};
+use crate::config::Profile;
+use crate::config::profile::NOMINAL_PROFILE_TOML;
+use crate::rig::Rig;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Fig7Row {
+    pub case: usize,
+    #[serde(flatten)]
+    pub metrics: RunMetrics,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Fig7Report {
+    pub rows: Vec<Fig7Row>,
+}
+
+/// The two controllers of the experiment: the shipped nominal and robust profiles (the same
+/// gains; only the controller differs).
+pub fn profiles() -> Result<[Profile; 2], crate::config::ConfigError> {
+    Ok([
+        Profile::parse(Path::new("embedded:cbf-clf-qp.toml"), NOMINAL_PROFILE_TOML)?,
+        Profile::embedded_default()?,
+    ])
+}
+
+/// Runs the 12 runs (in parallel). `record` receives every tick of every run.
+pub fn run_fig7(
+    rate_hz: Option<f64>,
+    duration_s: f64,
+    record: Option<&(dyn Fn(usize, &Profile, &[TickRow]) + Sync)>,
+) -> Result<Fig7Report, Fig7Error> {
+    let profiles = profiles()?;
+    let jobs: Vec<(usize, &Profile)> = (1..=6).flat_map(|case| profiles.iter().map(move |p| (case, p))).collect();
+    let rows = jobs
+        .par_iter()
+        .map(|&(case, profile)| {
+            let rig = Rig::sim_case(case)?;
+            let rate = rate_hz.unwrap_or(profile.loop_rate_hz);
+            let mut ticks = Vec::new();
+            let metrics = run(&rig, profile, rate, duration_s, |t| {
+                if record.is_some() {
+                    ticks.push(*t);
+                }
+            })?;
+            if let Some(rec) = record {
+                rec(case, profile, &ticks);
+            }
+            Ok(Fig7Row { case, metrics })
+        })
+        .collect::<Result<Vec<_>, Fig7Error>>()?;
+    Ok(Fig7Report { rows })
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum Fig7Error {
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+}
+
+impl Fig7Report {
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "{:<4} {:<18} {:>10} {:>12} {:>14} {:>9} {:>10} {:>7} {:>9}  {}\n",
+            "case",
+            "controller",
+            "max x1 cm",
+            "t>x_max s",
+            "mean x1 2s cm",
+            "max|u| N",
+            "mean δ",
+            "infeas",
+            "p99 µs",
+            "verdict"
+        );
+        for r in &self.rows {
+            let m = &r.metrics;
+            s += &format!(
+                "{:<4} {:<18} {:>10.4} {:>12.3} {:>14.4} {:>9.2} {:>10.3} {:>7} {:>9.1}  {}\n",
+                r.case,
+                m.controller.name(),
+                m.max_x1_m * 100.0,
+                m.time_above_s,
+                m.mean_x1_last2s_m * 100.0,
+                m.max_abs_u_n,
+                m.mean_delta,
+                m.infeasible_ticks,
+                m.step_p99_us,
+                if m.violated { "VIOLATED" } else { "SAFE" }
+            );
+        }
+        s
+    }
+}

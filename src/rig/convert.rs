@@ -1,0 +1,120 @@
+//! Every unit conversion between the rig's integers and SI, in one place (console side):
+//! encoder counts ↔ metres per channel, force ↔ DAC counts.
+
+use serde::Serialize;
+
+/// Most encoder channels a rig carries (one per cart).
+pub const MAX_CHANNELS: usize = 3;
+
+/// The console's view of the rig's scales, from the rig file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Conversions {
+    /// Encoder channels in use.
+    pub channels: usize,
+    /// Counts per metre of travel, per channel.
+    pub counts_per_m: [f64; MAX_CHANNELS],
+    /// +1 or −1 per channel: the sign that makes positive counts mean "away from the motor".
+    pub sign: [f64; MAX_CHANNELS],
+    /// DAC resolution [bits]; codes span `[−2^(bits−1), 2^(bits−1) − 1]`.
+    pub dac_bits: u32,
+    /// DAC full scale [V].
+    pub dac_full_scale_v: f64,
+    /// Motor force per volt at the DAC output [N/V].
+    pub n_per_volt: f64,
+    /// Largest force the console ever commands [N] (amplifier/motor limit).
+    pub force_limit_n: f64,
+}
+
+impl Conversions {
+    /// DAC codes per volt (16 bit, ±10 V: 3276.8).
+    pub fn dac_counts_per_volt(&self) -> f64 {
+        (1u64 << (self.dac_bits - 1)) as f64 / self.dac_full_scale_v
+    }
+    pub fn dac_min(&self) -> i32 {
+        -((1i64 << (self.dac_bits - 1)) as i32)
+    }
+    pub fn dac_max(&self) -> i32 {
+        ((1i64 << (self.dac_bits - 1)) - 1) as i32
+    }
+
+    /// Encoder counts of channel `ch` → position [m].
+    pub fn counts_to_m(&self, ch: usize, counts: i32) -> f64 {
+        self.sign[ch] * counts as f64 / self.counts_per_m[ch]
+    }
+
+    /// Position [m] → the nearest encoder count of channel `ch`.
+    pub fn m_to_counts(&self, ch: usize, x_m: f64) -> i32 {
+        (self.sign[ch] * x_m * self.counts_per_m[ch]).round() as i32
+    }
+
+    /// Force [N] → DAC code: limited to ±`force_limit_n`, rounded to the nearest code and
+    /// saturated to the DAC range. A non-finite force gives code 0 (no drive).
+    pub fn force_to_dac(&self, force_n: f64) -> i32 {
+        if !force_n.is_finite() {
+            return 0;
+        }
+        let f = force_n.clamp(-self.force_limit_n, self.force_limit_n);
+        let code = (f / self.n_per_volt * self.dac_counts_per_volt()).round();
+        code.clamp(self.dac_min() as f64, self.dac_max() as f64) as i32
+    }
+
+    /// DAC code → the force it asks of the motor [N].
+    pub fn dac_to_force(&self, code: i32) -> f64 {
+        code as f64 / self.dac_counts_per_volt() * self.n_per_volt
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ecp210() -> Conversions {
+        Conversions {
+            channels: 2,
+            counts_per_m: [16_000.0 / 0.0706, 16_000.0 / 0.0706, 1.0],
+            sign: [1.0, -1.0, 1.0],
+            dac_bits: 16,
+            dac_full_scale_v: 10.0,
+            n_per_volt: 5.5,
+            force_limit_n: 50.0,
+        }
+    }
+
+    #[test]
+    fn counts_and_metres_round_trip_both_ways() {
+        let c = ecp210();
+        for counts in [-40_000, -1, 0, 1, 2266, 16_000, 40_000] {
+            for ch in 0..2 {
+                assert_eq!(c.m_to_counts(ch, c.counts_to_m(ch, counts)), counts);
+            }
+        }
+        // 16 000 counts per 7.06 cm, and channel 1 counts the other way.
+        assert!((c.counts_to_m(0, 16_000) - 0.0706).abs() < 1e-15);
+        assert!((c.counts_to_m(1, 16_000) + 0.0706).abs() < 1e-15);
+        for x in [-0.02, -4.41e-6, 0.0, 0.01, 0.0249] {
+            let back = c.counts_to_m(0, c.m_to_counts(0, x));
+            assert!((back - x).abs() <= 0.5 / c.counts_per_m[0] + 1e-18, "{x} → {back}");
+        }
+    }
+
+    #[test]
+    fn force_and_dac_round_trip_both_ways() {
+        let c = ecp210();
+        assert!((c.dac_counts_per_volt() - 3276.8).abs() < 1e-12);
+        for code in [-20_000, -1, 0, 1, 1000, 29_789] {
+            assert_eq!(c.force_to_dac(c.dac_to_force(code)), code);
+        }
+        for f in [-49.9, -1.0, 0.0, 0.0008, 12.345, 49.99] {
+            let back = c.dac_to_force(c.force_to_dac(f));
+            assert!((back - f).abs() <= 0.5 * c.n_per_volt / c.dac_counts_per_volt() + 1e-12, "{f} → {back}");
+        }
+        // limited at ±50 N (= 9.09 V, code ±29 789), not at the DAC's ±10 V
+        assert_eq!(c.force_to_dac(80.0), c.force_to_dac(50.0));
+        assert_eq!(c.force_to_dac(50.0), 29_789);
+        assert_eq!(c.force_to_dac(-80.0), -29_789);
+        assert_eq!(c.force_to_dac(f64::NAN), 0);
+        let wide = Conversions { force_limit_n: 1e9, ..c };
+        assert_eq!(wide.force_to_dac(1e6), 32_767);
+        assert_eq!(wide.force_to_dac(-1e6), -32_768);
+    }
+}

@@ -1,0 +1,225 @@
+//! Rig files (`rigs/*.toml`): how the console talks to a rig and converts its integers, and,
+//! for a simulated rig, the true plant behind it. Documented in `rigs/README.md`; every error
+//! names the file, the key and the reason.
+
+pub mod convert;
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::config::ConfigError;
+use crate::config::parse_toml;
+use crate::plant::{Disturbances, MAX_CARTS, PlantParams};
+use convert::{Conversions, MAX_CHANNELS};
+
+/// The six simulated cases of the paper's Fig. 7 (control-spec §7), embedded in the binary so
+/// `--case N` works from any directory.
+pub const SIM_CASES: [(&str, &str); 6] = [
+    ("sim-case1.toml", include_str!("../../rigs/sim-case1.toml")),
+    ("sim-case2.toml", include_str!("../../rigs/sim-case2.toml")),
+    ("sim-case3.toml", include_str!("../../rigs/sim-case3.toml")),
+    ("sim-case4.toml", include_str!("../../rigs/sim-case4.toml")),
+    ("sim-case5.toml", include_str!("../../rigs/sim-case5.toml")),
+    ("sim-case6.toml", include_str!("../../rigs/sim-case6.toml")),
+];
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RigToml {
+    name: String,
+    backend: String,
+    encoder: EncoderToml,
+    dac: DacToml,
+    estimator: EstimatorToml,
+    safety: SafetyToml,
+    sim: Option<SimToml>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EncoderToml {
+    counts_per_m: Vec<f64>,
+    sign: Option<Vec<i8>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DacToml {
+    bits: u32,
+    full_scale_v: f64,
+    n_per_volt: f64,
+    force_limit_n: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EstimatorToml {
+    velocity_cutoff_hz: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SafetyToml {
+    x_hard_m: f64,
+    #[serde(default = "default_watchdog")]
+    watchdog_periods: u32,
+}
+
+fn default_watchdog() -> u32 {
+    3
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SimToml {
+    plant: PlantParams,
+    #[serde(default)]
+    disturbances: Disturbances,
+    #[serde(default)]
+    compute_delay_ticks: u32,
+    #[serde(default)]
+    encoder_noise_counts_rms: f64,
+    #[serde(default)]
+    encoder_seed: u64,
+}
+
+/// Which backend a rig file describes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BackendKind {
+    Sim,
+    Serial,
+    Udp,
+}
+
+/// The simulated plant behind a `backend = "sim"` rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimSpec {
+    pub plant: PlantParams,
+    pub disturbances: Disturbances,
+    /// 0: the command computed from a sample acts at once; 1: one tick later.
+    pub compute_delay_ticks: u32,
+    pub encoder_noise_counts_rms: f64,
+    pub encoder_seed: u64,
+}
+
+/// A validated rig.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rig {
+    pub source: PathBuf,
+    pub name: String,
+    pub backend: BackendKind,
+    pub conv: Conversions,
+    pub velocity_cutoff_hz: f64,
+    /// Software travel limit [m]: beyond it the safety layer zeroes and disarms.
+    pub x_hard_m: f64,
+    /// Missing samples tolerated before the watchdog trips.
+    pub watchdog_periods: u32,
+    pub sim: Option<SimSpec>,
+}
+
+impl Rig {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        Self::parse(path, &text)
+    }
+
+    /// One of the embedded simulated cases (1..=6).
+    pub fn sim_case(case: usize) -> Result<Self, ConfigError> {
+        let (name, text) = SIM_CASES.get(case.wrapping_sub(1)).ok_or_else(|| {
+            ConfigError::invalid("--case", "case", format!("no simulated case {case}: the cases are 1 to 6"))
+        })?;
+        Self::parse(Path::new(&format!("embedded:{name}")), text)
+    }
+
+    pub fn parse(file: &Path, text: &str) -> Result<Self, ConfigError> {
+        let raw: RigToml = parse_toml(file, text)?;
+        let err = |key: &str, reason: String| ConfigError::invalid(file, key, reason);
+        let positive = |key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(err(key, format!("must be a finite number > 0, got {v}"))) }
+        };
+        let backend = match raw.backend.as_str() {
+            "sim" => BackendKind::Sim,
+            "serial" => BackendKind::Serial,
+            "udp" => BackendKind::Udp,
+            other => return Err(err("backend", format!("unknown backend `{other}` (expected sim, serial or udp)"))),
+        };
+        let channels = raw.encoder.counts_per_m.len();
+        if channels == 0 || channels > MAX_CHANNELS {
+            return Err(err("encoder.counts_per_m", format!("needs 1 to {MAX_CHANNELS} channels, got {channels}")));
+        }
+        let mut counts_per_m = [1.0; MAX_CHANNELS];
+        for (i, &c) in raw.encoder.counts_per_m.iter().enumerate() {
+            counts_per_m[i] = positive("encoder.counts_per_m", c)?;
+        }
+        let mut sign = [1.0; MAX_CHANNELS];
+        if let Some(signs) = &raw.encoder.sign {
+            if signs.len() != channels {
+                return Err(err("encoder.sign", format!("needs one sign per channel ({channels}), got {}", signs.len())));
+            }
+            for (i, &s) in signs.iter().enumerate() {
+                sign[i] = match s {
+                    1 => 1.0,
+                    -1 => -1.0,
+                    other => return Err(err("encoder.sign", format!("must be 1 or -1, got {other}"))),
+                };
+            }
+        }
+        if !(2..=32).contains(&raw.dac.bits) {
+            return Err(err("dac.bits", format!("must be 2 to 32, got {}", raw.dac.bits)));
+        }
+        let conv = Conversions {
+            channels,
+            counts_per_m,
+            sign,
+            dac_bits: raw.dac.bits,
+            dac_full_scale_v: positive("dac.full_scale_v", raw.dac.full_scale_v)?,
+            n_per_volt: positive("dac.n_per_volt", raw.dac.n_per_volt)?,
+            force_limit_n: positive("dac.force_limit_n", raw.dac.force_limit_n)?,
+        };
+        let velocity_cutoff_hz = positive("estimator.velocity_cutoff_hz", raw.estimator.velocity_cutoff_hz)?;
+        let x_hard_m = positive("safety.x_hard_m", raw.safety.x_hard_m)?;
+        if raw.safety.watchdog_periods == 0 {
+            return Err(err("safety.watchdog_periods", "must be at least 1".into()));
+        }
+        let sim = match (backend, raw.sim) {
+            (BackendKind::Sim, Some(s)) => {
+                let carts = s.plant.carts.len();
+                s.plant.validate().map_err(|e| err("sim.plant", e.to_string()))?;
+                s.disturbances.validate(carts).map_err(|e| err("sim.disturbances", e.to_string()))?;
+                if carts > MAX_CARTS || carts != channels {
+                    return Err(err(
+                        "encoder.counts_per_m",
+                        format!("a simulated rig needs one encoder channel per cart ({carts}), got {channels}"),
+                    ));
+                }
+                if s.compute_delay_ticks > 1 {
+                    return Err(err("sim.compute_delay_ticks", format!("must be 0 or 1, got {}", s.compute_delay_ticks)));
+                }
+                if !(s.encoder_noise_counts_rms.is_finite() && s.encoder_noise_counts_rms >= 0.0) {
+                    return Err(err("sim.encoder_noise_counts_rms", "must be a finite number ≥ 0".into()));
+                }
+                Some(SimSpec {
+                    plant: s.plant,
+                    disturbances: s.disturbances,
+                    compute_delay_ticks: s.compute_delay_ticks,
+                    encoder_noise_counts_rms: s.encoder_noise_counts_rms,
+                    encoder_seed: s.encoder_seed,
+                })
+            }
+            (BackendKind::Sim, None) => return Err(err("sim", "missing: a backend = \"sim\" rig needs a [sim] table".into())),
+            (_, Some(_)) => return Err(err("sim", "only a backend = \"sim\" rig has a [sim] table".into())),
+            (_, None) => None,
+        };
+        Ok(Rig {
+            source: file.to_path_buf(),
+            name: raw.name,
+            backend,
+            conv,
+            velocity_cutoff_hz,
+            x_hard_m,
+            watchdog_periods: raw.safety.watchdog_periods,
+            sim,
+        })
+    }
+}

@@ -1,0 +1,78 @@
+//! The built-in simulated rig: the true plant (`plant`) behind the same integers a bridge
+//! exchanges — encoder counts in, DAC codes out — so the console cannot tell it from the
+//! hardware. Owns the plant-side actuator and encoders, the optional compute delay and the
+//! sample clock.
+
+use crate::backend::Sample;
+use crate::plant::{Actuator, Encoder, OneTickDelay, PlantError, TruePlant};
+use crate::rig::convert::MAX_CHANNELS;
+use crate::rig::{Rig, SimSpec};
+
+/// A simulated rig stepping in lock-step with the caller.
+pub struct SimRig {
+    plant: TruePlant,
+    actuator: Actuator,
+    encoders: [Encoder; MAX_CHANNELS],
+    delay: Option<OneTickDelay>,
+    channels: usize,
+    seq: u32,
+}
+
+impl SimRig {
+    /// Builds the rig's simulated plant. `rig.sim` must be present.
+    pub fn new(rig: &Rig) -> Result<Self, PlantError> {
+        let spec: &SimSpec = rig.sim.as_ref().ok_or(PlantError::CartCount(0))?;
+        let conv = &rig.conv;
+        let actuator = Actuator {
+            n_per_volt: conv.n_per_volt,
+            dac_bits: conv.dac_bits,
+            v_max: conv.dac_full_scale_v,
+            force_limit_n: conv.force_limit_n,
+        };
+        actuator.validate()?;
+        // The plant-side encoder counts in the cart's own direction; the rig's sign says how
+        // the console must read it, so the simulated counts carry that sign.
+        let encoders = std::array::from_fn(|ch| {
+            Encoder::new(conv.counts_per_m[ch], spec.encoder_noise_counts_rms, spec.encoder_seed.wrapping_add(ch as u64))
+        });
+        Ok(Self {
+            plant: TruePlant::new(spec.plant.clone(), spec.disturbances.clone())?,
+            actuator,
+            encoders,
+            delay: (spec.compute_delay_ticks == 1).then(OneTickDelay::new),
+            channels: conv.channels,
+            seq: 0,
+        })
+    }
+
+    /// Reads the encoders now.
+    pub fn sample(&mut self, sign: &[f64; MAX_CHANNELS]) -> Sample {
+        let mut counts = [0i32; MAX_CHANNELS];
+        let x = self.plant.positions_m();
+        for ch in 0..self.channels {
+            counts[ch] = (sign[ch] as i64 * self.encoders[ch].read(x[ch])) as i32;
+        }
+        let s = Sample {
+            seq: self.seq,
+            t_us: (self.plant.time_s() * 1e6).round() as u64,
+            counts,
+            channels: self.channels as u8,
+            status: 0,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        s
+    }
+
+    /// Holds DAC code `dac` for `dt_s` seconds (after the optional one-tick delay).
+    pub fn apply(&mut self, dac: i32, dt_s: f64) {
+        let code = match &mut self.delay {
+            Some(d) => d.push(dac),
+            None => dac,
+        };
+        self.plant.advance(self.actuator.counts_to_force(code), dt_s);
+    }
+
+    pub fn plant(&self) -> &TruePlant {
+        &self.plant
+    }
+}
