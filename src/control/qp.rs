@@ -290,44 +290,101 @@ fn solve_small(a: &mut [[f64; MAX_VARS]; MAX_VARS], b: &mut [f64; MAX_VARS], k: 
 /// dropping and equilibration are off: the first two would forbid in-place updates, and
 /// clarabel re-applies the *setup-time* equilibration to updated data, which would be stale;
 /// the controller's own scaling (module docs) replaces it.
+///
+/// Two instances of the same problem: a fast one (long steps toward the cone boundary, about
+/// one iteration in seven fewer) and a careful one with clarabel's default step, used only
+/// when the fast one reports a numerical failure.
 pub struct ClarabelQp {
-    solver: DefaultSolver<f64>,
+    solvers: [DefaultSolver<f64>; 2],
     n: usize,
     rows: usize,
     a_nz: Vec<f64>,
     b: Vec<f64>,
 }
 
+const FAST: usize = 0;
+const CAREFUL: usize = 1;
+
 impl ClarabelQp {
     pub fn new(n: usize, rows: usize) -> Result<Self, QpBuildError> {
-        let p = CscMatrix::identity(n);
-        let q = vec![0.0; n];
-        // Dense column-major pattern with explicit entries so every row keeps its slots.
-        let colptr: Vec<usize> = (0..=n).map(|j| j * rows).collect();
-        let rowval: Vec<usize> = (0..n).flat_map(|_| 0..rows).collect();
-        let a = CscMatrix::new(rows, n, colptr, rowval, vec![1.0; n * rows]);
-        let b = vec![1.0; rows];
-        let cones = if rows > 0 { vec![SupportedConeT::NonnegativeConeT(rows)] } else { vec![] };
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .presolve_enable(false)
-            .input_sparse_dropzeros(false)
-            .equilibrate_enable(false)
-            // The problem is scaled so that clarabel's default tolerances are relative to ‖z*‖
-            // (see `solve`); they are enough to identify the active rows, and polishing then
-            // makes the answer exact to rounding.
-            .tol_gap_abs(1e-8)
-            .tol_gap_rel(1e-8)
-            .tol_feas(1e-8)
-            .max_iter(50)
-            // Iterative refinement costs ~20 % of the solve here and buys nothing that the
-            // polishing step does not deliver exactly.
-            .iterative_refinement_enable(false)
-            .build()
-            .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
-        let solver =
-            DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
-        Ok(Self { solver, n, rows, a_nz: vec![0.0; n * rows], b })
+        let build = |max_step_fraction: f64| -> Result<DefaultSolver<f64>, QpBuildError> {
+            let p = CscMatrix::identity(n);
+            let q = vec![0.0; n];
+            // Dense column-major pattern with explicit entries so every row keeps its slots.
+            let colptr: Vec<usize> = (0..=n).map(|j| j * rows).collect();
+            let rowval: Vec<usize> = (0..n).flat_map(|_| 0..rows).collect();
+            let a = CscMatrix::new(rows, n, colptr, rowval, vec![1.0; n * rows]);
+            let b = vec![1.0; rows];
+            let cones = if rows > 0 { vec![SupportedConeT::NonnegativeConeT(rows)] } else { vec![] };
+            let settings = DefaultSettingsBuilder::default()
+                .verbose(false)
+                .presolve_enable(false)
+                .input_sparse_dropzeros(false)
+                .equilibrate_enable(false)
+                // The problem is scaled so that clarabel's default tolerances are relative to
+                // ‖z*‖ (see `solve`); they are enough to identify the active rows, and
+                // polishing then makes the answer exact to rounding.
+                .tol_gap_abs(1e-8)
+                .tol_gap_rel(1e-8)
+                .tol_feas(1e-8)
+                .max_iter(50)
+                // Iterative refinement costs ~20 % of the solve here and buys nothing that the
+                // polishing step does not deliver exactly.
+                .iterative_refinement_enable(false)
+                .max_step_fraction(max_step_fraction)
+                .build()
+                .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
+            DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| QpBuildError::Clarabel(e.to_string()))
+        };
+        Ok(Self { solvers: [build(0.999)?, build(0.99)?], n, rows, a_nz: vec![0.0; n * rows], b: vec![0.0; rows] })
+    }
+
+    /// Loads `qp` scaled by `rho` (rhs clipped at `clip`) into solver `which` and solves;
+    /// returns whether a row was clipped.
+    fn load_and_solve(&mut self, which: usize, qp: &ScaledQp, rho: f64, clip: f64) -> Result<bool, ()> {
+        let mut clipped = false;
+        for i in 0..self.rows {
+            for j in 0..self.n {
+                self.a_nz[j * self.rows + i] = qp.g[i * self.n + j];
+            }
+            let b = rho * qp.rhs[i];
+            clipped |= b > clip;
+            self.b[i] = b.min(clip);
+        }
+        let solver = &mut self.solvers[which];
+        solver.update_A(&self.a_nz).and_then(|_| solver.update_b(&self.b)).map_err(|_| ())?;
+        solver.solve();
+        Ok(clipped)
+    }
+
+    fn status(&self, which: usize) -> QpStatus {
+        match self.solvers[which].solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
+            _ => QpStatus::SolverFailed,
+        }
+    }
+
+    /// Whether a clipped row is active (or violated) at solver `which`'s solution.
+    fn clipped_row_binds(&self, which: usize, clip: f64) -> bool {
+        let x = &self.solvers[which].solution.x;
+        (0..self.rows).any(|i| {
+            self.b[i] >= clip
+                && (0..self.n).map(|j| self.a_nz[j * self.rows + i] * x[j]).sum::<f64>() >= clip * (1.0 - 1e-9)
+        })
+    }
+
+    /// Solves with solver `which`, un-clipping when the clip may have mattered.
+    fn solve_with(&mut self, which: usize, qp: &ScaledQp, rho: f64) -> Result<u32, ()> {
+        let mut iterations = 0;
+        if self.load_and_solve(which, qp, rho, CLARABEL_RHS_CLIP)? {
+            iterations += self.solvers[which].solution.iterations;
+            if self.status(which) == QpStatus::Solved && !self.clipped_row_binds(which, CLARABEL_RHS_CLIP) {
+                return Ok(iterations);
+            }
+            self.load_and_solve(which, qp, rho, f64::INFINITY)?;
+        }
+        Ok(iterations + self.solvers[which].solution.iterations)
     }
 }
 
@@ -382,42 +439,6 @@ fn polish(qp: &ScaledQp, duals: &[f64], slacks: &[f64], sol: &mut QpSolution) {
 /// original's (same KKT multipliers); otherwise the original is solved as it is.
 const CLARABEL_RHS_CLIP: f64 = 1e4;
 
-impl ClarabelQp {
-    /// Loads `qp` scaled by `rho` (rhs clipped at `clip`) and solves; returns whether a row
-    /// was clipped.
-    fn load_and_solve(&mut self, qp: &ScaledQp, rho: f64, clip: f64) -> Result<bool, ()> {
-        let mut clipped = false;
-        for i in 0..self.rows {
-            for j in 0..self.n {
-                self.a_nz[j * self.rows + i] = qp.g[i * self.n + j];
-            }
-            let b = rho * qp.rhs[i];
-            clipped |= b > clip;
-            self.b[i] = b.min(clip);
-        }
-        self.solver.update_A(&self.a_nz).and_then(|_| self.solver.update_b(&self.b)).map_err(|_| ())?;
-        self.solver.solve();
-        Ok(clipped)
-    }
-
-    fn status(&self) -> QpStatus {
-        match self.solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpStatus::Infeasible,
-            _ => QpStatus::SolverFailed,
-        }
-    }
-
-    /// Whether a clipped row is active (or violated) at the current solution.
-    fn clipped_row_binds(&self, clip: f64) -> bool {
-        let x = &self.solver.solution.x;
-        (0..self.rows).any(|i| {
-            self.b[i] >= clip
-                && (0..self.n).map(|j| self.a_nz[j * self.rows + i] * x[j]).sum::<f64>() >= clip * (1.0 - 1e-9)
-        })
-    }
-}
-
 impl QpSolver for ClarabelQp {
     fn kind(&self) -> SolverKind {
         SolverKind::Clarabel
@@ -437,19 +458,19 @@ impl QpSolver for ClarabelQp {
         let worst = (0..self.rows).map(|i| -qp.rhs[i]).fold(f64::MIN, f64::max);
         let reference = if worst > 0.0 { worst } else { -worst };
         let rho = if reference > 1e-12 { (1.0 / reference).clamp(1e-6, 1e12) } else { 1.0 };
-        let mut outcome = self.load_and_solve(qp, rho, CLARABEL_RHS_CLIP);
-        if let Ok(true) = outcome
-            && (self.status() != QpStatus::Solved || self.clipped_row_binds(CLARABEL_RHS_CLIP))
-        {
-            outcome = self.load_and_solve(qp, rho, f64::INFINITY);
+        let mut which = FAST;
+        let mut outcome = self.solve_with(FAST, qp, rho);
+        if outcome.is_ok() && self.status(FAST) == QpStatus::SolverFailed {
+            which = CAREFUL;
+            outcome = self.solve_with(CAREFUL, qp, rho).map(|it| it + outcome.unwrap_or(0));
         }
-        if outcome.is_err() {
+        let Ok(iterations) = outcome else {
             sol.status = QpStatus::SolverFailed;
             return sol;
-        }
-        sol.status = self.status();
-        let s = &self.solver.solution;
-        sol.iterations = s.iterations;
+        };
+        sol.status = self.status(which);
+        sol.iterations = iterations;
+        let s = &self.solvers[which].solution;
         if sol.status == QpStatus::Solved {
             for (zj, xj) in sol.z.iter_mut().zip(&s.x) {
                 *zj = xj / rho;

@@ -27,18 +27,14 @@ pub struct Fig7Report {
 /// The two controllers of the experiment: the shipped nominal and robust profiles (the same
 /// gains; only the controller differs).
 pub fn profiles() -> Result<[Profile; 2], crate::config::ConfigError> {
-    Ok([
-        Profile::parse(Path::new("embedded:cbf-clf-qp.toml"), NOMINAL_PROFILE_TOML)?,
-        Profile::embedded_default()?,
-    ])
+    Ok([Profile::parse(Path::new("embedded:cbf-clf-qp.toml"), NOMINAL_PROFILE_TOML)?, Profile::embedded_default()?])
 }
 
+/// Receives every tick of one run: (case, profile, ticks).
+pub type RecordFn<'a> = &'a (dyn Fn(usize, &Profile, &[TickRow]) + Sync);
+
 /// Runs the 12 runs (in parallel). `record` receives every tick of every run.
-pub fn run_fig7(
-    rate_hz: Option<f64>,
-    duration_s: f64,
-    record: Option<&(dyn Fn(usize, &Profile, &[TickRow]) + Sync)>,
-) -> Result<Fig7Report, Fig7Error> {
+pub fn run_fig7(rate_hz: Option<f64>, duration_s: f64, record: Option<RecordFn>) -> Result<Fig7Report, Fig7Error> {
     let profiles = profiles()?;
     let jobs: Vec<(usize, &Profile)> = (1..=6).flat_map(|case| profiles.iter().map(move |p| (case, p))).collect();
     let rows = jobs

@@ -120,7 +120,8 @@ pub struct Rig {
 
 impl Rig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
         Self::parse(path, &text)
     }
 
@@ -136,7 +137,11 @@ impl Rig {
         let raw: RigToml = parse_toml(file, text)?;
         let err = |key: &str, reason: String| ConfigError::invalid(file, key, reason);
         let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(err(key, format!("must be a finite number > 0, got {v}"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(err(key, format!("must be a finite number > 0, got {v}")))
+            }
         };
         let backend = match raw.backend.as_str() {
             "sim" => BackendKind::Sim,
@@ -155,7 +160,10 @@ impl Rig {
         let mut sign = [1.0; MAX_CHANNELS];
         if let Some(signs) = &raw.encoder.sign {
             if signs.len() != channels {
-                return Err(err("encoder.sign", format!("needs one sign per channel ({channels}), got {}", signs.len())));
+                return Err(err(
+                    "encoder.sign",
+                    format!("needs one sign per channel ({channels}), got {}", signs.len()),
+                ));
             }
             for (i, &s) in signs.iter().enumerate() {
                 sign[i] = match s {
@@ -194,7 +202,10 @@ impl Rig {
                     ));
                 }
                 if s.compute_delay_ticks > 1 {
-                    return Err(err("sim.compute_delay_ticks", format!("must be 0 or 1, got {}", s.compute_delay_ticks)));
+                    return Err(err(
+                        "sim.compute_delay_ticks",
+                        format!("must be 0 or 1, got {}", s.compute_delay_ticks),
+                    ));
                 }
                 if !(s.encoder_noise_counts_rms.is_finite() && s.encoder_noise_counts_rms >= 0.0) {
                     return Err(err("sim.encoder_noise_counts_rms", "must be a finite number ≥ 0".into()));
@@ -207,7 +218,9 @@ impl Rig {
                     encoder_seed: s.encoder_seed,
                 })
             }
-            (BackendKind::Sim, None) => return Err(err("sim", "missing: a backend = \"sim\" rig needs a [sim] table".into())),
+            (BackendKind::Sim, None) => {
+                return Err(err("sim", "missing: a backend = \"sim\" rig needs a [sim] table".into()));
+            }
             (_, Some(_)) => return Err(err("sim", "only a backend = \"sim\" rig has a [sim] table".into())),
             (_, None) => None,
         };

@@ -33,7 +33,11 @@ impl SimRig {
         // The plant-side encoder counts in the cart's own direction; the rig's sign says how
         // the console must read it, so the simulated counts carry that sign.
         let encoders = std::array::from_fn(|ch| {
-            Encoder::new(conv.counts_per_m[ch], spec.encoder_noise_counts_rms, spec.encoder_seed.wrapping_add(ch as u64))
+            Encoder::new(
+                conv.counts_per_m[ch],
+                spec.encoder_noise_counts_rms,
+                spec.encoder_seed.wrapping_add(ch as u64),
+            )
         });
         Ok(Self {
             plant: TruePlant::new(spec.plant.clone(), spec.disturbances.clone())?,
