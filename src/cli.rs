@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand};
 
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
-use cartlab::experiment::{bench, fig7};
+use cartlab::experiment::{bench, fig7, sweep};
 
 #[derive(Debug, Parser)]
 #[command(name = "cartlab", version, about = "Lab console for robust safety-critical control of a spring-cart rig")]
@@ -24,6 +24,24 @@ pub enum Command {
     /// Headless experiments on the simulated rig.
     #[command(subcommand)]
     Experiment(ExperimentCommand),
+    /// Monte-Carlo over true plants: success rate of the nominal and the robust controller.
+    Sweep(SweepArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Number of drawn plants (each runs both controllers).
+    #[arg(long, default_value_t = 100)]
+    pub runs: usize,
+    /// Seed of the draws.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Length of each run [s].
+    #[arg(long, default_value_t = 5.0)]
+    pub duration: f64,
+    /// Print one JSON object (with every draw) instead of the summary.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -87,6 +105,14 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             }
         }
         Command::Experiment(ExperimentCommand::Fig7(args)) => experiment_fig7(args)?,
+        Command::Sweep(args) => {
+            let report = sweep::run_sweep(args.runs, args.seed, args.duration, !args.json)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", report.summary());
+            }
+        }
     }
     Ok(())
 }

@@ -4,3 +4,4 @@ pub mod bench;
 pub mod closed_loop;
 pub mod csv;
 pub mod fig7;
+pub mod sweep;

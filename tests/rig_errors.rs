@@ -1,0 +1,187 @@
+//! Rig loading: every invalid rig file is rejected with the offending key and a reason (one
+//! fixture per defect under `tests/fixtures/rigs/`, each a copy of `rigs/sim-case4.toml` — two
+//! carts — with exactly one defect), the six shipped rig files load and agree with the embedded
+//! cases, and an unknown case number is an error that names it.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use cartlab::rig::{BackendKind, Rig};
+
+fn repo_path(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+fn fixture(name: &str) -> PathBuf {
+    repo_path("tests/fixtures/rigs").join(name)
+}
+
+/// One invalid fixture: the key the error must name and a fragment of the reason it must give.
+/// The plant's own validation (`PlantParams::validate`, `Disturbances::validate`) is reported
+/// under `sim.plant` / `sim.disturbances`, its text naming the field; for those the fragment
+/// is that field.
+struct Case {
+    file: &'static str,
+    key: &'static str,
+    reason: &'static str,
+}
+
+const fn case(file: &'static str, key: &'static str, reason: &'static str) -> Case {
+    Case { file, key, reason }
+}
+
+const CASES: &[Case] = &[
+    // Structure: unknown, missing and mistyped keys, TOML syntax.
+    case("unknown-key-top.toml", "colour", "unknown field `colour`"),
+    case("unknown-key-dac.toml", "dac.offset_v", "unknown field `offset_v`"),
+    case("unknown-key-cart.toml", "sim.plant.carts[1].friction_n", "unknown field `friction_n`"),
+    case("missing-key.toml", "dac.full_scale_v", "missing field"),
+    case("missing-key-cart.toml", "sim.plant.carts[1].damping_n_s_per_m", "missing field"),
+    case("wrong-type.toml", "dac.bits", "invalid type"),
+    case("syntax-error.toml", "line 22", "expected"),
+    // Backend.
+    case("unknown-backend.toml", "backend", "unknown backend `ethercat`"),
+    case("sim-missing.toml", "sim", "needs a [sim] table"),
+    // Encoder channels.
+    case("counts-per-m-negative.toml", "encoder.counts_per_m", "> 0"),
+    case("sign-two.toml", "encoder.sign", "must be 1 or -1, got 2"),
+    case("sign-count.toml", "encoder.sign", "one sign per channel (2), got 1"),
+    case("channels-vs-carts.toml", "encoder.counts_per_m", "one encoder channel per cart (2), got 1"),
+    // DAC, estimator, safety.
+    case("dac-bits-40.toml", "dac.bits", "got 40"),
+    case("n-per-volt-zero.toml", "dac.n_per_volt", "> 0, got 0"),
+    case("velocity-cutoff-nan.toml", "estimator.velocity_cutoff_hz", "finite"),
+    case("x-hard-negative.toml", "safety.x_hard_m", "> 0, got -0.03"),
+    case("watchdog-zero.toml", "safety.watchdog_periods", "at least 1"),
+    // [sim] scalars.
+    case("compute-delay-two.toml", "sim.compute_delay_ticks", "must be 0 or 1, got 2"),
+    case("encoder-noise-negative.toml", "sim.encoder_noise_counts_rms", "≥ 0"),
+    // The plant's own validation.
+    case("cart-mass-zero.toml", "sim.plant", "carts[0].mass_kg"),
+    case("substep-1khz.toml", "sim.plant", "substep_hz"),
+    case("coupling-count.toml", "sim.plant", "coupling_n_per_m"),
+    case("push-no-such-cart.toml", "sim.disturbances", "pushes[0].cart"),
+];
+
+/// Loads one fixture and returns what is wrong with the error it gives, if anything.
+fn check(c: &Case) -> Result<String, String> {
+    let path = fixture(c.file);
+    let err = match Rig::load(&path) {
+        Ok(_) => return Err("loaded without error".into()),
+        Err(e) => e,
+    };
+    let shown = err.to_string();
+    let mut problems = Vec::new();
+    if err.key() != Some(c.key) {
+        problems.push(format!("key {:?}, expected {:?}", err.key(), c.key));
+    }
+    if !shown.contains(c.file) {
+        problems.push("message does not name the file".into());
+    }
+    let reason = err.key().and_then(|k| shown.split_once(&format!("`{k}`: "))).map_or("", |(_, r)| r);
+    if reason.trim().is_empty() {
+        problems.push("message gives no reason".into());
+    }
+    if !reason.contains(c.reason) {
+        problems.push(format!("reason does not mention {:?}", c.reason));
+    }
+    if problems.is_empty() { Ok(shown) } else { Err(format!("{}\n      got: {shown}", problems.join("; "))) }
+}
+
+#[test]
+fn every_invalid_fixture_is_rejected_with_its_key_and_a_reason() {
+    let mut failures = Vec::new();
+    for c in CASES {
+        match check(c) {
+            Ok(shown) => println!("ok   {:<28} {shown}", c.file),
+            Err(why) => failures.push(format!("  {}: {why}", c.file)),
+        }
+    }
+    assert!(failures.is_empty(), "{} of {} fixtures failed:\n{}", failures.len(), CASES.len(), failures.join("\n"));
+}
+
+#[test]
+fn every_fixture_file_is_in_the_table() {
+    let listed: BTreeSet<&str> = CASES.iter().map(|c| c.file).collect();
+    assert_eq!(listed.len(), CASES.len(), "a fixture is listed twice");
+    let on_disk: BTreeSet<String> = std::fs::read_dir(repo_path("tests/fixtures/rigs"))
+        .expect("fixture directory")
+        .map(|e| e.expect("dir entry").file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".toml"))
+        .collect();
+    let unlisted: Vec<&String> = on_disk.iter().filter(|n| !listed.contains(n.as_str())).collect();
+    let missing: Vec<&&str> = listed.iter().filter(|n| !on_disk.contains(**n)).collect();
+    assert!(unlisted.is_empty() && missing.is_empty(), "not in CASES: {unlisted:?}; no such file: {missing:?}");
+}
+
+#[test]
+fn every_fixture_is_the_base_rig_with_one_defect() {
+    // Without the defect each fixture would load: the base itself must.
+    let base = Rig::load(&repo_path("rigs/sim-case4.toml")).expect("rigs/sim-case4.toml loads");
+    assert_eq!(base.sim.as_ref().map(|s| s.plant.carts.len()), Some(2));
+    for c in CASES {
+        let text = std::fs::read_to_string(fixture(c.file)).expect("fixture readable");
+        assert!(text.starts_with("# INVALID test fixture"), "{}: no header saying what is wrong", c.file);
+    }
+}
+
+#[test]
+fn a_missing_file_names_the_file() {
+    let path = fixture("no-such-rig.toml");
+    let err = Rig::load(&path).unwrap_err();
+    assert_eq!(err.key(), None);
+    let shown = err.to_string();
+    assert!(shown.contains("no-such-rig.toml") && shown.contains("cannot read"), "{shown}");
+}
+
+#[test]
+fn shipped_rig_files_load_and_equal_the_embedded_cases() {
+    let mut failures = Vec::new();
+    for n in 1..=6 {
+        let name = format!("sim-case{n}.toml");
+        let path = repo_path("rigs").join(&name);
+        let loaded = match Rig::load(&path) {
+            Ok(r) => r,
+            Err(e) => {
+                failures.push(format!("{name}: {e}"));
+                continue;
+            }
+        };
+        let embedded = match Rig::sim_case(n) {
+            Ok(r) => r,
+            Err(e) => {
+                failures.push(format!("sim_case({n}): {e}"));
+                continue;
+            }
+        };
+        if loaded.source != path {
+            failures.push(format!("{name}: source {:?}, expected {path:?}", loaded.source));
+        }
+        if embedded.source != Path::new(&format!("embedded:{name}")) {
+            failures.push(format!("sim_case({n}): source {:?}", embedded.source));
+        }
+        if loaded.backend != BackendKind::Sim || loaded.sim.is_none() {
+            failures.push(format!("{name}: not a simulated rig"));
+        }
+        let same_source = Rig { source: embedded.source.clone(), ..loaded };
+        if same_source != embedded {
+            failures
+                .push(format!("{name} differs from sim_case({n}):\n  file: {same_source:?}\n  embedded: {embedded:?}"));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn sim_case_out_of_range_names_the_case() {
+    for n in [0usize, 7] {
+        let err = match Rig::sim_case(n) {
+            Ok(r) => panic!("sim_case({n}) loaded {:?}", r.name),
+            Err(e) => e,
+        };
+        let shown = err.to_string();
+        assert_eq!(err.key(), Some("case"), "{shown}");
+        assert!(shown.contains(&format!("case {n}")), "sim_case({n}) does not name the case: {shown}");
+        assert!(shown.contains("1 to 6"), "sim_case({n}) does not give the valid range: {shown}");
+    }
+}

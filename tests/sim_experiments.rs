@@ -1,0 +1,91 @@
+//! The simulated rig reproduces the paper's Fig. 7, deterministically.
+
+mod common;
+
+use cartlab::control::ControllerKind;
+use cartlab::experiment::closed_loop::{TickRow, run};
+use cartlab::experiment::fig7::{profiles, run_fig7};
+use cartlab::experiment::sweep::run_sweep;
+use cartlab::rig::Rig;
+
+#[test]
+fn fig7_robust_is_safe_everywhere_and_nominal_fails_in_cases_2_to_6() {
+    let report = run_fig7(None, 10.0, None).expect("fig7 runs");
+    assert_eq!(report.rows.len(), 12);
+    for row in &report.rows {
+        let m = &row.metrics;
+        let robust = m.controller == ControllerKind::RobustCbfClfQp;
+        let expect_violation = !robust && row.case >= 2;
+        assert_eq!(
+            m.violated,
+            expect_violation,
+            "case {} {}: max x1 {:.5} cm, verdict {}",
+            row.case,
+            m.controller,
+            m.max_x1_m * 100.0,
+            m.violated
+        );
+        if robust {
+            // Safe by control, not by timidity: its standing margin is about Δ1max/k0.
+            assert!(m.max_x1_m <= m.x_max_m, "case {}: robust touched x_max", row.case);
+            assert!(
+                m.x_max_m - m.mean_x1_last2s_m <= 3e-3,
+                "case {}: robust mean over the last 2 s {:.4} cm is more than 3 mm below x_max",
+                row.case,
+                m.mean_x1_last2s_m * 100.0
+            );
+        }
+        assert_eq!(m.infeasible_ticks, 0, "case {} {}", row.case, m.controller);
+    }
+}
+
+fn trajectory(case: usize, kind: usize) -> Vec<TickRow> {
+    let rig = Rig::sim_case(case).expect("case");
+    let p = &profiles().expect("profiles")[kind];
+    let mut ticks = Vec::new();
+    run(&rig, p, 1000.0, 3.0, |t| ticks.push(*t)).expect("runs");
+    ticks
+}
+
+#[test]
+fn same_seed_gives_bit_identical_trajectories() {
+    // Case 5 has seeded table noise; case 6 pushes.
+    for case in [5, 6] {
+        let a = trajectory(case, 1);
+        let b = trajectory(case, 1);
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.x1_true_m.to_bits(), y.x1_true_m.to_bits());
+            assert_eq!(x.v1_true_m_s.to_bits(), y.v1_true_m_s.to_bits());
+            assert_eq!(x.report.u[0].to_bits(), y.report.u[0].to_bits());
+            assert_eq!(x.dac, y.dac);
+        }
+    }
+    // and another noise seed gives another trajectory
+    let mut rig = Rig::sim_case(5).expect("case");
+    if let Some(t) = rig.sim.as_mut().and_then(|s| s.disturbances.table.as_mut()) {
+        t.seed += 1;
+    }
+    let p = &profiles().expect("profiles")[1];
+    let mut other = Vec::new();
+    run(&rig, p, 1000.0, 3.0, |t| other.push(t.x1_true_m)).expect("runs");
+    let base = trajectory(5, 1);
+    assert!(base.iter().zip(&other).any(|(a, b)| a.x1_true_m != *b));
+}
+
+#[test]
+fn sweep_is_deterministic_across_thread_counts() {
+    let with_threads = |n: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool");
+        pool.install(|| run_sweep(6, 42, 1.0, false)).expect("sweep")
+    };
+    let one = serde_json::to_string(&with_threads(1)).expect("json");
+    let two = serde_json::to_string(&with_threads(2)).expect("json");
+    assert_eq!(one, two);
+    let other_seed = pool_free_sweep(43);
+    assert_ne!(one, other_seed, "another seed draws other plants");
+}
+
+fn pool_free_sweep(seed: u64) -> String {
+    serde_json::to_string(&run_sweep(6, seed, 1.0, false).expect("sweep")).expect("json")
+}
