@@ -11,9 +11,12 @@
 pub mod backend;
 pub mod config;
 pub mod control;
+pub mod engine;
 pub mod estimator;
 pub mod experiment;
 pub mod model;
 pub mod plant;
+pub mod record;
 pub mod rig;
+pub mod session;
 pub mod sim;

@@ -8,6 +8,9 @@ use std::path::{Path, PathBuf};
 
 use cartlab::rig::{BackendKind, Rig};
 
+/// The base of every fixture.
+const CASE4: &str = include_str!("../rigs/sim-case4.toml");
+
 fn repo_path(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
@@ -38,10 +41,11 @@ const CASES: &[Case] = &[
     case("missing-key.toml", "dac.full_scale_v", "missing field"),
     case("missing-key-cart.toml", "sim.plant.carts[1].damping_n_s_per_m", "missing field"),
     case("wrong-type.toml", "dac.bits", "invalid type"),
-    case("syntax-error.toml", "line 22", "expected"),
+    case("syntax-error.toml", "line 22", "must be quoted"),
     // Backend.
     case("unknown-backend.toml", "backend", "unknown backend `ethercat`"),
     case("sim-missing.toml", "sim", "needs a [sim] table"),
+    case("sim-on-serial.toml", "sim", "only a backend = \"sim\" rig has a [sim] table"),
     // Encoder channels.
     case("counts-per-m-negative.toml", "encoder.counts_per_m", "> 0"),
     case("sign-two.toml", "encoder.sign", "must be 1 or -1, got 2"),
@@ -183,5 +187,65 @@ fn sim_case_out_of_range_names_the_case() {
         assert_eq!(err.key(), Some("case"), "{shown}");
         assert!(shown.contains(&format!("case {n}")), "sim_case({n}) does not name the case: {shown}");
         assert!(shown.contains("1 to 6"), "sim_case({n}) does not give the valid range: {shown}");
+    }
+}
+
+/// `CASE4` with `old` (which must occur exactly once) replaced by `new`.
+fn case4_with(old: &str, new: &str) -> String {
+    assert_eq!(CASE4.matches(old).count(), 1, "`{old}` must occur once in rigs/sim-case4.toml");
+    CASE4.replacen(old, new, 1)
+}
+
+fn parse(text: &str) -> Result<Rig, cartlab::config::ConfigError> {
+    Rig::parse(Path::new("inline.toml"), text)
+}
+
+#[test]
+fn optional_keys_take_the_documented_defaults() {
+    // rigs/README.md: sign +1 per channel, watchdog_periods 3, compute_delay_ticks 0,
+    // encoder_noise_counts_rms 0, encoder_seed 0, no disturbances.
+    let mut text = CASE4.to_string();
+    for line in [
+        "sign = [1, 1]\n",
+        "watchdog_periods = 3\n",
+        "compute_delay_ticks = 0\n",
+        "encoder_noise_counts_rms = 0.0\n",
+        "encoder_seed = 1\n",
+    ] {
+        assert_eq!(text.matches(line).count(), 1, "{line:?}");
+        text = text.replacen(line, "", 1);
+    }
+    let r = parse(&text).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(r.conv.sign, [1.0; 3]);
+    assert_eq!(r.watchdog_periods, 3);
+    let sim = r.sim.expect("simulated");
+    assert_eq!((sim.compute_delay_ticks, sim.encoder_noise_counts_rms, sim.encoder_seed), (0, 0.0, 0));
+    assert_eq!(sim.disturbances, cartlab::plant::Disturbances::default());
+}
+
+#[test]
+fn a_bridge_rig_loads_without_a_sim_table() {
+    let cut = CASE4.find("\n[sim]\n").expect("[sim] in case 4");
+    for (backend, kind) in [("serial", BackendKind::Serial), ("udp", BackendKind::Udp)] {
+        let text = CASE4[..cut + 1].replacen("backend = \"sim\"", &format!("backend = \"{backend}\""), 1);
+        let r = parse(&text).unwrap_or_else(|e| panic!("{backend}: {e}"));
+        assert_eq!((r.backend, r.sim.is_none(), r.conv.channels), (kind, true, 2), "{backend}");
+    }
+}
+
+#[test]
+fn the_ends_of_the_dac_bits_range_load_and_convert() {
+    // rigs/README.md documents dac.bits as 2 to 32, which is what the loader accepts; a rig
+    // the loader accepts must not panic when the console converts a force.
+    for bits in [2u32, 32] {
+        let r = parse(&case4_with("bits = 16", &format!("bits = {bits}"))).unwrap_or_else(|e| panic!("{bits}: {e}"));
+        let c = r.conv;
+        let (lo, hi) = std::panic::catch_unwind(|| (c.force_to_dac(-1e12), c.force_to_dac(1e12)))
+            .unwrap_or_else(|_| panic!("dac.bits = {bits}: force_to_dac panicked"));
+        let half = 1i64 << (bits - 1);
+        // force_limit_n (50 N) is below the DAC's full scale (55 N): the code is the limit's.
+        let at_limit = (50.0 / c.n_per_volt * c.dac_counts_per_volt()).round() as i64;
+        let expected = ((-at_limit).clamp(-half, half - 1), at_limit.clamp(-half, half - 1));
+        assert_eq!((i64::from(lo), i64::from(hi)), expected, "dac.bits = {bits}");
     }
 }

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 /// Which rows a controller's QP carries. The names are stable: profiles, scripts, recordings
 /// and the console use them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum ControllerKind {
     /// CLF-QP (17): the CLF condition with no slack, no other rows.

@@ -62,7 +62,7 @@ impl ScaledQp {
 }
 
 /// How a solve ended. Non-convergence and infeasibility are data, not errors.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum QpStatus {
     /// Optimal (clarabel: solved or almost solved).

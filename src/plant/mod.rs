@@ -162,13 +162,13 @@ pub struct Disturbances {
 pub enum PlantError {
     #[error("carts: the rig has 1..={MAX_CARTS} carts, got {0}")]
     CartCount(usize),
-    #[error("coupling_n_per_m: {carts} carts need {expected} coupling springs, got {got}")]
+    #[error("coupling_n_per_m: {carts} cart(s) need {expected} coupling spring(s), got {got}")]
     CouplingCount { carts: usize, expected: usize, got: usize },
     #[error("substep_hz: the internal RK4 rate must be at least {MIN_SUBSTEP_HZ} Hz, got {0}")]
     SubstepTooSlow(f64),
     #[error("{field}: {reason}, got {value}")]
     Value { field: String, reason: &'static str, value: f64 },
-    #[error("{field}: cart {cart} does not exist (the plant has {carts} carts)")]
+    #[error("{field}: no cart index {cart}: carts are numbered from 0, so this plant's are 0 to {last}", last = carts.saturating_sub(1))]
     NoSuchCart { field: String, cart: usize, carts: usize },
     #[error(
         "carts[{cart}]: dynamics of rate ≈ {rate_per_s:.0} s⁻¹ are too stiff for RK4 at \

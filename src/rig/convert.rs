@@ -31,7 +31,7 @@ impl Conversions {
         (1u64 << (self.dac_bits - 1)) as f64 / self.dac_full_scale_v
     }
     pub fn dac_min(&self) -> i32 {
-        -((1i64 << (self.dac_bits - 1)) as i32)
+        (-(1i64 << (self.dac_bits - 1))) as i32
     }
     pub fn dac_max(&self) -> i32 {
         ((1i64 << (self.dac_bits - 1)) - 1) as i32

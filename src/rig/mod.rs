@@ -208,7 +208,10 @@ impl Rig {
                     ));
                 }
                 if !(s.encoder_noise_counts_rms.is_finite() && s.encoder_noise_counts_rms >= 0.0) {
-                    return Err(err("sim.encoder_noise_counts_rms", "must be a finite number ≥ 0".into()));
+                    return Err(err(
+                        "sim.encoder_noise_counts_rms",
+                        format!("must be a finite number ≥ 0, got {}", s.encoder_noise_counts_rms),
+                    ));
                 }
                 Some(SimSpec {
                     plant: s.plant,

@@ -3,8 +3,9 @@
 //! hardware. Owns the plant-side actuator and encoders, the optional compute delay and the
 //! sample clock.
 
-use crate::backend::Sample;
+use crate::backend::{Backend, BackendPacing, Command, LinkError, Sample};
 use crate::plant::{Actuator, Encoder, OneTickDelay, PlantError, TruePlant};
+use crate::record::Truth;
 use crate::rig::convert::MAX_CHANNELS;
 use crate::rig::{Rig, SimSpec};
 
@@ -78,5 +79,48 @@ impl SimRig {
 
     pub fn plant(&self) -> &TruePlant {
         &self.plant
+    }
+}
+
+/// The simulated rig as an engine backend: each `send` holds the command for one control
+/// period and advances the plant; `recv` samples the encoders now.
+pub struct SimBackend {
+    rig: SimRig,
+    sign: [f64; MAX_CHANNELS],
+    period_s: f64,
+    label: String,
+}
+
+impl SimBackend {
+    pub fn new(rig: &Rig, rate_hz: f64, label: impl Into<String>) -> Result<Self, PlantError> {
+        Ok(Self { rig: SimRig::new(rig)?, sign: rig.conv.sign, period_s: 1.0 / rate_hz, label: label.into() })
+    }
+    pub fn sim(&self) -> &SimRig {
+        &self.rig
+    }
+}
+
+impl Backend for SimBackend {
+    fn describe(&self) -> String {
+        self.label.clone()
+    }
+    fn pacing(&self) -> BackendPacing {
+        BackendPacing::Host
+    }
+    fn recv(&mut self, _deadline: std::time::Instant) -> Result<Option<Sample>, LinkError> {
+        Ok(Some(self.rig.sample(&self.sign)))
+    }
+    fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
+        // Like the bridge firmware: a command that is not armed drives nothing.
+        self.rig.apply(if cmd.armed { cmd.dac } else { 0 }, self.period_s);
+        Ok(())
+    }
+    fn truth(&self) -> Option<Truth> {
+        let p = self.rig.plant();
+        let n = p.n_carts().min(MAX_CHANNELS);
+        let mut t = Truth { carts: n as u8, x_m: [0.0; MAX_CHANNELS], v_m_s: [0.0; MAX_CHANNELS] };
+        t.x_m[..n].copy_from_slice(&p.positions_m()[..n]);
+        t.v_m_s[..n].copy_from_slice(&p.velocities_m_s()[..n]);
+        Some(t)
     }
 }

@@ -1,0 +1,199 @@
+//! Operator intents: what can change between ticks, how a change is validated, and how it
+//! reads in a recording.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::control::{BarrierSpec, ControllerKind, QpSettings};
+use crate::record::IntentSource;
+
+/// A live-editable parameter (names as in scripts and on screen; values SI).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Param {
+    XD,
+    XMax,
+    Delta1Max,
+    Delta2Max,
+    Pole1,
+    Pole2,
+    Lambda,
+    Gamma,
+    Epsilon,
+    SlackWeight,
+    UMin,
+    UMax,
+    AMax,
+    Q1,
+    Q2,
+}
+
+impl Param {
+    pub const ALL: [Param; 15] = [
+        Param::XD,
+        Param::XMax,
+        Param::Delta1Max,
+        Param::Delta2Max,
+        Param::Pole1,
+        Param::Pole2,
+        Param::Lambda,
+        Param::Gamma,
+        Param::Epsilon,
+        Param::SlackWeight,
+        Param::UMin,
+        Param::UMax,
+        Param::AMax,
+        Param::Q1,
+        Param::Q2,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Param::XD => "x_d",
+            Param::XMax => "x_max",
+            Param::Delta1Max => "delta1_max",
+            Param::Delta2Max => "delta2_max",
+            Param::Pole1 => "p1",
+            Param::Pole2 => "p2",
+            Param::Lambda => "lambda",
+            Param::Gamma => "gamma",
+            Param::Epsilon => "epsilon",
+            Param::SlackWeight => "slack_weight",
+            Param::UMin => "u_min",
+            Param::UMax => "u_max",
+            Param::AMax => "a_max",
+            Param::Q1 => "q1",
+            Param::Q2 => "q2",
+        }
+    }
+
+    /// SI unit, for messages.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Param::XD | Param::XMax => "m",
+            Param::Delta1Max | Param::AMax => "m/s²",
+            Param::Pole1 | Param::Pole2 | Param::Lambda => "1/s",
+            Param::UMin | Param::UMax => "N",
+            _ => "",
+        }
+    }
+
+    /// Current value, if the parameter applies to these settings.
+    pub fn get(self, s: &QpSettings, x_max: f64) -> Option<f64> {
+        let q = |i: usize| s.q.get(i).copied();
+        Some(match self {
+            Param::XD => s.y_d[0],
+            Param::XMax => x_max,
+            Param::Delta1Max => s.uncertainty.delta1_max,
+            Param::Delta2Max => s.uncertainty.delta2_max,
+            Param::Pole1 => match s.barrier {
+                BarrierSpec::Exponential { p1, .. } => p1,
+                BarrierSpec::Reciprocal { .. } => return None,
+            },
+            Param::Pole2 => match s.barrier {
+                BarrierSpec::Exponential { p2, .. } => p2,
+                BarrierSpec::Reciprocal { .. } => return None,
+            },
+            Param::Lambda => match s.barrier {
+                BarrierSpec::Reciprocal { lambda, .. } => lambda,
+                BarrierSpec::Exponential { .. } => return None,
+            },
+            Param::Gamma => match s.barrier {
+                BarrierSpec::Reciprocal { gamma, .. } => gamma,
+                BarrierSpec::Exponential { .. } => return None,
+            },
+            Param::Epsilon => s.epsilon,
+            Param::SlackWeight => s.slack_weight,
+            Param::UMin => s.u_min[0],
+            Param::UMax => s.u_max[0],
+            Param::AMax => s.a_max,
+            Param::Q1 => q(0)?,
+            Param::Q2 => q(3)?,
+        })
+    }
+
+    /// Writes `v` into a copy of the settings; the caller validates the result.
+    pub fn set(self, s: &mut QpSettings, x_max: &mut f64, v: f64) -> Result<(), String> {
+        let wrong_form = |form: &str| Err(format!("{} applies to the {form} barrier only", self.name()));
+        match self {
+            Param::XD => s.y_d[0] = v,
+            Param::XMax => {
+                if !v.is_finite() {
+                    return Err(format!("x_max must be a finite number, got {v}"));
+                }
+                *x_max = v
+            }
+            Param::Delta1Max => s.uncertainty.delta1_max = v,
+            Param::Delta2Max => {
+                // A symmetric interval moves both ends; an asymmetric one keeps its lower end.
+                if s.uncertainty.delta2_min == -s.uncertainty.delta2_max {
+                    s.uncertainty.delta2_min = -v;
+                }
+                s.uncertainty.delta2_max = v
+            }
+            Param::Pole1 | Param::Pole2 => match &mut s.barrier {
+                BarrierSpec::Exponential { p1, p2 } => *(if self == Param::Pole1 { p1 } else { p2 }) = v,
+                BarrierSpec::Reciprocal { .. } => return wrong_form("exponential"),
+            },
+            Param::Lambda | Param::Gamma => match &mut s.barrier {
+                BarrierSpec::Reciprocal { lambda, gamma } => *(if self == Param::Lambda { lambda } else { gamma }) = v,
+                BarrierSpec::Exponential { .. } => return wrong_form("reciprocal"),
+            },
+            Param::Epsilon => s.epsilon = v,
+            Param::SlackWeight => s.slack_weight = v,
+            Param::UMin => s.u_min[0] = v,
+            Param::UMax => s.u_max[0] = v,
+            Param::AMax => s.a_max = v,
+            Param::Q1 => s.q[0] = v,
+            Param::Q2 => s.q[3] = v,
+        }
+        Ok(())
+    }
+}
+
+impl fmt::Display for Param {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Param {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Param::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| {
+            format!("unknown parameter `{s}` (expected one of: {})", Param::ALL.map(|p| p.name()).join(", "))
+        })
+    }
+}
+
+/// What an operator, a script or a test can ask of the engine.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Intent {
+    Arm,
+    Disarm,
+    /// Latches until `Reset`.
+    EStop,
+    /// Clears an e-stop (the rig stays disarmed) and restarts the Theorem-1 monitor.
+    Reset,
+    SelectController(ControllerKind),
+    Set(Param, f64),
+}
+
+impl fmt::Display for Intent {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Intent::Arm => f.write_str("arm"),
+            Intent::Disarm => f.write_str("disarm"),
+            Intent::EStop => f.write_str("e-stop"),
+            Intent::Reset => f.write_str("reset"),
+            Intent::SelectController(k) => write!(f, "controller = {k}"),
+            Intent::Set(p, v) => write!(f, "set {p} = {v}"),
+        }
+    }
+}
+
+/// An intent in flight to the engine, with where it came from.
+#[derive(Debug, Clone, Copy)]
+pub struct IntentMsg {
+    pub intent: Intent,
+    pub source: IntentSource,
+}

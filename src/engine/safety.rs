@@ -1,0 +1,98 @@
+//! The safety layer, independent of the QP: arming, the latched e-stop, the software travel
+//! limit, the watchdog and non-finite numbers. It decides whether the controller's force is
+//! sent or a zero command is.
+
+use crate::engine::intent::Intent;
+use crate::record::{EventKind, SafetyState};
+
+#[derive(Debug, Clone)]
+pub struct Safety {
+    state: SafetyState,
+    /// A non-finite number was seen and not yet followed by a finite tick (one event per episode).
+    nonfinite: bool,
+}
+
+impl Default for Safety {
+    fn default() -> Self {
+        Self { state: SafetyState::Disarmed, nonfinite: false }
+    }
+}
+
+/// What the safety layer allows this tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    /// Send the controller's force (else a zero command).
+    pub drive: bool,
+    pub event: Option<(EventKind, String)>,
+}
+
+impl Safety {
+    pub fn state(&self) -> SafetyState {
+        self.state
+    }
+
+    /// Arm / disarm / e-stop / reset. A refusal says why and changes nothing.
+    pub fn request(&mut self, intent: Intent) -> Result<Option<(EventKind, String)>, String> {
+        use SafetyState::*;
+        match (intent, self.state) {
+            (Intent::EStop, _) => {
+                self.state = EStop;
+                Ok(Some((EventKind::EStop, "E-STOP: zero command, latched until reset".into())))
+            }
+            (Intent::Arm, EStop) => Err("e-stop is latched: reset first".into()),
+            (Intent::Arm, Watchdog) => Err("no samples from the rig (watchdog): cannot arm".into()),
+            (Intent::Arm, Armed) => Ok(None),
+            (Intent::Arm, Disarmed) => {
+                self.state = Armed;
+                Ok(Some((EventKind::Armed, "armed".into())))
+            }
+            (Intent::Disarm, Armed) => {
+                self.state = Disarmed;
+                Ok(Some((EventKind::Disarmed, "disarmed".into())))
+            }
+            (Intent::Disarm, _) => Ok(None),
+            (Intent::Reset, EStop) => {
+                self.state = Disarmed;
+                Ok(Some((EventKind::Reset, "e-stop reset: disarmed".into())))
+            }
+            (Intent::Reset, _) => Ok(Some((EventKind::Reset, "reset".into()))),
+            (Intent::SelectController(_) | Intent::Set(..), _) => Ok(None),
+        }
+    }
+
+    pub fn trip_watchdog(&mut self) {
+        // An e-stop stays latched through a link outage.
+        if self.state != SafetyState::EStop {
+            self.state = SafetyState::Watchdog;
+        }
+    }
+
+    pub fn clear_watchdog(&mut self) {
+        if self.state == SafetyState::Watchdog {
+            self.state = SafetyState::Disarmed;
+        }
+    }
+
+    /// Judges one tick from the estimate and the controller's force.
+    pub fn judge(&mut self, x_m: f64, v_m_s: f64, u_n: f64, x_hard_m: f64) -> Verdict {
+        if !(x_m.is_finite() && v_m_s.is_finite() && u_n.is_finite()) {
+            let event = (!self.nonfinite).then(|| {
+                (EventKind::NonFinite, format!("non-finite number (x = {x_m}, ẋ = {v_m_s}, u = {u_n}): zero command"))
+            });
+            self.nonfinite = true;
+            return Verdict { drive: false, event };
+        }
+        self.nonfinite = false;
+        if x_m.abs() > x_hard_m {
+            let event = (self.state == SafetyState::Armed).then(|| {
+                self.state = SafetyState::Disarmed;
+                (
+                    EventKind::TravelLimit,
+                    format!("travel limit: x1 = {:.2} cm beyond ±{:.2} cm: disarmed", x_m * 100.0, x_hard_m * 100.0),
+                )
+            });
+            return Verdict { drive: false, event };
+        }
+        Verdict { drive: self.state == SafetyState::Armed, event: None }
+    }
+}

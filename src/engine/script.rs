@@ -1,0 +1,101 @@
+//! `--script FILE`: a TOML list of timed intents for headless runs.
+//!
+//! ```toml
+//! [[step]]
+//! at = 0.5
+//! arm = true
+//!
+//! [[step]]
+//! at = 3.0
+//! set = { x_max = 0.008 }
+//!
+//! [[step]]
+//! at = 5.0
+//! controller = "cbf-clf-qp"
+//! ```
+//!
+//! Each step has a time `at` [s of session time] and one or more of: `arm` (true arms, false
+//! disarms), `estop = true`, `reset = true`, `controller = "name"`, `set = { param = value }`.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Deserialize;
+
+use super::intent::{Intent, Param};
+use crate::config::{ConfigError, parse_toml};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScriptFile {
+    #[serde(default)]
+    step: Vec<StepFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StepFile {
+    at: f64,
+    arm: Option<bool>,
+    estop: Option<bool>,
+    reset: Option<bool>,
+    controller: Option<String>,
+    set: Option<BTreeMap<String, f64>>,
+}
+
+/// Timed intents, sorted by time.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Script {
+    pub steps: Vec<(f64, Intent)>,
+}
+
+impl Script {
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        Self::parse(path, &text)
+    }
+
+    pub fn parse(file: &Path, text: &str) -> Result<Self, ConfigError> {
+        let raw: ScriptFile = parse_toml(file, text)?;
+        let mut steps = Vec::new();
+        for (i, s) in raw.step.iter().enumerate() {
+            let key = |k: &str| format!("step[{i}].{k}");
+            if !(s.at.is_finite() && s.at >= 0.0) {
+                return Err(ConfigError::invalid(file, key("at"), format!("must be a time ≥ 0 s, got {}", s.at)));
+            }
+            let before = steps.len();
+            match s.arm {
+                Some(true) => steps.push((s.at, Intent::Arm)),
+                Some(false) => steps.push((s.at, Intent::Disarm)),
+                None => {}
+            }
+            if s.estop == Some(true) {
+                steps.push((s.at, Intent::EStop));
+            }
+            if s.reset == Some(true) {
+                steps.push((s.at, Intent::Reset));
+            }
+            if let Some(name) = &s.controller {
+                let kind = name.parse().map_err(|e: crate::control::UnknownController| {
+                    ConfigError::invalid(file, key("controller"), e.to_string())
+                })?;
+                steps.push((s.at, Intent::SelectController(kind)));
+            }
+            for (name, &value) in s.set.iter().flatten() {
+                let p: Param =
+                    name.parse().map_err(|e: String| ConfigError::invalid(file, key(&format!("set.{name}")), e))?;
+                steps.push((s.at, Intent::Set(p, value)));
+            }
+            if steps.len() == before {
+                return Err(ConfigError::invalid(
+                    file,
+                    format!("step[{i}]"),
+                    "has no intent (arm, estop, reset, controller or set)",
+                ));
+            }
+        }
+        steps.sort_by(|a, b| a.0.total_cmp(&b.0));
+        Ok(Script { steps })
+    }
+}

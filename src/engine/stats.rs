@@ -1,0 +1,78 @@
+//! Loop statistics (hdrhistogram): period error, sample→command latency, solve and step
+//! time, missed deadlines. Histograms are sized once; recording a value allocates nothing.
+
+use hdrhistogram::Histogram;
+
+use crate::record::StatsRecord;
+
+pub struct LoopStats {
+    period_error_ns: Histogram<u64>,
+    latency_ns: Histogram<u64>,
+    solve_ns: Histogram<u64>,
+    step_ns: Histogram<u64>,
+    pub ticks: u64,
+    pub missed_deadlines: u64,
+    pub infeasible_ticks: u64,
+}
+
+fn histogram() -> Result<Histogram<u64>, hdrhistogram::CreationError> {
+    // 1 ns .. 60 s at 3 significant digits; fixed size, so `record` never grows it.
+    Histogram::new_with_bounds(1, 60_000_000_000, 3)
+}
+
+impl LoopStats {
+    pub fn new() -> Result<Self, hdrhistogram::CreationError> {
+        Ok(Self {
+            period_error_ns: histogram()?,
+            latency_ns: histogram()?,
+            solve_ns: histogram()?,
+            step_ns: histogram()?,
+            ticks: 0,
+            missed_deadlines: 0,
+            infeasible_ticks: 0,
+        })
+    }
+}
+
+fn rec(h: &mut Histogram<u64>, us: f64) {
+    let ns = (us.max(0.0) * 1e3) as u64;
+    h.saturating_record(ns.max(1));
+}
+
+fn us(h: &Histogram<u64>, q: f64) -> f64 {
+    if h.is_empty() { 0.0 } else { h.value_at_quantile(q) as f64 / 1e3 }
+}
+
+impl LoopStats {
+    pub fn record_tick(&mut self, period_error_us: Option<f64>, latency_us: f64, solve_us: f64, step_us: f64) {
+        self.ticks += 1;
+        if let Some(e) = period_error_us {
+            rec(&mut self.period_error_ns, e);
+        }
+        rec(&mut self.latency_ns, latency_us);
+        rec(&mut self.solve_ns, solve_us);
+        rec(&mut self.step_ns, step_us);
+    }
+
+    pub fn snapshot(&self, t_s: f64, recorder_dropped: u64) -> StatsRecord {
+        StatsRecord {
+            t_s,
+            ticks: self.ticks,
+            period_error_p50_us: us(&self.period_error_ns, 0.5),
+            period_error_p99_us: us(&self.period_error_ns, 0.99),
+            period_error_max_us: if self.period_error_ns.is_empty() {
+                0.0
+            } else {
+                self.period_error_ns.max() as f64 / 1e3
+            },
+            missed_deadlines: self.missed_deadlines,
+            latency_p50_us: us(&self.latency_ns, 0.5),
+            latency_p99_us: us(&self.latency_ns, 0.99),
+            solve_p99_us: us(&self.solve_ns, 0.99),
+            step_p50_us: us(&self.step_ns, 0.5),
+            step_p99_us: us(&self.step_ns, 0.99),
+            recorder_dropped,
+            infeasible_ticks: self.infeasible_ticks,
+        }
+    }
+}

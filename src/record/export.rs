@@ -1,0 +1,654 @@
+//! CSV export of a recording (complete or truncated): one file per topic, or one file at
+//! tick rate joining `/control/tick`, `/cart/state` and `/sim/truth` on `tick`.
+//!
+//! Columns are the message's fields in declaration order, arrays flattened as `x_m_0`,
+//! `x_m_1`, …; floats are written with Rust's shortest round-trip formatting (`{:?}`: parsing
+//! a cell gives back the recorded `f64` exactly; `NaN` for a non-finite value), `None` as an
+//! empty cell, enums by their serde names. The recording is decoded a few chunks at a time,
+//! so memory stays bounded on long recordings. No file is ever overwritten.
+
+use std::collections::{HashMap, VecDeque};
+use std::fmt::{self, Write as _};
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, ErrorKind, Write};
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use serde::ser::{self, Impossible};
+
+use super::convert::Topic;
+use super::error::RecordError;
+use super::reader::{Index, TopicFilter};
+use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
+use super::types::{EventRecord, ParamRecord, StatsRecord};
+
+/// Files written and their data rows.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ExportSummary {
+    pub files: Vec<(PathBuf, u64)>,
+    /// The recovery note of the recording read.
+    pub recovery_note: String,
+}
+
+/// Exports `topics` (all seven when empty) of the recording at `path`.
+///
+/// `merged = false`: `out` is a directory (created if missing) receiving
+/// `<topic with / replaced by _>.csv` per topic. `merged = true`: `out` is one CSV with a row
+/// per `/control/tick` message joined with `/cart/state` (columns `state_…`) and
+/// `/sim/truth` (`truth_…`) of the same tick; `topics` may then name a subset of those three.
+/// An existing output file is an error naming it, raised before anything is written.
+pub fn export_csv(path: &Path, out: &Path, topics: &[String], merged: bool) -> Result<ExportSummary, RecordError> {
+    let requested: Vec<Topic> = topics.iter().map(|t| t.parse()).collect::<Result<_, _>>()?;
+    let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
+    let index = Index::build(path, &bytes)?;
+    if merged {
+        let joinable = [Topic::Tick, Topic::State, Topic::Truth];
+        if let Some(t) = requested.iter().find(|t| !joinable.contains(t)) {
+            return Err(RecordError::Export {
+                path: out.to_path_buf(),
+                reason: format!(
+                    "a merged export joins /control/tick, /cart/state and /sim/truth; {t} is not one of them"
+                ),
+            });
+        }
+        let with_state = requested.is_empty() || requested.contains(&Topic::State);
+        let with_truth = requested.is_empty() || requested.contains(&Topic::Truth);
+        export_merged(&index, out, with_state, with_truth)
+    } else {
+        let topics = if requested.is_empty() { Topic::ALL.to_vec() } else { requested };
+        export_per_topic(&index, out, &topics)
+    }
+}
+
+/// How many units are decoded (in parallel) before their rows are written.
+const UNITS_PER_BATCH: usize = 16;
+
+fn create_new(path: &Path) -> Result<BufWriter<File>, RecordError> {
+    let f = OpenOptions::new().write(true).create_new(true).open(path).map_err(|e| {
+        if e.kind() == ErrorKind::AlreadyExists {
+            RecordError::Exists { path: path.to_path_buf() }
+        } else {
+            RecordError::io(path, e)
+        }
+    })?;
+    Ok(BufWriter::with_capacity(1 << 20, f))
+}
+
+fn refuse_existing(path: &Path) -> Result<(), RecordError> {
+    // symlink_metadata: a dangling link is still something we would write through.
+    if path.symlink_metadata().is_ok() { Err(RecordError::Exists { path: path.to_path_buf() }) } else { Ok(()) }
+}
+
+/// One decoded message of any topic.
+enum Msg {
+    Sample(SampleMsg),
+    State(StateMsg),
+    Truth(TruthMsg),
+    Tick(TickMsg),
+    Params(ParamRecord),
+    Events(EventRecord),
+    Stats(StatsRecord),
+}
+
+fn decode_msg(topic: Topic, json: &[u8]) -> Result<Msg, String> {
+    fn j<T: serde::de::DeserializeOwned>(json: &[u8]) -> Result<T, String> {
+        serde_json::from_slice(json).map_err(|e| e.to_string())
+    }
+    Ok(match topic {
+        Topic::Sample => Msg::Sample(j(json)?),
+        Topic::State => Msg::State(j(json)?),
+        Topic::Truth => Msg::Truth(j(json)?),
+        Topic::Tick => Msg::Tick(j(json)?),
+        Topic::Params => Msg::Params(j(json)?),
+        Topic::Events => Msg::Events(j(json)?),
+        Topic::Stats => Msg::Stats(j(json)?),
+    })
+}
+
+impl Msg {
+    fn flatten(&self, prefix: &str, out: &mut Vec<(String, String)>) -> Result<(), String> {
+        match self {
+            Msg::Sample(m) => flatten_into(m, prefix, out),
+            Msg::State(m) => flatten_into(m, prefix, out),
+            Msg::Truth(m) => flatten_into(m, prefix, out),
+            Msg::Tick(m) => flatten_into(m, prefix, out),
+            Msg::Params(m) => flatten_into(m, prefix, out),
+            Msg::Events(m) => flatten_into(m, prefix, out),
+            Msg::Stats(m) => flatten_into(m, prefix, out),
+        }
+    }
+}
+
+/// Per-unit accumulator: messages in file order.
+#[derive(Default)]
+struct Batch {
+    msgs: Vec<(Topic, Msg)>,
+}
+
+/// One CSV being written. The header is taken from the first row; a later row with other
+/// columns (an array that grew) is mapped by name, new columns being an error because a CSV
+/// header cannot grow.
+struct CsvOut {
+    path: PathBuf,
+    w: BufWriter<File>,
+    columns: Option<HashMap<String, usize>>,
+    width: usize,
+    rows: u64,
+    line: String,
+    cells: Vec<Option<String>>,
+}
+
+impl CsvOut {
+    fn new(path: PathBuf) -> Result<Self, RecordError> {
+        let w = create_new(&path)?;
+        Ok(CsvOut { path, w, columns: None, width: 0, rows: 0, line: String::new(), cells: Vec::new() })
+    }
+
+    fn io(&self, e: std::io::Error) -> RecordError {
+        RecordError::io(&self.path, e)
+    }
+
+    fn row(&mut self, fields: &[(String, String)]) -> Result<(), RecordError> {
+        if self.columns.is_none() {
+            self.line.clear();
+            for (i, (name, _)) in fields.iter().enumerate() {
+                if i > 0 {
+                    self.line.push(',');
+                }
+                push_cell(&mut self.line, name);
+            }
+            self.line.push('\n');
+            self.w.write_all(self.line.as_bytes()).map_err(|e| self.io(e))?;
+            self.width = fields.len();
+            self.columns = Some(fields.iter().enumerate().map(|(i, (n, _))| (n.clone(), i)).collect());
+        }
+        self.line.clear();
+        let same_layout = fields.len() == self.width
+            && self.columns.as_ref().is_some_and(|c| fields.iter().enumerate().all(|(i, (n, _))| c.get(n) == Some(&i)));
+        if same_layout {
+            for (i, (_, v)) in fields.iter().enumerate() {
+                if i > 0 {
+                    self.line.push(',');
+                }
+                push_cell(&mut self.line, v);
+            }
+        } else {
+            self.cells.clear();
+            self.cells.resize(self.width, None);
+            for (n, v) in fields {
+                let Some(&i) = self.columns.as_ref().and_then(|c| c.get(n)) else {
+                    return Err(RecordError::Export {
+                        path: self.path.clone(),
+                        reason: format!("row {} has a column {n:?} the first row did not have", self.rows + 1),
+                    });
+                };
+                self.cells[i] = Some(v.clone());
+            }
+            for (i, c) in self.cells.iter().enumerate() {
+                if i > 0 {
+                    self.line.push(',');
+                }
+                if let Some(v) = c {
+                    push_cell(&mut self.line, v);
+                }
+            }
+        }
+        self.line.push('\n');
+        self.w.write_all(self.line.as_bytes()).map_err(|e| self.io(e))?;
+        self.rows += 1;
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<(PathBuf, u64), RecordError> {
+        self.w.flush().map_err(|e| RecordError::io(&self.path, e))?;
+        Ok((self.path, self.rows))
+    }
+}
+
+/// RFC 4180 quoting, only where needed.
+fn push_cell(line: &mut String, v: &str) {
+    if v.contains([',', '"', '\n', '\r']) {
+        line.push('"');
+        line.push_str(&v.replace('"', "\"\""));
+        line.push('"');
+    } else {
+        line.push_str(v);
+    }
+}
+
+fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<ExportSummary, RecordError> {
+    std::fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
+    let paths: Vec<PathBuf> = topics.iter().map(|t| dir.join(t.csv_file_name())).collect();
+    for p in &paths {
+        refuse_existing(p)?;
+    }
+    let mut outs: Vec<Option<CsvOut>> = vec![None, None, None, None, None, None, None];
+    for (t, p) in topics.iter().zip(paths) {
+        outs[t.index()] = Some(CsvOut::new(p)?);
+    }
+    let filter = TopicFilter::only(topics);
+    let units = index.units_with(&filter);
+    let mut notes = Vec::new();
+    let mut fields = Vec::new();
+    for batch in units.chunks(UNITS_PER_BATCH) {
+        let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, _t, json| {
+            acc.msgs.push((topic, decode_msg(topic, json)?));
+            Ok(())
+        })?;
+        notes.append(&mut n);
+        for part in parts {
+            for (topic, msg) in part.msgs {
+                if let Some(out) = outs[topic.index()].as_mut() {
+                    fields.clear();
+                    msg.flatten("", &mut fields)
+                        .map_err(|reason| RecordError::Export { path: out.path.clone(), reason })?;
+                    out.row(&fields)?;
+                }
+            }
+        }
+    }
+    let mut files = Vec::new();
+    for t in topics {
+        if let Some(out) = outs[t.index()].take() {
+            files.push(out.finish()?);
+        }
+    }
+    Ok(ExportSummary { files, recovery_note: index.recovery(&notes).note })
+}
+
+/// Streams in tick order, joined as they arrive; a tick row waits until each joined stream
+/// has reached its tick (or ended).
+struct Join {
+    ticks: VecDeque<TickMsg>,
+    states: VecDeque<StateMsg>,
+    truth: VecDeque<TruthMsg>,
+    with_state: bool,
+    with_truth: bool,
+}
+
+impl Join {
+    /// Rows ready now; `done` when every stream has ended.
+    fn ready(
+        &mut self,
+        done: bool,
+        mut emit: impl FnMut(TickMsg, Option<StateMsg>, Option<TruthMsg>) -> Result<(), RecordError>,
+    ) -> Result<(), RecordError> {
+        while let Some(front) = self.ticks.front() {
+            let tick = front.tick;
+            while self.states.front().is_some_and(|s| s.tick < tick) {
+                self.states.pop_front();
+            }
+            while self.truth.front().is_some_and(|s| s.tick < tick) {
+                self.truth.pop_front();
+            }
+            let state_known = !self.with_state || done || !self.states.is_empty();
+            let truth_known = !self.with_truth || done || !self.truth.is_empty();
+            if !(state_known && truth_known) {
+                return Ok(());
+            }
+            let state =
+                if self.states.front().is_some_and(|s| s.tick == tick) { self.states.pop_front() } else { None };
+            let truth = if self.truth.front().is_some_and(|s| s.tick == tick) { self.truth.pop_front() } else { None };
+            let Some(t) = self.ticks.pop_front() else { break };
+            emit(t, state, truth)?;
+        }
+        Ok(())
+    }
+}
+
+fn export_merged(
+    index: &Index<'_>,
+    out: &Path,
+    with_state: bool,
+    with_truth: bool,
+) -> Result<ExportSummary, RecordError> {
+    refuse_existing(out)?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| RecordError::io(parent, e))?;
+    }
+    let mut filter = TopicFilter::only(&[Topic::Tick]);
+    if with_state {
+        filter = filter.with(Topic::State);
+    }
+    if with_truth {
+        filter = filter.with(Topic::Truth);
+    }
+    // Columns for a stream absent from the recording would stay empty: leave them out.
+    let has = |t: Topic| index.topic_counts().iter().any(|c| c.topic == t.name() && c.messages > 0);
+    let (with_state, with_truth) = (with_state && has(Topic::State), with_truth && has(Topic::Truth));
+    let mut csv = CsvOut::new(out.to_path_buf())?;
+    let mut join =
+        Join { ticks: VecDeque::new(), states: VecDeque::new(), truth: VecDeque::new(), with_state, with_truth };
+    // The columns of the joined parts, from the first message of each, so a tick without its
+    // state still gets the right (empty) cells.
+    let mut state_cols = if with_state { first_columns(index, Topic::State, "state_")? } else { None };
+    let mut truth_cols = if with_truth { first_columns(index, Topic::Truth, "truth_")? } else { None };
+    let mut fields: Vec<(String, String)> = Vec::new();
+    let mut part_fields: Vec<(String, String)> = Vec::new();
+    let mut emit = |t: TickMsg, s: Option<StateMsg>, u: Option<TruthMsg>| -> Result<(), RecordError> {
+        let bad = |reason: String| RecordError::Export { path: out.to_path_buf(), reason };
+        fields.clear();
+        flatten_into(&t, "", &mut fields).map_err(bad)?;
+        for (on, part, cols, prefix) in [
+            (with_state, s.map(Msg::State), &mut state_cols, "state_"),
+            (with_truth, u.map(Msg::Truth), &mut truth_cols, "truth_"),
+        ] {
+            if !on {
+                continue;
+            }
+            part_fields.clear();
+            if let Some(m) = part {
+                m.flatten(prefix, &mut part_fields).map_err(bad)?;
+                // tick and t_s are the row's already.
+                part_fields.retain(|(n, _)| n != &format!("{prefix}tick") && n != &format!("{prefix}t_s"));
+                if cols.is_none() {
+                    *cols = Some(part_fields.iter().map(|(n, _)| n.clone()).collect());
+                }
+                fields.append(&mut part_fields);
+            } else if let Some(names) = cols.as_ref() {
+                fields.extend(names.iter().map(|n| (n.clone(), String::new())));
+            }
+        }
+        csv.row(&fields)
+    };
+    let units = index.units_with(&filter);
+    let mut notes = Vec::new();
+    for batch in units.chunks(UNITS_PER_BATCH) {
+        let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, _t, json| {
+            acc.msgs.push((topic, decode_msg(topic, json)?));
+            Ok(())
+        })?;
+        notes.append(&mut n);
+        for part in parts {
+            for (_, msg) in part.msgs {
+                match msg {
+                    Msg::Tick(m) => join.ticks.push_back(m),
+                    Msg::State(m) => join.states.push_back(m),
+                    Msg::Truth(m) => join.truth.push_back(m),
+                    _ => {}
+                }
+            }
+        }
+        join.ready(false, &mut emit)?;
+    }
+    join.ready(true, &mut emit)?;
+    let file = csv.finish()?;
+    Ok(ExportSummary { files: vec![file], recovery_note: index.recovery(&notes).note })
+}
+
+/// The joined columns of `topic` (without its `tick` and `t_s`), from its first message.
+fn first_columns(index: &Index<'_>, topic: Topic, prefix: &str) -> Result<Option<Vec<String>>, RecordError> {
+    let filter = TopicFilter::only(&[topic]);
+    let units = index.units_with(&filter);
+    let Some(first) = units.first() else { return Ok(None) };
+    let (parts, _) = index.decode_units(std::slice::from_ref(first), &filter, |acc: &mut Batch, t, _, json| {
+        if acc.msgs.is_empty() {
+            acc.msgs.push((t, decode_msg(t, json)?));
+        }
+        Ok(())
+    })?;
+    let Some((_, msg)) = parts.into_iter().flat_map(|p| p.msgs).next() else { return Ok(None) };
+    let mut fields = Vec::new();
+    msg.flatten(prefix, &mut fields).map_err(|reason| RecordError::Export { path: index_path(index), reason })?;
+    Ok(Some(
+        fields
+            .into_iter()
+            .map(|(n, _)| n)
+            .filter(|n| n != &format!("{prefix}tick") && n != &format!("{prefix}t_s"))
+            .collect(),
+    ))
+}
+
+fn index_path(index: &Index<'_>) -> PathBuf {
+    index.path().to_path_buf()
+}
+
+/// Flattens a struct of scalars, options, unit enums and arrays into (column, cell) pairs.
+pub(crate) fn flatten_into<T: Serialize>(v: &T, prefix: &str, out: &mut Vec<(String, String)>) -> Result<(), String> {
+    v.serialize(Leaf { name: prefix.to_string(), out, top: true }).map_err(|e| e.0)
+}
+
+#[derive(Debug)]
+pub(crate) struct FlatError(String);
+
+impl fmt::Display for FlatError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for FlatError {}
+impl ser::Error for FlatError {
+    fn custom<T: fmt::Display>(msg: T) -> Self {
+        FlatError(msg.to_string())
+    }
+}
+
+/// Serializer of one value under column name `name`.
+struct Leaf<'a> {
+    name: String,
+    out: &'a mut Vec<(String, String)>,
+    /// The top-level struct: its fields take the prefix with no separator.
+    top: bool,
+}
+
+impl Leaf<'_> {
+    fn put(self, v: String) -> Result<(), FlatError> {
+        self.out.push((self.name, v));
+        Ok(())
+    }
+    fn child(&mut self, key: &str) -> Leaf<'_> {
+        let name = if self.top { format!("{}{key}", self.name) } else { format!("{}_{key}", self.name) };
+        Leaf { name, out: self.out, top: false }
+    }
+}
+
+fn float(v: f64) -> String {
+    // {:?} is the shortest text that parses back to the same f64 ("0.1", "1e-7", "NaN").
+    let mut s = String::new();
+    let _ = write!(s, "{v:?}");
+    s
+}
+
+macro_rules! unsupported {
+    ($($f:ident($($t:ty),*)),* $(,)?) => {$(
+        fn $f(self, $(_: $t),*) -> Result<(), FlatError> {
+            Err(FlatError(format!("{}: cannot flatten a {} into CSV", self.name, stringify!($f))))
+        }
+    )*};
+}
+
+impl<'a> ser::Serializer for Leaf<'a> {
+    type Ok = ();
+    type Error = FlatError;
+    type SerializeSeq = Seq<'a>;
+    type SerializeTuple = Seq<'a>;
+    type SerializeTupleStruct = Impossible<(), FlatError>;
+    type SerializeTupleVariant = Impossible<(), FlatError>;
+    type SerializeMap = Impossible<(), FlatError>;
+    type SerializeStruct = Struct<'a>;
+    type SerializeStructVariant = Impossible<(), FlatError>;
+
+    fn serialize_bool(self, v: bool) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_i8(self, v: i8) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_i16(self, v: i16) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_i32(self, v: i32) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_i64(self, v: i64) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_u8(self, v: u8) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_u16(self, v: u16) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_u32(self, v: u32) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_u64(self, v: u64) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_f32(self, v: f32) -> Result<(), FlatError> {
+        self.put(float(f64::from(v)))
+    }
+    fn serialize_f64(self, v: f64) -> Result<(), FlatError> {
+        self.put(float(v))
+    }
+    fn serialize_char(self, v: char) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_str(self, v: &str) -> Result<(), FlatError> {
+        self.put(v.to_string())
+    }
+    fn serialize_none(self) -> Result<(), FlatError> {
+        self.put(String::new())
+    }
+    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<(), FlatError> {
+        v.serialize(self)
+    }
+    fn serialize_unit(self) -> Result<(), FlatError> {
+        self.put(String::new())
+    }
+    fn serialize_unit_struct(self, _: &'static str) -> Result<(), FlatError> {
+        self.put(String::new())
+    }
+    fn serialize_unit_variant(self, _: &'static str, _: u32, variant: &'static str) -> Result<(), FlatError> {
+        self.put(variant.to_string())
+    }
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<(), FlatError> {
+        v.serialize(self)
+    }
+    fn serialize_newtype_variant<T: ?Sized + Serialize>(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: &T,
+    ) -> Result<(), FlatError> {
+        Err(FlatError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
+    }
+    fn serialize_seq(self, _: Option<usize>) -> Result<Seq<'a>, FlatError> {
+        Ok(Seq { name: self.name, out: self.out, i: 0 })
+    }
+    fn serialize_tuple(self, _: usize) -> Result<Seq<'a>, FlatError> {
+        Ok(Seq { name: self.name, out: self.out, i: 0 })
+    }
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Struct<'a>, FlatError> {
+        Ok(Struct { leaf: self })
+    }
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, FlatError> {
+        Err(FlatError(format!("{}: cannot flatten a tuple struct into CSV", self.name)))
+    }
+    fn serialize_tuple_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeTupleVariant, FlatError> {
+        Err(FlatError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
+    }
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, FlatError> {
+        Err(FlatError(format!("{}: cannot flatten a map into CSV", self.name)))
+    }
+    fn serialize_struct_variant(
+        self,
+        _: &'static str,
+        _: u32,
+        _: &'static str,
+        _: usize,
+    ) -> Result<Self::SerializeStructVariant, FlatError> {
+        Err(FlatError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
+    }
+    unsupported!(serialize_bytes(&[u8]));
+}
+
+struct Seq<'a> {
+    name: String,
+    out: &'a mut Vec<(String, String)>,
+    i: usize,
+}
+
+impl Seq<'_> {
+    fn element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlatError> {
+        let name = format!("{}_{}", self.name, self.i);
+        self.i += 1;
+        v.serialize(Leaf { name, out: self.out, top: false })
+    }
+}
+
+impl ser::SerializeSeq for Seq<'_> {
+    type Ok = ();
+    type Error = FlatError;
+    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlatError> {
+        self.element(v)
+    }
+    fn end(self) -> Result<(), FlatError> {
+        Ok(())
+    }
+}
+
+impl ser::SerializeTuple for Seq<'_> {
+    type Ok = ();
+    type Error = FlatError;
+    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlatError> {
+        self.element(v)
+    }
+    fn end(self) -> Result<(), FlatError> {
+        Ok(())
+    }
+}
+
+struct Struct<'a> {
+    leaf: Leaf<'a>,
+}
+
+impl ser::SerializeStruct for Struct<'_> {
+    type Ok = ();
+    type Error = FlatError;
+    fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, v: &T) -> Result<(), FlatError> {
+        v.serialize(self.leaf.child(key))
+    }
+    fn end(self) -> Result<(), FlatError> {
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Serialize)]
+    struct Inner {
+        a: f64,
+    }
+    #[derive(Serialize)]
+    struct T {
+        tick: u64,
+        x_m: Vec<f64>,
+        o: Option<f64>,
+        s: String,
+        inner: Inner,
+    }
+
+    #[test]
+    fn flattens_in_field_order() {
+        let mut out = Vec::new();
+        let t = T { tick: 3, x_m: vec![0.1, 1e-7], o: None, s: "a,b".into(), inner: Inner { a: f64::NAN } };
+        flatten_into(&t, "p_", &mut out).unwrap();
+        let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["p_tick", "p_x_m_0", "p_x_m_1", "p_o", "p_s", "p_inner_a"]);
+        let vals: Vec<&str> = out.iter().map(|(_, v)| v.as_str()).collect();
+        assert_eq!(vals, ["3", "0.1", "1e-7", "", "a,b", "NaN"]);
+        let mut line = String::new();
+        push_cell(&mut line, "a,\"b\"");
+        assert_eq!(line, "\"a,\"\"b\"\"\"");
+    }
+}

@@ -1,0 +1,25 @@
+//! Recording sessions to MCAP and reading them back: the writer tap (its own thread, never
+//! blocking the loop), the reader with recovery of truncated files, `info` and CSV export.
+//!
+//! - [`types`]: the data the engine hands the recorder and the message of every topic;
+//! - [`convert`]: the topic set, schemas, and a tick → its per-topic messages;
+//! - [`writer`]: [`Recorder`] and [`RecorderTap`];
+//! - [`reader`]: [`read_recording`], complete or truncated;
+//! - [`info`]: the summary `cartlab info` prints;
+//! - [`export`]: CSV per topic, or merged at tick rate.
+
+pub mod convert;
+pub mod error;
+pub mod export;
+pub mod info;
+pub mod reader;
+pub mod types;
+pub mod writer;
+
+pub use convert::{TickMessages, Topic, active_rows_string, parse_active_rows, tick_messages};
+pub use error::RecordError;
+pub use export::export_csv;
+pub use info::{InfoReport, info};
+pub use reader::{Recording, Recovery, TopicCount, TopicFilter, read_recording};
+pub use types::*;
+pub use writer::{Recorder, RecorderOptions, RecorderTap, RecordingSummary};

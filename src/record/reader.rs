@@ -1,0 +1,667 @@
+//! Reading a recording back, complete or cut short (killed mid-write, disk full).
+//!
+//! The file is read into memory once. A walk over its top-level records (opcode + length,
+//! no decompression) finds the channels, the `session` metadata, the chunks and the message
+//! indexes after each chunk, and stops cleanly at the first incomplete record: what follows
+//! is the unreadable tail. Message counts per topic come from the message indexes, so topics
+//! nobody asked for are never decompressed. Chunks holding a wanted topic are then
+//! decompressed in parallel (rayon), through mcap's sans-io linear reader with chunk CRCs
+//! checked, and their messages are handed to a visitor as borrowed JSON — no allocation per
+//! message beyond what the caller's decoding does.
+//!
+//! A file is `complete` when it has its data-end record, a summary whose CRC checks, the
+//! footer and the closing magic.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use mcap::records::{Record, op};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use rayon::prelude::*;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use super::convert::Topic;
+use super::error::RecordError;
+use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
+use super::types::{EventRecord, ParamRecord, SessionInfo, StatsRecord};
+use super::writer::SESSION_METADATA;
+
+/// Which topics a reader decodes. Message counts are reported for every topic regardless.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicFilter {
+    bits: u8,
+}
+
+impl TopicFilter {
+    pub fn all() -> Self {
+        TopicFilter { bits: 0x7f }
+    }
+    pub fn none() -> Self {
+        TopicFilter { bits: 0 }
+    }
+    pub fn only(topics: &[Topic]) -> Self {
+        topics.iter().fold(Self::none(), |f, &t| f.with(t))
+    }
+    /// From topic names; an unknown name is an error.
+    pub fn from_names<S: AsRef<str>>(names: &[S]) -> Result<Self, RecordError> {
+        let mut f = Self::none();
+        for n in names {
+            f = f.with(n.as_ref().parse()?);
+        }
+        Ok(f)
+    }
+    pub fn with(self, topic: Topic) -> Self {
+        TopicFilter { bits: self.bits | (1 << topic.index()) }
+    }
+    pub fn contains(&self, topic: Topic) -> bool {
+        self.bits & (1 << topic.index()) != 0
+    }
+    pub fn is_empty(&self) -> bool {
+        self.bits == 0
+    }
+    pub fn topics(&self) -> impl Iterator<Item = Topic> + '_ {
+        Topic::ALL.into_iter().filter(|t| self.contains(*t))
+    }
+}
+
+/// How much of the file could be read.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Recovery {
+    /// Data end, a summary whose CRC checks, the footer and the end magic are all there.
+    pub complete: bool,
+    /// Messages in the readable part (all topics, decoded or not).
+    pub messages_recovered: u64,
+    /// Latest log time among them.
+    pub last_log_time_ns: Option<u64>,
+    pub bytes_total: u64,
+    /// Bytes after the last complete record (0 for a complete file).
+    pub bytes_unread_tail: u64,
+    /// What was found, for a human.
+    pub note: String,
+}
+
+/// Messages of one topic (any topic on any channel of that name).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TopicCount {
+    pub topic: String,
+    pub messages: u64,
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
+}
+
+/// A decoded recording: the topics the filter asked for (the others left empty).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    pub path: PathBuf,
+    pub session: Option<SessionInfo>,
+    pub samples: Vec<SampleMsg>,
+    pub states: Vec<StateMsg>,
+    pub truth: Vec<TruthMsg>,
+    pub ticks: Vec<TickMsg>,
+    pub params: Vec<ParamRecord>,
+    pub events: Vec<EventRecord>,
+    pub stats: Vec<StatsRecord>,
+    /// Every topic present, known or not, with its message count in the readable part.
+    pub topics: Vec<TopicCount>,
+    pub recovery: Recovery,
+}
+
+impl Recording {
+    pub fn count(&self, topic: &str) -> u64 {
+        self.topics.iter().find(|t| t.topic == topic).map_or(0, |t| t.messages)
+    }
+}
+
+/// Reads `path` and decodes the topics in `filter`.
+pub fn read_recording(path: &Path, filter: &TopicFilter) -> Result<Recording, RecordError> {
+    let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
+    let index = Index::build(path, &bytes)?;
+    let (parts, notes) =
+        index.decode(filter, |acc: &mut Decoded, topic, log_time, data| acc.push(topic, log_time, data))?;
+    let mut rec = Recording {
+        path: path.to_path_buf(),
+        session: index.session.clone(),
+        samples: Vec::new(),
+        states: Vec::new(),
+        truth: Vec::new(),
+        ticks: Vec::new(),
+        params: Vec::new(),
+        events: Vec::new(),
+        stats: Vec::new(),
+        topics: index.topic_counts(),
+        recovery: index.recovery(&notes),
+    };
+    for mut p in parts {
+        rec.samples.append(&mut p.samples);
+        rec.states.append(&mut p.states);
+        rec.truth.append(&mut p.truth);
+        rec.ticks.append(&mut p.ticks);
+        rec.params.append(&mut p.params);
+        rec.events.append(&mut p.events);
+        rec.stats.append(&mut p.stats);
+    }
+    Ok(rec)
+}
+
+/// Per-chunk accumulator of [`read_recording`].
+#[derive(Default)]
+struct Decoded {
+    samples: Vec<SampleMsg>,
+    states: Vec<StateMsg>,
+    truth: Vec<TruthMsg>,
+    ticks: Vec<TickMsg>,
+    params: Vec<ParamRecord>,
+    events: Vec<EventRecord>,
+    stats: Vec<StatsRecord>,
+}
+
+fn json<T: DeserializeOwned>(data: &[u8]) -> Result<T, String> {
+    serde_json::from_slice(data).map_err(|e| e.to_string())
+}
+
+impl Decoded {
+    fn push(&mut self, topic: Topic, _log_time: u64, data: &[u8]) -> Result<(), String> {
+        match topic {
+            Topic::Sample => self.samples.push(json(data)?),
+            Topic::State => self.states.push(json(data)?),
+            Topic::Truth => self.truth.push(json(data)?),
+            Topic::Tick => self.ticks.push(json(data)?),
+            Topic::Params => self.params.push(json(data)?),
+            Topic::Events => self.events.push(json(data)?),
+            Topic::Stats => self.stats.push(json(data)?),
+        }
+        Ok(())
+    }
+}
+
+const MAGIC_LEN: usize = 8;
+const RECORD_HEAD: usize = 9; // opcode u8 + length u64
+const MESSAGE_HEAD: usize = 2 + 4 + 8 + 8; // channel, sequence, log time, publish time
+
+/// Messages of one channel in one place (a chunk or the top level).
+#[derive(Debug, Clone, Copy)]
+struct ChannelSpan {
+    channel: u16,
+    messages: u64,
+    first: u64,
+    last: u64,
+}
+
+/// A unit of data, in file order.
+#[derive(Debug)]
+struct Unit {
+    start: usize,
+    end: usize,
+    kind: UnitKind,
+    /// Channels with messages in it, from the message indexes (or from decoding it once).
+    spans: Vec<ChannelSpan>,
+    /// Its message indexes were all seen (a record other than a message index followed).
+    indexed: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum UnitKind {
+    Chunk,
+    Message,
+}
+
+/// The result of the top-level walk of a file in memory.
+pub(crate) struct Index<'a> {
+    path: PathBuf,
+    bytes: &'a [u8],
+    units: Vec<Unit>,
+    /// Channel id → (topic name, known topic).
+    channels: HashMap<u16, (String, Option<Topic>)>,
+    pub(crate) session: Option<SessionInfo>,
+    complete: bool,
+    readable_end: usize,
+    notes: Vec<String>,
+}
+
+fn u16_at(b: &[u8], at: usize) -> Option<u16> {
+    Some(u16::from_le_bytes(b.get(at..at + 2)?.try_into().ok()?))
+}
+fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+    Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
+}
+fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+}
+
+/// Spans of a message-index record body: channel id, then a u32 byte length of
+/// (log time u64, offset u64) entries.
+fn parse_message_index(body: &[u8]) -> Option<ChannelSpan> {
+    let channel = u16_at(body, 0)?;
+    let len = u32_at(body, 2)? as usize;
+    let entries = body.get(6..6 + len)?;
+    let mut span = ChannelSpan { channel, messages: 0, first: u64::MAX, last: 0 };
+    for e in entries.chunks_exact(16) {
+        let t = u64::from_le_bytes(e[..8].try_into().ok()?);
+        span.messages += 1;
+        span.first = span.first.min(t);
+        span.last = span.last.max(t);
+    }
+    Some(span)
+}
+
+fn session_from_metadata(m: &BTreeMap<String, String>) -> SessionInfo {
+    let s = |k: &str| m.get(k).cloned().unwrap_or_default();
+    SessionInfo {
+        rig_name: s("rig_name"),
+        rig_source: s("rig_source"),
+        backend: s("backend"),
+        profile_source: s("profile_source"),
+        profile: s("profile"),
+        cartlab_version: s("cartlab_version"),
+        rate_hz: m.get("rate_hz").and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+        start_unix_ns: m.get("start_unix_ns").and_then(|v| v.parse().ok()).unwrap_or(0),
+    }
+}
+
+/// Feeds `record` (one whole top-level record, opcode and length included) through mcap's
+/// sans-io reader and hands every record it yields — a chunk's inner records, decompressed
+/// and CRC-checked — to `f`.
+fn for_each_inner_record(
+    record: &[u8],
+    mut f: impl FnMut(u8, &[u8]) -> Result<(), VisitError>,
+) -> Result<(), ChunkFailure> {
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true),
+    );
+    let mut rest = record;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| ChunkFailure::Damaged(e.to_string()))? {
+            LinearReadEvent::ReadRequest(n) => {
+                let k = n.min(rest.len());
+                reader.insert(k).copy_from_slice(&rest[..k]);
+                reader.notify_read(k);
+                rest = &rest[k..];
+            }
+            LinearReadEvent::Record { opcode, data } => f(opcode, data).map_err(ChunkFailure::Visitor)?,
+        }
+    }
+    Ok(())
+}
+
+/// A message the visitor refused.
+#[derive(Debug)]
+struct VisitError {
+    topic: &'static str,
+    log_time_ns: u64,
+    reason: String,
+}
+
+enum ChunkFailure {
+    /// CRC, decompression or framing: the chunk is skipped.
+    Damaged(String),
+    /// The visitor refused a message: a real error.
+    Visitor(VisitError),
+}
+
+/// Channel, log time and JSON of a message record body.
+fn split_message(body: &[u8]) -> Option<(u16, u64, &[u8])> {
+    if body.len() < MESSAGE_HEAD {
+        return None;
+    }
+    Some((u16_at(body, 0)?, u64_at(body, 6)?, &body[MESSAGE_HEAD..]))
+}
+
+impl<'a> Index<'a> {
+    /// Walks the top-level records of `bytes` (the whole file).
+    pub(crate) fn build(path: &Path, bytes: &'a [u8]) -> Result<Index<'a>, RecordError> {
+        if bytes.len() < MAGIC_LEN || &bytes[..MAGIC_LEN] != mcap::MAGIC {
+            return Err(RecordError::NotMcap { path: path.to_path_buf() });
+        }
+        let mut ix = Index {
+            path: path.to_path_buf(),
+            bytes,
+            units: Vec::new(),
+            channels: HashMap::new(),
+            session: None,
+            complete: false,
+            readable_end: MAGIC_LEN,
+            notes: Vec::new(),
+        };
+        let mut pos = MAGIC_LEN;
+        let mut data_end_at = None;
+        let mut footer_end = None;
+        let mut stop_reason = None;
+        while pos < bytes.len() {
+            let Some(len) = u64_at(bytes, pos + 1) else {
+                stop_reason = Some(format!("a record header cut short at byte {pos}"));
+                break;
+            };
+            let opcode = bytes[pos];
+            let end = usize::try_from(len)
+                .ok()
+                .and_then(|l| pos.checked_add(RECORD_HEAD)?.checked_add(l))
+                .filter(|&e| e <= bytes.len());
+            let Some(end) = end else {
+                stop_reason = Some(format!(
+                    "an incomplete record (opcode 0x{opcode:02x}, {} bytes announced, {} present) at byte {pos}",
+                    len,
+                    bytes.len() - pos - RECORD_HEAD.min(bytes.len() - pos)
+                ));
+                break;
+            };
+            if opcode == 0 {
+                stop_reason = Some(format!("an invalid record (opcode 0) at byte {pos}"));
+                break;
+            }
+            let body = &bytes[pos + RECORD_HEAD..end];
+            if opcode != op::MESSAGE_INDEX
+                && let Some(u) = ix.units.last_mut()
+            {
+                u.indexed = true;
+            }
+            match opcode {
+                op::CHUNK => {
+                    ix.units.push(Unit { start: pos, end, kind: UnitKind::Chunk, spans: Vec::new(), indexed: false })
+                }
+                op::MESSAGE_INDEX => match (parse_message_index(body), ix.units.last_mut()) {
+                    (Some(span), Some(u)) if u.kind == UnitKind::Chunk && !u.indexed => {
+                        if span.messages > 0 {
+                            u.spans.push(span)
+                        }
+                    }
+                    _ => ix.notes.push(format!("a stray message index at byte {pos}")),
+                },
+                op::MESSAGE => {
+                    let spans = split_message(body)
+                        .map(|(channel, t, _)| vec![ChannelSpan { channel, messages: 1, first: t, last: t }])
+                        .unwrap_or_default();
+                    ix.units.push(Unit { start: pos, end, kind: UnitKind::Message, spans, indexed: true });
+                }
+                op::CHANNEL | op::SCHEMA | op::METADATA => ix.top_level_record(opcode, body, pos),
+                op::DATA_END => data_end_at = Some(pos),
+                op::FOOTER => {
+                    footer_end = Some(end);
+                    pos = end;
+                    break;
+                }
+                _ => {}
+            }
+            pos = end;
+        }
+        ix.readable_end = pos;
+        // Complete: footer, then exactly the end magic, and a summary whose CRC checks.
+        if let (Some(data_end), Some(fend)) = (data_end_at, footer_end) {
+            if bytes.len() == fend + MAGIC_LEN && &bytes[fend..] == mcap::MAGIC {
+                match check_summary(&bytes[data_end..]) {
+                    Ok(()) => {
+                        ix.complete = true;
+                        ix.readable_end = bytes.len();
+                    }
+                    Err(e) => ix.notes.push(format!("the summary is damaged: {e}")),
+                }
+            } else {
+                ix.notes.push("the footer is not followed by the end magic".into());
+            }
+        } else if let Some(r) = stop_reason {
+            ix.notes.push(format!("stopped at {r}"));
+        } else if data_end_at.is_none() {
+            ix.notes.push("the file ends after a complete record but has no data end, summary or footer".into());
+        }
+        ix.open_unindexed_chunks();
+        Ok(ix)
+    }
+
+    fn top_level_record(&mut self, opcode: u8, body: &[u8], pos: usize) {
+        match mcap::parse_record(opcode, body) {
+            Ok(Record::Channel(c)) => {
+                let known = Topic::from_name(&c.topic);
+                self.channels.insert(c.id, (c.topic, known));
+            }
+            Ok(Record::Metadata(m)) if m.name == SESSION_METADATA => {
+                self.session = Some(session_from_metadata(&m.metadata));
+            }
+            Ok(_) => {}
+            Err(e) => self.notes.push(format!("an unreadable record (opcode 0x{opcode:02x}) at byte {pos}: {e}")),
+        }
+    }
+
+    /// Decodes, once, every chunk whose message indexes we lack or that has none (the
+    /// channel chunk at the start; the last chunk of a cut file): picks up the channels and
+    /// schemas inside, and counts its messages.
+    fn open_unindexed_chunks(&mut self) {
+        let bytes = self.bytes;
+        for i in 0..self.units.len() {
+            let u = &self.units[i];
+            if u.kind != UnitKind::Chunk || (u.indexed && !u.spans.is_empty()) {
+                continue;
+            }
+            let (start, end) = (u.start, u.end);
+            let mut spans: Vec<ChannelSpan> = Vec::new();
+            let mut channels = Vec::new();
+            let r = for_each_inner_record(&bytes[start..end], |opcode, body| {
+                match opcode {
+                    op::MESSAGE => {
+                        if let Some((channel, t, _)) = split_message(body) {
+                            match spans.iter_mut().find(|s| s.channel == channel) {
+                                Some(s) => {
+                                    s.messages += 1;
+                                    s.first = s.first.min(t);
+                                    s.last = s.last.max(t);
+                                }
+                                None => spans.push(ChannelSpan { channel, messages: 1, first: t, last: t }),
+                            }
+                        }
+                    }
+                    op::CHANNEL => {
+                        if let Ok(Record::Channel(c)) = mcap::parse_record(opcode, body) {
+                            channels.push(c);
+                        }
+                    }
+                    _ => {}
+                }
+                Ok::<(), VisitError>(())
+            });
+            for c in channels {
+                let known = Topic::from_name(&c.topic);
+                self.channels.insert(c.id, (c.topic, known));
+            }
+            match r {
+                Ok(()) => {
+                    let u = &mut self.units[i];
+                    u.spans = spans;
+                    u.indexed = true;
+                }
+                Err(ChunkFailure::Damaged(e) | ChunkFailure::Visitor(VisitError { reason: e, .. })) => {
+                    self.notes.push(format!("skipped a damaged chunk at byte {start}: {e}"));
+                    self.units[i].spans.clear();
+                }
+            }
+        }
+    }
+
+    pub(crate) fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn topic_of(&self, channel: u16) -> Option<Topic> {
+        self.channels.get(&channel).and_then(|(_, t)| *t)
+    }
+
+    /// Messages per topic name, in first-seen channel order for unknown topics after the
+    /// known ones.
+    pub(crate) fn topic_counts(&self) -> Vec<TopicCount> {
+        let mut by_name: BTreeMap<String, TopicCount> = BTreeMap::new();
+        for u in &self.units {
+            for s in &u.spans {
+                let name =
+                    self.channels.get(&s.channel).map_or_else(|| format!("<channel {}>", s.channel), |c| c.0.clone());
+                let e = by_name.entry(name.clone()).or_insert(TopicCount {
+                    topic: name,
+                    messages: 0,
+                    first_log_time_ns: None,
+                    last_log_time_ns: None,
+                });
+                e.messages += s.messages;
+                e.first_log_time_ns = Some(e.first_log_time_ns.map_or(s.first, |f| f.min(s.first)));
+                e.last_log_time_ns = Some(e.last_log_time_ns.map_or(s.last, |l| l.max(s.last)));
+            }
+        }
+        let mut out: Vec<TopicCount> = Topic::ALL
+            .iter()
+            .map(|t| {
+                by_name.remove(t.name()).unwrap_or(TopicCount {
+                    topic: t.name().into(),
+                    messages: 0,
+                    first_log_time_ns: None,
+                    last_log_time_ns: None,
+                })
+            })
+            .collect();
+        out.extend(by_name.into_values());
+        out
+    }
+
+    /// The recovery block, with `extra` notes (from [`Index::decode`]).
+    pub(crate) fn recovery(&self, extra: &[String]) -> Recovery {
+        let spans = self.units.iter().flat_map(|u| u.spans.iter());
+        let messages: u64 = spans.clone().map(|s| s.messages).sum();
+        let last = spans.map(|s| s.last).max();
+        let tail = (self.bytes.len() - self.readable_end) as u64;
+        let mut note = if self.complete {
+            "complete: summary and footer present and valid".to_string()
+        } else {
+            format!(
+                "incomplete (no valid summary/footer): {messages} messages recovered, {tail} trailing bytes unreadable"
+            )
+        };
+        for n in self.notes.iter().chain(extra) {
+            note.push_str("; ");
+            note.push_str(n);
+        }
+        Recovery {
+            complete: self.complete,
+            messages_recovered: messages,
+            last_log_time_ns: last,
+            bytes_total: self.bytes.len() as u64,
+            bytes_unread_tail: tail,
+            note,
+        }
+    }
+
+    /// Visits every message of a topic in `filter`, in file order within each topic. Units are
+    /// decoded in parallel, each into its own `A`; the accumulators come back in file order,
+    /// with a note for each damaged chunk skipped (its messages stay counted from its index).
+    pub(crate) fn decode<A, F>(&self, filter: &TopicFilter, visit: F) -> Result<(Vec<A>, Vec<String>), RecordError>
+    where
+        A: Default + Send,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), String> + Sync,
+    {
+        self.decode_units(&self.units_with(filter), filter, visit)
+    }
+
+    /// Units (in file order) holding a message of a topic in `filter`.
+    pub(crate) fn units_with(&self, filter: &TopicFilter) -> Vec<usize> {
+        (0..self.units.len())
+            .filter(|&i| {
+                self.units[i].spans.iter().any(|s| self.topic_of(s.channel).is_some_and(|t| filter.contains(t)))
+            })
+            .collect()
+    }
+
+    /// [`Index::decode`] of some units only (indices from [`Index::units_with`]).
+    pub(crate) fn decode_units<A, F>(
+        &self,
+        units: &[usize],
+        filter: &TopicFilter,
+        visit: F,
+    ) -> Result<(Vec<A>, Vec<String>), RecordError>
+    where
+        A: Default + Send,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), String> + Sync,
+    {
+        let results: Vec<Result<A, ChunkFailure>> = units
+            .par_iter()
+            .filter_map(|&i| self.units.get(i))
+            .map(|u| {
+                let mut acc = A::default();
+                let mut on_message = |body: &[u8]| -> Result<(), VisitError> {
+                    let Some((channel, t, data)) = split_message(body) else {
+                        return Err(VisitError {
+                            topic: "?",
+                            log_time_ns: 0,
+                            reason: "a message record shorter than its header".into(),
+                        });
+                    };
+                    match self.topic_of(channel) {
+                        Some(topic) if filter.contains(topic) => visit(&mut acc, topic, t, data)
+                            .map_err(|reason| VisitError { topic: topic.name(), log_time_ns: t, reason }),
+                        _ => Ok(()),
+                    }
+                };
+                let r = match u.kind {
+                    UnitKind::Chunk => for_each_inner_record(&self.bytes[u.start..u.end], |opcode, body| {
+                        if opcode == op::MESSAGE { on_message(body) } else { Ok(()) }
+                    }),
+                    UnitKind::Message => {
+                        on_message(&self.bytes[u.start + RECORD_HEAD..u.end]).map_err(ChunkFailure::Visitor)
+                    }
+                };
+                match r {
+                    Ok(()) => Ok(acc),
+                    Err(ChunkFailure::Damaged(e)) => {
+                        Err(ChunkFailure::Damaged(format!("skipped a damaged chunk at byte {}: {e}", u.start)))
+                    }
+                    Err(v) => Err(v),
+                }
+            })
+            .collect();
+        let mut out = Vec::with_capacity(results.len());
+        let mut notes = Vec::new();
+        for r in results {
+            match r {
+                Ok(acc) => out.push(acc),
+                Err(ChunkFailure::Damaged(note)) => notes.push(note),
+                Err(ChunkFailure::Visitor(v)) => {
+                    return Err(RecordError::Decode {
+                        path: self.path.clone(),
+                        topic: v.topic.into(),
+                        log_time_ns: v.log_time_ns,
+                        reason: v.reason,
+                    });
+                }
+            }
+        }
+        Ok((out, notes))
+    }
+}
+
+/// Runs mcap's linear reader over the summary section (from the data-end record to the end
+/// of the file) with the summary CRC check on.
+fn check_summary(from_data_end: &[u8]) -> Result<(), String> {
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_emit_chunks(true)
+            .with_validate_summary_section_crc(true)
+            .with_check_finishes_after_end_magic(true),
+    );
+    let mut rest = from_data_end;
+    let mut saw_footer = false;
+    while let Some(event) = reader.next_event() {
+        match event.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(n) => {
+                let k = n.min(rest.len());
+                reader.insert(k).copy_from_slice(&rest[..k]);
+                reader.notify_read(k);
+                rest = &rest[k..];
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                if opcode == op::FOOTER {
+                    saw_footer = true;
+                } else if opcode != op::DATA_END {
+                    mcap::parse_record(opcode, data).map_err(|e| e.to_string())?;
+                }
+            }
+        }
+    }
+    if saw_footer { Ok(()) } else { Err("no footer".into()) }
+}

@@ -1,0 +1,452 @@
+//! The recorder: an MCAP file owned by its own writer thread, fed by [`RecorderTap`]s that
+//! never block and never allocate for a tick.
+//!
+//! Layout of a recording (what the reader relies on):
+//! - a header, then one chunk holding the seven JSON-schema'd channels (`types::topics`),
+//!   then the metadata record `session` (every [`SessionInfo`] field as a string);
+//! - messages in chunks of **one group of topics each**: `/cart/sample`, `/cart/state`,
+//!   `/sim/truth`, `/control/tick`, and one chunk for the three slow topics (`/control/params`,
+//!   `/events`, `/loop/stats`). The thread batches each group in memory and writes all groups
+//!   as chunks at least once per second of wall time (or when a group reaches
+//!   [`CHUNK_TARGET_BYTES`]), then flushes the file — a SIGKILL loses at most about a second.
+//!   Grouping by topic lets `info` and export decompress only the topics they read; the MCAP
+//!   spec allows chunks to overlap in time, and indexed readers order by log time.
+//! - chunks are zstd-compressed ([`COMPRESSION`]) on the writer thread alone (no zstd worker
+//!   threads: the loop's CPU is not the recorder's to take);
+//! - log time = publish time = `start_unix_ns + t_s·1e9`.
+
+use std::collections::BTreeMap;
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, ErrorKind};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Compression, WriteOptions};
+use serde::Serialize;
+
+use super::convert::{Topic, log_time_ns, tick_messages};
+use super::error::RecordError;
+use super::types::{EventKind, EventRecord, RecordMsg, SessionInfo};
+
+/// Longest wall time between two flushes of the file (default of
+/// [`RecorderOptions::flush_interval`]).
+pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
+/// Uncompressed size at which a topic group is written as a chunk before the next flush
+/// (default of [`RecorderOptions::chunk_target_bytes`]).
+pub const CHUNK_TARGET_BYTES: usize = 1 << 20;
+/// Chunk compression. zstd at its default level: ~10–15× on this JSON at ~0.3 GB/s on one
+/// core, and it decompresses fast enough for `info` on long recordings.
+pub const COMPRESSION: Compression = Compression::Zstd;
+/// The metadata record holding the [`SessionInfo`].
+pub const SESSION_METADATA: &str = "session";
+/// Schema encoding and message encoding of every channel.
+pub const SCHEMA_ENCODING: &str = "jsonschema";
+pub const MESSAGE_ENCODING: &str = "json";
+
+/// Topic groups, one chunk each per flush.
+const GROUPS: usize = 5;
+fn group_of(topic: Topic) -> usize {
+    match topic {
+        Topic::Sample => 0,
+        Topic::State => 1,
+        Topic::Truth => 2,
+        Topic::Tick => 3,
+        Topic::Params | Topic::Events | Topic::Stats => 4,
+    }
+}
+
+/// The [`SessionInfo`] as the string map of the `session` metadata record.
+pub fn session_metadata(info: &SessionInfo) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    m.insert("rig_name".into(), info.rig_name.clone());
+    m.insert("rig_source".into(), info.rig_source.clone());
+    m.insert("backend".into(), info.backend.clone());
+    m.insert("profile_source".into(), info.profile_source.clone());
+    m.insert("profile".into(), info.profile.clone());
+    m.insert("cartlab_version".into(), info.cartlab_version.clone());
+    // `{}` of an f64 is the shortest text that parses back to the same value.
+    m.insert("rate_hz".into(), info.rate_hz.to_string());
+    m.insert("start_unix_ns".into(), info.start_unix_ns.to_string());
+    m
+}
+
+/// Tuning of a [`Recorder`]; [`Recorder::create`] takes the defaults but the queue size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecorderOptions {
+    /// Records the queue holds (at least 1); a tap drops (and counts) when it is full.
+    pub queue_capacity: usize,
+    /// Longest wall time data waits in memory before it reaches the file.
+    pub flush_interval: Duration,
+    /// Uncompressed size at which a topic group is cut into a chunk early.
+    pub chunk_target_bytes: usize,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        RecorderOptions { queue_capacity: 4096, flush_interval: FLUSH_INTERVAL, chunk_target_bytes: CHUNK_TARGET_BYTES }
+    }
+}
+
+/// What [`Recorder::finish`] reports.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecordingSummary {
+    pub path: PathBuf,
+    /// Messages written per topic (every topic listed, zeros included).
+    pub messages: BTreeMap<String, u64>,
+    pub messages_total: u64,
+    /// Records the taps could not queue (queue full, or the writer gone).
+    pub dropped: u64,
+    /// File size.
+    pub bytes: u64,
+    pub chunks: u64,
+}
+
+/// Failures the tests inject into the writer thread (hidden from the docs: not for users).
+#[doc(hidden)]
+#[derive(Debug, Clone, Copy)]
+pub enum WriterFault {
+    /// The thread sleeps, as a stalled disk would make it.
+    Stall(Duration),
+    /// The thread panics.
+    Panic,
+}
+
+// Boxing the record would allocate per tick; the queue's slots are preallocated instead.
+#[allow(clippy::large_enum_variant)]
+enum Envelope {
+    Record(RecordMsg),
+    Fault(WriterFault),
+    Finish,
+}
+
+/// A cheap handle the engine (or anything) sends records through.
+#[derive(Clone)]
+pub struct RecorderTap {
+    tx: SyncSender<Envelope>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl RecorderTap {
+    /// Queues `msg` if there is room; otherwise counts it as dropped. Never blocks; a tick
+    /// moves by value into the preallocated queue, so it never allocates either.
+    pub fn send(&self, msg: RecordMsg) {
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(Envelope::Record(msg)) {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Records dropped so far, by every tap of this recorder.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+impl crate::engine::Tap for RecorderTap {
+    fn offer(&self, msg: &RecordMsg) {
+        // Cloning a tick is a copy (TickRecord is Copy); params and events own strings,
+        // but those are rare and already allocated by the engine.
+        self.send(msg.clone());
+    }
+    fn dropped(&self) -> u64 {
+        RecorderTap::dropped(self)
+    }
+}
+
+/// An open recording. Finish it with [`Recorder::finish`]; dropping it finishes it too (so
+/// a panic unwinding through the owner still leaves a complete file).
+pub struct Recorder {
+    path: PathBuf,
+    tx: SyncSender<Envelope>,
+    dropped: Arc<AtomicU64>,
+    thread: Option<JoinHandle<Result<RecordingSummary, RecordError>>>,
+}
+
+impl Recorder {
+    /// Creates `path` (never overwriting: an existing file is an error naming it), writes the
+    /// header, schemas, channels and the session metadata, and starts the writer thread with
+    /// a queue of `queue_capacity` records (at least 1).
+    pub fn create(path: &Path, info: &SessionInfo, queue_capacity: usize) -> Result<Recorder, RecordError> {
+        Self::create_with(path, info, RecorderOptions { queue_capacity, ..RecorderOptions::default() })
+    }
+
+    /// [`Recorder::create`] with every option.
+    pub fn create_with(path: &Path, info: &SessionInfo, opts: RecorderOptions) -> Result<Recorder, RecordError> {
+        let file = OpenOptions::new().write(true).create_new(true).open(path).map_err(|e| {
+            if e.kind() == ErrorKind::AlreadyExists {
+                RecordError::Exists { path: path.to_path_buf() }
+            } else {
+                RecordError::io(path, e)
+            }
+        })?;
+        let sink = match Sink::start(path, file, info, opts.chunk_target_bytes.max(1)) {
+            Ok(sink) => sink,
+            Err(e) => {
+                // We created the file a moment ago (create_new), so removing the stub is safe.
+                let _ = std::fs::remove_file(path);
+                return Err(e);
+            }
+        };
+        let dropped = Arc::new(AtomicU64::new(0));
+        let (tx, rx) = sync_channel(opts.queue_capacity.max(1));
+        let thread_dropped = dropped.clone();
+        let flush_interval = opts.flush_interval;
+        let thread = std::thread::Builder::new()
+            .name("cartlab-recorder".into())
+            .spawn(move || run(sink, rx, thread_dropped, flush_interval))
+            .map_err(|e| RecordError::Thread(format!("cannot start the writer thread: {e}")))?;
+        Ok(Recorder { path: path.to_path_buf(), tx, dropped, thread: Some(thread) })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// A handle to send records with; clone it freely.
+    pub fn tap(&self) -> RecorderTap {
+        RecorderTap { tx: self.tx.clone(), dropped: self.dropped.clone() }
+    }
+
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    #[doc(hidden)]
+    pub fn inject_fault(&self, fault: WriterFault) {
+        // Blocking is fine here: tests only.
+        let _ = self.tx.send(Envelope::Fault(fault));
+    }
+
+    /// Writes what is queued, the summary and the footer; returns what was written. Records
+    /// taps send after this are dropped (and counted).
+    pub fn finish(mut self) -> Result<RecordingSummary, RecordError> {
+        self.finish_inner()
+    }
+
+    fn finish_inner(&mut self) -> Result<RecordingSummary, RecordError> {
+        let Some(thread) = self.thread.take() else {
+            return Err(RecordError::Thread("the recorder was already finished".into()));
+        };
+        // A blocking send: the queue may be full, and the thread is draining it. If the thread
+        // is gone (it failed), the send fails and the join below reports why.
+        let _ = self.tx.send(Envelope::Finish);
+        match thread.join() {
+            Ok(result) => result,
+            Err(payload) => {
+                let what = payload
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "unknown panic payload".into());
+                Err(RecordError::Thread(format!("the writer thread of {} panicked: {what}", self.path.display())))
+            }
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if self.thread.is_some()
+            && let Err(e) = self.finish_inner()
+        {
+            // Nobody is left to return the error to; say it rather than lose it.
+            eprintln!("cartlab: finishing recording {} on drop: {e}", self.path.display());
+        }
+    }
+}
+
+/// Messages of one topic group waiting for the next chunk: their JSON back to back.
+#[derive(Default)]
+struct Batch {
+    data: Vec<u8>,
+    /// (topic, log time, end offset in `data`)
+    msgs: Vec<(Topic, u64, usize)>,
+}
+
+/// The writer thread's state.
+struct Sink {
+    path: PathBuf,
+    mcap: mcap::Writer<BufWriter<File>>,
+    channel_ids: [u16; 7],
+    sequence: [u32; 7],
+    written: [u64; 7],
+    batches: [Batch; GROUPS],
+    start_unix_ns: u64,
+    chunk_target_bytes: usize,
+    /// Tick and time of the last tick seen, to place recorder events.
+    last_tick: u64,
+    last_t_s: f64,
+    dropped_reported: u64,
+}
+
+impl Sink {
+    fn start(path: &Path, file: File, info: &SessionInfo, chunk_target_bytes: usize) -> Result<Sink, RecordError> {
+        let out = BufWriter::with_capacity(256 * 1024, file);
+        let opts = WriteOptions::new()
+            .compression(Some(COMPRESSION))
+            // Chunks are cut by the batching below, not by size inside mcap.
+            .chunk_size(None)
+            .compression_threads(0)
+            .library(format!("cartlab/{} {}", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER));
+        let mut mcap = opts.create(out).map_err(RecordError::mcap)?;
+        let mut channel_ids = [0u16; 7];
+        let no_metadata = BTreeMap::new();
+        for topic in Topic::ALL {
+            let schema = topic.schema_json()?;
+            let schema_id =
+                mcap.add_schema(topic.schema_name(), SCHEMA_ENCODING, &schema).map_err(RecordError::mcap)?;
+            channel_ids[topic.index()] =
+                mcap.add_channel(schema_id, topic.name(), MESSAGE_ENCODING, &no_metadata).map_err(RecordError::mcap)?;
+        }
+        mcap.write_metadata(&Metadata { name: SESSION_METADATA.into(), metadata: session_metadata(info) })
+            .map_err(RecordError::mcap)?;
+        mcap.flush().map_err(RecordError::mcap)?;
+        Ok(Sink {
+            path: path.to_path_buf(),
+            mcap,
+            channel_ids,
+            sequence: [0; 7],
+            written: [0; 7],
+            batches: Default::default(),
+            start_unix_ns: info.start_unix_ns,
+            chunk_target_bytes,
+            last_tick: 0,
+            last_t_s: 0.0,
+            dropped_reported: 0,
+        })
+    }
+
+    fn queue<T: Serialize>(&mut self, topic: Topic, t_s: f64, msg: &T) -> Result<(), RecordError> {
+        let g = group_of(topic);
+        let batch = &mut self.batches[g];
+        serde_json::to_writer(&mut batch.data, msg)
+            .map_err(|e| RecordError::Mcap(format!("{topic} message does not serialise: {e}")))?;
+        batch.msgs.push((topic, log_time_ns(self.start_unix_ns, t_s), batch.data.len()));
+        if batch.data.len() >= self.chunk_target_bytes {
+            self.write_group(g)?;
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, msg: RecordMsg) -> Result<(), RecordError> {
+        match msg {
+            RecordMsg::Tick(r) => {
+                self.last_tick = r.tick;
+                self.last_t_s = r.t_s;
+                let m = tick_messages(&r);
+                self.queue(Topic::Sample, r.t_s, &m.sample)?;
+                self.queue(Topic::State, r.t_s, &m.state)?;
+                if let Some(truth) = &m.truth {
+                    self.queue(Topic::Truth, r.t_s, truth)?;
+                }
+                self.queue(Topic::Tick, r.t_s, &m.tick)
+            }
+            RecordMsg::Param(p) => self.queue(Topic::Params, p.t_s, &p),
+            RecordMsg::Event(e) => self.queue(Topic::Events, e.t_s, &e),
+            RecordMsg::Stats(s) => self.queue(Topic::Stats, s.t_s, &s),
+        }
+    }
+
+    /// Writes one group's batch as one chunk and flushes the file.
+    fn write_group(&mut self, g: usize) -> Result<(), RecordError> {
+        let batch = &mut self.batches[g];
+        if batch.msgs.is_empty() {
+            return Ok(());
+        }
+        let mut start = 0;
+        for &(topic, log_time, end) in &batch.msgs {
+            let i = topic.index();
+            let header = MessageHeader {
+                channel_id: self.channel_ids[i],
+                sequence: self.sequence[i],
+                log_time,
+                publish_time: log_time,
+            };
+            self.mcap.write_to_known_channel(&header, &batch.data[start..end]).map_err(RecordError::mcap)?;
+            self.sequence[i] = self.sequence[i].wrapping_add(1);
+            self.written[i] += 1;
+            start = end;
+        }
+        batch.msgs.clear();
+        batch.data.clear();
+        // Closes the chunk (so a reader can use it even if we die now) and flushes the file.
+        self.mcap.flush().map_err(RecordError::mcap)
+    }
+
+    /// Notes new drops as an event, then writes every group.
+    fn flush_all(&mut self, dropped: &AtomicU64) -> Result<(), RecordError> {
+        let d = dropped.load(Ordering::Relaxed);
+        if d > self.dropped_reported {
+            let e = EventRecord {
+                tick: self.last_tick,
+                t_s: self.last_t_s,
+                kind: EventKind::RecorderDropped,
+                message: format!(
+                    "recorder dropped {d} records so far ({} since the last report): its queue was full",
+                    d - self.dropped_reported
+                ),
+            };
+            self.dropped_reported = d;
+            self.queue(Topic::Events, e.t_s, &e)?;
+        }
+        for g in 0..GROUPS {
+            self.write_group(g)?;
+        }
+        Ok(())
+    }
+
+    fn finish(mut self, dropped: &AtomicU64) -> Result<RecordingSummary, RecordError> {
+        self.flush_all(dropped)?;
+        let summary = self.mcap.finish().map_err(RecordError::mcap)?;
+        let file = self.mcap.into_inner().into_inner().map_err(|e| RecordError::io(&self.path, e.into_error()))?;
+        file.sync_all().map_err(|e| RecordError::io(&self.path, e))?;
+        let bytes = file.metadata().map_err(|e| RecordError::io(&self.path, e))?.len();
+        let messages: BTreeMap<String, u64> =
+            Topic::ALL.iter().map(|t| (t.name().to_string(), self.written[t.index()])).collect();
+        Ok(RecordingSummary {
+            path: self.path,
+            messages_total: self.written.iter().sum(),
+            messages,
+            dropped: self.dropped_reported,
+            bytes,
+            chunks: summary.chunk_indexes.len() as u64,
+        })
+    }
+}
+
+/// The writer thread. Returns on `Finish` (or when every sender is gone); an error stops it
+/// at once, which drops the queue so taps count what follows as dropped.
+fn run(
+    mut sink: Sink,
+    rx: Receiver<Envelope>,
+    dropped: Arc<AtomicU64>,
+    flush_interval: Duration,
+) -> Result<RecordingSummary, RecordError> {
+    let mut last_flush = Instant::now();
+    loop {
+        let wait = flush_interval.saturating_sub(last_flush.elapsed());
+        match rx.recv_timeout(wait) {
+            Ok(Envelope::Record(msg)) => sink.push(msg)?,
+            Ok(Envelope::Fault(WriterFault::Stall(d))) => std::thread::sleep(d),
+            Ok(Envelope::Fault(WriterFault::Panic)) => panic!("injected writer fault"),
+            Ok(Envelope::Finish) | Err(RecvTimeoutError::Disconnected) => break,
+            Err(RecvTimeoutError::Timeout) => {}
+        }
+        if last_flush.elapsed() >= flush_interval {
+            sink.flush_all(&dropped)?;
+            last_flush = Instant::now();
+        }
+    }
+    // What taps queued before the finish still belongs in the file.
+    while let Ok(env) = rx.try_recv() {
+        if let Envelope::Record(msg) = env {
+            sink.push(msg)?;
+        }
+    }
+    drop(rx);
+    sink.finish(&dropped)
+}

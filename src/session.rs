@@ -1,0 +1,101 @@
+//! A console session: the rig, the profile, the engine and its recorder, put together the
+//! same way for headless runs and for the console UI.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use thiserror::Error;
+
+use crate::config::Profile;
+use crate::engine::clock::RealClock;
+use crate::engine::{Engine, EngineError, EngineHandle, EngineOptions, LoopMode, RunSummary, Script, sim_engine};
+use crate::record::{RecordError, Recorder, RecordingSummary, SessionInfo};
+use crate::rig::{BackendKind, Rig};
+
+#[derive(Debug, Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    #[error("rig `{0}`: this backend is not available yet (only simulated rigs run so far)")]
+    Backend(String),
+}
+
+/// Everything a session needs.
+#[derive(Debug, Clone)]
+pub struct SessionConfig {
+    pub rig: Rig,
+    pub profile: Profile,
+    pub rate_hz: f64,
+    pub mode: LoopMode,
+    pub duration_s: Option<f64>,
+    pub script: Script,
+    pub record: Option<PathBuf>,
+}
+
+/// A built session: the engine (not yet running), its handle and its recorder.
+pub struct Session {
+    pub engine: Engine,
+    pub handle: EngineHandle,
+    pub recorder: Option<Recorder>,
+}
+
+impl SessionConfig {
+    pub fn session_info(&self) -> SessionInfo {
+        SessionInfo {
+            rig_name: self.rig.name.clone(),
+            rig_source: self.rig.source.display().to_string(),
+            backend: format!("{:?}", self.rig.backend),
+            profile_source: self.profile.source.display().to_string(),
+            profile: format!("{:#?}", self.profile.settings),
+            cartlab_version: env!("CARGO_PKG_VERSION").to_string(),
+            rate_hz: self.rate_hz,
+            start_unix_ns: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos() as u64)
+                .unwrap_or(0),
+        }
+    }
+
+    /// Builds the engine (with the recorder tap when recording) and wires `stop` into it.
+    pub fn build(&self, stop: Option<Arc<AtomicBool>>) -> Result<Session, SessionError> {
+        let opts = EngineOptions {
+            rate_hz: self.rate_hz,
+            mode: self.mode,
+            duration_s: self.duration_s,
+            script: self.script.clone(),
+            realtime_priority: self.mode == LoopMode::RealTime,
+        };
+        let (mut engine, handle) = match self.rig.backend {
+            BackendKind::Sim => sim_engine(&self.rig, &self.profile, opts, Box::new(RealClock))?,
+            _ => return Err(SessionError::Backend(self.rig.name.clone())),
+        };
+        if let Some(stop) = stop {
+            engine.set_stop_flag(stop);
+        }
+        let recorder = match &self.record {
+            Some(path) => {
+                let r = Recorder::create(path, &self.session_info(), 1 << 14)?;
+                engine.add_tap(Box::new(r.tap()));
+                Some(r)
+            }
+            None => None,
+        };
+        let handle = EngineHandle::clone(&handle);
+        Ok(Session { engine, handle, recorder })
+    }
+}
+
+/// Runs a session without the console UI until its duration or `stop`; finalises the
+/// recording whatever happened in the loop.
+pub fn run_headless(
+    cfg: &SessionConfig,
+    stop: Arc<AtomicBool>,
+) -> Result<(RunSummary, Option<RecordingSummary>), SessionError> {
+    let Session { engine, recorder, .. } = cfg.build(Some(stop))?;
+    let outcome = engine.run();
+    let recording = recorder.map(Recorder::finish).transpose()?;
+    Ok((outcome?, recording))
+}

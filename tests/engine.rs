@@ -1,0 +1,252 @@
+//! The engine: scripted intents take effect at their ticks, refused intents change nothing,
+//! the safety layer zeroes the command whenever it must, including on a panic.
+
+use std::path::Path;
+use std::sync::mpsc::Receiver;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use cartlab::backend::{Backend, BackendPacing, Command, LinkError, Sample};
+use cartlab::config::Profile;
+use cartlab::control::ControllerKind;
+use cartlab::engine::clock::ManualClock;
+use cartlab::engine::{ChannelTap, Engine, EngineOptions, Intent, LoopMode, Param, Script, sim_engine};
+use cartlab::record::{EventKind, IntentSource, RecordMsg, SafetyState, TickRecord};
+use cartlab::rig::Rig;
+
+fn opts(duration_s: f64, script: &str) -> EngineOptions {
+    EngineOptions {
+        rate_hz: 1000.0,
+        mode: LoopMode::LockStep,
+        duration_s: Some(duration_s),
+        script: Script::parse(Path::new("test-script.toml"), script).expect("script parses"),
+        realtime_priority: false,
+    }
+}
+
+fn drain(rx: &Receiver<RecordMsg>) -> Vec<RecordMsg> {
+    rx.try_iter().collect()
+}
+
+fn ticks(msgs: &[RecordMsg]) -> Vec<TickRecord> {
+    msgs.iter().filter_map(|m| if let RecordMsg::Tick(t) = m { Some(*t) } else { None }).collect()
+}
+
+#[test]
+fn scripted_run_changes_x_max_and_controller_at_their_ticks() {
+    let rig = Rig::sim_case(2).expect("case 2");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = r#"
+        [[step]]
+        at = 0.5
+        arm = true
+        [[step]]
+        at = 3.0
+        set = { x_max = 0.008 }
+        [[step]]
+        at = 5.0
+        controller = "cbf-clf-qp"
+    "#;
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(7.0, script), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 16);
+    engine.add_tap(Box::new(tap));
+    let summary = engine.run().expect("runs");
+    let msgs = drain(&rx);
+    let ticks = ticks(&msgs);
+    assert_eq!(summary.ticks, 7000);
+    assert_eq!(ticks.len(), 7000);
+
+    let params: Vec<_> =
+        msgs.iter().filter_map(|m| if let RecordMsg::Param(p) = m { Some(p.clone()) } else { None }).collect();
+    assert_eq!(params.len(), 3, "{params:?}");
+    assert!(params.iter().all(|p| p.applied && p.source == IntentSource::Script));
+    assert_eq!(params[1].intent, "set x_max = 0.008");
+    assert_eq!(params[1].tick, 3000);
+    assert_eq!(params[2].tick, 5000);
+
+    // Before 0.5 s nothing is driven; after, the robust controller drives.
+    assert!(ticks[..500].iter().all(|t| t.dac == 0 && t.safety == SafetyState::Disarmed));
+    assert!(ticks[500..].iter().any(|t| t.dac != 0));
+    // x_max changes exactly at tick 3000 and the controller at tick 5000.
+    assert_eq!(ticks[2999].x_max_m, 0.01);
+    assert_eq!(ticks[3000].x_max_m, 0.008);
+    assert_eq!(ticks[4999].report.controller, ControllerKind::RobustCbfClfQp);
+    assert_eq!(ticks[5000].report.controller, ControllerKind::CbfClfQp);
+    // Effect: the robust controller holds the loaded cart below the new x_max…
+    let truth_max = |range: std::ops::Range<usize>| {
+        ticks[range].iter().map(|t| t.truth.expect("sim truth").x_m[0]).fold(f64::MIN, f64::max)
+    };
+    assert!(truth_max(3000..5000) <= 0.01, "the cart must stay below the old limit while moving to the new");
+    assert!(truth_max(4000..5000) <= 0.008, "settled below the new x_max");
+    // …and the nominal controller on the loaded cart then crosses it (case 2, Fig. 7).
+    assert!(truth_max(5000..7000) > 0.008 + 1.0 / 226_628.9, "nominal crosses x_max on the loaded cart");
+}
+
+#[test]
+fn a_refused_intent_is_recorded_with_its_reason_and_the_loop_keeps_going() {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let (mut engine, handle) =
+        sim_engine(&rig, &profile, opts(1.0, ""), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 14);
+    engine.add_tap(Box::new(tap));
+    handle.send(Intent::Set(Param::Delta2Max, 1.5), IntentSource::Test).expect("queued");
+    handle.send(Intent::Set(Param::XMax, f64::NAN), IntentSource::Test).expect("queued");
+    handle.send(Intent::Set(Param::Pole1, -3.0), IntentSource::Test).expect("queued");
+    handle.send(Intent::Set(Param::XD, 0.015), IntentSource::Test).expect("queued");
+    let summary = engine.run().expect("runs");
+    assert_eq!(summary.ticks, 1000, "the loop ran to the end");
+    assert_eq!((summary.intents_refused, summary.intents_applied), (3, 1));
+    let msgs = drain(&rx);
+    let params: Vec<_> =
+        msgs.iter().filter_map(|m| if let RecordMsg::Param(p) = m { Some(p.clone()) } else { None }).collect();
+    assert!(!params[0].applied);
+    assert!(params[0].reason.as_deref().unwrap_or("").contains("delta2_max"), "{:?}", params[0].reason);
+    assert!(!params[1].applied && !params[2].applied);
+    assert_eq!(params[0].delta2_max, 0.75, "a refused intent changes nothing");
+    assert!(params[3].applied && params[3].x_d_m == 0.015);
+    assert!(msgs.iter().any(|m| matches!(m, RecordMsg::Event(e) if e.kind == EventKind::Refused)));
+    assert!(ticks(&msgs).iter().all(|t| t.x_max_m == 0.01));
+}
+
+#[test]
+fn safety_layer_disarmed_estop_latch_and_travel_limit() {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = r#"
+        [[step]]
+        at = 0.2
+        arm = true
+        [[step]]
+        at = 0.4
+        estop = true
+        [[step]]
+        at = 0.5
+        arm = true
+        [[step]]
+        at = 0.6
+        reset = true
+        [[step]]
+        at = 0.7
+        arm = true
+        [[step]]
+        at = 0.8
+        set = { x_d = 0.2, x_max = 0.2 }
+    "#;
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(3.0, script), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 14);
+    engine.add_tap(Box::new(tap));
+    let summary = engine.run().expect("runs");
+    let msgs = drain(&rx);
+    let ticks = ticks(&msgs);
+    assert!(ticks[..200].iter().all(|t| t.dac == 0), "disarmed ⇒ zero");
+    assert!(ticks[200..400].iter().any(|t| t.dac != 0), "armed ⇒ driven");
+    assert!(ticks[400..700].iter().all(|t| t.dac == 0 && t.safety == SafetyState::EStop || t.tick >= 600));
+    // arm during the latched e-stop is refused; after reset it works
+    let params: Vec<_> =
+        msgs.iter().filter_map(|m| if let RecordMsg::Param(p) = m { Some(p.clone()) } else { None }).collect();
+    let arm_in_estop = params.iter().find(|p| p.tick == 500).expect("arm at 0.5 s");
+    assert!(!arm_in_estop.applied && arm_in_estop.reason.as_deref().unwrap_or("").contains("reset"));
+    assert!(ticks[700..800].iter().any(|t| t.dac != 0));
+    // x_d = x_max = 20 cm drives the cart past the 3 cm travel limit: zero + disarm + event.
+    let hit = summary.events.iter().find(|e| e.kind == EventKind::TravelLimit).expect("travel limit event");
+    let after = ticks.iter().filter(|t| t.t_s > hit.t_s).collect::<Vec<_>>();
+    assert!(after.iter().all(|t| t.dac == 0 && t.safety == SafetyState::Disarmed));
+}
+
+#[test]
+fn switching_controllers_is_bumpless() {
+    // At the switch tick the command is exactly what the new controller's QP asks for the
+    // same estimate: no transient from the old controller.
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = "[[step]]\nat = 0.1\narm = true\n[[step]]\nat = 1.0\ncontroller = \"cbf-clf-qp\"\n";
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(1.2, script), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 14);
+    engine.add_tap(Box::new(tap));
+    engine.run().expect("runs");
+    let ticks = ticks(&drain(&rx));
+    let switch = &ticks[1000];
+    assert_eq!(switch.report.controller, ControllerKind::CbfClfQp);
+    let mut fresh = profile.with_kind(ControllerKind::CbfClfQp).controller().expect("builds");
+    let r = fresh.step(&[switch.x_m[0], switch.v_m_s[0]], 1e-3);
+    assert_eq!(r.u[0].to_bits(), switch.report.u[0].to_bits(), "u at the switch = the new QP's u");
+}
+
+// ---------------------------------------------------------------- a rig that misbehaves
+
+#[derive(Clone, Default)]
+struct Log(Arc<Mutex<Vec<(u32, Command)>>>);
+
+/// A rig-paced backend: `answers` samples, then silence (or a panic).
+struct FlakyRig {
+    log: Log,
+    answers: u32,
+    panic_at: Option<u32>,
+    clock: ManualClock,
+    n: u32,
+    recvs: u32,
+}
+
+impl Backend for FlakyRig {
+    fn describe(&self) -> String {
+        "flaky test rig".into()
+    }
+    fn pacing(&self) -> BackendPacing {
+        BackendPacing::Rig
+    }
+    fn recv(&mut self, _deadline: Instant) -> Result<Option<Sample>, LinkError> {
+        self.recvs += 1;
+        if Some(self.n) == self.panic_at {
+            panic!("injected panic in the control thread");
+        }
+        if self.n >= self.answers {
+            return Ok(None);
+        }
+        self.clock.advance(Duration::from_millis(1));
+        self.n += 1;
+        Ok(Some(Sample { seq: self.n, t_us: u64::from(self.n) * 1000, counts: [0; 3], channels: 1, status: 0 }))
+    }
+    fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
+        self.log.0.lock().expect("log").push((self.recvs, *cmd));
+        Ok(())
+    }
+}
+
+fn flaky_engine(answers: u32, panic_at: Option<u32>, script: &str) -> (Engine, Log) {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let clock = ManualClock::default();
+    let log = Log::default();
+    let backend = FlakyRig { log: log.clone(), answers, panic_at, clock: clock.clone(), n: 0, recvs: 0 };
+    let (engine, _) =
+        Engine::new(Box::new(backend), Box::new(clock), &rig, &profile, opts(1.0, script)).expect("engine");
+    (engine, log)
+}
+
+#[test]
+fn a_rig_that_stops_answering_gets_a_zero_command_within_three_periods() {
+    let (engine, log) = flaky_engine(300, None, "[[step]]\nat = 0.05\narm = true\n");
+    let summary = engine.run().expect("runs");
+    let log = log.0.lock().expect("log").clone();
+    let last_answer = log.iter().filter(|(_, c)| c.seq == 300 && c.armed).map(|(r, _)| *r).max().expect("answered 300");
+    assert!(log.iter().any(|(_, c)| c.seq == 300 && c.armed && c.dac != 0), "driving before the silence");
+    let first_zero =
+        log.iter().find(|(r, c)| *r > last_answer && !c.armed && c.dac == 0).map(|(r, _)| *r).expect("a zero command");
+    assert!(first_zero - last_answer <= 3, "zero command {} periods after the last sample", first_zero - last_answer);
+    assert!(summary.events.iter().any(|e| e.kind == EventKind::WatchdogTrip));
+}
+
+#[test]
+fn a_panic_in_the_control_thread_sends_a_zero_command() {
+    let (engine, log) = flaky_engine(1000, Some(200), "[[step]]\nat = 0.01\narm = true\n");
+    let err = engine.run().expect_err("the panic is reported");
+    assert!(err.to_string().contains("injected panic"), "{err}");
+    let log = log.0.lock().expect("log").clone();
+    assert!(log.iter().any(|(_, c)| c.armed && c.dac != 0), "it was driving");
+    let (_, last) = log.last().expect("commands");
+    assert!(!last.armed && last.dac == 0, "last command must be zero, got {last:?}");
+}
