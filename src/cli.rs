@@ -128,7 +128,7 @@ pub struct Fig7Args {
     /// Length of each run [s].
     #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
-    /// Write one recording per run into this directory (CSV until MCAP recording lands).
+    /// Write one MCAP recording per run into this directory.
     #[arg(long)]
     pub record: Option<PathBuf>,
     /// Print one JSON object instead of the table.
@@ -204,23 +204,12 @@ fn experiment_fig7(args: Fig7Args) -> Result<()> {
     if let Some(dir) = &args.record {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let failures = std::sync::Mutex::new(Vec::new());
-    let write = |case: usize, profile: &Profile, ticks: &[cartlab::experiment::closed_loop::TickRow]| {
-        if let Some(dir) = &args.record {
-            let path = dir.join(format!("fig7-case{case}-{}.csv", profile.settings.kind.name()));
-            if let Err(e) = cartlab::experiment::csv::write_ticks(&path, ticks) {
-                failures.lock().unwrap_or_else(|p| p.into_inner()).push(format!("{}: {e}", path.display()));
-            }
-        }
-    };
-    let report = fig7::run_fig7(args.rate, args.duration, Some(&write))?;
+    let report = fig7::run_fig7(args.rate, args.duration, args.record.as_deref())?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", report.table());
     }
-    let failures = failures.into_inner().unwrap_or_else(|p| p.into_inner());
-    anyhow::ensure!(failures.is_empty(), "could not write recordings: {}", failures.join("; "));
     Ok(())
 }
 

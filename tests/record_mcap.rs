@@ -19,6 +19,7 @@ use cartlab::record::{
     EventKind, EventRecord, IntentSource, ParamRecord, RecordError, RecordMsg, Recorder, RecorderOptions, SafetyState,
     SessionInfo, StatsRecord, TickRecord, Topic, TopicFilter, Truth, export_csv, info, read_recording, tick_messages,
 };
+use cartlab::record::{InfoOptions, InfoReport, info_with};
 
 // ---- allocation counting on the current thread only (other tests run in parallel) ----
 
@@ -338,11 +339,18 @@ fn info_reports_counts_duration_travel_and_the_planted_violation() {
     let last = VIOLATION.end - 1;
     assert_eq!(tr.max_x1_tick, last);
     assert_eq!(tr.max_x1_m, x1_of(last));
-    assert_eq!(tr.x_max_at_max_m, Some(X_MAX));
+    assert_eq!(tr.x_max_at_max_m, X_MAX);
+    assert_eq!((tr.x_max_min_m, tr.x_max_max_m), (Some(X_MAX), Some(X_MAX)));
+    assert_eq!(tr.joined_ticks, N_TICKS);
     assert_eq!(tr.violation_samples, VIOLATION.end - VIOLATION.start, "sub-count excursions are not violations");
     assert!((tr.violation_time_s - 10.0 * 1e-3).abs() < 1e-9, "{}", tr.violation_time_s);
     assert_eq!(tr.first_violation_t_s, Some(VIOLATION.start as f64 * 1e-3));
     assert!((tr.worst_excess_m.unwrap() - 5.9 * ENCODER_COUNT_M).abs() < 1e-15);
+
+    // Every tick came from the writer's digests; none had to be decoded.
+    assert_eq!(rep.method.ticks_from_digests, N_TICKS);
+    assert_eq!(rep.method.ticks_decoded, 0);
+    assert_same_info(&rep, &info_with(path, &InfoOptions { use_digests: false }).unwrap());
 
     let text = rep.text();
     for needle in ["complete", "/control/tick", "robust-cbf-clf-qp", "10 samples", "travel-limit"] {
@@ -350,6 +358,24 @@ fn info_reports_counts_duration_travel_and_the_planted_violation() {
     }
     let _json = serde_json::to_string(&rep).unwrap();
     eprintln!("info on {} ticks: {:?}", N_TICKS, elapsed);
+}
+
+/// The digest path and the decode path agree (up to the order float sums were taken in).
+fn assert_same_info(fast: &InfoReport, slow: &InfoReport) {
+    assert_eq!(slow.method.ticks_from_digests, 0);
+    assert_eq!(fast.method.ticks_from_digests + fast.method.ticks_decoded, slow.method.ticks_decoded);
+    let (mut a, mut b) = (fast.clone(), slow.clone());
+    let (ta, tb) = (a.travel.take(), b.travel.take());
+    a.method = b.method.clone();
+    assert_eq!(a, b);
+    match (ta, tb) {
+        (Some(mut x), Some(mut y)) => {
+            assert!((x.violation_time_s - y.violation_time_s).abs() < 1e-12, "{x:?} vs {y:?}");
+            x.violation_time_s = y.violation_time_s;
+            assert_eq!(x, y);
+        }
+        (x, y) => assert_eq!(x, y),
+    }
 }
 
 // ---- (c) a truncated copy ----
@@ -385,10 +411,12 @@ fn a_truncated_copy_recovers_every_complete_chunk() {
     for m in &r.truth {
         assert_eq!(Some(m), tick_messages(&w.ticks[m.tick as usize]).truth.as_ref());
     }
-    // info works on it too and says it is incomplete.
+    // info works on it too, says it is incomplete, and decodes what no digest covers.
     let rep = info(&cut_path).unwrap();
     assert!(!rep.recovery.complete);
     assert!(rep.text().contains("INCOMPLETE"));
+    assert_eq!(rep.method.ticks_from_digests + rep.method.ticks_decoded, r.ticks.len() as u64);
+    assert_same_info(&rep, &info_with(&cut_path, &InfoOptions { use_digests: false }).unwrap());
     eprintln!("cut at 60 %: {rec:?}");
 }
 
@@ -403,6 +431,8 @@ fn every_cut_point_reads_cleanly_and_recovery_grows_with_the_length() {
         std::fs::write(&cut_path, &bytes[..cut]).unwrap();
         let r = read_recording(&cut_path, &TopicFilter::all()).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
         assert!(r.recovery.messages_recovered >= last, "cut at {cut}");
+        let fast = info(&cut_path).unwrap_or_else(|e| panic!("info, cut at {cut}: {e}"));
+        assert_same_info(&fast, &info_with(&cut_path, &InfoOptions { use_digests: false }).unwrap());
         assert_eq!(r.recovery.complete, pct == 100, "cut at {cut}: {:?}", r.recovery);
         last = r.recovery.messages_recovered;
     }
@@ -818,8 +848,17 @@ fn bench_long_recording() {
     );
     let t0 = Instant::now();
     let rep = info(&path).unwrap();
-    eprintln!("info: {:?}", t0.elapsed());
+    eprintln!("info: {:?} ({:?})", t0.elapsed(), rep.method);
     assert_eq!(rep.topics.iter().find(|t| t.topic == "/control/tick").unwrap().messages, n);
+    // A cut copy: the digests cover all but the tail.
+    let cut = scratch("bench-cut.mcap");
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() * 9 / 10]).unwrap();
+    drop(bytes);
+    let t0 = Instant::now();
+    let rep = info(&cut).unwrap();
+    eprintln!("info on a 90 % cut: {:?} ({:?})", t0.elapsed(), rep.method);
+    let _ = std::fs::remove_file(&cut);
     let t0 = Instant::now();
     let r = read_recording(&path, &TopicFilter::only(&[Topic::Tick])).unwrap();
     eprintln!("read_recording(/control/tick): {:?} for {} ticks", t0.elapsed(), r.ticks.len());

@@ -3,9 +3,10 @@
 mod common;
 
 use cartlab::control::ControllerKind;
-use cartlab::experiment::closed_loop::{TickRow, run};
+use cartlab::experiment::closed_loop::run;
 use cartlab::experiment::fig7::{profiles, run_fig7};
 use cartlab::experiment::sweep::run_sweep;
+use cartlab::record::TickRecord;
 use cartlab::rig::Rig;
 
 #[test]
@@ -39,11 +40,11 @@ fn fig7_robust_is_safe_everywhere_and_nominal_fails_in_cases_2_to_6() {
     }
 }
 
-fn trajectory(case: usize, kind: usize) -> Vec<TickRow> {
+fn trajectory(case: usize, kind: usize) -> Vec<TickRecord> {
     let rig = Rig::sim_case(case).expect("case");
     let p = &profiles().expect("profiles")[kind];
     let mut ticks = Vec::new();
-    run(&rig, p, 1000.0, 3.0, |t| ticks.push(*t)).expect("runs");
+    run(&rig, p, 1000.0, 3.0, None, |t| ticks.push(*t)).expect("runs");
     ticks
 }
 
@@ -55,8 +56,9 @@ fn same_seed_gives_bit_identical_trajectories() {
         let b = trajectory(case, 1);
         assert_eq!(a.len(), b.len());
         for (x, y) in a.iter().zip(&b) {
-            assert_eq!(x.x1_true_m.to_bits(), y.x1_true_m.to_bits());
-            assert_eq!(x.v1_true_m_s.to_bits(), y.v1_true_m_s.to_bits());
+            let (tx, ty) = (x.truth.expect("truth"), y.truth.expect("truth"));
+            assert_eq!(tx.x_m[0].to_bits(), ty.x_m[0].to_bits());
+            assert_eq!(tx.v_m_s[0].to_bits(), ty.v_m_s[0].to_bits());
             assert_eq!(x.report.u[0].to_bits(), y.report.u[0].to_bits());
             assert_eq!(x.dac, y.dac);
         }
@@ -68,9 +70,9 @@ fn same_seed_gives_bit_identical_trajectories() {
     }
     let p = &profiles().expect("profiles")[1];
     let mut other = Vec::new();
-    run(&rig, p, 1000.0, 3.0, |t| other.push(t.x1_true_m)).expect("runs");
+    run(&rig, p, 1000.0, 3.0, None, |t| other.push(t.truth.expect("truth").x_m[0])).expect("runs");
     let base = trajectory(5, 1);
-    assert!(base.iter().zip(&other).any(|(a, b)| a.x1_true_m != *b));
+    assert!(base.iter().zip(&other).any(|(a, b)| a.truth.expect("truth").x_m[0] != *b));
 }
 
 #[test]

@@ -1,39 +1,27 @@
-//! A headless closed loop of a profile's controller on a simulated rig, lock-step as fast as
-//! the machine goes: sample → estimator → controller → DAC code → plant. Produces the
-//! figures of one Fig. 7 row and, optionally, every tick for a recording.
+//! A headless closed loop of a profile's controller on a simulated rig: the engine in
+//! lock-step (as fast as the machine goes), armed from the first tick, from rest at 0.
+//! Produces the figures of one Fig. 7 row and, optionally, a recording.
 
-use std::time::Instant;
+use std::path::Path;
 
 use serde::Serialize;
 use thiserror::Error;
 
 use crate::config::Profile;
-use crate::control::{ControlError, ControllerKind, TickReport};
-use crate::estimator::Estimator;
-use crate::plant::PlantError;
+use crate::control::ControllerKind;
+use crate::engine::clock::RealClock;
+use crate::engine::{ChannelTap, EngineError, EngineOptions, Intent, LoopMode, Script, sim_engine};
+use crate::record::{RecordError, RecordMsg, Recorder, SessionInfo, TickRecord};
 use crate::rig::Rig;
-use crate::sim::SimRig;
 
 #[derive(Debug, Error)]
 pub enum RunError {
-    #[error("controller: {0}")]
-    Control(#[from] ControlError),
-    #[error("simulated plant: {0}")]
-    Plant(#[from] PlantError),
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    #[error(transparent)]
+    Record(#[from] RecordError),
     #[error("rig `{0}` is not a simulated rig")]
     NotSimulated(String),
-}
-
-/// What one tick looked like, for recordings.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct TickRow {
-    pub t_s: f64,
-    pub x1_true_m: f64,
-    pub v1_true_m_s: f64,
-    pub x1_est_m: f64,
-    pub v1_est_m_s: f64,
-    pub dac: i32,
-    pub report: TickReport,
 }
 
 /// The figures of one run (a row of `cartlab experiment fig7`).
@@ -58,23 +46,57 @@ pub struct RunMetrics {
     pub violated: bool,
 }
 
-/// Runs `profile` on the simulated `rig` for `duration_s` at `rate_hz`, from rest at 0.
+/// Runs `profile` on the simulated `rig` for `duration_s` at `rate_hz`; `on_tick` sees every
+/// tick afterwards; `record` writes the run to an MCAP file.
 pub fn run(
     rig: &Rig,
     profile: &Profile,
     rate_hz: f64,
     duration_s: f64,
-    mut on_tick: impl FnMut(&TickRow),
+    record: Option<&Path>,
+    mut on_tick: impl FnMut(&TickRecord),
 ) -> Result<RunMetrics, RunError> {
     if rig.sim.is_none() {
         return Err(RunError::NotSimulated(rig.name.clone()));
     }
-    let mut sim = SimRig::new(rig)?;
-    let mut est = Estimator::new(rig.conv, rig.velocity_cutoff_hz);
-    let mut ctl = profile.controller()?;
-    let dt = 1.0 / rate_hz;
     let ticks = (duration_s * rate_hz).round() as usize;
+    let opts = EngineOptions {
+        rate_hz,
+        mode: LoopMode::LockStep,
+        duration_s: Some(duration_s),
+        script: Script { steps: vec![(0.0, Intent::Arm)] },
+        realtime_priority: false,
+    };
+    let (mut engine, _handle) = sim_engine(rig, profile, opts, Box::new(RealClock))?;
+    // Room for every tick plus the intents, events and stats: nothing may be dropped here.
+    let (tap, rx, dropped) = ChannelTap::new(ticks + 1024);
+    engine.add_tap(Box::new(tap));
+    let recorder = match record {
+        Some(path) => {
+            let info = SessionInfo {
+                rig_name: rig.name.clone(),
+                rig_source: rig.source.display().to_string(),
+                backend: "Sim".into(),
+                profile_source: profile.source.display().to_string(),
+                profile: format!("{:#?}", profile.settings),
+                cartlab_version: env!("CARGO_PKG_VERSION").into(),
+                rate_hz,
+                start_unix_ns: 0,
+            };
+            let r = Recorder::create(path, &info, ticks + 1024)?;
+            engine.add_tap(Box::new(r.tap()));
+            Some(r)
+        }
+        None => None,
+    };
+    let summary = engine.run()?;
+    if let Some(r) = recorder {
+        r.finish()?;
+    }
+    debug_assert_eq!(dropped.load(std::sync::atomic::Ordering::Relaxed), 0);
+
     let one_count_m = 1.0 / rig.conv.counts_per_m[0];
+    let dt = 1.0 / rate_hz;
     let last2_from = ticks.saturating_sub((2.0 * rate_hz).round() as usize);
     let mut m = RunMetrics {
         rig: rig.name.clone(),
@@ -88,21 +110,15 @@ pub fn run(
         max_abs_u_n: 0.0,
         mean_delta: 0.0,
         infeasible_ticks: 0,
-        step_p99_us: 0.0,
+        step_p99_us: summary.step_p99_us,
         violated: false,
     };
-    let mut step_us = Vec::with_capacity(ticks);
-    let mut sum_last2 = 0.0;
-    for k in 0..ticks {
-        let sample = sim.sample(&rig.conv.sign);
-        let t0 = Instant::now();
-        let e = est.update(&sample.counts[..sample.channels as usize], if k == 0 { 0.0 } else { dt });
-        let r = ctl.step(&[e.x_m[0], e.v_m_s[0]], dt);
-        let dac = rig.conv.force_to_dac(r.u[0]);
-        step_us.push(t0.elapsed().as_secs_f64() * 1e6);
-        sim.apply(dac, dt);
-
-        let x1 = sim.plant().positions_m()[0];
+    let (mut n, mut sum_last2, mut n_last2) = (0usize, 0.0, 0usize);
+    for msg in rx.try_iter() {
+        let RecordMsg::Tick(t) = msg else { continue };
+        // The engine reads the truth after the tick's command was applied: the true state
+        // at the end of the tick.
+        let x1 = t.truth.map(|tr| tr.x_m[0]).unwrap_or(t.x_m[0]);
         m.max_x1_m = m.max_x1_m.max(x1);
         if x1 > profile.x_max {
             m.time_above_s += dt;
@@ -111,25 +127,17 @@ pub fn run(
         if x1 > profile.x_max + one_count_m {
             m.violated = true;
         }
-        if k >= last2_from {
+        if t.tick as usize >= last2_from {
             sum_last2 += x1;
+            n_last2 += 1;
         }
-        m.max_abs_u_n = m.max_abs_u_n.max(r.u[0].abs());
-        m.mean_delta += r.delta_slack;
-        m.infeasible_ticks += usize::from(r.fallback);
-        on_tick(&TickRow {
-            t_s: (k + 1) as f64 * dt,
-            x1_true_m: x1,
-            v1_true_m_s: sim.plant().velocities_m_s()[0],
-            x1_est_m: e.x_m[0],
-            v1_est_m_s: e.v_m_s[0],
-            dac,
-            report: r,
-        });
+        m.max_abs_u_n = m.max_abs_u_n.max(t.report.u[0].abs());
+        m.mean_delta += t.report.delta_slack;
+        m.infeasible_ticks += usize::from(t.report.fallback);
+        n += 1;
+        on_tick(&t);
     }
-    m.mean_delta /= ticks.max(1) as f64;
-    m.mean_x1_last2s_m = sum_last2 / (ticks - last2_from).max(1) as f64;
-    step_us.sort_by(f64::total_cmp);
-    m.step_p99_us = step_us.get(((step_us.len().max(1) - 1) as f64 * 0.99).round() as usize).copied().unwrap_or(0.0);
+    m.mean_delta /= n.max(1) as f64;
+    m.mean_x1_last2s_m = sum_last2 / n_last2.max(1) as f64;
     Ok(m)
 }

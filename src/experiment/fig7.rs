@@ -7,7 +7,7 @@ use std::path::Path;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::closed_loop::{RunError, RunMetrics, TickRow, run};
+use super::closed_loop::{RunError, RunMetrics, run};
 use crate::config::Profile;
 use crate::config::profile::NOMINAL_PROFILE_TOML;
 use crate::rig::Rig;
@@ -30,11 +30,9 @@ pub fn profiles() -> Result<[Profile; 2], crate::config::ConfigError> {
     Ok([Profile::parse(Path::new("embedded:cbf-clf-qp.toml"), NOMINAL_PROFILE_TOML)?, Profile::embedded_default()?])
 }
 
-/// Receives every tick of one run: (case, profile, ticks).
-pub type RecordFn<'a> = &'a (dyn Fn(usize, &Profile, &[TickRow]) + Sync);
-
-/// Runs the 12 runs (in parallel). `record` receives every tick of every run.
-pub fn run_fig7(rate_hz: Option<f64>, duration_s: f64, record: Option<RecordFn>) -> Result<Fig7Report, Fig7Error> {
+/// Runs the 12 runs (in parallel); with `record_dir`, one MCAP recording per run
+/// (`fig7-case<N>-<controller>.mcap`).
+pub fn run_fig7(rate_hz: Option<f64>, duration_s: f64, record_dir: Option<&Path>) -> Result<Fig7Report, Fig7Error> {
     let profiles = profiles()?;
     let jobs: Vec<(usize, &Profile)> = (1..=6).flat_map(|case| profiles.iter().map(move |p| (case, p))).collect();
     let rows = jobs
@@ -42,15 +40,8 @@ pub fn run_fig7(rate_hz: Option<f64>, duration_s: f64, record: Option<RecordFn>)
         .map(|&(case, profile)| {
             let rig = Rig::sim_case(case)?;
             let rate = rate_hz.unwrap_or(profile.loop_rate_hz);
-            let mut ticks = Vec::new();
-            let metrics = run(&rig, profile, rate, duration_s, |t| {
-                if record.is_some() {
-                    ticks.push(*t);
-                }
-            })?;
-            if let Some(rec) = record {
-                rec(case, profile, &ticks);
-            }
+            let path = record_dir.map(|d| d.join(format!("fig7-case{case}-{}.mcap", profile.settings.kind.name())));
+            let metrics = run(&rig, profile, rate, duration_s, path.as_deref(), |_| {})?;
             Ok(Fig7Row { case, metrics })
         })
         .collect::<Result<Vec<_>, Fig7Error>>()?;

@@ -2,6 +2,5 @@
 
 pub mod bench;
 pub mod closed_loop;
-pub mod csv;
 pub mod fig7;
 pub mod sweep;

@@ -108,8 +108,8 @@ pub fn run_sweep(runs: usize, seed: u64, duration_s: f64, progress: bool) -> Res
         .into_par_iter()
         .map(|i| {
             let (draw, rig) = draw_rig(seed, i)?;
-            let n = run(&rig, &nominal, nominal.loop_rate_hz, duration_s, |_| {})?;
-            let r = run(&rig, &robust, robust.loop_rate_hz, duration_s, |_| {})?;
+            let n = run(&rig, &nominal, nominal.loop_rate_hz, duration_s, None, |_| {})?;
+            let r = run(&rig, &robust, robust.loop_rate_hz, duration_s, None, |_| {})?;
             let finished = done.fetch_add(1, Ordering::Relaxed) + 1;
             if show {
                 eprint!("\rsweep: {finished}/{runs} runs");

@@ -39,8 +39,8 @@ pub struct ExportSummary {
 /// An existing output file is an error naming it, raised before anything is written.
 pub fn export_csv(path: &Path, out: &Path, topics: &[String], merged: bool) -> Result<ExportSummary, RecordError> {
     let requested: Vec<Topic> = topics.iter().map(|t| t.parse()).collect::<Result<_, _>>()?;
-    let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
-    let index = Index::build(path, &bytes)?;
+    let bytes = super::mmap::FileBytes::open(path)?;
+    let index = Index::build(path, bytes.as_slice())?;
     if merged {
         let joinable = [Topic::Tick, Topic::State, Topic::Truth];
         if let Some(t) = requested.iter().find(|t| !joinable.contains(t)) {

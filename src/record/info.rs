@@ -1,7 +1,11 @@
-//! `cartlab info`: what a recording holds, in one pass that decodes only what it reports —
-//! `/control/tick` (time, controller, `x_max`) and `/sim/truth` (or `/cart/state` when there
-//! is no truth) through a field scanner, the small topics in full. `/cart/sample` is only
-//! counted, from the message indexes.
+//! `cartlab info`: what a recording holds, without decompressing its millions of ticks.
+//!
+//! Counts and rates come from the message indexes; controllers, `max x1` against `x_max`
+//! and the violations from the writer's tick digests ([`super::digest`]), merged. Ticks no
+//! digest covers — the tail of a cut file, or a file written without digests — are decoded
+//! (`/control/tick`, `/sim/truth`, `/cart/state`, through a field scanner) and accumulated
+//! by the same code. `/control/params` and `/events` are small and decoded in full;
+//! `/cart/sample` is only counted.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -9,14 +13,29 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::convert::Topic;
+use super::digest::{Accumulator, TickDigest, TickFacts};
 use super::error::RecordError;
+use super::mmap::FileBytes;
 use super::reader::{Index, Recovery, TopicFilter};
 use super::types::topics::{StateMsg, TickMsg, TruthMsg};
 use super::types::{EventRecord, ParamRecord, SessionInfo};
 use crate::control::ControllerKind;
 
-/// One encoder count of the rig [m]: an excursion past `x_max` by less is quantisation.
-pub const ENCODER_COUNT_M: f64 = 1.0 / 226_628.9;
+pub use super::digest::ENCODER_COUNT_M;
+
+/// How `info` reads a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InfoOptions {
+    /// Use the writer's tick digests where they cover the ticks (fast); `false` decodes
+    /// every tick (slow on long recordings; the reference the digests are tested against).
+    pub use_digests: bool,
+}
+
+impl Default for InfoOptions {
+    fn default() -> Self {
+        InfoOptions { use_digests: true }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TopicInfo {
@@ -40,13 +59,14 @@ pub struct ControllerUse {
 /// The travel limit: the largest `x1` against `x_max`, and the excursions past it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TravelInfo {
-    /// Where `x1` came from: `/sim/truth`, else `/cart/state`.
+    /// Where `x1` came from: `/sim/truth`, `/cart/state`, or both (truth where a tick has
+    /// one, else the estimate).
     pub x1_source: String,
     pub max_x1_m: f64,
     pub max_x1_t_s: f64,
     pub max_x1_tick: u64,
-    /// `x_max` in force at that tick (`None` if that tick has no `/control/tick`).
-    pub x_max_at_max_m: Option<f64>,
+    /// `x_max` in force at that tick.
+    pub x_max_at_max_m: f64,
     /// Range of `x_max` over the recording.
     pub x_max_min_m: Option<f64>,
     pub x_max_max_m: Option<f64>,
@@ -54,13 +74,21 @@ pub struct TravelInfo {
     pub tolerance_m: f64,
     /// Ticks with `x1 − x_max > tolerance`.
     pub violation_samples: u64,
-    /// Their total duration (each lasts until the next tick).
+    /// Their total duration (each counts the interval since the previous tick).
     pub violation_time_s: f64,
     pub first_violation_t_s: Option<f64>,
-    /// Largest `x1 − x_max` over the joined ticks.
+    /// Largest `x1 − x_max`.
     pub worst_excess_m: Option<f64>,
-    /// Ticks with both an `x1` and an `x_max`.
+    /// Ticks with an `x1`.
     pub joined_ticks: u64,
+}
+
+/// How the tick figures were obtained.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct InfoMethod {
+    pub digests: u64,
+    pub ticks_from_digests: u64,
+    pub ticks_decoded: u64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -73,14 +101,16 @@ pub struct InfoReport {
     pub controllers: Vec<ControllerUse>,
     pub events: Vec<EventRecord>,
     pub travel: Option<TravelInfo>,
+    pub method: InfoMethod,
     pub recovery: Recovery,
 }
 
-/// What `info` keeps of a tick.
+/// What `info` keeps of a decoded tick.
 #[derive(Debug, Clone, Copy)]
 struct TickLite {
     tick: u64,
     t_s: f64,
+    log_time_ns: u64,
     x_max_m: f64,
     controller: ControllerKind,
 }
@@ -88,8 +118,9 @@ struct TickLite {
 #[derive(Default)]
 struct Acc {
     ticks: Vec<TickLite>,
-    /// (tick, t_s, x1) from truth or state.
-    x1: Vec<(u64, f64, f64)>,
+    /// (tick, x1) from the truth and from the estimate.
+    truth: Vec<(u64, f64)>,
+    state: Vec<(u64, f64)>,
     params: Vec<ParamRecord>,
     events: Vec<EventRecord>,
 }
@@ -130,11 +161,12 @@ fn parse_controller(raw: &[u8]) -> Option<ControllerKind> {
     ControllerKind::ALL.into_iter().find(|k| k.name() == s)
 }
 
-fn tick_lite(json: &[u8]) -> Result<TickLite, String> {
+fn tick_lite(json: &[u8], log_time_ns: u64) -> Result<TickLite, String> {
     let fast = || {
         Some(TickLite {
             tick: parse_u64(raw_field(json, b"tick")?)?,
             t_s: parse_f64(raw_field(json, b"t_s")?)?,
+            log_time_ns,
             x_max_m: parse_f64(raw_field(json, b"x_max_m")?)?,
             controller: parse_controller(raw_field(json, b"controller")?)?,
         })
@@ -144,45 +176,82 @@ fn tick_lite(json: &[u8]) -> Result<TickLite, String> {
         // Not laid out as our writer lays it out: decode it properly.
         None => {
             let m: TickMsg = serde_json::from_slice(json).map_err(|e| e.to_string())?;
-            Ok(TickLite { tick: m.tick, t_s: m.t_s, x_max_m: m.x_max_m, controller: m.controller })
+            Ok(TickLite { tick: m.tick, t_s: m.t_s, log_time_ns, x_max_m: m.x_max_m, controller: m.controller })
         }
     }
 }
 
-/// (tick, t_s, x_m[0]) of a truth or state message.
-fn x1_lite(json: &[u8], topic: Topic) -> Result<(u64, f64, f64), String> {
+/// (tick, x_m[0]) of a truth or state message (`None` for an empty `x_m`).
+fn x1_lite(json: &[u8], topic: Topic) -> Result<Option<(u64, f64)>, String> {
     let fast = || {
-        let x = raw_field(json, b"x_m")?;
-        let first = x.strip_prefix(b"[")?;
-        Some((parse_u64(raw_field(json, b"tick")?)?, parse_f64(raw_field(json, b"t_s")?)?, parse_f64(first)?))
+        let x = raw_field(json, b"x_m")?.strip_prefix(b"[")?;
+        let tick = parse_u64(raw_field(json, b"tick")?)?;
+        if x.is_empty() { Some(None) } else { Some(Some((tick, parse_f64(x)?))) }
     };
     match fast() {
         Some(v) => Ok(v),
         None => {
-            let (tick, t_s, x) = if topic == Topic::Truth {
+            let (tick, x) = if topic == Topic::Truth {
                 let m: TruthMsg = serde_json::from_slice(json).map_err(|e| e.to_string())?;
-                (m.tick, m.t_s, m.x_m)
+                (m.tick, m.x_m)
             } else {
                 let m: StateMsg = serde_json::from_slice(json).map_err(|e| e.to_string())?;
-                (m.tick, m.t_s, m.x_m)
+                (m.tick, m.x_m)
             };
-            Ok((tick, t_s, x.first().copied().unwrap_or(f64::NAN)))
+            Ok(x.first().map(|&x1| (tick, x1)))
         }
     }
 }
 
-/// Reads what `info` reports from `path` (complete or truncated).
+/// Log-time intervals the digests cover, merged and sorted.
+struct Coverage(Vec<(u64, u64)>);
+
+impl Coverage {
+    fn new(digests: &[TickDigest]) -> Coverage {
+        let mut v: Vec<(u64, u64)> =
+            digests.iter().filter_map(|d| Some((d.first_log_time_ns?, d.last_log_time_ns?))).collect();
+        v.sort_unstable();
+        let mut merged: Vec<(u64, u64)> = Vec::with_capacity(v.len());
+        for (a, b) in v {
+            match merged.last_mut() {
+                Some(last) if a <= last.1 => last.1 = last.1.max(b),
+                _ => merged.push((a, b)),
+            }
+        }
+        Coverage(merged)
+    }
+
+    /// Whether `[a, b]` lies inside one covered interval.
+    fn covers(&self, a: u64, b: u64) -> bool {
+        let i = self.0.partition_point(|iv| iv.0 <= a);
+        i > 0 && self.0[i - 1].1 >= b
+    }
+}
+
+/// Reads what `info` reports from `path` (complete or truncated), using the digests.
 pub fn info(path: &Path) -> Result<InfoReport, RecordError> {
-    let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
-    let index = Index::build(path, &bytes)?;
+    info_with(path, &InfoOptions::default())
+}
+
+/// [`info`] with options.
+pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordError> {
+    let bytes = FileBytes::open(path)?;
+    let index = Index::build(path, bytes.as_slice())?;
     let counts = index.topic_counts();
-    let count = |t: Topic| counts.iter().find(|c| c.topic == t.name()).map_or(0, |c| c.messages);
-    let x1_topic = if count(Topic::Truth) > 0 { Topic::Truth } else { Topic::State };
-    let filter = TopicFilter::only(&[Topic::Tick, x1_topic, Topic::Params, Topic::Events]);
-    let (parts, notes) = index.decode(&filter, |acc: &mut Acc, topic, _t, json| {
+    let digests: &[TickDigest] = if opts.use_digests { &index.digests } else { &[] };
+    let coverage = Coverage::new(digests);
+    let per_tick = |t: Topic| matches!(t, Topic::Tick | Topic::Truth | Topic::State);
+    let units = index
+        .units_where(|t, a, b| matches!(t, Topic::Params | Topic::Events) || (per_tick(t) && !coverage.covers(a, b)));
+    let filter = TopicFilter::only(&[Topic::Tick, Topic::Truth, Topic::State, Topic::Params, Topic::Events]);
+    let (parts, notes) = index.decode_units(&units, &filter, |acc: &mut Acc, topic, log_time, json| {
+        if per_tick(topic) && coverage.covers(log_time, log_time) {
+            return Ok(());
+        }
         match topic {
-            Topic::Tick => acc.ticks.push(tick_lite(json)?),
-            Topic::Truth | Topic::State => acc.x1.push(x1_lite(json, topic)?),
+            Topic::Tick => acc.ticks.push(tick_lite(json, log_time)?),
+            Topic::Truth => acc.truth.extend(x1_lite(json, topic)?),
+            Topic::State => acc.state.extend(x1_lite(json, topic)?),
             Topic::Params => acc.params.push(serde_json::from_slice(json).map_err(|e| e.to_string())?),
             Topic::Events => acc.events.push(serde_json::from_slice(json).map_err(|e| e.to_string())?),
             Topic::Sample | Topic::Stats => {}
@@ -192,10 +261,20 @@ pub fn info(path: &Path) -> Result<InfoReport, RecordError> {
     let mut all = Acc::default();
     for mut p in parts {
         all.ticks.append(&mut p.ticks);
-        all.x1.append(&mut p.x1);
+        all.truth.append(&mut p.truth);
+        all.state.append(&mut p.state);
         all.params.append(&mut p.params);
         all.events.append(&mut p.events);
     }
+
+    let rate_hz = index.session.as_ref().map_or(f64::NAN, |s| s.rate_hz);
+    let decoded = digest_decoded(&mut all, digests, rate_hz);
+    let mut total = TickDigest::default();
+    for d in digests {
+        total.merge(d);
+    }
+    let ticks_from_digests = total.ticks;
+    total.merge(&decoded);
 
     let first = counts.iter().filter_map(|c| c.first_log_time_ns).min();
     let last = counts.iter().filter_map(|c| c.last_log_time_ns).max();
@@ -215,113 +294,110 @@ pub fn info(path: &Path) -> Result<InfoReport, RecordError> {
             TopicInfo { topic: c.topic.clone(), messages: c.messages, rate_hz }
         })
         .collect();
-
-    let rate_hz = index.session.as_ref().map(|s| s.rate_hz).filter(|r| r.is_finite() && *r > 0.0);
-    let controllers = controllers_used(&all.ticks, &all.params);
-    let travel = travel(&mut all.ticks, &mut all.x1, x1_topic, rate_hz);
     all.events.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     Ok(InfoReport {
         path: path.display().to_string(),
         session: index.session.clone(),
         duration_s,
         topics,
-        controllers,
+        controllers: controllers_used(&total, &all.params),
         events: all.events,
-        travel,
+        travel: travel(&total),
+        method: InfoMethod { digests: digests.len() as u64, ticks_from_digests, ticks_decoded: decoded.ticks },
         recovery: index.recovery(&notes),
     })
 }
 
-fn controllers_used(ticks: &[TickLite], params: &[ParamRecord]) -> Vec<ControllerUse> {
-    let mut uses: Vec<ControllerUse> = Vec::new();
-    let entry = |uses: &mut Vec<ControllerUse>, k: ControllerKind| -> usize {
-        match uses.iter().position(|u| u.controller == k) {
-            Some(i) => i,
-            None => {
-                uses.push(ControllerUse { controller: k, ticks: 0, first_t_s: None, last_t_s: None, in_params: false });
-                uses.len() - 1
-            }
-        }
-    };
-    for t in ticks {
-        let i = entry(&mut uses, t.controller);
-        let u = &mut uses[i];
-        u.ticks += 1;
-        u.first_t_s = Some(u.first_t_s.map_or(t.t_s, |f| f.min(t.t_s)));
-        u.last_t_s = Some(u.last_t_s.map_or(t.t_s, |l| l.max(t.t_s)));
+/// The digest of the decoded ticks: each joined with its truth (else its estimate) and
+/// accumulated in tick order, its interval taken from the latest earlier tick, decoded or
+/// in a digest.
+fn digest_decoded(all: &mut Acc, digests: &[TickDigest], rate_hz: f64) -> TickDigest {
+    // Per-topic chunks keep each topic in tick order; sort only if something else wrote it.
+    if !all.ticks.is_sorted_by_key(|t| t.tick) {
+        all.ticks.sort_by_key(|t| t.tick);
     }
+    for v in [&mut all.truth, &mut all.state] {
+        if !v.is_sorted_by_key(|x| x.0) {
+            v.sort_by_key(|x| x.0);
+        }
+    }
+    let mut ends: Vec<(u64, f64)> = digests.iter().filter_map(|d| Some((d.last_log_time_ns?, d.last_t_s?))).collect();
+    ends.sort_by_key(|e| e.0);
+    let find = |v: &[(u64, f64)], tick: u64| v.binary_search_by_key(&tick, |x| x.0).ok().map(|i| v[i].1);
+    let mut acc = Accumulator::new(rate_hz, None);
+    let mut prev: Option<(u64, f64)> = None;
+    for t in &all.ticks {
+        let k = ends.partition_point(|e| e.0 < t.log_time_ns);
+        let from_digest = k.checked_sub(1).map(|i| ends[i]);
+        let before = match (prev, from_digest) {
+            (Some(p), Some(d)) => Some(if d.0 > p.0 { d.1 } else { p.1 }),
+            (p, d) => p.or(d).map(|x| x.1),
+        };
+        acc.set_prev_t_s(before);
+        let x1 = find(&all.truth, t.tick).map(|x| (x, true)).or_else(|| find(&all.state, t.tick).map(|x| (x, false)));
+        acc.add(&TickFacts {
+            tick: t.tick,
+            t_s: t.t_s,
+            log_time_ns: t.log_time_ns,
+            controller: t.controller,
+            x_max_m: t.x_max_m,
+            x1,
+        });
+        prev = Some((t.log_time_ns, t.t_s));
+    }
+    acc.take()
+}
+
+fn controllers_used(total: &TickDigest, params: &[ParamRecord]) -> Vec<ControllerUse> {
+    let mut uses: Vec<ControllerUse> = total
+        .controllers
+        .iter()
+        .map(|c| ControllerUse {
+            controller: c.controller,
+            ticks: c.ticks,
+            first_t_s: Some(c.first_t_s),
+            last_t_s: Some(c.last_t_s),
+            in_params: false,
+        })
+        .collect();
+    uses.sort_by(|a, b| a.first_t_s.unwrap_or(f64::INFINITY).total_cmp(&b.first_t_s.unwrap_or(f64::INFINITY)));
     for p in params.iter().filter(|p| p.applied) {
-        let i = entry(&mut uses, p.controller);
-        uses[i].in_params = true;
+        match uses.iter_mut().find(|u| u.controller == p.controller) {
+            Some(u) => u.in_params = true,
+            None => uses.push(ControllerUse {
+                controller: p.controller,
+                ticks: 0,
+                first_t_s: None,
+                last_t_s: None,
+                in_params: true,
+            }),
+        }
     }
     uses
 }
 
-fn travel(
-    ticks: &mut [TickLite],
-    x1: &mut [(u64, f64, f64)],
-    source: Topic,
-    rate_hz: Option<f64>,
-) -> Option<TravelInfo> {
-    // Per-topic chunks keep each topic in tick order; sort only if something else wrote it.
-    if !ticks.is_sorted_by_key(|t| t.tick) {
-        ticks.sort_by_key(|t| t.tick);
-    }
-    if !x1.is_sorted_by_key(|v| v.0) {
-        x1.sort_by_key(|v| v.0);
-    }
-    let &(max_tick, max_t, max_x1) = x1.iter().filter(|v| !v.2.is_nan()).max_by(|a, b| a.2.total_cmp(&b.2))?;
-    let x_max_at = |tick: u64| ticks.binary_search_by_key(&tick, |t| t.tick).ok().map(|i| ticks[i].x_max_m);
-    let finite_xmax = ticks.iter().map(|t| t.x_max_m).filter(|x| x.is_finite());
-    let x_max_min_m = finite_xmax.clone().reduce(f64::min);
-    let x_max_max_m = finite_xmax.reduce(f64::max);
-
-    let mut info = TravelInfo {
-        x1_source: source.name().into(),
-        max_x1_m: max_x1,
-        max_x1_t_s: max_t,
-        max_x1_tick: max_tick,
-        x_max_at_max_m: x_max_at(max_tick),
-        x_max_min_m,
-        x_max_max_m,
-        tolerance_m: ENCODER_COUNT_M,
-        violation_samples: 0,
-        violation_time_s: 0.0,
-        first_violation_t_s: None,
-        worst_excess_m: None,
-        joined_ticks: 0,
+fn travel(d: &TickDigest) -> Option<TravelInfo> {
+    let m = d.max_x1?;
+    let x1_source = match (d.x1_from_truth, d.x1_from_state) {
+        (_, 0) => Topic::Truth.name().to_string(),
+        (0, _) => Topic::State.name().to_string(),
+        _ => format!("{} where a tick has one, else {}", Topic::Truth.name(), Topic::State.name()),
     };
-    // Merge-join on the tick number.
-    let mut j = 0;
-    for (i, t) in ticks.iter().enumerate() {
-        while j < x1.len() && x1[j].0 < t.tick {
-            j += 1;
-        }
-        if j >= x1.len() {
-            break;
-        }
-        if x1[j].0 != t.tick {
-            continue;
-        }
-        let excess = x1[j].2 - t.x_max_m;
-        if excess.is_nan() {
-            continue;
-        }
-        info.joined_ticks += 1;
-        info.worst_excess_m = Some(info.worst_excess_m.map_or(excess, |w| w.max(excess)));
-        if excess > ENCODER_COUNT_M {
-            info.violation_samples += 1;
-            info.first_violation_t_s.get_or_insert(t.t_s);
-            // A sample's state holds until the next tick.
-            let dt = match (ticks.get(i + 1), i.checked_sub(1).and_then(|k| ticks.get(k))) {
-                (Some(next), _) => next.t_s - t.t_s,
-                (None, Some(prev)) => t.t_s - prev.t_s,
-                (None, None) => rate_hz.map_or(0.0, |r| 1.0 / r),
-            };
-            info.violation_time_s += dt.max(0.0);
-        }
-    }
-    Some(info)
+    Some(TravelInfo {
+        x1_source,
+        max_x1_m: m.x1_m,
+        max_x1_t_s: m.t_s,
+        max_x1_tick: m.tick,
+        x_max_at_max_m: m.x_max_m,
+        x_max_min_m: d.x_max_min_m,
+        x_max_max_m: d.x_max_max_m,
+        tolerance_m: ENCODER_COUNT_M,
+        violation_samples: d.violation_samples,
+        violation_time_s: d.violation_time_s,
+        first_violation_t_s: d.first_violation_t_s,
+        worst_excess_m: d.worst_excess_m,
+        joined_ticks: d.x1_from_truth + d.x1_from_state,
+    })
 }
 
 impl InfoReport {
@@ -374,11 +450,10 @@ impl InfoReport {
         match &self.travel {
             Some(t) => {
                 let _ = writeln!(s, "travel ({}):", t.x1_source);
-                let xm = t.x_max_at_max_m.map_or_else(|| "?".to_string(), |x| format!("{:.6} m", x));
                 let _ = writeln!(
                     s,
-                    "  max x1 = {:.6} m at t = {:.3} s (tick {}), x_max there = {}",
-                    t.max_x1_m, t.max_x1_t_s, t.max_x1_tick, xm
+                    "  max x1 = {:.6} m at t = {:.3} s (tick {}), x_max there = {:.6} m",
+                    t.max_x1_m, t.max_x1_t_s, t.max_x1_tick, t.x_max_at_max_m
                 );
                 let _ = writeln!(
                     s,
@@ -396,6 +471,9 @@ impl InfoReport {
                 let _ = writeln!(s, "travel: no position recorded");
             }
         }
+        let m = &self.method;
+        let _ =
+            writeln!(s, "  ({} ticks from {} digests, {} decoded)", m.ticks_from_digests, m.digests, m.ticks_decoded);
         let _ = writeln!(s, "events ({}):", self.events.len());
         for e in &self.events {
             let kind =

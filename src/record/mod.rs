@@ -5,13 +5,16 @@
 //! - [`convert`]: the topic set, schemas, and a tick → its per-topic messages;
 //! - [`writer`]: [`Recorder`] and [`RecorderTap`];
 //! - [`reader`]: [`read_recording`], complete or truncated;
+//! - [`digest`]: the per-flush tick digests the writer adds for a fast `info`;
 //! - [`info`]: the summary `cartlab info` prints;
 //! - [`export`]: CSV per topic, or merged at tick rate.
 
 pub mod convert;
+pub mod digest;
 pub mod error;
 pub mod export;
 pub mod info;
+mod mmap;
 pub mod reader;
 pub mod types;
 pub mod writer;
@@ -19,7 +22,7 @@ pub mod writer;
 pub use convert::{TickMessages, Topic, active_rows_string, parse_active_rows, tick_messages};
 pub use error::RecordError;
 pub use export::export_csv;
-pub use info::{InfoReport, info};
+pub use info::{InfoOptions, InfoReport, info, info_with};
 pub use reader::{Recording, Recovery, TopicCount, TopicFilter, read_recording};
 pub use types::*;
 pub use writer::{Recorder, RecorderOptions, RecorderTap, RecordingSummary};

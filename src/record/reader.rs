@@ -1,10 +1,11 @@
 //! Reading a recording back, complete or cut short (killed mid-write, disk full).
 //!
-//! The file is read into memory once. A walk over its top-level records (opcode + length,
-//! no decompression) finds the channels, the `session` metadata, the chunks and the message
-//! indexes after each chunk, and stops cleanly at the first incomplete record: what follows
-//! is the unreadable tail. Message counts per topic come from the message indexes, so topics
-//! nobody asked for are never decompressed. Chunks holding a wanted topic are then
+//! The file is memory-mapped. A walk over its top-level records (opcode + length, no
+//! decompression) finds the channels, the `session` metadata, the tick digests, the chunks
+//! and the message indexes after each chunk, and stops cleanly at the first incomplete
+//! record: what follows is the unreadable tail. Message counts per topic come from the
+//! lengths of the message indexes (their entries are not read), so topics nobody asked for
+//! are never decompressed, nor even paged in. Chunks holding a wanted topic are then
 //! decompressed in parallel (rayon), through mcap's sans-io linear reader with chunk CRCs
 //! checked, and their messages are handed to a visitor as borrowed JSON — no allocation per
 //! message beyond what the caller's decoding does.
@@ -22,7 +23,9 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use super::convert::Topic;
+use super::digest::{DIGEST_METADATA, TickDigest};
 use super::error::RecordError;
+use super::mmap::FileBytes;
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use super::types::{EventRecord, ParamRecord, SessionInfo, StatsRecord};
 use super::writer::SESSION_METADATA;
@@ -115,8 +118,8 @@ impl Recording {
 
 /// Reads `path` and decodes the topics in `filter`.
 pub fn read_recording(path: &Path, filter: &TopicFilter) -> Result<Recording, RecordError> {
-    let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
-    let index = Index::build(path, &bytes)?;
+    let bytes = FileBytes::open(path)?;
+    let index = Index::build(path, bytes.as_slice())?;
     let (parts, notes) =
         index.decode(filter, |acc: &mut Decoded, topic, log_time, data| acc.push(topic, log_time, data))?;
     let mut rec = Recording {
@@ -198,6 +201,8 @@ struct Unit {
     spans: Vec<ChannelSpan>,
     /// Its message indexes were all seen (a record other than a message index followed).
     indexed: bool,
+    /// A chunk's message start and end times (from its header).
+    times: Option<(u64, u64)>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -214,6 +219,8 @@ pub(crate) struct Index<'a> {
     /// Channel id → (topic name, known topic).
     channels: HashMap<u16, (String, Option<Topic>)>,
     pub(crate) session: Option<SessionInfo>,
+    /// Tick digests, in file order.
+    pub(crate) digests: Vec<TickDigest>,
     complete: bool,
     readable_end: usize,
     notes: Vec<String>,
@@ -229,20 +236,42 @@ fn u64_at(b: &[u8], at: usize) -> Option<u64> {
     Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
 }
 
-/// Spans of a message-index record body: channel id, then a u32 byte length of
-/// (log time u64, offset u64) entries.
+/// Entries up to which a message index is scanned for its exact first and last log times;
+/// a longer one gives its first and last entries (our writer's are in time order), and a
+/// chunk with one channel takes them from its header anyway.
+const INDEX_SCAN_LIMIT: usize = 256;
+
+/// Span of a message-index record body: channel id, then a u32 byte length of
+/// (log time u64, offset u64) entries. The count comes from the length alone.
 fn parse_message_index(body: &[u8]) -> Option<ChannelSpan> {
     let channel = u16_at(body, 0)?;
     let len = u32_at(body, 2)? as usize;
     let entries = body.get(6..6 + len)?;
-    let mut span = ChannelSpan { channel, messages: 0, first: u64::MAX, last: 0 };
-    for e in entries.chunks_exact(16) {
-        let t = u64::from_le_bytes(e[..8].try_into().ok()?);
-        span.messages += 1;
-        span.first = span.first.min(t);
-        span.last = span.last.max(t);
+    let n = entries.len() / 16;
+    let time = |i: usize| u64_at(entries, i * 16);
+    let (mut first, mut last) = (u64::MAX, 0);
+    if n <= INDEX_SCAN_LIMIT {
+        for i in 0..n {
+            let t = time(i)?;
+            first = first.min(t);
+            last = last.max(t);
+        }
+    } else {
+        let (a, b) = (time(0)?, time(n - 1)?);
+        (first, last) = (a.min(b), a.max(b));
     }
-    Some(span)
+    Some(ChannelSpan { channel, messages: n as u64, first, last })
+}
+
+impl Unit {
+    /// All of a chunk's message indexes were seen: one channel's span is the chunk's.
+    fn close_index(&mut self) {
+        self.indexed = true;
+        if let ([span], Some((first, last))) = (self.spans.as_mut_slice(), self.times) {
+            span.first = first;
+            span.last = last;
+        }
+    }
 }
 
 fn session_from_metadata(m: &BTreeMap<String, String>) -> SessionInfo {
@@ -322,6 +351,7 @@ impl<'a> Index<'a> {
             units: Vec::new(),
             channels: HashMap::new(),
             session: None,
+            digests: Vec::new(),
             complete: false,
             readable_end: MAGIC_LEN,
             notes: Vec::new(),
@@ -355,13 +385,19 @@ impl<'a> Index<'a> {
             let body = &bytes[pos + RECORD_HEAD..end];
             if opcode != op::MESSAGE_INDEX
                 && let Some(u) = ix.units.last_mut()
+                && !u.indexed
             {
-                u.indexed = true;
+                u.close_index();
             }
             match opcode {
-                op::CHUNK => {
-                    ix.units.push(Unit { start: pos, end, kind: UnitKind::Chunk, spans: Vec::new(), indexed: false })
-                }
+                op::CHUNK => ix.units.push(Unit {
+                    start: pos,
+                    end,
+                    kind: UnitKind::Chunk,
+                    spans: Vec::new(),
+                    indexed: false,
+                    times: u64_at(body, 0).zip(u64_at(body, 8)),
+                }),
                 op::MESSAGE_INDEX => match (parse_message_index(body), ix.units.last_mut()) {
                     (Some(span), Some(u)) if u.kind == UnitKind::Chunk && !u.indexed => {
                         if span.messages > 0 {
@@ -374,7 +410,7 @@ impl<'a> Index<'a> {
                     let spans = split_message(body)
                         .map(|(channel, t, _)| vec![ChannelSpan { channel, messages: 1, first: t, last: t }])
                         .unwrap_or_default();
-                    ix.units.push(Unit { start: pos, end, kind: UnitKind::Message, spans, indexed: true });
+                    ix.units.push(Unit { start: pos, end, kind: UnitKind::Message, spans, indexed: true, times: None });
                 }
                 op::CHANNEL | op::SCHEMA | op::METADATA => ix.top_level_record(opcode, body, pos),
                 op::DATA_END => data_end_at = Some(pos),
@@ -419,6 +455,10 @@ impl<'a> Index<'a> {
             Ok(Record::Metadata(m)) if m.name == SESSION_METADATA => {
                 self.session = Some(session_from_metadata(&m.metadata));
             }
+            Ok(Record::Metadata(m)) if m.name == DIGEST_METADATA => match TickDigest::from_metadata(&m.metadata) {
+                Some(d) => self.digests.push(d),
+                None => self.notes.push(format!("an unreadable tick digest at byte {pos}")),
+            },
             Ok(_) => {}
             Err(e) => self.notes.push(format!("an unreadable record (opcode 0x{opcode:02x}) at byte {pos}: {e}")),
         }
@@ -563,6 +603,16 @@ impl<'a> Index<'a> {
         (0..self.units.len())
             .filter(|&i| {
                 self.units[i].spans.iter().any(|s| self.topic_of(s.channel).is_some_and(|t| filter.contains(t)))
+            })
+            .collect()
+    }
+
+    /// Units (in file order) with a span of a known topic for which `pred(topic, first log
+    /// time, last log time)` holds.
+    pub(crate) fn units_where(&self, pred: impl Fn(Topic, u64, u64) -> bool) -> Vec<usize> {
+        (0..self.units.len())
+            .filter(|&i| {
+                self.units[i].spans.iter().any(|s| self.topic_of(s.channel).is_some_and(|t| pred(t, s.first, s.last)))
             })
             .collect()
     }

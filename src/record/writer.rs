@@ -13,6 +13,8 @@
 //!   spec allows chunks to overlap in time, and indexed readers order by log time.
 //! - chunks are zstd-compressed ([`COMPRESSION`]) on the writer thread alone (no zstd worker
 //!   threads: the loop's CPU is not the recorder's to take);
+//! - after each flush's chunks, a metadata record `cartlab.digest` ([`super::digest`])
+//!   summarising the ticks written since the previous one, for a fast `info`;
 //! - log time = publish time = `start_unix_ns + t_s·1e9`.
 
 use std::collections::BTreeMap;
@@ -30,6 +32,7 @@ use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 
 use super::convert::{Topic, log_time_ns, tick_messages};
+use super::digest::{Accumulator, DIGEST_METADATA, TickFacts};
 use super::error::RecordError;
 use super::types::{EventKind, EventRecord, RecordMsg, SessionInfo};
 
@@ -281,6 +284,8 @@ struct Sink {
     last_tick: u64,
     last_t_s: f64,
     dropped_reported: u64,
+    /// Digest of the ticks since the last one written.
+    digest: Accumulator,
 }
 
 impl Sink {
@@ -317,6 +322,7 @@ impl Sink {
             last_tick: 0,
             last_t_s: 0.0,
             dropped_reported: 0,
+            digest: Accumulator::new(info.rate_hz, None),
         })
     }
 
@@ -337,6 +343,18 @@ impl Sink {
             RecordMsg::Tick(r) => {
                 self.last_tick = r.tick;
                 self.last_t_s = r.t_s;
+                self.digest.add(&TickFacts {
+                    tick: r.tick,
+                    t_s: r.t_s,
+                    log_time_ns: log_time_ns(self.start_unix_ns, r.t_s),
+                    controller: r.report.controller,
+                    x_max_m: r.x_max_m,
+                    x1: match (&r.truth, r.channels) {
+                        (Some(t), _) if t.carts > 0 => Some((t.x_m[0], true)),
+                        (_, c) if c > 0 => Some((r.x_m[0], false)),
+                        _ => None,
+                    },
+                });
                 let m = tick_messages(&r);
                 self.queue(Topic::Sample, r.t_s, &m.sample)?;
                 self.queue(Topic::State, r.t_s, &m.state)?;
@@ -395,6 +413,16 @@ impl Sink {
         }
         for g in 0..GROUPS {
             self.write_group(g)?;
+        }
+        // After the chunks it describes, so a digest present means its ticks are too.
+        if self.digest.digest().ticks > 0 {
+            let d = self.digest.take();
+            let metadata =
+                d.to_metadata().map_err(|e| RecordError::Mcap(format!("the tick digest does not serialise: {e}")))?;
+            self.mcap
+                .write_metadata(&Metadata { name: DIGEST_METADATA.into(), metadata })
+                .map_err(RecordError::mcap)?;
+            self.mcap.flush().map_err(RecordError::mcap)?;
         }
         Ok(())
     }

@@ -1,0 +1,269 @@
+//! The travel/controller digest of a run of ticks: what `info` reports about every tick,
+//! accumulated tick by tick. The writer emits one per flush as a metadata record
+//! ([`DIGEST_METADATA`]) covering the ticks written since the previous one, so `info` on a
+//! long recording merges a few thousand digests instead of decompressing millions of ticks;
+//! `info` accumulates ticks no digest covers (the tail of a cut file, or a file without
+//! digests) with this same code, so both paths give the same numbers.
+//!
+//! Rules, per tick:
+//! - `x1` is `/sim/truth`'s `x_m[0]` when the tick has a truth, else `/cart/state`'s;
+//! - a violation is `x1 − x_max > ENCODER_COUNT_M` (more than one encoder count);
+//! - it lasts the interval since the previous tick (the first tick: one nominal period).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::ControllerKind;
+
+/// Name of the digest metadata record.
+pub const DIGEST_METADATA: &str = "cartlab.digest";
+/// One encoder count of the rig [m]: an excursion past `x_max` by less is quantisation.
+pub const ENCODER_COUNT_M: f64 = 1.0 / 226_628.9;
+
+/// Ticks run by one controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerTicks {
+    pub controller: ControllerKind,
+    pub ticks: u64,
+    pub first_t_s: f64,
+    pub last_t_s: f64,
+}
+
+/// The largest `x1` and where it was.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MaxX1 {
+    pub x1_m: f64,
+    pub tick: u64,
+    pub t_s: f64,
+    /// `x_max` of that tick.
+    pub x_max_m: f64,
+}
+
+/// Digest of a run of ticks. Merging digests of consecutive runs gives the digest of the
+/// whole.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TickDigest {
+    pub ticks: u64,
+    pub first_log_time_ns: Option<u64>,
+    pub last_log_time_ns: Option<u64>,
+    /// Time of the last tick, so the next run knows the interval to its first.
+    pub last_t_s: Option<f64>,
+    pub controllers: Vec<ControllerTicks>,
+    /// Ticks whose `x1` came from the truth / from the estimate.
+    pub x1_from_truth: u64,
+    pub x1_from_state: u64,
+    pub max_x1: Option<MaxX1>,
+    pub x_max_min_m: Option<f64>,
+    pub x_max_max_m: Option<f64>,
+    pub violation_samples: u64,
+    pub violation_time_s: f64,
+    pub first_violation_t_s: Option<f64>,
+    /// Largest `x1 − x_max`.
+    pub worst_excess_m: Option<f64>,
+}
+
+fn min_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
+fn max_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, None) => a,
+        (None, b) => b,
+    }
+}
+
+/// What the digest needs of one tick.
+#[derive(Debug, Clone, Copy)]
+pub struct TickFacts {
+    pub tick: u64,
+    pub t_s: f64,
+    pub log_time_ns: u64,
+    pub controller: ControllerKind,
+    pub x_max_m: f64,
+    /// `x1` and whether it is the truth.
+    pub x1: Option<(f64, bool)>,
+}
+
+/// Accumulates ticks into a [`TickDigest`]; [`Accumulator::take`] starts the next run but
+/// keeps the time of the last tick.
+#[derive(Debug, Clone, Default)]
+pub struct Accumulator {
+    digest: TickDigest,
+    prev_t_s: Option<f64>,
+    nominal_period_s: f64,
+}
+
+impl Accumulator {
+    /// `rate_hz`: the session's loop rate (the first tick's interval); non-finite or ≤ 0
+    /// counts the first tick's interval as 0.
+    pub fn new(rate_hz: f64, prev_t_s: Option<f64>) -> Self {
+        let nominal_period_s = if rate_hz.is_finite() && rate_hz > 0.0 { 1.0 / rate_hz } else { 0.0 };
+        Accumulator { digest: TickDigest::default(), prev_t_s, nominal_period_s }
+    }
+
+    pub fn add(&mut self, f: &TickFacts) {
+        let d = &mut self.digest;
+        d.ticks += 1;
+        d.first_log_time_ns = Some(d.first_log_time_ns.map_or(f.log_time_ns, |t| t.min(f.log_time_ns)));
+        d.last_log_time_ns = Some(d.last_log_time_ns.map_or(f.log_time_ns, |t| t.max(f.log_time_ns)));
+        d.last_t_s = Some(f.t_s);
+        match d.controllers.iter_mut().find(|c| c.controller == f.controller) {
+            Some(c) => {
+                c.ticks += 1;
+                c.first_t_s = c.first_t_s.min(f.t_s);
+                c.last_t_s = c.last_t_s.max(f.t_s);
+            }
+            None => d.controllers.push(ControllerTicks {
+                controller: f.controller,
+                ticks: 1,
+                first_t_s: f.t_s,
+                last_t_s: f.t_s,
+            }),
+        }
+        if f.x_max_m.is_finite() {
+            d.x_max_min_m = min_opt(d.x_max_min_m, Some(f.x_max_m));
+            d.x_max_max_m = max_opt(d.x_max_max_m, Some(f.x_max_m));
+        }
+        let dt = self.prev_t_s.map_or(self.nominal_period_s, |p| (f.t_s - p).max(0.0));
+        self.prev_t_s = Some(f.t_s);
+        let Some((x1, truth)) = f.x1.filter(|(x, _)| !x.is_nan()) else { return };
+        if truth {
+            d.x1_from_truth += 1;
+        } else {
+            d.x1_from_state += 1;
+        }
+        if d.max_x1.is_none_or(|m| x1 > m.x1_m) {
+            d.max_x1 = Some(MaxX1 { x1_m: x1, tick: f.tick, t_s: f.t_s, x_max_m: f.x_max_m });
+        }
+        let excess = x1 - f.x_max_m;
+        if excess.is_nan() {
+            return;
+        }
+        d.worst_excess_m = max_opt(d.worst_excess_m, Some(excess));
+        if excess > ENCODER_COUNT_M {
+            d.violation_samples += 1;
+            d.violation_time_s += dt;
+            d.first_violation_t_s = min_opt(d.first_violation_t_s, Some(f.t_s));
+        }
+    }
+
+    /// The time of the tick before the next one added (its violation interval).
+    pub fn set_prev_t_s(&mut self, prev_t_s: Option<f64>) {
+        self.prev_t_s = prev_t_s;
+    }
+
+    pub fn digest(&self) -> &TickDigest {
+        &self.digest
+    }
+
+    /// The digest so far; the next starts empty, continuing from the last tick's time.
+    pub fn take(&mut self) -> TickDigest {
+        std::mem::take(&mut self.digest)
+    }
+}
+
+impl TickDigest {
+    /// Adds `other` (a run after this one) into this digest.
+    pub fn merge(&mut self, other: &TickDigest) {
+        self.ticks += other.ticks;
+        self.first_log_time_ns = match (self.first_log_time_ns, other.first_log_time_ns) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        let later = match (self.last_log_time_ns, other.last_log_time_ns) {
+            (Some(a), Some(b)) => b >= a,
+            (None, _) => true,
+            (Some(_), None) => false,
+        };
+        if later {
+            self.last_log_time_ns = other.last_log_time_ns.or(self.last_log_time_ns);
+            self.last_t_s = other.last_t_s.or(self.last_t_s);
+        }
+        for c in &other.controllers {
+            match self.controllers.iter_mut().find(|s| s.controller == c.controller) {
+                Some(s) => {
+                    s.ticks += c.ticks;
+                    s.first_t_s = s.first_t_s.min(c.first_t_s);
+                    s.last_t_s = s.last_t_s.max(c.last_t_s);
+                }
+                None => self.controllers.push(c.clone()),
+            }
+        }
+        self.x1_from_truth += other.x1_from_truth;
+        self.x1_from_state += other.x1_from_state;
+        if let Some(m) = other.max_x1
+            && self.max_x1.is_none_or(|s| m.x1_m > s.x1_m)
+        {
+            self.max_x1 = Some(m);
+        }
+        self.x_max_min_m = min_opt(self.x_max_min_m, other.x_max_min_m);
+        self.x_max_max_m = max_opt(self.x_max_max_m, other.x_max_max_m);
+        self.violation_samples += other.violation_samples;
+        self.violation_time_s += other.violation_time_s;
+        self.first_violation_t_s = min_opt(self.first_violation_t_s, other.first_violation_t_s);
+        self.worst_excess_m = max_opt(self.worst_excess_m, other.worst_excess_m);
+    }
+
+    /// The metadata record's map: the digest as JSON under `json`.
+    pub fn to_metadata(&self) -> Result<BTreeMap<String, String>, serde_json::Error> {
+        let mut m = BTreeMap::new();
+        m.insert("version".into(), "1".into());
+        m.insert("json".into(), serde_json::to_string(self)?);
+        Ok(m)
+    }
+
+    pub fn from_metadata(m: &BTreeMap<String, String>) -> Option<TickDigest> {
+        if m.get("version").map(String::as_str) != Some("1") {
+            return None;
+        }
+        serde_json::from_str(m.get("json")?).ok()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn facts(tick: u64, x1: f64) -> TickFacts {
+        TickFacts {
+            tick,
+            t_s: tick as f64 * 1e-3,
+            log_time_ns: tick * 1_000_000,
+            controller: if tick < 5 { ControllerKind::CbfClfQp } else { ControllerKind::ClfQp },
+            x_max_m: 0.01,
+            x1: Some((x1, true)),
+        }
+    }
+
+    #[test]
+    fn merged_runs_equal_one_run() {
+        let xs: Vec<f64> = (0..10).map(|k| if k == 3 || k == 7 { 0.0101 } else { 0.001 * k as f64 }).collect();
+        let mut whole = Accumulator::new(1000.0, None);
+        for (k, &x) in xs.iter().enumerate() {
+            whole.add(&facts(k as u64, x));
+        }
+        let mut part = Accumulator::new(1000.0, None);
+        let mut merged = TickDigest::default();
+        for (k, &x) in xs.iter().enumerate() {
+            part.add(&facts(k as u64, x));
+            if k == 3 || k == 6 {
+                merged.merge(&part.take());
+            }
+        }
+        merged.merge(&part.take());
+        let w = whole.take();
+        assert_eq!(merged.ticks, 10);
+        assert_eq!(merged.violation_samples, 2);
+        assert_eq!(merged.controllers.len(), 2);
+        assert_eq!(merged.max_x1.map(|m| m.tick), Some(3), "the first of two equal maxima");
+        assert_eq!(merged, w);
+        let back = TickDigest::from_metadata(&w.to_metadata().unwrap()).unwrap();
+        assert_eq!(back, w);
+    }
+}

@@ -1,0 +1,69 @@
+//! A recording's bytes, memory-mapped read-only: the top-level walk touches only the pages of
+//! the records it looks at, so `info` on a gigabyte file reads a few megabytes. Falls back to
+//! reading the file into memory where mapping is not possible (an empty file, a pipe).
+//!
+//! A mapping sees the file as it changes: a recording still being written only grows, which
+//! is safe (we map the length at open and the tail beyond a complete record is ignored);
+//! a file truncated *while mapped* would fault on access — nothing in cartlab does that.
+
+use std::fs::File;
+use std::path::Path;
+
+use super::error::RecordError;
+
+pub(crate) struct FileBytes {
+    inner: Inner,
+}
+
+enum Inner {
+    Mapped { ptr: *mut libc::c_void, len: usize },
+    Owned(Vec<u8>),
+}
+
+// SAFETY: the mapping is read-only and private, owned by this value and unmapped only on
+// drop; sharing `&[u8]` views of it across threads is as safe as sharing a `Vec<u8>`.
+unsafe impl Send for FileBytes {}
+unsafe impl Sync for FileBytes {}
+
+impl FileBytes {
+    pub(crate) fn open(path: &Path) -> Result<FileBytes, RecordError> {
+        let file = File::open(path).map_err(|e| RecordError::io(path, e))?;
+        let len = file.metadata().map_err(|e| RecordError::io(path, e))?.len();
+        let Ok(len) = usize::try_from(len) else {
+            return Err(RecordError::io(path, std::io::Error::other("file too large to map")));
+        };
+        if len > 0 && file.metadata().map(|m| m.is_file()).unwrap_or(false) {
+            use std::os::fd::AsRawFd;
+            // SAFETY: a fresh read-only private mapping of an open file descriptor; the
+            // result is checked against MAP_FAILED before use, and the descriptor may be
+            // closed afterwards (the mapping keeps the file).
+            let ptr = unsafe {
+                libc::mmap(std::ptr::null_mut(), len, libc::PROT_READ, libc::MAP_PRIVATE, file.as_raw_fd(), 0)
+            };
+            if ptr != libc::MAP_FAILED {
+                return Ok(FileBytes { inner: Inner::Mapped { ptr, len } });
+            }
+        }
+        let bytes = std::fs::read(path).map_err(|e| RecordError::io(path, e))?;
+        Ok(FileBytes { inner: Inner::Owned(bytes) })
+    }
+
+    pub(crate) fn as_slice(&self) -> &[u8] {
+        match &self.inner {
+            // SAFETY: `ptr` maps `len` readable bytes for as long as `self` lives.
+            Inner::Mapped { ptr, len } => unsafe { std::slice::from_raw_parts(*ptr as *const u8, *len) },
+            Inner::Owned(v) => v,
+        }
+    }
+}
+
+impl Drop for FileBytes {
+    fn drop(&mut self) {
+        if let Inner::Mapped { ptr, len } = self.inner {
+            // SAFETY: the mapping made in `open`, unmapped once; no view outlives `self`.
+            unsafe {
+                libc::munmap(ptr, len);
+            }
+        }
+    }
+}
