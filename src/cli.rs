@@ -34,10 +34,17 @@ pub enum Command {
     Sweep(SweepArgs),
     /// Run a session: the simulator (--sim, the default) or a rig file's backend.
     Run(RunArgs),
+    /// Review a recording in the console (complete or truncated).
+    Review(ReviewArgs),
     /// Summarise a recording (complete or truncated).
     Info(InfoArgs),
     /// Export a recording to CSV.
     Export(ExportArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ReviewArgs {
+    pub file: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -176,6 +183,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Experiment(ExperimentCommand::Fig7(args)) => experiment_fig7(args)?,
         Command::Run(args) => run(args)?,
+        Command::Review(args) => cartlab::tui::run_review(&args.file)?,
         Command::Info(args) => {
             let report = cartlab::record::info::info(&args.file)?;
             if args.json {
@@ -223,6 +231,12 @@ fn run(args: RunArgs) -> Result<()> {
         Some(p) => Script::load(p)?,
         None => Script::default(),
     };
+    // The console records every session; headless runs record when asked.
+    let record = match (&args.record, args.headless) {
+        (Some(p), _) => Some(p.clone()),
+        (None, false) => Some(default_recording_path()?),
+        (None, true) => None,
+    };
     let cfg = SessionConfig {
         rate_hz: args.rate.unwrap_or(profile.loop_rate_hz),
         rig,
@@ -230,11 +244,23 @@ fn run(args: RunArgs) -> Result<()> {
         mode: if args.lock_step { LoopMode::LockStep } else { LoopMode::RealTime },
         duration_s: args.duration,
         script,
-        record: args.record.clone(),
+        record: record.clone(),
     };
-    anyhow::ensure!(args.headless, "the console UI is not built yet: add --headless --duration S");
-    anyhow::ensure!(args.duration.is_some(), "--headless needs --duration S");
     let stop = shutdown_flag()?;
+    if !args.headless {
+        let (summary, recording) = cartlab::tui::run_live(&cfg, stop)?;
+        println!("session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
+        if let (Some(r), Some(p)) = (recording, &record) {
+            println!(
+                "recorded {} ({} messages); review with: cartlab review {}",
+                p.display(),
+                r.messages_total,
+                p.display()
+            );
+        }
+        return Ok(());
+    }
+    anyhow::ensure!(args.duration.is_some(), "--headless needs --duration S");
     let (summary, recording) = session::run_headless(&cfg, stop)?;
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
@@ -249,6 +275,14 @@ fn run(args: RunArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `recordings/cartlab-<unix time>.mcap` in the current directory.
+fn default_recording_path() -> Result<PathBuf> {
+    let dir = PathBuf::from("recordings");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    Ok(dir.join(format!("cartlab-{secs}.mcap")))
 }
 
 /// Ctrl-C, SIGTERM and a panic in any thread all raise one flag the engine polls each tick.

@@ -20,3 +20,4 @@ pub mod record;
 pub mod rig;
 pub mod session;
 pub mod sim;
+pub mod tui;

@@ -3,14 +3,14 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use thiserror::Error;
 
 use crate::config::Profile;
 use crate::engine::clock::RealClock;
-use crate::engine::{Engine, EngineError, EngineHandle, EngineOptions, LoopMode, RunSummary, Script, sim_engine};
-use crate::record::{RecordError, Recorder, RecordingSummary, SessionInfo};
+use crate::engine::{Engine, EngineError, EngineHandle, EngineOptions, LoopMode, RunSummary, Script, Tap, sim_engine};
+use crate::record::{RecordError, RecordMsg, Recorder, RecordingSummary, SessionInfo};
 use crate::rig::{BackendKind, Rig};
 
 #[derive(Debug, Error)]
@@ -40,6 +40,26 @@ pub struct Session {
     pub engine: Engine,
     pub handle: EngineHandle,
     pub recorder: Option<Recorder>,
+    /// Recording on (true) or paused: the console's `r` key.
+    pub recording_gate: Arc<AtomicBool>,
+}
+
+/// A recorder tap that can be paused without touching the engine.
+struct GatedTap<T: Tap> {
+    inner: T,
+    on: Arc<AtomicBool>,
+}
+
+impl<T: Tap> Tap for GatedTap<T> {
+    fn offer(&self, msg: &RecordMsg) {
+        // Intents and events are always recorded; only the tick stream pauses.
+        if self.on.load(Ordering::Relaxed) || !matches!(msg, RecordMsg::Tick(_)) {
+            self.inner.offer(msg);
+        }
+    }
+    fn dropped(&self) -> u64 {
+        self.inner.dropped()
+    }
 }
 
 impl SessionConfig {
@@ -75,16 +95,16 @@ impl SessionConfig {
         if let Some(stop) = stop {
             engine.set_stop_flag(stop);
         }
+        let recording_gate = Arc::new(AtomicBool::new(true));
         let recorder = match &self.record {
             Some(path) => {
                 let r = Recorder::create(path, &self.session_info(), 1 << 14)?;
-                engine.add_tap(Box::new(r.tap()));
+                engine.add_tap(Box::new(GatedTap { inner: r.tap(), on: recording_gate.clone() }));
                 Some(r)
             }
             None => None,
         };
-        let handle = EngineHandle::clone(&handle);
-        Ok(Session { engine, handle, recorder })
+        Ok(Session { engine, handle, recorder, recording_gate })
     }
 }
 

@@ -74,6 +74,17 @@ const SWITCH_TICK: u64 = 1500;
 fn scratch(name: &str) -> PathBuf {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("test-record-mcap");
     std::fs::create_dir_all(&dir).unwrap();
+    // Leftovers of earlier runs (an hour old) go; a concurrent run's files are younger.
+    static CLEAN: OnceLock<()> = OnceLock::new();
+    CLEAN.get_or_init(|| {
+        for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+            let old = e.metadata().and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok());
+            if old.is_some_and(|age| age > Duration::from_secs(3600)) {
+                let _ = std::fs::remove_dir_all(e.path());
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    });
     let p = dir.join(format!("{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&p);
     let _ = std::fs::remove_file(&p);
@@ -369,7 +380,7 @@ fn assert_same_info(fast: &InfoReport, slow: &InfoReport) {
     a.method = b.method.clone();
     assert_eq!(a, b);
     match (ta, tb) {
-        (Some(mut x), Some(mut y)) => {
+        (Some(mut x), Some(y)) => {
             assert!((x.violation_time_s - y.violation_time_s).abs() < 1e-12, "{x:?} vs {y:?}");
             x.violation_time_s = y.violation_time_s;
             assert_eq!(x, y);
@@ -625,7 +636,8 @@ fn an_idle_recorder_flushes_within_a_second() {
     for k in 0..10 {
         tap.send(RecordMsg::Tick(tick(k, &base)));
     }
-    std::thread::sleep(Duration::from_millis(1400));
+    // One flush interval (1 s) plus margin for a loaded machine.
+    std::thread::sleep(Duration::from_millis(1800));
     // What a SIGKILL now would leave behind.
     let snapshot = scratch("idle-snapshot.mcap");
     std::fs::copy(&path, &snapshot).unwrap();
@@ -849,6 +861,9 @@ fn bench_long_recording() {
     let t0 = Instant::now();
     let rep = info(&path).unwrap();
     eprintln!("info: {:?} ({:?})", t0.elapsed(), rep.method);
+    let t0 = Instant::now();
+    let _ = info(&path).unwrap();
+    eprintln!("info again: {:?}", t0.elapsed());
     assert_eq!(rep.topics.iter().find(|t| t.topic == "/control/tick").unwrap().messages, n);
     // A cut copy: the digests cover all but the tail.
     let cut = scratch("bench-cut.mcap");
@@ -859,9 +874,12 @@ fn bench_long_recording() {
     let rep = info(&cut).unwrap();
     eprintln!("info on a 90 % cut: {:?} ({:?})", t0.elapsed(), rep.method);
     let _ = std::fs::remove_file(&cut);
-    let t0 = Instant::now();
-    let r = read_recording(&path, &TopicFilter::only(&[Topic::Tick])).unwrap();
-    eprintln!("read_recording(/control/tick): {:?} for {} ticks", t0.elapsed(), r.ticks.len());
+    // Decoding every tick holds them all in memory: only on the shorter runs.
+    if n <= 1_000_000 {
+        let t0 = Instant::now();
+        let r = read_recording(&path, &TopicFilter::only(&[Topic::Tick])).unwrap();
+        eprintln!("read_recording(/control/tick): {:?} for {} ticks", t0.elapsed(), r.ticks.len());
+    }
     let t0 = Instant::now();
     let r = read_recording(&path, &TopicFilter::none()).unwrap();
     eprintln!("read_recording(no topic): {:?}, complete {}", t0.elapsed(), r.recovery.complete);

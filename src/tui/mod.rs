@@ -1,0 +1,242 @@
+//! The operator console: the live screen over a running engine, and the review of a
+//! recording. The UI thread draws at ~30 FPS from the records the engine's tap hands it and
+//! sends intents on the engine's bounded queue; it holds nothing the loop waits for.
+
+pub mod app;
+pub mod input;
+pub mod plot;
+pub mod view;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use ratatui::crossterm::event::{self, DisableMouseCapture, EnableMouseCapture, Event, KeyEventKind};
+use ratatui::crossterm::execute;
+use thiserror::Error;
+
+use crate::config::Profile;
+use crate::engine::{ChannelTap, Intent, RunSummary};
+use crate::record::reader::{TopicFilter, read_recording};
+use crate::record::{IntentSource, RecordError, RecordingSummary};
+use crate::session::{SessionConfig, SessionError};
+use app::{Action, App, Header, Mode, Point};
+
+#[derive(Debug, Error)]
+pub enum TuiError {
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    #[error("terminal: {0}")]
+    Terminal(#[from] std::io::Error),
+    #[error("the engine thread died: {0}")]
+    Engine(String),
+}
+
+const FRAME: Duration = Duration::from_millis(33);
+
+/// Puts the terminal back however the console ends (normal exit, error, panic unwinding).
+struct TerminalGuard;
+
+impl Drop for TerminalGuard {
+    fn drop(&mut self) {
+        let _ = execute!(std::io::stdout(), DisableMouseCapture);
+        ratatui::restore();
+    }
+}
+
+/// Runs the live console until `q` (or a signal raises `stop`). Returns the engine's summary.
+pub fn run_live(
+    cfg: &SessionConfig,
+    stop: Arc<AtomicBool>,
+) -> Result<(RunSummary, Option<RecordingSummary>), TuiError> {
+    let mut session = cfg.build(Some(stop.clone()))?;
+    let capacity = (cfg.rate_hz * 60.0) as usize + 16;
+    let (tap, rx, _) = ChannelTap::new(capacity);
+    session.engine.add_tap(Box::new(tap));
+    let handle = session.handle.clone();
+    let gate = session.recording_gate.clone();
+    let header = Header {
+        backend: format!(
+            "{} ({})",
+            cfg.rig.name,
+            match cfg.rig.backend {
+                crate::rig::BackendKind::Sim => "SIM",
+                crate::rig::BackendKind::Serial => "serial",
+                crate::rig::BackendKind::Udp => "UDP",
+            }
+        ),
+        link: None,
+        rate_hz: cfg.rate_hz,
+        recording: cfg.record.as_ref().map(|p| p.display().to_string()),
+        recording_bytes: 0,
+    };
+    let mut app = App::new(Mode::Live, header, cfg.profile.settings.clone(), cfg.profile.x_max, capacity);
+    let engine = session.engine;
+    let thread = std::thread::Builder::new().name("cartlab-engine".into()).spawn(move || engine.run())?;
+
+    let mut terminal = ratatui::init();
+    let _guard = TerminalGuard;
+    execute!(std::io::stdout(), EnableMouseCapture)?;
+    let mut next_frame = Instant::now();
+    let mut table_top = 0;
+    'ui: loop {
+        if stop.load(Ordering::Relaxed) || thread.is_finished() {
+            break;
+        }
+        while event::poll(next_frame.saturating_duration_since(Instant::now()))? {
+            let actions = match event::read()? {
+                Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
+                Event::Mouse(m) => input::handle_mouse(&mut app, m, table_top),
+                _ => vec![],
+            };
+            for a in actions {
+                match a {
+                    Action::Intent(i) => {
+                        if let Err(e) = handle.send(i, IntentSource::Operator) {
+                            app.status = Some(format!("refused: {i} — {e}"));
+                        }
+                    }
+                    Action::Quit => break 'ui,
+                    Action::ToggleRecording => {
+                        app.recording_on = !app.recording_on;
+                        gate.store(app.recording_on, Ordering::SeqCst);
+                    }
+                    Action::ExportWindow => app.status = Some("export is a review-mode key".into()),
+                }
+            }
+        }
+        for msg in rx.try_iter() {
+            app.ingest(&msg);
+        }
+        if let Some(p) = &cfg.record {
+            app.header.recording_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+        }
+        terminal.draw(|f| {
+            table_top = view::table_top(f.area());
+            view::draw(f, &app);
+        })?;
+        next_frame += FRAME;
+        if next_frame < Instant::now() {
+            next_frame = Instant::now() + FRAME;
+        }
+    }
+    // q: disarm, zero (the engine sends it on its way out), finish the recording.
+    let _ = handle.send(Intent::Disarm, IntentSource::Operator);
+    std::thread::sleep(Duration::from_millis(20));
+    handle.stop();
+    let summary = thread.join().map_err(|_| TuiError::Engine("panicked".into()))?;
+    let recording = session.recorder.map(|r| r.finish()).transpose()?;
+    drop(_guard);
+    Ok((summary.map_err(SessionError::from)?, recording))
+}
+
+/// Loads a recording (complete or truncated) into a review-mode app.
+pub fn review_app(path: &Path) -> Result<App, TuiError> {
+    let rec = read_recording(path, &TopicFilter::all())?;
+    let profile = Profile::embedded_default().map_err(|e| TuiError::Engine(e.to_string()))?;
+    let header = Header {
+        backend: rec.session.as_ref().map(|s| s.rig_name.clone()).unwrap_or_else(|| "recording".into()),
+        link: None,
+        rate_hz: rec.session.as_ref().map(|s| s.rate_hz).unwrap_or(0.0),
+        recording: Some(format!(
+            "{}{}",
+            path.display(),
+            if rec.recovery.complete { String::new() } else { format!(" (truncated: {})", rec.recovery.note) }
+        )),
+        recording_bytes: rec.recovery.bytes_total,
+    };
+    let mut app = App::new(Mode::Review, header, profile.settings.clone(), profile.x_max, rec.ticks.len().max(1));
+    let truth: std::collections::HashMap<u64, &crate::record::topics::TruthMsg> =
+        rec.truth.iter().map(|t| (t.tick, t)).collect();
+    let state: std::collections::HashMap<u64, &crate::record::topics::StateMsg> =
+        rec.states.iter().map(|t| (t.tick, t)).collect();
+    for t in &rec.ticks {
+        let tr = truth.get(&t.tick);
+        let x1 =
+            tr.and_then(|m| m.x_m.first().copied()).or_else(|| state.get(&t.tick).and_then(|s| s.x_m.first().copied()));
+        app.push(Point {
+            t_s: t.t_s,
+            x1: x1.unwrap_or(f64::NAN),
+            x2: tr.and_then(|m| m.x_m.get(1).copied()),
+            x_max: t.x_max_m,
+            x_d: t.x_d_m,
+            delta: t.delta_slack,
+            u: t.u_sent_n,
+            u_min: profile.settings.u_min[0],
+            u_max: profile.settings.u_max[0],
+            v: t.v,
+            h: t.h,
+            w: t.w_monitor,
+            tick: t.tick,
+            controller: Some(t.controller),
+        });
+        app.controller = t.controller;
+    }
+    app.events = rec.events.iter().cloned().collect();
+    app.cursor_s = app.series.front().map(|p| p.t_s).unwrap_or(0.0);
+    Ok(app)
+}
+
+/// Writes the points of the visible window to a CSV beside the recording; returns its path.
+pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Error> {
+    let (t0, t1) = view::time_window(app);
+    let out = recording.with_extension(format!("window-{t0:.3}-{t1:.3}.csv"));
+    let mut w = std::io::BufWriter::new(std::fs::OpenOptions::new().write(true).create_new(true).open(&out)?);
+    writeln!(w, "t_s,tick,controller,x1_m,x2_m,x_d_m,x_max_m,delta,u_n,v,h_m,w")?;
+    let (lo, hi) = plot::window(&app.series, t0, t1);
+    for p in app.series.range(lo..hi) {
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            p.t_s,
+            p.tick,
+            p.controller.map(|k| k.name()).unwrap_or(""),
+            p.x1,
+            p.x2.map(|v| v.to_string()).unwrap_or_default(),
+            p.x_d,
+            p.x_max,
+            p.delta,
+            p.u,
+            p.v,
+            p.h,
+            p.w
+        )?;
+    }
+    w.flush()?;
+    Ok(out)
+}
+
+/// Runs review mode on a recording until `q`.
+pub fn run_review(path: &Path) -> Result<(), TuiError> {
+    let mut app = review_app(path)?;
+    let mut terminal = ratatui::init();
+    let _guard = TerminalGuard;
+    execute!(std::io::stdout(), EnableMouseCapture)?;
+    loop {
+        terminal.draw(|f| view::draw(f, &app))?;
+        if !event::poll(FRAME)? {
+            continue;
+        }
+        let actions = match event::read()? {
+            Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
+            Event::Mouse(m) => input::handle_mouse(&mut app, m, 0),
+            _ => vec![],
+        };
+        for a in actions {
+            match a {
+                Action::Quit => return Ok(()),
+                Action::ExportWindow => {
+                    app.status = Some(match export_window(&app, path) {
+                        Ok(p) => format!("exported {}", p.display()),
+                        Err(e) => format!("export failed: {e}"),
+                    })
+                }
+                Action::Intent(_) | Action::ToggleRecording => {}
+            }
+        }
+    }
+}
