@@ -88,12 +88,12 @@ impl SessionConfig {
             script: self.script.clone(),
             realtime_priority: self.mode == LoopMode::RealTime,
         };
-        let (mut engine, handle) = match self.rig.backend {
+        let (mut engine, mut handle) = match self.rig.backend {
             BackendKind::Sim => sim_engine(&self.rig, &self.profile, opts, Box::new(RealClock))?,
             _ => return Err(SessionError::Backend(self.rig.name.clone())),
         };
         if let Some(stop) = stop {
-            engine.set_stop_flag(stop);
+            engine.share_stop_flag(&mut handle, stop);
         }
         let recording_gate = Arc::new(AtomicBool::new(true));
         let recorder = match &self.record {

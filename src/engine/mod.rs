@@ -126,6 +126,15 @@ impl EngineHandle {
     }
 }
 
+impl Engine {
+    /// Uses `stop` (e.g. the flag a signal handler raises) as the stop flag of the engine
+    /// *and* of `handle`, so `handle.stop()` and the signal stop the same loop.
+    pub fn share_stop_flag(&mut self, handle: &mut EngineHandle, stop: Arc<AtomicBool>) {
+        self.stop = stop.clone();
+        handle.stop = stop;
+    }
+}
+
 /// What a run did (printed by `cartlab run --headless`).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
@@ -243,11 +252,6 @@ impl Engine {
 
     pub fn add_tap(&mut self, tap: Box<dyn Tap>) {
         self.taps.push(tap);
-    }
-
-    /// Uses `stop` (e.g. one a signal handler sets) as the stop flag.
-    pub fn set_stop_flag(&mut self, stop: Arc<AtomicBool>) {
-        self.stop = stop;
     }
 
     fn emit(&self, msg: RecordMsg) {
