@@ -9,6 +9,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod backend;
+pub mod bridge;
 pub mod config;
 pub mod control;
 pub mod engine;

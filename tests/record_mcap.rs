@@ -127,7 +127,7 @@ fn tick(k: u64, base: &TickReport) -> TickRecord {
     report.v = (kf * 0.37).cos().abs() * 1e-3 + 1e-17;
     report.h = X_MAX - x1;
     report.h_dot = -(kf * 0.0123).cos() * 0.008 * 0.0123e3;
-    report.b_recip = if k % 3 == 0 { Some(1.0 / (X_MAX - x1).abs().max(1e-6)) } else { None };
+    report.b_recip = if k.is_multiple_of(3) { Some(1.0 / (X_MAX - x1).abs().max(1e-6)) } else { None };
     report.delta_slack = (kf / 7.0).sin() * 1e-9;
     report.mu[0] = (kf * 0.01).sin() * 3.3;
     report.u_qp[0] = (kf * 0.02).sin() * 4.4;

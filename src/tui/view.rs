@@ -6,7 +6,7 @@ use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{
-    Axis, Block, Borders, Cell, Chart, Clear, Dataset, GraphType, List, ListItem, Paragraph, Row, Table,
+    Axis, Block, Borders, Cell, Chart, Clear, Dataset, GraphType, List, ListItem, Paragraph, Row, Table, Wrap,
 };
 
 use super::app::{App, Mode, TABLE, display_unit};
@@ -118,7 +118,10 @@ fn draw_left(f: &mut Frame, app: &App, area: Rect) {
         lines.push(Line::raw(format!("x_d {:.4} cm  δ {:.3}", p.x_d * 100.0, p.delta)));
         lines.push(Line::raw(format!("u {:.2} N  w {:.3}", p.u, p.w)));
     }
-    f.render_widget(Paragraph::new(lines).block(Block::bordered().title(" status ")), status_area);
+    f.render_widget(
+        Paragraph::new(lines).wrap(Wrap { trim: true }).block(Block::bordered().title(" status ")),
+        status_area,
+    );
 }
 
 fn cursor_point(app: &App) -> Option<&super::app::Point> {

@@ -1,0 +1,285 @@
+//! The console: key → intent mapping, rendering through ratatui's TestBackend (insta
+//! snapshots), and an end-to-end session in a real terminal (tmux).
+
+mod common;
+
+use std::process::Command;
+use std::time::Duration;
+
+use cartlab::config::Profile;
+use cartlab::control::ControllerKind;
+use cartlab::engine::{Intent, Param};
+use cartlab::record::{EventKind, EventRecord, IntentSource, ParamRecord, RecordMsg, SafetyState};
+use cartlab::tui::app::{Action, App, Header, Mode, Point};
+use cartlab::tui::{input, view};
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+fn live_app() -> App {
+    let p = Profile::embedded_default().expect("profile");
+    let header = Header {
+        backend: "case 1: nominal single cart (SIM)".into(),
+        link: None,
+        rate_hz: 1000.0,
+        recording: Some("recordings/test.mcap".into()),
+        recording_bytes: 1_234_567,
+    };
+    App::new(Mode::Live, header, p.settings.clone(), p.x_max, 60_000)
+}
+
+fn key(c: KeyCode) -> KeyEvent {
+    KeyEvent::new(c, KeyModifiers::NONE)
+}
+
+/// 12 s of a cart approaching x_max (crossing it when `cross`).
+fn fill(app: &mut App, cross: bool) {
+    for k in 0..12_000 {
+        let t = k as f64 * 1e-3;
+        let x1 = 0.01 * (1.0 - (-t).exp()) * if cross { 1.1 } else { 0.9 };
+        app.push(Point {
+            t_s: t,
+            x1,
+            x2: None,
+            x_max: 0.01,
+            x_d: 0.02,
+            delta: if t > 2.0 { 120.0 } else { 0.0 },
+            u: 10.0 * (-t).exp(),
+            u_min: -50.0,
+            u_max: 50.0,
+            v: 100.0 * (-t).exp(),
+            h: 0.01 - x1,
+            w: t * 0.5,
+            tick: k,
+            controller: Some(ControllerKind::RobustCbfClfQp),
+        });
+    }
+}
+
+fn render(app: &App, w: u16, h: u16) -> String {
+    let mut term = Terminal::new(TestBackend::new(w, h)).expect("terminal");
+    term.draw(|f| view::draw(f, app)).expect("draw");
+    let buf = term.backend().buffer().clone();
+    (0..h).map(|y| (0..w).map(|x| buf[(x, y)].symbol().to_string()).collect::<String>() + "\n").collect()
+}
+
+#[test]
+fn keys_map_to_intents() {
+    let mut app = live_app();
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char(' '))), vec![Action::Intent(Intent::Arm)]);
+    app.safety = SafetyState::Armed;
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char(' '))), vec![Action::Intent(Intent::Disarm)]);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('!'))), vec![Action::Intent(Intent::EStop)]);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![Action::Intent(Intent::EStop)]);
+    // x_max is selected by default: → nudges it up 1 %, Shift ×10, ← down.
+    assert_eq!(app.selected, 1);
+    let set_value = |actions: Vec<Action>| match actions.as_slice() {
+        [Action::Intent(Intent::Set(Param::XMax, v))] => *v,
+        other => panic!("expected a set x_max, got {other:?}"),
+    };
+    assert!((set_value(input::handle_key(&mut app, key(KeyCode::Right))) - 0.0101).abs() < 1e-15);
+    let shift = KeyEvent::new(KeyCode::Left, KeyModifiers::SHIFT);
+    assert!((set_value(input::handle_key(&mut app, shift)) - 0.009).abs() < 1e-15);
+    // Enter, type 0.8 (cm), Enter → x_max = 0.008 m.
+    assert!(input::handle_key(&mut app, key(KeyCode::Enter)).is_empty());
+    for c in "0.8".chars() {
+        input::handle_key(&mut app, key(KeyCode::Char(c)));
+    }
+    assert!((set_value(input::handle_key(&mut app, key(KeyCode::Enter))) - 0.008).abs() < 1e-15);
+    // ! inside an edit is still an e-stop; Esc inside an edit only cancels the edit.
+    input::handle_key(&mut app, key(KeyCode::Enter));
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![]);
+    assert!(app.edit.is_none());
+    input::handle_key(&mut app, key(KeyCode::Enter));
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('!'))), vec![Action::Intent(Intent::EStop)]);
+    app.edit = None;
+    // A typed value that is not a number is refused locally and keeps the old value.
+    input::handle_key(&mut app, key(KeyCode::Enter));
+    input::handle_key(&mut app, key(KeyCode::Char('.')));
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Enter)), vec![]);
+    assert!(app.status.as_deref().unwrap_or("").contains("not a number"));
+    // c opens the picker; ↓ Enter selects the next controller.
+    app.controller = ControllerKind::CbfClfQp;
+    input::handle_key(&mut app, key(KeyCode::Char('c')));
+    input::handle_key(&mut app, key(KeyCode::Down));
+    assert_eq!(
+        input::handle_key(&mut app, key(KeyCode::Enter)),
+        vec![Action::Intent(Intent::SelectController(ControllerKind::CbfClfQpConstrained))]
+    );
+    // window, freeze, record, quit
+    input::handle_key(&mut app, key(KeyCode::Char('-')));
+    assert!(app.window_s > 10.0);
+    input::handle_key(&mut app, key(KeyCode::Char('f')));
+    assert!(app.frozen);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('r'))), vec![Action::ToggleRecording]);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('q'))), vec![Action::Quit]);
+}
+
+#[test]
+fn render_disarmed() {
+    let mut app = live_app();
+    fill(&mut app, false);
+    insta::assert_snapshot!("disarmed", render(&app, 120, 40));
+}
+
+#[test]
+fn render_armed_and_tracking() {
+    let mut app = live_app();
+    fill(&mut app, false);
+    app.safety = SafetyState::Armed;
+    app.events.push_back(EventRecord { tick: 500, t_s: 0.5, kind: EventKind::Armed, message: "armed".into() });
+    insta::assert_snapshot!("armed", render(&app, 120, 40));
+}
+
+#[test]
+fn render_x_max_violation_is_highlighted() {
+    let mut app = live_app();
+    fill(&mut app, true);
+    app.safety = SafetyState::Armed;
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("x_max CROSSED"));
+    insta::assert_snapshot!("violation", screen);
+}
+
+#[test]
+fn render_help_overlay() {
+    let mut app = live_app();
+    fill(&mut app, false);
+    input::handle_key(&mut app, key(KeyCode::Char('?')));
+    insta::assert_snapshot!("help", render(&app, 120, 40));
+}
+
+#[test]
+fn render_refused_edit_with_reason() {
+    let mut app = live_app();
+    fill(&mut app, false);
+    app.ingest(&RecordMsg::Param(ParamRecord {
+        tick: 100,
+        t_s: 0.1,
+        source: IntentSource::Operator,
+        intent: "set delta2_max = 1.5".into(),
+        applied: false,
+        reason: Some("robust.delta2_max: must be < 1 (got 1.5)".into()),
+        controller: ControllerKind::RobustCbfClfQp,
+        x_d_m: 0.02,
+        x_max_m: 0.01,
+        delta1_max: 4.0,
+        delta2_max: 0.75,
+    }));
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("must be < 1"));
+    assert!(screen.contains("0.7500"), "the old value stays");
+    insta::assert_snapshot!("refused", screen);
+}
+
+#[test]
+fn render_review_with_cursor_on_an_event() {
+    let mut app = live_app();
+    app.mode = Mode::Review;
+    fill(&mut app, false);
+    app.events.push_back(EventRecord { tick: 500, t_s: 0.5, kind: EventKind::Armed, message: "armed".into() });
+    app.events.push_back(EventRecord {
+        tick: 6000,
+        t_s: 6.0,
+        kind: EventKind::Refused,
+        message: "set x_max = nan: refused".into(),
+    });
+    app.cursor_s = 1.0;
+    input::handle_key(&mut app, key(KeyCode::Char(']')));
+    assert_eq!(app.cursor_s, 6.0);
+    insta::assert_snapshot!("review", render(&app, 120, 40));
+}
+
+#[test]
+fn render_80x24_and_too_small() {
+    let mut app = live_app();
+    fill(&mut app, false);
+    insta::assert_snapshot!("min_80x24", render(&app, 80, 24));
+    assert!(render(&app, 79, 24).contains("terminal too small"));
+}
+
+#[test]
+fn plots_of_a_full_window_draw_fast() {
+    // Orientation figure, printed; the benchmark target is checked by `cartlab bench`-style
+    // measurement in release builds, not asserted here.
+    let mut app = live_app();
+    app.window_s = 60.0;
+    for k in 0..60_000 {
+        let t = k as f64 * 1e-3;
+        app.push(Point { t_s: t, x1: 0.01 * (t * 3.0).sin(), x_max: 0.01, ..Point::default() });
+    }
+    let mut term = Terminal::new(TestBackend::new(200, 50)).expect("terminal");
+    let start = std::time::Instant::now();
+    for _ in 0..20 {
+        term.draw(|f| view::draw(f, &app)).expect("draw");
+    }
+    eprintln!("frame at 200×50, 60 s × 1 kHz window: {:.2} ms", start.elapsed().as_secs_f64() * 1e3 / 20.0);
+}
+
+// ---------------------------------------------------------------- a real terminal
+
+fn tmux(args: &[&str]) -> String {
+    let out = Command::new("tmux").args(args).output().expect("tmux is installed (.ci/run installs it)");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn end_to_end_in_tmux() {
+    let dir = std::env::temp_dir().join(format!("cartlab-tmux-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let rec = dir.join("e2e.mcap");
+    let socket = format!("cartlab-e2e-{}", std::process::id());
+    let cmd = format!(
+        "{} run --sim --record {}; echo CARTLAB-EXITED-$?; sleep 120",
+        env!("CARGO_BIN_EXE_cartlab"),
+        rec.display()
+    );
+    tmux(&["-L", &socket, "new-session", "-d", "-s", "e2e", "-x", "160", "-y", "48", &cmd]);
+    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "e2e", "-p"]);
+    let keys = |k: &[&str]| {
+        let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "e2e"];
+        a.extend_from_slice(k);
+        tmux(&a);
+        std::thread::sleep(Duration::from_millis(400));
+    };
+    let wait_for = |needle: &str| {
+        for _ in 0..100 {
+            if pane().contains(needle) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        false
+    };
+    assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
+    keys(&["Space"]);
+    assert!(wait_for("ARMED "), "not armed:\n{}", pane());
+    // The robust controller is the default; pick the nominal one, then back to the robust one.
+    keys(&["c", "Up", "Enter"]);
+    assert!(wait_for("robust-clf-qp"), "picker did not switch:\n{}", pane());
+    keys(&["c", "Down", "Enter"]);
+    assert!(wait_for("robust-cbf-clf-qp "), "not back on the robust controller:\n{}", pane());
+    // x_max is the selected row: Enter, 0.8, Enter.
+    keys(&["Enter", "0.8", "Enter"]);
+    assert!(wait_for("0.8000"), "x_max not shown as 0.8 cm:\n{}", pane());
+    let screen = pane();
+    assert!(screen.contains("robust-cbf-clf-qp") && screen.contains("ARMED"), "{screen}");
+    keys(&["q"]);
+    assert!(wait_for("CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+    // The terminal was restored: the shell's output is on a normal screen, no UI left.
+    let after = pane();
+    assert!(!after.contains("parameters (↑↓"), "UI still on screen after quit:\n{after}");
+    tmux(&["-L", &socket, "kill-server"]);
+
+    let info = Command::new(env!("CARGO_BIN_EXE_cartlab")).arg("info").arg(&rec).arg("--json").output().expect("info");
+    assert!(info.status.success(), "{}", String::from_utf8_lossy(&info.stderr));
+    let rec_read =
+        cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
+    assert!(rec_read.recovery.complete, "the recording was finalised");
+    let intents: Vec<String> = rec_read.params.iter().filter(|p| p.applied).map(|p| p.intent.clone()).collect();
+    assert!(intents.iter().any(|i| i == "arm"), "{intents:?}");
+    assert!(intents.iter().any(|i| i == "controller = robust-cbf-clf-qp"), "{intents:?}");
+    assert!(intents.iter().any(|i| i == "set x_max = 0.008"), "{intents:?}");
+    assert!(rec_read.params.iter().all(|p| p.source == IntentSource::Operator));
+}
