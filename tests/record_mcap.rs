@@ -451,6 +451,25 @@ fn every_cut_point_reads_cleanly_and_recovery_grows_with_the_length() {
     assert!(matches!(read_recording(&cut_path, &TopicFilter::all()), Err(RecordError::NotMcap { .. })));
 }
 
+#[test]
+fn a_damaged_chunk_is_skipped_with_a_note() {
+    let (path, _) = reference();
+    let mut bytes = std::fs::read(path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    // A chunk of /control/tick, hit inside its compressed data.
+    let tick_channel = summary.channels.values().find(|c| c.topic == "/control/tick").unwrap().id;
+    let ci =
+        summary.chunk_indexes.iter().filter(|c| c.message_index_offsets.contains_key(&tick_channel)).nth(2).unwrap();
+    let at = (ci.chunk_start_offset + ci.chunk_length - 64) as usize;
+    bytes[at] ^= 0xff;
+    let bad = scratch("damaged.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let r = read_recording(&bad, &TopicFilter::all()).unwrap();
+    assert!(r.recovery.note.contains("damaged chunk"), "{:?}", r.recovery);
+    assert!(!r.ticks.is_empty() && (r.ticks.len() as u64) < N_TICKS);
+    assert_eq!(r.samples.len() as u64, N_TICKS, "other topics are untouched");
+}
+
 // ---- (d) CSV export ----
 
 fn parse_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {

@@ -42,8 +42,9 @@ pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// Uncompressed size at which a topic group is written as a chunk before the next flush
 /// (default of [`RecorderOptions::chunk_target_bytes`]).
 pub const CHUNK_TARGET_BYTES: usize = 1 << 20;
-/// Chunk compression. zstd at its default level: ~10–15× on this JSON at ~0.3 GB/s on one
-/// core, and it decompresses fast enough for `info` on long recordings.
+/// Chunk compression: zstd at its default level. About 4× on this JSON (~1.1 kB of JSON per
+/// tick → ~0.3–0.37 kB on disk; full-precision floats are mostly entropy), at well over
+/// 10 000 ticks/s on one core.
 pub const COMPRESSION: Compression = Compression::Zstd;
 /// The metadata record holding the [`SessionInfo`].
 pub const SESSION_METADATA: &str = "session";

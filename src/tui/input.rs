@@ -160,12 +160,10 @@ pub fn handle_mouse(app: &mut App, ev: MouseEvent, table_top: u16) -> Vec<Action
     match ev.kind {
         MouseEventKind::ScrollUp => app.window_s = (app.window_s / 1.25).clamp(2.0, 60.0),
         MouseEventKind::ScrollDown => app.window_s = (app.window_s * 1.25).clamp(2.0, 60.0),
-        MouseEventKind::Down(_) => {
-            if ev.row > table_top {
-                let row = (ev.row - table_top - 1) as usize;
-                if row < TABLE.len() {
-                    app.selected = row;
-                }
+        MouseEventKind::Down(_) if ev.row > table_top => {
+            let row = (ev.row - table_top - 1) as usize;
+            if row < TABLE.len() {
+                app.selected = row;
             }
         }
         _ => {}
