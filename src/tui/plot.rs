@@ -99,3 +99,70 @@ mod tests {
         assert_eq!((d.min, d.max), (2000.0, 3000.0));
     }
 }
+
+/// The plotted quantities of a [`Point`], in the order [`decimate_many`] returns them.
+pub const CHANNELS: usize = 11;
+
+/// One pass over the window for every plotted quantity at once (x1, x2, x_max, x_d, δ, u,
+/// u_min, u_max, V, h, w): the full 60 s × 1 kHz window is read once per frame, not once per
+/// curve. `scale[i]` multiplies channel `i` (cm on screen for positions).
+pub fn decimate_many(
+    series: &VecDeque<Point>,
+    range: (usize, usize),
+    t0: f64,
+    t1: f64,
+    columns: usize,
+    scale: [f64; CHANNELS],
+) -> [Decimated; CHANNELS] {
+    let mut out: [Decimated; CHANNELS] = std::array::from_fn(|_| Decimated {
+        points: Vec::with_capacity(2 * columns),
+        min: f64::INFINITY,
+        max: f64::NEG_INFINITY,
+    });
+    if columns == 0 || t1 <= t0 {
+        return out;
+    }
+    let width = (t1 - t0) / columns as f64;
+    let values = |p: &Point| -> [f64; CHANNELS] {
+        [p.x1, p.x2.unwrap_or(f64::NAN), p.x_max, p.x_d, p.delta, p.u, p.u_min, p.u_max, p.v, p.h, p.w]
+    };
+    let mut col = usize::MAX;
+    let mut lo = [f64::INFINITY; CHANNELS];
+    let mut hi = [f64::NEG_INFINITY; CHANNELS];
+    let flush = |col: usize, lo: &[f64; CHANNELS], hi: &[f64; CHANNELS], out: &mut [Decimated; CHANNELS]| {
+        if col == usize::MAX {
+            return;
+        }
+        let t = t0 + (col as f64 + 0.5) * width;
+        for i in 0..CHANNELS {
+            if lo[i] <= hi[i] {
+                let (a, b) = (lo[i] * scale[i], hi[i] * scale[i]);
+                let (a, b) = if a <= b { (a, b) } else { (b, a) };
+                out[i].points.push((t, a));
+                if b > a {
+                    out[i].points.push((t, b));
+                }
+                out[i].min = out[i].min.min(a);
+                out[i].max = out[i].max.max(b);
+            }
+        }
+    };
+    for p in series.range(range.0..range.1) {
+        let c = (((p.t_s - t0) / width) as usize).min(columns - 1);
+        if c != col {
+            flush(col, &lo, &hi, &mut out);
+            col = c;
+            lo = [f64::INFINITY; CHANNELS];
+            hi = [f64::NEG_INFINITY; CHANNELS];
+        }
+        let v = values(p);
+        for i in 0..CHANNELS {
+            if v[i].is_finite() {
+                lo[i] = lo[i].min(v[i]);
+                hi[i] = hi[i].max(v[i]);
+            }
+        }
+    }
+    flush(col, &lo, &hi, &mut out);
+    out
+}

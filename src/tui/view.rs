@@ -10,7 +10,7 @@ use ratatui::widgets::{
 };
 
 use super::app::{App, Mode, TABLE, display_unit};
-use super::plot::{Decimated, crossings, decimate, window};
+use super::plot::{Decimated, crossings, decimate_many, window};
 use crate::control::ControllerKind;
 use crate::record::SafetyState;
 
@@ -170,10 +170,8 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
     let s = &app.series;
     let r = window(s, t0, t1);
     let cm = |v: f64| v * 100.0;
-    let x1 = decimate(s, r, t0, t1, cols, |p| Some(cm(p.x1)));
-    let x2 = decimate(s, r, t0, t1, cols, |p| p.x2.map(cm));
-    let xmax = decimate(s, r, t0, t1, cols, |p| Some(cm(p.x_max)));
-    let xd = decimate(s, r, t0, t1, cols, |p| Some(cm(p.x_d)));
+    let [x1, x2, xmax, xd, delta, u, umin, umax, v, h, w] =
+        decimate_many(s, r, t0, t1, cols, [100.0, 100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0, 100.0, 1.0]);
     let cross: Vec<(f64, f64)> = crossings(s, r, t0, t1, cols).into_iter().map(|(t, v)| (t, cm(v))).collect();
     let mut x_sets = vec![
         Dataset::default()
@@ -219,7 +217,6 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
     let title = if crossed { " x [cm] — x_max CROSSED " } else { " x [cm] " };
     chart(f, areas[0], title, x_sets, [t0, t1], bounds(&[&x1, &xmax, &xd, &x2], 0.1), crossed);
 
-    let delta = decimate(s, r, t0, t1, cols, |p| Some(p.delta));
     let positive = s.range(r.0..r.1).filter(|p| p.delta > 0.0).count();
     let share = if r.1 > r.0 { 100.0 * positive as f64 / (r.1 - r.0) as f64 } else { 0.0 };
     let dset = vec![
@@ -240,9 +237,6 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
         false,
     );
 
-    let u = decimate(s, r, t0, t1, cols, |p| Some(p.u));
-    let umin = decimate(s, r, t0, t1, cols, |p| Some(p.u_min));
-    let umax = decimate(s, r, t0, t1, cols, |p| Some(p.u_max));
     let uset = vec![
         Dataset::default()
             .name("u_min")
@@ -265,8 +259,6 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
     ];
     chart(f, areas[2], " u [N] ", uset, [t0, t1], bounds(&[&u, &umin, &umax], 0.05), false);
 
-    let v = decimate(s, r, t0, t1, cols, |p| Some(p.v));
-    let h = decimate(s, r, t0, t1, cols, |p| Some(cm(p.h)));
     let vset = vec![
         Dataset::default()
             .name("V")
@@ -283,7 +275,6 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
     ];
     chart(f, areas[3], " V and h [cm] ", vset, [t0, t1], bounds(&[&v, &h], 0.1), false);
 
-    let w = decimate(s, r, t0, t1, cols, |p| Some(p.w));
     let wset = vec![
         Dataset::default()
             .name("w")
