@@ -70,36 +70,6 @@ pub fn crossings(series: &VecDeque<Point>, range: (usize, usize), t0: f64, t1: f
     d.points
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn series(n: usize, f: impl Fn(usize) -> f64) -> VecDeque<Point> {
-        (0..n).map(|i| Point { t_s: i as f64 * 1e-3, x1: f(i), x_max: 0.01, ..Point::default() }).collect()
-    }
-
-    #[test]
-    fn one_tick_spike_survives_decimation() {
-        let s = series(60_000, |i| if i == 31_337 { 0.02 } else { 0.005 });
-        let r = window(&s, 0.0, 60.0);
-        let d = decimate(&s, r, 0.0, 60.0, 150, |p| Some(p.x1));
-        assert_eq!(d.max, 0.02);
-        assert!(d.points.len() <= 300);
-        let c = crossings(&s, r, 0.0, 60.0, 150);
-        assert_eq!(c.len(), 1);
-        assert!((c[0].0 - 31.337).abs() < 60.0 / 150.0);
-    }
-
-    #[test]
-    fn window_selects_the_time_range() {
-        let s = series(10_000, |i| i as f64);
-        let (lo, hi) = window(&s, 2.0, 3.0);
-        assert_eq!((lo, hi), (2000, 3001));
-        let d = decimate(&s, (lo, hi), 2.0, 3.0, 10, |p| Some(p.x1));
-        assert_eq!((d.min, d.max), (2000.0, 3000.0));
-    }
-}
-
 /// The plotted quantities of a [`Point`], in the order [`decimate_many`] returns them.
 pub const CHANNELS: usize = 11;
 
@@ -165,4 +135,34 @@ pub fn decimate_many(
     }
     flush(col, &lo, &hi, &mut out);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn series(n: usize, f: impl Fn(usize) -> f64) -> VecDeque<Point> {
+        (0..n).map(|i| Point { t_s: i as f64 * 1e-3, x1: f(i), x_max: 0.01, ..Point::default() }).collect()
+    }
+
+    #[test]
+    fn one_tick_spike_survives_decimation() {
+        let s = series(60_000, |i| if i == 31_337 { 0.02 } else { 0.005 });
+        let r = window(&s, 0.0, 60.0);
+        let d = decimate(&s, r, 0.0, 60.0, 150, |p| Some(p.x1));
+        assert_eq!(d.max, 0.02);
+        assert!(d.points.len() <= 300);
+        let c = crossings(&s, r, 0.0, 60.0, 150);
+        assert_eq!(c.len(), 1);
+        assert!((c[0].0 - 31.337).abs() < 60.0 / 150.0);
+    }
+
+    #[test]
+    fn window_selects_the_time_range() {
+        let s = series(10_000, |i| i as f64);
+        let (lo, hi) = window(&s, 2.0, 3.0);
+        assert_eq!((lo, hi), (2000, 3001));
+        let d = decimate(&s, (lo, hi), 2.0, 3.0, 10, |p| Some(p.x1));
+        assert_eq!((d.min, d.max), (2000.0, 3000.0));
+    }
 }
