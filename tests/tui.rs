@@ -198,10 +198,11 @@ fn render_80x24_and_too_small() {
     assert!(render(&app, 79, 24).contains("terminal too small"));
 }
 
+/// A measurement, not a check: `cargo test --release --test tui frame_time -- --ignored --nocapture`
+/// prints the frame time at 200×50 with a full 60 s × 1 kHz window.
 #[test]
-fn plots_of_a_full_window_draw_fast() {
-    // Orientation figure, printed; the benchmark target is checked by `cartlab bench`-style
-    // measurement in release builds, not asserted here.
+#[ignore = "measurement: run in release with --ignored --nocapture"]
+fn frame_time_of_a_full_window() {
     let mut app = live_app();
     app.window_s = 60.0;
     for k in 0..60_000 {
