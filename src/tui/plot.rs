@@ -21,60 +21,11 @@ pub fn window(series: &VecDeque<Point>, t0: f64, t1: f64) -> (usize, usize) {
     (lo, hi.max(lo))
 }
 
-/// Min/max of `value` per column over `[t0, t1]` split into `columns` columns.
-pub fn decimate(
-    series: &VecDeque<Point>,
-    range: (usize, usize),
-    t0: f64,
-    t1: f64,
-    columns: usize,
-    value: impl Fn(&Point) -> Option<f64>,
-) -> Decimated {
-    let mut out = Decimated { points: Vec::with_capacity(2 * columns), min: f64::INFINITY, max: f64::NEG_INFINITY };
-    if columns == 0 || t1 <= t0 {
-        return out;
-    }
-    let width = (t1 - t0) / columns as f64;
-    let mut col = usize::MAX;
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    let flush = |col: usize, lo: f64, hi: f64, out: &mut Decimated| {
-        if col != usize::MAX && lo <= hi {
-            let t = t0 + (col as f64 + 0.5) * width;
-            out.points.push((t, lo));
-            if hi > lo {
-                out.points.push((t, hi));
-            }
-            out.min = out.min.min(lo);
-            out.max = out.max.max(hi);
-        }
-    };
-    for p in series.range(range.0..range.1) {
-        let Some(v) = value(p).filter(|v| v.is_finite()) else { continue };
-        let c = (((p.t_s - t0) / width) as usize).min(columns - 1);
-        if c != col {
-            flush(col, lo, hi, &mut out);
-            col = c;
-            lo = f64::INFINITY;
-            hi = f64::NEG_INFINITY;
-        }
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    flush(col, lo, hi, &mut out);
-    out
-}
-
-/// Columns where x1 exceeded x_max (for the red crossing marks): `(t, x1 max)` per column.
-pub fn crossings(series: &VecDeque<Point>, range: (usize, usize), t0: f64, t1: f64, columns: usize) -> Vec<(f64, f64)> {
-    let d = decimate(series, range, t0, t1, columns, |p| (p.x1 > p.x_max).then_some(p.x1));
-    d.points
-}
-
 /// The plotted quantities of a [`Point`], in the order [`decimate_many`] returns them.
-pub const CHANNELS: usize = 11;
+pub const CHANNELS: usize = 12;
 
 /// One pass over the window for every plotted quantity at once (x1, x2, x_max, x_d, δ, u,
-/// u_min, u_max, V, h, w): the full 60 s × 1 kHz window is read once per frame, not once per
+/// u_min, u_max, V, h, w, and x1 where it exceeds x_max — the crossing marks): the full 60 s × 1 kHz window is read once per frame, not once per
 /// curve. `scale[i]` multiplies channel `i` (cm on screen for positions).
 pub fn decimate_many(
     series: &VecDeque<Point>,
@@ -94,7 +45,8 @@ pub fn decimate_many(
     }
     let width = (t1 - t0) / columns as f64;
     let values = |p: &Point| -> [f64; CHANNELS] {
-        [p.x1, p.x2.unwrap_or(f64::NAN), p.x_max, p.x_d, p.delta, p.u, p.u_min, p.u_max, p.v, p.h, p.w]
+        let crossing = if p.x1 > p.x_max { p.x1 } else { f64::NAN };
+        [p.x1, p.x2.unwrap_or(f64::NAN), p.x_max, p.x_d, p.delta, p.u, p.u_min, p.u_max, p.v, p.h, p.w, crossing]
     };
     let mut col = usize::MAX;
     let mut lo = [f64::INFINITY; CHANNELS];
@@ -117,20 +69,26 @@ pub fn decimate_many(
             }
         }
     };
+    let inv_width = 1.0 / width;
+    // Points are time-ordered: a column ends where the next begins, so the column boundary is
+    // tracked instead of divided out for every point.
+    let mut next_edge = f64::NEG_INFINITY;
     for p in series.range(range.0..range.1) {
-        let c = (((p.t_s - t0) / width) as usize).min(columns - 1);
-        if c != col {
-            flush(col, &lo, &hi, &mut out);
-            col = c;
-            lo = [f64::INFINITY; CHANNELS];
-            hi = [f64::NEG_INFINITY; CHANNELS];
+        if p.t_s >= next_edge {
+            let c = (((p.t_s - t0) * inv_width) as usize).min(columns - 1);
+            if c != col {
+                flush(col, &lo, &hi, &mut out);
+                col = c;
+                lo = [f64::INFINITY; CHANNELS];
+                hi = [f64::NEG_INFINITY; CHANNELS];
+            }
+            next_edge = if c + 1 >= columns { f64::INFINITY } else { t0 + (c + 1) as f64 * width };
         }
         let v = values(p);
+        // f64::min/max ignore a NaN operand, so a missing x2 (NaN) leaves its column empty.
         for i in 0..CHANNELS {
-            if v[i].is_finite() {
-                lo[i] = lo[i].min(v[i]);
-                hi[i] = hi[i].max(v[i]);
-            }
+            lo[i] = lo[i].min(v[i]);
+            hi[i] = hi[i].max(v[i]);
         }
     }
     flush(col, &lo, &hi, &mut out);
@@ -149,12 +107,13 @@ mod tests {
     fn one_tick_spike_survives_decimation() {
         let s = series(60_000, |i| if i == 31_337 { 0.02 } else { 0.005 });
         let r = window(&s, 0.0, 60.0);
-        let d = decimate(&s, r, 0.0, 60.0, 150, |p| Some(p.x1));
-        assert_eq!(d.max, 0.02);
-        assert!(d.points.len() <= 300);
-        let c = crossings(&s, r, 0.0, 60.0, 150);
-        assert_eq!(c.len(), 1);
-        assert!((c[0].0 - 31.337).abs() < 60.0 / 150.0);
+        let d = decimate_many(&s, r, 0.0, 60.0, 150, [1.0; CHANNELS]);
+        assert_eq!(d[0].max, 0.02);
+        assert!(d[0].points.len() <= 300);
+        let crossings = &d[CHANNELS - 1].points;
+        assert_eq!(crossings.len(), 1, "one column holds the one crossing tick");
+        assert!((crossings[0].0 - 31.337).abs() < 60.0 / 150.0);
+        assert!(d[1].points.is_empty(), "no x2 in this series: its NaNs draw nothing");
     }
 
     #[test]
@@ -162,7 +121,7 @@ mod tests {
         let s = series(10_000, |i| i as f64);
         let (lo, hi) = window(&s, 2.0, 3.0);
         assert_eq!((lo, hi), (2000, 3001));
-        let d = decimate(&s, (lo, hi), 2.0, 3.0, 10, |p| Some(p.x1));
-        assert_eq!((d.min, d.max), (2000.0, 3000.0));
+        let d = decimate_many(&s, (lo, hi), 2.0, 3.0, 10, [1.0; CHANNELS]);
+        assert_eq!((d[0].min, d[0].max), (2000.0, 3000.0));
     }
 }

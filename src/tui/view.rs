@@ -10,7 +10,7 @@ use ratatui::widgets::{
 };
 
 use super::app::{App, Mode, TABLE, display_unit};
-use super::plot::{Decimated, crossings, decimate_many, window};
+use super::plot::{Decimated, decimate_many, window};
 use crate::control::ControllerKind;
 use crate::record::SafetyState;
 
@@ -169,10 +169,9 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
     let cols = area.width.saturating_sub(10).max(10) as usize;
     let s = &app.series;
     let r = window(s, t0, t1);
-    let cm = |v: f64| v * 100.0;
-    let [x1, x2, xmax, xd, delta, u, umin, umax, v, h, w] =
-        decimate_many(s, r, t0, t1, cols, [100.0, 100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0, 100.0, 1.0]);
-    let cross: Vec<(f64, f64)> = crossings(s, r, t0, t1, cols).into_iter().map(|(t, v)| (t, cm(v))).collect();
+    let [x1, x2, xmax, xd, delta, u, umin, umax, v, h, w, crossed_x1] =
+        decimate_many(s, r, t0, t1, cols, [100.0, 100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0, 100.0, 1.0, 100.0]);
+    let cross = crossed_x1.points;
     let mut x_sets = vec![
         Dataset::default()
             .name("x_max")
