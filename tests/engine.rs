@@ -11,7 +11,7 @@ use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::clock::ManualClock;
 use cartlab::engine::{ChannelTap, Engine, EngineOptions, Intent, LoopMode, Param, Script, sim_engine};
-use cartlab::record::{EventKind, IntentSource, RecordMsg, SafetyState, TickRecord};
+use cartlab::record::{EventKind, IntentSource, ParamRecord, RecordMsg, SafetyState, TickRecord};
 use cartlab::rig::Rig;
 
 fn opts(duration_s: f64, script: &str) -> EngineOptions {
@@ -26,6 +26,10 @@ fn opts(duration_s: f64, script: &str) -> EngineOptions {
 
 fn drain(rx: &Receiver<RecordMsg>) -> Vec<RecordMsg> {
     rx.try_iter().collect()
+}
+
+fn params(msgs: &[RecordMsg]) -> Vec<ParamRecord> {
+    msgs.iter().filter_map(|m| if let RecordMsg::Param(p) = m { Some(p.clone()) } else { None }).collect()
 }
 
 fn ticks(msgs: &[RecordMsg]) -> Vec<TickRecord> {
@@ -57,8 +61,7 @@ fn scripted_run_changes_x_max_and_controller_at_their_ticks() {
     assert_eq!(summary.ticks, 7000);
     assert_eq!(ticks.len(), 7000);
 
-    let params: Vec<_> =
-        msgs.iter().filter_map(|m| if let RecordMsg::Param(p) = m { Some(p.clone()) } else { None }).collect();
+    let params = params(&msgs);
     assert_eq!(params.len(), 3, "{params:?}");
     assert!(params.iter().all(|p| p.applied && p.source == IntentSource::Script));
     assert_eq!(params[1].intent, "set x_max = 0.008");
@@ -99,8 +102,7 @@ fn a_refused_intent_is_recorded_with_its_reason_and_the_loop_keeps_going() {
     assert_eq!(summary.ticks, 1000, "the loop ran to the end");
     assert_eq!((summary.intents_refused, summary.intents_applied), (3, 1));
     let msgs = drain(&rx);
-    let params: Vec<_> =
-        msgs.iter().filter_map(|m| if let RecordMsg::Param(p) = m { Some(p.clone()) } else { None }).collect();
+    let params = params(&msgs);
     assert!(!params[0].applied);
     assert!(params[0].reason.as_deref().unwrap_or("").contains("delta2_max"), "{:?}", params[0].reason);
     assert!(!params[1].applied && !params[2].applied);
@@ -145,8 +147,7 @@ fn safety_layer_disarmed_estop_latch_and_travel_limit() {
     assert!(ticks[200..400].iter().any(|t| t.dac != 0), "armed ⇒ driven");
     assert!(ticks[400..700].iter().all(|t| t.dac == 0 && t.safety == SafetyState::EStop || t.tick >= 600));
     // arm during the latched e-stop is refused; after reset it works
-    let params: Vec<_> =
-        msgs.iter().filter_map(|m| if let RecordMsg::Param(p) = m { Some(p.clone()) } else { None }).collect();
+    let params = params(&msgs);
     let arm_in_estop = params.iter().find(|p| p.tick == 500).expect("arm at 0.5 s");
     assert!(!arm_in_estop.applied && arm_in_estop.reason.as_deref().unwrap_or("").contains("reset"));
     assert!(ticks[700..800].iter().any(|t| t.dac != 0));
