@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use thiserror::Error;
 
-use crate::record::Truth;
+use crate::record::{EventKind, LinkHealth, Truth};
 use crate::rig::convert::MAX_CHANNELS;
 
 /// One sample from the rig.
@@ -65,8 +65,13 @@ pub trait Backend: Send {
     fn truth(&self) -> Option<Truth> {
         None
     }
-    /// Link health counters for the console (bridges).
-    fn link_health(&self) -> Option<String> {
+    /// Link health counters (bridges; the simulator has no link).
+    fn link_health(&self) -> Option<LinkHealth> {
+        None
+    }
+    /// Something the operator should see in the event log, taken once (a bridge's Hello or
+    /// Error message, a link going down or coming back). Polled by the engine each tick.
+    fn take_event(&mut self) -> Option<(EventKind, String)> {
         None
     }
 }

@@ -9,11 +9,12 @@ use clap::{Args, Parser, Subcommand};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use cartlab::bridge::emulator::{Emulator, EmulatorOptions, EmulatorPort, Faults, PtyPort, UdpPort};
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{LoopMode, Script};
 use cartlab::experiment::{bench, fig7, sweep};
-use cartlab::rig::Rig;
+use cartlab::rig::{LinkSpec, Rig};
 use cartlab::session::{self, SessionConfig};
 
 #[derive(Debug, Parser)]
@@ -40,6 +41,67 @@ pub enum Command {
     Info(InfoArgs),
     /// Export a recording to CSV.
     Export(ExportArgs),
+    /// Play a bridge: the simulated plant behind the wire protocol, on a pty or UDP.
+    Emulate(EmulateArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct EmulateArgs {
+    /// Serve on a new pseudo-terminal (prints the device to connect to).
+    #[arg(long, conflicts_with = "udp", required_unless_present = "udp")]
+    pub pty: bool,
+    /// With --pty: keep a symlink at this path pointing at the current pty (stable across
+    /// --reconnect-after).
+    #[arg(long, requires = "pty")]
+    pub link: Option<PathBuf>,
+    /// Serve on UDP: the emulator's address (host:port).
+    #[arg(long, requires = "peer")]
+    pub udp: Option<std::net::SocketAddr>,
+    /// With --udp: the console's address, where Samples go.
+    #[arg(long)]
+    pub peer: Option<std::net::SocketAddr>,
+    /// Simulated case 1–6 (default 2).
+    #[arg(long, conflicts_with = "rig")]
+    pub case: Option<usize>,
+    /// A simulated rig file (backend = "sim") whose plant the bridge fronts.
+    #[arg(long)]
+    pub rig: Option<PathBuf>,
+    /// Sampling rate [Hz].
+    #[arg(long, default_value_t = 1000)]
+    pub rate: u32,
+    /// Bridge-side watchdog [µs].
+    #[arg(long, default_value_t = 3000)]
+    pub watchdog_us: u32,
+    /// Stop after this much time [s] (default: until Ctrl-C).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Probability of dropping a frame.
+    #[arg(long, default_value_t = 0.0)]
+    pub drop: f64,
+    /// Probability of corrupting one byte of a frame.
+    #[arg(long, default_value_t = 0.0)]
+    pub corrupt: f64,
+    /// Probability of garbage after a frame.
+    #[arg(long, default_value_t = 0.0)]
+    pub garbage: f64,
+    /// Delay every frame to the console by this much [ms].
+    #[arg(long, default_value_t = 0.0)]
+    pub delay_ms: f64,
+    /// … plus up to this much at random [ms].
+    #[arg(long, default_value_t = 0.0)]
+    pub jitter_ms: f64,
+    /// Cut the link after this many seconds.
+    #[arg(long)]
+    pub disconnect_after: Option<f64>,
+    /// Restore it at this time [s] (after --disconnect-after).
+    #[arg(long, requires = "disconnect_after")]
+    pub reconnect_after: Option<f64>,
+    /// Seed of the fault injection.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print the final report as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -79,6 +141,15 @@ pub struct RunArgs {
     /// Rig file (simulated, serial or UDP).
     #[arg(long)]
     pub rig: Option<PathBuf>,
+    /// Serial rig: the port (overrides serial.port).
+    #[arg(long, requires = "rig")]
+    pub port: Option<PathBuf>,
+    /// UDP rig: the console's address (overrides udp.bind).
+    #[arg(long, requires = "rig")]
+    pub bind: Option<std::net::SocketAddr>,
+    /// UDP rig: the bridge's address (overrides udp.peer).
+    #[arg(long, requires = "rig")]
+    pub peer: Option<std::net::SocketAddr>,
     /// Profile file (default: the embedded robust-cbf-clf-qp profile).
     #[arg(long)]
     pub profile: Option<PathBuf>,
@@ -192,6 +263,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
                 print!("{}", report.text());
             }
         }
+        Command::Emulate(args) => emulate(args)?,
         Command::Export(args) => {
             let summary = cartlab::record::export::export_csv(&args.file, &args.csv, &args.topics, args.merged)?;
             println!("{}", serde_json::to_string(&summary)?);
@@ -222,10 +294,11 @@ fn experiment_fig7(args: Fig7Args) -> Result<()> {
 }
 
 fn run(args: RunArgs) -> Result<()> {
-    let rig = match &args.rig {
+    let mut rig = match &args.rig {
         Some(path) => Rig::load(path)?,
         None => Rig::sim_case(args.case.unwrap_or(1))?,
     };
+    override_link(&mut rig, &args)?;
     let profile = load_profile(args.profile.as_ref())?;
     let script = match &args.script {
         Some(p) => Script::load(p)?,
@@ -237,8 +310,21 @@ fn run(args: RunArgs) -> Result<()> {
         (None, false) => Some(default_recording_path()?),
         (None, true) => None,
     };
+    let rate_hz = match &rig.link {
+        // A bridge samples at its own rate: the rig file's, which its Hello must confirm.
+        Some(link) => {
+            let hz = f64::from(link.sample_rate_hz());
+            anyhow::ensure!(
+                args.rate.is_none_or(|r| r == hz),
+                "--rate: the bridge of {} samples at {hz} Hz (its rig file); the loop runs at the bridge's rate",
+                rig.source.display()
+            );
+            hz
+        }
+        None => args.rate.unwrap_or(profile.loop_rate_hz),
+    };
     let cfg = SessionConfig {
-        rate_hz: args.rate.unwrap_or(profile.loop_rate_hz),
+        rate_hz,
         rig,
         profile,
         mode: if args.lock_step { LoopMode::LockStep } else { LoopMode::RealTime },
@@ -273,6 +359,97 @@ fn run(args: RunArgs) -> Result<()> {
         if let (Some(r), Some(path)) = (&recording, &args.record) {
             println!("recording      {} ({} messages, {} dropped)", path.display(), r.messages_total, r.dropped);
         }
+    }
+    Ok(())
+}
+
+/// `--port`, `--bind` and `--peer` replace the rig file's link settings.
+fn override_link(rig: &mut Rig, args: &RunArgs) -> Result<()> {
+    let wrong = |flag: &str| {
+        anyhow::anyhow!(
+            "{flag}: {} is not a {} rig",
+            rig.source.display(),
+            match flag {
+                "--port" => "serial",
+                _ => "UDP",
+            }
+        )
+    };
+    match &mut rig.link {
+        Some(LinkSpec::Serial { port, .. }) => {
+            anyhow::ensure!(args.bind.is_none(), wrong("--bind"));
+            anyhow::ensure!(args.peer.is_none(), wrong("--peer"));
+            if let Some(p) = &args.port {
+                *port = Some(p.clone());
+            }
+        }
+        Some(LinkSpec::Udp { bind, peer, .. }) => {
+            anyhow::ensure!(args.port.is_none(), wrong("--port"));
+            if let Some(b) = args.bind {
+                *bind = b;
+            }
+            if let Some(p) = args.peer {
+                *peer = p;
+            }
+        }
+        None => {
+            for (flag, given) in
+                [("--port", args.port.is_some()), ("--bind", args.bind.is_some()), ("--peer", args.peer.is_some())]
+            {
+                anyhow::ensure!(!given, "{flag}: {} is a simulated rig, with no link", rig.source.display());
+            }
+        }
+    }
+    Ok(())
+}
+
+fn emulate(args: EmulateArgs) -> Result<()> {
+    let rig = match &args.rig {
+        Some(path) => Rig::load(path)?,
+        None => Rig::sim_case(args.case.unwrap_or(2))?,
+    };
+    let opts = EmulatorOptions {
+        sample_rate_hz: args.rate,
+        watchdog_us: args.watchdog_us,
+        duration_s: args.duration,
+        seed: args.seed,
+        faults: Faults {
+            drop: args.drop,
+            corrupt: args.corrupt,
+            garbage: args.garbage,
+            delay_ms: args.delay_ms,
+            jitter_ms: args.jitter_ms,
+            disconnect_after_s: args.disconnect_after,
+            reconnect_after_s: args.reconnect_after,
+        },
+        ..EmulatorOptions::default()
+    };
+    let emulator = Emulator::new(&rig, opts, args.pty)?;
+    let mut port: Box<dyn EmulatorPort> = match (args.pty, args.udp, args.peer) {
+        (true, _, _) => Box::new(PtyPort::new(args.link.clone()).on_path(|p| {
+            println!("pty {}", p.display());
+            let _ = std::io::Write::flush(&mut std::io::stdout());
+        })),
+        (false, Some(bind), Some(peer)) => {
+            let port = UdpPort::bind(bind, peer)?;
+            println!("udp {} → console {peer}", port.local_addr()?);
+            Box::new(port)
+        }
+        _ => anyhow::bail!("give --pty, or --udp BIND --peer ADDR"),
+    };
+    if let Some(link) = &args.link {
+        println!("link {}", link.display());
+    }
+    println!("emulating {} at {} Hz (Ctrl-C to stop)", rig.name, args.rate);
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).context("installing the signal handler")?;
+    }
+    let report = emulator.run(port.as_mut(), &stop)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
     }
     Ok(())
 }
@@ -332,6 +509,27 @@ fn summary_text(s: &cartlab::engine::RunSummary) -> String {
         s.intents_refused,
         s.cpu_percent
     );
+    if let Some(l) = &s.link {
+        out += &format!(
+            "link           {} samples, {} missed, {} stale, {} late; bad frames {} (crc {}, framing {}, decode {}, \
+             overlong {}); foreign {}; bridge errors {}; down {}× up {}×; ping rtt p50 {:.0} µs p99 {:.0} µs\n",
+            l.samples,
+            l.missed_samples,
+            l.stale_samples,
+            l.late_samples,
+            l.bad_frames(),
+            l.crc_errors,
+            l.framing_errors,
+            l.decode_errors,
+            l.overlong,
+            l.foreign_datagrams,
+            l.bridge_errors,
+            l.disconnects,
+            l.reconnects,
+            l.rtt_p50_us,
+            l.rtt_p99_us
+        );
+    }
     for e in &s.events {
         out += &format!("event          {:>8.3} s  {:?}: {}\n", e.t_s, e.kind, e.message);
     }

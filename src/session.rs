@@ -7,11 +7,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use thiserror::Error;
 
+use crate::bridge::console::{BridgeBackend, BridgeExpectations};
+use crate::bridge::transport::{DatagramTransport, SerialLink, Transport, TransportError};
 use crate::config::Profile;
 use crate::engine::clock::RealClock;
 use crate::engine::{Engine, EngineError, EngineHandle, EngineOptions, LoopMode, RunSummary, Script, Tap, sim_engine};
 use crate::record::{RecordError, RecordMsg, Recorder, RecordingSummary, SessionInfo};
-use crate::rig::{BackendKind, Rig};
+use crate::rig::{BackendKind, LinkSpec, Rig};
 
 #[derive(Debug, Error)]
 pub enum SessionError {
@@ -19,8 +21,10 @@ pub enum SessionError {
     Engine(#[from] EngineError),
     #[error(transparent)]
     Record(#[from] RecordError),
-    #[error("rig `{0}`: this backend is not available yet (only simulated rigs run so far)")]
-    Backend(String),
+    #[error("rig `{rig}`: {reason}")]
+    Backend { rig: String, reason: String },
+    #[error("{0}")]
+    Link(#[from] TransportError),
 }
 
 /// Everything a session needs.
@@ -67,7 +71,10 @@ impl SessionConfig {
         SessionInfo {
             rig_name: self.rig.name.clone(),
             rig_source: self.rig.source.display().to_string(),
-            backend: format!("{:?}", self.rig.backend),
+            backend: match &self.rig.link {
+                Some(link) => format!("{:?} {link:?}", self.rig.backend),
+                None => format!("{:?}", self.rig.backend),
+            },
             profile_source: self.profile.source.display().to_string(),
             profile: format!("{:#?}", self.profile.settings),
             cartlab_version: env!("CARGO_PKG_VERSION").to_string(),
@@ -79,18 +86,39 @@ impl SessionConfig {
         }
     }
 
+    /// Opens the rig's link to its bridge; returns the backend and the bridge's sample rate.
+    fn bridge_backend(&self) -> Result<(BridgeBackend, u32), SessionError> {
+        let fail = |reason: String| SessionError::Backend { rig: self.rig.name.clone(), reason };
+        let link = self.rig.link.as_ref().ok_or_else(|| fail("no [serial] or [udp] table".into()))?;
+        let transport: Box<dyn Transport> = match link {
+            LinkSpec::Serial { port: Some(port), baud, .. } => Box::new(SerialLink::open(port, *baud)?),
+            LinkSpec::Serial { port: None, .. } => {
+                return Err(fail("no serial port: give --port PATH or set serial.port in the rig file".into()));
+            }
+            LinkSpec::Udp { bind, peer, .. } => Box::new(DatagramTransport::bind(*bind, *peer)?),
+        };
+        let rate = link.sample_rate_hz();
+        Ok((BridgeBackend::new(transport, BridgeExpectations::of(&self.rig, rate)), rate))
+    }
+
     /// Builds the engine (with the recorder tap when recording) and wires `stop` into it.
     pub fn build(&self, stop: Option<Arc<AtomicBool>>) -> Result<Session, SessionError> {
-        let opts = EngineOptions {
+        let mut opts = EngineOptions {
             rate_hz: self.rate_hz,
             mode: self.mode,
             duration_s: self.duration_s,
             script: self.script.clone(),
-            realtime_priority: self.mode == LoopMode::RealTime,
+            // A bridge paces the loop; the loop thread still wants the CPU when a sample lands.
+            realtime_priority: self.mode == LoopMode::RealTime || self.rig.backend != BackendKind::Sim,
         };
         let (mut engine, mut handle) = match self.rig.backend {
             BackendKind::Sim => sim_engine(&self.rig, &self.profile, opts, Box::new(RealClock))?,
-            _ => return Err(SessionError::Backend(self.rig.name.clone())),
+            BackendKind::Serial | BackendKind::Udp => {
+                let backend = self.bridge_backend()?;
+                // The bridge's rate is the loop's rate (its Hello must agree).
+                opts.rate_hz = f64::from(backend.1);
+                Engine::new(Box::new(backend.0), Box::new(RealClock), &self.rig, &self.profile, opts)?
+            }
         };
         if let Some(stop) = stop {
             engine.share_stop_flag(&mut handle, stop);

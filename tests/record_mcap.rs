@@ -204,6 +204,16 @@ fn stats(t_s: f64, ticks: u64) -> StatsRecord {
         step_p99_us: 25.5,
         recorder_dropped: 0,
         infeasible_ticks: ticks / 500,
+        // A bridge session's link health (the simulator sessions of other tests have none).
+        link: Some(cartlab::record::LinkHealth {
+            up: true,
+            hello: true,
+            frames_ok: ticks,
+            crc_errors: 3,
+            rtt_p50_us: 120.5,
+            rtt_p99_us: 250.25,
+            ..Default::default()
+        }),
     }
 }
 

@@ -6,7 +6,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use cartlab::rig::{BackendKind, Rig};
+use cartlab::rig::{BackendKind, LinkSpec, Rig};
 
 /// The base of every fixture.
 const CASE4: &str = include_str!("../rigs/sim-case4.toml");
@@ -226,10 +226,65 @@ fn optional_keys_take_the_documented_defaults() {
 #[test]
 fn a_bridge_rig_loads_without_a_sim_table() {
     let cut = CASE4.find("\n[sim]\n").expect("[sim] in case 4");
-    for (backend, kind) in [("serial", BackendKind::Serial), ("udp", BackendKind::Udp)] {
-        let text = CASE4[..cut + 1].replacen("backend = \"sim\"", &format!("backend = \"{backend}\""), 1);
+    let tables = [
+        ("serial", BackendKind::Serial, "[serial]\nport = \"/dev/ttyUSB0\"\nbaud = 460800\nsample_rate_hz = 500\n"),
+        (
+            "udp",
+            BackendKind::Udp,
+            "[udp]\nbind = \"0.0.0.0:50001\"\npeer = \"10.0.0.2:50000\"\nsample_rate_hz = 2000\n",
+        ),
+    ];
+    for (backend, kind, table) in tables {
+        let text = CASE4[..cut + 1].replacen("backend = \"sim\"", &format!("backend = \"{backend}\""), 1) + table;
         let r = parse(&text).unwrap_or_else(|e| panic!("{backend}: {e}"));
         assert_eq!((r.backend, r.sim.is_none(), r.conv.channels), (kind, true, 2), "{backend}");
+        let link = r.link.expect("a bridge rig has a link");
+        assert_eq!(link.sample_rate_hz(), if backend == "serial" { 500 } else { 2000 });
+    }
+}
+
+#[test]
+fn the_shipped_bridge_rigs_load_with_their_links() {
+    let serial = Rig::load(&repo_path("rigs/ecp210-serial.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        serial.link,
+        Some(LinkSpec::Serial { port: Some("/dev/ttyACM0".into()), baud: 921_600, sample_rate_hz: 1000 })
+    );
+    let daq = Rig::load(&repo_path("rigs/ecp210-daq.toml")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        daq.link,
+        Some(LinkSpec::Udp {
+            bind: "0.0.0.0:50001".parse().expect("addr"),
+            peer: "192.168.1.50:50000".parse().expect("addr"),
+            sample_rate_hz: 1000
+        })
+    );
+    // Both describe the same hardware as the simulated cases, so the emulator's integers
+    // mean the same thing to the console.
+    let sim = Rig::sim_case(2).expect("case 2");
+    assert_eq!(serial.conv, sim.conv);
+    assert_eq!(daq.conv, sim.conv);
+}
+
+#[test]
+fn bridge_link_errors_name_the_key() {
+    let serial = std::fs::read_to_string(repo_path("rigs/ecp210-serial.toml")).expect("readable");
+    let daq = std::fs::read_to_string(repo_path("rigs/ecp210-daq.toml")).expect("readable");
+    let cases: [(String, &str, &str); 6] = [
+        (serial.replacen("baud = 921600", "baud = 300", 1), "serial.baud", "1200 to 12000000, got 300"),
+        (serial.replacen("sample_rate_hz = 1000", "sample_rate_hz = 0", 1), "serial.sample_rate_hz", "got 0"),
+        (serial.replacen("[serial]", "[serial_port]", 1), "serial_port", "unknown field"),
+        (
+            daq.replacen("peer = \"192.168.1.50:50000\"", "peer = \"daq.local\"", 1),
+            "udp.peer",
+            "`daq.local` is not an IP address with a port",
+        ),
+        (daq.replacen("backend = \"udp\"", "backend = \"serial\"", 1), "serial", "needs a [serial] table"),
+        (serial.replacen("backend = \"serial\"", "backend = \"sim\"", 1), "sim", "needs a [sim] table"),
+    ];
+    for (text, key, reason) in cases {
+        let e = parse(&text).expect_err(key).to_string();
+        assert!(e.contains(&format!("`{key}`")) && e.contains(reason), "{key}: {e}");
     }
 }
 

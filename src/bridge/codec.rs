@@ -671,7 +671,9 @@ impl DecoderStats {
         self.crc_errors + self.framing_errors + self.decode_errors + self.overlong
     }
 
-    fn count(&mut self, result: &Result<Message, CodecError>, run: usize) {
+    /// Counts one run of `run` bytes that decoded to `result` (the stream decoder does this
+    /// itself; a datagram transport calls it per datagram).
+    pub fn record(&mut self, result: &Result<Message, CodecError>, run: usize) {
         match result {
             Ok(_) => self.frames_ok += 1,
             Err(e) => {
@@ -758,7 +760,7 @@ impl FrameDecoder {
             Some(body) => decode_body(body),
             None => Err(CodecError::Overlong { len: run }),
         };
-        self.stats.count(&result, run);
+        self.stats.record(&result, run);
         Some(result)
     }
 

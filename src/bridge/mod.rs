@@ -13,12 +13,19 @@
 //! - the bridge numbers its samples; the console answers each one with a command echoing
 //!   its number ([`codec::SeqTracker`], [`codec::command_is_current`]).
 //!
-//! Nothing here does I/O or allocates: the encoders write into caller buffers, the stream
+//! On top of the codec: [`transport`] carries frames over a serial line or UDP, [`console`] is
+//! the console's side as an engine backend, and [`emulator`] plays a bridge in front of the
+//! simulated plant, with fault injection.
+//!
+//! Nothing in the codec does I/O or allocates: the encoders write into caller buffers, the stream
 //! decoder keeps one fixed buffer of [`codec::MAX_FRAME_LEN`] bytes, and every message and
 //! error type is `Copy`.
 
 pub mod cobs;
 pub mod codec;
+pub mod console;
+pub mod emulator;
+pub mod transport;
 
 pub use codec::{
     CodecError, CommandMsg, DecoderStats, ErrorKind, ErrorMsg, FrameDecoder, HelloMsg, MAX_FRAME_LEN, MAX_PAYLOAD_LEN,

@@ -26,7 +26,9 @@ use crate::backend::{Backend, BackendPacing, Command, Sample};
 use crate::config::Profile;
 use crate::control::{CartController, ControlError, ControllerKind, QpSettings};
 use crate::estimator::Estimator;
-use crate::record::{EventKind, EventRecord, IntentSource, ParamRecord, RecordMsg, SafetyState, TickRecord};
+use crate::record::{
+    EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, TickRecord,
+};
 use crate::rig::Rig;
 use clock::Clock;
 pub use intent::{Intent, IntentMsg, Param};
@@ -166,6 +168,9 @@ pub struct RunSummary {
     pub realtime_scheduling: bool,
     /// Process CPU time over wall time [% of one core].
     pub cpu_percent: f64,
+    /// The bridge link's health at the end (bridges only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkHealth>,
 }
 
 /// The engine: owns the backend, the controllers, the safety layer and the taps.
@@ -282,7 +287,8 @@ impl Engine {
         };
         let kind = if outcome.is_ok() { EventKind::Shutdown } else { EventKind::Panic };
         self.event(kind, if matches!(sent, Ok(Ok(()))) { message } else { format!("{message} (the send failed)") });
-        let snapshot = self.stats.snapshot(self.t_s, self.tap_dropped());
+        self.drain_backend_events();
+        let snapshot = self.stats.snapshot(self.t_s, self.tap_dropped(), self.backend.link_health());
         self.emit(RecordMsg::Stats(snapshot));
         if let Err(p) = outcome {
             return Err(EngineError::Panicked(panic_text(&p)));
@@ -319,7 +325,16 @@ impl Engine {
             tap_dropped: self.tap_dropped(),
             realtime_scheduling: self.realtime,
             cpu_percent: if wall > 0.0 { 100.0 * (cpu_time_s() - cpu0) / wall } else { 0.0 },
+            link: self.backend.link_health(),
         })
+    }
+
+    /// Moves what the backend has to say (a bridge's Hello or Error, a link down or up) into
+    /// the event log.
+    fn drain_backend_events(&mut self) {
+        while let Some((kind, message)) = self.backend.take_event() {
+            self.event(kind, message);
+        }
     }
 
     fn tap_dropped(&self) -> u64 {
@@ -365,16 +380,21 @@ impl Engine {
             };
             let sample = self.backend.recv(recv_deadline);
             let received = self.clock.now();
+            self.drain_backend_events();
+            // Rig-paced, session time is host time since the start: it keeps advancing through a
+            // dead link, so scripts, plots and the watchdog share one clock. The estimator's dt
+            // is the bridge's own clock (`t_us` differences), below.
+            if rig_paced {
+                self.t_s = received.saturating_duration_since(start).as_secs_f64();
+            }
             let sample = match sample {
                 Ok(Some(s)) => s,
                 Ok(None) | Err(_) => {
-                    // No sample this period (rig-paced). The clock moves on to the deadline
-                    // so a test clock advances like the real one.
+                    // No sample this period (rig-paced), or a link that is down (the backend
+                    // reports that as an event). The clock moves on to the deadline so a test
+                    // clock advances like the real one.
                     self.clock.sleep_until(recv_deadline);
                     missing += 1;
-                    if rig_paced {
-                        self.t_s = received.saturating_duration_since(start).as_secs_f64();
-                    }
                     if missing >= self.rig.watchdog_periods && self.safety.state() != SafetyState::Watchdog {
                         self.safety.trip_watchdog();
                         self.estimator.reset();
@@ -399,9 +419,6 @@ impl Engine {
                 (Some(_), false) => period_s,
                 (None, _) => 0.0,
             };
-            if rig_paced {
-                self.t_s += dt;
-            }
             self.process(sample, dt.max(0.0), received, period_error_us);
             last_sample = Some((sample, received));
             self.tick += 1;
@@ -413,7 +430,7 @@ impl Engine {
             }
             if self.t_s >= next_stats_s {
                 next_stats_s += 1.0;
-                let snap = self.stats.snapshot(self.t_s, self.tap_dropped());
+                let snap = self.stats.snapshot(self.t_s, self.tap_dropped(), self.backend.link_health());
                 self.emit(RecordMsg::Stats(snap));
             }
         }

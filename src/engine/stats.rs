@@ -3,7 +3,7 @@
 
 use hdrhistogram::Histogram;
 
-use crate::record::StatsRecord;
+use crate::record::{LinkHealth, StatsRecord};
 
 pub struct LoopStats {
     period_error_ns: Histogram<u64>,
@@ -54,7 +54,7 @@ impl LoopStats {
         rec(&mut self.step_ns, step_us);
     }
 
-    pub fn snapshot(&self, t_s: f64, recorder_dropped: u64) -> StatsRecord {
+    pub fn snapshot(&self, t_s: f64, recorder_dropped: u64, link: Option<LinkHealth>) -> StatsRecord {
         StatsRecord {
             t_s,
             ticks: self.ticks,
@@ -73,6 +73,7 @@ impl LoopStats {
             step_p99_us: us(&self.step_ns, 0.99),
             recorder_dropped,
             infeasible_ticks: self.infeasible_ticks,
+            link,
         }
     }
 }

@@ -4,6 +4,7 @@
 
 pub mod convert;
 
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -34,6 +35,25 @@ struct RigToml {
     estimator: EstimatorToml,
     safety: SafetyToml,
     sim: Option<SimToml>,
+    serial: Option<SerialToml>,
+    udp: Option<UdpToml>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SerialToml {
+    /// Default port; `--port` overrides it.
+    port: Option<PathBuf>,
+    baud: u32,
+    sample_rate_hz: u32,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct UdpToml {
+    bind: String,
+    peer: String,
+    sample_rate_hz: u32,
 }
 
 #[derive(Debug, Deserialize)]
@@ -103,6 +123,31 @@ pub struct SimSpec {
     pub encoder_seed: u64,
 }
 
+/// How the console reaches a bridge (`[serial]` or `[udp]` of a rig file).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LinkSpec {
+    Serial {
+        /// The device (or a symlink to it); `None` if only `--port` will say.
+        port: Option<PathBuf>,
+        baud: u32,
+        sample_rate_hz: u32,
+    },
+    Udp {
+        bind: SocketAddr,
+        peer: SocketAddr,
+        sample_rate_hz: u32,
+    },
+}
+
+impl LinkSpec {
+    /// The bridge's sampling rate, which is the loop's rate.
+    pub fn sample_rate_hz(&self) -> u32 {
+        match self {
+            Self::Serial { sample_rate_hz, .. } | Self::Udp { sample_rate_hz, .. } => *sample_rate_hz,
+        }
+    }
+}
+
 /// A validated rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rig {
@@ -116,6 +161,8 @@ pub struct Rig {
     /// Missing samples tolerated before the watchdog trips.
     pub watchdog_periods: u32,
     pub sim: Option<SimSpec>,
+    /// The bridge link (serial and UDP rigs).
+    pub link: Option<LinkSpec>,
 }
 
 impl Rig {
@@ -227,6 +274,45 @@ impl Rig {
             (_, Some(_)) => return Err(err("sim", "only a backend = \"sim\" rig has a [sim] table".into())),
             (_, None) => None,
         };
+        let rate = |key: &str, hz: u32| {
+            if (1..=100_000).contains(&hz) {
+                Ok(hz)
+            } else {
+                Err(err(key, format!("must be 1 to 100000 Hz, got {hz}")))
+            }
+        };
+        let addr = |key: &str, a: &str| {
+            a.parse::<SocketAddr>()
+                .map_err(|e| err(key, format!("`{a}` is not an IP address with a port (e.g. 192.168.1.20:50000): {e}")))
+        };
+        let link = match (backend, raw.serial, raw.udp) {
+            (BackendKind::Serial, Some(s), None) => {
+                if !(1_200..=12_000_000).contains(&s.baud) {
+                    return Err(err("serial.baud", format!("must be 1200 to 12000000, got {}", s.baud)));
+                }
+                Some(LinkSpec::Serial {
+                    port: s.port,
+                    baud: s.baud,
+                    sample_rate_hz: rate("serial.sample_rate_hz", s.sample_rate_hz)?,
+                })
+            }
+            (BackendKind::Udp, None, Some(u)) => Some(LinkSpec::Udp {
+                bind: addr("udp.bind", &u.bind)?,
+                peer: addr("udp.peer", &u.peer)?,
+                sample_rate_hz: rate("udp.sample_rate_hz", u.sample_rate_hz)?,
+            }),
+            (BackendKind::Serial, None, _) => {
+                return Err(err("serial", "missing: a backend = \"serial\" rig needs a [serial] table".into()));
+            }
+            (BackendKind::Udp, _, None) => {
+                return Err(err("udp", "missing: a backend = \"udp\" rig needs a [udp] table".into()));
+            }
+            (_, Some(_), _) => {
+                return Err(err("serial", "only a backend = \"serial\" rig has a [serial] table".into()));
+            }
+            (_, _, Some(_)) => return Err(err("udp", "only a backend = \"udp\" rig has a [udp] table".into())),
+            (BackendKind::Sim, None, None) => None,
+        };
         Ok(Rig {
             source: file.to_path_buf(),
             name: raw.name,
@@ -236,6 +322,7 @@ impl Rig {
             x_hard_m,
             watchdog_periods: raw.safety.watchdog_periods,
             sim,
+            link,
         })
     }
 }

@@ -77,6 +77,12 @@ impl SimRig {
         self.plant.advance(self.actuator.counts_to_force(code), dt_s);
     }
 
+    /// Holds DAC code `dac` for `dt_s` seconds, bypassing the compute-delay line: for the
+    /// bridge emulator, where the delay is the link's own (its commands act when they arrive).
+    pub fn hold(&mut self, dac: i32, dt_s: f64) {
+        self.plant.advance(self.actuator.counts_to_force(dac), dt_s);
+    }
+
     pub fn plant(&self) -> &TruePlant {
         &self.plant
     }

@@ -1,0 +1,660 @@
+//! A bridge in software (`cartlab emulate`): the simulated plant of a `backend = "sim"` rig
+//! behind the wire protocol, sampling at its own rate on its own clock, with the bridge-side
+//! watchdog of rigs/README.md ("Arming and the watchdog") and fault injection, so that the
+//! console's serial and UDP backends can be exercised here without hardware.
+//!
+//! Timing. Sample `k` is latched every `T` on the host clock and carries `t_us = k·T` (the
+//! plant's time). A Command applied at host time `t` changes the plant's force from that
+//! instant: the period's integration is split there, so the link's round trip acts on the
+//! plant as it would on the cart. If the emulator is preempted for more than a period, its
+//! schedule slips (counted as an overrun) and the plant pauses with it.
+//!
+//! Faults act on what the bridge *sends* (bridge → console), in this order: `drop` (the frame
+//! is not sent), `corrupt` (one byte of the frame, not its delimiter, is changed to another
+//! non-zero byte: one bad frame), `delay`/`jitter` (sent that much later, in order), and
+//! `garbage` (after a frame, a run of random non-zero bytes and a delimiter on a serial line,
+//! or a random datagram over UDP: one bad frame). Every injected fault is counted in the
+//! [`EmulatorReport`], so a test can check the console's counters against it.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use serde::Serialize;
+use serialport::{SerialPort, TTYPort};
+use thiserror::Error;
+
+use super::codec::{
+    CommandMsg, ErrorMsg, HelloMsg, MAX_FRAME_LEN, Message, PongMsg, SampleMsg, command_is_current, encode_frame,
+    error_code, status,
+};
+use super::transport::{DatagramTransport, StreamTransport, Transport, TransportError};
+use crate::plant::PlantError;
+use crate::plant::rng::Rng;
+use crate::rig::Rig;
+use crate::sim::SimRig;
+
+/// Faults injected on the bridge → console direction.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Faults {
+    /// Probability that a frame is not sent.
+    pub drop: f64,
+    /// Probability that one byte of a frame is corrupted.
+    pub corrupt: f64,
+    /// Probability that garbage follows a frame.
+    pub garbage: f64,
+    /// Every frame is sent this much later [ms].
+    pub delay_ms: f64,
+    /// … plus a uniform random 0 to `jitter_ms` [ms] (frames stay in order).
+    pub jitter_ms: f64,
+    /// The link is cut (pty closed, UDP silent both ways) at this plant time [s].
+    pub disconnect_after_s: Option<f64>,
+    /// … and restored at this plant time [s] (a new pty, the same UDP socket).
+    pub reconnect_after_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EmulatorOptions {
+    pub sample_rate_hz: u32,
+    pub bridge_id: u32,
+    /// Bridge-side watchdog [µs] (reported in the Hello).
+    pub watchdog_us: u32,
+    /// Stop after this much plant time [s].
+    pub duration_s: Option<f64>,
+    /// Seed of the fault injection.
+    pub seed: u64,
+    pub faults: Faults,
+}
+
+impl Default for EmulatorOptions {
+    fn default() -> Self {
+        Self {
+            sample_rate_hz: 1000,
+            bridge_id: 0xCA27_0210,
+            watchdog_us: 3000,
+            duration_s: None,
+            seed: 1,
+            faults: Faults::default(),
+        }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum EmulatorError {
+    #[error("the emulator needs a simulated rig (backend = \"sim\"): {0}")]
+    NotSimulated(String),
+    #[error("the simulated plant: {0}")]
+    Plant(#[from] PlantError),
+    #[error("{0}")]
+    Options(String),
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    #[error("pseudo-terminal: {0}")]
+    Pty(String),
+}
+
+/// What the emulator did and injected (printed by `cartlab emulate` when it stops).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct EmulatorReport {
+    pub duration_s: f64,
+    pub samples_latched: u64,
+    /// Sample frames written to the link (after drops).
+    pub samples_sent: u64,
+    pub samples_dropped: u64,
+    pub samples_corrupted: u64,
+    /// Hellos, Pongs and Errors dropped or corrupted.
+    pub other_dropped: u64,
+    pub other_corrupted: u64,
+    pub garbage_runs: u64,
+    /// Samples not sent because the link was cut.
+    pub samples_while_disconnected: u64,
+    pub hellos: u64,
+    pub pongs: u64,
+    pub commands_applied: u64,
+    /// Commands dropped as not current (rigs/README.md, "Sequence numbers").
+    pub commands_stale: u64,
+    /// Frames from the console that did not decode, or were not for a bridge.
+    pub bad_frames_received: u64,
+    pub watchdog_trips: u64,
+    /// Sampling instants the emulator was late for by more than a period (host preemption).
+    pub overruns: u64,
+    /// Sample written → its Command received [µs]: the loop's full round trip.
+    pub rtt_p50_us: f64,
+    pub rtt_p99_us: f64,
+    pub rtt_max_us: f64,
+    pub rtt_count: u64,
+    pub disconnects: u64,
+    pub reconnects: u64,
+    /// Frames the line could not take at once (nobody reading the console's end).
+    pub tx_dropped: u64,
+    /// Plant time of the last watchdog trip [s].
+    pub last_trip_s: Option<f64>,
+}
+
+/// Where the emulator's link comes from; asked again after a cut when it reconnects.
+pub trait EmulatorPort: Send {
+    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError>;
+    /// The cut: whatever the other side holds stops working.
+    fn disconnect(&mut self) {}
+    /// What to tell the operator ("pty /dev/pts/4 (link /tmp/cart0)").
+    fn describe(&self) -> String;
+}
+
+/// A pseudo-terminal: the emulator holds the master, the console opens the slave's path.
+/// With `link`, a symlink at that path always points at the current slave, so the console can
+/// reopen the same path after a reconnect.
+pub struct PtyPort {
+    link: Option<PathBuf>,
+    /// The slave end is held open so that the pty lives until the console opens it.
+    slave: Option<TTYPort>,
+    slave_path: Option<PathBuf>,
+    /// Called with the slave's path each time a pty is made.
+    on_path: Option<PathCallback>,
+}
+
+/// Told the slave's path each time a pty is made.
+type PathCallback = Box<dyn FnMut(&Path) + Send>;
+
+impl PtyPort {
+    pub fn new(link: Option<PathBuf>) -> Self {
+        Self { link, slave: None, slave_path: None, on_path: None }
+    }
+    /// Calls `f` with the slave's path whenever a pty is made (first connect and reconnects).
+    pub fn on_path(mut self, f: impl FnMut(&Path) + Send + 'static) -> Self {
+        self.on_path = Some(Box::new(f));
+        self
+    }
+    pub fn slave_path(&self) -> Option<&Path> {
+        self.slave_path.as_deref()
+    }
+    fn remove_link(&self) {
+        if let Some(link) = &self.link
+            && link.symlink_metadata().is_ok_and(|m| m.file_type().is_symlink())
+        {
+            let _ = std::fs::remove_file(link);
+        }
+    }
+}
+
+impl EmulatorPort for PtyPort {
+    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
+        let (master, slave) = TTYPort::pair().map_err(|e| EmulatorError::Pty(e.to_string()))?;
+        let path = slave.name().map(PathBuf::from).ok_or_else(|| EmulatorError::Pty("the slave has no name".into()))?;
+        if let Some(link) = &self.link {
+            if link.exists() && !link.symlink_metadata().is_ok_and(|m| m.file_type().is_symlink()) {
+                return Err(EmulatorError::Pty(format!(
+                    "{} exists and is not a symlink: not replaced",
+                    link.display()
+                )));
+            }
+            self.remove_link();
+            std::os::unix::fs::symlink(&path, link)
+                .map_err(|e| EmulatorError::Pty(format!("symlink {}: {e}", link.display())))?;
+        }
+        if let Some(f) = &mut self.on_path {
+            f(&path);
+        }
+        self.slave = Some(slave);
+        self.slave_path = Some(path.clone());
+        Ok(Box::new(StreamTransport::new(master, format!("pty {}", path.display()))))
+    }
+
+    fn disconnect(&mut self) {
+        // The master goes with the transport; the slave here too, so the console's end
+        // hangs up.
+        self.slave = None;
+        self.remove_link();
+    }
+
+    fn describe(&self) -> String {
+        match (&self.slave_path, &self.link) {
+            (Some(p), Some(l)) => format!("pty {} (link {})", p.display(), l.display()),
+            (Some(p), None) => format!("pty {}", p.display()),
+            _ => "pty".into(),
+        }
+    }
+}
+
+impl Drop for PtyPort {
+    fn drop(&mut self) {
+        self.remove_link();
+    }
+}
+
+/// UDP: one bound socket, the console at `peer`.
+pub struct UdpPort {
+    socket: std::net::UdpSocket,
+    peer: std::net::SocketAddr,
+}
+
+impl UdpPort {
+    pub fn bind(bind: std::net::SocketAddr, peer: std::net::SocketAddr) -> Result<Self, EmulatorError> {
+        let socket = std::net::UdpSocket::bind(bind)
+            .map_err(|source| TransportError::Io { what: format!("udp bind {bind}"), source })?;
+        Ok(Self { socket, peer })
+    }
+    pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
+        self.socket.local_addr()
+    }
+}
+
+impl EmulatorPort for UdpPort {
+    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
+        let io = |source| TransportError::Io { what: "udp".into(), source };
+        // Whatever arrived while cut was never received: drop it.
+        self.socket.set_nonblocking(true).map_err(io)?;
+        let mut buf = [0u8; 512];
+        while self.socket.recv_from(&mut buf).is_ok() {}
+        let s = self.socket.try_clone().map_err(io)?;
+        Ok(Box::new(DatagramTransport::new(s, self.peer)?))
+    }
+    fn describe(&self) -> String {
+        let local = self.socket.local_addr().map(|a| a.to_string()).unwrap_or_default();
+        format!("udp {local} → console {}", self.peer)
+    }
+}
+
+/// A frame waiting for its (delayed) send time.
+#[derive(Clone, Copy)]
+struct Outgoing {
+    at: Instant,
+    bytes: [u8; 64],
+    len: usize,
+    /// The seq of the Sample this frame carries, if it does.
+    sample_seq: Option<u32>,
+}
+
+/// The emulated bridge.
+pub struct Emulator {
+    sim: SimRig,
+    sign: [f64; crate::rig::convert::MAX_CHANNELS],
+    dac_min: i32,
+    dac_max: i32,
+    channels: u8,
+    dac_bits: u8,
+    opts: EmulatorOptions,
+    rng: Rng,
+    report: EmulatorReport,
+    rtt_us: Option<Histogram<u64>>,
+    serial: bool,
+}
+
+/// Recent samples' send times, for the round trip of their Commands.
+const RTT_SLOTS: usize = 16;
+
+impl Emulator {
+    /// The bridge in front of `rig`'s simulated plant. `serial` selects how garbage is sent
+    /// (bytes in the stream, or a datagram).
+    pub fn new(rig: &Rig, opts: EmulatorOptions, serial: bool) -> Result<Self, EmulatorError> {
+        if rig.sim.is_none() {
+            return Err(EmulatorError::NotSimulated(rig.source.display().to_string()));
+        }
+        let f = &opts.faults;
+        for (name, p) in [("--drop", f.drop), ("--corrupt", f.corrupt), ("--garbage", f.garbage)] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(EmulatorError::Options(format!("{name}: a probability from 0 to 1, got {p}")));
+            }
+        }
+        for (name, v) in [("--delay-ms", f.delay_ms), ("--jitter-ms", f.jitter_ms)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(EmulatorError::Options(format!("{name}: a finite number ≥ 0, got {v}")));
+            }
+        }
+        if opts.sample_rate_hz == 0 || opts.watchdog_us == 0 {
+            return Err(EmulatorError::Options("the sample rate and the watchdog must be ≥ 1".into()));
+        }
+        Ok(Self {
+            sim: SimRig::new(rig)?,
+            sign: rig.conv.sign,
+            dac_min: rig.conv.dac_min(),
+            dac_max: rig.conv.dac_max(),
+            channels: rig.conv.channels as u8,
+            dac_bits: rig.conv.dac_bits as u8,
+            rng: Rng::seed_from_u64(opts.seed),
+            opts,
+            report: EmulatorReport::default(),
+            rtt_us: Histogram::new_with_bounds(1, 60_000_000, 3).ok(),
+            serial,
+        })
+    }
+
+    /// The Hello this bridge sends.
+    pub fn hello(&self) -> HelloMsg {
+        HelloMsg {
+            bridge_id: self.opts.bridge_id,
+            sample_rate_hz: self.opts.sample_rate_hz,
+            channels: self.channels,
+            dac_bits: self.dac_bits,
+            watchdog_us: self.opts.watchdog_us,
+        }
+    }
+
+    /// Runs until the duration or `stop`, and reports.
+    pub fn run(mut self, port: &mut dyn EmulatorPort, stop: &AtomicBool) -> Result<EmulatorReport, EmulatorError> {
+        let period = Duration::from_secs_f64(1.0 / f64::from(self.opts.sample_rate_hz));
+        let period_s = period.as_secs_f64();
+        let watchdog = Duration::from_micros(u64::from(self.opts.watchdog_us));
+        let mut link: Option<Box<dyn Transport>> = Some(port.connect()?);
+        let mut out: VecDeque<Outgoing> = VecDeque::with_capacity(256);
+        let t0 = Instant::now();
+        let mut state = BridgeState {
+            code: 0,
+            armed: false,
+            tripped: false,
+            last_applied: t0,
+            last_applied_seq: None,
+            latest_seq: 0,
+            sent_at: [(u32::MAX, None); RTT_SLOTS],
+        };
+        let mut next_hello = t0;
+        let mut k: u64 = 0;
+        // The current sampling instant (host clock).
+        let mut t_k = t0;
+        loop {
+            let plant_t = k as f64 * period_s;
+            if stop.load(Ordering::Relaxed) || self.opts.duration_s.is_some_and(|d| plant_t >= d - 1e-9) {
+                break;
+            }
+            // The link's cut and return, on the plant's clock.
+            if link.is_some() && self.opts.faults.disconnect_after_s.is_some_and(|t| plant_t >= t) {
+                self.report.tx_dropped += link.as_ref().map_or(0, |l| l.tx_dropped());
+                link = None;
+                out.clear();
+                port.disconnect();
+                self.report.disconnects += 1;
+            }
+            if link.is_none()
+                && self.report.disconnects > self.report.reconnects
+                && self.opts.faults.reconnect_after_s.is_some_and(|t| plant_t >= t)
+            {
+                link = Some(port.connect()?);
+                self.report.reconnects += 1;
+                next_hello = Instant::now();
+                // One disconnect, one reconnect: do not cut again.
+                self.opts.faults.disconnect_after_s = None;
+            }
+
+            let now = Instant::now();
+            if now > t_k + period {
+                // Preempted for more than a period (a busy host): the emulated world pauses
+                // with the emulator — the plant has not moved either — and the schedule slips
+                // rather than bursting samples to catch up, which would hand the console a
+                // closed loop with a delay no bridge has.
+                self.report.overruns += 1;
+                t_k = now;
+            }
+            // The watchdog runs on the bridge's own clock, linked or not.
+            self.check_watchdog(&mut state, now, watchdog, plant_t, link.is_some(), &mut out);
+
+            // Latch and send sample k.
+            let mut sample = self.sim.sample(&self.sign);
+            sample.t_us = (plant_t * 1e6).round() as u64;
+            sample.status =
+                (if state.tripped { status::WATCHDOG } else { 0 }) | (if state.armed { status::ARMED } else { 0 });
+            self.report.samples_latched += 1;
+            state.latest_seq = sample.seq;
+            if link.is_some() {
+                if now >= next_hello && !state.armed {
+                    next_hello = now + Duration::from_secs(1);
+                    self.report.hellos += 1;
+                    self.queue(&mut out, &Message::Hello(self.hello()), now, None);
+                }
+                let sent = self.queue(&mut out, &Message::Sample(SampleMsg::from(sample)), now, Some(sample.seq));
+                state.sent_at[sample.seq as usize % RTT_SLOTS] = (sample.seq, sent);
+            } else {
+                self.report.samples_while_disconnected += 1;
+            }
+
+            // Until the next instant: send what is due, take Commands, split the integration
+            // wherever the output changes.
+            let t_next = t_k + period;
+            let mut seg_s = 0.0;
+            loop {
+                let now = Instant::now();
+                if let Some(l) = link.as_deref_mut() {
+                    self.flush_due(l, &mut out, &mut state);
+                }
+                if now >= t_next {
+                    break;
+                }
+                let wake = out.front().map_or(t_next, |o| o.at.min(t_next));
+                let got = match link.as_deref_mut() {
+                    Some(l) => match l.recv(wake) {
+                        Ok(g) => g,
+                        // The console went away (its end of a pty closed): carry on alone.
+                        Err(_) => {
+                            std::thread::sleep(wake.saturating_duration_since(Instant::now()));
+                            None
+                        }
+                    },
+                    None => {
+                        std::thread::sleep(wake.saturating_duration_since(Instant::now()));
+                        None
+                    }
+                };
+                let arrived = Instant::now();
+                match got {
+                    None => {}
+                    Some(Err(_)) => self.report.bad_frames_received += 1,
+                    Some(Ok(Message::Command(c))) => {
+                        let old = self.output(&state);
+                        self.on_command(&mut state, c, arrived);
+                        let new = self.output(&state);
+                        if new != old {
+                            let at = (arrived.saturating_duration_since(t_k).as_secs_f64()).clamp(seg_s, period_s);
+                            self.sim.hold(old, at - seg_s);
+                            seg_s = at;
+                        }
+                    }
+                    Some(Ok(Message::Ping(p))) => {
+                        let pong = PongMsg {
+                            nonce: p.nonce,
+                            console_t_us: p.console_t_us,
+                            bridge_t_us: arrived.saturating_duration_since(t0).as_micros() as u64,
+                        };
+                        self.report.pongs += 1;
+                        self.queue(&mut out, &Message::Pong(pong), arrived, None);
+                        // rigs/README.md: while not armed, a Ping is also answered with a Hello,
+                        // so a console that joins learns who the bridge is at once.
+                        if !state.armed {
+                            self.report.hellos += 1;
+                            self.queue(&mut out, &Message::Hello(self.hello()), arrived, None);
+                        }
+                    }
+                    Some(Ok(_)) => self.report.bad_frames_received += 1,
+                }
+                // A trip inside the period cuts the output at once.
+                let old = self.output(&state);
+                self.check_watchdog(&mut state, arrived, watchdog, plant_t, link.is_some(), &mut out);
+                let new = self.output(&state);
+                if new != old {
+                    let at = (arrived.saturating_duration_since(t_k).as_secs_f64()).clamp(seg_s, period_s);
+                    self.sim.hold(old, at - seg_s);
+                    seg_s = at;
+                }
+            }
+            self.sim.hold(self.output(&state), period_s - seg_s);
+            k += 1;
+            t_k = t_next;
+        }
+        self.report.tx_dropped += link.as_ref().map_or(0, |l| l.tx_dropped());
+        drop(link);
+        port.disconnect();
+        self.report.duration_s = k as f64 * period_s;
+        if let Some(h) = &self.rtt_us
+            && !h.is_empty()
+        {
+            self.report.rtt_p50_us = h.value_at_quantile(0.5) as f64;
+            self.report.rtt_p99_us = h.value_at_quantile(0.99) as f64;
+            self.report.rtt_max_us = h.max() as f64;
+            self.report.rtt_count = h.len();
+        }
+        Ok(self.report)
+    }
+
+    /// The DAC code on the output now: the last applied Command's while armed, else 0 V.
+    fn output(&self, s: &BridgeState) -> i32 {
+        if s.armed && !s.tripped { s.code } else { 0 }
+    }
+
+    /// rigs/README.md, "Sequence numbers": apply only a current Command, never an older one
+    /// than the last applied.
+    fn on_command(&mut self, s: &mut BridgeState, c: CommandMsg, arrived: Instant) {
+        let newer = s.last_applied_seq.is_none_or(|last| c.seq.wrapping_sub(last) < 1 << 31);
+        if !(command_is_current(s.latest_seq, c.seq) && newer) {
+            self.report.commands_stale += 1;
+            return;
+        }
+        // The round trip of the first Command answering a sample.
+        let slot = &mut s.sent_at[c.seq as usize % RTT_SLOTS];
+        if let (seq, Some(sent)) = *slot
+            && seq == c.seq
+        {
+            let us = arrived.saturating_duration_since(sent).as_micros() as u64;
+            if let Some(h) = &mut self.rtt_us {
+                let _ = h.record(us.max(1));
+            }
+            slot.1 = None;
+        }
+        self.report.commands_applied += 1;
+        s.last_applied = arrived;
+        s.last_applied_seq = Some(c.seq);
+        s.code = c.dac.clamp(self.dac_min, self.dac_max);
+        // An unarmed Command keeps the timer alive but does not clear a trip.
+        if c.armed {
+            s.tripped = false;
+        }
+        s.armed = c.armed;
+    }
+
+    fn check_watchdog(
+        &mut self,
+        s: &mut BridgeState,
+        now: Instant,
+        watchdog: Duration,
+        plant_t: f64,
+        linked: bool,
+        out: &mut VecDeque<Outgoing>,
+    ) {
+        if s.tripped || now.saturating_duration_since(s.last_applied) <= watchdog {
+            return;
+        }
+        s.tripped = true;
+        s.armed = false;
+        self.report.watchdog_trips += 1;
+        self.report.last_trip_s = Some(plant_t);
+        if linked {
+            let since = now.saturating_duration_since(s.last_applied).as_micros().min(u128::from(u32::MAX)) as u32;
+            let e = Message::Error(ErrorMsg { code: error_code::WATCHDOG, detail: since });
+            self.queue(out, &e, now, None);
+        }
+    }
+
+    /// Applies drop and corruption to one outgoing frame and queues it (with garbage after it)
+    /// at its delayed send time. Returns the time it will be sent, `None` if dropped.
+    fn queue(
+        &mut self,
+        out: &mut VecDeque<Outgoing>,
+        msg: &Message,
+        now: Instant,
+        sample_seq: Option<u32>,
+    ) -> Option<Instant> {
+        let f = self.opts.faults;
+        let is_sample = sample_seq.is_some();
+        let mut o = Outgoing { at: now, bytes: [0; 64], len: 0, sample_seq };
+        o.len = encode_frame(msg, &mut o.bytes[..MAX_FRAME_LEN]).ok()?;
+        if f.drop > 0.0 && self.rng.next_f64() < f.drop {
+            if is_sample {
+                self.report.samples_dropped += 1;
+            } else {
+                self.report.other_dropped += 1;
+            }
+            return None;
+        }
+        if f.corrupt > 0.0 && self.rng.next_f64() < f.corrupt {
+            let i = (self.rng.next_u64() % (o.len as u64 - 1)) as usize;
+            // XOR with a non-zero value that does not make a 0x00 (which would split the frame).
+            loop {
+                let v = (self.rng.next_u64() & 0xFF) as u8;
+                if v != 0 && o.bytes[i] ^ v != 0 {
+                    o.bytes[i] ^= v;
+                    break;
+                }
+            }
+            if is_sample {
+                self.report.samples_corrupted += 1;
+            } else {
+                self.report.other_corrupted += 1;
+            }
+        }
+        let delay_ms = f.delay_ms + f.jitter_ms * self.rng.next_f64();
+        let mut at = now + Duration::from_secs_f64(delay_ms * 1e-3);
+        // In order: a serial line cannot overtake itself, and the sequence rules are tested
+        // with drops rather than reordering.
+        if let Some(last) = out.back() {
+            at = at.max(last.at);
+        }
+        o.at = at;
+        out.push_back(o);
+        if f.garbage > 0.0 && self.rng.next_f64() < f.garbage {
+            let mut g = Outgoing { at, bytes: [0; 64], len: 1 + (self.rng.next_u64() % 40) as usize, sample_seq: None };
+            for b in &mut g.bytes[..g.len] {
+                *b = if self.serial {
+                    1 + (self.rng.next_u64() % 255) as u8
+                } else {
+                    (self.rng.next_u64() & 0xFF) as u8
+                };
+            }
+            if self.serial {
+                // One run, ended by its own delimiter: exactly one bad frame for the console.
+                g.bytes[g.len] = 0;
+                g.len += 1;
+            } else if g.len <= MAX_FRAME_LEN && g.bytes[g.len - 1] == 0 {
+                // A random datagram ending in 0x00 could in principle be a frame; make sure not.
+                g.bytes[g.len - 1] = 0x5A;
+            }
+            self.report.garbage_runs += 1;
+            out.push_back(g);
+        }
+        Some(at)
+    }
+
+    fn flush_due(&mut self, link: &mut dyn Transport, out: &mut VecDeque<Outgoing>, state: &mut BridgeState) {
+        while out.front().is_some_and(|o| o.at <= Instant::now()) {
+            let Some(o) = out.pop_front() else { break };
+            // A console that is not there (UDP) or gone (pty) loses frames; that is the link.
+            let _ = link.send_bytes(&o.bytes[..o.len]);
+            if let Some(seq) = o.sample_seq {
+                self.report.samples_sent += 1;
+                // The round trip runs from when the frame actually left.
+                let slot = &mut state.sent_at[seq as usize % RTT_SLOTS];
+                if slot.0 == seq && slot.1.is_some() {
+                    slot.1 = Some(Instant::now());
+                }
+            }
+        }
+    }
+}
+
+struct BridgeState {
+    code: i32,
+    armed: bool,
+    tripped: bool,
+    last_applied: Instant,
+    last_applied_seq: Option<u32>,
+    latest_seq: u32,
+    /// (seq, when its Sample frame was written).
+    sent_at: [(u32, Option<Instant>); RTT_SLOTS],
+}
+
+/// Runs an emulator on its own thread (tests, and `cartlab emulate` in-process helpers).
+pub fn spawn(
+    emulator: Emulator,
+    mut port: Box<dyn EmulatorPort>,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Result<EmulatorReport, EmulatorError>> {
+    std::thread::spawn(move || emulator.run(port.as_mut(), &stop))
+}
