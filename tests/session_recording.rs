@@ -29,26 +29,6 @@ fn json(out: &std::process::Output) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("JSON output")
 }
 
-/// The test venv's Python with `mcap` and `jsonschema` (created on first use).
-fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("CARTLAB_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let venv = common::repo_path("target/pyvenv");
-    let py = venv.join("bin/python");
-    if !py.exists() {
-        let ok = Command::new("python3").args(["-m", "venv"]).arg(&venv).status().map(|s| s.success()).unwrap_or(false);
-        assert!(ok, "python3 -m venv failed: install python3 (with venv) or set CARTLAB_PYTHON");
-        let ok = Command::new(venv.join("bin/pip"))
-            .args(["install", "-q", "mcap", "jsonschema"])
-            .status()
-            .map(|s| s.success())
-            .unwrap_or(false);
-        assert!(ok, "pip install mcap jsonschema failed");
-    }
-    py
-}
-
 #[test]
 fn scripted_recorded_run_reads_back_everywhere() {
     let dir = scratch("scripted");
@@ -87,9 +67,9 @@ fn scripted_recorded_run_reads_back_everywhere() {
     assert!(text.contains("/control/params"));
 
     // The intents and their effect are in the recording (Python, independent of our reader).
-    let py = python();
+    let py = common::python();
     let check =
-        Command::new(&py).arg(common::repo_path("tests/support/read_mcap.py")).arg(&rec).output().expect("python");
+        Command::new(py).arg(common::repo_path("tests/support/read_mcap.py")).arg(&rec).output().expect("python");
     assert!(
         check.status.success(),
         "python reader: {}\n{}",

@@ -334,6 +334,8 @@ impl Emulator {
 
     /// Runs until the duration or `stop`, and reports.
     pub fn run(mut self, port: &mut dyn EmulatorPort, stop: &AtomicBool) -> Result<EmulatorReport, EmulatorError> {
+        // Like the engine: sampling on time matters more than anything else on this thread.
+        crate::engine::try_realtime_priority();
         let period = Duration::from_secs_f64(1.0 / f64::from(self.opts.sample_rate_hz));
         let period_s = period.as_secs_f64();
         let watchdog = Duration::from_micros(u64::from(self.opts.watchdog_us));
@@ -389,7 +391,10 @@ impl Emulator {
             // The watchdog runs on the bridge's own clock, linked or not.
             self.check_watchdog(&mut state, now, watchdog, plant_t, link.is_some(), &mut out);
 
-            // Latch and send sample k.
+            // Latch and send sample k. Command arrivals are timed from this instant, not from
+            // the schedule: a wake-up that comes late moves the whole period with it, so a
+            // late wake-up does not look like a slow link to the plant.
+            let latched = Instant::now();
             let mut sample = self.sim.sample(&self.sign);
             sample.t_us = (plant_t * 1e6).round() as u64;
             sample.status =
@@ -444,7 +449,7 @@ impl Emulator {
                         self.on_command(&mut state, c, arrived);
                         let new = self.output(&state);
                         if new != old {
-                            let at = (arrived.saturating_duration_since(t_k).as_secs_f64()).clamp(seg_s, period_s);
+                            let at = (arrived.saturating_duration_since(latched).as_secs_f64()).clamp(seg_s, period_s);
                             self.sim.hold(old, at - seg_s);
                             seg_s = at;
                         }
@@ -471,7 +476,7 @@ impl Emulator {
                 self.check_watchdog(&mut state, arrived, watchdog, plant_t, link.is_some(), &mut out);
                 let new = self.output(&state);
                 if new != old {
-                    let at = (arrived.saturating_duration_since(t_k).as_secs_f64()).clamp(seg_s, period_s);
+                    let at = (arrived.saturating_duration_since(latched).as_secs_f64()).clamp(seg_s, period_s);
                     self.sim.hold(old, at - seg_s);
                     seg_s = at;
                 }

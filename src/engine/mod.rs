@@ -394,6 +394,10 @@ impl Engine {
                     // reports that as an event). The clock moves on to the deadline so a test
                     // clock advances like the real one.
                     self.clock.sleep_until(recv_deadline);
+                    if rig_paced {
+                        // A link that is down fails at once; the period it misses ends now.
+                        self.t_s = self.clock.now().saturating_duration_since(start).as_secs_f64();
+                    }
                     missing += 1;
                     if missing >= self.rig.watchdog_periods && self.safety.state() != SafetyState::Watchdog {
                         self.safety.trip_watchdog();
@@ -591,7 +595,7 @@ fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
 }
 
 /// SCHED_FIFO for the calling thread where permitted; `false` (and nothing changed) where not.
-fn try_realtime_priority() -> bool {
+pub fn try_realtime_priority() -> bool {
     #[cfg(target_os = "linux")]
     {
         let param = libc::sched_param { sched_priority: 50 };

@@ -2,6 +2,8 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
 
 use cartlab::config::Profile;
 
@@ -34,4 +36,77 @@ pub fn repo_path(rel: &str) -> PathBuf {
 
 pub fn profile(name: &str) -> Profile {
     Profile::load(&repo_path("profiles").join(name)).expect("shipped profile loads")
+}
+
+/// A Python with `mcap` and `jsonschema`: `CARTLAB_PYTHON`, else `target/pyvenv` (created
+/// here, once, under a file lock, if missing). Fails — never skips — without python3.
+pub fn python() -> &'static Path {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        if let Some(p) = std::env::var_os("CARTLAB_PYTHON") {
+            return PathBuf::from(p);
+        }
+        let venv = repo_path("").join("target").join("pyvenv");
+        let py = venv.join("bin").join("python");
+        let ready = venv.join(".cartlab-ready");
+        if ready.exists() && py.exists() {
+            return py;
+        }
+        std::fs::create_dir_all(repo_path("").join("target")).unwrap();
+        // Another test process may be building it: take a lock on a file beside it.
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(repo_path("").join("target").join("pyvenv.lock"))
+            .unwrap();
+        let _guard = FileLock::exclusive(&lock);
+        if ready.exists() && py.exists() {
+            return py;
+        }
+        let _ = std::fs::remove_dir_all(&venv);
+        let out = Command::new("python3").args(["-m", "venv"]).arg(&venv).output().unwrap_or_else(|e| {
+            panic!("the independent MCAP reader needs python3 (or CARTLAB_PYTHON); running python3 failed: {e}")
+        });
+        assert!(
+            out.status.success(),
+            "python3 -m venv {} failed: {}",
+            venv.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let out = Command::new(&py)
+            .args(["-m", "pip", "install", "-q", "mcap", "jsonschema"])
+            .output()
+            .unwrap_or_else(|e| panic!("running {} -m pip failed: {e}", py.display()));
+        assert!(
+            out.status.success(),
+            "pip install mcap jsonschema into {} failed:\n{}{}",
+            venv.display(),
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::write(&ready, "mcap jsonschema\n").unwrap();
+        py
+    })
+}
+
+/// `flock(2)` on a file for the life of the guard.
+struct FileLock(i32);
+
+impl FileLock {
+    fn exclusive(f: &std::fs::File) -> FileLock {
+        use std::os::fd::AsRawFd;
+        let fd = f.as_raw_fd();
+        // SAFETY: fd is an open descriptor owned by `f`, which outlives the guard.
+        let rc = unsafe { libc::flock(fd, libc::LOCK_EX) };
+        assert_eq!(rc, 0, "flock: {}", std::io::Error::last_os_error());
+        FileLock(fd)
+    }
+}
+
+impl Drop for FileLock {
+    fn drop(&mut self) {
+        // SAFETY: as above.
+        unsafe { libc::flock(self.0, libc::LOCK_UN) };
+    }
 }

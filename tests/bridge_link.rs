@@ -1,0 +1,600 @@
+//! The bridges end to end: the console's engine on a real pseudo-terminal
+//! (`serialport::TTYPort::pair`) and on loopback UDP, against the emulator playing the bridge
+//! in front of the simulated plant of case 2 — closed-loop agreement with the in-process
+//! simulator, fault counters against what was injected, the watchdogs on both sides after a
+//! cut, a serial port that comes back, and datagrams from a stranger.
+//!
+//! These run in real time, one at a time (a lock), so that two loops do not share the two
+//! cores of the CI machine.
+
+mod common;
+
+use std::net::{SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Receiver;
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
+use std::time::Instant;
+
+use cartlab::bridge::codec::{Message, SampleMsg, encode_frame};
+use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
+use cartlab::bridge::emulator::{
+    Emulator, EmulatorError, EmulatorOptions, EmulatorPort, EmulatorReport, Faults, PtyPort, spawn,
+};
+use cartlab::bridge::transport::{DatagramTransport, SerialLink, StreamTransport, Transport};
+use cartlab::config::Profile;
+use cartlab::engine::clock::{ManualClock, RealClock};
+use cartlab::engine::{ChannelTap, Engine, EngineOptions, LoopMode, RunSummary, Script, sim_engine};
+use cartlab::record::{EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, TickRecord};
+use cartlab::rig::Rig;
+use serialport::{SerialPort, TTYPort};
+
+static REAL_TIME: Mutex<()> = Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    REAL_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn repo(rel: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
+}
+
+fn bridge_rig(file: &str) -> Rig {
+    Rig::load(&repo(file)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The closed-loop comparisons are about control, not the watchdog (tested below with the
+/// shipped 3 periods): on a shared 2-core CI machine a thread can be preempted for a few ms
+/// (the README's measurements), which would disarm the cart mid-run with 3 periods.
+const TOLERANT_WATCHDOG_PERIODS: u32 = 30;
+
+fn tolerant(mut rig: Rig) -> Rig {
+    rig.watchdog_periods = TOLERANT_WATCHDOG_PERIODS;
+    rig
+}
+
+const ARM_AT_0: &str = "[[step]]\nat = 0.0\narm = true\n";
+
+/// An operator who keeps the rig armed: an arm every 50 ms in `[from, to)` of console time (a
+/// no-op while armed), so that one host stall tripping the watchdog does not leave the rest of
+/// a test disarmed.
+fn keep_armed(from_s: f64, to_s: f64) -> String {
+    let mut s = String::new();
+    let mut t = from_s;
+    while t < to_s {
+        s += &format!("[[step]]\nat = {t:.3}\narm = true\n");
+        t += 0.05;
+    }
+    s
+}
+
+fn opts(duration_s: f64, script: &str, mode: LoopMode) -> EngineOptions {
+    EngineOptions {
+        rate_hz: 1000.0,
+        mode,
+        duration_s: Some(duration_s),
+        script: Script::parse(Path::new("test-script.toml"), script).expect("script"),
+        realtime_priority: true,
+    }
+}
+
+/// A pty pair whose slave the console has opened before the emulator sends anything, so the
+/// console sees every frame the emulator writes.
+struct PrePairedPty {
+    master: Option<TTYPort>,
+    /// Held so the pty lives as long as the test wants.
+    _slave: TTYPort,
+}
+
+impl EmulatorPort for PrePairedPty {
+    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
+        let m = self.master.take().ok_or_else(|| EmulatorError::Pty("connected once only".into()))?;
+        Ok(Box::new(StreamTransport::new(m, "test pty")))
+    }
+    fn describe(&self) -> String {
+        "test pty".into()
+    }
+}
+
+struct Console {
+    summary: RunSummary,
+    ticks: Vec<TickRecord>,
+    events: Vec<EventRecord>,
+}
+
+fn link(s: &RunSummary) -> LinkHealth {
+    s.link.expect("a bridge backend reports its link")
+}
+
+/// Runs the console against the emulator `start_emulator` starts, until the emulator has
+/// stopped (plus a little, for the frames in flight), or `max_s` of console time.
+fn run_console(
+    rig: &Rig,
+    transport: Box<dyn Transport>,
+    start_emulator: impl FnOnce() -> JoinHandle<Result<EmulatorReport, EmulatorError>>,
+    max_s: f64,
+    script: &str,
+) -> (Console, EmulatorReport) {
+    let backend = BridgeBackend::new(transport, BridgeExpectations::of(rig, 1000));
+    let profile = Profile::embedded_default().expect("profile");
+    let (mut engine, mut handle) =
+        Engine::new(Box::new(backend), Box::new(RealClock), rig, &profile, opts(max_s, script, LoopMode::RealTime))
+            .expect("engine");
+    let stop = Arc::new(AtomicBool::new(false));
+    engine.share_stop_flag(&mut handle, stop.clone());
+    // The bridge starts sampling once the console is ready to answer (as when an operator
+    // powers the bridge with the console running); the console has already opened its link.
+    let emulator = start_emulator();
+    let watcher = std::thread::spawn(move || {
+        let report = emulator.join().expect("emulator thread").expect("emulator ran");
+        std::thread::sleep(Duration::from_millis(100));
+        stop.store(true, Ordering::SeqCst);
+        report
+    });
+    let (tap, rx, dropped) = ChannelTap::new(1 << 16);
+    engine.add_tap(Box::new(tap));
+    let summary = engine.run().expect("the engine runs");
+    let report = watcher.join().expect("watcher");
+    assert_eq!(dropped.load(Ordering::Relaxed), 0, "the test tap must see every tick");
+    let (ticks, events) = split(&rx);
+    (Console { summary, ticks, events }, report)
+}
+
+fn split(rx: &Receiver<RecordMsg>) -> (Vec<TickRecord>, Vec<EventRecord>) {
+    let mut ticks = Vec::new();
+    let mut events = Vec::new();
+    for m in rx.try_iter() {
+        match m {
+            RecordMsg::Tick(t) => ticks.push(t),
+            RecordMsg::Event(e) => events.push(e),
+            _ => {}
+        }
+    }
+    (ticks, events)
+}
+
+fn emulator(faults: Faults, duration_s: f64, serial: bool) -> Emulator {
+    emulator_with_watchdog(faults, duration_s, serial, 3000)
+}
+
+fn emulator_with_watchdog(faults: Faults, duration_s: f64, serial: bool, watchdog_us: u32) -> Emulator {
+    let case2 = Rig::sim_case(2).expect("case 2");
+    let opts = EmulatorOptions { duration_s: Some(duration_s), faults, watchdog_us, ..EmulatorOptions::default() };
+    Emulator::new(&case2, opts, serial).expect("emulator")
+}
+
+/// The in-process simulator's case 2 with the same controller, armed at 0: encoder counts of
+/// cart 1 per 1 ms tick.
+fn sim_counts(duration_s: f64) -> Vec<i32> {
+    let rig = Rig::sim_case(2).expect("case 2");
+    let profile = Profile::embedded_default().expect("profile");
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(duration_s, ARM_AT_0, LoopMode::LockStep), Box::new(ManualClock::default()))
+            .expect("sim engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 16);
+    engine.add_tap(Box::new(tap));
+    engine.run().expect("sim runs");
+    split(&rx).0.iter().map(|t| t.counts[0]).collect()
+}
+
+/// How a bridge run compares with the simulator, aligned on the first tick where the cart has
+/// moved (it rests at 0 until the first armed command acts).
+struct Agreement {
+    /// Ticks compared.
+    n: usize,
+    /// Transient (first second): |Δcounts| against the simulator at the nearest time within
+    /// ±`SLIP_TICKS` (a host that preempts a loop for a few ms shifts the trajectory in time;
+    /// on the steep first rise 1 ms is ~7 counts): its 95th percentile and its largest.
+    transient_p95: i64,
+    transient_max: i64,
+    /// Settled (after the first second): largest and median |Δcounts| at the same time.
+    settled_max: i64,
+    settled_median: i64,
+}
+
+const SLIP_TICKS: usize = 5;
+
+fn agreement(bridge: &[TickRecord], sim: &[i32]) -> Agreement {
+    // Aligned on the first tick that sees the cart move: before it, nothing has happened to
+    // the plant, whatever the link did (a backlog of samples at start-up answered too late).
+    let moved = |c: i32| c != 0;
+    let first = bridge.iter().position(|t| moved(t.counts[0])).expect("the bridge run moved the cart");
+    let sim_first = sim.iter().position(|&c| moved(c)).expect("the simulator moved the cart");
+    let t0_us = bridge[first].sample_t_us - 1000 * sim_first as u64;
+    let mut transient = Vec::new();
+    let mut settled = Vec::new();
+    for t in &bridge[first..] {
+        let k = ((t.sample_t_us - t0_us) / 1000) as usize;
+        if k >= sim.len() {
+            break;
+        }
+        let c = i64::from(t.counts[0]);
+        if k < 1000 {
+            let near = sim[k.saturating_sub(SLIP_TICKS)..(k + SLIP_TICKS + 1).min(sim.len())]
+                .iter()
+                .map(|&s| (c - i64::from(s)).abs())
+                .min()
+                .unwrap_or(i64::MAX);
+            transient.push(near);
+        } else {
+            settled.push((c - i64::from(sim[k])).abs());
+        }
+    }
+    if std::env::var_os("CARTLAB_DUMP").is_some() {
+        for t in bridge[first..].iter().take(400).step_by(4) {
+            let k = ((t.sample_t_us - t0_us) / 1000) as usize;
+            eprintln!("k {k} bridge {} sim {} dac {} tick {} t {:.4}", t.counts[0], sim[k], t.dac, t.tick, t.t_s);
+        }
+    }
+    let n = 1000.min(bridge.len() - first) + settled.len();
+    settled.sort_unstable();
+    transient.sort_unstable();
+    Agreement {
+        n,
+        transient_p95: transient.get(transient.len() * 95 / 100).copied().unwrap_or(i64::MAX),
+        transient_max: transient.last().copied().unwrap_or(i64::MAX),
+        settled_max: settled.last().copied().unwrap_or(i64::MAX),
+        settled_median: settled.get(settled.len() / 2).copied().unwrap_or(i64::MAX),
+    }
+}
+
+fn x_max_counts(rig: &Rig) -> f64 {
+    0.01 * rig.conv.counts_per_m[0]
+}
+
+fn assert_closed_loop(c: &Console, rig: &Rig, label: &str) {
+    let sim = sim_counts(10.0);
+    let a = agreement(&c.ticks, &sim);
+    let max_counts = c.ticks.iter().map(|t| t.counts[0]).max().expect("ticks");
+    let l = link(&c.summary);
+    eprintln!(
+        "{label}: {} ticks, {} compared; |Δcounts| transient p95 {} max {} (±{SLIP_TICKS} ms), settled max {} median {}; \
+         max x1 {max_counts} counts (x_max {:.0}); late samples {}, link rtt p50 {} µs p99 {} µs",
+        c.ticks.len(),
+        a.n,
+        a.transient_p95,
+        a.transient_max,
+        a.settled_max,
+        a.settled_median,
+        x_max_counts(rig),
+        l.late_samples,
+        l.rtt_p50_us,
+        l.rtt_p99_us
+    );
+    // Case 2 (control-spec §7): the robust controller holds the loaded cart below x_max.
+    assert!(f64::from(max_counts) <= x_max_counts(rig), "{label}: x1 reached {max_counts} counts");
+    // Most of the run compared, and the cart really moved toward x_max.
+    assert!(a.n >= 9000, "{label}: only {} ticks compared", a.n);
+    assert!(f64::from(max_counts) > 0.8 * x_max_counts(rig), "{label}: the cart did not move ({max_counts})");
+    // The same trajectory within a few counts. The bridge's commands act a round trip
+    // (~0.1 ms) after their sample instead of at once, and Coulomb friction makes where the
+    // cart comes to rest depend on such details by a few counts (4.4 µm each).
+    // A host stall on the steep rise costs ~7 counts a millisecond, hence the 95th percentile.
+    assert!(a.transient_p95 <= 10, "{label}: transient |Δcounts| p95 {}", a.transient_p95);
+    assert!(
+        a.settled_median <= 8 && a.settled_max <= 15,
+        "{label}: settled |Δcounts| median {} max {}",
+        a.settled_median,
+        a.settled_max
+    );
+}
+
+#[test]
+fn serial_pty_closed_loop_matches_the_simulator() {
+    let _rt = one_at_a_time();
+    let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
+    let (master, slave) = TTYPort::pair().expect("pty pair");
+    let path = PathBuf::from(slave.name().expect("slave name"));
+    let console_link = SerialLink::open(&path, 921_600).expect("open the pty like a serial port");
+    let stop = Arc::new(AtomicBool::new(false));
+    let emu = move || {
+        spawn(
+            emulator_with_watchdog(Faults::default(), 10.6, true, 30_000),
+            Box::new(PrePairedPty { master: Some(master), _slave: slave }),
+            stop.clone(),
+        )
+    };
+    let (c, report) = run_console(&rig, Box::new(console_link), emu, 60.0, ARM_AT_0);
+    assert_closed_loop(&c, &rig, "serial");
+    // Every Sample answered once, and the bridge applied them.
+    assert_eq!(link(&c.summary).bad_frames(), 0);
+    assert!(report.commands_applied >= 10_000, "{report:?}");
+    assert!(report.rtt_count > 9000, "{report:?}");
+}
+
+#[test]
+fn udp_closed_loop_matches_the_simulator() {
+    let _rt = one_at_a_time();
+    let rig = tolerant(bridge_rig("rigs/ecp210-daq.toml"));
+    let console_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let bridge_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let (console_addr, bridge_addr) = (addr(&console_sock), addr(&bridge_sock));
+    let stop = Arc::new(AtomicBool::new(false));
+    let emu = move || {
+        spawn(
+            emulator_with_watchdog(Faults::default(), 10.6, false, 30_000),
+            Box::new(SocketPort { socket: Some(bridge_sock), peer: console_addr }),
+            stop.clone(),
+        )
+    };
+    let udp = Box::new(DatagramTransport::new(console_sock, bridge_addr).expect("udp"));
+    let (c, _) = run_console(&rig, udp, emu, 60.0, ARM_AT_0);
+    assert_closed_loop(&c, &rig, "udp");
+    assert_eq!(link(&c.summary).foreign_datagrams, 0);
+}
+
+fn addr(s: &UdpSocket) -> SocketAddr {
+    s.local_addr().expect("local addr")
+}
+
+/// A socket the test bound (so its port is known before the emulator starts).
+struct SocketPort {
+    socket: Option<UdpSocket>,
+    peer: SocketAddr,
+}
+
+impl EmulatorPort for SocketPort {
+    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
+        let s = self.socket.as_ref().ok_or_else(|| EmulatorError::Pty("no socket".into()))?;
+        let s = s.try_clone().map_err(|e| EmulatorError::Pty(e.to_string()))?;
+        Ok(Box::new(DatagramTransport::new(s, self.peer)?))
+    }
+    fn describe(&self) -> String {
+        "test udp".into()
+    }
+}
+
+const FAULTS: Faults = Faults {
+    drop: 0.05,
+    corrupt: 0.05,
+    garbage: 0.05,
+    delay_ms: 0.0,
+    jitter_ms: 0.0,
+    disconnect_after_s: None,
+    reconnect_after_s: None,
+};
+
+/// The console's counters against what the emulator injected: every corrupted frame and every
+/// garbage run is exactly one bad frame; every Sample that arrived intact is used, or dropped
+/// as early or stale; the gaps are drops and corruptions.
+fn assert_faults_agree(c: &Console, r: &EmulatorReport, label: &str) {
+    let l = link(&c.summary);
+    eprintln!("{label}: console {l:?}\nemulator {r:?}");
+    assert!(r.samples_dropped > 50 && r.samples_corrupted > 50 && r.garbage_runs > 50, "{label}: {r:?}");
+    assert_eq!(r.tx_dropped, 0, "{label}: the console kept up with the line");
+    assert_eq!(l.bad_frames(), r.samples_corrupted + r.other_corrupted + r.garbage_runs, "{label}: bad frames");
+    assert_eq!(l.crc_errors + l.framing_errors + l.decode_errors + l.overlong, l.bad_frames());
+    let intact = r.samples_sent - r.samples_corrupted;
+    assert_eq!(l.samples + l.samples_before_hello + l.stale_samples, intact, "{label}: intact samples");
+    // Gaps: every lost Sample between the first and the last one used.
+    let lost = r.samples_dropped + r.samples_corrupted;
+    assert!(
+        l.missed_samples <= lost && l.missed_samples + 10 >= lost,
+        "{label}: missed {} vs lost {lost}",
+        l.missed_samples
+    );
+    // The loop kept running: a tick for every Sample used.
+    assert_eq!(c.summary.ticks, l.samples, "{label}");
+    assert!(c.ticks.len() as u64 == l.samples);
+}
+
+#[test]
+fn serial_faults_are_counted_as_injected() {
+    let _rt = one_at_a_time();
+    let rig = bridge_rig("rigs/ecp210-serial.toml");
+    let (master, slave) = TTYPort::pair().expect("pty pair");
+    let path = PathBuf::from(slave.name().expect("slave name"));
+    let console_link = SerialLink::open(&path, 921_600).expect("open");
+    let emu = move || {
+        spawn(
+            emulator(FAULTS, 3.0, true),
+            Box::new(PrePairedPty { master: Some(master), _slave: slave }),
+            Arc::new(AtomicBool::new(false)),
+        )
+    };
+    let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, ARM_AT_0);
+    assert_faults_agree(&c, &r, "serial");
+}
+
+#[test]
+fn udp_faults_are_counted_as_injected_and_strangers_ignored() {
+    let _rt = one_at_a_time();
+    let rig = bridge_rig("rigs/ecp210-daq.toml");
+    let console_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let bridge_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let (console_addr, bridge_addr) = (addr(&console_sock), addr(&bridge_sock));
+    let emu = move || {
+        spawn(
+            emulator(FAULTS, 3.0, false),
+            Box::new(SocketPort { socket: Some(bridge_sock), peer: console_addr }),
+            Arc::new(AtomicBool::new(false)),
+        )
+    };
+    // A third socket sends well-formed Samples with seqs of its own: all dropped, all counted.
+    let stranger = std::thread::spawn(move || {
+        let s = UdpSocket::bind("127.0.0.1:0").expect("bind");
+        let mut frame = [0u8; 64];
+        for i in 0..200u32 {
+            let msg = Message::Sample(SampleMsg {
+                seq: 1_000_000 + i,
+                t_us: 0,
+                status: 0,
+                channels: 1,
+                counts: [5000, 0, 0],
+            });
+            let n = encode_frame(&msg, &mut frame).expect("encode");
+            s.send_to(&frame[..n], console_addr).expect("send");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    });
+    let udp = Box::new(DatagramTransport::new(console_sock, bridge_addr).expect("udp"));
+    let (c, r) = run_console(&rig, udp, emu, 60.0, ARM_AT_0);
+    stranger.join().expect("stranger");
+    assert_eq!(link(&c.summary).foreign_datagrams, 200);
+    assert!(c.ticks.iter().all(|t| t.sample_seq < 1_000_000), "a stranger's sample was used");
+    assert_faults_agree(&c, &r, "udp");
+}
+
+/// The console's watchdog trip after the cut at `cut_s` of plant (bridge) time, against the
+/// last sample before it.
+fn assert_zero_within_3_periods(c: &Console, cut_s: f64, label: &str) {
+    let cut_us = (cut_s * 1e6) as u64;
+    let last = c.ticks.iter().rev().find(|t| t.sample_t_us < cut_us).expect("ticks before the cut");
+    let trip = c
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::WatchdogTrip && e.t_s >= last.t_s)
+        .unwrap_or_else(|| panic!("{label}: no watchdog trip after the cut: {:?}", c.events));
+    let after_ms = (trip.t_s - last.t_s) * 1e3;
+    eprintln!("{label}: watchdog {after_ms:.3} ms after the last sample (tick {})", last.tick);
+    // The engine trips on the third missing period; what it adds beyond 3 ms is the host's
+    // wake-up latency (p99 ≈ 1 ms on this VM, see the README).
+    assert!((2.9..=5.0).contains(&after_ms), "{label}: zero command {after_ms:.3} ms after the last sample");
+    // Nothing driven from then on, until samples come back.
+    assert!(c.ticks.iter().filter(|t| t.t_s > trip.t_s && t.sample_t_us < cut_us).all(|t| t.dac == 0));
+}
+
+#[test]
+fn udp_cut_zeroes_the_command_and_trips_both_watchdogs() {
+    let _rt = one_at_a_time();
+    let rig = bridge_rig("rigs/ecp210-daq.toml");
+    let console_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let bridge_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let (console_addr, bridge_addr) = (addr(&console_sock), addr(&bridge_sock));
+    let faults = Faults { disconnect_after_s: Some(1.5), ..Faults::default() };
+    let emu = move || {
+        spawn(
+            emulator(faults, 2.5, false),
+            Box::new(SocketPort { socket: Some(bridge_sock), peer: console_addr }),
+            Arc::new(AtomicBool::new(false)),
+        )
+    };
+    let udp = Box::new(DatagramTransport::new(console_sock, bridge_addr).expect("udp"));
+    let (c, r) = run_console(&rig, udp, emu, 60.0, &keep_armed(0.0, 3.0));
+    assert_zero_within_3_periods(&c, 1.5, "udp");
+    // The bridge's own watchdog: 3 ms without a Command after the cut at 1.5 s of plant time.
+    let trip = r.last_trip_s.expect("the emulator's watchdog tripped");
+    assert!((1.5..1.52).contains(&trip), "emulator watchdog at {trip} s: {r:?}");
+    assert_eq!(r.disconnects, 1);
+    assert!(c.summary.events.iter().any(|e| e.kind == EventKind::WatchdogTrip));
+}
+
+#[test]
+fn a_serial_port_that_comes_back_is_reopened() {
+    let _rt = one_at_a_time();
+    let rig = bridge_rig("rigs/ecp210-serial.toml");
+    let dir = std::env::temp_dir().join(format!("cartlab-reopen-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let link_path = dir.join("cart0");
+    let faults = Faults { disconnect_after_s: Some(1.0), reconnect_after_s: Some(1.6), ..Faults::default() };
+    let mut port = PtyPort::new(Some(link_path.clone()));
+    // The console opens the symlink once the emulator has made it.
+    let (tx, rx) = std::sync::mpsc::channel();
+    port = port.on_path(move |p| {
+        let _ = tx.send(p.to_path_buf());
+    });
+    // This bridge is up before the console: the console opens the path the emulator made.
+    let running = spawn(emulator(faults, 3.5, true), Box::new(port), Arc::new(AtomicBool::new(false)));
+    let emu = move || running;
+    rx.recv_timeout(Duration::from_secs(5)).expect("the emulator made its pty");
+    let console_link = SerialLink::open(&link_path, 921_600).expect("open the symlink");
+    // Armed until the cut, and again once the port is back.
+    let script = keep_armed(0.0, 0.9) + &keep_armed(2.3, 3.0);
+    let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, &script);
+    let kinds: Vec<EventKind> = c.events.iter().map(|e| e.kind).collect();
+    eprintln!("reopen: events {:?}\nlink {:?}\nemulator {r:?}", c.events, c.summary.link);
+    assert_zero_within_3_periods(&c, 1.0, "serial cut");
+    for k in [EventKind::LinkDown, EventKind::LinkUp] {
+        assert!(kinds.contains(&k), "{k:?} missing: {kinds:?}");
+    }
+    let l = link(&c.summary);
+    // Down at the cut and again when the emulator exits (the console outlives it by 100 ms);
+    // back once, after the cut.
+    assert_eq!((l.disconnects, l.reconnects), (2, 1));
+    // Samples again after the reconnect, and driving again once re-armed.
+    assert!(c.ticks.iter().any(|t| t.t_s > 1.8 && t.t_s < 2.4), "no samples after the reconnect");
+    assert!(c.ticks.iter().any(|t| t.t_s > 2.4 && t.safety == SafetyState::Armed), "not re-armed");
+    // While the link was down, nothing was driven.
+    let down = c.events.iter().find(|e| e.kind == EventKind::LinkDown).map(|e| e.t_s).expect("down");
+    assert!(c.summary.events.iter().any(|e| e.kind == EventKind::BridgeHello && e.t_s > down), "no Hello after");
+    let up = c.events.iter().find(|e| e.kind == EventKind::LinkUp).map(|e| e.t_s).expect("up");
+    assert!(c.ticks.iter().filter(|t| t.t_s > down && t.t_s < up).all(|t| t.dac == 0));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bridge_session_through_the_binaries_records_its_link() {
+    // `cartlab emulate` plays the bridge on a pty; `cartlab run` drives it through the rig file,
+    // records, and the recording (with the link's health) reads back in Python.
+    let _rt = one_at_a_time();
+    let dir = std::env::temp_dir().join(format!("cartlab-bridge-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let link = dir.join("cart0");
+    let emulator = cartlab()
+        .args(["emulate", "--pty", "--case", "2", "--duration", "4", "--json", "--link"])
+        .arg(&link)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("emulate starts");
+    let t0 = Instant::now();
+    while !link.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(10), "the emulator made no pty link");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let rec = dir.join("bridge.mcap");
+    let script = dir.join("arm.toml");
+    std::fs::write(&script, "[[step]]\nat = 0.1\narm = true\n").expect("script");
+    let out = cartlab()
+        .args(["run", "--rig"])
+        .arg(common::repo_path("rigs/ecp210-serial.toml"))
+        .arg("--port")
+        .arg(&link)
+        .args(["--headless", "--duration", "2", "--json", "--script"])
+        .arg(&script)
+        .arg("--record")
+        .arg(&rec)
+        .output()
+        .expect("run");
+    let summary = json(&out);
+    let emulated = emulator.wait_with_output().expect("emulator exits");
+    assert!(emulated.status.success(), "emulator: {}", String::from_utf8_lossy(&emulated.stdout));
+    assert_eq!(summary["mode"], "rig-paced");
+    assert!(summary["backend"].as_str().is_some_and(|b| b.contains("cart0")), "{summary}");
+    let samples = summary["link"]["samples"].as_u64().expect("link.samples");
+    assert!(samples > 1500, "{summary}");
+    assert_eq!(summary["link"]["crc_errors"], 0);
+    assert!(summary["link"]["pongs"].as_u64().is_some_and(|p| p > 5), "pings answered: {summary}");
+    let report: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&emulated.stdout).lines().last().unwrap_or("{}"))
+            .expect("the emulator's JSON report");
+    // Every Sample the console used was answered: the bridge applied the Command, or dropped it
+    // as not current when it came after the next Sample (a busy host).
+    let answered = report["commands_applied"].as_u64().unwrap_or(0) + report["commands_stale"].as_u64().unwrap_or(0);
+    assert!(answered >= samples, "{samples} samples, {answered} commands: {report}");
+    assert!(report["commands_applied"].as_u64().is_some_and(|n| n > samples / 2), "{report}");
+
+    let py = common::python();
+    let check =
+        Command::new(py).arg(common::repo_path("tests/support/read_mcap.py")).arg(&rec).output().expect("python");
+    assert!(check.status.success(), "python reader: {}", String::from_utf8_lossy(&check.stderr));
+    let info = json(&cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+    assert!(info.to_string().contains("BridgeHello") || info.to_string().contains("bridge-hello"), "{info}");
+}
+
+fn cartlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cartlab"))
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "failed: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON output")
+}
