@@ -598,3 +598,55 @@ fn json(out: &std::process::Output) -> serde_json::Value {
     );
     serde_json::from_slice(&out.stdout).expect("JSON output")
 }
+
+/// CPU time stolen by the hypervisor over a run, in percent of all CPU time (`/proc/stat`).
+fn steal_percent(before: &[u64], after: &[u64]) -> f64 {
+    let d: Vec<u64> = before.iter().zip(after).map(|(a, b)| b.saturating_sub(*a)).collect();
+    let total: u64 = d.iter().sum();
+    if total == 0 { 0.0 } else { 100.0 * d.get(7).copied().unwrap_or(0) as f64 / total as f64 }
+}
+
+fn cpu_counters() -> Vec<u64> {
+    std::fs::read_to_string("/proc/stat")
+        .ok()
+        .and_then(|s| s.lines().next().map(|l| l.split_whitespace().skip(1).filter_map(|v| v.parse().ok()).collect()))
+        .unwrap_or_default()
+}
+
+/// A measurement, not a check: `cargo test --release --test bridge_link round_trip -- --ignored
+/// --nocapture` prints the loop's round trip over a pty at 1 kHz (Sample written → its Command
+/// read, at the emulator) for 30 s of the robust controller on case 2, with the host's steal.
+#[test]
+#[ignore = "measurement: run in release with --ignored --nocapture"]
+fn round_trip_over_a_pty_at_1khz() {
+    let _rt = one_at_a_time();
+    let rig = bridge_rig("rigs/ecp210-serial.toml");
+    let (master, slave) = TTYPort::pair().expect("pty pair");
+    let path = PathBuf::from(slave.name().expect("slave name"));
+    let console_link = SerialLink::open(&path, 921_600).expect("open");
+    let emu = move || {
+        spawn(
+            emulator(Faults::default(), 30.0, true),
+            Box::new(PrePairedPty { master: Some(master), _slave: slave }),
+            Arc::new(AtomicBool::new(false)),
+        )
+    };
+    let before = cpu_counters();
+    let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, ARM_AT_0);
+    let steal = steal_percent(&before, &cpu_counters());
+    let l = link(&c.summary);
+    eprintln!(
+        "pty 1 kHz, 30 s: loop round trip p50 {} µs p99 {} µs max {} µs ({} commands); console turnaround p50 \
+         {:.0} µs p99 {:.0} µs; ping rtt p50 {} µs p99 {} µs; emulator overruns {}; late samples {}; steal {steal:.1} %",
+        r.rtt_p50_us,
+        r.rtt_p99_us,
+        r.rtt_max_us,
+        r.rtt_count,
+        c.summary.step_p50_us,
+        c.summary.step_p99_us,
+        l.rtt_p50_us,
+        l.rtt_p99_us,
+        r.overruns,
+        l.late_samples
+    );
+}

@@ -280,3 +280,157 @@ impl Backend for BridgeBackend {
         self.events.pop_front()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::collections::VecDeque;
+
+    use super::*;
+    use crate::bridge::codec::{CodecError, CommandMsg, DecoderStats, PongMsg, SampleMsg};
+    use crate::bridge::transport::Received;
+
+    /// A transport that plays a script: each `recv` returns the next item (`Err` = the link
+    /// failing), then nothing.
+    struct Scripted {
+        items: VecDeque<Result<Received, ()>>,
+        up: bool,
+        sent: std::sync::Arc<std::sync::Mutex<Vec<Message>>>,
+    }
+
+    impl Transport for Scripted {
+        fn recv(&mut self, _deadline: Instant) -> Result<Received, TransportError> {
+            match self.items.pop_front() {
+                Some(Ok(r)) => {
+                    self.up = true;
+                    Ok(r)
+                }
+                Some(Err(())) => {
+                    self.up = false;
+                    Err(TransportError::Down("scripted".into()))
+                }
+                None => Ok(None),
+            }
+        }
+        fn send_bytes(&mut self, _bytes: &[u8]) -> Result<(), TransportError> {
+            Ok(())
+        }
+        fn send(&mut self, msg: &Message) -> Result<(), TransportError> {
+            self.sent.lock().map_err(|_| TransportError::Down("poisoned".into()))?.push(*msg);
+            Ok(())
+        }
+        fn decoder_stats(&self) -> DecoderStats {
+            DecoderStats::default()
+        }
+        fn is_up(&self) -> bool {
+            self.up
+        }
+        fn describe(&self) -> String {
+            "scripted".into()
+        }
+    }
+
+    const EXPECT: BridgeExpectations = BridgeExpectations { channels: 1, dac_bits: 16, sample_rate_hz: 1000 };
+
+    fn hello(channels: u8) -> Result<Received, ()> {
+        Ok(Some(Ok(Message::Hello(HelloMsg {
+            bridge_id: 7,
+            sample_rate_hz: 1000,
+            channels,
+            dac_bits: 16,
+            watchdog_us: 3000,
+        }))))
+    }
+
+    fn sample(seq: u32) -> Result<Received, ()> {
+        Ok(Some(Ok(Message::Sample(SampleMsg {
+            seq,
+            t_us: u64::from(seq) * 1000,
+            status: 0,
+            channels: 1,
+            counts: [seq as i32, 0, 0],
+        }))))
+    }
+
+    fn backend(items: Vec<Result<Received, ()>>) -> BridgeBackend {
+        BridgeBackend::new(Box::new(Scripted { items: items.into(), up: true, sent: Default::default() }), EXPECT)
+    }
+
+    /// Every sample `recv` hands the engine, until the script runs dry.
+    fn samples(b: &mut BridgeBackend) -> Vec<u32> {
+        let mut out = Vec::new();
+        for _ in 0..64 {
+            match b.recv(Instant::now()) {
+                Ok(Some(s)) => out.push(s.seq),
+                Ok(None) => break,
+                Err(_) => {}
+            }
+        }
+        out
+    }
+
+    fn events(b: &mut BridgeBackend) -> Vec<(EventKind, String)> {
+        std::iter::from_fn(|| b.take_event()).collect()
+    }
+
+    #[test]
+    fn samples_count_only_after_a_matching_hello_and_stale_ones_are_dropped() {
+        let mut b = backend(vec![sample(1), hello(1), sample(5), sample(6), sample(6), sample(4), sample(9)]);
+        assert_eq!(samples(&mut b), vec![5, 6, 9]);
+        let h = b.link_health().expect("health");
+        assert_eq!((h.samples_before_hello, h.stale_samples, h.missed_samples, h.samples), (1, 2, 2, 3));
+        let ev = events(&mut b);
+        assert_eq!(ev.len(), 1, "{ev:?}");
+        assert!(ev[0].1.contains("1000 Hz, 1 channel(s), 16-bit DAC"), "{ev:?}");
+    }
+
+    #[test]
+    fn a_hello_that_does_not_match_the_rig_is_refused_with_its_reason_once() {
+        let mut b = backend(vec![hello(2), sample(1), hello(2), sample(2)]);
+        assert!(samples(&mut b).is_empty());
+        let ev = events(&mut b);
+        assert_eq!(ev.len(), 1, "logged once, not at every repeat: {ev:?}");
+        assert!(ev[0].1.contains("2 encoder channels; the rig file has 1"), "{ev:?}");
+        assert!(!b.link_health().expect("health").hello);
+    }
+
+    #[test]
+    fn a_hello_of_another_version_names_both_versions() {
+        let v2 = Ok(Some(Err(CodecError::Version { msg_type: msg_type::HELLO, got: 2 })));
+        let mut b = backend(vec![v2, sample(1)]);
+        assert!(samples(&mut b).is_empty());
+        let ev = events(&mut b);
+        assert!(ev.iter().any(|(_, m)| m == "Hello of protocol version 2; this console speaks version 1"), "{ev:?}");
+    }
+
+    #[test]
+    fn a_link_that_drops_is_reported_once_and_needs_a_new_hello_when_back() {
+        let mut b = backend(vec![hello(1), sample(1), Err(()), Err(()), sample(2), hello(1), sample(3)]);
+        assert_eq!(samples(&mut b), vec![1, 3], "sample 2 came before the new Hello");
+        let kinds: Vec<EventKind> = events(&mut b).into_iter().map(|(k, _)| k).collect();
+        assert_eq!(kinds, vec![EventKind::BridgeHello, EventKind::LinkDown, EventKind::LinkUp, EventKind::BridgeHello]);
+        let h = b.link_health().expect("health");
+        assert_eq!(h.disconnects, 1);
+    }
+
+    #[test]
+    fn pongs_give_the_round_trip_and_each_command_echoes_its_sample() {
+        let sent = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let script = vec![hello(1), sample(41)];
+        let mut b =
+            BridgeBackend::new(Box::new(Scripted { items: script.into(), up: true, sent: sent.clone() }), EXPECT);
+        assert_eq!(samples(&mut b), vec![41]);
+        std::thread::sleep(Duration::from_millis(2));
+        let t = b.now_us();
+        let pong = Message::Pong(PongMsg { nonce: 1, console_t_us: t - 1500, bridge_t_us: 0 });
+        b.link = Box::new(Scripted { items: vec![Ok(Some(Ok(pong)))].into(), up: true, sent: sent.clone() });
+        let _ = samples(&mut b);
+        let h = b.link_health().expect("health");
+        assert_eq!(h.pongs, 1);
+        assert!((1500.0..1700.0).contains(&h.rtt_p50_us), "rtt {}", h.rtt_p50_us);
+        b.send(&Command { seq: 41, dac: -7, armed: true }).expect("send");
+        let sent = sent.lock().expect("lock");
+        // A Ping went out first (the console pings as soon as it reads), then the Command.
+        assert!(matches!(sent.first(), Some(Message::Ping(_))), "{sent:?}");
+        assert_eq!(sent.last(), Some(&Message::Command(CommandMsg { seq: 41, dac: -7, armed: true })));
+    }
+}
