@@ -23,7 +23,7 @@ pub enum SessionError {
     Record(#[from] RecordError),
     #[error("rig `{rig}`: {reason}")]
     Backend { rig: String, reason: String },
-    #[error("{0}")]
+    #[error(transparent)]
     Link(#[from] TransportError),
 }
 

@@ -233,7 +233,7 @@ pub struct UdpPort {
 impl UdpPort {
     pub fn bind(bind: std::net::SocketAddr, peer: std::net::SocketAddr) -> Result<Self, EmulatorError> {
         let socket = std::net::UdpSocket::bind(bind)
-            .map_err(|source| TransportError::Io { what: format!("udp bind {bind}"), source })?;
+            .map_err(|source| TransportError::Io { what: format!("udp bind {bind}"), cause: source })?;
         Ok(Self { socket, peer })
     }
     pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
@@ -243,7 +243,7 @@ impl UdpPort {
 
 impl EmulatorPort for UdpPort {
     fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
-        let io = |source| TransportError::Io { what: "udp".into(), source };
+        let io = |source| TransportError::Io { what: "udp".into(), cause: source };
         // Whatever arrived while cut was never received: drop it.
         self.socket.set_nonblocking(true).map_err(io)?;
         let mut buf = [0u8; 512];

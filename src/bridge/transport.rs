@@ -21,8 +21,10 @@ use super::codec::{CodecError, DecoderStats, FrameDecoder, MAX_FRAME_LEN, Messag
 #[derive(Debug, Error)]
 pub enum TransportError {
     /// The port or socket failed; for a serial port, it is reopened later.
-    #[error("{what}: {source}")]
-    Io { what: String, source: io::Error },
+    // `cause`, not `source`: the reason is part of this message, so an error chain
+    // printed with `{:#}` does not repeat it.
+    #[error("{what}: {cause}")]
+    Io { what: String, cause: io::Error },
     /// Down, waiting to reopen.
     #[error("{0}: link down, waiting for it to come back")]
     Down(String),
@@ -90,7 +92,7 @@ impl StreamTransport {
     }
 
     fn io(&self, source: io::Error) -> TransportError {
-        TransportError::Io { what: self.label.clone(), source }
+        TransportError::Io { what: self.label.clone(), cause: source }
     }
 
     /// The next complete run among bytes already read.
@@ -201,7 +203,7 @@ impl SerialLink {
     }
 
     fn open_stream(path: &Path, baud: u32, label: &str) -> Result<StreamTransport, TransportError> {
-        let io = |source: io::Error| TransportError::Io { what: label.to_string(), source };
+        let io = |source: io::Error| TransportError::Io { what: label.to_string(), cause: source };
         let port = serialport::new(path.to_string_lossy(), baud)
             .data_bits(serialport::DataBits::Eight)
             .parity(serialport::Parity::None)
@@ -329,14 +331,17 @@ impl DatagramTransport {
     /// Binds `bind` and talks to `peer`.
     pub fn bind(bind: SocketAddr, peer: SocketAddr) -> Result<Self, TransportError> {
         let label = format!("udp {bind} ↔ {peer}");
-        let socket = UdpSocket::bind(bind).map_err(|source| TransportError::Io { what: label.clone(), source })?;
+        let socket =
+            UdpSocket::bind(bind).map_err(|source| TransportError::Io { what: label.clone(), cause: source })?;
         Self::new(socket, peer)
     }
 
     /// Uses a bound socket (made non-blocking: waiting is `ppoll`'s job).
     pub fn new(socket: UdpSocket, peer: SocketAddr) -> Result<Self, TransportError> {
         let local = socket.local_addr().map(|a| a.to_string()).unwrap_or_else(|_| "?".into());
-        socket.set_nonblocking(true).map_err(|source| TransportError::Io { what: format!("udp {local}"), source })?;
+        socket
+            .set_nonblocking(true)
+            .map_err(|source| TransportError::Io { what: format!("udp {local}"), cause: source })?;
         Ok(Self {
             socket,
             peer,
@@ -352,7 +357,7 @@ impl DatagramTransport {
     }
 
     fn io(&self, source: io::Error) -> TransportError {
-        TransportError::Io { what: self.label.clone(), source }
+        TransportError::Io { what: self.label.clone(), cause: source }
     }
 }
 
