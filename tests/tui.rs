@@ -199,22 +199,52 @@ fn render_80x24_and_too_small() {
 }
 
 /// A measurement, not a check: `cargo test --release --test tui frame_time -- --ignored --nocapture`
-/// prints the frame time at 200×50 with a full 60 s × 1 kHz window.
+/// prints the per-frame draw time at 200×50 with a full 60 s × 1 kHz window. The window
+/// advances by one 30 FPS frame's worth of ticks (33) between frames, as it does live, so
+/// anything cached across frames is measured doing its real work. Median and p99 rather
+/// than a mean: the VM steals CPU, and a mean hides whether the outliers are ours.
 #[test]
 #[ignore = "measurement: run in release with --ignored --nocapture"]
 fn frame_time_of_a_full_window() {
+    const FRAMES: usize = 200;
+    const TICKS_PER_FRAME: u64 = 33;
     let mut app = live_app();
     app.window_s = 60.0;
-    for k in 0..60_000 {
+    let point = |k: u64| {
         let t = k as f64 * 1e-3;
-        app.push(Point { t_s: t, x1: 0.01 * (t * 3.0).sin(), x_max: 0.01, ..Point::default() });
+        Point { t_s: t, x1: 0.01 * (t * 3.0).sin(), x_max: 0.01, tick: k, ..Point::default() }
+    };
+    let mut k = 0;
+    while k < 60_000 {
+        app.push(point(k));
+        k += 1;
     }
     let mut term = Terminal::new(TestBackend::new(200, 50)).expect("terminal");
-    let start = std::time::Instant::now();
-    for _ in 0..20 {
+    let mut frames = Vec::with_capacity(FRAMES);
+    let mut first = None;
+    for i in 0..FRAMES + 1 {
+        for _ in 0..TICKS_PER_FRAME {
+            app.push(point(k));
+            k += 1;
+        }
+        let start = std::time::Instant::now();
         term.draw(|f| view::draw(f, &app)).expect("draw");
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        if i == 0 {
+            first = Some(ms);
+        } else {
+            frames.push(ms);
+        }
     }
-    eprintln!("frame at 200×50, 60 s × 1 kHz window: {:.2} ms", start.elapsed().as_secs_f64() * 1e3 / 20.0);
+    frames.sort_by(f64::total_cmp);
+    let median = frames[FRAMES / 2];
+    let p99 = frames[(FRAMES * 99).div_ceil(100) - 1];
+    eprintln!(
+        "frame at 200×50, 60 s × 1 kHz window, {FRAMES} frames: median {median:.2} ms, p99 {p99:.2} ms, \
+         max {:.2} ms (first frame {:.2} ms)",
+        frames[FRAMES - 1],
+        first.unwrap_or(f64::NAN)
+    );
 }
 
 // ---------------------------------------------------------------- a real terminal
