@@ -2,7 +2,10 @@
 //! recording (review). Pure data and pure updates — rendering (`view`) and key handling
 //! (`input`) are functions of it, so both are tested without a terminal.
 
+use std::cell::RefCell;
 use std::collections::VecDeque;
+
+use super::plot::Decimation;
 
 use crate::control::{ControllerKind, QpSettings};
 use crate::engine::{Intent, Param};
@@ -84,6 +87,11 @@ pub struct App {
     /// Review: cursor time and the full recording's span.
     pub cursor_s: f64,
     pub ticks_seen: u64,
+    /// The plots' per-column min/max, kept between frames so a frame reads only the columns
+    /// that changed. A memo, not state: it checks itself against `series` and the window, so
+    /// nothing that changes the App has to invalidate it, and drawing stays a function of
+    /// `&App`.
+    pub decimation: RefCell<Decimation>,
 }
 
 impl App {
@@ -109,6 +117,7 @@ impl App {
             status: None,
             cursor_s: 0.0,
             ticks_seen: 0,
+            decimation: RefCell::default(),
         }
     }
 

@@ -10,7 +10,7 @@ use ratatui::widgets::{
 };
 
 use super::app::{App, Mode, TABLE, display_unit};
-use super::plot::{Decimated, decimate_many, window};
+use super::plot::{CHANNELS, Decimated, Decimation, Grid};
 use crate::control::ControllerKind;
 use crate::record::SafetyState;
 
@@ -129,7 +129,8 @@ fn cursor_point(app: &App) -> Option<&super::app::Point> {
     app.series.get(i.min(app.series.len().saturating_sub(1)))
 }
 
-/// The plotted time window: the last `window_s` live, centred on the cursor in review.
+/// The time window: the last `window_s` live, centred on the cursor in review. The live plots
+/// show [`plot_grid`]'s window, this one's end rounded up to a whole column.
 pub fn time_window(app: &App) -> (f64, f64) {
     match app.mode {
         Mode::Live => {
@@ -142,6 +143,19 @@ pub fn time_window(app: &App) -> (f64, f64) {
         }
     }
 }
+
+/// The plots' columns: live, on a grid fixed in time so the columns already drawn can be
+/// kept; in review, exactly [`time_window`], centred on the cursor as before (a moving cursor
+/// reads its window afresh, a still one reuses all of it).
+pub fn plot_grid(app: &App, columns: usize) -> Grid {
+    match app.mode {
+        Mode::Live => Grid::live(app.t_end(), app.window_s, columns),
+        Mode::Review => Grid::anchored(time_window(app).0, app.window_s, columns),
+    }
+}
+
+/// Positions in cm on screen (x1, x2, x_max, x_d, h, the crossing marks), the rest in SI.
+const SCALE: [f64; CHANNELS] = [100.0, 100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0, 100.0, 1.0, 100.0];
 
 fn bounds(d: &[&Decimated], pad_frac: f64) -> [f64; 2] {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -165,12 +179,17 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
         Constraint::Percentage(16),
     ])
     .split(area);
-    let (t0, t1) = time_window(app);
     let cols = area.width.saturating_sub(10).max(10) as usize;
-    let s = &app.series;
-    let r = window(s, t0, t1);
-    let [x1, x2, xmax, xd, delta, u, umin, umax, v, h, w, crossed_x1] =
-        decimate_many(s, r, t0, t1, cols, [100.0, 100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0, 100.0, 1.0, 100.0]);
+    let grid = plot_grid(app, cols);
+    let (t0, t1) = (grid.t0(), grid.t1);
+    let plot = match app.decimation.try_borrow_mut() {
+        Ok(mut cached) => cached.decimate(&app.series, &grid, SCALE),
+        // Only a draw nested inside a draw could find it borrowed; it still gets a correct
+        // (uncached) plot.
+        Err(_) => Decimation::default().decimate(&app.series, &grid, SCALE),
+    };
+    let (points, positive) = (plot.points, plot.positive);
+    let [x1, x2, xmax, xd, delta, u, umin, umax, v, h, w, crossed_x1] = plot.channels;
     let cross = crossed_x1.points;
     let mut x_sets = vec![
         Dataset::default()
@@ -216,8 +235,7 @@ fn draw_plots(f: &mut Frame, app: &App, area: Rect) {
     let title = if crossed { " x [cm] — x_max CROSSED " } else { " x [cm] " };
     chart(f, areas[0], title, x_sets, [t0, t1], bounds(&[&x1, &xmax, &xd, &x2], 0.1), crossed);
 
-    let positive = s.range(r.0..r.1).filter(|p| p.delta > 0.0).count();
-    let share = if r.1 > r.0 { 100.0 * positive as f64 / (r.1 - r.0) as f64 } else { 0.0 };
+    let share = if points > 0 { 100.0 * positive as f64 / points as f64 } else { 0.0 };
     let dset = vec![
         Dataset::default()
             .name("δ")
