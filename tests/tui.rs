@@ -201,8 +201,10 @@ fn render_80x24_and_too_small() {
 /// A measurement, not a check: `cargo test --release --test tui frame_time -- --ignored --nocapture`
 /// prints the per-frame draw time at 200×50 with a full 60 s × 1 kHz window. The window
 /// advances by one 30 FPS frame's worth of ticks (33) between frames, as it does live, so
-/// anything cached across frames is measured doing its real work. Median and p99 rather
-/// than a mean: the VM steals CPU, and a mean hides whether the outliers are ours.
+/// what the plots keep between frames is measured doing its real work; a second run draws
+/// every frame with nothing kept (the first frame after a new window length or a resize,
+/// and every frame of review scrubbing). Median and p99 rather than a mean: the VM steals
+/// CPU, and a mean hides whether the outliers are ours.
 #[test]
 #[ignore = "measurement: run in release with --ignored --nocapture"]
 fn frame_time_of_a_full_window() {
@@ -220,31 +222,30 @@ fn frame_time_of_a_full_window() {
         k += 1;
     }
     let mut term = Terminal::new(TestBackend::new(200, 50)).expect("terminal");
-    let mut frames = Vec::with_capacity(FRAMES);
-    let mut first = None;
-    for i in 0..FRAMES + 1 {
-        for _ in 0..TICKS_PER_FRAME {
-            app.push(point(k));
-            k += 1;
+    term.draw(|f| view::draw(f, &app)).expect("draw");
+    for cold in [false, true] {
+        let mut frames = Vec::with_capacity(FRAMES);
+        for _ in 0..FRAMES {
+            for _ in 0..TICKS_PER_FRAME {
+                app.push(point(k));
+                k += 1;
+            }
+            if cold {
+                *app.decimation.borrow_mut() = Default::default();
+            }
+            let start = std::time::Instant::now();
+            term.draw(|f| view::draw(f, &app)).expect("draw");
+            frames.push(start.elapsed().as_secs_f64() * 1e3);
         }
-        let start = std::time::Instant::now();
-        term.draw(|f| view::draw(f, &app)).expect("draw");
-        let ms = start.elapsed().as_secs_f64() * 1e3;
-        if i == 0 {
-            first = Some(ms);
-        } else {
-            frames.push(ms);
-        }
+        frames.sort_by(f64::total_cmp);
+        eprintln!(
+            "frame at 200×50, 60 s × 1 kHz window, {FRAMES} frames, {}: median {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            if cold { "nothing kept" } else { "live" },
+            frames[FRAMES / 2],
+            frames[(FRAMES * 99).div_ceil(100) - 1],
+            frames[FRAMES - 1],
+        );
     }
-    frames.sort_by(f64::total_cmp);
-    let median = frames[FRAMES / 2];
-    let p99 = frames[(FRAMES * 99).div_ceil(100) - 1];
-    eprintln!(
-        "frame at 200×50, 60 s × 1 kHz window, {FRAMES} frames: median {median:.2} ms, p99 {p99:.2} ms, \
-         max {:.2} ms (first frame {:.2} ms)",
-        frames[FRAMES - 1],
-        first.unwrap_or(f64::NAN)
-    );
 }
 
 // ---------------------------------------------------------------- a real terminal
