@@ -153,10 +153,12 @@ impl Column {
         self.last = ident(p);
         self.points += 1;
         self.positive += usize::from(p.delta > 0.0);
-        // f64::min/max ignore a NaN operand, so a missing x2 (NaN) leaves its column empty.
+        // A comparison with NaN is false, so a missing x2 (NaN) leaves its column empty. (The
+        // comparisons, unlike f64::min/max, compile to one instruction per channel, which
+        // matters when a whole window is read: a new window length, a resize, review.)
         for (ch, v) in values(p).into_iter().enumerate() {
-            self.lo[ch] = self.lo[ch].min(v);
-            self.hi[ch] = self.hi[ch].max(v);
+            self.lo[ch] = if v < self.lo[ch] { v } else { self.lo[ch] };
+            self.hi[ch] = if v > self.hi[ch] { v } else { self.hi[ch] };
         }
     }
 
