@@ -193,7 +193,7 @@ pub struct Decimation {
     first: i64,
     columns: VecDeque<Column>,
     /// Columns read from the series by the last [`Decimation::decimate`] (the rest were reused).
-    pub reread: usize,
+    reread: usize,
 }
 
 impl std::fmt::Debug for Decimation {
