@@ -199,22 +199,53 @@ fn render_80x24_and_too_small() {
 }
 
 /// A measurement, not a check: `cargo test --release --test tui frame_time -- --ignored --nocapture`
-/// prints the frame time at 200×50 with a full 60 s × 1 kHz window.
+/// prints the per-frame draw time at 200×50 with a full 60 s × 1 kHz window. The window
+/// advances by one 30 FPS frame's worth of ticks (33) between frames, as it does live, so
+/// what the plots keep between frames is measured doing its real work; a second run draws
+/// every frame with nothing kept (the first frame after a new window length or a resize,
+/// and every frame of review scrubbing). Median and p99 rather than a mean: the VM steals
+/// CPU, and a mean hides whether the outliers are ours.
 #[test]
 #[ignore = "measurement: run in release with --ignored --nocapture"]
 fn frame_time_of_a_full_window() {
+    const FRAMES: usize = 200;
+    const TICKS_PER_FRAME: u64 = 33;
     let mut app = live_app();
     app.window_s = 60.0;
-    for k in 0..60_000 {
+    let point = |k: u64| {
         let t = k as f64 * 1e-3;
-        app.push(Point { t_s: t, x1: 0.01 * (t * 3.0).sin(), x_max: 0.01, ..Point::default() });
+        Point { t_s: t, x1: 0.01 * (t * 3.0).sin(), x_max: 0.01, tick: k, ..Point::default() }
+    };
+    let mut k = 0;
+    while k < 60_000 {
+        app.push(point(k));
+        k += 1;
     }
     let mut term = Terminal::new(TestBackend::new(200, 50)).expect("terminal");
-    let start = std::time::Instant::now();
-    for _ in 0..20 {
-        term.draw(|f| view::draw(f, &app)).expect("draw");
+    term.draw(|f| view::draw(f, &app)).expect("draw");
+    for cold in [false, true] {
+        let mut frames = Vec::with_capacity(FRAMES);
+        for _ in 0..FRAMES {
+            for _ in 0..TICKS_PER_FRAME {
+                app.push(point(k));
+                k += 1;
+            }
+            if cold {
+                *app.decimation.borrow_mut() = Default::default();
+            }
+            let start = std::time::Instant::now();
+            term.draw(|f| view::draw(f, &app)).expect("draw");
+            frames.push(start.elapsed().as_secs_f64() * 1e3);
+        }
+        frames.sort_by(f64::total_cmp);
+        eprintln!(
+            "frame at 200×50, 60 s × 1 kHz window, {FRAMES} frames, {}: median {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+            if cold { "nothing kept" } else { "live" },
+            frames[FRAMES / 2],
+            frames[(FRAMES * 99).div_ceil(100) - 1],
+            frames[FRAMES - 1],
+        );
     }
-    eprintln!("frame at 200×50, 60 s × 1 kHz window: {:.2} ms", start.elapsed().as_secs_f64() * 1e3 / 20.0);
 }
 
 // ---------------------------------------------------------------- a real terminal
