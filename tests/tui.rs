@@ -9,7 +9,9 @@ use std::time::Duration;
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{Intent, Param};
-use cartlab::record::{EventKind, EventRecord, IntentSource, ParamRecord, RecordMsg, SafetyState};
+use cartlab::record::{
+    EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, StatsRecord,
+};
 use cartlab::tui::app::{Action, App, Header, Mode, Point};
 use cartlab::tui::{input, view};
 use ratatui::Terminal;
@@ -20,7 +22,6 @@ fn live_app() -> App {
     let p = Profile::embedded_default().expect("profile");
     let header = Header {
         backend: "case 1: nominal single cart (SIM)".into(),
-        link: None,
         rate_hz: 1000.0,
         recording: Some("recordings/test.mcap".into()),
         recording_bytes: 1_234_567,
@@ -120,6 +121,49 @@ fn render_disarmed() {
     let mut app = live_app();
     fill(&mut app, false);
     insta::assert_snapshot!("disarmed", render(&app, 120, 40));
+}
+
+fn bridge_stats(link: LinkHealth) -> StatsRecord {
+    StatsRecord {
+        t_s: 12.0,
+        ticks: 12_000,
+        period_error_p50_us: 0.0,
+        period_error_p99_us: 0.0,
+        period_error_max_us: 0.0,
+        missed_deadlines: 0,
+        latency_p50_us: 60.0,
+        latency_p99_us: 110.0,
+        solve_p99_us: 41.0,
+        step_p50_us: 60.0,
+        step_p99_us: 110.0,
+        recorder_dropped: 0,
+        infeasible_ticks: 0,
+        link: Some(link),
+    }
+}
+
+#[test]
+fn render_bridge_link_up_and_down() {
+    // The header shows a bridge's link at a glance: up (green) with its round trip and
+    // counters, or LINK DOWN (red) while the engine sits in its watchdog state.
+    let mut app = live_app();
+    app.header.backend = "serial /dev/ttyACM0".into();
+    fill(&mut app, false);
+    let healthy = LinkHealth { up: true, hello: true, samples: 12_000, rtt_p99_us: 251.0, ..LinkHealth::default() };
+    app.stats = Some(bridge_stats(healthy));
+    let up = render(&app, 120, 40);
+    assert!(up.contains("link up rtt p99 251 µs  bad 0  missed 0  late 0"), "{up}");
+    let broken =
+        LinkHealth { up: false, crc_errors: 3, framing_errors: 1, missed_samples: 12, late_samples: 4, ..healthy };
+    app.stats = Some(bridge_stats(broken));
+    app.safety = SafetyState::Watchdog;
+    app.events.push_back(EventRecord {
+        tick: 11_990,
+        t_s: 11.99,
+        kind: EventKind::LinkDown,
+        message: "serial /dev/ttyACM0: the other end closed: zero command, waiting for the link".into(),
+    });
+    insta::assert_snapshot!("link_down", render(&app, 120, 40));
 }
 
 #[test]

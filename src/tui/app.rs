@@ -55,7 +55,6 @@ pub const TABLE: [Param; 11] = [
 #[derive(Debug, Clone, Default)]
 pub struct Header {
     pub backend: String,
-    pub link: Option<String>,
     pub rate_hz: f64,
     pub recording: Option<String>,
     pub recording_bytes: u64,

@@ -21,6 +21,7 @@ use crate::config::Profile;
 use crate::engine::{ChannelTap, Intent, RunSummary};
 use crate::record::reader::{TopicFilter, read_recording};
 use crate::record::{IntentSource, RecordError, RecordingSummary};
+use crate::rig::LinkSpec;
 use crate::session::{SessionConfig, SessionError};
 use app::{Action, App, Header, Mode, Point};
 
@@ -60,16 +61,13 @@ pub fn run_live(
     let handle = session.handle.clone();
     let gate = session.recording_gate.clone();
     let header = Header {
-        backend: format!(
-            "{} ({})",
-            cfg.rig.name,
-            match cfg.rig.backend {
-                crate::rig::BackendKind::Sim => "SIM",
-                crate::rig::BackendKind::Serial => "serial",
-                crate::rig::BackendKind::Udp => "UDP",
+        backend: match &cfg.rig.link {
+            Some(LinkSpec::Serial { port, .. }) => {
+                format!("serial {}", port.as_ref().map(|p| p.display().to_string()).unwrap_or_default())
             }
-        ),
-        link: None,
+            Some(LinkSpec::Udp { peer, .. }) => format!("UDP DAQ {peer}"),
+            None => format!("SIM {}", cfg.rig.name),
+        },
         rate_hz: cfg.rate_hz,
         recording: cfg.record.as_ref().map(|p| p.display().to_string()),
         recording_bytes: 0,
@@ -140,7 +138,6 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
     let profile = Profile::embedded_default().map_err(|e| TuiError::Engine(e.to_string()))?;
     let header = Header {
         backend: rec.session.as_ref().map(|s| s.rig_name.clone()).unwrap_or_else(|| "recording".into()),
-        link: None,
         rate_hz: rec.session.as_ref().map(|s| s.rate_hz).unwrap_or(0.0),
         recording: Some(format!(
             "{}{}",

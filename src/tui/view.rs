@@ -12,7 +12,7 @@ use ratatui::widgets::{
 use super::app::{App, Mode, TABLE, display_unit};
 use super::plot::{CHANNELS, Decimated, Decimation, Grid};
 use crate::control::ControllerKind;
-use crate::record::SafetyState;
+use crate::record::{LinkHealth, SafetyState};
 
 pub const MIN_WIDTH: u16 = 80;
 pub const MIN_HEIGHT: u16 = 24;
@@ -59,6 +59,28 @@ fn safety_span(s: SafetyState) -> Span<'static> {
     Span::styled(text, style.add_modifier(Modifier::BOLD))
 }
 
+/// A bridge's link at a glance: up or down in colour, then what went wrong since the start
+/// (bad frames, missed and late samples) and the link's round trip.
+fn link_spans(l: &LinkHealth) -> Vec<Span<'static>> {
+    let state = match (l.up, l.hello) {
+        (false, _) => {
+            Span::styled(" LINK DOWN ", Style::new().fg(Color::White).bg(Color::Red).add_modifier(Modifier::BOLD))
+        }
+        (true, false) => Span::styled(" no Hello ", Style::new().fg(Color::Black).bg(Color::Yellow)),
+        (true, true) => Span::styled("link up", Style::new().fg(Color::Green)),
+    };
+    let trouble = l.bad_frames() + l.missed_samples + l.late_samples;
+    let counts = format!(
+        " rtt p99 {:.0} µs  bad {}  missed {}  late {}",
+        l.rtt_p99_us,
+        l.bad_frames(),
+        l.missed_samples,
+        l.late_samples
+    );
+    let style = if trouble > 0 { Style::new().fg(Color::Yellow) } else { Style::new() };
+    vec![state, Span::styled(counts, style)]
+}
+
 fn draw_header(f: &mut Frame, app: &App, area: Rect) {
     let mut first = vec![
         if app.mode == Mode::Live {
@@ -70,8 +92,9 @@ fn draw_header(f: &mut Frame, app: &App, area: Rect) {
         Span::styled(app.controller.name(), Style::new().add_modifier(Modifier::BOLD)),
         Span::raw(format!("   {}", app.header.backend)),
     ];
-    if let Some(link) = &app.header.link {
-        first.push(Span::raw(format!("   link {link}")));
+    if let Some(l) = app.stats.as_ref().and_then(|s| s.link) {
+        first.push(Span::raw("   "));
+        first.extend(link_spans(&l));
     }
     let stats = match &app.stats {
         Some(s) => format!(
