@@ -299,6 +299,17 @@ fn tmux(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Polls the pane for `needle` for up to 10 s.
+fn wait_for_pane(pane: &dyn Fn() -> String, needle: &str) -> bool {
+    for _ in 0..100 {
+        if pane().contains(needle) {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    false
+}
+
 #[test]
 fn end_to_end_in_tmux() {
     let dir = std::env::temp_dir().join(format!("cartlab-tmux-{}", std::process::id()));
@@ -319,15 +330,7 @@ fn end_to_end_in_tmux() {
         tmux(&a);
         std::thread::sleep(Duration::from_millis(400));
     };
-    let wait_for = |needle: &str| {
-        for _ in 0..100 {
-            if pane().contains(needle) {
-                return true;
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        false
-    };
+    let wait_for = |needle: &str| wait_for_pane(&pane, needle);
     assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
     keys(&["Space"]);
     assert!(wait_for("ARMED "), "not armed:\n{}", pane());
@@ -358,4 +361,38 @@ fn end_to_end_in_tmux() {
     assert!(intents.iter().any(|i| i == "controller = robust-cbf-clf-qp"), "{intents:?}");
     assert!(intents.iter().any(|i| i == "set x_max = 0.008"), "{intents:?}");
     assert!(rec_read.params.iter().all(|p| p.source == IntentSource::Operator));
+}
+
+#[test]
+fn sigterm_restores_the_terminal_and_finalises_the_recording() {
+    let dir = std::env::temp_dir().join(format!("cartlab-tmux-term-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let rec = dir.join("term.mcap");
+    let socket = format!("cartlab-term-{}", std::process::id());
+    let cmd = format!(
+        "{} run --sim --record {}; echo CARTLAB-EXITED-$?; sleep 120",
+        env!("CARGO_BIN_EXE_cartlab"),
+        rec.display()
+    );
+    tmux(&["-L", &socket, "new-session", "-d", "-s", "t", "-x", "120", "-y", "40", &cmd]);
+    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "t", "-p"]);
+    let alternate = || tmux(&["-L", &socket, "display-message", "-p", "-t", "t", "#{alternate_on}"]);
+    let wait_for = |needle: &str| wait_for_pane(&pane, needle);
+    assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
+    assert_eq!(alternate().trim(), "1", "the console draws on the alternate screen");
+    tmux(&["-L", &socket, "send-keys", "-t", "t", "Space"]);
+    assert!(wait_for("ARMED "), "not armed:\n{}", pane());
+    // SIGTERM, as a service manager or `kill` would send it.
+    let pid = Command::new("pgrep").arg("-f").arg(format!("record {}", rec.display())).output().expect("pgrep");
+    let pid = String::from_utf8_lossy(&pid.stdout).lines().next().map(str::to_string).expect("the console's pid");
+    let killed = Command::new("kill").args(["-TERM", &pid]).status().expect("kill");
+    assert!(killed.success());
+    assert!(wait_for("CARTLAB-EXITED-0"), "did not end cleanly on SIGTERM:\n{}", pane());
+    assert_eq!(alternate().trim(), "0", "the terminal is back on the normal screen");
+    assert!(!pane().contains("parameters (↑↓"), "UI left on screen:\n{}", pane());
+    tmux(&["-L", &socket, "kill-server"]);
+    let r = cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
+    assert!(r.recovery.complete, "the recording was finalised");
+    assert!(r.events.iter().any(|e| e.kind == EventKind::Shutdown), "the zero command on the way out is recorded");
 }
