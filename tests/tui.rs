@@ -384,7 +384,10 @@ fn sigterm_restores_the_terminal_and_finalises_the_recording() {
     tmux(&["-L", &socket, "send-keys", "-t", "t", "Space"]);
     assert!(wait_for("ARMED "), "not armed:\n{}", pane());
     // SIGTERM, as a service manager or `kill` would send it.
-    let pid = Command::new("pgrep").arg("-f").arg(format!("record {}", rec.display())).output().expect("pgrep");
+    // Anchored on the binary: the tmux server's and the shell's command lines hold the same
+    // words, and killing either would take the pane with it.
+    let pattern = format!("^{} run --sim --record {}", env!("CARGO_BIN_EXE_cartlab"), rec.display());
+    let pid = Command::new("pgrep").arg("-f").arg(pattern).output().expect("pgrep");
     let pid = String::from_utf8_lossy(&pid.stdout).lines().next().map(str::to_string).expect("the console's pid");
     let killed = Command::new("kill").args(["-TERM", &pid]).status().expect("kill");
     assert!(killed.success());
