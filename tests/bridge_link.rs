@@ -22,7 +22,7 @@ use std::time::Instant;
 use cartlab::bridge::codec::{Message, SampleMsg, encode_frame};
 use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
 use cartlab::bridge::emulator::{
-    Emulator, EmulatorError, EmulatorOptions, EmulatorPort, EmulatorReport, Faults, PtyPort, spawn,
+    Emulator, EmulatorError, EmulatorOptions, EmulatorPort, EmulatorReport, Faults, PtyPort, UdpPort, spawn,
 };
 use cartlab::bridge::transport::{DatagramTransport, SerialLink, StreamTransport, Transport};
 use cartlab::config::Profile;
@@ -99,6 +99,28 @@ impl EmulatorPort for PrePairedPty {
     }
 }
 
+type Running = JoinHandle<Result<EmulatorReport, EmulatorError>>;
+
+/// A pty pair: the console's end opened like a serial port (before the emulator sends
+/// anything), and what starts `emu` on the other end.
+fn over_pty(emu: Emulator) -> (Box<dyn Transport>, impl FnOnce() -> Running) {
+    let (master, slave) = TTYPort::pair().expect("pty pair");
+    let path = PathBuf::from(slave.name().expect("slave name"));
+    let console = SerialLink::open(&path, 921_600).expect("open the pty like a serial port");
+    let port = PrePairedPty { master: Some(master), _slave: slave };
+    (Box::new(console), move || spawn(emu, Box::new(port), Arc::new(AtomicBool::new(false))))
+}
+
+/// Two loopback sockets, the console's bound first; also the console's address.
+fn over_udp(emu: Emulator) -> (Box<dyn Transport>, impl FnOnce() -> Running, SocketAddr) {
+    let console_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let bridge_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let (console_addr, bridge_addr) = (addr(&console_sock), addr(&bridge_sock));
+    let console = DatagramTransport::new(console_sock, bridge_addr).expect("udp");
+    let port = UdpPort::new(bridge_sock, console_addr);
+    (Box::new(console), move || spawn(emu, Box::new(port), Arc::new(AtomicBool::new(false))), console_addr)
+}
+
 struct Console {
     summary: RunSummary,
     ticks: Vec<TickRecord>,
@@ -114,7 +136,7 @@ fn link(s: &RunSummary) -> LinkHealth {
 fn run_console(
     rig: &Rig,
     transport: Box<dyn Transport>,
-    start_emulator: impl FnOnce() -> JoinHandle<Result<EmulatorReport, EmulatorError>>,
+    start_emulator: impl FnOnce() -> Running,
     max_s: f64,
     script: &str,
 ) -> (Console, EmulatorReport) {
@@ -287,18 +309,8 @@ fn assert_closed_loop(c: &Console, rig: &Rig, label: &str) {
 fn serial_pty_closed_loop_matches_the_simulator() {
     let _rt = one_at_a_time();
     let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
-    let (master, slave) = TTYPort::pair().expect("pty pair");
-    let path = PathBuf::from(slave.name().expect("slave name"));
-    let console_link = SerialLink::open(&path, 921_600).expect("open the pty like a serial port");
-    let stop = Arc::new(AtomicBool::new(false));
-    let emu = move || {
-        spawn(
-            emulator_with_watchdog(Faults::default(), 10.6, true, 30_000),
-            Box::new(PrePairedPty { master: Some(master), _slave: slave }),
-            stop.clone(),
-        )
-    };
-    let (c, report) = run_console(&rig, Box::new(console_link), emu, 60.0, ARM_AT_0);
+    let (console_link, emu) = over_pty(emulator_with_watchdog(Faults::default(), 10.6, true, 30_000));
+    let (c, report) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
     assert_closed_loop(&c, &rig, "serial");
     // Every Sample answered once, and the bridge applied them.
     assert_eq!(link(&c.summary).bad_frames(), 0);
@@ -310,18 +322,7 @@ fn serial_pty_closed_loop_matches_the_simulator() {
 fn udp_closed_loop_matches_the_simulator() {
     let _rt = one_at_a_time();
     let rig = tolerant(bridge_rig("rigs/ecp210-daq.toml"));
-    let console_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let bridge_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let (console_addr, bridge_addr) = (addr(&console_sock), addr(&bridge_sock));
-    let stop = Arc::new(AtomicBool::new(false));
-    let emu = move || {
-        spawn(
-            emulator_with_watchdog(Faults::default(), 10.6, false, 30_000),
-            Box::new(SocketPort { socket: Some(bridge_sock), peer: console_addr }),
-            stop.clone(),
-        )
-    };
-    let udp = Box::new(DatagramTransport::new(console_sock, bridge_addr).expect("udp"));
+    let (udp, emu, _) = over_udp(emulator_with_watchdog(Faults::default(), 10.6, false, 30_000));
     let (c, _) = run_console(&rig, udp, emu, 60.0, ARM_AT_0);
     assert_closed_loop(&c, &rig, "udp");
     assert_eq!(link(&c.summary).foreign_datagrams, 0);
@@ -329,23 +330,6 @@ fn udp_closed_loop_matches_the_simulator() {
 
 fn addr(s: &UdpSocket) -> SocketAddr {
     s.local_addr().expect("local addr")
-}
-
-/// A socket the test bound (so its port is known before the emulator starts).
-struct SocketPort {
-    socket: Option<UdpSocket>,
-    peer: SocketAddr,
-}
-
-impl EmulatorPort for SocketPort {
-    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
-        let s = self.socket.as_ref().ok_or_else(|| EmulatorError::Pty("no socket".into()))?;
-        let s = s.try_clone().map_err(|e| EmulatorError::Pty(e.to_string()))?;
-        Ok(Box::new(DatagramTransport::new(s, self.peer)?))
-    }
-    fn describe(&self) -> String {
-        "test udp".into()
-    }
 }
 
 const FAULTS: Faults = Faults {
@@ -386,17 +370,8 @@ fn assert_faults_agree(c: &Console, r: &EmulatorReport, label: &str) {
 fn serial_faults_are_counted_as_injected() {
     let _rt = one_at_a_time();
     let rig = bridge_rig("rigs/ecp210-serial.toml");
-    let (master, slave) = TTYPort::pair().expect("pty pair");
-    let path = PathBuf::from(slave.name().expect("slave name"));
-    let console_link = SerialLink::open(&path, 921_600).expect("open");
-    let emu = move || {
-        spawn(
-            emulator(FAULTS, 3.0, true),
-            Box::new(PrePairedPty { master: Some(master), _slave: slave }),
-            Arc::new(AtomicBool::new(false)),
-        )
-    };
-    let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, ARM_AT_0);
+    let (console_link, emu) = over_pty(emulator(FAULTS, 3.0, true));
+    let (c, r) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
     assert_faults_agree(&c, &r, "serial");
 }
 
@@ -404,16 +379,7 @@ fn serial_faults_are_counted_as_injected() {
 fn udp_faults_are_counted_as_injected_and_strangers_ignored() {
     let _rt = one_at_a_time();
     let rig = bridge_rig("rigs/ecp210-daq.toml");
-    let console_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let bridge_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let (console_addr, bridge_addr) = (addr(&console_sock), addr(&bridge_sock));
-    let emu = move || {
-        spawn(
-            emulator(FAULTS, 3.0, false),
-            Box::new(SocketPort { socket: Some(bridge_sock), peer: console_addr }),
-            Arc::new(AtomicBool::new(false)),
-        )
-    };
+    let (udp, emu, console_addr) = over_udp(emulator(FAULTS, 3.0, false));
     // A third socket sends well-formed Samples with seqs of its own: all dropped, all counted.
     let stranger = std::thread::spawn(move || {
         let s = UdpSocket::bind("127.0.0.1:0").expect("bind");
@@ -431,7 +397,6 @@ fn udp_faults_are_counted_as_injected_and_strangers_ignored() {
             std::thread::sleep(Duration::from_millis(5));
         }
     });
-    let udp = Box::new(DatagramTransport::new(console_sock, bridge_addr).expect("udp"));
     let (c, r) = run_console(&rig, udp, emu, 60.0, ARM_AT_0);
     stranger.join().expect("stranger");
     assert_eq!(link(&c.summary).foreign_datagrams, 200);
@@ -464,18 +429,8 @@ fn assert_zero_within_3_periods(c: &Console, cut_s: f64, label: &str) {
 fn udp_cut_zeroes_the_command_and_trips_both_watchdogs() {
     let _rt = one_at_a_time();
     let rig = bridge_rig("rigs/ecp210-daq.toml");
-    let console_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let bridge_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let (console_addr, bridge_addr) = (addr(&console_sock), addr(&bridge_sock));
     let faults = Faults { disconnect_after_s: Some(1.5), ..Faults::default() };
-    let emu = move || {
-        spawn(
-            emulator(faults, 2.5, false),
-            Box::new(SocketPort { socket: Some(bridge_sock), peer: console_addr }),
-            Arc::new(AtomicBool::new(false)),
-        )
-    };
-    let udp = Box::new(DatagramTransport::new(console_sock, bridge_addr).expect("udp"));
+    let (udp, emu, _) = over_udp(emulator(faults, 2.5, false));
     let (c, r) = run_console(&rig, udp, emu, 60.0, &keep_armed(0.0, 3.0));
     assert_zero_within_3_periods(&c, 1.5, "udp");
     // The bridge's own watchdog: 3 ms without a Command after the cut at 1.5 s of plant time.
@@ -537,7 +492,7 @@ fn a_bridge_session_through_the_binaries_records_its_link() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let link = dir.join("cart0");
-    let emulator = cartlab()
+    let emulator = common::cartlab()
         .args(["emulate", "--pty", "--case", "2", "--duration", "4", "--json", "--link"])
         .arg(&link)
         .stdout(std::process::Stdio::piped())
@@ -551,7 +506,7 @@ fn a_bridge_session_through_the_binaries_records_its_link() {
     let rec = dir.join("bridge.mcap");
     let script = dir.join("arm.toml");
     std::fs::write(&script, "[[step]]\nat = 0.1\narm = true\n").expect("script");
-    let out = cartlab()
+    let out = common::cartlab()
         .args(["run", "--rig"])
         .arg(common::repo_path("rigs/ecp210-serial.toml"))
         .arg("--port")
@@ -562,7 +517,7 @@ fn a_bridge_session_through_the_binaries_records_its_link() {
         .arg(&rec)
         .output()
         .expect("run");
-    let summary = json(&out);
+    let summary = common::json(&out);
     let emulated = emulator.wait_with_output().expect("emulator exits");
     assert!(emulated.status.success(), "emulator: {}", String::from_utf8_lossy(&emulated.stdout));
     assert_eq!(summary["mode"], "rig-paced");
@@ -584,22 +539,8 @@ fn a_bridge_session_through_the_binaries_records_its_link() {
     let check =
         Command::new(py).arg(common::repo_path("tests/support/read_mcap.py")).arg(&rec).output().expect("python");
     assert!(check.status.success(), "python reader: {}", String::from_utf8_lossy(&check.stderr));
-    let info = json(&cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+    let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
     assert!(info.to_string().contains("BridgeHello") || info.to_string().contains("bridge-hello"), "{info}");
-}
-
-fn cartlab() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cartlab"))
-}
-
-fn json(out: &std::process::Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "failed: {}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("JSON output")
 }
 
 /// CPU time stolen by the hypervisor over a run, in percent of all CPU time (`/proc/stat`).
@@ -624,18 +565,9 @@ fn cpu_counters() -> Vec<u64> {
 fn round_trip_over_a_pty_at_1khz() {
     let _rt = one_at_a_time();
     let rig = bridge_rig("rigs/ecp210-serial.toml");
-    let (master, slave) = TTYPort::pair().expect("pty pair");
-    let path = PathBuf::from(slave.name().expect("slave name"));
-    let console_link = SerialLink::open(&path, 921_600).expect("open");
-    let emu = move || {
-        spawn(
-            emulator(Faults::default(), 30.0, true),
-            Box::new(PrePairedPty { master: Some(master), _slave: slave }),
-            Arc::new(AtomicBool::new(false)),
-        )
-    };
+    let (console_link, emu) = over_pty(emulator(Faults::default(), 30.0, true));
     let before = cpu_counters();
-    let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, ARM_AT_0);
+    let (c, r) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
     let steal = steal_percent(&before, &cpu_counters());
     let l = link(&c.summary);
     eprintln!(

@@ -8,25 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn cartlab() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_cartlab"))
-}
-
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("cartlab-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
     dir
-}
-
-fn json(out: &std::process::Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "failed: {}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("JSON output")
 }
 
 #[test]
@@ -40,20 +26,20 @@ fn scripted_recorded_run_reads_back_everywhere() {
     )
     .expect("script");
     let rec = dir.join("run.mcap");
-    let out = cartlab()
+    let out = common::cartlab()
         .args(["run", "--sim", "--case", "2", "--headless", "--duration", "3", "--lock-step", "--json", "--script"])
         .arg(&script)
         .arg("--record")
         .arg(&rec)
         .output()
         .expect("runs");
-    let summary = json(&out);
+    let summary = common::json(&out);
     assert_eq!(summary["ticks"], 3000);
     assert_eq!(summary["intents_applied"], 3);
     assert_eq!(summary["intents_refused"], 1);
 
     // An existing recording is never overwritten.
-    let again = cartlab()
+    let again = common::cartlab()
         .args(["run", "--sim", "--headless", "--duration", "0.1", "--lock-step", "--record"])
         .arg(&rec)
         .output()
@@ -61,7 +47,7 @@ fn scripted_recorded_run_reads_back_everywhere() {
     assert!(!again.status.success(), "must refuse to overwrite");
     assert!(String::from_utf8_lossy(&again.stderr).contains("run.mcap"));
 
-    let info = json(&cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+    let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
     let text = info.to_string();
     assert!(text.contains("robust-cbf-clf-qp") && text.contains("cbf-clf-qp"), "controllers used: {text}");
     assert!(text.contains("/control/params"));
@@ -85,7 +71,7 @@ fn scripted_recorded_run_reads_back_everywhere() {
 
     // Export round-trips the tick data.
     let csv_dir = dir.join("csv");
-    json(&cartlab().arg("export").arg(&rec).arg("--csv").arg(&csv_dir).output().expect("export"));
+    common::json(&common::cartlab().arg("export").arg(&rec).arg("--csv").arg(&csv_dir).output().expect("export"));
     let tick_csv = std::fs::read_to_string(csv_dir.join("_control_tick.csv")).expect("tick csv");
     let mut lines = tick_csv.lines();
     let header: Vec<&str> = lines.next().expect("header").split(',').collect();
@@ -104,7 +90,7 @@ fn scripted_recorded_run_reads_back_everywhere() {
 fn sigkill_mid_recording_loses_at_most_about_a_second() {
     let dir = scratch("sigkill");
     let rec = dir.join("killed.mcap");
-    let mut child = cartlab()
+    let mut child = common::cartlab()
         .args(["run", "--sim", "--headless", "--duration", "30", "--record"])
         .arg(&rec)
         .stdout(std::process::Stdio::null())
@@ -118,7 +104,7 @@ fn sigkill_mid_recording_loses_at_most_about_a_second() {
     child.kill().expect("SIGKILL");
     let ran_s = started.elapsed().as_secs_f64();
     let _ = child.wait();
-    let info = json(&cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+    let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
     let duration = info["duration_s"].as_f64().expect("duration");
     assert_eq!(info["recovery"]["complete"], false, "a killed recording has no summary: {info}");
     // Start-up (building 7 controllers) takes a moment; what was recorded must reach within

@@ -234,7 +234,11 @@ impl UdpPort {
     pub fn bind(bind: std::net::SocketAddr, peer: std::net::SocketAddr) -> Result<Self, EmulatorError> {
         let socket = std::net::UdpSocket::bind(bind)
             .map_err(|source| TransportError::Io { what: format!("udp bind {bind}"), cause: source })?;
-        Ok(Self { socket, peer })
+        Ok(Self::new(socket, peer))
+    }
+    /// A socket bound already (its port known before the emulator starts).
+    pub fn new(socket: std::net::UdpSocket, peer: std::net::SocketAddr) -> Self {
+        Self { socket, peer }
     }
     pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
         self.socket.local_addr()

@@ -110,3 +110,19 @@ impl Drop for FileLock {
         unsafe { libc::flock(self.0, libc::LOCK_UN) };
     }
 }
+
+/// The `cartlab` binary of this build.
+pub fn cartlab() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_cartlab"))
+}
+
+/// The JSON a successful command printed; the whole output if it failed.
+pub fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "failed: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON output")
+}
