@@ -28,7 +28,7 @@ use cartlab::bridge::transport::{DatagramTransport, SerialLink, StreamTransport,
 use cartlab::config::Profile;
 use cartlab::engine::clock::{ManualClock, RealClock};
 use cartlab::engine::{ChannelTap, Engine, EngineOptions, LoopMode, RunSummary, Script, sim_engine};
-use cartlab::record::{EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, TickRecord};
+use cartlab::record::{EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, StatsRecord, TickRecord};
 use cartlab::rig::Rig;
 use serialport::{SerialPort, TTYPort};
 
@@ -125,6 +125,7 @@ struct Console {
     summary: RunSummary,
     ticks: Vec<TickRecord>,
     events: Vec<EventRecord>,
+    stats: Vec<StatsRecord>,
 }
 
 fn link(s: &RunSummary) -> LinkHealth {
@@ -161,21 +162,23 @@ fn run_console(
     let summary = engine.run().expect("the engine runs");
     let report = watcher.join().expect("watcher");
     assert_eq!(dropped.load(Ordering::Relaxed), 0, "the test tap must see every tick");
-    let (ticks, events) = split(&rx);
-    (Console { summary, ticks, events }, report)
+    let (ticks, events, stats) = split(&rx);
+    (Console { summary, ticks, events, stats }, report)
 }
 
-fn split(rx: &Receiver<RecordMsg>) -> (Vec<TickRecord>, Vec<EventRecord>) {
+fn split(rx: &Receiver<RecordMsg>) -> (Vec<TickRecord>, Vec<EventRecord>, Vec<StatsRecord>) {
     let mut ticks = Vec::new();
     let mut events = Vec::new();
+    let mut stats = Vec::new();
     for m in rx.try_iter() {
         match m {
             RecordMsg::Tick(t) => ticks.push(t),
             RecordMsg::Event(e) => events.push(e),
+            RecordMsg::Stats(s) => stats.push(s),
             _ => {}
         }
     }
-    (ticks, events)
+    (ticks, events, stats)
 }
 
 fn emulator(faults: Faults, duration_s: f64, serial: bool) -> Emulator {
@@ -433,6 +436,10 @@ fn udp_cut_zeroes_the_command_and_trips_both_watchdogs() {
     let (udp, emu, _) = over_udp(emulator(faults, 2.5, false));
     let (c, r) = run_console(&rig, udp, emu, 60.0, &keep_armed(0.0, 3.0));
     assert_zero_within_3_periods(&c, 1.5, "udp");
+    // Loop health keeps coming while the link is dead, with the samples that stopped.
+    let last_tick_s = c.ticks.last().map_or(0.0, |t| t.t_s);
+    let during = c.stats.iter().find(|s| s.t_s > last_tick_s + 0.1).expect("/loop/stats while the link is dead");
+    assert_eq!(during.link.map(|l| l.samples), Some(c.ticks.len() as u64), "{during:?}");
     // The bridge's own watchdog: 3 ms without a Command after the cut at 1.5 s of plant time.
     let trip = r.last_trip_s.expect("the emulator's watchdog tripped");
     assert!((1.5..1.52).contains(&trip), "emulator watchdog at {trip} s: {r:?}");

@@ -337,6 +337,15 @@ impl Engine {
         }
     }
 
+    /// `/loop/stats` once a second of session time.
+    fn maybe_emit_stats(&mut self, next_stats_s: &mut f64) {
+        if self.t_s >= *next_stats_s {
+            *next_stats_s = (self.t_s.floor() + 1.0).max(*next_stats_s + 1.0);
+            let snap = self.stats.snapshot(self.t_s, self.tap_dropped(), self.backend.link_health());
+            self.emit(RecordMsg::Stats(snap));
+        }
+    }
+
     fn tap_dropped(&self) -> u64 {
         self.taps.iter().map(|t| t.dropped()).sum()
     }
@@ -407,6 +416,9 @@ impl Engine {
                     } else if self.safety.state() == SafetyState::Watchdog {
                         let _ = self.backend.send(&Command { seq: self.last_seq, dac: 0, armed: false });
                     }
+                    // Loop health keeps coming while the link is dead: it is when the operator
+                    // most needs to see it (the console's header reads it from here).
+                    self.maybe_emit_stats(&mut next_stats_s);
                     continue;
                 }
             };
@@ -432,11 +444,7 @@ impl Engine {
                     self.stats.missed_deadlines += 1;
                 }
             }
-            if self.t_s >= next_stats_s {
-                next_stats_s += 1.0;
-                let snap = self.stats.snapshot(self.t_s, self.tap_dropped(), self.backend.link_health());
-                self.emit(RecordMsg::Stats(snap));
-            }
+            self.maybe_emit_stats(&mut next_stats_s);
         }
     }
 
