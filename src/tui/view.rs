@@ -97,6 +97,11 @@ fn draw_header(f: &mut Frame, app: &App, area: Rect) {
         first.extend(link_spans(&l));
     }
     let stats = match &app.stats {
+        // A bridge owns the period: what the console owes it is a quick answer to each sample.
+        Some(s) if s.link.is_some() => format!(
+            "{:.0} Hz (bridge)   turnaround p99 {:.0} µs   solve p99 {:.0} µs   infeasible {}",
+            app.header.rate_hz, s.latency_p99_us, s.solve_p99_us, s.infeasible_ticks
+        ),
         Some(s) => format!(
             "{:.0} Hz   period err p99 {:.0} µs   solve p99 {:.0} µs   missed {}   infeasible {}",
             app.header.rate_hz, s.period_error_p99_us, s.solve_p99_us, s.missed_deadlines, s.infeasible_ticks
