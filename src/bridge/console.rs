@@ -53,6 +53,8 @@ pub struct BridgeBackend {
     /// The Hello in force (matching the rig file); Samples are used only while there is one.
     hello: Option<HelloMsg>,
     seen_hello: Option<HelloMsg>,
+    /// A Hello came: the next Sample may restart the count.
+    resync: bool,
     version_reported: bool,
     seq: SeqTracker,
     origin: Instant,
@@ -77,6 +79,7 @@ impl BridgeBackend {
             expect,
             hello: None,
             seen_hello: None,
+            resync: false,
             version_reported: false,
             seq: SeqTracker::new(),
             origin: now,
@@ -149,10 +152,11 @@ impl BridgeBackend {
                     self.push_event(EventKind::BridgeHello, msg);
                 }
                 // A Hello restarts the count (rigs/README.md, "Sequence numbers"): a restarted
-                // bridge may start anywhere. A repeat of the Hello in force changes nothing.
-                if self.hello != Some(h) {
-                    self.seq.reset();
-                }
+                // bridge may start anywhere, and one restarted with the same settings sends the
+                // same Hello. So the next Sample is taken whatever its seq if it would otherwise
+                // be stale or a duplicate; a bridge that did not restart goes on counting, its
+                // gaps still counted.
+                self.resync = true;
                 self.hello = Some(h);
             }
         }
@@ -212,6 +216,9 @@ impl Backend for BridgeBackend {
                     if self.hello.is_none() {
                         self.health.samples_before_hello += 1;
                         continue;
+                    }
+                    if std::mem::take(&mut self.resync) && !self.seq.classify(s.seq).is_accepted() {
+                        self.seq.reset();
                     }
                     if !self.seq.accept(s.seq).is_accepted() {
                         continue;
@@ -381,6 +388,17 @@ mod tests {
         let ev = events(&mut b);
         assert_eq!(ev.len(), 1, "{ev:?}");
         assert!(ev[0].1.contains("1000 Hz, 1 channel(s), 16-bit DAC"), "{ev:?}");
+    }
+
+    #[test]
+    fn a_bridge_restarted_with_the_same_hello_is_followed_but_repeats_do_not_hide_gaps() {
+        // Running at 100.., a repeated Hello, a gap (103 lost); then a restart from 0 with the
+        // same Hello: accepted at once rather than dropped as 2^32 − 104 behind.
+        let script = vec![hello(1), sample(100), sample(101), sample(102), hello(1), sample(104), hello(1), sample(0)];
+        let mut b = backend(script.into_iter().chain([sample(1), sample(1)]).collect());
+        assert_eq!(samples(&mut b), vec![100, 101, 102, 104, 0, 1]);
+        let h = b.link_health().expect("health");
+        assert_eq!((h.missed_samples, h.stale_samples), (1, 1), "the gap across a repeated Hello, the duplicate 1");
     }
 
     #[test]
