@@ -102,13 +102,16 @@ impl EmulatorPort for PrePairedPty {
 type Running = JoinHandle<Result<EmulatorReport, EmulatorError>>;
 
 /// A pty pair: the console's end opened like a serial port (before the emulator sends
-/// anything), and what starts `emu` on the other end.
-fn over_pty(emu: Emulator) -> (Box<dyn Transport>, impl FnOnce() -> Running) {
+/// anything), what starts `emu` on the other end, and a second handle on the master to hold
+/// while the console drains: closing the last master hangs the pty up, and a hang-up discards
+/// what the console had not read yet.
+fn over_pty(emu: Emulator) -> (Box<dyn Transport>, impl FnOnce() -> Running, TTYPort) {
     let (master, slave) = TTYPort::pair().expect("pty pair");
+    let hold = master.try_clone_native().expect("a second handle on the master");
     let path = PathBuf::from(slave.name().expect("slave name"));
     let console = SerialLink::open(&path, 921_600).expect("open the pty like a serial port");
     let port = PrePairedPty { master: Some(master), _slave: slave };
-    (Box::new(console), move || spawn(emu, Box::new(port), Arc::new(AtomicBool::new(false))))
+    (Box::new(console), move || spawn(emu, Box::new(port), Arc::new(AtomicBool::new(false))), hold)
 }
 
 /// Two loopback sockets, the console's bound first; also the console's address.
@@ -133,7 +136,7 @@ fn link(s: &RunSummary) -> LinkHealth {
 }
 
 /// Runs the console against the emulator `start_emulator` starts, until the emulator has
-/// stopped (plus a little, for the frames in flight), or `max_s` of console time.
+/// stopped (plus half a second, for the frames in flight), or `max_s` of console time.
 fn run_console(
     rig: &Rig,
     transport: Box<dyn Transport>,
@@ -153,7 +156,8 @@ fn run_console(
     let emulator = start_emulator();
     let watcher = std::thread::spawn(move || {
         let report = emulator.join().expect("emulator thread").expect("emulator ran");
-        std::thread::sleep(Duration::from_millis(100));
+        // Time for the console to read what is still in flight, even on a loaded host.
+        std::thread::sleep(Duration::from_millis(500));
         stop.store(true, Ordering::SeqCst);
         report
     });
@@ -312,7 +316,7 @@ fn assert_closed_loop(c: &Console, rig: &Rig, label: &str) {
 fn serial_pty_closed_loop_matches_the_simulator() {
     let _rt = one_at_a_time();
     let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
-    let (console_link, emu) = over_pty(emulator_with_watchdog(Faults::default(), 10.6, true, 30_000));
+    let (console_link, emu, _master) = over_pty(emulator_with_watchdog(Faults::default(), 10.6, true, 30_000));
     let (c, report) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
     assert_closed_loop(&c, &rig, "serial");
     // Every Sample answered once, and the bridge applied them.
@@ -373,7 +377,7 @@ fn assert_faults_agree(c: &Console, r: &EmulatorReport, label: &str) {
 fn serial_faults_are_counted_as_injected() {
     let _rt = one_at_a_time();
     let rig = bridge_rig("rigs/ecp210-serial.toml");
-    let (console_link, emu) = over_pty(emulator(FAULTS, 3.0, true));
+    let (console_link, emu, _master) = over_pty(emulator(FAULTS, 3.0, true));
     let (c, r) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
     assert_faults_agree(&c, &r, "serial");
 }
@@ -476,7 +480,7 @@ fn a_serial_port_that_comes_back_is_reopened() {
         assert!(kinds.contains(&k), "{k:?} missing: {kinds:?}");
     }
     let l = link(&c.summary);
-    // Down at the cut and again when the emulator exits (the console outlives it by 100 ms);
+    // Down at the cut and again when the emulator exits (the console outlives it by 0.5 s);
     // back once, after the cut.
     assert_eq!((l.disconnects, l.reconnects), (2, 1));
     // Samples again after the reconnect, and driving again once re-armed.
@@ -572,7 +576,7 @@ fn cpu_counters() -> Vec<u64> {
 fn round_trip_over_a_pty_at_1khz() {
     let _rt = one_at_a_time();
     let rig = bridge_rig("rigs/ecp210-serial.toml");
-    let (console_link, emu) = over_pty(emulator(Faults::default(), 30.0, true));
+    let (console_link, emu, _master) = over_pty(emulator(Faults::default(), 30.0, true));
     let before = cpu_counters();
     let (c, r) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
     let steal = steal_percent(&before, &cpu_counters());
