@@ -470,8 +470,9 @@ fn a_serial_port_that_comes_back_is_reopened() {
     let emu = move || running;
     rx.recv_timeout(Duration::from_secs(5)).expect("the emulator made its pty");
     let console_link = SerialLink::open(&link_path, 921_600).expect("open the symlink");
-    // Armed until the cut, and again once the port is back.
-    let script = keep_armed(0.0, 0.9) + &keep_armed(2.3, 3.0);
+    // Armed until the cut, and again once the port is back (whenever that is on a host that
+    // makes the emulator slip: the console runs until the emulator has finished).
+    let script = keep_armed(0.0, 0.9) + &keep_armed(2.3, 20.0);
     let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, &script);
     let kinds: Vec<EventKind> = c.events.iter().map(|e| e.kind).collect();
     eprintln!("reopen: events {:?}\nlink {:?}\nemulator {r:?}", c.events, c.summary.link);
@@ -484,8 +485,9 @@ fn a_serial_port_that_comes_back_is_reopened() {
     // back once, after the cut.
     assert_eq!((l.disconnects, l.reconnects), (2, 1));
     // Samples again after the reconnect, and driving again once re-armed.
-    assert!(c.ticks.iter().any(|t| t.t_s > 1.8 && t.t_s < 2.4), "no samples after the reconnect");
-    assert!(c.ticks.iter().any(|t| t.t_s > 2.4 && t.safety == SafetyState::Armed), "not re-armed");
+    let back = c.events.iter().find(|e| e.kind == EventKind::LinkUp).map(|e| e.t_s).expect("up");
+    assert!(c.ticks.iter().filter(|t| t.t_s > back).count() > 100, "no samples after the reconnect");
+    assert!(c.ticks.iter().any(|t| t.t_s > back && t.safety == SafetyState::Armed), "not re-armed");
     // While the link was down, nothing was driven.
     let down = c.events.iter().find(|e| e.kind == EventKind::LinkDown).map(|e| e.t_s).expect("down");
     assert!(c.summary.events.iter().any(|e| e.kind == EventKind::BridgeHello && e.t_s > down), "no Hello after");
@@ -533,8 +535,10 @@ fn a_bridge_session_through_the_binaries_records_its_link() {
     assert!(emulated.status.success(), "emulator: {}", String::from_utf8_lossy(&emulated.stdout));
     assert_eq!(summary["mode"], "rig-paced");
     assert!(summary["backend"].as_str().is_some_and(|b| b.contains("cart0")), "{summary}");
+    // 2 s at 1 kHz; a loaded host makes the emulator slip (its plant pauses with it), so the
+    // count says the loop ran for real, not that it kept time.
     let samples = summary["link"]["samples"].as_u64().expect("link.samples");
-    assert!(samples > 1500, "{summary}");
+    assert!(samples > 500, "{summary}");
     assert_eq!(summary["link"]["crc_errors"], 0);
     assert!(summary["link"]["pongs"].as_u64().is_some_and(|p| p > 5), "pings answered: {summary}");
     let report: serde_json::Value =

@@ -206,6 +206,9 @@ impl Backend for BridgeBackend {
                 None => return Ok(None),
                 Some(Err(e)) => {
                     self.on_decode_error(e);
+                    if Instant::now() >= deadline {
+                        return Ok(None);
+                    }
                     continue;
                 }
                 Some(Ok(m)) => m,
@@ -249,6 +252,11 @@ impl Backend for BridgeBackend {
                 }
                 // Messages meant for a bridge: counted as the wrong thing on this link.
                 Message::Command(_) | Message::Ping(_) => self.health.decode_errors += 1,
+            }
+            // A bridge flooding anything but Samples must not hold the loop past its deadline:
+            // the engine's watchdog runs between two calls.
+            if Instant::now() >= deadline {
+                return Ok(None);
             }
         }
     }
@@ -362,11 +370,12 @@ mod tests {
         BridgeBackend::new(Box::new(Scripted { items: items.into(), up: true, sent: Default::default() }), EXPECT)
     }
 
-    /// Every sample `recv` hands the engine, until the script runs dry.
+    /// Every sample `recv` hands the engine, until the script runs dry (the deadline is far
+    /// enough for a script; a real link would wait for it).
     fn samples(b: &mut BridgeBackend) -> Vec<u32> {
         let mut out = Vec::new();
         for _ in 0..64 {
-            match b.recv(Instant::now()) {
+            match b.recv(Instant::now() + Duration::from_secs(5)) {
                 Ok(Some(s)) => out.push(s.seq),
                 Ok(None) => break,
                 Err(_) => {}
@@ -399,6 +408,19 @@ mod tests {
         assert_eq!(samples(&mut b), vec![100, 101, 102, 104, 0, 1]);
         let h = b.link_health().expect("health");
         assert_eq!((h.missed_samples, h.stale_samples), (1, 1), "the gap across a repeated Hello, the duplicate 1");
+    }
+
+    #[test]
+    fn a_flood_of_bad_frames_does_not_hold_recv_past_its_deadline() {
+        let bad = || Ok(Some(Err(CodecError::Crc { received: 1, computed: 2 })));
+        let mut b = backend((0..1000).map(|_| bad()).collect());
+        assert!(matches!(b.recv(Instant::now()), Ok(None)));
+        // One frame taken, not the thousand: the engine gets its turn at once.
+        let mut rest = 0;
+        while let Ok(Some(Err(_))) = b.link.recv(Instant::now()) {
+            rest += 1;
+        }
+        assert_eq!(rest, 999);
     }
 
     #[test]

@@ -110,10 +110,18 @@ impl StreamTransport {
 
 impl Transport for StreamTransport {
     fn recv(&mut self, deadline: Instant) -> Result<Received, TransportError> {
+        let mut polled = false;
         loop {
             if let Some(r) = self.next_buffered() {
                 return Ok(Some(r));
             }
+            // Bytes that never make a frame (noise at the wrong baud rate: no 0x00 ever) must
+            // not hold the loop past its deadline, or the watchdog would never run. One poll
+            // always happens, so a deadline already past still reads what is there.
+            if polled && Instant::now() >= deadline {
+                return Ok(None);
+            }
+            polled = true;
             // Our own ppoll and read rather than the port's `Read`: that one reports a hang-up
             // (the other end closed) before reading the bytes still waiting, which would lose
             // the last frames a bridge sent.
@@ -368,6 +376,10 @@ impl Transport for DatagramTransport {
                 Ok((n, from)) => {
                     if from != self.peer {
                         self.foreign += 1;
+                        // A stranger flooding the port must not hold the loop past its deadline.
+                        if Instant::now() >= deadline {
+                            return Ok(None);
+                        }
                         continue;
                     }
                     let r = decode_datagram(&self.buf[..n]);
