@@ -252,12 +252,6 @@ fn agreement(bridge: &[TickRecord], sim: &[i32]) -> Agreement {
             settled.push((c - i64::from(sim[k])).abs());
         }
     }
-    if std::env::var_os("CARTLAB_DUMP").is_some() {
-        for t in bridge[first..].iter().take(400).step_by(4) {
-            let k = ((t.sample_t_us - t0_us) / 1000) as usize;
-            eprintln!("k {k} bridge {} sim {} dac {} tick {} t {:.4}", t.counts[0], sim[k], t.dac, t.tick, t.t_s);
-        }
-    }
     let n = 1000.min(bridge.len() - first) + settled.len();
     settled.sort_unstable();
     transient.sort_unstable();
