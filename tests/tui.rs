@@ -3,6 +3,7 @@
 
 mod common;
 
+use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
 
@@ -310,19 +311,27 @@ fn wait_for_pane(pane: &dyn Fn() -> String, needle: &str) -> bool {
     false
 }
 
-#[test]
-fn end_to_end_in_tmux() {
-    let dir = std::env::temp_dir().join(format!("cartlab-tmux-{}", std::process::id()));
+/// Starts `cartlab run --sim --record <rec>` in a fresh tmux server of its own (socket and
+/// session named `name`), `w`×`h`; the shell echoes the exit code and lingers. Returns the
+/// recording's path and the socket.
+fn console_in_tmux(name: &str, w: &str, h: &str) -> (PathBuf, String) {
+    let dir = std::env::temp_dir().join(format!("cartlab-tmux-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
-    let rec = dir.join("e2e.mcap");
-    let socket = format!("cartlab-e2e-{}", std::process::id());
+    let rec = dir.join(format!("{name}.mcap"));
+    let socket = format!("cartlab-{name}-{}", std::process::id());
     let cmd = format!(
         "{} run --sim --record {}; echo CARTLAB-EXITED-$?; sleep 120",
         env!("CARGO_BIN_EXE_cartlab"),
         rec.display()
     );
-    tmux(&["-L", &socket, "new-session", "-d", "-s", "e2e", "-x", "160", "-y", "48", &cmd]);
+    tmux(&["-L", &socket, "new-session", "-d", "-s", name, "-x", w, "-y", h, &cmd]);
+    (rec, socket)
+}
+
+#[test]
+fn end_to_end_in_tmux() {
+    let (rec, socket) = console_in_tmux("e2e", "160", "48");
     let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "e2e", "-p"]);
     let keys = |k: &[&str]| {
         let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "e2e"];
@@ -365,17 +374,7 @@ fn end_to_end_in_tmux() {
 
 #[test]
 fn sigterm_restores_the_terminal_and_finalises_the_recording() {
-    let dir = std::env::temp_dir().join(format!("cartlab-tmux-term-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let rec = dir.join("term.mcap");
-    let socket = format!("cartlab-term-{}", std::process::id());
-    let cmd = format!(
-        "{} run --sim --record {}; echo CARTLAB-EXITED-$?; sleep 120",
-        env!("CARGO_BIN_EXE_cartlab"),
-        rec.display()
-    );
-    tmux(&["-L", &socket, "new-session", "-d", "-s", "t", "-x", "120", "-y", "40", &cmd]);
+    let (rec, socket) = console_in_tmux("t", "120", "40");
     let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "t", "-p"]);
     let alternate = || tmux(&["-L", &socket, "display-message", "-p", "-t", "t", "#{alternate_on}"]);
     let wait_for = |needle: &str| wait_for_pane(&pane, needle);
