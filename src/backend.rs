@@ -1,35 +1,20 @@
-//! What crosses between the console and a rig, whatever carries it (simulator, serial
-//! bridge, UDP DAQ): samples of encoder counts in, commands of DAC codes out.
+//! The two edges of the loop, whatever carries them (simulator, serial bridge, UDP DAQ): a
+//! [`SampleSource`] the engine reads encoder counts from and an [`Actuator`] it sends DAC
+//! codes to, joined with a lifecycle into a [`Backend`]. What only some backends have is a
+//! separate, optional trait: [`Diagnostics`] (a bridge's link health and messages) and
+//! [`GroundTruth`] (the simulator's true state).
+//!
+//! Lifecycle, in the engine's order: [`Backend::start`] once, then `recv`/`send` once per
+//! tick, then [`Backend::stop`] once on every way out (end, stop flag, panic). `stop` leaves
+//! the motor undriven: that is the backend's contract, checked for every implementor by
+//! `tests/backend_contract.rs`.
 
 use std::time::Instant;
 
 use thiserror::Error;
 
-use crate::record::{EventKind, LinkHealth, Truth};
-use crate::rig::convert::MAX_CHANNELS;
-
-/// One sample from the rig.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Sample {
-    /// Sequence number, incremented by the rig for every sample.
-    pub seq: u32,
-    /// Rig time of the sample [µs].
-    pub t_us: u64,
-    /// Encoder counts per channel.
-    pub counts: [i32; MAX_CHANNELS],
-    pub channels: u8,
-    /// Status bits (see `rigs/README.md`).
-    pub status: u8,
-}
-
-/// One command to the rig, answering the sample `seq`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct Command {
-    pub seq: u32,
-    /// DAC code for the motor amplifier.
-    pub dac: i32,
-    pub armed: bool,
-}
+pub use crate::vocab::{Command, Sample};
+use crate::vocab::{EventKind, LinkHealth, Truth};
 
 /// A link that cannot carry a sample or a command right now. Transient errors (a corrupt
 /// frame, a timeout) are counted by the backend and reported as "no sample"; these are the
@@ -51,27 +36,53 @@ pub enum BackendPacing {
     Rig,
 }
 
-/// Anything the engine can drive: the simulator, a serial bridge, a UDP DAQ bridge.
-pub trait Backend: Send {
-    /// Human-readable description for headers and recordings ("SIM case 2", "serial /dev/ttyACM0").
-    fn describe(&self) -> String;
+/// Where the loop's samples come from.
+pub trait SampleSource {
     fn pacing(&self) -> BackendPacing;
-    /// The next sample. A host-paced backend samples now; a rig-paced one waits for the
+    /// The next sample. A host-paced source samples now; a rig-paced one waits for the
     /// rig's next sample until `deadline` and returns `Ok(None)` if none came.
     fn recv(&mut self, deadline: Instant) -> Result<Option<Sample>, LinkError>;
+}
+
+/// Where the loop's commands go.
+pub trait Actuator {
     /// Sends a command (the answer to the last sample, or a zero command).
     fn send(&mut self, cmd: &Command) -> Result<(), LinkError>;
-    /// The true state, where the backend knows it (simulator only).
-    fn truth(&self) -> Option<Truth> {
-        None
-    }
-    /// Link health counters (bridges; the simulator has no link).
-    fn link_health(&self) -> Option<LinkHealth> {
-        None
-    }
+}
+
+/// A link's health and what it has to say (bridges; the simulator has no link).
+pub trait Diagnostics {
+    /// Link health counters, cumulative since the session started.
+    fn link_health(&self) -> LinkHealth;
     /// Something the operator should see in the event log, taken once (a bridge's Hello or
     /// Error message, a link going down or coming back). Polled by the engine each tick.
-    fn take_event(&mut self) -> Option<(EventKind, String)> {
+    fn take_event(&mut self) -> Option<(EventKind, String)>;
+}
+
+/// The true state of the plant, where the backend knows it (the simulator).
+pub trait GroundTruth {
+    fn truth(&self) -> Truth;
+}
+
+/// Anything the engine can drive: the simulator, a serial bridge, a UDP DAQ bridge.
+pub trait Backend: SampleSource + Actuator + Send {
+    /// Human-readable description for headers and recordings ("SIM case 2", "serial /dev/ttyACM0").
+    fn describe(&self) -> String;
+    /// Called once before the first `recv`.
+    fn start(&mut self) -> Result<(), LinkError> {
+        Ok(())
+    }
+    /// Called once on every way out of a session: leaves the motor undriven. The default
+    /// sends the unarmed zero command answering `last_seq` (the last sample answered).
+    fn stop(&mut self, last_seq: u32) -> Result<(), LinkError> {
+        self.send(&Command::zero(last_seq))
+    }
+    /// The link's diagnostics, if this backend has a link.
+    fn diagnostics(&mut self) -> Option<&mut dyn Diagnostics> {
+        None
+    }
+    /// The plant's true state, if this backend knows it.
+    fn ground_truth(&self) -> Option<&dyn GroundTruth> {
         None
     }
 }

@@ -6,16 +6,14 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-
 use cartlab::bridge::emulator::{Emulator, EmulatorOptions, EmulatorPort, Faults, PtyPort, UdpPort};
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{LoopMode, Script};
 use cartlab::experiment::{bench, fig7, sweep};
-use cartlab::rig::{LinkSpec, Rig};
-use cartlab::session::{self, SessionConfig};
+use cartlab::host::shutdown_flag;
+use cartlab::rig::Rig;
+use cartlab::session::{self, LinkOverrides, SessionConfig};
 
 #[derive(Debug, Parser)]
 #[command(name = "cartlab", version, about = "Lab console for robust safety-critical control of a spring-cart rig")]
@@ -298,7 +296,7 @@ fn run(args: RunArgs) -> Result<()> {
         Some(path) => Rig::load(path)?,
         None => Rig::sim_case(args.case.unwrap_or(1))?,
     };
-    override_link(&mut rig, &args)?;
+    LinkOverrides { port: args.port.clone(), bind: args.bind, peer: args.peer }.apply(&mut rig)?;
     let profile = load_profile(args.profile.as_ref())?;
     let script = match &args.script {
         Some(p) => Script::load(p)?,
@@ -307,32 +305,18 @@ fn run(args: RunArgs) -> Result<()> {
     // The console records every session; headless runs record when asked.
     let record = match (&args.record, args.headless) {
         (Some(p), _) => Some(p.clone()),
-        (None, false) => Some(default_recording_path()?),
+        (None, false) => Some(session::default_recording_path()?),
         (None, true) => None,
     };
-    let rate_hz = match &rig.link {
-        // A bridge samples at its own rate: the rig file's, which its Hello must confirm.
-        Some(link) => {
-            let hz = f64::from(link.sample_rate_hz());
-            anyhow::ensure!(
-                args.rate.is_none_or(|r| r == hz),
-                "--rate: the bridge of {} samples at {hz} Hz (its rig file); the loop runs at the bridge's rate",
-                rig.source.display()
-            );
-            hz
-        }
-        None => args.rate.unwrap_or(profile.loop_rate_hz),
-    };
+    let rate_hz = session::loop_rate_hz(&rig, &profile, args.rate)?;
     let cfg = SessionConfig {
-        rate_hz,
-        rig,
-        profile,
         mode: if args.lock_step { LoopMode::LockStep } else { LoopMode::RealTime },
         duration_s: args.duration,
         script,
         record: record.clone(),
+        ..SessionConfig::new(rig, profile, rate_hz)
     };
-    let stop = shutdown_flag()?;
+    let stop = shutdown_flag().context("installing the signal handler")?;
     if !args.headless {
         let (summary, recording) = cartlab::tui::run_live(&cfg, stop)?;
         println!("session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
@@ -358,46 +342,6 @@ fn run(args: RunArgs) -> Result<()> {
         print!("{}", summary_text(&summary));
         if let (Some(r), Some(path)) = (&recording, &args.record) {
             println!("recording      {} ({} messages, {} dropped)", path.display(), r.messages_total, r.dropped);
-        }
-    }
-    Ok(())
-}
-
-/// `--port`, `--bind` and `--peer` replace the rig file's link settings.
-fn override_link(rig: &mut Rig, args: &RunArgs) -> Result<()> {
-    let wrong = |flag: &str| {
-        anyhow::anyhow!(
-            "{flag}: {} is not a {} rig",
-            rig.source.display(),
-            match flag {
-                "--port" => "serial",
-                _ => "UDP",
-            }
-        )
-    };
-    match &mut rig.link {
-        Some(LinkSpec::Serial { port, .. }) => {
-            anyhow::ensure!(args.bind.is_none(), wrong("--bind"));
-            anyhow::ensure!(args.peer.is_none(), wrong("--peer"));
-            if let Some(p) = &args.port {
-                *port = Some(p.clone());
-            }
-        }
-        Some(LinkSpec::Udp { bind, peer, .. }) => {
-            anyhow::ensure!(args.port.is_none(), wrong("--port"));
-            if let Some(b) = args.bind {
-                *bind = b;
-            }
-            if let Some(p) = args.peer {
-                *peer = p;
-            }
-        }
-        None => {
-            for (flag, given) in
-                [("--port", args.port.is_some()), ("--bind", args.bind.is_some()), ("--peer", args.peer.is_some())]
-            {
-                anyhow::ensure!(!given, "{flag}: {} is a simulated rig, with no link", rig.source.display());
-            }
         }
     }
     Ok(())
@@ -441,10 +385,7 @@ fn emulate(args: EmulateArgs) -> Result<()> {
         println!("link {}", link.display());
     }
     println!("emulating {} at {} Hz (Ctrl-C to stop)", rig.name, args.rate);
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).context("installing the signal handler")?;
-    }
+    let stop = shutdown_flag().context("installing the signal handler")?;
     let report = emulator.run(port.as_mut(), &stop)?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -452,29 +393,6 @@ fn emulate(args: EmulateArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     }
     Ok(())
-}
-
-/// `recordings/cartlab-<unix time>.mcap` in the current directory.
-fn default_recording_path() -> Result<PathBuf> {
-    let dir = PathBuf::from("recordings");
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    Ok(dir.join(format!("cartlab-{secs}.mcap")))
-}
-
-/// Ctrl-C, SIGTERM and a panic in any thread all raise one flag the engine polls each tick.
-fn shutdown_flag() -> Result<Arc<AtomicBool>> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).context("installing the signal handler")?;
-    }
-    let flag = stop.clone();
-    let previous = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        flag.store(true, Ordering::SeqCst);
-        previous(info);
-    }));
-    Ok(stop)
 }
 
 fn summary_text(s: &cartlab::engine::RunSummary) -> String {

@@ -10,11 +10,13 @@
 
 pub mod backend;
 pub mod bridge;
+pub mod clock;
 pub mod config;
 pub mod control;
 pub mod engine;
 pub mod estimator;
 pub mod experiment;
+pub mod host;
 pub mod model;
 pub mod plant;
 pub mod record;
@@ -22,3 +24,4 @@ pub mod rig;
 pub mod session;
 pub mod sim;
 pub mod tui;
+pub mod vocab;

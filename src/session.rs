@@ -1,5 +1,10 @@
-//! A console session: the rig, the profile, the engine and its recorder, put together the
-//! same way for headless runs and for the console UI.
+//! The composition root: the one place a session is put together. Every entry point — the
+//! headless run, the console, the headless experiments and sweeps — describes what it wants
+//! in a [`SessionConfig`] and gets back a [`Session`]: the backend the rig file names (the
+//! simulator or a bridge over its link), the engine with its controllers and estimator, the
+//! recorder tap, and the handle the console sends intents on. `Engine::new` is called here
+//! and nowhere else in the crate; the rules that tie a session's rate to its rig and the
+//! command line's link overrides live here too, so the CLI only parses and hands over.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -7,13 +12,16 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use thiserror::Error;
 
+use crate::backend::Backend;
 use crate::bridge::console::{BridgeBackend, BridgeExpectations};
 use crate::bridge::transport::{DatagramTransport, SerialLink, Transport, TransportError};
+use crate::clock::{Clock, RealClock};
 use crate::config::Profile;
-use crate::engine::clock::RealClock;
-use crate::engine::{Engine, EngineError, EngineHandle, EngineOptions, LoopMode, RunSummary, Script, Tap, sim_engine};
-use crate::record::{RecordError, RecordMsg, Recorder, RecordingSummary, SessionInfo};
+use crate::engine::{Engine, EngineError, EngineHandle, EngineOptions, LoopMode, RunSummary, Script};
+use crate::record::{RecordError, Recorder, RecordingSummary, SessionInfo};
 use crate::rig::{BackendKind, LinkSpec, Rig};
+use crate::sim::SimBackend;
+use crate::vocab::{RecordMsg, Tap};
 
 #[derive(Debug, Error)]
 pub enum SessionError {
@@ -25,6 +33,11 @@ pub enum SessionError {
     Backend { rig: String, reason: String },
     #[error(transparent)]
     Link(#[from] TransportError),
+    /// A command-line option that does not fit the rig file (named with both).
+    #[error("{flag}: {reason}")]
+    Option { flag: &'static str, reason: String },
+    #[error("creating {path}: {source}")]
+    RecordingDir { path: PathBuf, source: std::io::Error },
 }
 
 /// Everything a session needs.
@@ -37,7 +50,12 @@ pub struct SessionConfig {
     pub duration_s: Option<f64>,
     pub script: Script,
     pub record: Option<PathBuf>,
+    /// Records the recorder's queue holds before its tap drops and counts.
+    pub recorder_queue: usize,
 }
+
+/// The recorder queue of a live session: about 16 s of ticks at 1 kHz.
+pub const DEFAULT_RECORDER_QUEUE: usize = 1 << 14;
 
 /// A built session: the engine (not yet running), its handle and its recorder.
 pub struct Session {
@@ -66,7 +84,129 @@ impl<T: Tap> Tap for GatedTap<T> {
     }
 }
 
+/// The command line's replacements for a rig file's link settings (`--port`, `--bind`,
+/// `--peer`); each must fit the rig's kind of link.
+#[derive(Debug, Clone, Default)]
+pub struct LinkOverrides {
+    pub port: Option<PathBuf>,
+    pub bind: Option<std::net::SocketAddr>,
+    pub peer: Option<std::net::SocketAddr>,
+}
+
+impl LinkOverrides {
+    pub fn apply(&self, rig: &mut Rig) -> Result<(), SessionError> {
+        let source = rig.source.display().to_string();
+        let wrong = |flag: &'static str, kind: &str| SessionError::Option {
+            flag,
+            reason: format!("{source} is not a {kind} rig"),
+        };
+        match &mut rig.link {
+            Some(LinkSpec::Serial { port, .. }) => {
+                if self.bind.is_some() {
+                    return Err(wrong("--bind", "UDP"));
+                }
+                if self.peer.is_some() {
+                    return Err(wrong("--peer", "UDP"));
+                }
+                if let Some(p) = &self.port {
+                    *port = Some(p.clone());
+                }
+            }
+            Some(LinkSpec::Udp { bind, peer, .. }) => {
+                if self.port.is_some() {
+                    return Err(wrong("--port", "serial"));
+                }
+                if let Some(b) = self.bind {
+                    *bind = b;
+                }
+                if let Some(p) = self.peer {
+                    *peer = p;
+                }
+            }
+            None => {
+                for (flag, given) in
+                    [("--port", self.port.is_some()), ("--bind", self.bind.is_some()), ("--peer", self.peer.is_some())]
+                {
+                    if given {
+                        return Err(SessionError::Option {
+                            flag,
+                            reason: format!("{source} is a simulated rig, with no link"),
+                        });
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The loop rate of a session on `rig`: a bridge samples at its own rate (the rig file's,
+/// which its Hello must confirm), so `--rate` may only repeat it; the simulator runs at
+/// `--rate`, else the profile's rate.
+pub fn loop_rate_hz(rig: &Rig, profile: &Profile, requested_hz: Option<f64>) -> Result<f64, SessionError> {
+    match &rig.link {
+        Some(link) => {
+            let hz = f64::from(link.sample_rate_hz());
+            if requested_hz.is_some_and(|r| r != hz) {
+                return Err(SessionError::Option {
+                    flag: "--rate",
+                    reason: format!(
+                        "the bridge of {} samples at {hz} Hz (its rig file); the loop runs at the bridge's rate",
+                        rig.source.display()
+                    ),
+                });
+            }
+            Ok(hz)
+        }
+        None => Ok(requested_hz.unwrap_or(profile.loop_rate_hz)),
+    }
+}
+
+/// `recordings/cartlab-<unix time>.mcap` in the current directory (created if need be).
+pub fn default_recording_path() -> Result<PathBuf, SessionError> {
+    let dir = PathBuf::from("recordings");
+    std::fs::create_dir_all(&dir).map_err(|source| SessionError::RecordingDir { path: dir.clone(), source })?;
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    Ok(dir.join(format!("cartlab-{secs}.mcap")))
+}
+
+/// Builds an engine over any backend: the one call of `Engine::new` in the crate.
+pub fn assemble(
+    backend: Box<dyn Backend>,
+    clock: Box<dyn Clock>,
+    rig: &Rig,
+    profile: &Profile,
+    opts: EngineOptions,
+) -> Result<(Engine, EngineHandle), EngineError> {
+    Engine::new(backend, clock, rig, profile, opts)
+}
+
+/// The engine over the built-in simulator of `rig` (`--sim`, experiments, tests).
+pub fn sim_engine(
+    rig: &Rig,
+    profile: &Profile,
+    opts: EngineOptions,
+    clock: Box<dyn Clock>,
+) -> Result<(Engine, EngineHandle), EngineError> {
+    let backend = SimBackend::new(rig, opts.rate_hz, format!("SIM {}", rig.name))?;
+    assemble(Box::new(backend), clock, rig, profile, opts)
+}
+
 impl SessionConfig {
+    /// A session of `profile` on `rig` at `rate_hz`, recorded to `record` if given.
+    pub fn new(rig: Rig, profile: Profile, rate_hz: f64) -> Self {
+        Self {
+            rig,
+            profile,
+            rate_hz,
+            mode: LoopMode::RealTime,
+            duration_s: None,
+            script: Script::default(),
+            record: None,
+            recorder_queue: DEFAULT_RECORDER_QUEUE,
+        }
+    }
+
     pub fn session_info(&self) -> SessionInfo {
         SessionInfo {
             rig_name: self.rig.name.clone(),
@@ -76,7 +216,10 @@ impl SessionConfig {
                 None => format!("{:?}", self.rig.backend),
             },
             profile_source: self.profile.source.display().to_string(),
-            profile: format!("{:#?}", self.profile.settings),
+            // The settings in force at the start as JSON, so a review reads what ran (input
+            // bounds, gains) from the recording itself rather than from today's profile.
+            profile: serde_json::to_string_pretty(&self.profile.settings)
+                .unwrap_or_else(|_| format!("{:#?}", self.profile.settings)),
             cartlab_version: env!("CARGO_PKG_VERSION").to_string(),
             rate_hz: self.rate_hz,
             start_unix_ns: std::time::SystemTime::now()
@@ -87,22 +230,37 @@ impl SessionConfig {
     }
 
     /// Opens the rig's link to its bridge; returns the backend and the bridge's sample rate.
-    fn bridge_backend(&self) -> Result<(BridgeBackend, u32), SessionError> {
+    fn bridge_backend(&self, clock: &dyn Clock) -> Result<(BridgeBackend, u32), SessionError> {
         let fail = |reason: String| SessionError::Backend { rig: self.rig.name.clone(), reason };
         let link = self.rig.link.as_ref().ok_or_else(|| fail("no [serial] or [udp] table".into()))?;
         let transport: Box<dyn Transport> = match link {
-            LinkSpec::Serial { port: Some(port), baud, .. } => Box::new(SerialLink::open(port, *baud)?),
+            LinkSpec::Serial { port: Some(port), baud, .. } => {
+                Box::new(SerialLink::open(port, *baud)?.with_clock(clock.clone_box()))
+            }
             LinkSpec::Serial { port: None, .. } => {
                 return Err(fail("no serial port: give --port PATH or set serial.port in the rig file".into()));
             }
-            LinkSpec::Udp { bind, peer, .. } => Box::new(DatagramTransport::bind(*bind, *peer)?),
+            LinkSpec::Udp { bind, peer, .. } => {
+                Box::new(DatagramTransport::bind(*bind, *peer)?.with_clock(clock.clone_box()))
+            }
         };
         let rate = link.sample_rate_hz();
-        Ok((BridgeBackend::new(transport, BridgeExpectations::of(&self.rig, rate)), rate))
+        let expect = BridgeExpectations::of(&self.rig, rate);
+        Ok((BridgeBackend::with_clock(transport, expect, clock.clone_box()), rate))
     }
 
-    /// Builds the engine (with the recorder tap when recording) and wires `stop` into it.
+    /// Builds the session on the host's clock and wires `stop` into it.
     pub fn build(&self, stop: Option<Arc<AtomicBool>>) -> Result<Session, SessionError> {
+        self.build_with_clock(Box::new(RealClock), stop)
+    }
+
+    /// Builds the backend the rig names, the engine on `clock` (with the recorder tap when
+    /// recording) and wires `stop` into it.
+    pub fn build_with_clock(
+        &self,
+        clock: Box<dyn Clock>,
+        stop: Option<Arc<AtomicBool>>,
+    ) -> Result<Session, SessionError> {
         let mut opts = EngineOptions {
             rate_hz: self.rate_hz,
             mode: self.mode,
@@ -112,12 +270,12 @@ impl SessionConfig {
             realtime_priority: self.mode == LoopMode::RealTime || self.rig.backend != BackendKind::Sim,
         };
         let (mut engine, mut handle) = match self.rig.backend {
-            BackendKind::Sim => sim_engine(&self.rig, &self.profile, opts, Box::new(RealClock))?,
+            BackendKind::Sim => sim_engine(&self.rig, &self.profile, opts, clock)?,
             BackendKind::Serial | BackendKind::Udp => {
-                let backend = self.bridge_backend()?;
+                let (backend, rate) = self.bridge_backend(clock.as_ref())?;
                 // The bridge's rate is the loop's rate (its Hello must agree).
-                opts.rate_hz = f64::from(backend.1);
-                Engine::new(Box::new(backend.0), Box::new(RealClock), &self.rig, &self.profile, opts)?
+                opts.rate_hz = f64::from(rate);
+                assemble(Box::new(backend), clock, &self.rig, &self.profile, opts)?
             }
         };
         if let Some(stop) = stop {
@@ -126,7 +284,7 @@ impl SessionConfig {
         let recording_gate = Arc::new(AtomicBool::new(true));
         let recorder = match &self.record {
             Some(path) => {
-                let r = Recorder::create(path, &self.session_info(), 1 << 14)?;
+                let r = Recorder::create(path, &self.session_info(), self.recorder_queue)?;
                 engine.add_tap(Box::new(GatedTap { inner: r.tap(), on: recording_gate.clone() }));
                 Some(r)
             }

@@ -25,11 +25,13 @@ use cartlab::bridge::emulator::{
     Emulator, EmulatorError, EmulatorOptions, EmulatorPort, EmulatorReport, Faults, PtyPort, UdpPort, spawn,
 };
 use cartlab::bridge::transport::{DatagramTransport, SerialLink, StreamTransport, Transport};
+use cartlab::clock::{ManualClock, RealClock};
 use cartlab::config::Profile;
-use cartlab::engine::clock::{ManualClock, RealClock};
-use cartlab::engine::{ChannelTap, Engine, EngineOptions, LoopMode, RunSummary, Script, sim_engine};
-use cartlab::record::{EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, StatsRecord, TickRecord};
+use cartlab::engine::{Engine, EngineOptions, LoopMode, RunSummary, Script};
 use cartlab::rig::Rig;
+use cartlab::session::sim_engine;
+use cartlab::vocab::ChannelTap;
+use cartlab::vocab::{EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, StatsRecord, TickRecord};
 use serialport::{SerialPort, TTYPort};
 
 static REAL_TIME: Mutex<()> = Mutex::new(());

@@ -6,13 +6,15 @@ use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use cartlab::backend::{Backend, BackendPacing, Command, LinkError, Sample};
+use cartlab::backend::{Actuator, Backend, BackendPacing, Command, LinkError, Sample, SampleSource};
+use cartlab::clock::ManualClock;
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
-use cartlab::engine::clock::ManualClock;
-use cartlab::engine::{ChannelTap, Engine, EngineOptions, Intent, LoopMode, Param, Script, sim_engine};
-use cartlab::record::{EventKind, IntentSource, ParamRecord, RecordMsg, SafetyState, TickRecord};
+use cartlab::engine::{Engine, EngineOptions, Intent, LoopMode, Param, Script};
 use cartlab::rig::Rig;
+use cartlab::session::sim_engine;
+use cartlab::vocab::ChannelTap;
+use cartlab::vocab::{EventKind, IntentSource, ParamRecord, RecordMsg, SafetyState, TickRecord};
 
 fn opts(duration_s: f64, script: &str) -> EngineOptions {
     EngineOptions {
@@ -196,6 +198,9 @@ impl Backend for FlakyRig {
     fn describe(&self) -> String {
         "flaky test rig".into()
     }
+}
+
+impl SampleSource for FlakyRig {
     fn pacing(&self) -> BackendPacing {
         BackendPacing::Rig
     }
@@ -211,6 +216,9 @@ impl Backend for FlakyRig {
         self.n += 1;
         Ok(Some(Sample { seq: self.n, t_us: u64::from(self.n) * 1000, counts: [0; 3], channels: 1, status: 0 }))
     }
+}
+
+impl Actuator for FlakyRig {
     fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
         self.log.0.lock().expect("log").push((self.recvs, *cmd));
         Ok(())

@@ -17,11 +17,14 @@ use cartlab::config::Profile;
 use cartlab::control::{ControllerKind, QpStatus, TickReport};
 use cartlab::record::info::ENCODER_COUNT_M;
 use cartlab::record::writer::WriterFault;
-use cartlab::record::{
-    EventKind, EventRecord, IntentSource, ParamRecord, RecordError, RecordMsg, Recorder, RecorderOptions, SafetyState,
-    SessionInfo, StatsRecord, TickRecord, Topic, TopicFilter, Truth, export_csv, info, read_recording, tick_messages,
-};
 use cartlab::record::{InfoOptions, InfoReport, info_with};
+use cartlab::record::{
+    RecordError, Recorder, RecorderOptions, SessionInfo, Topic, TopicFilter, export_csv, info, read_recording,
+    tick_messages,
+};
+use cartlab::vocab::{
+    EventKind, EventRecord, IntentSource, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord, Truth,
+};
 
 // ---- allocation counting on the current thread only (other tests run in parallel) ----
 
@@ -207,7 +210,7 @@ fn stats(t_s: f64, ticks: u64) -> StatsRecord {
         recorder_dropped: 0,
         infeasible_ticks: ticks / 500,
         // A bridge session's link health (the simulator sessions of other tests have none).
-        link: Some(cartlab::record::LinkHealth {
+        link: Some(cartlab::vocab::LinkHealth {
             up: true,
             hello: true,
             frames_ok: ticks,

@@ -6,8 +6,8 @@ use cartlab::control::ControllerKind;
 use cartlab::experiment::closed_loop::run;
 use cartlab::experiment::fig7::{profiles, run_fig7};
 use cartlab::experiment::sweep::run_sweep;
-use cartlab::record::TickRecord;
 use cartlab::rig::Rig;
+use cartlab::vocab::TickRecord;
 
 #[test]
 fn fig7_robust_is_safe_everywhere_and_nominal_fails_in_cases_2_to_6() {

@@ -10,11 +10,11 @@ use std::time::Duration;
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{Intent, Param};
-use cartlab::record::{
-    EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, StatsRecord,
-};
 use cartlab::tui::app::{Action, App, Header, Mode, Point};
 use cartlab::tui::{input, view};
+use cartlab::vocab::{
+    EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, StatsRecord,
+};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};

@@ -11,9 +11,10 @@ use hdrhistogram::Histogram;
 
 use super::codec::{CodecError, HelloMsg, Message, PingMsg, SeqTracker, error_code, msg_type};
 use super::transport::{Transport, TransportError};
-use crate::backend::{Backend, BackendPacing, Command, LinkError, Sample};
-use crate::record::{EventKind, LinkHealth};
+use crate::backend::{Actuator, Backend, BackendPacing, Diagnostics, LinkError, SampleSource};
+use crate::clock::{Clock, RealClock};
 use crate::rig::Rig;
+use crate::vocab::{Command, EventKind, LinkHealth, Sample};
 
 /// What the console expects of the bridge, from its rig file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +50,8 @@ const PING_INTERVAL: Duration = Duration::from_millis(100);
 /// A serial or UDP bridge as an engine backend.
 pub struct BridgeBackend {
     link: Box<dyn Transport>,
+    /// Arrival times, the Ping schedule and the round trip are read from it.
+    clock: Box<dyn Clock>,
     expect: BridgeExpectations,
     /// The Hello in force (matching the rig file); Samples are used only while there is one.
     hello: Option<HelloMsg>,
@@ -70,12 +73,19 @@ pub struct BridgeBackend {
 }
 
 impl BridgeBackend {
+    /// The backend on the host's clock.
     pub fn new(link: Box<dyn Transport>, expect: BridgeExpectations) -> Self {
-        let now = Instant::now();
+        Self::with_clock(link, expect, Box::new(RealClock))
+    }
+
+    /// The backend on `clock` (a manual clock in the tests of its logic).
+    pub fn with_clock(link: Box<dyn Transport>, expect: BridgeExpectations, clock: Box<dyn Clock>) -> Self {
+        let now = clock.now();
         let rtt_us = Histogram::new_with_bounds(1, 10_000_000, 3).ok();
         let period = Duration::from_secs_f64(1.0 / f64::from(expect.sample_rate_hz.max(1)));
         Self {
             link,
+            clock,
             expect,
             hello: None,
             seen_hello: None,
@@ -102,7 +112,7 @@ impl BridgeBackend {
     }
 
     fn now_us(&self) -> u64 {
-        self.origin.elapsed().as_micros() as u64
+        self.clock.now().saturating_duration_since(self.origin).as_micros() as u64
     }
 
     /// Notes a transport failure once per outage; the engine's watchdog does the rest.
@@ -174,7 +184,7 @@ impl BridgeBackend {
     }
 
     fn maybe_ping(&mut self) -> Result<(), LinkError> {
-        let now = Instant::now();
+        let now = self.clock.now();
         if now < self.next_ping {
             return Ok(());
         }
@@ -185,11 +195,7 @@ impl BridgeBackend {
     }
 }
 
-impl Backend for BridgeBackend {
-    fn describe(&self) -> String {
-        self.link.describe()
-    }
-
+impl SampleSource for BridgeBackend {
     fn pacing(&self) -> BackendPacing {
         BackendPacing::Rig
     }
@@ -206,7 +212,7 @@ impl Backend for BridgeBackend {
                 None => return Ok(None),
                 Some(Err(e)) => {
                     self.on_decode_error(e);
-                    if Instant::now() >= deadline {
+                    if self.clock.now() >= deadline {
                         return Ok(None);
                     }
                     continue;
@@ -226,7 +232,7 @@ impl Backend for BridgeBackend {
                     if !self.seq.accept(s.seq).is_accepted() {
                         continue;
                     }
-                    let now = Instant::now();
+                    let now = self.clock.now();
                     if self.last_arrival.is_some_and(|t| now.duration_since(t) > self.late_threshold) {
                         self.health.late_samples += 1;
                     }
@@ -255,24 +261,37 @@ impl Backend for BridgeBackend {
             }
             // A bridge flooding anything but Samples must not hold the loop past its deadline:
             // the engine's watchdog runs between two calls.
-            if Instant::now() >= deadline {
+            if self.clock.now() >= deadline {
                 return Ok(None);
             }
         }
     }
+}
 
+impl Actuator for BridgeBackend {
     fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
         let msg = Message::from(*cmd);
         self.link.send(&msg).map_err(|e| self.link_failed(&e))
     }
+}
 
-    fn link_health(&self) -> Option<LinkHealth> {
+impl Backend for BridgeBackend {
+    fn describe(&self) -> String {
+        self.link.describe()
+    }
+    fn diagnostics(&mut self) -> Option<&mut dyn Diagnostics> {
+        Some(self)
+    }
+}
+
+impl Diagnostics for BridgeBackend {
+    fn link_health(&self) -> LinkHealth {
         let d = self.link.decoder_stats();
         let q = |p: f64| match &self.rtt_us {
             Some(h) if !h.is_empty() => h.value_at_quantile(p) as f64,
             _ => 0.0,
         };
-        Some(LinkHealth {
+        LinkHealth {
             up: self.link.is_up(),
             frames_ok: d.frames_ok,
             crc_errors: d.crc_errors,
@@ -288,7 +307,7 @@ impl Backend for BridgeBackend {
             rtt_p50_us: q(0.5),
             rtt_p99_us: q(0.99),
             ..self.health
-        })
+        }
     }
 
     fn take_event(&mut self) -> Option<(EventKind, String)> {
@@ -392,7 +411,7 @@ mod tests {
     fn samples_count_only_after_a_matching_hello_and_stale_ones_are_dropped() {
         let mut b = backend(vec![sample(1), hello(1), sample(5), sample(6), sample(6), sample(4), sample(9)]);
         assert_eq!(samples(&mut b), vec![5, 6, 9]);
-        let h = b.link_health().expect("health");
+        let h = b.link_health();
         assert_eq!((h.samples_before_hello, h.stale_samples, h.missed_samples, h.samples), (1, 2, 2, 3));
         let ev = events(&mut b);
         assert_eq!(ev.len(), 1, "{ev:?}");
@@ -406,7 +425,7 @@ mod tests {
         let script = vec![hello(1), sample(100), sample(101), sample(102), hello(1), sample(104), hello(1), sample(0)];
         let mut b = backend(script.into_iter().chain([sample(1), sample(1)]).collect());
         assert_eq!(samples(&mut b), vec![100, 101, 102, 104, 0, 1]);
-        let h = b.link_health().expect("health");
+        let h = b.link_health();
         assert_eq!((h.missed_samples, h.stale_samples), (1, 1), "the gap across a repeated Hello, the duplicate 1");
     }
 
@@ -430,7 +449,7 @@ mod tests {
         let ev = events(&mut b);
         assert_eq!(ev.len(), 1, "logged once, not at every repeat: {ev:?}");
         assert!(ev[0].1.contains("2 encoder channels; the rig file has 1"), "{ev:?}");
-        assert!(!b.link_health().expect("health").hello);
+        assert!(!b.link_health().hello);
     }
 
     #[test]
@@ -448,7 +467,7 @@ mod tests {
         assert_eq!(samples(&mut b), vec![1, 3], "sample 2 came before the new Hello");
         let kinds: Vec<EventKind> = events(&mut b).into_iter().map(|(k, _)| k).collect();
         assert_eq!(kinds, vec![EventKind::BridgeHello, EventKind::LinkDown, EventKind::LinkUp, EventKind::BridgeHello]);
-        let h = b.link_health().expect("health");
+        let h = b.link_health();
         assert_eq!(h.disconnects, 1);
     }
 
@@ -464,7 +483,7 @@ mod tests {
         let pong = Message::Pong(PongMsg { nonce: 1, console_t_us: t - 1500, bridge_t_us: 0 });
         b.link = Box::new(Scripted { items: vec![Ok(Some(Ok(pong)))].into(), up: true, sent: sent.clone() });
         let _ = samples(&mut b);
-        let h = b.link_health().expect("health");
+        let h = b.link_health();
         assert_eq!(h.pongs, 1);
         assert!((1500.0..1700.0).contains(&h.rtt_p50_us), "rtt {}", h.rtt_p50_us);
         b.send(&Command { seq: 41, dac: -7, armed: true }).expect("send");

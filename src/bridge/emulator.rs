@@ -339,7 +339,7 @@ impl Emulator {
     /// Runs until the duration or `stop`, and reports.
     pub fn run(mut self, port: &mut dyn EmulatorPort, stop: &AtomicBool) -> Result<EmulatorReport, EmulatorError> {
         // Like the engine: sampling on time matters more than anything else on this thread.
-        crate::engine::try_realtime_priority();
+        crate::host::try_realtime_priority();
         let period = Duration::from_secs_f64(1.0 / f64::from(self.opts.sample_rate_hz));
         let period_s = period.as_secs_f64();
         let watchdog = Duration::from_micros(u64::from(self.opts.watchdog_us));

@@ -4,7 +4,8 @@
 //! Hello, sequence numbers, the watchdog — live above it (`console`, `emulator`).
 //!
 //! Neither transport allocates once built: reads go into a fixed buffer and the codec holds
-//! its own fixed frame buffer.
+//! its own fixed frame buffer. Deadlines are read on the transport's [`Clock`] (the host's
+//! unless a test gives it a manual one); the kernel's wait is for the time left until then.
 
 use std::io::{self, Write};
 use std::net::{SocketAddr, UdpSocket};
@@ -14,6 +15,8 @@ use std::time::{Duration, Instant};
 
 use serialport::{SerialPort, TTYPort};
 use thiserror::Error;
+
+use crate::clock::{Clock, RealClock};
 
 use super::codec::{CodecError, DecoderStats, FrameDecoder, MAX_FRAME_LEN, Message, decode_datagram, encode_frame};
 
@@ -84,11 +87,27 @@ pub struct StreamTransport {
     len: usize,
     tx_dropped: u64,
     label: String,
+    clock: Box<dyn Clock>,
 }
 
 impl StreamTransport {
     pub fn new(port: TTYPort, label: impl Into<String>) -> Self {
-        Self { port, decoder: FrameDecoder::new(), buf: [0; 256], pos: 0, len: 0, tx_dropped: 0, label: label.into() }
+        Self {
+            port,
+            decoder: FrameDecoder::new(),
+            buf: [0; 256],
+            pos: 0,
+            len: 0,
+            tx_dropped: 0,
+            label: label.into(),
+            clock: Box::new(RealClock),
+        }
+    }
+
+    /// Reads its deadlines on `clock`.
+    pub fn with_clock(mut self, clock: Box<dyn Clock>) -> Self {
+        self.clock = clock;
+        self
     }
 
     fn io(&self, source: io::Error) -> TransportError {
@@ -118,14 +137,15 @@ impl Transport for StreamTransport {
             // Bytes that never make a frame (noise at the wrong baud rate: no 0x00 ever) must
             // not hold the loop past its deadline, or the watchdog would never run. One poll
             // always happens, so a deadline already past still reads what is there.
-            if polled && Instant::now() >= deadline {
+            if polled && self.clock.now() >= deadline {
                 return Ok(None);
             }
             polled = true;
             // Our own ppoll and read rather than the port's `Read`: that one reports a hang-up
             // (the other end closed) before reading the bytes still waiting, which would lose
             // the last frames a bridge sent.
-            if !wait_readable(self.port.as_raw_fd(), deadline).map_err(|e| self.io(e))? {
+            let timeout = deadline.saturating_duration_since(self.clock.now());
+            if !wait_readable(self.port.as_raw_fd(), timeout).map_err(|e| self.io(e))? {
                 return Ok(None);
             }
             // SAFETY: reading into our own buffer, at most its length, from the port's open fd.
@@ -188,6 +208,7 @@ pub struct SerialLink {
     last_attempt: Option<Instant>,
     reconnects: u64,
     label: String,
+    clock: Box<dyn Clock>,
 }
 
 /// How often a vanished port is looked for again.
@@ -197,7 +218,7 @@ impl SerialLink {
     /// Opens `path` at `baud` (8N1, no flow control) and flushes whatever was waiting in it.
     pub fn open(path: &Path, baud: u32) -> Result<Self, TransportError> {
         let label = format!("serial {}", path.display());
-        let stream = Self::open_stream(path, baud, &label)?;
+        let stream = Self::open_stream(path, baud, &label, &RealClock)?;
         Ok(Self {
             path: path.to_path_buf(),
             baud,
@@ -207,10 +228,18 @@ impl SerialLink {
             last_attempt: None,
             reconnects: 0,
             label,
+            clock: Box::new(RealClock),
         })
     }
 
-    fn open_stream(path: &Path, baud: u32, label: &str) -> Result<StreamTransport, TransportError> {
+    /// Reads its deadlines and reopen schedule on `clock`.
+    pub fn with_clock(mut self, clock: Box<dyn Clock>) -> Self {
+        self.stream = self.stream.map(|s| s.with_clock(clock.clone_box()));
+        self.clock = clock;
+        self
+    }
+
+    fn open_stream(path: &Path, baud: u32, label: &str, clock: &dyn Clock) -> Result<StreamTransport, TransportError> {
         let io = |source: io::Error| TransportError::Io { what: label.to_string(), cause: source };
         let port = serialport::new(path.to_string_lossy(), baud)
             .data_bits(serialport::DataBits::Eight)
@@ -223,16 +252,16 @@ impl SerialLink {
         // Bytes queued before we opened are from another session (or none): start clean. A
         // pty refuses the flush on some kernels, which is harmless.
         let _ = port.clear(serialport::ClearBuffer::Input);
-        Ok(StreamTransport::new(port, label))
+        Ok(StreamTransport::new(port, label).with_clock(clock.clone_box()))
     }
 
     /// Reopens the port if it is down and it is time to look again; `Ok` when up.
     fn ensure_up(&mut self) -> Result<&mut StreamTransport, TransportError> {
         if self.stream.is_none() {
-            let now = Instant::now();
+            let now = self.clock.now();
             if self.last_attempt.is_none_or(|t| now.duration_since(t) >= REOPEN_INTERVAL) {
                 self.last_attempt = Some(now);
-                if let Ok(s) = Self::open_stream(&self.path, self.baud, &self.label) {
+                if let Ok(s) = Self::open_stream(&self.path, self.baud, &self.label, self.clock.as_ref()) {
                     self.stream = Some(s);
                     self.reconnects += 1;
                 }
@@ -248,7 +277,7 @@ impl SerialLink {
             self.past = add_stats(&self.past, &d);
             self.past_tx_dropped += s.tx_dropped();
         }
-        self.last_attempt = Some(Instant::now());
+        self.last_attempt = Some(self.clock.now());
         e
     }
 }
@@ -299,11 +328,10 @@ impl Transport for SerialLink {
     }
 }
 
-/// Waits until `fd` is readable or `deadline` passes (`Ok(false)`). `ppoll` takes a
+/// Waits until `fd` is readable or `timeout` passes (`Ok(false)`). `ppoll` takes a
 /// nanosecond timeout; `SO_RCVTIMEO` would not do: Linux rounds it up to whole jiffies (up to
 /// 4 ms), longer than the watchdog.
-fn wait_readable(fd: RawFd, deadline: Instant) -> io::Result<bool> {
-    let timeout = deadline.saturating_duration_since(Instant::now());
+fn wait_readable(fd: RawFd, timeout: Duration) -> io::Result<bool> {
     let ts = libc::timespec {
         tv_sec: timeout.as_secs().min(i64::MAX as u64) as libc::time_t,
         tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
@@ -333,6 +361,7 @@ pub struct DatagramTransport {
     /// Larger than any frame, so an oversized datagram is seen as such rather than cut to fit.
     buf: [u8; 512],
     label: String,
+    clock: Box<dyn Clock>,
 }
 
 impl DatagramTransport {
@@ -357,7 +386,14 @@ impl DatagramTransport {
             foreign: 0,
             buf: [0; 512],
             label: format!("udp {local} ↔ {peer}"),
+            clock: Box::new(RealClock),
         })
+    }
+
+    /// Reads its deadlines on `clock`.
+    pub fn with_clock(mut self, clock: Box<dyn Clock>) -> Self {
+        self.clock = clock;
+        self
     }
 
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
@@ -377,7 +413,7 @@ impl Transport for DatagramTransport {
                     if from != self.peer {
                         self.foreign += 1;
                         // A stranger flooding the port must not hold the loop past its deadline.
-                        if Instant::now() >= deadline {
+                        if self.clock.now() >= deadline {
                             return Ok(None);
                         }
                         continue;
@@ -387,7 +423,8 @@ impl Transport for DatagramTransport {
                     return Ok(Some(r));
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                    if !wait_readable(self.socket.as_raw_fd(), deadline).map_err(|e| self.io(e))? {
+                    let timeout = deadline.saturating_duration_since(self.clock.now());
+                    if !wait_readable(self.socket.as_raw_fd(), timeout).map_err(|e| self.io(e))? {
                         return Ok(None);
                     }
                 }

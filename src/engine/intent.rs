@@ -4,8 +4,44 @@
 use std::fmt;
 use std::str::FromStr;
 
-use crate::control::{BarrierSpec, ControllerKind, QpSettings};
-use crate::record::IntentSource;
+use thiserror::Error;
+
+use crate::control::{BarrierSpec, ControlError, ControllerKind, QpSettings, SettingsError};
+use crate::vocab::IntentSource;
+
+/// Why an intent was refused. A refusal changes nothing; its text is what the operator
+/// reads in the event log and what `/control/params` records as the reason.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Refusal {
+    #[error("e-stop is latched: reset first")]
+    EStopLatched,
+    #[error("no samples from the rig (watchdog): cannot arm")]
+    NoSamples,
+    #[error("{param} applies to the {form} barrier only")]
+    WrongBarrier { param: Param, form: &'static str },
+    #[error("{param} must be a finite number, got {value}")]
+    NotFinite { param: Param, value: f64 },
+    #[error(transparent)]
+    Settings(#[from] SettingsError),
+    #[error("{0}")]
+    Control(String),
+}
+
+impl From<ControlError> for Refusal {
+    fn from(e: ControlError) -> Self {
+        // ControlError wraps solver construction errors that are not `Clone`; the refusal
+        // keeps their text (it is recorded, never matched on).
+        Refusal::Control(e.to_string())
+    }
+}
+
+/// A parameter name that is not one of [`Param::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("unknown parameter `{name}` (expected one of: {expected})")]
+pub struct UnknownParam {
+    pub name: String,
+    pub expected: String,
+}
 
 /// A live-editable parameter (names as in scripts and on screen; values SI).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -112,13 +148,13 @@ impl Param {
     }
 
     /// Writes `v` into a copy of the settings; the caller validates the result.
-    pub fn set(self, s: &mut QpSettings, x_max: &mut f64, v: f64) -> Result<(), String> {
-        let wrong_form = |form: &str| Err(format!("{} applies to the {form} barrier only", self.name()));
+    pub fn set(self, s: &mut QpSettings, x_max: &mut f64, v: f64) -> Result<(), Refusal> {
+        let wrong_form = |form: &'static str| Err(Refusal::WrongBarrier { param: self, form });
         match self {
             Param::XD => s.y_d[0] = v,
             Param::XMax => {
                 if !v.is_finite() {
-                    return Err(format!("x_max must be a finite number, got {v}"));
+                    return Err(Refusal::NotFinite { param: self, value: v });
                 }
                 *x_max = v
             }
@@ -157,11 +193,12 @@ impl fmt::Display for Param {
 }
 
 impl FromStr for Param {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Param::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| {
-            format!("unknown parameter `{s}` (expected one of: {})", Param::ALL.map(|p| p.name()).join(", "))
-        })
+    type Err = UnknownParam;
+    fn from_str(s: &str) -> Result<Self, UnknownParam> {
+        Param::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| UnknownParam { name: s.to_string(), expected: Param::ALL.map(|p| p.name()).join(", ") })
     }
 }
 

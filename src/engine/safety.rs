@@ -2,8 +2,8 @@
 //! limit, the watchdog and non-finite numbers. It decides whether the controller's force is
 //! sent or a zero command is.
 
-use crate::engine::intent::Intent;
-use crate::record::{EventKind, SafetyState};
+use super::intent::{Intent, Refusal};
+use crate::vocab::{EventKind, SafetyState};
 
 #[derive(Debug, Clone)]
 pub struct Safety {
@@ -32,15 +32,15 @@ impl Safety {
     }
 
     /// Arm / disarm / e-stop / reset. A refusal says why and changes nothing.
-    pub fn request(&mut self, intent: Intent) -> Result<Option<(EventKind, String)>, String> {
+    pub fn request(&mut self, intent: Intent) -> Result<Option<(EventKind, String)>, Refusal> {
         use SafetyState::*;
         match (intent, self.state) {
             (Intent::EStop, _) => {
                 self.state = EStop;
                 Ok(Some((EventKind::EStop, "E-STOP: zero command, latched until reset".into())))
             }
-            (Intent::Arm, EStop) => Err("e-stop is latched: reset first".into()),
-            (Intent::Arm, Watchdog) => Err("no samples from the rig (watchdog): cannot arm".into()),
+            (Intent::Arm, EStop) => Err(Refusal::EStopLatched),
+            (Intent::Arm, Watchdog) => Err(Refusal::NoSamples),
             (Intent::Arm, Armed) => Ok(None),
             (Intent::Arm, Disarmed) => {
                 self.state = Armed;

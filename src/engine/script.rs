@@ -22,7 +22,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::intent::{Intent, Param};
+use super::intent::{Intent, Param, UnknownParam};
 use crate::config::{ConfigError, parse_toml};
 
 #[derive(Debug, Deserialize)]
@@ -83,8 +83,9 @@ impl Script {
                 steps.push((s.at, Intent::SelectController(kind)));
             }
             for (name, &value) in s.set.iter().flatten() {
-                let p: Param =
-                    name.parse().map_err(|e: String| ConfigError::invalid(file, key(&format!("set.{name}")), e))?;
+                let p: Param = name.parse().map_err(|e: UnknownParam| {
+                    ConfigError::invalid(file, key(&format!("set.{name}")), e.to_string())
+                })?;
                 steps.push((s.at, Intent::Set(p, value)));
             }
             if steps.len() == before {

@@ -3,7 +3,7 @@
 
 use hdrhistogram::Histogram;
 
-use crate::record::{LinkHealth, StatsRecord};
+use crate::vocab::{LinkHealth, StatsRecord};
 
 pub struct LoopStats {
     period_error_ns: Histogram<u64>,

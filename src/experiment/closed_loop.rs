@@ -9,17 +9,19 @@ use thiserror::Error;
 
 use crate::config::Profile;
 use crate::control::ControllerKind;
-use crate::engine::clock::RealClock;
-use crate::engine::{ChannelTap, EngineError, EngineOptions, Intent, LoopMode, Script, sim_engine};
-use crate::record::{RecordError, RecordMsg, Recorder, SessionInfo, TickRecord};
+use crate::engine::{Intent, LoopMode, Script};
 use crate::rig::Rig;
+use crate::session::{Session, SessionConfig, SessionError};
+use crate::vocab::{ChannelTap, RecordMsg, TickRecord};
 
 #[derive(Debug, Error)]
 pub enum RunError {
     #[error(transparent)]
-    Engine(#[from] EngineError),
+    Session(#[from] SessionError),
     #[error(transparent)]
-    Record(#[from] RecordError),
+    Engine(#[from] crate::engine::EngineError),
+    #[error(transparent)]
+    Record(#[from] crate::record::RecordError),
     #[error("rig `{0}` is not a simulated rig")]
     NotSimulated(String),
 }
@@ -60,35 +62,18 @@ pub fn run(
         return Err(RunError::NotSimulated(rig.name.clone()));
     }
     let ticks = (duration_s * rate_hz).round() as usize;
-    let opts = EngineOptions {
-        rate_hz,
+    let cfg = SessionConfig {
         mode: LoopMode::LockStep,
         duration_s: Some(duration_s),
         script: Script { steps: vec![(0.0, Intent::Arm)] },
-        realtime_priority: false,
+        record: record.map(Path::to_path_buf),
+        // Room for every tick plus the intents, events and stats: nothing may be dropped here.
+        recorder_queue: ticks + 1024,
+        ..SessionConfig::new(rig.clone(), profile.clone(), rate_hz)
     };
-    let (mut engine, _handle) = sim_engine(rig, profile, opts, Box::new(RealClock))?;
-    // Room for every tick plus the intents, events and stats: nothing may be dropped here.
+    let Session { mut engine, recorder, .. } = cfg.build(None)?;
     let (tap, rx, dropped) = ChannelTap::new(ticks + 1024);
     engine.add_tap(Box::new(tap));
-    let recorder = match record {
-        Some(path) => {
-            let info = SessionInfo {
-                rig_name: rig.name.clone(),
-                rig_source: rig.source.display().to_string(),
-                backend: "Sim".into(),
-                profile_source: profile.source.display().to_string(),
-                profile: format!("{:#?}", profile.settings),
-                cartlab_version: env!("CARGO_PKG_VERSION").into(),
-                rate_hz,
-                start_unix_ns: 0,
-            };
-            let r = Recorder::create(path, &info, ticks + 1024)?;
-            engine.add_tap(Box::new(r.tap()));
-            Some(r)
-        }
-        None => None,
-    };
     let summary = engine.run()?;
     if let Some(r) = recorder {
         r.finish()?;
@@ -123,7 +108,7 @@ pub fn run(
         if x1 > profile.x_max {
             m.time_above_s += dt;
         }
-        // control-spec §7 verdict: the *true* x1 above x_max by more than one count.
+        // spec §7 verdict: the *true* x1 above x_max by more than one count.
         if x1 > profile.x_max + one_count_m {
             m.violated = true;
         }

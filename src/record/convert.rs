@@ -8,7 +8,7 @@ use schemars::schema_for;
 
 use super::error::RecordError;
 use super::types::topics::{self, SampleMsg, StateMsg, TickMsg, TruthMsg};
-use super::types::{EventRecord, ParamRecord, StatsRecord, TickRecord};
+use crate::vocab::{EventRecord, ParamRecord, StatsRecord, TickRecord};
 
 /// One of the seven recorded topics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -20,7 +20,7 @@ use super::convert::Topic;
 use super::error::RecordError;
 use super::reader::{Index, TopicFilter};
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
-use super::types::{EventRecord, ParamRecord, StatsRecord};
+use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 
 /// Files written and their data rows.
 #[derive(Debug, Clone, PartialEq, Serialize)]

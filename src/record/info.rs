@@ -17,9 +17,10 @@ use super::digest::{Accumulator, TickDigest, TickFacts};
 use super::error::RecordError;
 use super::mmap::FileBytes;
 use super::reader::{Index, Recovery, TopicFilter};
+use super::types::SessionInfo;
 use super::types::topics::{StateMsg, TickMsg, TruthMsg};
-use super::types::{EventRecord, ParamRecord, SessionInfo};
 use crate::control::ControllerKind;
+use crate::vocab::{EventRecord, ParamRecord};
 
 pub use super::digest::ENCODER_COUNT_M;
 

@@ -26,9 +26,10 @@ use super::convert::Topic;
 use super::digest::{DIGEST_METADATA, TickDigest};
 use super::error::RecordError;
 use super::mmap::FileBytes;
+use super::types::SessionInfo;
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
-use super::types::{EventRecord, ParamRecord, SessionInfo, StatsRecord};
 use super::writer::SESSION_METADATA;
+use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 
 /// Which topics a reader decodes. Message counts are reported for every topic regardless.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -34,7 +34,8 @@ use serde::Serialize;
 use super::convert::{Topic, log_time_ns, tick_messages};
 use super::digest::{Accumulator, DIGEST_METADATA, TickFacts};
 use super::error::RecordError;
-use super::types::{EventKind, EventRecord, RecordMsg, SessionInfo};
+use super::types::SessionInfo;
+use crate::vocab::{EventKind, EventRecord, RecordMsg};
 
 /// Longest wall time between two flushes of the file (default of
 /// [`RecorderOptions::flush_interval`]).
@@ -150,7 +151,7 @@ impl RecorderTap {
     }
 }
 
-impl crate::engine::Tap for RecorderTap {
+impl crate::vocab::Tap for RecorderTap {
     fn offer(&self, msg: &RecordMsg) {
         // Cloning a tick is a copy (TickRecord is Copy); params and events own strings,
         // but those are rare and already allocated by the engine.

@@ -3,11 +3,10 @@
 //! hardware. Owns the plant-side actuator and encoders, the optional compute delay and the
 //! sample clock.
 
-use crate::backend::{Backend, BackendPacing, Command, LinkError, Sample};
+use crate::backend::{self, Backend, BackendPacing, GroundTruth, LinkError, SampleSource};
 use crate::plant::{Actuator, Encoder, OneTickDelay, PlantError, TruePlant};
-use crate::record::Truth;
-use crate::rig::convert::MAX_CHANNELS;
 use crate::rig::{Rig, SimSpec};
+use crate::vocab::{Command, MAX_CHANNELS, Sample, Truth};
 
 /// A simulated rig stepping in lock-step with the caller.
 pub struct SimRig {
@@ -106,27 +105,39 @@ impl SimBackend {
     }
 }
 
-impl Backend for SimBackend {
-    fn describe(&self) -> String {
-        self.label.clone()
-    }
+impl SampleSource for SimBackend {
     fn pacing(&self) -> BackendPacing {
         BackendPacing::Host
     }
     fn recv(&mut self, _deadline: std::time::Instant) -> Result<Option<Sample>, LinkError> {
         Ok(Some(self.rig.sample(&self.sign)))
     }
+}
+
+impl backend::Actuator for SimBackend {
     fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
         // Like the bridge firmware: a command that is not armed drives nothing.
         self.rig.apply(if cmd.armed { cmd.dac } else { 0 }, self.period_s);
         Ok(())
     }
-    fn truth(&self) -> Option<Truth> {
+}
+
+impl GroundTruth for SimBackend {
+    fn truth(&self) -> Truth {
         let p = self.rig.plant();
         let n = p.n_carts().min(MAX_CHANNELS);
         let mut t = Truth { carts: n as u8, x_m: [0.0; MAX_CHANNELS], v_m_s: [0.0; MAX_CHANNELS] };
         t.x_m[..n].copy_from_slice(&p.positions_m()[..n]);
         t.v_m_s[..n].copy_from_slice(&p.velocities_m_s()[..n]);
-        Some(t)
+        t
+    }
+}
+
+impl Backend for SimBackend {
+    fn describe(&self) -> String {
+        self.label.clone()
+    }
+    fn ground_truth(&self) -> Option<&dyn GroundTruth> {
+        Some(self)
     }
 }

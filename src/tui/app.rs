@@ -9,7 +9,7 @@ use super::plot::Decimation;
 
 use crate::control::{ControllerKind, QpSettings};
 use crate::engine::{Intent, Param};
-use crate::record::{EventRecord, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord};
+use crate::vocab::{EventRecord, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord};
 
 /// One plotted instant (SI).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

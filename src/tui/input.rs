@@ -76,7 +76,7 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     let shift = key.modifiers.contains(KeyModifiers::SHIFT);
     match key.code {
         KeyCode::Char(' ') => {
-            let arm = app.safety != crate::record::SafetyState::Armed;
+            let arm = app.safety != crate::vocab::SafetyState::Armed;
             vec![Action::Intent(if arm { Intent::Arm } else { Intent::Disarm })]
         }
         KeyCode::Char('R') => vec![Action::Intent(Intent::Reset)],

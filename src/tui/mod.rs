@@ -18,11 +18,13 @@ use ratatui::crossterm::execute;
 use thiserror::Error;
 
 use crate::config::Profile;
-use crate::engine::{ChannelTap, Intent, RunSummary};
+use crate::engine::{Intent, Param, RunSummary};
 use crate::record::reader::{TopicFilter, read_recording};
-use crate::record::{IntentSource, RecordError, RecordingSummary};
+use crate::record::{RecordError, RecordingSummary};
 use crate::rig::LinkSpec;
 use crate::session::{SessionConfig, SessionError};
+use crate::vocab::ChannelTap;
+use crate::vocab::IntentSource;
 use app::{Action, App, Header, Mode, Point};
 
 #[derive(Debug, Error)]
@@ -147,11 +149,31 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
         recording_bytes: rec.recovery.bytes_total,
     };
     let mut app = App::new(Mode::Review, header, profile.settings.clone(), profile.x_max, rec.ticks.len().max(1));
+    // The input bounds are the recording's, not today's profile's: those in force at the
+    // start, then every applied live edit of them at its tick.
+    let (mut u_min, mut u_max) = rec
+        .session
+        .as_ref()
+        .and_then(|s| s.input_bounds_n())
+        .unwrap_or((profile.settings.u_min[0], profile.settings.u_max[0]));
+    let mut edits = rec
+        .params
+        .iter()
+        .filter(|p| p.applied)
+        .filter_map(|p| app::parse_set(&p.intent).map(|(param, v)| (p.tick, param, v)))
+        .filter(|(_, param, _)| matches!(param, Param::UMin | Param::UMax))
+        .peekable();
     let truth: std::collections::HashMap<u64, &crate::record::topics::TruthMsg> =
         rec.truth.iter().map(|t| (t.tick, t)).collect();
     let state: std::collections::HashMap<u64, &crate::record::topics::StateMsg> =
         rec.states.iter().map(|t| (t.tick, t)).collect();
     for t in &rec.ticks {
+        while let Some((_, param, v)) = edits.next_if(|(tick, _, _)| *tick <= t.tick) {
+            match param {
+                Param::UMin => u_min = v,
+                _ => u_max = v,
+            }
+        }
         let tr = truth.get(&t.tick);
         let x1 =
             tr.and_then(|m| m.x_m.first().copied()).or_else(|| state.get(&t.tick).and_then(|s| s.x_m.first().copied()));
@@ -163,8 +185,8 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
             x_d: t.x_d_m,
             delta: t.delta_slack,
             u: t.u_sent_n,
-            u_min: profile.settings.u_min[0],
-            u_max: profile.settings.u_max[0],
+            u_min,
+            u_max,
             v: t.v,
             h: t.h,
             w: t.w_monitor,

@@ -12,7 +12,7 @@ use ratatui::widgets::{
 use super::app::{App, Mode, TABLE, display_unit};
 use super::plot::{CHANNELS, Decimated, Decimation, Grid};
 use crate::control::ControllerKind;
-use crate::record::{LinkHealth, SafetyState};
+use crate::vocab::{LinkHealth, SafetyState};
 
 pub const MIN_WIDTH: u16 = 80;
 pub const MIN_HEIGHT: u16 = 24;
@@ -378,12 +378,12 @@ fn draw_events(f: &mut Frame, app: &App, area: Rect) {
         .take(n)
         .map(|(i, e)| {
             let style = match e.kind {
-                crate::record::EventKind::EStop
-                | crate::record::EventKind::TravelLimit
-                | crate::record::EventKind::Panic => Style::new().fg(Color::Red),
-                crate::record::EventKind::Refused
-                | crate::record::EventKind::WatchdogTrip
-                | crate::record::EventKind::Infeasible => Style::new().fg(Color::Yellow),
+                crate::vocab::EventKind::EStop
+                | crate::vocab::EventKind::TravelLimit
+                | crate::vocab::EventKind::Panic => Style::new().fg(Color::Red),
+                crate::vocab::EventKind::Refused
+                | crate::vocab::EventKind::WatchdogTrip
+                | crate::vocab::EventKind::Infeasible => Style::new().fg(Color::Yellow),
                 _ => Style::new(),
             };
             let style = if Some(i) == near { style.add_modifier(Modifier::REVERSED) } else { style };

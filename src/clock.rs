@@ -1,4 +1,6 @@
-//! Time for the engine: the real monotonic clock, or a clock tests advance by hand.
+//! Time for the loop and its backends: the real monotonic clock, or a clock tests advance by
+//! hand. The engine, the bridge backend and its transports all take their time from a
+//! [`Clock`], so logic tests run on a [`ManualClock`] and only real-time tests use wall time.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -9,6 +11,8 @@ pub trait Clock: Send {
     fn now(&self) -> Instant;
     /// Returns at or after `deadline`.
     fn sleep_until(&self, deadline: Instant);
+    /// The same clock, for another owner (a transport reopened by its link).
+    fn clone_box(&self) -> Box<dyn Clock>;
 }
 
 /// The host's monotonic clock. Sleeps in the kernel until `SPIN_MARGIN` before the
@@ -31,6 +35,9 @@ impl Clock for RealClock {
         while Instant::now() < deadline {
             std::hint::spin_loop();
         }
+    }
+    fn clone_box(&self) -> Box<dyn Clock> {
+        Box::new(*self)
     }
 }
 
@@ -62,5 +69,8 @@ impl Clock for ManualClock {
         if deadline > now {
             self.advance(deadline - now);
         }
+    }
+    fn clone_box(&self) -> Box<dyn Clock> {
+        Box::new(self.clone())
     }
 }

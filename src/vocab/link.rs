@@ -1,0 +1,52 @@
+//! Health of the console ↔ bridge link.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+/// Health of the console ↔ bridge link, cumulative since the session started (rigs/README.md,
+/// "Bridge wire protocol"). Every frame that arrives is counted once: in `frames_ok` or in one
+/// of the error counters.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
+pub struct LinkHealth {
+    /// The link is up (port open, socket bound).
+    pub up: bool,
+    /// A Hello of this protocol version matching the rig file has been received.
+    pub hello: bool,
+    pub frames_ok: u64,
+    pub crc_errors: u64,
+    /// Runs that were not a COBS frame (garbage on the line, a datagram without its delimiter).
+    pub framing_errors: u64,
+    /// Intact frames that are not a valid message (type, version, length, fields).
+    pub decode_errors: u64,
+    pub overlong: u64,
+    /// UDP datagrams from an address other than the bridge's, dropped.
+    pub foreign_datagrams: u64,
+    /// Samples used.
+    pub samples: u64,
+    /// Samples never received (gaps in seq).
+    pub missed_samples: u64,
+    /// Duplicate or stale samples dropped.
+    pub stale_samples: u64,
+    /// Samples that arrived more than 1.5 sampling periods after the one before.
+    pub late_samples: u64,
+    /// Samples dropped because no matching Hello had been received yet.
+    pub samples_before_hello: u64,
+    /// Error messages received from the bridge.
+    pub bridge_errors: u64,
+    /// Commands and Pings not sent because the line could not take them.
+    pub tx_dropped: u64,
+    /// Times the link went down, and came back.
+    pub disconnects: u64,
+    pub reconnects: u64,
+    /// Ping → Pong round trip of the link alone [µs] (0 before the first Pong).
+    pub rtt_p50_us: f64,
+    pub rtt_p99_us: f64,
+    pub pongs: u64,
+}
+
+impl LinkHealth {
+    /// Every frame that did not make a message.
+    pub fn bad_frames(&self) -> u64 {
+        self.crc_errors + self.framing_errors + self.decode_errors + self.overlong
+    }
+}

@@ -1,0 +1,42 @@
+//! The consumers of the engine's records (recorder, console, tests): the [`Tap`] trait and
+//! a bounded channel as a tap.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+
+use super::records::RecordMsg;
+
+/// A consumer of the engine's records that must never block the loop.
+pub trait Tap: Send {
+    /// Offers a record; a tap that cannot take it now drops it and counts.
+    fn offer(&self, msg: &RecordMsg);
+    /// Records this tap has dropped so far.
+    fn dropped(&self) -> u64;
+}
+
+/// A bounded channel as a tap (the console's UI, tests).
+pub struct ChannelTap {
+    tx: SyncSender<RecordMsg>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl ChannelTap {
+    /// A tap and the receiving end, holding at most `capacity` records.
+    pub fn new(capacity: usize) -> (Self, Receiver<RecordMsg>, Arc<AtomicU64>) {
+        let (tx, rx) = sync_channel(capacity);
+        let dropped = Arc::new(AtomicU64::new(0));
+        (Self { tx, dropped: dropped.clone() }, rx, dropped)
+    }
+}
+
+impl Tap for ChannelTap {
+    fn offer(&self, msg: &RecordMsg) {
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = self.tx.try_send(msg.clone()) {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+    fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}

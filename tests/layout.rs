@@ -1,0 +1,212 @@
+//! The house's layout rules, read from the source itself (README, "How the code is laid
+//! out"): the shared vocabulary at the bottom, one composition root, no import cycles
+//! between the files of a module, and a spec that every citation in the code can open.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+fn src_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).expect("read src") {
+        let path = entry.expect("entry").path();
+        if path.is_dir() {
+            src_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+/// (path relative to src/, text) of every source file.
+fn sources() -> Vec<(String, String)> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    src_files(&root, &mut files);
+    files.sort();
+    files
+        .into_iter()
+        .map(|p| {
+            let rel = p.strip_prefix(&root).expect("under src").to_string_lossy().replace('\\', "/");
+            (rel, std::fs::read_to_string(&p).expect("read"))
+        })
+        .collect()
+}
+
+/// The code of a file without its `#[cfg(test)]` module and without comments.
+fn code(text: &str) -> String {
+    let body = match text.find("#[cfg(test)]\nmod tests") {
+        Some(i) => &text[..i],
+        None => text,
+    };
+    body.lines()
+        .map(|l| match l.find("//") {
+            Some(i) => &l[..i],
+            None => l,
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// The top-level module a file belongs to (`engine/pacer.rs` → `engine`, `cli.rs` → `cli`).
+fn module_of(rel: &str) -> &str {
+    rel.split('/').next().map(|m| m.trim_end_matches(".rs")).unwrap_or(rel)
+}
+
+#[test]
+fn the_control_path_never_imports_the_recorder_or_the_console() {
+    let mut offences = Vec::new();
+    for (rel, text) in sources() {
+        let code = code(&text);
+        let m = module_of(&rel);
+        if m == "record" && code.contains("crate::engine") {
+            offences.push(format!("{rel} imports crate::engine"));
+        }
+        if ["control", "model", "plant", "engine", "vocab", "backend", "sim", "estimator", "clock"].contains(&m) {
+            for banned in ["crate::record", "crate::tui"] {
+                if code.contains(banned) {
+                    offences.push(format!("{rel} imports {banned}"));
+                }
+            }
+        }
+        if m == "vocab" {
+            for banned in
+                ["crate::engine", "crate::backend", "crate::bridge", "crate::sim", "crate::session", "crate::rig"]
+            {
+                if code.contains(banned) {
+                    offences.push(format!("{rel} (the bottom of the house) imports {banned}"));
+                }
+            }
+        }
+    }
+    assert!(offences.is_empty(), "layering broken:\n{}", offences.join("\n"));
+}
+
+#[test]
+fn one_place_builds_an_engine() {
+    let sites: Vec<String> =
+        sources().into_iter().filter(|(_, text)| code(text).contains("Engine::new(")).map(|(rel, _)| rel).collect();
+    assert_eq!(sites, vec!["session.rs".to_string()], "Engine::new is called outside the composition root");
+}
+
+/// Sibling files a file of module `dir` imports (`use super::x`, `crate::dir::x`).
+fn sibling_imports(dir: &str, code: &str, siblings: &BTreeSet<String>) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for prefix in ["super::".to_string(), format!("crate::{dir}::")] {
+        let mut rest = code;
+        while let Some(i) = rest.find(&prefix) {
+            rest = &rest[i + prefix.len()..];
+            let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+            if siblings.contains(&name) {
+                out.insert(name);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn no_import_cycle_between_the_files_of_a_module() {
+    // Files of one folder (module `dir`), by their stem; `mod.rs` is the folder itself and
+    // may re-export its children, so it takes no part.
+    let mut by_dir: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
+    for (rel, text) in sources() {
+        let parts: Vec<&str> = rel.split('/').collect();
+        if parts.len() < 2 {
+            continue;
+        }
+        let dir = parts[..parts.len() - 1].join("/");
+        let stem = parts[parts.len() - 1].trim_end_matches(".rs").to_string();
+        if stem != "mod" {
+            by_dir.entry(dir).or_default().insert(stem, code(&text));
+        }
+    }
+    let mut cycles = Vec::new();
+    for (dir, files) in &by_dir {
+        let names: BTreeSet<String> = files.keys().cloned().collect();
+        let module = dir.replace('/', "::");
+        let edges: BTreeMap<&String, BTreeSet<String>> = files
+            .iter()
+            .map(|(f, c)| (f, sibling_imports(&module, c, &names).into_iter().filter(|g| g != f).collect()))
+            .collect();
+        // Depth-first search for a back edge.
+        fn visit<'a>(
+            n: &'a String,
+            edges: &'a BTreeMap<&'a String, BTreeSet<String>>,
+            state: &mut BTreeMap<&'a String, u8>,
+            path: &mut Vec<&'a String>,
+        ) -> Option<String> {
+            state.insert(n, 1);
+            path.push(n);
+            for m in edges.get(n).into_iter().flatten() {
+                let Some((key, _)) = edges.get_key_value(m) else { continue };
+                match state.get(key) {
+                    Some(1) => {
+                        let names: Vec<&str> = path.iter().map(|s| s.as_str()).collect();
+                        return Some(format!("{} → {m}", names.join(" → ")));
+                    }
+                    Some(_) => {}
+                    None => {
+                        if let Some(c) = visit(key, edges, state, path) {
+                            return Some(c);
+                        }
+                    }
+                }
+            }
+            path.pop();
+            state.insert(n, 2);
+            None
+        }
+        let mut state = BTreeMap::new();
+        for n in edges.keys() {
+            if !state.contains_key(n)
+                && let Some(c) = visit(n, &edges, &mut state, &mut Vec::new())
+            {
+                cycles.push(format!("src/{dir}: {c}"));
+            }
+        }
+    }
+    assert!(cycles.is_empty(), "import cycles:\n{}", cycles.join("\n"));
+}
+
+#[test]
+fn every_spec_citation_points_at_a_section_of_the_repositorys_spec() {
+    let spec = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("src/control/spec.md"))
+        .expect("src/control/spec.md is the project's spec");
+    let sections: BTreeSet<u32> = spec
+        .lines()
+        .filter_map(|l| l.strip_prefix("## "))
+        .filter_map(|h| h.split('.').next()?.trim().parse().ok())
+        .collect();
+    assert!((1..=10).all(|n| sections.contains(&n)), "spec sections 1–10, found {sections:?}");
+    let mut bad = Vec::new();
+    let mut cited = 0;
+    for (rel, text) in sources() {
+        if text.contains("control-spec") {
+            bad.push(format!("{rel} cites control-spec.md, which is not in the repository"));
+        }
+        let mut rest = text.as_str();
+        while let Some(i) = rest.find("spec §") {
+            rest = &rest[i + "spec §".len()..];
+            let n: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+            cited += 1;
+            match n.parse::<u32>() {
+                Ok(n) if sections.contains(&n) => {}
+                _ => bad.push(format!("{rel}: `spec §{n}` is not a section of src/control/spec.md")),
+            }
+        }
+    }
+    assert!(cited > 20, "the code cites its spec ({cited} citations found)");
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
+#[test]
+fn files_stay_small_enough_to_read() {
+    // ~600 lines is the house's limit; a file above it must be one concern, and none may
+    // grow past 800 without being split.
+    let big: Vec<String> = sources()
+        .into_iter()
+        .map(|(rel, text)| (rel, code(&text).lines().count()))
+        .filter(|(_, n)| *n > 800)
+        .map(|(rel, n)| format!("{rel}: {n} lines"))
+        .collect();
+    assert!(big.is_empty(), "split these: {big:?}");
+}
