@@ -160,7 +160,9 @@ fn no_import_cycle_between_the_files_of_a_module() {
             if !state.contains_key(n)
                 && let Some(c) = visit(n, &edges, &mut state, &mut Vec::new())
             {
+                // One cycle per folder is enough to name (the search stops at it).
                 cycles.push(format!("src/{dir}: {c}"));
+                break;
             }
         }
     }

@@ -16,6 +16,8 @@ pub struct SimRig {
     delay: Option<OneTickDelay>,
     channels: usize,
     seq: u32,
+    /// The DAC code acting on the plant now (after the delay line).
+    applied_dac: i32,
 }
 
 impl SimRig {
@@ -46,6 +48,7 @@ impl SimRig {
             delay: (spec.compute_delay_ticks == 1).then(OneTickDelay::new),
             channels: conv.channels,
             seq: 0,
+            applied_dac: 0,
         })
     }
 
@@ -73,12 +76,27 @@ impl SimRig {
             Some(d) => d.push(dac),
             None => dac,
         };
-        self.plant.advance(self.actuator.counts_to_force(code), dt_s);
+        self.hold(code, dt_s);
+    }
+
+    /// Drops the command still waiting in the delay line and holds 0 for `dt_s`: the motor
+    /// is undriven from now, not one tick later.
+    pub fn stop(&mut self, dt_s: f64) {
+        if let Some(d) = &mut self.delay {
+            *d = OneTickDelay::new();
+        }
+        self.hold(0, dt_s);
+    }
+
+    /// The DAC code acting on the plant now.
+    pub fn applied_dac(&self) -> i32 {
+        self.applied_dac
     }
 
     /// Holds DAC code `dac` for `dt_s` seconds, bypassing the compute-delay line: for the
     /// bridge emulator, where the delay is the link's own (its commands act when they arrive).
     pub fn hold(&mut self, dac: i32, dt_s: f64) {
+        self.applied_dac = dac;
         self.plant.advance(self.actuator.counts_to_force(dac), dt_s);
     }
 
@@ -136,6 +154,12 @@ impl GroundTruth for SimBackend {
 impl Backend for SimBackend {
     fn describe(&self) -> String {
         self.label.clone()
+    }
+    fn stop(&mut self, _last_seq: u32) -> Result<(), LinkError> {
+        // Not the default (a zero command through `send`): with a compute delay the command
+        // before it would still act for a period.
+        self.rig.stop(self.period_s);
+        Ok(())
     }
     fn ground_truth(&self) -> Option<&dyn GroundTruth> {
         Some(self)
