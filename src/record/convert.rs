@@ -6,7 +6,7 @@ use std::fmt;
 
 use schemars::schema_for;
 
-use super::error::RecordError;
+use super::error::{RecordError, Serialised};
 use super::types::topics::{self, SampleMsg, StateMsg, TickMsg, TruthMsg};
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord, TickRecord};
 
@@ -72,7 +72,7 @@ impl Topic {
             Topic::Events => schema_for!(EventRecord),
             Topic::Stats => schema_for!(StatsRecord),
         };
-        serde_json::to_vec(&schema).map_err(|e| RecordError::Mcap(format!("schema of {}: {e}", self.name())))
+        serde_json::to_vec(&schema).map_err(|cause| RecordError::Serialise { what: Serialised::Schema(self), cause })
     }
 
     /// The CSV file a per-topic export writes: the topic with `/` replaced by `_`.

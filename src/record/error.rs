@@ -1,8 +1,16 @@
-//! The one error type of the recording module: every failure names the file it concerns.
+//! The errors of the recording module. [`RecordError`] is the one that leaves it: every
+//! failure names the file it concerns. The others say what went wrong with one message,
+//! one summary or one row, and are kept, typed, inside it.
+//!
+//! A typed error whose text is part of its parent's message is held in a `cause` field,
+//! not as the `source`: the CLI prints the chain with `{:#}`, which would repeat it.
 
+use std::fmt;
 use std::path::PathBuf;
 
 use thiserror::Error;
+
+use super::convert::Topic;
 
 #[derive(Debug, Error)]
 pub enum RecordError {
@@ -19,7 +27,11 @@ pub enum RecordError {
 
     /// The mcap crate refused to write or parse a record.
     #[error("mcap: {0}")]
-    Mcap(String),
+    Mcap(mcap::McapError),
+
+    /// Something written into the file (a message, a schema, a digest) is not JSON.
+    #[error("mcap: {what}: {cause}")]
+    Serialise { what: Serialised, cause: serde_json::Error },
 
     /// The writer thread panicked or could not be started; the recording may lack its
     /// last second and its summary.
@@ -31,8 +43,8 @@ pub enum RecordError {
     NotMcap { path: PathBuf },
 
     /// A message that does not parse as its topic's JSON.
-    #[error("{path}: a {topic} message at log time {log_time_ns} ns does not decode: {reason}")]
-    Decode { path: PathBuf, topic: String, log_time_ns: u64, reason: String },
+    #[error("{path}: a {topic} message at log time {log_time_ns} ns does not decode: {cause}")]
+    Decode { path: PathBuf, topic: &'static str, log_time_ns: u64, cause: MessageError },
 
     /// A topic name that is not one of `types::topics`.
     #[error(
@@ -43,6 +55,10 @@ pub enum RecordError {
     /// A CSV export asked for something the recording cannot give.
     #[error("export to {path}: {reason}")]
     Export { path: PathBuf, reason: String },
+
+    /// A message that does not flatten into CSV cells.
+    #[error("export to {path}: {cause}")]
+    Flatten { path: PathBuf, cause: FlattenError },
 }
 
 impl RecordError {
@@ -51,6 +67,73 @@ impl RecordError {
     }
 
     pub(crate) fn mcap(e: mcap::McapError) -> Self {
-        RecordError::Mcap(e.to_string())
+        RecordError::Mcap(e)
+    }
+}
+
+/// What [`RecordError::Serialise`] failed to serialise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Serialised {
+    Message(Topic),
+    Schema(Topic),
+    Digest,
+}
+
+impl fmt::Display for Serialised {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Serialised::Message(t) => write!(f, "{t} message does not serialise"),
+            Serialised::Schema(t) => write!(f, "schema of {t}"),
+            Serialised::Digest => f.write_str("the tick digest does not serialise"),
+        }
+    }
+}
+
+/// These bytes are not this topic's message.
+#[derive(Debug, Error)]
+pub enum MessageError {
+    /// Not the topic's JSON.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// A message record too short to hold its channel, sequence and times.
+    #[error("a message record shorter than its header")]
+    ShortRecord,
+}
+
+/// The summary section of a file does not check out.
+#[derive(Debug, Error)]
+pub enum SummaryError {
+    /// mcap's reader refused it: a bad CRC, a record cut short or unparseable.
+    #[error(transparent)]
+    Mcap(#[from] mcap::McapError),
+    #[error("no footer")]
+    NoFooter,
+}
+
+/// A value that does not flatten into CSV cells ("`x_m`: cannot flatten a map into CSV").
+#[derive(Debug, Error)]
+#[error("{0}")]
+pub struct FlattenError(pub(crate) String);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_keep_their_text_and_the_chain_does_not_repeat_it() {
+        let json = serde_json::from_slice::<u64>(b"x").unwrap_err();
+        let text = json.to_string();
+        let e = RecordError::Decode {
+            path: "r.mcap".into(),
+            topic: "/control/tick",
+            log_time_ns: 7,
+            cause: MessageError::from(json),
+        };
+        let want = format!("r.mcap: a /control/tick message at log time 7 ns does not decode: {text}");
+        assert_eq!(e.to_string(), want);
+        assert_eq!(format!("{:#}", anyhow::Error::from(e)), want);
+        assert_eq!(SummaryError::NoFooter.to_string(), "no footer");
+        assert_eq!(Serialised::Message(Topic::Tick).to_string(), "/control/tick message does not serialise");
+        assert_eq!(Serialised::Schema(Topic::Events).to_string(), "schema of /events");
     }
 }

@@ -17,7 +17,7 @@ use serde::Serialize;
 use serde::ser::{self, Impossible};
 
 use super::convert::Topic;
-use super::error::RecordError;
+use super::error::{FlattenError, MessageError, RecordError};
 use super::reader::{Index, TopicFilter};
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
@@ -90,10 +90,8 @@ enum Msg {
     Stats(StatsRecord),
 }
 
-fn decode_msg(topic: Topic, json: &[u8]) -> Result<Msg, String> {
-    fn j<T: serde::de::DeserializeOwned>(json: &[u8]) -> Result<T, String> {
-        serde_json::from_slice(json).map_err(|e| e.to_string())
-    }
+fn decode_msg(topic: Topic, json: &[u8]) -> Result<Msg, MessageError> {
+    use serde_json::from_slice as j;
     Ok(match topic {
         Topic::Sample => Msg::Sample(j(json)?),
         Topic::State => Msg::State(j(json)?),
@@ -106,7 +104,7 @@ fn decode_msg(topic: Topic, json: &[u8]) -> Result<Msg, String> {
 }
 
 impl Msg {
-    fn flatten(&self, prefix: &str, out: &mut Vec<(String, String)>) -> Result<(), String> {
+    fn flatten(&self, prefix: &str, out: &mut Vec<(String, String)>) -> Result<(), FlattenError> {
         match self {
             Msg::Sample(m) => flatten_into(m, prefix, out),
             Msg::State(m) => flatten_into(m, prefix, out),
@@ -241,7 +239,7 @@ fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<E
                 if let Some(out) = outs[topic.index()].as_mut() {
                     fields.clear();
                     msg.flatten("", &mut fields)
-                        .map_err(|reason| RecordError::Export { path: out.path.clone(), reason })?;
+                        .map_err(|cause| RecordError::Flatten { path: out.path.clone(), cause })?;
                     out.row(&fields)?;
                 }
             }
@@ -326,7 +324,7 @@ fn export_merged(
     let mut fields: Vec<(String, String)> = Vec::new();
     let mut part_fields: Vec<(String, String)> = Vec::new();
     let mut emit = |t: TickMsg, s: Option<StateMsg>, u: Option<TruthMsg>| -> Result<(), RecordError> {
-        let bad = |reason: String| RecordError::Export { path: out.to_path_buf(), reason };
+        let bad = |cause| RecordError::Flatten { path: out.to_path_buf(), cause };
         fields.clear();
         flatten_into(&t, "", &mut fields).map_err(bad)?;
         for (on, part, cols, prefix) in [
@@ -389,7 +387,7 @@ fn first_columns(index: &Index<'_>, topic: Topic, prefix: &str) -> Result<Option
     })?;
     let Some((_, msg)) = parts.into_iter().flat_map(|p| p.msgs).next() else { return Ok(None) };
     let mut fields = Vec::new();
-    msg.flatten(prefix, &mut fields).map_err(|reason| RecordError::Export { path: index_path(index), reason })?;
+    msg.flatten(prefix, &mut fields).map_err(|cause| RecordError::Flatten { path: index_path(index), cause })?;
     Ok(Some(
         fields
             .into_iter()
@@ -404,22 +402,17 @@ fn index_path(index: &Index<'_>) -> PathBuf {
 }
 
 /// Flattens a struct of scalars, options, unit enums and arrays into (column, cell) pairs.
-pub(crate) fn flatten_into<T: Serialize>(v: &T, prefix: &str, out: &mut Vec<(String, String)>) -> Result<(), String> {
-    v.serialize(Leaf { name: prefix.to_string(), out, top: true }).map_err(|e| e.0)
+pub(crate) fn flatten_into<T: Serialize>(
+    v: &T,
+    prefix: &str,
+    out: &mut Vec<(String, String)>,
+) -> Result<(), FlattenError> {
+    v.serialize(Leaf { name: prefix.to_string(), out, top: true })
 }
 
-#[derive(Debug)]
-pub(crate) struct FlatError(String);
-
-impl fmt::Display for FlatError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-impl std::error::Error for FlatError {}
-impl ser::Error for FlatError {
+impl ser::Error for FlattenError {
     fn custom<T: fmt::Display>(msg: T) -> Self {
-        FlatError(msg.to_string())
+        FlattenError(msg.to_string())
     }
 }
 
@@ -432,7 +425,7 @@ struct Leaf<'a> {
 }
 
 impl Leaf<'_> {
-    fn put(self, v: String) -> Result<(), FlatError> {
+    fn put(self, v: String) -> Result<(), FlattenError> {
         self.out.push((self.name, v));
         Ok(())
     }
@@ -451,78 +444,78 @@ fn float(v: f64) -> String {
 
 macro_rules! unsupported {
     ($($f:ident($($t:ty),*)),* $(,)?) => {$(
-        fn $f(self, $(_: $t),*) -> Result<(), FlatError> {
-            Err(FlatError(format!("{}: cannot flatten a {} into CSV", self.name, stringify!($f))))
+        fn $f(self, $(_: $t),*) -> Result<(), FlattenError> {
+            Err(FlattenError(format!("{}: cannot flatten a {} into CSV", self.name, stringify!($f))))
         }
     )*};
 }
 
 impl<'a> ser::Serializer for Leaf<'a> {
     type Ok = ();
-    type Error = FlatError;
+    type Error = FlattenError;
     type SerializeSeq = Seq<'a>;
     type SerializeTuple = Seq<'a>;
-    type SerializeTupleStruct = Impossible<(), FlatError>;
-    type SerializeTupleVariant = Impossible<(), FlatError>;
-    type SerializeMap = Impossible<(), FlatError>;
+    type SerializeTupleStruct = Impossible<(), FlattenError>;
+    type SerializeTupleVariant = Impossible<(), FlattenError>;
+    type SerializeMap = Impossible<(), FlattenError>;
     type SerializeStruct = Struct<'a>;
-    type SerializeStructVariant = Impossible<(), FlatError>;
+    type SerializeStructVariant = Impossible<(), FlattenError>;
 
-    fn serialize_bool(self, v: bool) -> Result<(), FlatError> {
+    fn serialize_bool(self, v: bool) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_i8(self, v: i8) -> Result<(), FlatError> {
+    fn serialize_i8(self, v: i8) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_i16(self, v: i16) -> Result<(), FlatError> {
+    fn serialize_i16(self, v: i16) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_i32(self, v: i32) -> Result<(), FlatError> {
+    fn serialize_i32(self, v: i32) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_i64(self, v: i64) -> Result<(), FlatError> {
+    fn serialize_i64(self, v: i64) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_u8(self, v: u8) -> Result<(), FlatError> {
+    fn serialize_u8(self, v: u8) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_u16(self, v: u16) -> Result<(), FlatError> {
+    fn serialize_u16(self, v: u16) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_u32(self, v: u32) -> Result<(), FlatError> {
+    fn serialize_u32(self, v: u32) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_u64(self, v: u64) -> Result<(), FlatError> {
+    fn serialize_u64(self, v: u64) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_f32(self, v: f32) -> Result<(), FlatError> {
+    fn serialize_f32(self, v: f32) -> Result<(), FlattenError> {
         self.put(float(f64::from(v)))
     }
-    fn serialize_f64(self, v: f64) -> Result<(), FlatError> {
+    fn serialize_f64(self, v: f64) -> Result<(), FlattenError> {
         self.put(float(v))
     }
-    fn serialize_char(self, v: char) -> Result<(), FlatError> {
+    fn serialize_char(self, v: char) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_str(self, v: &str) -> Result<(), FlatError> {
+    fn serialize_str(self, v: &str) -> Result<(), FlattenError> {
         self.put(v.to_string())
     }
-    fn serialize_none(self) -> Result<(), FlatError> {
+    fn serialize_none(self) -> Result<(), FlattenError> {
         self.put(String::new())
     }
-    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<(), FlatError> {
+    fn serialize_some<T: ?Sized + Serialize>(self, v: &T) -> Result<(), FlattenError> {
         v.serialize(self)
     }
-    fn serialize_unit(self) -> Result<(), FlatError> {
+    fn serialize_unit(self) -> Result<(), FlattenError> {
         self.put(String::new())
     }
-    fn serialize_unit_struct(self, _: &'static str) -> Result<(), FlatError> {
+    fn serialize_unit_struct(self, _: &'static str) -> Result<(), FlattenError> {
         self.put(String::new())
     }
-    fn serialize_unit_variant(self, _: &'static str, _: u32, variant: &'static str) -> Result<(), FlatError> {
+    fn serialize_unit_variant(self, _: &'static str, _: u32, variant: &'static str) -> Result<(), FlattenError> {
         self.put(variant.to_string())
     }
-    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<(), FlatError> {
+    fn serialize_newtype_struct<T: ?Sized + Serialize>(self, _: &'static str, v: &T) -> Result<(), FlattenError> {
         v.serialize(self)
     }
     fn serialize_newtype_variant<T: ?Sized + Serialize>(
@@ -531,20 +524,20 @@ impl<'a> ser::Serializer for Leaf<'a> {
         _: u32,
         _: &'static str,
         _: &T,
-    ) -> Result<(), FlatError> {
-        Err(FlatError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
+    ) -> Result<(), FlattenError> {
+        Err(FlattenError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
     }
-    fn serialize_seq(self, _: Option<usize>) -> Result<Seq<'a>, FlatError> {
+    fn serialize_seq(self, _: Option<usize>) -> Result<Seq<'a>, FlattenError> {
         Ok(Seq { name: self.name, out: self.out, i: 0 })
     }
-    fn serialize_tuple(self, _: usize) -> Result<Seq<'a>, FlatError> {
+    fn serialize_tuple(self, _: usize) -> Result<Seq<'a>, FlattenError> {
         Ok(Seq { name: self.name, out: self.out, i: 0 })
     }
-    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Struct<'a>, FlatError> {
+    fn serialize_struct(self, _: &'static str, _: usize) -> Result<Struct<'a>, FlattenError> {
         Ok(Struct { leaf: self })
     }
-    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, FlatError> {
-        Err(FlatError(format!("{}: cannot flatten a tuple struct into CSV", self.name)))
+    fn serialize_tuple_struct(self, _: &'static str, _: usize) -> Result<Self::SerializeTupleStruct, FlattenError> {
+        Err(FlattenError(format!("{}: cannot flatten a tuple struct into CSV", self.name)))
     }
     fn serialize_tuple_variant(
         self,
@@ -552,11 +545,11 @@ impl<'a> ser::Serializer for Leaf<'a> {
         _: u32,
         _: &'static str,
         _: usize,
-    ) -> Result<Self::SerializeTupleVariant, FlatError> {
-        Err(FlatError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
+    ) -> Result<Self::SerializeTupleVariant, FlattenError> {
+        Err(FlattenError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
     }
-    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, FlatError> {
-        Err(FlatError(format!("{}: cannot flatten a map into CSV", self.name)))
+    fn serialize_map(self, _: Option<usize>) -> Result<Self::SerializeMap, FlattenError> {
+        Err(FlattenError(format!("{}: cannot flatten a map into CSV", self.name)))
     }
     fn serialize_struct_variant(
         self,
@@ -564,8 +557,8 @@ impl<'a> ser::Serializer for Leaf<'a> {
         _: u32,
         _: &'static str,
         _: usize,
-    ) -> Result<Self::SerializeStructVariant, FlatError> {
-        Err(FlatError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
+    ) -> Result<Self::SerializeStructVariant, FlattenError> {
+        Err(FlattenError(format!("{}: cannot flatten an enum with data into CSV", self.name)))
     }
     unsupported!(serialize_bytes(&[u8]));
 }
@@ -577,7 +570,7 @@ struct Seq<'a> {
 }
 
 impl Seq<'_> {
-    fn element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlatError> {
+    fn element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlattenError> {
         let name = format!("{}_{}", self.name, self.i);
         self.i += 1;
         v.serialize(Leaf { name, out: self.out, top: false })
@@ -586,22 +579,22 @@ impl Seq<'_> {
 
 impl ser::SerializeSeq for Seq<'_> {
     type Ok = ();
-    type Error = FlatError;
-    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlatError> {
+    type Error = FlattenError;
+    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlattenError> {
         self.element(v)
     }
-    fn end(self) -> Result<(), FlatError> {
+    fn end(self) -> Result<(), FlattenError> {
         Ok(())
     }
 }
 
 impl ser::SerializeTuple for Seq<'_> {
     type Ok = ();
-    type Error = FlatError;
-    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlatError> {
+    type Error = FlattenError;
+    fn serialize_element<T: ?Sized + Serialize>(&mut self, v: &T) -> Result<(), FlattenError> {
         self.element(v)
     }
-    fn end(self) -> Result<(), FlatError> {
+    fn end(self) -> Result<(), FlattenError> {
         Ok(())
     }
 }
@@ -612,11 +605,11 @@ struct Struct<'a> {
 
 impl ser::SerializeStruct for Struct<'_> {
     type Ok = ();
-    type Error = FlatError;
-    fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, v: &T) -> Result<(), FlatError> {
+    type Error = FlattenError;
+    fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, v: &T) -> Result<(), FlattenError> {
         v.serialize(self.leaf.child(key))
     }
-    fn end(self) -> Result<(), FlatError> {
+    fn end(self) -> Result<(), FlattenError> {
         Ok(())
     }
 }

@@ -14,7 +14,7 @@ use serde::Serialize;
 
 use super::convert::Topic;
 use super::digest::{Accumulator, TickDigest, TickFacts};
-use super::error::RecordError;
+use super::error::{MessageError, RecordError};
 use super::mmap::FileBytes;
 use super::reader::{Index, Recovery, TopicFilter};
 use super::types::SessionInfo;
@@ -162,7 +162,7 @@ fn parse_controller(raw: &[u8]) -> Option<ControllerKind> {
     ControllerKind::ALL.into_iter().find(|k| k.name() == s)
 }
 
-fn tick_lite(json: &[u8], log_time_ns: u64) -> Result<TickLite, String> {
+fn tick_lite(json: &[u8], log_time_ns: u64) -> Result<TickLite, MessageError> {
     let fast = || {
         Some(TickLite {
             tick: parse_u64(raw_field(json, b"tick")?)?,
@@ -176,14 +176,14 @@ fn tick_lite(json: &[u8], log_time_ns: u64) -> Result<TickLite, String> {
         Some(t) => Ok(t),
         // Not laid out as our writer lays it out: decode it properly.
         None => {
-            let m: TickMsg = serde_json::from_slice(json).map_err(|e| e.to_string())?;
+            let m: TickMsg = serde_json::from_slice(json)?;
             Ok(TickLite { tick: m.tick, t_s: m.t_s, log_time_ns, x_max_m: m.x_max_m, controller: m.controller })
         }
     }
 }
 
 /// (tick, x_m[0]) of a truth or state message (`None` for an empty `x_m`).
-fn x1_lite(json: &[u8], topic: Topic) -> Result<Option<(u64, f64)>, String> {
+fn x1_lite(json: &[u8], topic: Topic) -> Result<Option<(u64, f64)>, MessageError> {
     let fast = || {
         let x = raw_field(json, b"x_m")?.strip_prefix(b"[")?;
         let tick = parse_u64(raw_field(json, b"tick")?)?;
@@ -193,10 +193,10 @@ fn x1_lite(json: &[u8], topic: Topic) -> Result<Option<(u64, f64)>, String> {
         Some(v) => Ok(v),
         None => {
             let (tick, x) = if topic == Topic::Truth {
-                let m: TruthMsg = serde_json::from_slice(json).map_err(|e| e.to_string())?;
+                let m: TruthMsg = serde_json::from_slice(json)?;
                 (m.tick, m.x_m)
             } else {
-                let m: StateMsg = serde_json::from_slice(json).map_err(|e| e.to_string())?;
+                let m: StateMsg = serde_json::from_slice(json)?;
                 (m.tick, m.x_m)
             };
             Ok(x.first().map(|&x1| (tick, x1)))
@@ -253,8 +253,8 @@ pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordEr
             Topic::Tick => acc.ticks.push(tick_lite(json, log_time)?),
             Topic::Truth => acc.truth.extend(x1_lite(json, topic)?),
             Topic::State => acc.state.extend(x1_lite(json, topic)?),
-            Topic::Params => acc.params.push(serde_json::from_slice(json).map_err(|e| e.to_string())?),
-            Topic::Events => acc.events.push(serde_json::from_slice(json).map_err(|e| e.to_string())?),
+            Topic::Params => acc.params.push(serde_json::from_slice(json)?),
+            Topic::Events => acc.events.push(serde_json::from_slice(json)?),
             Topic::Sample | Topic::Stats => {}
         }
         Ok(())

@@ -24,7 +24,7 @@ use serde::de::DeserializeOwned;
 
 use super::convert::Topic;
 use super::digest::{DIGEST_METADATA, TickDigest};
-use super::error::RecordError;
+use super::error::{MessageError, RecordError, SummaryError};
 use super::mmap::FileBytes;
 use super::types::SessionInfo;
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
@@ -160,12 +160,12 @@ struct Decoded {
     stats: Vec<StatsRecord>,
 }
 
-fn json<T: DeserializeOwned>(data: &[u8]) -> Result<T, String> {
-    serde_json::from_slice(data).map_err(|e| e.to_string())
+fn json<T: DeserializeOwned>(data: &[u8]) -> Result<T, MessageError> {
+    Ok(serde_json::from_slice(data)?)
 }
 
 impl Decoded {
-    fn push(&mut self, topic: Topic, _log_time: u64, data: &[u8]) -> Result<(), String> {
+    fn push(&mut self, topic: Topic, _log_time: u64, data: &[u8]) -> Result<(), MessageError> {
         match topic {
             Topic::Sample => self.samples.push(json(data)?),
             Topic::State => self.states.push(json(data)?),
@@ -304,7 +304,7 @@ fn for_each_inner_record(
     );
     let mut rest = record;
     while let Some(event) = reader.next_event() {
-        match event.map_err(|e| ChunkFailure::Damaged(e.to_string()))? {
+        match event.map_err(ChunkFailure::Damaged)? {
             LinearReadEvent::ReadRequest(n) => {
                 let k = n.min(rest.len());
                 reader.insert(k).copy_from_slice(&rest[..k]);
@@ -322,14 +322,23 @@ fn for_each_inner_record(
 struct VisitError {
     topic: &'static str,
     log_time_ns: u64,
-    reason: String,
+    cause: MessageError,
 }
 
 enum ChunkFailure {
     /// CRC, decompression or framing: the chunk is skipped.
-    Damaged(String),
+    Damaged(mcap::McapError),
     /// The visitor refused a message: a real error.
     Visitor(VisitError),
+}
+
+/// The recovery note for a chunk skipped because of `failure`.
+fn skipped_note(start: usize, failure: &ChunkFailure) -> String {
+    let why: &dyn std::fmt::Display = match failure {
+        ChunkFailure::Damaged(e) => e,
+        ChunkFailure::Visitor(v) => &v.cause,
+    };
+    format!("skipped a damaged chunk at byte {start}: {why}")
 }
 
 /// Channel, log time and JSON of a message record body.
@@ -511,8 +520,8 @@ impl<'a> Index<'a> {
                     u.spans = spans;
                     u.indexed = true;
                 }
-                Err(ChunkFailure::Damaged(e) | ChunkFailure::Visitor(VisitError { reason: e, .. })) => {
-                    self.notes.push(format!("skipped a damaged chunk at byte {start}: {e}"));
+                Err(failure) => {
+                    self.notes.push(skipped_note(start, &failure));
                     self.units[i].spans.clear();
                 }
             }
@@ -594,7 +603,7 @@ impl<'a> Index<'a> {
     pub(crate) fn decode<A, F>(&self, filter: &TopicFilter, visit: F) -> Result<(Vec<A>, Vec<String>), RecordError>
     where
         A: Default + Send,
-        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), String> + Sync,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
     {
         self.decode_units(&self.units_with(filter), filter, visit)
     }
@@ -627,24 +636,20 @@ impl<'a> Index<'a> {
     ) -> Result<(Vec<A>, Vec<String>), RecordError>
     where
         A: Default + Send,
-        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), String> + Sync,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
     {
-        let results: Vec<Result<A, ChunkFailure>> = units
+        let results: Vec<Result<A, (usize, ChunkFailure)>> = units
             .par_iter()
             .filter_map(|&i| self.units.get(i))
             .map(|u| {
                 let mut acc = A::default();
                 let mut on_message = |body: &[u8]| -> Result<(), VisitError> {
                     let Some((channel, t, data)) = split_message(body) else {
-                        return Err(VisitError {
-                            topic: "?",
-                            log_time_ns: 0,
-                            reason: "a message record shorter than its header".into(),
-                        });
+                        return Err(VisitError { topic: "?", log_time_ns: 0, cause: MessageError::ShortRecord });
                     };
                     match self.topic_of(channel) {
                         Some(topic) if filter.contains(topic) => visit(&mut acc, topic, t, data)
-                            .map_err(|reason| VisitError { topic: topic.name(), log_time_ns: t, reason }),
+                            .map_err(|cause| VisitError { topic: topic.name(), log_time_ns: t, cause }),
                         _ => Ok(()),
                     }
                 };
@@ -656,13 +661,7 @@ impl<'a> Index<'a> {
                         on_message(&self.bytes[u.start + RECORD_HEAD..u.end]).map_err(ChunkFailure::Visitor)
                     }
                 };
-                match r {
-                    Ok(()) => Ok(acc),
-                    Err(ChunkFailure::Damaged(e)) => {
-                        Err(ChunkFailure::Damaged(format!("skipped a damaged chunk at byte {}: {e}", u.start)))
-                    }
-                    Err(v) => Err(v),
-                }
+                r.map(|()| acc).map_err(|failure| (u.start, failure))
             })
             .collect();
         let mut out = Vec::with_capacity(results.len());
@@ -670,13 +669,13 @@ impl<'a> Index<'a> {
         for r in results {
             match r {
                 Ok(acc) => out.push(acc),
-                Err(ChunkFailure::Damaged(note)) => notes.push(note),
-                Err(ChunkFailure::Visitor(v)) => {
+                Err((start, failure @ ChunkFailure::Damaged(_))) => notes.push(skipped_note(start, &failure)),
+                Err((_, ChunkFailure::Visitor(v))) => {
                     return Err(RecordError::Decode {
                         path: self.path.clone(),
-                        topic: v.topic.into(),
+                        topic: v.topic,
                         log_time_ns: v.log_time_ns,
-                        reason: v.reason,
+                        cause: v.cause,
                     });
                 }
             }
@@ -687,7 +686,7 @@ impl<'a> Index<'a> {
 
 /// Runs mcap's linear reader over the summary section (from the data-end record to the end
 /// of the file) with the summary CRC check on.
-fn check_summary(from_data_end: &[u8]) -> Result<(), String> {
+fn check_summary(from_data_end: &[u8]) -> Result<(), SummaryError> {
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
@@ -698,7 +697,7 @@ fn check_summary(from_data_end: &[u8]) -> Result<(), String> {
     let mut rest = from_data_end;
     let mut saw_footer = false;
     while let Some(event) = reader.next_event() {
-        match event.map_err(|e| e.to_string())? {
+        match event? {
             LinearReadEvent::ReadRequest(n) => {
                 let k = n.min(rest.len());
                 reader.insert(k).copy_from_slice(&rest[..k]);
@@ -709,10 +708,10 @@ fn check_summary(from_data_end: &[u8]) -> Result<(), String> {
                 if opcode == op::FOOTER {
                     saw_footer = true;
                 } else if opcode != op::DATA_END {
-                    mcap::parse_record(opcode, data).map_err(|e| e.to_string())?;
+                    mcap::parse_record(opcode, data)?;
                 }
             }
         }
     }
-    if saw_footer { Ok(()) } else { Err("no footer".into()) }
+    if saw_footer { Ok(()) } else { Err(SummaryError::NoFooter) }
 }

@@ -33,7 +33,7 @@ use serde::Serialize;
 
 use super::convert::{Topic, log_time_ns, tick_messages};
 use super::digest::{Accumulator, DIGEST_METADATA, TickFacts};
-use super::error::RecordError;
+use super::error::{RecordError, Serialised};
 use super::types::SessionInfo;
 use crate::vocab::{EventKind, EventRecord, RecordMsg};
 
@@ -332,7 +332,7 @@ impl Sink {
         let g = group_of(topic);
         let batch = &mut self.batches[g];
         serde_json::to_writer(&mut batch.data, msg)
-            .map_err(|e| RecordError::Mcap(format!("{topic} message does not serialise: {e}")))?;
+            .map_err(|cause| RecordError::Serialise { what: Serialised::Message(topic), cause })?;
         batch.msgs.push((topic, log_time_ns(self.start_unix_ns, t_s), batch.data.len()));
         if batch.data.len() >= self.chunk_target_bytes {
             self.write_group(g)?;
@@ -420,7 +420,7 @@ impl Sink {
         if self.digest.digest().ticks > 0 {
             let d = self.digest.take();
             let metadata =
-                d.to_metadata().map_err(|e| RecordError::Mcap(format!("the tick digest does not serialise: {e}")))?;
+                d.to_metadata().map_err(|cause| RecordError::Serialise { what: Serialised::Digest, cause })?;
             self.mcap
                 .write_metadata(&Metadata { name: DIGEST_METADATA.into(), metadata })
                 .map_err(RecordError::mcap)?;
