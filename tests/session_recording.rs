@@ -112,3 +112,36 @@ fn sigkill_mid_recording_loses_at_most_about_a_second() {
     assert!(duration >= ran_s - 1.6, "recovered {duration:.2} s of a {ran_s:.2} s run: {info}");
     assert!(Path::new(&rec).exists());
 }
+
+#[test]
+fn review_draws_the_input_bounds_the_recording_ran_with() {
+    // A profile whose bounds differ from the embedded one (±50 N), and a live edit of u_min:
+    // review must show what was in force at each tick, read from the recording alone.
+    use cartlab::config::Profile;
+    use cartlab::engine::{Intent, LoopMode, Param, Script};
+    use cartlab::rig::Rig;
+    use cartlab::session::{SessionConfig, run_headless};
+
+    let dir = scratch("review-bounds");
+    let rec = dir.join("bounds.mcap");
+    let mut profile = Profile::embedded_default().expect("profile");
+    profile.settings.u_max[0] = 30.0;
+    profile.settings.u_min[0] = -35.0;
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(1.0),
+        script: Script { steps: vec![(0.0, Intent::Arm), (0.5, Intent::Set(Param::UMin, -20.0))] },
+        record: Some(rec.clone()),
+        ..SessionConfig::new(Rig::sim_case(1).expect("case"), profile, 1000.0)
+    };
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (summary, _) = run_headless(&cfg, stop).expect("runs");
+    assert_eq!(summary.intents_applied, 2);
+
+    let app = cartlab::tui::review_app(&rec).expect("review");
+    let points: Vec<_> = app.series.iter().collect();
+    assert_eq!(points.len(), 1000);
+    assert!(points.iter().all(|p| p.u_max == 30.0), "u_max from the recording, not the embedded profile");
+    assert!(points.iter().filter(|p| p.t_s < 0.499).all(|p| p.u_min == -35.0), "u_min before the edit");
+    assert!(points.iter().filter(|p| p.t_s > 0.501).all(|p| p.u_min == -20.0), "u_min after the edit");
+}
