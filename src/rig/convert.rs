@@ -50,11 +50,26 @@ impl Conversions {
     /// Force [N] → DAC code: limited to ±`force_limit_n`, rounded to the nearest code and
     /// saturated to the DAC range. A non-finite force gives code 0 (no drive).
     pub fn force_to_dac(&self, force_n: f64) -> i32 {
+        self.force_to_dac_toward(force_n, 0)
+    }
+
+    /// [`Conversions::force_to_dac`], rounded towards `direction` (−1: the next lower code,
+    /// +1: the next higher, 0: the nearest). With a barrier row active the controller's
+    /// force sits exactly on the robust condition; rounding to the nearest code would miss
+    /// it by up to half an LSB, so the engine rounds towards the braking side (spec §5).
+    pub fn force_to_dac_toward(&self, force_n: f64, direction: i8) -> i32 {
         if !force_n.is_finite() {
             return 0;
         }
         let f = force_n.clamp(-self.force_limit_n, self.force_limit_n);
-        let code = (f / self.n_per_volt * self.dac_counts_per_volt()).round();
+        let exact = f / self.n_per_volt * self.dac_counts_per_volt();
+        // A code already on the grid (to round-off) stays where it is.
+        let near = exact.round();
+        let code = match direction {
+            d if d < 0 && exact < near - 1e-9 => near - 1.0,
+            d if d > 0 && exact > near + 1e-9 => near + 1.0,
+            _ => near,
+        };
         code.clamp(self.dac_min() as f64, self.dac_max() as f64) as i32
     }
 
@@ -78,6 +93,23 @@ mod tests {
             n_per_volt: 5.5,
             force_limit_n: 50.0,
         }
+    }
+
+    #[test]
+    fn rounding_toward_safety_never_overshoots_the_force() {
+        let c = ecp210();
+        let lsb = c.dac_to_force(1);
+        for k in 0..1000 {
+            let f = -40.0 + 0.0813 * k as f64;
+            let down = c.force_to_dac_toward(f, -1);
+            let up = c.force_to_dac_toward(f, 1);
+            assert!(c.dac_to_force(down) <= f + 1e-12 && f - c.dac_to_force(down) < lsb, "{f}: {down}");
+            assert!(c.dac_to_force(up) >= f - 1e-12 && c.dac_to_force(up) - f < lsb, "{f}: {up}");
+            assert!((c.force_to_dac_toward(f, 0) - c.force_to_dac(f)).abs() == 0);
+        }
+        // A force already on a code stays on it whichever way.
+        assert_eq!(c.force_to_dac_toward(c.dac_to_force(123), -1), 123);
+        assert_eq!(c.force_to_dac_toward(c.dac_to_force(123), 1), 123);
     }
 
     #[test]
