@@ -1,31 +1,47 @@
 //! The control path allocates nothing per tick: a counting global allocator around
-//! `QpController::step` for every controller × solver, after one warm-up step.
+//! `QpController::step` for every controller × solver, after one warm-up step; and neither
+//! does the simulated plant's `TruePlant::advance`.
 //!
 //! The one exception is inside clarabel 0.11 itself: its always-on internal timers reset the
 //! "solve" timer at every solve, which drops and rebuilds a nested `HashMap` of sub-timers —
 //! one small allocation per solve (two when a clipped problem is re-solved). Nothing in
 //! cartlab's code allocates; the exact solver's path allocates nothing at all.
+//!
+//! Allocations are counted on the measuring thread only, so the tests can run in parallel.
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
 use cartlab::config::Profile;
 use cartlab::control::{ControllerKind, SolverKind};
+use cartlab::plant::{Push, RandomPushes, Sine, TableShake, TruePlant};
+use cartlab::rig::Rig;
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn count() {
+    // `try_with`: the allocator also runs while thread-locals are torn down.
+    let _ = ALLOCATIONS.try_with(|a| a.set(a.get() + 1));
+}
+
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -42,12 +58,12 @@ fn control_step_does_not_allocate() {
         for solver in SolverKind::ALL {
             let mut ctl = base.with_kind(kind).with_solver(solver).controller().expect("builds");
             ctl.step(&states[0], 1e-3);
-            let before = ALLOCATIONS.load(Ordering::Relaxed);
+            let before = allocations();
             let mut fallbacks = 0;
             for x in &states {
                 fallbacks += usize::from(ctl.step(x, 1e-3).fallback);
             }
-            let count = ALLOCATIONS.load(Ordering::Relaxed) - before;
+            let count = allocations() - before;
             let allowed = match solver {
                 SolverKind::Exact => 0,
                 SolverKind::Clarabel => 2 * states.len(),
@@ -56,4 +72,33 @@ fn control_step_does_not_allocate() {
             assert!(fallbacks < states.len() / 2, "the sample must exercise the solver");
         }
     }
+}
+
+#[test]
+fn the_plant_advances_without_allocating() {
+    // Case 5 (two carts, a shaken table with high-passed noise) with scheduled and random
+    // pushes on top, driven into its end stop and back: every regime of the friction and
+    // the stops is visited.
+    let mut spec = Rig::sim_case(5).expect("case 5").sim.expect("simulated");
+    spec.disturbances.pushes.push(Push { cart: 1, start_s: 0.05, duration_s: 0.1, force_n: 4.0 });
+    spec.disturbances.random_pushes =
+        Some(RandomPushes { cart: 1, mean_interval_s: 0.05, max_force_n: 3.0, duration_s: 0.02, seed: 3 });
+    let table = spec.disturbances.table.get_or_insert(TableShake {
+        sines: vec![],
+        noise_rms_m_s2: 0.0,
+        noise_bandwidth_hz: 0.0,
+        noise_highpass_hz: 0.0,
+        seed: 0,
+    });
+    table.sines.push(Sine { amplitude_m_s2: 0.5, freq_hz: 1.0, phase_rad: 0.0 });
+    let mut plant = TruePlant::new(spec.plant, spec.disturbances).expect("plant");
+    plant.set_watch_level(0.01);
+    plant.advance(0.0, 1e-3);
+    let before = allocations();
+    for k in 0..2000 {
+        let force = if k < 1000 { 40.0 } else { -0.2 };
+        plant.advance(force, 1e-3);
+    }
+    assert_eq!(allocations() - before, 0);
+    assert!(plant.hold_watch().peak_x0_m.is_finite());
 }

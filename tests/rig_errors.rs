@@ -60,6 +60,7 @@ const CASES: &[Case] = &[
     // [sim] scalars.
     case("compute-delay-two.toml", "sim.compute_delay_ticks", "must be 0 or 1, got 2"),
     case("encoder-noise-negative.toml", "sim.encoder_noise_counts_rms", "≥ 0"),
+    case("end-stop-inside-limit.toml", "sim.plant.end_stop_m", "beyond the software travel limit"),
     // The plant's own validation.
     case("cart-mass-zero.toml", "sim.plant", "carts[0].mass_kg"),
     case("substep-1khz.toml", "sim.plant", "substep_hz"),
@@ -203,7 +204,8 @@ fn parse(text: &str) -> Result<Rig, cartlab::config::ConfigError> {
 #[test]
 fn optional_keys_take_the_documented_defaults() {
     // rigs/README.md: sign +1 per channel, watchdog_periods 3, compute_delay_ticks 0,
-    // encoder_noise_counts_rms 0, encoder_seed 0, no disturbances.
+    // encoder_noise_counts_rms 0, encoder_seed 0, no disturbances, end stops at ±5 cm, static
+    // friction 1.5 × coulomb_n.
     let mut text = CASE4.to_string();
     for line in [
         "sign = [1, 1]\n",
@@ -211,16 +213,22 @@ fn optional_keys_take_the_documented_defaults() {
         "compute_delay_ticks = 0\n",
         "encoder_noise_counts_rms = 0.0\n",
         "encoder_seed = 1\n",
+        "end_stop_m = 0.05           # hard stops at ±5 cm, beyond the 3 cm software limit\n",
     ] {
         assert_eq!(text.matches(line).count(), 1, "{line:?}");
         text = text.replacen(line, "", 1);
     }
+    let static_line = "static_n = 0.45             # breakaway friction, 1.5 × coulomb_n\n";
+    assert_eq!(text.matches(static_line).count(), 2, "one per cart");
+    text = text.replace(static_line, "");
     let r = parse(&text).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(r.conv.sign, [1.0; 3]);
     assert_eq!(r.watchdog_periods, 3);
     let sim = r.sim.expect("simulated");
     assert_eq!((sim.compute_delay_ticks, sim.encoder_noise_counts_rms, sim.encoder_seed), (0, 0.0, 0));
     assert_eq!(sim.disturbances, cartlab::plant::Disturbances::default());
+    assert_eq!(sim.plant.end_stop_m, cartlab::plant::DEFAULT_END_STOP_M);
+    assert!(sim.plant.carts.iter().all(|c| c.static_n.is_none() && c.static_friction_n() == 1.5 * c.coulomb_n));
 }
 
 #[test]

@@ -84,6 +84,7 @@ pub fn draw_rig(seed: u64, index: usize) -> Result<(Draw, Rig), ConfigError> {
         sines: vec![Sine { amplitude_m_s2: shake, freq_hz: hz, phase_rad: phase }],
         noise_rms_m_s2: 0.2,
         noise_bandwidth_hz: 20.0,
+        noise_highpass_hz: 0.0,
         seed: rng.next_u64(),
     });
     let push = 5.0 * rng.next_f64();

@@ -7,14 +7,26 @@ use std::f64::consts::TAU;
 use super::rng::Rng;
 use super::{RandomPushes, TableShake};
 
-/// Table acceleration `a_b(t) = Σ sines(t) + n(t)` with `n` an exactly discretised
-/// first-order low-passed white noise, held over each substep.
+/// Table acceleration `a_b(t) = Σ sines(t) + n(t) − ℓ(t)` with `n` an exactly discretised
+/// first-order low-passed white noise and `ℓ` its low-pass at the high-pass corner (0 without
+/// one), both held over each substep.
 #[derive(Debug, Clone)]
 pub(super) struct TableState {
     shake: TableShake,
     rng: Rng,
     /// The noise sample held over the current substep [m/s²].
     noise_m_s2: f64,
+    /// Its low-pass at `noise_highpass_hz`, subtracted from it [m/s²].
+    noise_lowpass_m_s2: f64,
+}
+
+/// Coefficients of one substep of the table noise (see [`TableState::noise_step_coefficients`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct NoiseStep {
+    /// `(a, σ√(1 − a²))` of the Ornstein–Uhlenbeck update.
+    pub(super) ou: (f64, f64),
+    /// `b = exp(−2π f_h h)` of the high-pass's low-pass (1: no high-pass).
+    pub(super) highpass_b: f64,
 }
 
 impl TableState {
@@ -23,29 +35,34 @@ impl TableState {
         // Start from the stationary law N(0, σ²) so the RMS is σ from t = 0, not only after
         // the filter has settled.
         let noise_m_s2 = if shake.noise_rms_m_s2 > 0.0 { shake.noise_rms_m_s2 * rng.standard_normal() } else { 0.0 };
-        Self { shake, rng, noise_m_s2 }
+        Self { shake, rng, noise_m_s2, noise_lowpass_m_s2: 0.0 }
     }
 
-    /// `Σ a·sin(2π f t + φ)` plus the held noise sample.
+    /// `Σ a·sin(2π f t + φ)` plus the held (high-passed) noise sample.
     pub(super) fn accel_m_s2(&self, t: f64) -> f64 {
         let sines: f64 =
             self.shake.sines.iter().map(|s| s.amplitude_m_s2 * (TAU * s.freq_hz * t + s.phase_rad).sin()).sum();
-        sines + self.noise_m_s2
+        sines + (self.noise_m_s2 - self.noise_lowpass_m_s2)
     }
 
-    /// Coefficients `(a, σ√(1 − a²))` of the exact one-substep update for a substep `h_s`.
-    pub(super) fn noise_step_coefficients(&self, h_s: f64) -> (f64, f64) {
+    /// Coefficients of the exact one-substep update for a substep `h_s`.
+    pub(super) fn noise_step_coefficients(&self, h_s: f64) -> NoiseStep {
         let x = TAU * self.shake.noise_bandwidth_hz * h_s;
         let a = (-x).exp();
         // 1 − a² = −expm1(−2x), accurate even when a is close to 1.
         let b = self.shake.noise_rms_m_s2 * (-(-2.0 * x).exp_m1()).sqrt();
-        (a, b)
+        NoiseStep { ou: (a, b), highpass_b: (-TAU * self.shake.noise_highpass_hz * h_s).exp() }
     }
 
     /// Moves the noise on by one substep with the coefficients of
     /// [`Self::noise_step_coefficients`].
-    pub(super) fn step_noise(&mut self, (a, b): (f64, f64)) {
+    pub(super) fn step_noise(&mut self, c: NoiseStep) {
         if self.shake.noise_rms_m_s2 > 0.0 {
+            if self.shake.noise_highpass_hz > 0.0 {
+                let b = c.highpass_b;
+                self.noise_lowpass_m_s2 = b * self.noise_lowpass_m_s2 + (1.0 - b) * self.noise_m_s2;
+            }
+            let (a, b) = c.ou;
             self.noise_m_s2 = a * self.noise_m_s2 + b * self.rng.standard_normal();
         }
     }
@@ -114,8 +131,13 @@ mod tests {
     fn noise_has_the_stated_rms_and_correlation() {
         let sigma = 0.7;
         let fc = 50.0;
-        let mut t =
-            TableState::new(TableShake { sines: vec![], noise_rms_m_s2: sigma, noise_bandwidth_hz: fc, seed: 3 });
+        let mut t = TableState::new(TableShake {
+            sines: vec![],
+            noise_rms_m_s2: sigma,
+            noise_bandwidth_hz: fc,
+            noise_highpass_hz: 0.0,
+            seed: 3,
+        });
         let h = 1e-4;
         let coeffs = t.noise_step_coefficients(h);
         // Samples every 1 ms for 200 s; the correlation time 1/(2π f_c) ≈ 3 ms gives ~6·10⁴
@@ -142,9 +164,15 @@ mod tests {
     #[test]
     fn noise_statistics_do_not_depend_on_the_substep() {
         // The exact discretisation composes: two half steps are one full step in law.
-        let t = TableState::new(TableShake { sines: vec![], noise_rms_m_s2: 1.0, noise_bandwidth_hz: 30.0, seed: 1 });
-        let (a1, b1) = t.noise_step_coefficients(2e-4);
-        let (a2, b2) = t.noise_step_coefficients(1e-4);
+        let t = TableState::new(TableShake {
+            sines: vec![],
+            noise_rms_m_s2: 1.0,
+            noise_bandwidth_hz: 30.0,
+            noise_highpass_hz: 0.0,
+            seed: 1,
+        });
+        let (a1, b1) = t.noise_step_coefficients(2e-4).ou;
+        let (a2, b2) = t.noise_step_coefficients(1e-4).ou;
         assert!((a2 * a2 - a1).abs() < 1e-15);
         assert!((a2 * a2 * b2 * b2 + b2 * b2 - b1 * b1).abs() < 1e-15);
         // Stationary variance b²/(1 − a²) = σ².
@@ -160,6 +188,7 @@ mod tests {
             ],
             noise_rms_m_s2: 0.0,
             noise_bandwidth_hz: 0.0,
+            noise_highpass_hz: 0.0,
             seed: 0,
         });
         let time = 0.0123;

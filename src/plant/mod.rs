@@ -7,8 +7,9 @@
 //!   ([`PlantError`]);
 //! - the disturbances of the six cases of control-spec §7: table shaking ([`TableShake`]),
 //!   scheduled pushes ([`Push`]) and seeded random pushes ([`RandomPushes`]);
-//! - the chain of 1–3 carts integrated by fixed-step RK4 under a zero-order-held motor force
-//!   ([`TruePlant`]);
+//! - the chain of 1–3 carts integrated by fixed-step RK4 under a zero-order-held motor force,
+//!   with stick–slip friction and hard end stops resolved between substeps, and the watch of
+//!   cart 0 over each hold (its peak and time above a level, [`HoldWatch`]) ([`TruePlant`]);
 //! - the actuator (DAC counts → volts → newtons, [`Actuator`]) and the encoder
 //!   (metres → counts, [`Encoder`]), through which alone the controller touches the plant;
 //! - a small seeded generator ([`rng::Rng`]) so that every run is bit-identical for a seed.
@@ -27,7 +28,7 @@ mod true_plant;
 
 pub use actuator::{Actuator, OneTickDelay};
 pub use encoder::{ECP210_COUNTS_PER_M, Encoder};
-pub use true_plant::TruePlant;
+pub use true_plant::{HoldWatch, TruePlant};
 
 /// The rig takes one to three carts in a chain (control-spec §7: cart 1 driven, cart 2
 /// coupled by a spring; a third can be chained the same way).
@@ -40,10 +41,21 @@ pub const MIN_SUBSTEP_HZ: f64 = 10_000.0;
 /// Default internal RK4 rate \[Hz\] (control-spec §8).
 pub const DEFAULT_SUBSTEP_HZ: f64 = 10_000.0;
 
-/// Default Coulomb smoothing velocity [m/s]: 1 mm/s, a quarter of the velocity resolution of
-/// one encoder count per 1 kHz tick (4.41 µm / 1 ms), so friction looks like a sign to the
-/// controller while staying smooth for RK4.
-pub const DEFAULT_COULOMB_SMOOTHING_M_PER_S: f64 = 1e-3;
+/// Default static (breakaway) friction as a multiple of the Coulomb level, `Fs = 1.5·Fc`
+/// when a cart's `static_n` is not given: a typical breakaway-to-sliding ratio for
+/// lubricated metal contacts, and our choice (spec §7 gives no static level). Identify on a
+/// real rig.
+pub const DEFAULT_STATIC_OVER_COULOMB: f64 = 1.5;
+
+/// Default travel of the hard end stops \[m\]: `|x_i| ≤ 5 cm` for every cart. The ECP 210
+/// travels "a few cm either side of centre" (spec §7); 5 cm is our choice, 2 cm beyond the
+/// shipped rigs' 3 cm software travel limit (`x_hard_m`), which it must exceed (the rig loader
+/// checks).
+pub const DEFAULT_END_STOP_M: f64 = 0.05;
+
+fn default_end_stop_m() -> f64 {
+    DEFAULT_END_STOP_M
+}
 
 /// One cart of the chain (control-spec §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -56,8 +68,13 @@ pub struct CartParams {
     pub load_kg: f64,
     /// Viscous damping c_i [N·s/m].
     pub damping_n_s_per_m: f64,
-    /// Coulomb friction level Fc_i \[N\].
+    /// Coulomb (sliding) friction level Fc_i \[N\].
     pub coulomb_n: f64,
+    /// Static (breakaway) friction level Fs_i ≥ Fc_i \[N\]: a cart at rest stays at rest
+    /// while the other forces on it stay within ±Fs_i. Default
+    /// [`DEFAULT_STATIC_OVER_COULOMB`]` · coulomb_n`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub static_n: Option<f64>,
     /// Spring from this cart to the base k_i [N/m] (0 if none).
     pub wall_spring_n_per_m: f64,
 }
@@ -66,6 +83,12 @@ impl CartParams {
     /// Total moving mass `m_i = mass_kg + load_kg` \[kg\].
     pub fn total_mass_kg(&self) -> f64 {
         self.mass_kg + self.load_kg
+    }
+
+    /// Static friction level Fs_i \[N\]: `static_n`, else [`DEFAULT_STATIC_OVER_COULOMB`]
+    /// times the Coulomb level.
+    pub fn static_friction_n(&self) -> f64 {
+        self.static_n.unwrap_or(DEFAULT_STATIC_OVER_COULOMB * self.coulomb_n)
     }
 }
 
@@ -77,14 +100,12 @@ pub struct PlantParams {
     pub carts: Vec<CartParams>,
     /// `carts.len() − 1` springs: entry `i` couples cart `i` and cart `i + 1` [N/m].
     pub coupling_n_per_m: Vec<f64>,
-    /// Coulomb friction is modelled as `Fc·tanh(v / v_s)` with this `v_s` [m/s] instead of
-    /// `Fc·sgn(v)` (control-spec §7): a discontinuous right-hand side would make each RK4
-    /// step that straddles `v = 0` chatter and lose its order, whereas `tanh` is smooth and,
-    /// for `|v| ≫ v_s`, indistinguishable from the sign. Its price is that there is no true
-    /// stiction: below the breakaway force a cart creeps like a damper of `Fc / v_s` N·s/m.
-    pub coulomb_smoothing_m_per_s: f64,
     /// Internal RK4 rate \[Hz\], at least [`MIN_SUBSTEP_HZ`].
     pub substep_hz: f64,
+    /// Travel of the hard end stops \[m\]: every cart stays within `±end_stop_m`, stopped
+    /// inelastically there (see [`TruePlant`]). Default [`DEFAULT_END_STOP_M`].
+    #[serde(default = "default_end_stop_m")]
+    pub end_stop_m: f64,
 }
 
 /// One sinusoidal component of the table acceleration: `a·sin(2π f t + φ)`.
@@ -105,14 +126,23 @@ pub struct Sine {
 /// `n_{k+1} = a n_k + σ √(1 − a²) w_k` with `a = exp(−2π f_c h)`, `w_k ~ N(0, 1)`, and starts
 /// from its stationary law, so its RMS is `noise_rms_m_s2` at every instant whatever the
 /// substep. The sample is held over each substep.
+///
+/// With `noise_highpass_hz = f_h > 0` the noise then goes through a first-order high-pass of
+/// corner `f_h` (the sample minus its low-pass, `ℓ_{k+1} = b ℓ_k + (1 − b) n_k`,
+/// `b = exp(−2π f_h h)`, exact for the held sample, `ℓ_0 = 0`), which takes out its DC
+/// content: a table shaken about a fixed place has none. Without it, the table's velocity
+/// random-walks and a free cart drifts away relative to the table by centimetres in seconds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TableShake {
     pub sines: Vec<Sine>,
-    /// Steady-state RMS σ of the noise [m/s²] (0 for none).
+    /// Steady-state RMS σ of the noise before the high-pass [m/s²] (0 for none).
     pub noise_rms_m_s2: f64,
     /// Corner frequency f_c of the noise's first-order low-pass \[Hz\].
     pub noise_bandwidth_hz: f64,
+    /// Corner frequency f_h of the noise's first-order high-pass \[Hz\] (0: none).
+    #[serde(default)]
+    pub noise_highpass_hz: f64,
     pub seed: u64,
 }
 
@@ -172,7 +202,7 @@ pub enum PlantError {
     NoSuchCart { field: String, cart: usize, carts: usize },
     #[error(
         "carts[{cart}]: dynamics of rate ≈ {rate_per_s:.0} s⁻¹ are too stiff for RK4 at \
-         substep_hz = {substep_hz}; raise substep_hz or coulomb_smoothing_m_per_s"
+         substep_hz = {substep_hz}; raise substep_hz"
     )]
     TooStiff { cart: usize, rate_per_s: f64, substep_hz: f64 },
     #[error("dac_bits: must be in 1..=32, got {0}")]
@@ -226,24 +256,32 @@ impl PlantParams {
             non_negative(c.load_kg, || format!("carts[{i}].load_kg"))?;
             non_negative(c.damping_n_s_per_m, || format!("carts[{i}].damping_n_s_per_m"))?;
             non_negative(c.coulomb_n, || format!("carts[{i}].coulomb_n"))?;
+            let fs = c.static_friction_n();
+            if !(fs.is_finite() && fs >= c.coulomb_n) {
+                return Err(PlantError::Value {
+                    field: format!("carts[{i}].static_n"),
+                    reason: "must be finite and ≥ coulomb_n (breakaway is not below sliding)",
+                    value: fs,
+                });
+            }
             non_negative(c.wall_spring_n_per_m, || format!("carts[{i}].wall_spring_n_per_m"))?;
         }
         for (i, &k) in self.coupling_n_per_m.iter().enumerate() {
             non_negative(k, || format!("coupling_n_per_m[{i}]"))?;
         }
-        positive(self.coulomb_smoothing_m_per_s, || "coulomb_smoothing_m_per_s".into())?;
+        positive(self.end_stop_m, || "end_stop_m".into())?;
         if !(self.substep_hz.is_finite() && self.substep_hz >= min_substep_hz) {
             return Err(PlantError::SubstepTooSlow(self.substep_hz));
         }
-        // Rough per-cart spectral radius: the linearised damping (viscous plus the slope
-        // Fc/v_s of the smoothed Coulomb term at v = 0) plus the natural frequency bound
-        // from Gershgorin on the stiffness matrix.
+        // Rough per-cart spectral radius: the viscous damping rate plus the natural frequency
+        // bound from Gershgorin on the stiffness matrix. Friction adds nothing: it is
+        // constant over each substep (see `TruePlant`).
         for (i, c) in self.carts.iter().enumerate() {
             let m = c.total_mass_kg();
             let left = if i > 0 { self.coupling_n_per_m[i - 1] } else { 0.0 };
             let right = self.coupling_n_per_m.get(i).copied().unwrap_or(0.0);
             let k = c.wall_spring_n_per_m + 2.0 * (left + right);
-            let rate_per_s = (c.damping_n_s_per_m + c.coulomb_n / self.coulomb_smoothing_m_per_s) / m + (k / m).sqrt();
+            let rate_per_s = c.damping_n_s_per_m / m + (k / m).sqrt();
             if rate_per_s > RK4_STABLE_RATE_TIMES_H * self.substep_hz {
                 return Err(PlantError::TooStiff { cart: i, rate_per_s, substep_hz: self.substep_hz });
             }
@@ -267,6 +305,7 @@ impl Disturbances {
             } else {
                 non_negative(t.noise_bandwidth_hz, || "table.noise_bandwidth_hz".into())?;
             }
+            non_negative(t.noise_highpass_hz, || "table.noise_highpass_hz".into())?;
         }
         for (i, p) in self.pushes.iter().enumerate() {
             cart_index(p.cart, carts, || format!("pushes[{i}].cart"))?;
@@ -289,15 +328,22 @@ mod tests {
     use super::*;
 
     fn cart() -> CartParams {
-        CartParams { mass_kg: 0.77, load_kg: 0.0, damping_n_s_per_m: 2.0, coulomb_n: 0.3, wall_spring_n_per_m: 0.0 }
+        CartParams {
+            mass_kg: 0.77,
+            load_kg: 0.0,
+            damping_n_s_per_m: 2.0,
+            coulomb_n: 0.3,
+            static_n: None,
+            wall_spring_n_per_m: 0.0,
+        }
     }
 
     fn params(n: usize) -> PlantParams {
         PlantParams {
             carts: vec![cart(); n],
             coupling_n_per_m: vec![400.0; n.saturating_sub(1)],
-            coulomb_smoothing_m_per_s: DEFAULT_COULOMB_SMOOTHING_M_PER_S,
             substep_hz: DEFAULT_SUBSTEP_HZ,
+            end_stop_m: DEFAULT_END_STOP_M,
         }
     }
 
@@ -340,13 +386,18 @@ mod tests {
         p.substep_hz = 9_999.0;
         assert_eq!(p.validate(), Err(PlantError::SubstepTooSlow(9_999.0)));
 
-        let mut p = params(1);
-        p.coulomb_smoothing_m_per_s = 0.0;
-        assert_eq!(field_of(p.validate().unwrap_err()), "coulomb_smoothing_m_per_s");
+        let mut p = params(2);
+        p.carts[1].static_n = Some(0.2);
+        assert_eq!(field_of(p.validate().unwrap_err()), "carts[1].static_n", "below coulomb_n");
+        assert_eq!(params(1).carts[0].static_friction_n(), 1.5 * 0.3, "the documented default");
 
-        // 0.3 N over 1 µm/s on 0.77 kg is a rate of 4·10⁵ s⁻¹: RK4 at 10 kHz would blow up.
         let mut p = params(1);
-        p.coulomb_smoothing_m_per_s = 1e-6;
+        p.end_stop_m = 0.0;
+        assert_eq!(field_of(p.validate().unwrap_err()), "end_stop_m");
+
+        // A 10⁹ N/m wall spring on 0.77 kg is a rate of 3.6·10⁴ s⁻¹: RK4 at 10 kHz would blow up.
+        let mut p = params(1);
+        p.carts[0].wall_spring_n_per_m = 1e9;
         assert!(matches!(p.validate(), Err(PlantError::TooStiff { cart: 0, .. })));
     }
 
@@ -360,7 +411,13 @@ mod tests {
         assert_eq!(d.validate(3), Ok(()));
 
         let d = Disturbances {
-            table: Some(TableShake { sines: vec![], noise_rms_m_s2: 0.5, noise_bandwidth_hz: 0.0, seed: 1 }),
+            table: Some(TableShake {
+                sines: vec![],
+                noise_rms_m_s2: 0.5,
+                noise_bandwidth_hz: 0.0,
+                noise_highpass_hz: 0.0,
+                seed: 1,
+            }),
             ..Default::default()
         };
         assert_eq!(field_of(d.validate(1).unwrap_err()), "table.noise_bandwidth_hz");

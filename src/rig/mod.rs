@@ -248,6 +248,15 @@ impl Rig {
                         format!("a simulated rig needs one encoder channel per cart ({carts}), got {channels}"),
                     ));
                 }
+                if s.plant.end_stop_m <= x_hard_m {
+                    return Err(err(
+                        "sim.plant.end_stop_m",
+                        format!(
+                            "the hard stops must lie beyond the software travel limit safety.x_hard_m = {x_hard_m}, got {}",
+                            s.plant.end_stop_m
+                        ),
+                    ));
+                }
                 if s.compute_delay_ticks > 1 {
                     return Err(err(
                         "sim.compute_delay_ticks",
