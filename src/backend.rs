@@ -62,6 +62,9 @@ pub trait Diagnostics {
 /// The true state of the plant, where the backend knows it (the simulator).
 pub trait GroundTruth {
     fn truth(&self) -> Truth;
+    /// The level [m] that [`Truth::above_s`] measures x1 against from the next command on
+    /// (the engine sets the x_max in force before each send). The default ignores it.
+    fn watch_level(&mut self, _level_m: f64) {}
 }
 
 /// Anything the engine can drive: the simulator, a serial bridge, a UDP DAQ bridge.
@@ -83,6 +86,10 @@ pub trait Backend: SampleSource + Actuator + Send {
     }
     /// The plant's true state, if this backend knows it.
     fn ground_truth(&self) -> Option<&dyn GroundTruth> {
+        None
+    }
+    /// [`Backend::ground_truth`], to set its watch level.
+    fn ground_truth_mut(&mut self) -> Option<&mut dyn GroundTruth> {
         None
     }
 }

@@ -259,3 +259,33 @@ fn a_panic_in_the_control_thread_sends_a_zero_command() {
     let (_, last) = log.last().expect("commands");
     assert!(!last.armed && last.dac == 0, "last command must be zero, got {last:?}");
 }
+
+#[test]
+fn the_summary_measures_x1_over_the_holds_not_at_the_ticks() {
+    // At the paper's 100 Hz, case 3's nominal controller rides over x_max between ticks: the
+    // summary's max x1 and violations come from the true peak over each hold.
+    let rig = Rig::sim_case(3).expect("case");
+    let nominal = &cartlab::experiment::fig7::profiles().expect("profiles")[0];
+    let opts = EngineOptions { rate_hz: 100.0, ..opts(4.0, "[[step]]\nat = 0.0\narm = true\n") };
+    let (mut engine, _h) = sim_engine(&rig, nominal, opts, Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 12);
+    engine.add_tap(Box::new(tap));
+    let summary = engine.run().expect("runs");
+    let ticks = ticks(&drain(&rx));
+    let truths: Vec<_> = ticks.iter().map(|t| t.truth.expect("sim truth")).collect();
+    let peak = truths.iter().map(|t| t.x1_peak_m).fold(f64::MIN, f64::max);
+    let at_ticks = truths.iter().map(|t| t.x_m[0]).fold(f64::MIN, f64::max);
+    assert_eq!(summary.max_x1_m, peak);
+    assert!(peak > at_ticks, "peak {peak} vs tick ends {at_ticks}");
+    let gain = truths.iter().map(|t| t.x1_peak_m - t.x_m[0]).fold(0.0, f64::max);
+    assert!(gain > 1e-4, "the largest rise within a hold above its end is only {gain} m");
+    let over = |x: f64| x > summary.x_max_m + 1.0 / 226_628.9;
+    assert_eq!(summary.violations, truths.iter().filter(|t| over(t.x1_peak_m)).count() as u64);
+    assert!(summary.violations > truths.iter().filter(|t| over(t.x_m[0])).count() as u64);
+    // The time above x_max over the holds is at most the holds' length and at least the
+    // ticks' count of it.
+    let above: f64 = truths.iter().map(|t| t.above_s).sum();
+    let ticks_above = truths.iter().filter(|t| t.x_m[0] > summary.x_max_m).count() as f64 * 0.01;
+    assert!(above > 0.0 && above <= 4.0, "{above}");
+    assert!((above - ticks_above).abs() < 0.5, "{above} s vs {ticks_above} s from the tick ends");
+}

@@ -162,6 +162,10 @@ fn tick(k: u64, base: &TickReport) -> TickRecord {
             carts: 2,
             x_m: [x1, x1 * 0.5, 0.0],
             v_m_s: [(kf * 0.0123).cos() * 0.0984, 1.0 / 3.0, 0.0],
+            // The hold's peak is its end point here, and a tick above x_max was above it for
+            // its whole millisecond: info's figures are the tick-end ones.
+            x1_peak_m: x1,
+            above_s: if x1 > X_MAX { 1e-3 } else { 0.0 },
         }),
         x_d_m: 0.005,
         x_max_m: X_MAX,
@@ -404,6 +408,37 @@ fn assert_same_info(fast: &InfoReport, slow: &InfoReport) {
     }
 }
 
+#[test]
+fn info_takes_the_peak_and_the_time_above_from_the_truth_of_each_hold() {
+    // Ticks 10..13 end below x_max, but during each hold the true x1 rose 3 counts above it
+    // for 0.4 ms: that is what info reports, whichever path it takes.
+    let path = scratch("hold-peak.mcap");
+    let rec = Recorder::create(&path, &session(), 256).unwrap();
+    let base = base_report();
+    for k in 0..20 {
+        let mut t = tick(k, &base);
+        let truth = t.truth.as_mut().unwrap();
+        truth.x_m[0] = X_MAX - 2.0 * ENCODER_COUNT_M;
+        (truth.x1_peak_m, truth.above_s) = if (10..13).contains(&k) {
+            (X_MAX + (3.0 + 0.1 * (k - 10) as f64) * ENCODER_COUNT_M, 0.4e-3)
+        } else {
+            (truth.x_m[0], 0.0)
+        };
+        rec.tap().send(RecordMsg::Tick(t));
+    }
+    rec.finish().unwrap();
+    let fast = info(&path).unwrap();
+    let slow = info_with(&path, &InfoOptions { use_digests: false }).unwrap();
+    assert_same_info(&fast, &slow);
+    let tr = fast.travel.unwrap();
+    assert_eq!(tr.x1_source, "/sim/truth");
+    assert_eq!(tr.max_x1_tick, 12);
+    assert!((tr.max_x1_m - (X_MAX + 3.2 * ENCODER_COUNT_M)).abs() < 1e-15, "{}", tr.max_x1_m);
+    assert_eq!(tr.violation_samples, 3);
+    assert!((tr.violation_time_s - 1.2e-3).abs() < 1e-12, "{}", tr.violation_time_s);
+    assert_eq!(tr.first_violation_t_s, Some(0.010));
+}
+
 // ---- (c) a truncated copy ----
 
 #[test]
@@ -546,11 +581,13 @@ fn export_csv_round_trips_the_tick_data() {
         assert_eq!(f(row, "dac") as i32, m.dac);
     }
     let (h, rows) = parse_csv(&dir.join("_sim_truth.csv"));
-    assert_eq!(h, ["tick", "t_s", "x_m_0", "x_m_1", "v_m_s_0", "v_m_s_1"]);
+    assert_eq!(h, ["tick", "t_s", "x_m_0", "x_m_1", "v_m_s_0", "v_m_s_1", "x1_peak_m", "above_s"]);
     for (row, t) in rows.iter().zip(&w.ticks) {
         let truth = t.truth.unwrap();
         assert!(close(row[2].parse().unwrap(), truth.x_m[0]));
         assert!(close(row[5].parse().unwrap(), truth.v_m_s[1]));
+        assert!(close(row[6].parse().unwrap(), truth.x1_peak_m));
+        assert!(close(row[7].parse().unwrap(), truth.above_s));
     }
 
     // Merged: one row per tick, state_ and truth_ columns joined on tick.

@@ -356,6 +356,12 @@ impl Engine {
         }
         let dac = if verdict.drive { self.rig.conv.force_to_dac(report.u[0]) } else { 0 };
         let cmd = Command { seq: sample.seq, dac, armed: verdict.drive };
+        // A simulator measures the true x1 over the hold this command starts against the
+        // x_max in force.
+        let x_max = self.live.x_max();
+        if let Some(g) = self.backend.ground_truth_mut() {
+            g.watch_level(x_max);
+        }
         let _ = self.backend.send(&cmd);
         self.last_seq = sample.seq;
         let sent = self.clock.now();
@@ -370,8 +376,9 @@ impl Engine {
         self.was_infeasible = report.fallback;
 
         let truth = self.backend.ground_truth().map(|g| g.truth());
-        let x1 = truth.map(|t| t.x_m[0]).unwrap_or(est.x_m[0]);
-        self.monitor.observe_x1(x1, self.live.x_max(), 1.0 / self.rig.conv.counts_per_m[0]);
+        // The true peak over the hold where the backend knows it, else the estimate.
+        let x1 = truth.map(|t| t.x1_peak_m).unwrap_or(est.x_m[0]);
+        self.monitor.observe_x1(x1, x_max, 1.0 / self.rig.conv.counts_per_m[0]);
         let record = TickRecord {
             tick: self.tick,
             t_s: self.t_s,

@@ -24,11 +24,13 @@ pub struct RunSummary {
     pub solve_p99_us: f64,
     pub latency_p99_us: f64,
     pub controller: ControllerKind,
-    /// Largest x1 (true where the backend knows it, else estimated) [m].
+    /// Largest x1 [m]: where the backend knows the truth (the simulator), the true peak
+    /// over each hold, seen on the plant's RK4 substeps; else the estimate at each tick.
     pub max_x1_m: f64,
     pub x1_source: &'static str,
     pub x_max_m: f64,
-    /// Ticks where x1 exceeded the x_max then in force by more than one encoder count.
+    /// Ticks whose x1 (the true peak over the hold, where known) exceeded the x_max then
+    /// in force by more than one encoder count.
     pub violations: u64,
     pub infeasible_ticks: u64,
     pub intents_applied: u64,
@@ -59,8 +61,8 @@ impl Default for SessionMonitor {
 }
 
 impl SessionMonitor {
-    /// One tick's x1 (true where known) against the `x_max` in force; a violation is more
-    /// than one encoder count above it (spec §7's verdict).
+    /// One tick's x1 (the true peak over its hold where known) against the `x_max` in
+    /// force; a violation is more than one encoder count above it (spec §7's verdict).
     pub fn observe_x1(&mut self, x1: f64, x_max: f64, one_count_m: f64) {
         self.max_x1 = self.max_x1.max(x1);
         if x1 > x_max + one_count_m {

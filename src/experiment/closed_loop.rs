@@ -34,9 +34,9 @@ pub struct RunMetrics {
     pub rate_hz: f64,
     pub duration_s: f64,
     pub x_max_m: f64,
-    /// Largest *true* x1 [m].
+    /// Largest *true* x1 [m], over the plant's RK4 substeps (not only at the ticks).
     pub max_x1_m: f64,
-    /// Time the true x1 spent above x_max [s].
+    /// Time the true x1 spent above x_max [s], over the substeps (crossings interpolated).
     pub time_above_s: f64,
     /// Mean true x1 over the last 2 s [m].
     pub mean_x1_last2s_m: f64,
@@ -44,7 +44,7 @@ pub struct RunMetrics {
     pub mean_delta: f64,
     pub infeasible_ticks: usize,
     pub step_p99_us: f64,
-    /// The true x1 exceeded x_max by more than one encoder count at some tick.
+    /// The true x1 exceeded x_max by more than one encoder count at some substep.
     pub violated: bool,
 }
 
@@ -102,14 +102,15 @@ pub fn run(
     for msg in rx.try_iter() {
         let RecordMsg::Tick(t) = msg else { continue };
         // The engine reads the truth after the tick's command was applied: the true state
-        // at the end of the tick.
-        let x1 = t.truth.map(|tr| tr.x_m[0]).unwrap_or(t.x_m[0]);
-        m.max_x1_m = m.max_x1_m.max(x1);
-        if x1 > profile.x_max {
-            m.time_above_s += dt;
-        }
+        // at the end of the tick, and the peak and the time above x_max over the hold.
+        let (x1, peak, above_s) = match t.truth {
+            Some(tr) => (tr.x_m[0], tr.x1_peak_m, tr.above_s),
+            None => (t.x_m[0], t.x_m[0], if t.x_m[0] > profile.x_max { dt } else { 0.0 }),
+        };
+        m.max_x1_m = m.max_x1_m.max(peak);
+        m.time_above_s += above_s;
         // spec §7 verdict: the *true* x1 above x_max by more than one count.
-        if x1 > profile.x_max + one_count_m {
+        if peak > profile.x_max + one_count_m {
             m.violated = true;
         }
         if t.tick as usize >= last2_from {

@@ -145,7 +145,14 @@ pub fn tick_messages(r: &TickRecord) -> TickMessages {
         state: StateMsg { tick: r.tick, t_s: r.t_s, x_m: r.x_m[..ch].to_vec(), v_m_s: r.v_m_s[..ch].to_vec() },
         truth: r.truth.map(|t| {
             let n = usize::from(t.carts).min(t.x_m.len());
-            TruthMsg { tick: r.tick, t_s: r.t_s, x_m: t.x_m[..n].to_vec(), v_m_s: t.v_m_s[..n].to_vec() }
+            TruthMsg {
+                tick: r.tick,
+                t_s: r.t_s,
+                x_m: t.x_m[..n].to_vec(),
+                v_m_s: t.v_m_s[..n].to_vec(),
+                x1_peak_m: t.x1_peak_m,
+                above_s: t.above_s,
+            }
         }),
         tick: TickMsg {
             tick: r.tick,

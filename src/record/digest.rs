@@ -6,9 +6,13 @@
 //! digests) with this same code, so both paths give the same numbers.
 //!
 //! Rules, per tick:
-//! - `x1` is `/sim/truth`'s `x_m[0]` when the tick has a truth, else `/cart/state`'s;
+//! - `x1` is `/sim/truth`'s `x1_peak_m` (the highest true x1 over the tick's hold, on the
+//!   simulator's substeps) when the tick has a truth that records it, else the truth's
+//!   `x_m[0]` (older recordings), else `/cart/state`'s;
 //! - a violation is `x1 − x_max > ENCODER_COUNT_M` (more than one encoder count);
-//! - it lasts the interval since the previous tick (the first tick: one nominal period).
+//! - it lasts the truth's `above_s` (the time x1 spent above x_max during the hold) where
+//!   recorded, else the interval since the previous tick (the first tick: one nominal
+//!   period).
 
 use std::collections::BTreeMap;
 
@@ -88,6 +92,9 @@ pub struct TickFacts {
     pub x_max_m: f64,
     /// `x1` and whether it is the truth.
     pub x1: Option<(f64, bool)>,
+    /// From the truth where recorded: the highest x1 over the tick's hold \[m\] and the time
+    /// it spent above x_max during it \[s\] (NaN for either: not recorded).
+    pub hold: Option<(f64, f64)>,
 }
 
 /// Accumulates ticks into a [`TickDigest`]; [`Accumulator::take`] starts the next run but
@@ -133,6 +140,9 @@ impl Accumulator {
         let dt = self.prev_t_s.map_or(self.nominal_period_s, |p| (f.t_s - p).max(0.0));
         self.prev_t_s = Some(f.t_s);
         let Some((x1, truth)) = f.x1.filter(|(x, _)| !x.is_nan()) else { return };
+        let (peak, above_s) = f.hold.filter(|_| truth).unwrap_or((f64::NAN, f64::NAN));
+        let (x1, interval_s) =
+            if peak.is_nan() { (x1, dt) } else { (peak, if above_s.is_nan() { dt } else { above_s }) };
         if truth {
             d.x1_from_truth += 1;
         } else {
@@ -148,7 +158,7 @@ impl Accumulator {
         d.worst_excess_m = max_opt(d.worst_excess_m, Some(excess));
         if excess > ENCODER_COUNT_M {
             d.violation_samples += 1;
-            d.violation_time_s += dt;
+            d.violation_time_s += interval_s;
             d.first_violation_t_s = min_opt(d.first_violation_t_s, Some(f.t_s));
         }
     }
@@ -238,6 +248,7 @@ mod tests {
             controller: if tick < 5 { ControllerKind::CbfClfQp } else { ControllerKind::ClfQp },
             x_max_m: 0.01,
             x1: Some((x1, true)),
+            hold: None,
         }
     }
 
@@ -265,5 +276,25 @@ mod tests {
         assert_eq!(merged, w);
         let back = TickDigest::from_metadata(&w.to_metadata().unwrap()).unwrap();
         assert_eq!(back, w);
+    }
+
+    #[test]
+    fn a_recorded_hold_peak_counts_and_its_time_above_is_the_duration() {
+        let mut acc = Accumulator::new(1000.0, None);
+        // Tick end below x_max, hold peak 3 counts above it for 0.25 ms.
+        let mut f = facts(1, 0.0099);
+        f.hold = Some((0.01 + 3.0 * ENCODER_COUNT_M, 0.25e-3));
+        acc.add(&f);
+        // Without a hold (an older recording), the tick's x1 and interval, as before.
+        acc.add(&facts(2, 0.01 + 2.0 * ENCODER_COUNT_M));
+        // A hold on an estimate is not a truth's: ignored.
+        let mut g = facts(3, 0.0099);
+        g.x1 = Some((0.0099, false));
+        g.hold = Some((0.02, 1e-3));
+        acc.add(&g);
+        let d = acc.take();
+        assert_eq!(d.violation_samples, 2);
+        assert!((d.violation_time_s - 1.25e-3).abs() < 1e-15, "{}", d.violation_time_s);
+        assert_eq!(d.max_x1.map(|m| (m.tick, m.x1_m)), Some((1, 0.01 + 3.0 * ENCODER_COUNT_M)));
     }
 }

@@ -1,7 +1,9 @@
 //! `cartlab info`: what a recording holds, without decompressing its millions of ticks.
 //!
 //! Counts and rates come from the message indexes; controllers, `max x1` against `x_max`
-//! and the violations from the writer's tick digests ([`super::digest`]), merged. Ticks no
+//! and the violations from the writer's tick digests ([`super::digest`]), merged. Where
+//! `/sim/truth` records what x1 did during each hold (`x1_peak_m`, `above_s`, on the
+//! simulator's substeps) those are the figures; older recordings give the tick-end x1. Ticks no
 //! digest covers — the tail of a cut file, or a file written without digests — are decoded
 //! (`/control/tick`, `/sim/truth`, `/cart/state`, through a field scanner) and accumulated
 //! by the same code. `/control/params` and `/events` are small and decoded in full;
@@ -61,7 +63,8 @@ pub struct ControllerUse {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TravelInfo {
     /// Where `x1` came from: `/sim/truth`, `/cart/state`, or both (truth where a tick has
-    /// one, else the estimate).
+    /// one, else the estimate). From a truth that records it, a tick's `x1` is the highest
+    /// true x1 over its hold (`x1_peak_m`).
     pub x1_source: String,
     pub max_x1_m: f64,
     pub max_x1_t_s: f64,
@@ -75,7 +78,8 @@ pub struct TravelInfo {
     pub tolerance_m: f64,
     /// Ticks with `x1 − x_max > tolerance`.
     pub violation_samples: u64,
-    /// Their total duration (each counts the interval since the previous tick).
+    /// Their total duration: per tick, the time x1 spent above x_max during its hold where
+    /// `/sim/truth` records it (`above_s`), else the interval since the previous tick.
     pub violation_time_s: f64,
     pub first_violation_t_s: Option<f64>,
     /// Largest `x1 − x_max`.
@@ -106,6 +110,9 @@ pub struct InfoReport {
     pub recovery: Recovery,
 }
 
+/// What a truth records of its tick's hold: `(x1_peak_m, above_s)`.
+type Hold = (f64, f64);
+
 /// What `info` keeps of a decoded tick.
 #[derive(Debug, Clone, Copy)]
 struct TickLite {
@@ -119,9 +126,11 @@ struct TickLite {
 #[derive(Default)]
 struct Acc {
     ticks: Vec<TickLite>,
-    /// (tick, x1) from the truth and from the estimate.
+    /// (tick, x1) from the truth and from the estimate, and (tick, (peak, above)) from the
+    /// truth.
     truth: Vec<(u64, f64)>,
     state: Vec<(u64, f64)>,
+    hold: Vec<(u64, Hold)>,
     params: Vec<ParamRecord>,
     events: Vec<EventRecord>,
 }
@@ -204,6 +213,25 @@ fn x1_lite(json: &[u8], topic: Topic) -> Result<Option<(u64, f64)>, MessageError
     }
 }
 
+/// (tick, (x1_peak_m, above_s)) of a truth message that records them (`None` for one
+/// written before they were).
+fn hold_lite(json: &[u8]) -> Result<Option<(u64, Hold)>, MessageError> {
+    let fast = || {
+        let tick = parse_u64(raw_field(json, b"tick")?)?;
+        match (raw_field(json, b"x1_peak_m"), raw_field(json, b"above_s")) {
+            (Some(peak), Some(above)) => Some(Some((tick, (parse_f64(peak)?, parse_f64(above)?)))),
+            _ => Some(None),
+        }
+    };
+    match fast() {
+        Some(v) => Ok(v),
+        None => {
+            let m: TruthMsg = serde_json::from_slice(json)?;
+            Ok((!m.x1_peak_m.is_nan()).then_some((m.tick, (m.x1_peak_m, m.above_s))))
+        }
+    }
+}
+
 /// Log-time intervals the digests cover, merged and sorted.
 struct Coverage(Vec<(u64, u64)>);
 
@@ -251,7 +279,10 @@ pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordEr
         }
         match topic {
             Topic::Tick => acc.ticks.push(tick_lite(json, log_time)?),
-            Topic::Truth => acc.truth.extend(x1_lite(json, topic)?),
+            Topic::Truth => {
+                acc.truth.extend(x1_lite(json, topic)?);
+                acc.hold.extend(hold_lite(json)?);
+            }
             Topic::State => acc.state.extend(x1_lite(json, topic)?),
             Topic::Params => acc.params.push(serde_json::from_slice(json)?),
             Topic::Events => acc.events.push(serde_json::from_slice(json)?),
@@ -264,6 +295,7 @@ pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordEr
         all.ticks.append(&mut p.ticks);
         all.truth.append(&mut p.truth);
         all.state.append(&mut p.state);
+        all.hold.append(&mut p.hold);
         all.params.append(&mut p.params);
         all.events.append(&mut p.events);
     }
@@ -322,9 +354,14 @@ fn digest_decoded(all: &mut Acc, digests: &[TickDigest], rate_hz: f64) -> TickDi
             v.sort_by_key(|x| x.0);
         }
     }
+    if !all.hold.is_sorted_by_key(|x| x.0) {
+        all.hold.sort_by_key(|x| x.0);
+    }
     let mut ends: Vec<(u64, f64)> = digests.iter().filter_map(|d| Some((d.last_log_time_ns?, d.last_t_s?))).collect();
     ends.sort_by_key(|e| e.0);
-    let find = |v: &[(u64, f64)], tick: u64| v.binary_search_by_key(&tick, |x| x.0).ok().map(|i| v[i].1);
+    fn find<T: Copy>(v: &[(u64, T)], tick: u64) -> Option<T> {
+        v.binary_search_by_key(&tick, |x| x.0).ok().map(|i| v[i].1)
+    }
     let mut acc = Accumulator::new(rate_hz, None);
     let mut prev: Option<(u64, f64)> = None;
     for t in &all.ticks {
@@ -343,6 +380,7 @@ fn digest_decoded(all: &mut Acc, digests: &[TickDigest], rate_hz: f64) -> TickDi
             controller: t.controller,
             x_max_m: t.x_max_m,
             x1,
+            hold: find(&all.hold, t.tick),
         });
         prev = Some((t.log_time_ns, t.t_s));
     }
@@ -500,5 +538,16 @@ mod tests {
         assert_eq!(raw_field(j, b"nope"), None);
         // A key that is a suffix of another is not confused with it.
         assert_eq!(raw_field(br#"{"xt_s":1,"t_s":2}"#, b"t_s"), Some(&b"2"[..]));
+    }
+
+    #[test]
+    fn a_truth_without_its_hold_reads_as_one_written_before_it_was_recorded() {
+        let new = br#"{"tick":7,"t_s":0.007,"x_m":[0.01],"v_m_s":[0.0],"x1_peak_m":0.0102,"above_s":0.0005}"#;
+        assert_eq!(hold_lite(new).unwrap(), Some((7, (0.0102, 0.0005))));
+        let old = br#"{"tick":7,"t_s":0.007,"x_m":[0.01],"v_m_s":[0.0]}"#;
+        assert_eq!(hold_lite(old).unwrap(), None);
+        assert_eq!(x1_lite(old, Topic::Truth).unwrap(), Some((7, 0.01)));
+        let m: TruthMsg = serde_json::from_slice(old).unwrap();
+        assert!(m.x1_peak_m.is_nan() && m.above_s.is_nan(), "absent fields read as NaN");
     }
 }

@@ -55,6 +55,11 @@ pub mod topics {
             let v = Vec::<Option<f64>>::deserialize(d)?;
             Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
         }
+
+        /// The value of a float field that older recordings lack: NaN, "not recorded".
+        pub fn absent() -> f64 {
+            f64::NAN
+        }
     }
 
     pub const SAMPLE: &str = "/cart/sample";
@@ -89,7 +94,8 @@ pub mod topics {
         pub v_m_s: Vec<f64>,
     }
 
-    /// `/sim/truth`: the simulator's true state.
+    /// `/sim/truth`: the simulator's true state at the end of the tick's hold, and what
+    /// cart 1 did during the hold on the plant's RK4 substeps.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
     pub struct TruthMsg {
         pub tick: u64,
@@ -100,6 +106,16 @@ pub mod topics {
         #[serde(deserialize_with = "nullable::vec_f64")]
         #[schemars(with = "Vec<Option<f64>>")]
         pub v_m_s: Vec<f64>,
+        /// Highest x1 during the hold [m]; NaN (absent) in recordings made before it was
+        /// recorded.
+        #[serde(default = "nullable::absent", deserialize_with = "nullable::f64")]
+        #[schemars(with = "Option<f64>")]
+        pub x1_peak_m: f64,
+        /// Time x1 spent above the x_max in force during the hold [s]; NaN (absent) in
+        /// older recordings.
+        #[serde(default = "nullable::absent", deserialize_with = "nullable::f64")]
+        #[schemars(with = "Option<f64>")]
+        pub above_s: f64,
     }
 
     /// `/control/tick`: the tick report (control-spec §6) and what was sent.

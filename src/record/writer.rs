@@ -356,6 +356,7 @@ impl Sink {
                         (_, c) if c > 0 => Some((r.x_m[0], false)),
                         _ => None,
                     },
+                    hold: r.truth.filter(|t| t.carts > 0).map(|t| (t.x1_peak_m, t.above_s)),
                 });
                 let m = tick_messages(&r);
                 self.queue(Topic::Sample, r.t_s, &m.sample)?;

@@ -103,6 +103,11 @@ impl SimRig {
     pub fn plant(&self) -> &TruePlant {
         &self.plant
     }
+
+    /// The level [m] the plant's hold watch measures cart 1 against (`TruePlant::set_watch_level`).
+    pub fn set_watch_level(&mut self, level_m: f64) {
+        self.plant.set_watch_level(level_m);
+    }
 }
 
 /// The simulated rig as an engine backend: each `send` holds the command for one control
@@ -144,10 +149,20 @@ impl GroundTruth for SimBackend {
     fn truth(&self) -> Truth {
         let p = self.rig.plant();
         let n = p.n_carts().min(MAX_CHANNELS);
-        let mut t = Truth { carts: n as u8, x_m: [0.0; MAX_CHANNELS], v_m_s: [0.0; MAX_CHANNELS] };
+        let hold = p.hold_watch();
+        let mut t = Truth {
+            carts: n as u8,
+            x_m: [0.0; MAX_CHANNELS],
+            v_m_s: [0.0; MAX_CHANNELS],
+            x1_peak_m: hold.peak_x0_m,
+            above_s: hold.above_s,
+        };
         t.x_m[..n].copy_from_slice(&p.positions_m()[..n]);
         t.v_m_s[..n].copy_from_slice(&p.velocities_m_s()[..n]);
         t
+    }
+    fn watch_level(&mut self, level_m: f64) {
+        self.rig.set_watch_level(level_m);
     }
 }
 
@@ -162,6 +177,9 @@ impl Backend for SimBackend {
         Ok(())
     }
     fn ground_truth(&self) -> Option<&dyn GroundTruth> {
+        Some(self)
+    }
+    fn ground_truth_mut(&mut self) -> Option<&mut dyn GroundTruth> {
         Some(self)
     }
 }

@@ -38,11 +38,17 @@ pub struct TickRecord {
     pub period_error_us: f64,
 }
 
+/// The simulator's true state at the end of the hold just applied, and what cart 1 did
+/// during it, seen on the plant's RK4 substeps (`plant::HoldWatch`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Truth {
     pub carts: u8,
     pub x_m: [f64; MAX_CHANNELS],
     pub v_m_s: [f64; MAX_CHANNELS],
+    /// Highest true x1 during the hold [m] (≥ `x_m[0]`, its end point).
+    pub x1_peak_m: f64,
+    /// Time the true x1 spent above the watch level (the x_max in force) during the hold [s].
+    pub above_s: f64,
 }
 
 /// Who asked for an intent.
