@@ -192,6 +192,8 @@ struct FlakyRig {
     clock: ManualClock,
     n: u32,
     recvs: u32,
+    /// How long each send takes on the clock (a simulator advancing its plant in `send`).
+    send_cost: Duration,
 }
 
 impl Backend for FlakyRig {
@@ -221,16 +223,21 @@ impl SampleSource for FlakyRig {
 impl Actuator for FlakyRig {
     fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
         self.log.0.lock().expect("log").push((self.recvs, *cmd));
+        self.clock.advance(self.send_cost);
         Ok(())
     }
 }
 
 fn flaky_engine(answers: u32, panic_at: Option<u32>, script: &str) -> (Engine, Log) {
+    flaky_engine_with(answers, panic_at, script, Duration::ZERO)
+}
+
+fn flaky_engine_with(answers: u32, panic_at: Option<u32>, script: &str, send_cost: Duration) -> (Engine, Log) {
     let rig = Rig::sim_case(1).expect("case");
     let profile = Profile::embedded_default().expect("profile");
     let clock = ManualClock::default();
     let log = Log::default();
-    let backend = FlakyRig { log: log.clone(), answers, panic_at, clock: clock.clone(), n: 0, recvs: 0 };
+    let backend = FlakyRig { log: log.clone(), answers, panic_at, clock: clock.clone(), n: 0, recvs: 0, send_cost };
     let (engine, _) =
         Engine::new(Box::new(backend), Box::new(clock), &rig, &profile, opts(1.0, script)).expect("engine");
     (engine, log)
@@ -258,6 +265,16 @@ fn a_panic_in_the_control_thread_sends_a_zero_command() {
     assert!(log.iter().any(|(_, c)| c.armed && c.dac != 0), "it was driving");
     let (_, last) = log.last().expect("commands");
     assert!(!last.armed && last.dac == 0, "last command must be zero, got {last:?}");
+}
+
+#[test]
+fn the_step_statistic_ends_before_the_send_and_the_latency_after_it() {
+    // Each send takes 400 µs on the clock (as the simulator's integration does); the
+    // control step itself takes no clock time here.
+    let (engine, _log) = flaky_engine_with(300, None, "[[step]]\nat = 0.05\narm = true\n", Duration::from_micros(400));
+    let summary = engine.run().expect("runs");
+    assert!(summary.latency_p99_us >= 399.0, "latency {} µs", summary.latency_p99_us);
+    assert!(summary.step_p99_us < 1.0, "step {} µs includes the send", summary.step_p99_us);
 }
 
 #[test]

@@ -362,11 +362,14 @@ impl Engine {
         if let Some(g) = self.backend.ground_truth_mut() {
             g.watch_level(x_max);
         }
+        // The control step ends here: `send` may be the simulator advancing its plant.
+        let stepped = self.clock.now();
         let _ = self.backend.send(&cmd);
         self.last_seq = sample.seq;
         let sent = self.clock.now();
         let latency_us = sent.saturating_duration_since(received).as_secs_f64() * 1e6;
-        self.stats.record_tick(period_error_us, latency_us, report.solve_time_us, latency_us);
+        let step_us = stepped.saturating_duration_since(received).as_secs_f64() * 1e6;
+        self.stats.record_tick(period_error_us, latency_us, report.solve_time_us, step_us);
         if report.fallback {
             self.stats.infeasible_ticks += 1;
             if !self.was_infeasible {

@@ -1,5 +1,9 @@
 //! Loop statistics (hdrhistogram): period error, sample→command latency, solve and step
 //! time, missed deadlines. Histograms are sized once; recording a value allocates nothing.
+//!
+//! The *step* is the control step alone: from the sample's arrival to just before its
+//! command is sent (estimate, controller, safety layer). The *latency* runs on to just after
+//! the send, so on the simulator it also holds the plant's integration over the period.
 
 use hdrhistogram::Histogram;
 

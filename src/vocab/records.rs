@@ -32,7 +32,7 @@ pub struct TickRecord {
     pub dac: i32,
     pub u_sent_n: f64,
     pub safety: SafetyState,
-    /// Sample → command latency [µs].
+    /// Sample → command latency, to just after the send [µs].
     pub latency_us: f64,
     /// Lateness of the tick against its deadline [µs] (0 when backend-paced or lock-step).
     pub period_error_us: f64,
@@ -93,6 +93,8 @@ pub struct StatsRecord {
     pub latency_p50_us: f64,
     pub latency_p99_us: f64,
     pub solve_p99_us: f64,
+    /// The control step, sample arrival → just before the send (without the backend's
+    /// send: on the simulator, without its integration) [µs].
     pub step_p50_us: f64,
     pub step_p99_us: f64,
     /// Ticks the recorder could not take (its queue was full) since the start.
