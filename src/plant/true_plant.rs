@@ -1,4 +1,4 @@
-//! The chain of carts of the rig and its fixed-step RK4 integration (control-spec §7), with
+//! The chain of carts of the rig and its fixed-step RK4 integration (spec §7), with
 //! stick–slip friction and hard end stops resolved on the substep grid.
 
 use super::disturbance::{RandomPushState, TableState};
