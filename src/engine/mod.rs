@@ -356,11 +356,20 @@ impl Engine {
         }
         let dac = if verdict.drive { self.rig.conv.force_to_dac(report.u[0]) } else { 0 };
         let cmd = Command { seq: sample.seq, dac, armed: verdict.drive };
+        // A simulator measures the true x1 over the hold this command starts against the
+        // x_max in force.
+        let x_max = self.live.x_max();
+        if let Some(g) = self.backend.ground_truth_mut() {
+            g.watch_level(x_max);
+        }
+        // The control step ends here: `send` may be the simulator advancing its plant.
+        let stepped = self.clock.now();
         let _ = self.backend.send(&cmd);
         self.last_seq = sample.seq;
         let sent = self.clock.now();
         let latency_us = sent.saturating_duration_since(received).as_secs_f64() * 1e6;
-        self.stats.record_tick(period_error_us, latency_us, report.solve_time_us, latency_us);
+        let step_us = stepped.saturating_duration_since(received).as_secs_f64() * 1e6;
+        self.stats.record_tick(period_error_us, latency_us, report.solve_time_us, step_us);
         if report.fallback {
             self.stats.infeasible_ticks += 1;
             if !self.was_infeasible {
@@ -370,8 +379,9 @@ impl Engine {
         self.was_infeasible = report.fallback;
 
         let truth = self.backend.ground_truth().map(|g| g.truth());
-        let x1 = truth.map(|t| t.x_m[0]).unwrap_or(est.x_m[0]);
-        self.monitor.observe_x1(x1, self.live.x_max(), 1.0 / self.rig.conv.counts_per_m[0]);
+        // The true peak over the hold where the backend knows it, else the estimate.
+        let x1 = truth.map(|t| t.x1_peak_m).unwrap_or(est.x_m[0]);
+        self.monitor.observe_x1(x1, x_max, 1.0 / self.rig.conv.counts_per_m[0]);
         let record = TickRecord {
             tick: self.tick,
             t_s: self.t_s,

@@ -32,17 +32,23 @@ pub struct TickRecord {
     pub dac: i32,
     pub u_sent_n: f64,
     pub safety: SafetyState,
-    /// Sample → command latency [µs].
+    /// Sample → command latency, to just after the send [µs].
     pub latency_us: f64,
     /// Lateness of the tick against its deadline [µs] (0 when backend-paced or lock-step).
     pub period_error_us: f64,
 }
 
+/// The simulator's true state at the end of the hold just applied, and what cart 1 did
+/// during it, seen on the plant's RK4 substeps (`plant::HoldWatch`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Truth {
     pub carts: u8,
     pub x_m: [f64; MAX_CHANNELS],
     pub v_m_s: [f64; MAX_CHANNELS],
+    /// Highest true x1 during the hold [m] (≥ `x_m[0]`, its end point).
+    pub x1_peak_m: f64,
+    /// Time the true x1 spent above the watch level (the x_max in force) during the hold [s].
+    pub above_s: f64,
 }
 
 /// Who asked for an intent.
@@ -87,6 +93,8 @@ pub struct StatsRecord {
     pub latency_p50_us: f64,
     pub latency_p99_us: f64,
     pub solve_p99_us: f64,
+    /// The control step, sample arrival → just before the send (without the backend's
+    /// send: on the simulator, without its integration) [µs].
     pub step_p50_us: f64,
     pub step_p99_us: f64,
     /// Ticks the recorder could not take (its queue was full) since the start.
