@@ -10,7 +10,7 @@ use cartlab::bridge::emulator::{Emulator, EmulatorOptions, EmulatorPort, Faults,
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{LoopMode, Script};
-use cartlab::experiment::{bench, fig7, sweep};
+use cartlab::experiment::{bench, fig7, rates, sweep};
 use cartlab::host::shutdown_flag;
 use cartlab::rig::Rig;
 use cartlab::session::{self, LinkOverrides, SessionConfig};
@@ -194,6 +194,18 @@ pub struct SweepArgs {
 pub enum ExperimentCommand {
     /// The paper's Fig. 7: nominal vs robust CBF-CLF-QP on the six simulated cases.
     Fig7(Fig7Args),
+    /// The six cases × {nominal, robust} × {1000, 500, 200, 100} Hz × command delay {0, 1} ticks.
+    Rates(RatesArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RatesArgs {
+    /// Length of each run [s].
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -201,6 +213,9 @@ pub struct Fig7Args {
     /// Control rate [Hz] (default: the profile's, 1000).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Ticks between a sample and the instant its command acts (default: the case files', 0).
+    #[arg(long)]
+    pub delay_ticks: Option<u32>,
     /// Length of each run [s].
     #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
@@ -251,6 +266,14 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             }
         }
         Command::Experiment(ExperimentCommand::Fig7(args)) => experiment_fig7(args)?,
+        Command::Experiment(ExperimentCommand::Rates(args)) => {
+            let report = rates::run_rates(args.duration)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", report.table());
+            }
+        }
         Command::Run(args) => run(args)?,
         Command::Review(args) => cartlab::tui::run_review(&args.file)?,
         Command::Info(args) => {
@@ -282,7 +305,7 @@ fn experiment_fig7(args: Fig7Args) -> Result<()> {
     if let Some(dir) = &args.record {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let report = fig7::run_fig7(args.rate, args.duration, args.record.as_deref())?;
+    let report = fig7::run_fig7(args.rate, args.delay_ticks, args.duration, args.record.as_deref())?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

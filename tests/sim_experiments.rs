@@ -11,7 +11,7 @@ use cartlab::vocab::TickRecord;
 
 #[test]
 fn fig7_robust_is_safe_everywhere_and_nominal_fails_in_cases_2_to_6() {
-    let report = run_fig7(None, 10.0, None).expect("fig7 runs");
+    let report = run_fig7(None, None, 10.0, None).expect("fig7 runs");
     assert_eq!(report.rows.len(), 12);
     for row in &report.rows {
         let m = &row.metrics;

@@ -32,6 +32,8 @@ pub struct RunMetrics {
     pub rig: String,
     pub controller: ControllerKind,
     pub rate_hz: f64,
+    /// Ticks between a sample and the instant its command acts (`[sim] compute_delay_ticks`).
+    pub delay_ticks: u32,
     pub duration_s: f64,
     pub x_max_m: f64,
     /// Largest *true* x1 [m], over the plant's RK4 substeps (not only at the ticks).
@@ -87,6 +89,7 @@ pub fn run(
         rig: rig.name.clone(),
         controller: profile.settings.kind,
         rate_hz,
+        delay_ticks: rig.sim.as_ref().map_or(0, |s| s.compute_delay_ticks),
         duration_s,
         x_max_m: profile.x_max,
         max_x1_m: f64::MIN,

@@ -30,15 +30,33 @@ pub fn profiles() -> Result<[Profile; 2], crate::config::ConfigError> {
     Ok([Profile::parse(Path::new("embedded:cbf-clf-qp.toml"), NOMINAL_PROFILE_TOML)?, Profile::embedded_default()?])
 }
 
+/// Shipped case `case` with its command acting `delay_ticks` ticks after its sample (the
+/// case file's own delay when `None`).
+pub fn case_rig(case: usize, delay_ticks: Option<u32>) -> Result<Rig, Fig7Error> {
+    let mut rig = Rig::sim_case(case)?;
+    if let (Some(d), Some(sim)) = (delay_ticks, rig.sim.as_mut()) {
+        sim.compute_delay_ticks = d;
+    }
+    Ok(rig)
+}
+
 /// Runs the 12 runs (in parallel); with `record_dir`, one MCAP recording per run
 /// (`fig7-case<N>-<controller>.mcap`).
-pub fn run_fig7(rate_hz: Option<f64>, duration_s: f64, record_dir: Option<&Path>) -> Result<Fig7Report, Fig7Error> {
+pub fn run_fig7(
+    rate_hz: Option<f64>,
+    delay_ticks: Option<u32>,
+    duration_s: f64,
+    record_dir: Option<&Path>,
+) -> Result<Fig7Report, Fig7Error> {
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        return Err(Fig7Error::Duration(duration_s));
+    }
     let profiles = profiles()?;
     let jobs: Vec<(usize, &Profile)> = (1..=6).flat_map(|case| profiles.iter().map(move |p| (case, p))).collect();
     let rows = jobs
         .par_iter()
         .map(|&(case, profile)| {
-            let rig = Rig::sim_case(case)?;
+            let rig = case_rig(case, delay_ticks)?;
             let rate = rate_hz.unwrap_or(profile.loop_rate_hz);
             let path = record_dir.map(|d| d.join(format!("fig7-case{case}-{}.mcap", profile.settings.kind.name())));
             let metrics = run(&rig, profile, rate, duration_s, path.as_deref(), |_| {})?;
@@ -54,6 +72,8 @@ pub enum Fig7Error {
     Config(#[from] crate::config::ConfigError),
     #[error(transparent)]
     Run(#[from] RunError),
+    #[error("--duration must be a finite number of seconds > 0, got {0}")]
+    Duration(f64),
 }
 
 impl Fig7Report {

@@ -3,4 +3,5 @@
 pub mod bench;
 pub mod closed_loop;
 pub mod fig7;
+pub mod rates;
 pub mod sweep;
