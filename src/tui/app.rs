@@ -6,29 +6,13 @@ use std::cell::RefCell;
 use std::collections::VecDeque;
 
 use super::plot::Decimation;
+/// The series' element. It lives in `plot`, which reads it, so that `plot` needs nothing
+/// from here; re-exported so the state's own types are all found in one place.
+pub use super::plot::Point;
 
 use crate::control::{ControllerKind, QpSettings};
 use crate::engine::{Intent, Param};
 use crate::record::{EventRecord, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord};
-
-/// One plotted instant (SI).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Point {
-    pub t_s: f64,
-    pub x1: f64,
-    pub x2: Option<f64>,
-    pub x_max: f64,
-    pub x_d: f64,
-    pub delta: f64,
-    pub u: f64,
-    pub u_min: f64,
-    pub u_max: f64,
-    pub v: f64,
-    pub h: f64,
-    pub w: f64,
-    pub tick: u64,
-    pub controller: Option<ControllerKind>,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {

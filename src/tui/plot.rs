@@ -10,7 +10,27 @@
 
 use std::collections::VecDeque;
 
-use super::app::Point;
+use crate::control::ControllerKind;
+
+/// One plotted instant (SI). Defined here, with what reads it, so the plots depend on
+/// nothing of the console's state; `app` re-exports it as the series it keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Point {
+    pub t_s: f64,
+    pub x1: f64,
+    pub x2: Option<f64>,
+    pub x_max: f64,
+    pub x_d: f64,
+    pub delta: f64,
+    pub u: f64,
+    pub u_min: f64,
+    pub u_max: f64,
+    pub v: f64,
+    pub h: f64,
+    pub w: f64,
+    pub tick: u64,
+    pub controller: Option<ControllerKind>,
+}
 
 /// Decimated `(t, value)` pairs, two per non-empty column, in time order; and the value range.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -1,0 +1,73 @@
+//! The header: the safety (or review) badge, the controller, the backend and a bridge's link
+//! health on the first line; the loop's timing and the recording on the second.
+
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::style::Style;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Block, Borders, Paragraph};
+
+use super::theme;
+use crate::record::{LinkHealth, SafetyState};
+use crate::tui::app::{App, Mode};
+
+pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
+    let mut first = vec![
+        if app.mode == Mode::Live { safety_span(app.safety) } else { Span::styled(" REVIEW ", theme::REVIEW) },
+        Span::raw("  "),
+        Span::styled(app.controller.name(), theme::EMPHASIS),
+        Span::raw(format!("   {}", app.header.backend)),
+    ];
+    if let Some(l) = app.stats.as_ref().and_then(|s| s.link) {
+        first.push(Span::raw("   "));
+        first.extend(link_spans(&l));
+    }
+    let stats = match &app.stats {
+        // A bridge owns the period: what the console owes it is a quick answer to each sample.
+        Some(s) if s.link.is_some() => format!(
+            "{:.0} Hz (bridge)   turnaround p99 {:.0} µs   solve p99 {:.0} µs   infeasible {}",
+            app.header.rate_hz, s.latency_p99_us, s.solve_p99_us, s.infeasible_ticks
+        ),
+        Some(s) => format!(
+            "{:.0} Hz   period err p99 {:.0} µs   solve p99 {:.0} µs   missed {}   infeasible {}",
+            app.header.rate_hz, s.period_error_p99_us, s.solve_p99_us, s.missed_deadlines, s.infeasible_ticks
+        ),
+        None => format!("{:.0} Hz", app.header.rate_hz),
+    };
+    let rec = match (&app.header.recording, app.recording_on) {
+        (Some(p), true) => format!("   ● REC {p} ({:.1} MB)", app.header.recording_bytes as f64 / 1e6),
+        (Some(p), false) => format!("   ‖ paused {p}"),
+        (None, _) => "   not recording".into(),
+    };
+    let lines = vec![Line::from(first), Line::from(vec![Span::raw(stats), Span::styled(rec, theme::RECORDING)])];
+    f.render_widget(Paragraph::new(lines).block(Block::new().borders(Borders::BOTTOM)), area);
+}
+
+fn safety_span(s: SafetyState) -> Span<'static> {
+    match s {
+        SafetyState::Armed => Span::styled(" ARMED ", theme::ARMED),
+        SafetyState::Disarmed => Span::styled(" DISARMED ", theme::DISARMED),
+        SafetyState::EStop => Span::styled(" E-STOP ", theme::ALARM),
+        SafetyState::Watchdog => Span::styled(" NO LINK ", theme::NO_LINK),
+    }
+}
+
+/// A bridge's link at a glance: up or down in colour, then what went wrong since the start
+/// (bad frames, missed and late samples) and the link's round trip.
+fn link_spans(l: &LinkHealth) -> Vec<Span<'static>> {
+    let state = match (l.up, l.hello) {
+        (false, _) => Span::styled(" LINK DOWN ", theme::ALARM),
+        (true, false) => Span::styled(" no Hello ", theme::NO_HELLO),
+        (true, true) => Span::styled("link up", theme::LINK_UP),
+    };
+    let trouble = l.bad_frames() + l.missed_samples + l.late_samples;
+    let counts = format!(
+        " rtt p99 {:.0} µs  bad {}  missed {}  late {}",
+        l.rtt_p99_us,
+        l.bad_frames(),
+        l.missed_samples,
+        l.late_samples
+    );
+    let style = if trouble > 0 { theme::WARNING } else { Style::new() };
+    vec![state, Span::styled(counts, style)]
+}
