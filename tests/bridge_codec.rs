@@ -6,8 +6,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use cartlab::backend;
-use cartlab::bridge::cobs;
-use cartlab::bridge::codec::{
+use cartlab::bridge::protocol::cobs;
+use cartlab::bridge::protocol::{
     CRC_LEN, CodecError, CommandMsg, DecoderStats, ErrorKind, ErrorMsg, FrameDecoder, HelloMsg, MAX_FRAME_LEN,
     MAX_PAYLOAD_LEN, Message, PingMsg, PongMsg, SampleMsg, SeqClass, SeqTracker, command_is_current, crc32,
     decode_datagram, encode_frame, error_code, msg_type, status,

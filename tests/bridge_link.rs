@@ -19,11 +19,11 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 use std::time::Instant;
 
-use cartlab::bridge::codec::{Message, SampleMsg, encode_frame};
 use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
 use cartlab::bridge::emulator::{
     Emulator, EmulatorError, EmulatorOptions, EmulatorPort, EmulatorReport, Faults, PtyPort, UdpPort, spawn,
 };
+use cartlab::bridge::protocol::{Message, SampleMsg, encode_frame};
 use cartlab::bridge::transport::{DatagramTransport, SerialLink, StreamTransport, Transport};
 use cartlab::config::Profile;
 use cartlab::engine::clock::{ManualClock, RealClock};

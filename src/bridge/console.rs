@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 
-use super::codec::{CodecError, HelloMsg, Message, PingMsg, SeqTracker, error_code, msg_type};
+use super::protocol::{CodecError, HelloMsg, Message, PingMsg, SeqTracker, error_code, msg_type};
 use super::transport::{Transport, TransportError};
 use crate::backend::{Backend, BackendPacing, Command, LinkError, Sample};
 use crate::record::{EventKind, LinkHealth};
@@ -301,7 +301,7 @@ mod tests {
     use std::collections::VecDeque;
 
     use super::*;
-    use crate::bridge::codec::{CodecError, CommandMsg, DecoderStats, PongMsg, SampleMsg};
+    use crate::bridge::protocol::{CodecError, CommandMsg, DecoderStats, PongMsg, SampleMsg};
     use crate::bridge::transport::Received;
 
     /// A transport that plays a script: each `recv` returns the next item (`Err` = the link

@@ -27,7 +27,7 @@ use serde::Serialize;
 use serialport::{SerialPort, TTYPort};
 use thiserror::Error;
 
-use super::codec::{
+use super::protocol::{
     CommandMsg, ErrorMsg, HelloMsg, MAX_FRAME_LEN, Message, PongMsg, SampleMsg, command_is_current, encode_frame,
     error_code, status,
 };

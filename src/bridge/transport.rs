@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use serialport::{SerialPort, TTYPort};
 use thiserror::Error;
 
-use super::codec::{CodecError, DecoderStats, FrameDecoder, MAX_FRAME_LEN, Message, decode_datagram, encode_frame};
+use super::protocol::{CodecError, DecoderStats, FrameDecoder, MAX_FRAME_LEN, Message, decode_datagram, encode_frame};
 
 /// A transport that cannot carry anything right now.
 #[derive(Debug, Error)]

@@ -11,7 +11,22 @@
 //! (never panic, reject every malformed input) and the firmware author gets the same
 //! algorithm in C in `rigs/README.md`.
 
-use super::codec::CodecError;
+use thiserror::Error;
+
+/// Why COBS encoding or decoding failed. The codec turns each variant into its own variant of
+/// the same name and fields (`CodecError::Cobs`, …).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub enum CobsError {
+    /// A code byte runs past the end of the input.
+    #[error("the COBS code byte at offset {at} runs past the end of the input")]
+    Cobs { at: usize },
+    /// A 0x00 in the encoded input.
+    #[error("a 0x00 at offset {at} in COBS-encoded bytes")]
+    ZeroInFrame { at: usize },
+    /// An output buffer too small.
+    #[error("an output buffer of {got} bytes, {need} needed")]
+    BufferTooSmall { need: usize, got: usize },
+}
 
 /// The longest encoding of `n` bytes: one code byte per started run of 254 bytes. For
 /// `n ≤ 253` it is exactly `n + 1`.
@@ -22,10 +37,10 @@ pub const fn max_encoded_len(n: usize) -> usize {
 /// Encodes `src` into `dst` (without the 0x00 delimiter) and returns the encoded length.
 /// The encoding is canonical: a block of 254 data bytes that ends the input is not followed by
 /// an empty block.
-pub fn encode(src: &[u8], dst: &mut [u8]) -> Result<usize, CodecError> {
+pub fn encode(src: &[u8], dst: &mut [u8]) -> Result<usize, CobsError> {
     let need = max_encoded_len(src.len());
     if dst.len() < need {
-        return Err(CodecError::BufferTooSmall { need, got: dst.len() });
+        return Err(CobsError::BufferTooSmall { need, got: dst.len() });
     }
     let mut code_at = 0; // where the current block's code byte goes
     let mut out = 1; // next data byte
@@ -49,11 +64,11 @@ pub fn encode(src: &[u8], dst: &mut [u8]) -> Result<usize, CodecError> {
 
 /// Decodes `src` (one frame's bytes, without the delimiter) into `dst`, which must hold at
 /// least `src.len()` bytes (the decoding is always shorter). Rejects a 0x00 anywhere in `src`
-/// ([`CodecError::ZeroInFrame`]) and a code byte that runs past the end ([`CodecError::Cobs`]).
+/// ([`CobsError::ZeroInFrame`]) and a code byte that runs past the end ([`CobsError::Cobs`]).
 /// An empty `src` decodes to nothing.
-pub fn decode(src: &[u8], dst: &mut [u8]) -> Result<usize, CodecError> {
+pub fn decode(src: &[u8], dst: &mut [u8]) -> Result<usize, CobsError> {
     if dst.len() < src.len() {
-        return Err(CodecError::BufferTooSmall { need: src.len(), got: dst.len() });
+        return Err(CobsError::BufferTooSmall { need: src.len(), got: dst.len() });
     }
     // Invariant: out ≤ at (every block of `code` source bytes yields at most `code` bytes).
     let mut at = 0;
@@ -61,15 +76,15 @@ pub fn decode(src: &[u8], dst: &mut [u8]) -> Result<usize, CodecError> {
     while at < src.len() {
         let code = src[at];
         if code == 0 {
-            return Err(CodecError::ZeroInFrame { at });
+            return Err(CobsError::ZeroInFrame { at });
         }
         let end = at + code as usize;
         if end > src.len() {
-            return Err(CodecError::Cobs { at });
+            return Err(CobsError::Cobs { at });
         }
         for (j, &byte) in src.iter().enumerate().take(end).skip(at + 1) {
             if byte == 0 {
-                return Err(CodecError::ZeroInFrame { at: j });
+                return Err(CobsError::ZeroInFrame { at: j });
             }
             dst[out] = byte;
             out += 1;
@@ -94,7 +109,7 @@ mod tests {
         dst
     }
 
-    fn dec(src: &[u8]) -> Result<Vec<u8>, CodecError> {
+    fn dec(src: &[u8]) -> Result<Vec<u8>, CobsError> {
         let mut dst = vec![0; src.len()];
         let n = decode(src, &mut dst)?;
         dst.truncate(n);
@@ -139,13 +154,13 @@ mod tests {
 
     #[test]
     fn rejects_malformed_input() {
-        assert_eq!(dec(&[0x03, 0x11]), Err(CodecError::Cobs { at: 0 }));
-        assert_eq!(dec(&[0x02, 0x11, 0x05, 0x01]), Err(CodecError::Cobs { at: 2 }));
-        assert_eq!(dec(&[0x00]), Err(CodecError::ZeroInFrame { at: 0 }));
-        assert_eq!(dec(&[0x03, 0x11, 0x00]), Err(CodecError::ZeroInFrame { at: 2 }));
+        assert_eq!(dec(&[0x03, 0x11]), Err(CobsError::Cobs { at: 0 }));
+        assert_eq!(dec(&[0x02, 0x11, 0x05, 0x01]), Err(CobsError::Cobs { at: 2 }));
+        assert_eq!(dec(&[0x00]), Err(CobsError::ZeroInFrame { at: 0 }));
+        assert_eq!(dec(&[0x03, 0x11, 0x00]), Err(CobsError::ZeroInFrame { at: 2 }));
         assert_eq!(dec(&[]), Ok(vec![]));
         let mut small = [0u8; 2];
-        assert_eq!(encode(&[1, 2, 3], &mut small), Err(CodecError::BufferTooSmall { need: 4, got: 2 }));
-        assert_eq!(decode(&[4, 1, 2, 3], &mut small), Err(CodecError::BufferTooSmall { need: 4, got: 2 }));
+        assert_eq!(encode(&[1, 2, 3], &mut small), Err(CobsError::BufferTooSmall { need: 4, got: 2 }));
+        assert_eq!(decode(&[4, 1, 2, 3], &mut small), Err(CobsError::BufferTooSmall { need: 4, got: 2 }));
     }
 }
