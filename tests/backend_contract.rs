@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use cartlab::backend::{Actuator, Backend, BackendPacing, Command, SampleSource};
 use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
+use cartlab::bridge::protocol::{HelloMsg, Message, SampleMsg};
 use cartlab::bridge::transport::{DatagramTransport, StreamTransport, Transport};
-use cartlab::bridge::{HelloMsg, Message, SampleMsg};
 use cartlab::rig::Rig;
 use cartlab::sim::SimBackend;
 use serialport::TTYPort;
