@@ -96,6 +96,8 @@ pub fn solve_care(m: usize, q: &DMatrix<f64>) -> Result<DMatrix<f64>, CareError>
     let mut rhs = DMatrix::zeros(2 * n, n);
     rhs.view_mut((0, 0), (n, n)).copy_from(&(-(z.view((0, 0), (n, n)) + &eye)));
     rhs.view_mut((n, 0), (n, n)).copy_from(&(-z.view((n, 0), (n, n))));
+    // `solve` fails only for a negative tolerance or an SVD without U or Vᵀ, neither of which
+    // happens here: the mapping loses no cause.
     let p = lhs.svd(true, true).solve(&rhs, 1e-14).map_err(|_| CareError::NoConvergence)?;
     let mut p = (&p + p.transpose()) * 0.5;
 

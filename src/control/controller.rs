@@ -1,202 +1,24 @@
-//! The QP controller: assembles the rows of the chosen controller from the model, the RES-CLF,
-//! the barrier and the uncertainty bounds, scales them, solves, and turns μ back into `u`
-//! through the pre-control law (42).
+//! The QP controller (control-spec §1–§6): holds the model, barrier, RES-CLF and solver built
+//! from [`QpSettings`], and per step evaluates them at the state, has the rows written
+//! (module `rows`), scales them, solves, and turns μ back into `u` through the pre-control law
+//! (42). Owns construction, reconfiguration, the step and its fallback, the variable scaling
+//! and the Theorem-1 monitor.
 
 use std::time::Instant;
 
 use nalgebra::{DMatrix, DVector};
-use serde::Serialize;
 use thiserror::Error;
 
 use super::barrier::{BarrierForm, OutputBarrier};
-use super::care::{CareError, check_positive_definite};
+use super::care::CareError;
 use super::clf::ResClf;
-use super::family::{ConstraintRows, ControllerKind};
-use super::qp::{MAX_ROWS, MAX_VARS, QpBuildError, QpSolver, QpStatus, ScaledQp, SolverKind, build_solver};
+use super::qp::{QpBuildError, QpSolveError, QpSolver, QpStatus, ScaledQp, build_solver};
 use super::report::{RowLabel, TickReport};
-use super::robust::{ConstantBound, Robustness, Uncertainty};
+use super::rows::{RowInputs, Rows};
+use super::settings::{QpSettings, SettingsError};
 use crate::model::{ControlAffineModel, MAX_OUTPUTS, OutputDynamics};
 
-/// Everything that shapes a controller's QP. All of it can change between ticks through
-/// [`QpController::reconfigure`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct QpSettings {
-    pub kind: ControllerKind,
-    pub solver: SolverKind,
-    /// Output targets `y_d` (for the cart `x_d` [m]).
-    pub y_d: Vec<f64>,
-    /// CLF weight `Q` (`2m × 2m`, symmetric positive definite), row-major.
-    pub q: Vec<f64>,
-    /// RES-CLF `ε` (control-spec §2).
-    pub epsilon: f64,
-    pub barrier: BarrierSpec,
-    /// Slack weight `p` in `μᵀμ + p δ²`.
-    pub slack_weight: f64,
-    /// Input bounds [N].
-    pub u_min: Vec<f64>,
-    pub u_max: Vec<f64>,
-    /// Limit on each output's true acceleration `|ÿ_i| ≤ a_max` [m/s²] (constrained kinds).
-    pub a_max: f64,
-    pub uncertainty: Uncertainty,
-}
-
-/// Serializable mirror of [`BarrierForm`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[serde(rename_all = "kebab-case", tag = "form")]
-pub enum BarrierSpec {
-    Exponential { p1: f64, p2: f64 },
-    Reciprocal { lambda: f64, gamma: f64 },
-}
-
-impl BarrierSpec {
-    pub fn form(&self) -> BarrierForm {
-        match *self {
-            BarrierSpec::Exponential { p1, p2 } => BarrierForm::exponential_from_poles(p1, p2),
-            BarrierSpec::Reciprocal { lambda, gamma } => BarrierForm::Reciprocal { lambda, gamma },
-        }
-    }
-}
-
-/// A setting that cannot be used, named by its profile key.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("{key}: {reason}")]
-pub struct SettingsError {
-    pub key: &'static str,
-    pub reason: String,
-}
-
-fn bad(key: &'static str, reason: impl Into<String>) -> SettingsError {
-    SettingsError { key, reason: reason.into() }
-}
-
-fn finite(key: &'static str, v: f64) -> Result<f64, SettingsError> {
-    if v.is_finite() { Ok(v) } else { Err(bad(key, format!("must be a finite number, got {v}"))) }
-}
-
-fn positive(key: &'static str, v: f64) -> Result<f64, SettingsError> {
-    if finite(key, v)? > 0.0 { Ok(v) } else { Err(bad(key, format!("must be > 0, got {v}"))) }
-}
-
-impl QpSettings {
-    /// Checks every invariant the controller relies on, for `m` outputs. The keys are the
-    /// profile's (`profiles/README.md`), so the same check serves files and live edits.
-    pub fn validate(&self, m: usize) -> Result<(), SettingsError> {
-        if self.y_d.len() != m {
-            return Err(bad("targets.x_d", format!("needs {m} value(s)")));
-        }
-        for &y in &self.y_d {
-            finite("targets.x_d", y)?;
-        }
-        if self.q.len() != 4 * m * m {
-            return Err(bad("clf.q", format!("must be {n}×{n}", n = 2 * m)));
-        }
-        for &q in &self.q {
-            finite("clf.q", q)?;
-        }
-        match check_positive_definite(&self.q_matrix(m)) {
-            Ok(()) => {}
-            Err(CareError::BadShape { .. }) => return Err(bad("clf.q", "must be symmetric")),
-            Err(_) => return Err(bad("clf.q", "must be positive definite")),
-        }
-        positive("clf.epsilon", self.epsilon)?;
-        match self.barrier {
-            BarrierSpec::Exponential { p1, p2 } => {
-                positive("barrier.poles", p1)?;
-                positive("barrier.poles", p2)?;
-            }
-            BarrierSpec::Reciprocal { lambda, gamma } => {
-                positive("barrier.lambda", lambda)?;
-                positive("barrier.gamma", gamma)?;
-            }
-        }
-        positive("qp.slack_weight", self.slack_weight)?;
-        if self.u_min.len() != m || self.u_max.len() != m {
-            return Err(bad("limits.u_min", format!("needs {m} value(s)")));
-        }
-        for (&lo, &hi) in self.u_min.iter().zip(&self.u_max) {
-            finite("limits.u_min", lo)?;
-            finite("limits.u_max", hi)?;
-            if lo >= hi {
-                return Err(bad("limits.u_min", format!("u_min ({lo}) must be below u_max ({hi})")));
-            }
-        }
-        positive("limits.a_max", self.a_max)?;
-        let u = &self.uncertainty;
-        if finite("robust.delta1_max", u.delta1_max)? < 0.0 {
-            return Err(bad("robust.delta1_max", "must be ≥ 0"));
-        }
-        check_delta2("robust.delta2_max", "robust.delta2_min", u.delta2_min, u.delta2_max)?;
-        for (key1, key2, key2min, ov) in [
-            ("robust.clf_override.d1_max", "robust.clf_override.d2_max", "robust.clf_override.d2_min", u.clf_override),
-            ("robust.cbf_override.d1_max", "robust.cbf_override.d2_max", "robust.cbf_override.d2_min", u.cbf_override),
-            (
-                "robust.constraint_override.d1_max",
-                "robust.constraint_override.d2_max",
-                "robust.constraint_override.d2_min",
-                u.constraint_override,
-            ),
-        ] {
-            if let Some(c) = ov {
-                if finite(key1, c.d1_max)? < 0.0 {
-                    return Err(bad(key1, "must be ≥ 0"));
-                }
-                check_delta2(key2, key2min, c.d2_min, c.d2_max)?;
-            }
-        }
-        let rows = row_count(self, m);
-        if rows > MAX_ROWS {
-            return Err(bad("controller", format!("needs {rows} QP rows, more than {MAX_ROWS}")));
-        }
-        Ok(())
-    }
-
-    pub fn q_matrix(&self, m: usize) -> DMatrix<f64> {
-        DMatrix::from_row_slice(2 * m, 2 * m, &self.q)
-    }
-}
-
-fn check_delta2(key_max: &'static str, key_min: &'static str, lo: f64, hi: f64) -> Result<(), SettingsError> {
-    finite(key_max, hi)?;
-    finite(key_min, lo)?;
-    if (lo + hi).abs() < 1e-15 && hi < 0.0 {
-        return Err(bad(key_max, format!("must be ≥ 0 (got {hi}): it bounds |Δ2|")));
-    }
-    // control-spec §4: 1 + Δ2 must stay positive, else the sign of the control direction is
-    // unknown and no robust row can be written.
-    if lo <= -1.0 {
-        if (lo + hi).abs() < 1e-15 {
-            return Err(bad(
-                key_max,
-                format!("must be < 1 (got {hi}): with |Δ2| ≥ 1 the control direction is unknown"),
-            ));
-        }
-        return Err(bad(key_min, format!("must be > −1 (got {lo}): the control direction would be unknown")));
-    }
-    if lo > hi {
-        return Err(bad(key_min, format!("must not exceed the upper bound ({lo} > {hi})")));
-    }
-    Ok(())
-}
-
-/// Rows of a controller's QP for `m` outputs (fixed for given settings).
-fn row_count(s: &QpSettings, m: usize) -> usize {
-    let u = &s.uncertainty;
-    let robust = |ov: Option<ConstantBound>| Robustness::for_condition(u, ov);
-    let mut rows = if s.kind.is_robust() { robust(u.clf_override).rows(m) } else { 1 };
-    if s.kind.has_barrier() {
-        rows += if s.kind.is_robust() { robust(u.cbf_override).rows(m) } else { 1 };
-    }
-    if s.kind.has_input_bounds() {
-        rows += 2 * m;
-    }
-    rows += match s.kind.constraint_rows() {
-        ConstraintRows::None => 0,
-        ConstraintRows::Nominal => 2 * m,
-        ConstraintRows::Robust => 2 * m * robust(u.constraint_override).rows(m),
-    };
-    rows
-}
-
+/// Why a controller could not be built or reconfigured.
 #[derive(Debug, Error)]
 pub enum ControlError {
     #[error(transparent)]
@@ -207,80 +29,6 @@ pub enum ControlError {
     Solver(#[from] QpBuildError),
     #[error("the model has {0} outputs; at most {MAX_OUTPUTS} are supported")]
     TooManyOutputs(usize),
-}
-
-/// Unscaled rows `G z ≤ g` in `z = [μ, δ]`, with labels.
-struct Rows {
-    n: usize,
-    count: usize,
-    g: [[f64; MAX_VARS]; MAX_ROWS],
-    rhs: [f64; MAX_ROWS],
-    labels: [RowLabel; MAX_ROWS],
-}
-
-impl Rows {
-    fn new(n: usize) -> Box<Self> {
-        Box::new(Self {
-            n,
-            count: 0,
-            g: [[0.0; MAX_VARS]; MAX_ROWS],
-            rhs: [0.0; MAX_ROWS],
-            labels: [RowLabel::Clf { vertex: 0 }; MAX_ROWS],
-        })
-    }
-
-    fn push(&mut self, mu_coef: &[f64], delta_coef: f64, rhs: f64, label: RowLabel) {
-        let i = self.count;
-        let row = &mut self.g[i];
-        row[..mu_coef.len()].copy_from_slice(mu_coef);
-        row[self.n - 1] = delta_coef;
-        self.rhs[i] = rhs;
-        self.labels[i] = label;
-        self.count += 1;
-    }
-
-    /// Pushes `σ · v_true + e δ ≤ r` for `v = cᵀ μ + c0`, robustified (module `robust`).
-    #[allow(clippy::too_many_arguments)]
-    fn push_condition(
-        &mut self,
-        c: &[f64],
-        c0: f64,
-        sigma: f64,
-        delta_coef: f64,
-        r: f64,
-        robustness: Robustness,
-        label: impl Fn(u8) -> RowLabel,
-    ) {
-        let m = c.len();
-        let mut coef = [0.0; MAX_OUTPUTS];
-        match robustness {
-            Robustness::Nominal => {
-                for i in 0..m {
-                    coef[i] = sigma * c[i];
-                }
-                self.push(&coef[..m], delta_coef, r - sigma * c0, label(0));
-            }
-            // control-spec §4: worst case of the affine uncertainty over the box vertices.
-            Robustness::Mapped { delta1_max, delta2_min, delta2_max } => {
-                let c_l1: f64 = c.iter().map(|v| v.abs()).sum();
-                for vertex in 0..(1usize << m) {
-                    for i in 0..m {
-                        let d = if vertex & (1 << i) != 0 { delta2_max } else { delta2_min };
-                        coef[i] = sigma * c[i] * (1.0 + d);
-                    }
-                    self.push(&coef[..m], delta_coef, r - sigma * c0 - c_l1 * delta1_max, label(vertex as u8));
-                }
-            }
-            Robustness::Constant(b) => {
-                for (vertex, d) in [b.d2_min, b.d2_max].into_iter().enumerate() {
-                    for i in 0..m {
-                        coef[i] = sigma * (1.0 + d) * c[i];
-                    }
-                    self.push(&coef[..m], delta_coef, r - sigma * (1.0 + d) * c0 - b.d1_max, label(vertex as u8));
-                }
-            }
-        }
-    }
 }
 
 /// A CLF/CBF-QP controller for any [`ControlAffineModel`] and [`OutputBarrier`].
@@ -309,7 +57,7 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         }
         settings.validate(m)?;
         let clf = ResClf::new(m, &settings.q_matrix(m), settings.epsilon)?;
-        let solver = build_solver(settings.solver, m + 1, row_count(&settings, m))?;
+        let solver = build_solver(settings.solver, m + 1, settings.row_count(m))?;
         Ok(Self {
             form: settings.barrier.form(),
             model,
@@ -356,8 +104,8 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         } else {
             None
         };
-        let rows = row_count(&settings, self.m);
-        let solver = if rows != row_count(&self.settings, self.m) || settings.solver != self.settings.solver {
+        let rows = settings.row_count(self.m);
+        let solver = if rows != self.settings.row_count(self.m) || settings.solver != self.settings.solver {
             Some(build_solver(settings.solver, self.m + 1, rows)?)
         } else {
             None
@@ -376,6 +124,14 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
     /// Restarts the Theorem-1 monitor.
     pub fn reset_monitor(&mut self) {
         self.w_monitor = 0.0;
+    }
+
+    /// Why the solver last ended [`QpStatus::SolverFailed`] before it could run (clarabel
+    /// refusing the tick's data update, a QP of the wrong shape): the report carries the
+    /// status, this its cause. `None` when the last solve ran. A step that ends
+    /// [`QpStatus::InvalidState`] solves nothing and leaves this as it was.
+    pub fn solver_error(&self) -> Option<&QpSolveError> {
+        self.solver.last_error()
     }
 
     /// Labels of the rows of the last step's QP.
@@ -437,7 +193,18 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         let bar = self.barrier.evaluate(self.od.y.as_slice(), self.od.y_dot.as_slice(), &mut grad[..m]);
         let (hdd_bound, b_recip) = self.form.hdd_bound(&bar);
 
-        self.assemble(&lg_v[..m], clf.v, clf.lf_v, rate, &grad[..m], bar.curvature, hdd_bound);
+        let at = RowInputs {
+            a_inv: &self.a_inv,
+            b: &self.od.b,
+            lg_v: &lg_v[..m],
+            v: clf.v,
+            lf_v: clf.lf_v,
+            rate,
+            grad: &grad[..m],
+            curvature: bar.curvature,
+            hdd_bound,
+        };
+        self.rows.assemble(&self.settings, &at);
 
         let scale = self.scale_rows();
         let t0 = Instant::now();
@@ -504,70 +271,6 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         }
         report.w_monitor = self.w_monitor;
         report
-    }
-
-    /// Writes the unscaled rows of the chosen controller.
-    #[allow(clippy::too_many_arguments)]
-    fn assemble(&mut self, lg_v: &[f64], v: f64, lf_v: f64, rate: f64, grad: &[f64], curvature: f64, hdd_bound: f64) {
-        let m = self.m;
-        let kind = self.settings.kind;
-        let unc = self.settings.uncertainty;
-        let rows = &mut self.rows;
-        rows.count = 0;
-        let zero = [0.0; MAX_OUTPUTS];
-
-        // CLF (23): L_F V + L_G V μ + (c3/ε) V ≤ δ; robust form (53)–(58).
-        let clf_rob =
-            if kind.is_robust() { Robustness::for_condition(&unc, unc.clf_override) } else { Robustness::Nominal };
-        let e = if kind.has_slack() { -1.0 } else { 0.0 };
-        rows.push_condition(lg_v, 0.0, 1.0, e, -lf_v - rate * v, clf_rob, |vertex| RowLabel::Clf { vertex });
-
-        // Barrier: μ_b + bound ≥ 0 with μ_b = ∇h μ + ẏᵀ∇²hẏ, i.e. −μ_b ≤ bound (§3); robust
-        // form (67)–(73).
-        if kind.has_barrier() {
-            let rob =
-                if kind.is_robust() { Robustness::for_condition(&unc, unc.cbf_override) } else { Robustness::Nominal };
-            rows.push_condition(grad, curvature, -1.0, 0.0, hdd_bound, rob, |vertex| RowLabel::Barrier { vertex });
-        }
-
-        // Input bounds through (42), model-independent (Remark 8): never robustified.
-        if kind.has_input_bounds() {
-            for i in 0..m {
-                let mut coef = [0.0; MAX_OUTPUTS];
-                let mut a_inv_b = 0.0;
-                for j in 0..m {
-                    coef[j] = self.a_inv[(i, j)];
-                    a_inv_b += self.a_inv[(i, j)] * self.od.b[j];
-                }
-                rows.push(&coef[..m], 0.0, self.settings.u_max[i] + a_inv_b, RowLabel::InputMax { input: i as u8 });
-                for c in coef.iter_mut() {
-                    *c = -*c;
-                }
-                rows.push(&coef[..m], 0.0, -self.settings.u_min[i] - a_inv_b, RowLabel::InputMin { input: i as u8 });
-            }
-        }
-
-        // Model constraint: |ÿ_i| ≤ a_max on the *true* acceleration, (74)–(84).
-        let accel = match kind.constraint_rows() {
-            ConstraintRows::None => None,
-            ConstraintRows::Nominal => Some(Robustness::Nominal),
-            ConstraintRows::Robust => Some(Robustness::for_condition(&unc, unc.constraint_override)),
-        };
-        if let Some(rob) = accel {
-            for i in 0..m {
-                let mut c = zero;
-                c[i] = 1.0;
-                let o = i as u8;
-                rows.push_condition(&c[..m], 0.0, 1.0, 0.0, self.settings.a_max, rob, |vertex| RowLabel::AccelMax {
-                    output: o,
-                    vertex,
-                });
-                rows.push_condition(&c[..m], 0.0, -1.0, 0.0, self.settings.a_max, rob, |vertex| RowLabel::AccelMin {
-                    output: o,
-                    vertex,
-                });
-            }
-        }
     }
 
     /// Scales the rows into `self.qp` (module `qp` docs) and returns the variable scales.

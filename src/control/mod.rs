@@ -10,14 +10,17 @@ pub mod family;
 pub mod qp;
 pub mod report;
 pub mod robust;
+mod rows;
+mod settings;
 
 pub use barrier::{BarrierForm, BarrierValues, OutputBarrier, UpperLimit};
 pub use clf::ResClf;
-pub use controller::{BarrierSpec, ControlError, QpController, QpSettings, SettingsError};
+pub use controller::{ControlError, QpController};
 pub use family::{ControllerKind, UnknownController};
-pub use qp::{QpStatus, SolverKind};
+pub use qp::{QpSolveError, QpStatus, SolverKind};
 pub use report::{RowLabel, TickReport};
 pub use robust::{ConstantBound, Uncertainty};
+pub use settings::{BarrierSpec, QpSettings, SettingsError};
 
 use crate::model::SpringCartModel;
 

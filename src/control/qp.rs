@@ -20,7 +20,10 @@
 //! `P = I` and `q = 0` are constant, so per tick only `A` and `b` change in clarabel.
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DataUpdateError, DefaultSettingsBuilder, DefaultSettingsBuilderError, DefaultSolver, IPSolver, SolverError,
+    SolverStatus, SupportedConeT,
+};
 use thiserror::Error;
 
 use crate::model::MAX_OUTPUTS;
@@ -112,9 +115,23 @@ impl SolverKind {
 #[derive(Debug, Error)]
 pub enum QpBuildError {
     #[error("clarabel setup failed: {0}")]
-    Clarabel(String),
+    ClarabelSettings(#[from] DefaultSettingsBuilderError),
+    #[error("clarabel setup failed: {0}")]
+    Clarabel(#[from] SolverError),
     #[error("a QP needs 1..={MAX_VARS} variables and at most {MAX_ROWS} rows, got {n} and {rows}")]
     Size { n: usize, rows: usize },
+}
+
+/// Why a solve ended [`QpStatus::SolverFailed`] before the solver could run: the status stays
+/// data, this is its cause ([`QpSolver::last_error`]). No variant allocates.
+#[derive(Debug, Error)]
+pub enum QpSolveError {
+    /// Clarabel refused the tick's in-place update of `A` or `b`.
+    #[error("clarabel refused the data update: {0}")]
+    Update(#[from] DataUpdateError),
+    /// The QP's shape is not the one the solver was built for.
+    #[error("a {n}-variable, {rows}-row QP handed to a solver built for {solver_n} and {solver_rows}")]
+    Shape { n: usize, rows: usize, solver_n: usize, solver_rows: usize },
 }
 
 /// One interface for both solvers; a solver is built once for a problem shape and reused.
@@ -122,6 +139,11 @@ pub trait QpSolver: Send {
     fn kind(&self) -> SolverKind;
     /// Solves `qp` (whose shape must match the one the solver was built for).
     fn solve(&mut self, qp: &ScaledQp) -> QpSolution;
+    /// The cause when the last [`solve`](QpSolver::solve) returned [`QpStatus::SolverFailed`]
+    /// without running the solver; `None` after a solve that ran (whatever its status).
+    fn last_error(&self) -> Option<&QpSolveError> {
+        None
+    }
 }
 
 /// Builds the selected solver for `n` variables and `rows` rows.
@@ -300,6 +322,8 @@ pub struct ClarabelQp {
     rows: usize,
     a_nz: Vec<f64>,
     b: Vec<f64>,
+    /// Why the last solve failed before clarabel ran (see [`QpSolver::last_error`]).
+    last_error: Option<QpSolveError>,
 }
 
 const FAST: usize = 0;
@@ -332,16 +356,22 @@ impl ClarabelQp {
                 // polishing step does not deliver exactly.
                 .iterative_refinement_enable(false)
                 .max_step_fraction(max_step_fraction)
-                .build()
-                .map_err(|e| QpBuildError::Clarabel(e.to_string()))?;
-            DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(|e| QpBuildError::Clarabel(e.to_string()))
+                .build()?;
+            Ok(DefaultSolver::new(&p, &q, &a, &b, &cones, settings)?)
         };
-        Ok(Self { solvers: [build(0.999)?, build(0.99)?], n, rows, a_nz: vec![0.0; n * rows], b: vec![0.0; rows] })
+        Ok(Self {
+            solvers: [build(0.999)?, build(0.99)?],
+            n,
+            rows,
+            a_nz: vec![0.0; n * rows],
+            b: vec![0.0; rows],
+            last_error: None,
+        })
     }
 
     /// Loads `qp` scaled by `rho` (rhs clipped at `clip`) into solver `which` and solves;
     /// returns whether a row was clipped.
-    fn load_and_solve(&mut self, which: usize, qp: &ScaledQp, rho: f64, clip: f64) -> Result<bool, ()> {
+    fn load_and_solve(&mut self, which: usize, qp: &ScaledQp, rho: f64, clip: f64) -> Result<bool, QpSolveError> {
         let mut clipped = false;
         for i in 0..self.rows {
             for j in 0..self.n {
@@ -352,7 +382,8 @@ impl ClarabelQp {
             self.b[i] = b.min(clip);
         }
         let solver = &mut self.solvers[which];
-        solver.update_A(&self.a_nz).and_then(|_| solver.update_b(&self.b)).map_err(|_| ())?;
+        solver.update_A(&self.a_nz)?;
+        solver.update_b(&self.b)?;
         solver.solve();
         Ok(clipped)
     }
@@ -375,7 +406,7 @@ impl ClarabelQp {
     }
 
     /// Solves with solver `which`, un-clipping when the clip may have mattered.
-    fn solve_with(&mut self, which: usize, qp: &ScaledQp, rho: f64) -> Result<u32, ()> {
+    fn solve_with(&mut self, which: usize, qp: &ScaledQp, rho: f64) -> Result<u32, QpSolveError> {
         let mut iterations = 0;
         if self.load_and_solve(which, qp, rho, CLARABEL_RHS_CLIP)? {
             iterations += self.solvers[which].solution.iterations;
@@ -385,6 +416,17 @@ impl ClarabelQp {
             self.load_and_solve(which, qp, rho, f64::INFINITY)?;
         }
         Ok(iterations + self.solvers[which].solution.iterations)
+    }
+
+    /// Solves with the fast solver, and with the careful one when the fast one fails
+    /// numerically; returns the solver whose answer stands and the iterations of both.
+    fn solve_fast_then_careful(&mut self, qp: &ScaledQp, rho: f64) -> Result<(usize, u32), QpSolveError> {
+        let fast = self.solve_with(FAST, qp, rho)?;
+        if self.status(FAST) != QpStatus::SolverFailed {
+            return Ok((FAST, fast));
+        }
+        let careful = self.solve_with(CAREFUL, qp, rho)?;
+        Ok((CAREFUL, careful + fast))
     }
 }
 
@@ -444,10 +486,17 @@ impl QpSolver for ClarabelQp {
         SolverKind::Clarabel
     }
 
+    fn last_error(&self) -> Option<&QpSolveError> {
+        self.last_error.as_ref()
+    }
+
     fn solve(&mut self, qp: &ScaledQp) -> QpSolution {
         let mut sol = QpSolution::default();
+        self.last_error = None;
         if qp.n != self.n || qp.rows != self.rows {
             sol.status = QpStatus::SolverFailed;
+            self.last_error =
+                Some(QpSolveError::Shape { n: qp.n, rows: qp.rows, solver_n: self.n, solver_rows: self.rows });
             return sol;
         }
         // Clarabel's relative gap is normalised by max(1, |objective|), so an optimum close
@@ -458,15 +507,13 @@ impl QpSolver for ClarabelQp {
         let worst = (0..self.rows).map(|i| -qp.rhs[i]).fold(f64::MIN, f64::max);
         let reference = if worst > 0.0 { worst } else { -worst };
         let rho = if reference > 1e-12 { (1.0 / reference).clamp(1e-6, 1e12) } else { 1.0 };
-        let mut which = FAST;
-        let mut outcome = self.solve_with(FAST, qp, rho);
-        if outcome.is_ok() && self.status(FAST) == QpStatus::SolverFailed {
-            which = CAREFUL;
-            outcome = self.solve_with(CAREFUL, qp, rho).map(|it| it + outcome.unwrap_or(0));
-        }
-        let Ok(iterations) = outcome else {
-            sol.status = QpStatus::SolverFailed;
-            return sol;
+        let (which, iterations) = match self.solve_fast_then_careful(qp, rho) {
+            Ok(done) => done,
+            Err(e) => {
+                sol.status = QpStatus::SolverFailed;
+                self.last_error = Some(e);
+                return sol;
+            }
         };
         sol.status = self.status(which);
         sol.iterations = iterations;
@@ -484,5 +531,31 @@ impl QpSolver for ClarabelQp {
             polish(qp, &s.z, &s.s, &mut sol);
         }
         sol
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_solve_that_cannot_run_is_a_status_with_its_cause_kept() {
+        let mut solver = build_solver(SolverKind::Clarabel, 2, 1).expect("builds");
+        let mut qp = ScaledQp::new(2);
+        qp.rows = 2;
+        assert_eq!(solver.solve(&qp).status, QpStatus::SolverFailed);
+        assert!(matches!(
+            solver.last_error(),
+            Some(QpSolveError::Shape { n: 2, rows: 2, solver_n: 2, solver_rows: 1 })
+        ));
+        // One row `z̃₀ ≤ −1`: the projection of the origin is `(−1, 0)`; a solve that ran
+        // leaves no cause behind.
+        qp.rows = 1;
+        qp.g[..2].copy_from_slice(&[1.0, 0.0]);
+        qp.rhs[0] = -1.0;
+        let sol = solver.solve(&qp);
+        assert_eq!(sol.status, QpStatus::Solved);
+        assert!((sol.z[0] + 1.0).abs() < 1e-9 && sol.z[1].abs() < 1e-9);
+        assert!(solver.last_error().is_none());
     }
 }

@@ -1,0 +1,195 @@
+//! Controller settings (control-spec §2–§5): what shapes a controller's QP, the profile's
+//! barrier form, and the checks every setting passes before a controller uses it. Owns
+//! [`QpSettings`], [`BarrierSpec`], [`SettingsError`] and the QP's row count for given
+//! settings (the capacity check needs it); nothing here builds rows or solves.
+
+use nalgebra::DMatrix;
+use serde::Serialize;
+use thiserror::Error;
+
+use super::barrier::BarrierForm;
+use super::care::{CareError, check_positive_definite};
+use super::family::{ConstraintRows, ControllerKind};
+use super::qp::{MAX_ROWS, SolverKind};
+use super::robust::{ConstantBound, Robustness, Uncertainty};
+
+/// Everything that shapes a controller's QP. All of it can change between ticks through
+/// [`QpController::reconfigure`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QpSettings {
+    pub kind: ControllerKind,
+    pub solver: SolverKind,
+    /// Output targets `y_d` (for the cart `x_d` [m]).
+    pub y_d: Vec<f64>,
+    /// CLF weight `Q` (`2m × 2m`, symmetric positive definite), row-major.
+    pub q: Vec<f64>,
+    /// RES-CLF `ε` (control-spec §2).
+    pub epsilon: f64,
+    pub barrier: BarrierSpec,
+    /// Slack weight `p` in `μᵀμ + p δ²`.
+    pub slack_weight: f64,
+    /// Input bounds [N].
+    pub u_min: Vec<f64>,
+    pub u_max: Vec<f64>,
+    /// Limit on each output's true acceleration `|ÿ_i| ≤ a_max` [m/s²] (constrained kinds).
+    pub a_max: f64,
+    pub uncertainty: Uncertainty,
+}
+
+/// Serializable mirror of [`BarrierForm`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "form")]
+pub enum BarrierSpec {
+    Exponential { p1: f64, p2: f64 },
+    Reciprocal { lambda: f64, gamma: f64 },
+}
+
+impl BarrierSpec {
+    pub fn form(&self) -> BarrierForm {
+        match *self {
+            BarrierSpec::Exponential { p1, p2 } => BarrierForm::exponential_from_poles(p1, p2),
+            BarrierSpec::Reciprocal { lambda, gamma } => BarrierForm::Reciprocal { lambda, gamma },
+        }
+    }
+}
+
+/// A setting that cannot be used, named by its profile key.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("{key}: {reason}")]
+pub struct SettingsError {
+    pub key: &'static str,
+    pub reason: String,
+}
+
+fn bad(key: &'static str, reason: impl Into<String>) -> SettingsError {
+    SettingsError { key, reason: reason.into() }
+}
+
+fn finite(key: &'static str, v: f64) -> Result<f64, SettingsError> {
+    if v.is_finite() { Ok(v) } else { Err(bad(key, format!("must be a finite number, got {v}"))) }
+}
+
+fn positive(key: &'static str, v: f64) -> Result<f64, SettingsError> {
+    if finite(key, v)? > 0.0 { Ok(v) } else { Err(bad(key, format!("must be > 0, got {v}"))) }
+}
+
+impl QpSettings {
+    /// Checks every invariant the controller relies on, for `m` outputs. The keys are the
+    /// profile's (`profiles/README.md`), so the same check serves files and live edits.
+    pub fn validate(&self, m: usize) -> Result<(), SettingsError> {
+        if self.y_d.len() != m {
+            return Err(bad("targets.x_d", format!("needs {m} value(s)")));
+        }
+        for &y in &self.y_d {
+            finite("targets.x_d", y)?;
+        }
+        if self.q.len() != 4 * m * m {
+            return Err(bad("clf.q", format!("must be {n}×{n}", n = 2 * m)));
+        }
+        for &q in &self.q {
+            finite("clf.q", q)?;
+        }
+        match check_positive_definite(&self.q_matrix(m)) {
+            Ok(()) => {}
+            Err(CareError::BadShape { .. }) => return Err(bad("clf.q", "must be symmetric")),
+            Err(_) => return Err(bad("clf.q", "must be positive definite")),
+        }
+        positive("clf.epsilon", self.epsilon)?;
+        match self.barrier {
+            BarrierSpec::Exponential { p1, p2 } => {
+                positive("barrier.poles", p1)?;
+                positive("barrier.poles", p2)?;
+            }
+            BarrierSpec::Reciprocal { lambda, gamma } => {
+                positive("barrier.lambda", lambda)?;
+                positive("barrier.gamma", gamma)?;
+            }
+        }
+        positive("qp.slack_weight", self.slack_weight)?;
+        if self.u_min.len() != m || self.u_max.len() != m {
+            return Err(bad("limits.u_min", format!("needs {m} value(s)")));
+        }
+        for (&lo, &hi) in self.u_min.iter().zip(&self.u_max) {
+            finite("limits.u_min", lo)?;
+            finite("limits.u_max", hi)?;
+            if lo >= hi {
+                return Err(bad("limits.u_min", format!("u_min ({lo}) must be below u_max ({hi})")));
+            }
+        }
+        positive("limits.a_max", self.a_max)?;
+        let u = &self.uncertainty;
+        if finite("robust.delta1_max", u.delta1_max)? < 0.0 {
+            return Err(bad("robust.delta1_max", "must be ≥ 0"));
+        }
+        check_delta2("robust.delta2_max", "robust.delta2_min", u.delta2_min, u.delta2_max)?;
+        for (key1, key2, key2min, ov) in [
+            ("robust.clf_override.d1_max", "robust.clf_override.d2_max", "robust.clf_override.d2_min", u.clf_override),
+            ("robust.cbf_override.d1_max", "robust.cbf_override.d2_max", "robust.cbf_override.d2_min", u.cbf_override),
+            (
+                "robust.constraint_override.d1_max",
+                "robust.constraint_override.d2_max",
+                "robust.constraint_override.d2_min",
+                u.constraint_override,
+            ),
+        ] {
+            if let Some(c) = ov {
+                if finite(key1, c.d1_max)? < 0.0 {
+                    return Err(bad(key1, "must be ≥ 0"));
+                }
+                check_delta2(key2, key2min, c.d2_min, c.d2_max)?;
+            }
+        }
+        let rows = self.row_count(m);
+        if rows > MAX_ROWS {
+            return Err(bad("controller", format!("needs {rows} QP rows, more than {MAX_ROWS}")));
+        }
+        Ok(())
+    }
+
+    pub fn q_matrix(&self, m: usize) -> DMatrix<f64> {
+        DMatrix::from_row_slice(2 * m, 2 * m, &self.q)
+    }
+
+    /// Rows of a controller's QP for `m` outputs (fixed for given settings). The row builder
+    /// (module `rows`) writes exactly these rows; the solver is built for this many.
+    pub(super) fn row_count(&self, m: usize) -> usize {
+        let u = &self.uncertainty;
+        let robust = |ov: Option<ConstantBound>| Robustness::for_condition(u, ov);
+        let mut rows = if self.kind.is_robust() { robust(u.clf_override).rows(m) } else { 1 };
+        if self.kind.has_barrier() {
+            rows += if self.kind.is_robust() { robust(u.cbf_override).rows(m) } else { 1 };
+        }
+        if self.kind.has_input_bounds() {
+            rows += 2 * m;
+        }
+        rows += match self.kind.constraint_rows() {
+            ConstraintRows::None => 0,
+            ConstraintRows::Nominal => 2 * m,
+            ConstraintRows::Robust => 2 * m * robust(u.constraint_override).rows(m),
+        };
+        rows
+    }
+}
+
+fn check_delta2(key_max: &'static str, key_min: &'static str, lo: f64, hi: f64) -> Result<(), SettingsError> {
+    finite(key_max, hi)?;
+    finite(key_min, lo)?;
+    if (lo + hi).abs() < 1e-15 && hi < 0.0 {
+        return Err(bad(key_max, format!("must be ≥ 0 (got {hi}): it bounds |Δ2|")));
+    }
+    // control-spec §4: 1 + Δ2 must stay positive, else the sign of the control direction is
+    // unknown and no robust row can be written.
+    if lo <= -1.0 {
+        if (lo + hi).abs() < 1e-15 {
+            return Err(bad(
+                key_max,
+                format!("must be < 1 (got {hi}): with |Δ2| ≥ 1 the control direction is unknown"),
+            ));
+        }
+        return Err(bad(key_min, format!("must be > −1 (got {lo}): the control direction would be unknown")));
+    }
+    if lo > hi {
+        return Err(bad(key_min, format!("must not exceed the upper bound ({lo} > {hi})")));
+    }
+    Ok(())
+}
