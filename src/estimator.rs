@@ -1,7 +1,7 @@
 //! State estimation from encoder counts — the same code on the rig and in the simulator.
 //!
 //! Position is the count times the rig's scale. Velocity is the backward difference of the
-//! position through a first-order low-pass (control-spec §8's prototype: 200 Hz):
+//! position through a first-order low-pass (spec §8's prototype: 200 Hz):
 //! `v_k = v_{k−1} + α (Δx/Δt − v_{k−1})` with `α = 1 − exp(−2π f_c Δt)`, the exact
 //! discretisation of the continuous filter for a held input. The raw difference of a
 //! quantised position is ±1 count/Δt of noise (4.4 mm/s at 1 kHz); the filter trades that

@@ -293,7 +293,7 @@ fn assert_closed_loop(c: &Console, rig: &Rig, label: &str) {
         l.rtt_p50_us,
         l.rtt_p99_us
     );
-    // Case 2 (control-spec §7): the robust controller holds the loaded cart below x_max.
+    // Case 2 (spec §7): the robust controller holds the loaded cart below x_max.
     assert!(f64::from(max_counts) <= x_max_counts(rig), "{label}: x1 reached {max_counts} counts");
     // Most of the run compared, and the cart really moved toward x_max.
     assert!(a.n >= 9000, "{label}: only {} ticks compared", a.n);

@@ -44,7 +44,7 @@ fn default_profiles_reach_x_max_within_half_mm_in_3s_without_crossing() {
             let mut p = profile(name);
             p.settings.solver = solver;
             // The robust barrier row (1 ± Δ2max) μ ≤ k1 ḣ + k0 h − Δ1max stands off x_max by
-            // Δ1max/k0 at rest (control-spec §4): that is where it must settle.
+            // Δ1max/k0 at rest (spec §4): that is where it must settle.
             let k0 = match p.settings.barrier {
                 BarrierSpec::Exponential { p1, p2 } => p1 * p2,
                 BarrierSpec::Reciprocal { .. } => unreachable!("shipped profiles use the exponential CBF"),

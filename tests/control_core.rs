@@ -1,5 +1,5 @@
 //! The controller core against closed forms, KKT conditions, the exact oracle and the robust
-//! guarantee of control-spec §4. Every check here fails if a sign, a bound or a scale is wrong.
+//! guarantee of spec §4. Every check here fails if a sign, a bound or a scale is wrong.
 
 #![allow(clippy::needless_range_loop)]
 
@@ -173,7 +173,7 @@ fn care_matches_closed_form_for_one_output() {
         let q2 = 10f64.powf(rng.uniform(-2.0, 6.0));
         let q = DMatrix::from_row_slice(2, 2, &[q1, 0.0, 0.0, q2]);
         let p = solve_care(1, &q).expect("CARE solves");
-        // control-spec §2: P = [[√q1·√(q2 + 2√q1), √q1], [√q1, √(q2 + 2√q1)]].
+        // spec §2: P = [[√q1·√(q2 + 2√q1), √q1], [√q1, √(q2 + 2√q1)]].
         let s = (q2 + 2.0 * q1.sqrt()).sqrt();
         let closed = DMatrix::from_row_slice(2, 2, &[q1.sqrt() * s, q1.sqrt(), q1.sqrt(), s]);
         let rel = (&p - &closed).abs().max() / closed.abs().max();
@@ -607,7 +607,7 @@ fn two_output_model_stays_in_its_disc() {
 
 #[test]
 fn theorem1_monitor_integrates_slack_over_v() {
-    // w(t) = ∫ max(δ, 0)/V dt (control-spec §6), recomputed here from the reports.
+    // w(t) = ∫ max(δ, 0)/V dt (spec §6), recomputed here from the reports.
     let run = |name: &str, kind: ControllerKind| {
         let p = profile(name).with_kind(kind);
         let mut ctl = p.controller().expect("builds");

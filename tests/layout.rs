@@ -182,8 +182,9 @@ fn every_spec_citation_points_at_a_section_of_the_repositorys_spec() {
     let mut bad = Vec::new();
     let mut cited = 0;
     for (rel, text) in sources() {
-        if text.contains("control-spec") {
-            bad.push(format!("{rel} cites control-spec.md, which is not in the repository"));
+        // The shared document's old name, spelt so that this file does not contain it.
+        if text.contains(concat!("control", "-spec")) {
+            bad.push(format!("{rel} cites the shared control spec, which is not in the repository"));
         }
         let mut rest = text.as_str();
         while let Some(i) = rest.find("spec §") {

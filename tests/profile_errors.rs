@@ -44,7 +44,7 @@ const fn case(file: &'static str, key: &'static str, reason: &'static str) -> Ca
 }
 
 const CASES: &[Case] = &[
-    // Uncertainty bounds (control-spec §4).
+    // Uncertainty bounds (spec §4).
     case("delta2-max-one.toml", "robust.delta2_max", "must be < 1"),
     case("delta2-max-above-one.toml", "robust.delta2_max", "must be < 1"),
     case("delta2-max-negative.toml", "robust.delta2_max", "≥ 0"),
@@ -188,7 +188,7 @@ fn shipped_profiles_load_and_build_a_controller() {
 
 #[test]
 fn shipped_numbers_are_the_documented_ones() {
-    // profiles/README.md quotes these (control-spec §8); keep the two in step.
+    // profiles/README.md quotes these (spec §8); keep the two in step.
     let p = Profile::load(&shipped("robust-cbf-clf-qp.toml")).unwrap();
     let s = &p.settings;
     assert_eq!(p.loop_rate_hz, 1000.0);

@@ -1,9 +1,9 @@
-//! Relative-degree-two control barrier functions on the outputs (control-spec §3).
+//! Relative-degree-two control barrier functions on the outputs (spec §3).
 //!
 //! A barrier here is a function of the outputs, `h = h(y)`, so that
 //! `ḣ = ∇h ẏ` and `ḧ = ∇h ÿ + ẏᵀ ∇²h ẏ`: the input reaches `ḧ` only through the output
 //! accelerations `ÿ`, which is what lets the robust rows map the output-level uncertainty
-//! `ÿ = μ + Δ1 + Δ2 μ` (eq. (44)) *exactly* onto the barrier (control-spec §4).
+//! `ÿ = μ + Δ1 + Δ2 μ` (eq. (44)) *exactly* onto the barrier (spec §4).
 
 /// Value and derivatives of a barrier at one state.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -22,7 +22,7 @@ pub trait OutputBarrier {
     fn evaluate(&self, y: &[f64], y_dot: &[f64], grad: &mut [f64]) -> BarrierValues;
 }
 
-/// The cart's barrier `h = x_max − y_k` (control-spec §3): keep output `k` below `limit`.
+/// The cart's barrier `h = x_max − y_k` (spec §3): keep output `k` below `limit`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UpperLimit {
     pub output: usize,
@@ -38,7 +38,7 @@ impl OutputBarrier for UpperLimit {
     }
 }
 
-/// Which barrier condition turns `h` into a QP row (control-spec §3).
+/// Which barrier condition turns `h` into a QP row (spec §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BarrierForm {
     /// Exponential CBF: `ḧ + k1 ḣ + k0 h ≥ 0`, `k0 = p1 p2`, `k1 = p1 + p2`.
@@ -57,9 +57,9 @@ impl BarrierForm {
     /// reads `ḧ + bound ≥ 0`; also returns `B` for the reciprocal form.
     pub fn hdd_bound(&self, b: &BarrierValues) -> (f64, Option<f64>) {
         match *self {
-            // control-spec §3: ḧ + k1 ḣ + k0 h ≥ 0.
+            // spec §3: ḧ + k1 ḣ + k0 h ≥ 0.
             BarrierForm::Exponential { k0, k1 } => (k1 * b.h_dot + k0 * b.h, None),
-            // control-spec §3, eq. (30): Ḃ = −ḣ1/h1² ≤ γ h1  ⇔  ḧ + λ ḣ + γ h1³ ≥ 0.
+            // spec §3, eq. (30): Ḃ = −ḣ1/h1² ≤ γ h1  ⇔  ḧ + λ ḣ + γ h1³ ≥ 0.
             BarrierForm::Reciprocal { lambda, gamma } => {
                 let h1 = b.h_dot + lambda * b.h;
                 (lambda * b.h_dot + gamma * h1 * h1 * h1, Some(1.0 / h1))

@@ -1,5 +1,5 @@
 //! Continuous algebraic Riccati equation `Fᵀ P + P F − P G Gᵀ P + Q = 0` for the transverse
-//! dynamics of `m` relative-degree-two outputs (control-spec §2).
+//! dynamics of `m` relative-degree-two outputs (spec §2).
 //!
 //! General `2m × 2m` solver: the matrix sign function of the Hamiltonian (Newton iteration
 //! with determinant scaling) gives the stable invariant subspace `[I; P]`, then Kleinman's
@@ -19,7 +19,7 @@ pub enum CareError {
     NoConvergence,
 }
 
-/// `F = [[0, I], [0, 0]]` of the transverse state `η = [y; ẏ]` (control-spec §1).
+/// `F = [[0, I], [0, 0]]` of the transverse state `η = [y; ẏ]` (spec §1).
 pub fn transverse_f(m: usize) -> DMatrix<f64> {
     let mut f = DMatrix::zeros(2 * m, 2 * m);
     for i in 0..m {

@@ -1,5 +1,5 @@
 //! Rapidly exponentially stabilising CLF (RES-CLF) of the transverse dynamics
-//! (control-spec §2, paper eqs. (11)–(16)).
+//! (spec §2, paper eqs. (11)–(16)).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -17,7 +17,7 @@ pub struct ResClf {
     p_eta: DVector<f64>,
 }
 
-/// What the CLF says at one state (control-spec §2).
+/// What the CLF says at one state (spec §2).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ClfValues {
     /// `V(η)`.
@@ -35,7 +35,7 @@ impl ResClf {
             scale[(i, i)] = 1.0 / epsilon;
         }
         let p_eps = &scale * &p * &scale;
-        // c3 = λmin(Q) / λmax(P) (control-spec §2).
+        // c3 = λmin(Q) / λmax(P) (spec §2).
         let lambda_min_q = q.clone().symmetric_eigen().eigenvalues.min();
         let lambda_max_p = p.clone().symmetric_eigen().eigenvalues.max();
         Ok(Self { m, epsilon, c3: lambda_min_q / lambda_max_p, p, p_eps, p_eta: DVector::zeros(2 * m) })

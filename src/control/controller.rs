@@ -1,4 +1,4 @@
-//! The QP controller (control-spec §1–§6): holds the model, barrier, RES-CLF and solver built
+//! The QP controller (spec §1–§6): holds the model, barrier, RES-CLF and solver built
 //! from [`QpSettings`], and per step evaluates them at the state, has the rows written
 //! (module `rows`), scales them, solves, and turns μ back into `u` through the pre-control law
 //! (42). Owns construction, reconfiguration, the step and its fallback, the variable scaling
@@ -180,7 +180,7 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             return report;
         }
 
-        // Transverse state η = [y − y_d; ẏ] and the RES-CLF (control-spec §2).
+        // Transverse state η = [y − y_d; ẏ] and the RES-CLF (spec §2).
         for i in 0..m {
             self.eta[i] = self.od.y[i] - self.settings.y_d[i];
             self.eta[m + i] = self.od.y_dot[i];
@@ -228,7 +228,7 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
                 u[i] = (0..m).map(|j| self.a_inv[(i, j)] * (mu[j] - self.od.b[j])).sum();
             }
         } else {
-            // control-spec §5: the safest admissible input maximises ḧ = ∇h (b + A u):
+            // spec §5: the safest admissible input maximises ḧ = ∇h (b + A u):
             // each input at the bound that pushes ḧ up (full braking away from x_max).
             report.fallback = true;
             for i in 0..m {
@@ -264,7 +264,7 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         report.mu_b = mu_b;
         report.barrier_condition = mu_b + hdd_bound;
 
-        // Theorem 1 monitor (control-spec §6): w = ∫ max(δ, 0)/V dt.
+        // Theorem 1 monitor (spec §6): w = ∫ max(δ, 0)/V dt.
         let d = report.delta_slack.max(0.0);
         if d > 0.0 && clf.v > 1e-300 && dt.is_finite() && dt > 0.0 {
             self.w_monitor += dt * d / clf.v;

@@ -1,4 +1,4 @@
-//! The controller family the operator chooses from (control-spec §5), by stable name.
+//! The controller family the operator chooses from (spec §5), by stable name.
 
 use std::fmt;
 use std::str::FromStr;

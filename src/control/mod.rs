@@ -1,6 +1,4 @@
-//! The controller core (control-spec §1–§6): RES-CLF, barriers, robust rows, the QP family
-//! and its two solvers. Pure functions of (state, settings) → command + report; nothing here
-//! knows about time, threads, files or the rig.
+#![doc = include_str!("spec.md")]
 
 pub mod barrier;
 pub mod care;
@@ -11,6 +9,7 @@ pub mod qp;
 pub mod report;
 pub mod robust;
 mod rows;
+pub mod sampled;
 mod settings;
 
 pub use barrier::{BarrierForm, BarrierValues, OutputBarrier, UpperLimit};
@@ -20,6 +19,7 @@ pub use family::{ControllerKind, UnknownController};
 pub use qp::{QpSolveError, QpStatus, SolverKind};
 pub use report::{RowLabel, TickReport};
 pub use robust::{ConstantBound, Uncertainty};
+pub use sampled::{MAX_DELAY_TICKS, SamplingSpec};
 pub use settings::{BarrierSpec, QpSettings, SettingsError};
 
 use crate::model::SpringCartModel;

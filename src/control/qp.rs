@@ -1,5 +1,5 @@
 //! The tiny quadratic programs of the controller family and the two solvers behind one
-//! interface (control-spec §5).
+//! interface (spec §5).
 //!
 //! # The scaled problem
 //!

@@ -1,4 +1,4 @@
-//! What every tick reports (control-spec §6). Plain `Copy` data with fixed-size arrays so a
+//! What every tick reports (spec §6). Plain `Copy` data with fixed-size arrays so a
 //! report can be handed to taps without allocating.
 
 use serde::Serialize;
@@ -59,7 +59,7 @@ pub struct TickReport {
     pub iterations: u32,
     /// Wall time of the QP solve [µs].
     pub solve_time_us: f64,
-    /// Theorem-1 monitor `w(t) = ∫ max(δ, 0)/V dt` (control-spec §6).
+    /// Theorem-1 monitor `w(t) = ∫ max(δ, 0)/V dt` (spec §6).
     pub w_monitor: f64,
 }
 

@@ -1,5 +1,5 @@
 //! Robust rows: the uncertainty bounds on the output dynamics and their exact mapping onto
-//! each virtual input (control-spec §4, paper Section IV).
+//! each virtual input (spec §4, paper Section IV).
 //!
 //! On the true plant the pre-control law (42) gives `ÿ = μ + Δ1 + Δ2 μ` (eq. (44)). The
 //! operator bounds `|Δ1_i| ≤ Δ1max` (m/s²) and `Δ2 = diag(d_i)` with

@@ -1,4 +1,4 @@
-//! The rows of a controller's QP (control-spec §2–§5): the CLF, barrier, input-bound and
+//! The rows of a controller's QP (spec §2–§5): the CLF, barrier, input-bound and
 //! acceleration rows `G z ≤ g` in the unscaled variables `z = [μ, δ]`, robustified over the
 //! uncertainty vertices where the controller asks for it, each with its [`RowLabel`]. Owns the
 //! fixed-capacity row buffer and what goes into it; scaling and solving are the controller's.
@@ -86,7 +86,7 @@ impl Rows {
                 }
                 self.push(&coef[..m], delta_coef, r - sigma * c0, label(0));
             }
-            // control-spec §4: worst case of the affine uncertainty over the box vertices.
+            // spec §4: worst case of the affine uncertainty over the box vertices.
             Robustness::Mapped { delta1_max, delta2_min, delta2_max } => {
                 let c_l1: f64 = c.iter().map(|v| v.abs()).sum();
                 for vertex in 0..(1usize << m) {

@@ -1,4 +1,4 @@
-//! Controller settings (control-spec §2–§5): what shapes a controller's QP, the profile's
+//! Controller settings (spec §2–§5): what shapes a controller's QP, the profile's
 //! barrier form, and the checks every setting passes before a controller uses it. Owns
 //! [`QpSettings`], [`BarrierSpec`], [`SettingsError`] and the QP's row count for given
 //! settings (the capacity check needs it); nothing here builds rows or solves.
@@ -23,7 +23,7 @@ pub struct QpSettings {
     pub y_d: Vec<f64>,
     /// CLF weight `Q` (`2m × 2m`, symmetric positive definite), row-major.
     pub q: Vec<f64>,
-    /// RES-CLF `ε` (control-spec §2).
+    /// RES-CLF `ε` (spec §2).
     pub epsilon: f64,
     pub barrier: BarrierSpec,
     /// Slack weight `p` in `μᵀμ + p δ²`.
@@ -177,7 +177,7 @@ fn check_delta2(key_max: &'static str, key_min: &'static str, lo: f64, hi: f64) 
     if (lo + hi).abs() < 1e-15 && hi < 0.0 {
         return Err(bad(key_max, format!("must be ≥ 0 (got {hi}): it bounds |Δ2|")));
     }
-    // control-spec §4: 1 + Δ2 must stay positive, else the sign of the control direction is
+    // spec §4: 1 + Δ2 must stay positive, else the sign of the control direction is
     // unknown and no robust row can be written.
     if lo <= -1.0 {
         if (lo + hi).abs() < 1e-15 {

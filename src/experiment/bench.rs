@@ -1,5 +1,5 @@
 //! `cartlab bench`: the cost of one control step for every controller × solver, measured over
-//! the states of a closed-loop trajectory (control-spec §5; issue: clarabel p99 ≤ 50 µs,
+//! the states of a closed-loop trajectory (spec §5; issue: clarabel p99 ≤ 50 µs,
 //! exact p99 ≤ 2 µs on the 2-core CI machine).
 
 use std::time::Instant;

@@ -1,6 +1,6 @@
 //! `cartlab experiment fig7`: the paper's Fig. 7 on the simulated rig — the nominal and the
 //! robust CBF-CLF-QP, both with the case-1 nominal model, `x_d = 2 cm`, `x_max = 1 cm`, on
-//! the six cases of control-spec §7, from rest at 0.
+//! the six cases of spec §7, from rest at 0.
 
 use std::path::Path;
 

@@ -1,4 +1,4 @@
-//! The spring-cart nominal model `m̃ ẍ = u − c̃ ẋ − k̃ x` (control-spec §7), one output `y = x1`.
+//! The spring-cart nominal model `m̃ ẍ = u − c̃ ẋ − k̃ x` (spec §7), one output `y = x1`.
 
 use nalgebra::DMatrix;
 
@@ -35,7 +35,7 @@ impl ControlAffineModel for SpringCartModel {
         y[0] = x[0];
     }
     fn output_dynamics(&self, x: &[f64], out: &mut OutputDynamics) {
-        // control-spec §1: A = L_g̃ L_f̃ y = 1/m̃, b = L_f̃² y = (−c̃ ẋ − k̃ x)/m̃.
+        // spec §1: A = L_g̃ L_f̃ y = 1/m̃, b = L_f̃² y = (−c̃ ẋ − k̃ x)/m̃.
         out.y[0] = x[0];
         out.y_dot[0] = x[1];
         out.a[(0, 0)] = 1.0 / self.mass_kg;

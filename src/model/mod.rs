@@ -1,5 +1,5 @@
 //! Control-affine models `ẋ = f̃(x) + g̃(x) u` with `m` outputs of relative degree two
-//! (control-spec §1).
+//! (spec §1).
 //!
 //! This module owns the [`ControlAffineModel`] trait the controller core is generic over, the
 //! spring-cart nominal model that the console ships, and a fixed-step RK4 integrator for
@@ -16,7 +16,7 @@ pub use cart::SpringCartModel;
 /// fixed-size arrays of this length so that the control path never allocates.
 pub const MAX_OUTPUTS: usize = 3;
 
-/// Output dynamics of a model at one state (control-spec §1, eq. (2)):
+/// Output dynamics of a model at one state (spec §1, eq. (2)):
 /// `ÿ = b(x) + A(x) u`, with `A = L_g̃ L_f̃ y` (m×m) and `b = L_f̃² y`.
 #[derive(Debug, Clone)]
 pub struct OutputDynamics {
@@ -51,7 +51,7 @@ pub trait ControlAffineModel {
     fn input_matrix(&self, x: &[f64], g: &mut DMatrix<f64>);
     /// Outputs `y(x)` into `y` (length `m`).
     fn output(&self, x: &[f64], y: &mut [f64]);
-    /// `y`, `ẏ`, `A(x)` and `b(x)` (control-spec §1), analytically.
+    /// `y`, `ẏ`, `A(x)` and `b(x)` (spec §1), analytically.
     fn output_dynamics(&self, x: &[f64], out: &mut OutputDynamics);
 }
 

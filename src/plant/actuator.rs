@@ -1,4 +1,4 @@
-//! The actuator chain between the controller and the plant (control-spec §7–§8): the DAC
+//! The actuator chain between the controller and the plant (spec §7–§8): the DAC
 //! that turns a commanded force into integer counts, and the amplifier and motor that turn
 //! counts back into the force on cart 0.
 //!
@@ -26,7 +26,7 @@ pub struct Actuator {
 }
 
 impl Actuator {
-    /// The prototype's actuator (control-spec §8): 16-bit ±10 V DAC, 5.5 N/V, and an
+    /// The prototype's actuator (spec §8): 16-bit ±10 V DAC, 5.5 N/V, and an
     /// amplifier limit at the DAC's full scale (55 N), above the controllers' |u| ≤ 50 N.
     pub fn ecp210() -> Self {
         Self { n_per_volt: 5.5, dac_bits: 16, v_max: 10.0, force_limit_n: 55.0 }

@@ -1,4 +1,4 @@
-//! Run-time state of the disturbances (control-spec §7): the table-acceleration generator
+//! Run-time state of the disturbances (spec §7): the table-acceleration generator
 //! and the lazily drawn random-push schedule. Their parameters and their documentation live
 //! in [`super::TableShake`] and [`super::RandomPushes`].
 

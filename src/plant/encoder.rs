@@ -1,4 +1,4 @@
-//! The position encoder of cart 0 (control-spec §7): metres → integer counts, with optional
+//! The position encoder of cart 0 (spec §7): metres → integer counts, with optional
 //! seeded noise.
 //!
 //! Rounding rule (shared with the DAC): round to nearest, ties towards +∞, i.e.

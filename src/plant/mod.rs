@@ -1,11 +1,11 @@
-//! The simulated *true* spring-cart plant of the rig (control-spec §7), as opposed to the
+//! The simulated *true* spring-cart plant of the rig (spec §7), as opposed to the
 //! nominal model in [`crate::model`] that the controller believes.
 //!
 //! This module owns everything on the far side of the controller's I/O boundary:
 //!
 //! - the plant's physical parameters ([`PlantParams`], [`CartParams`]) and their validation
 //!   ([`PlantError`]);
-//! - the disturbances of the six cases of control-spec §7: table shaking ([`TableShake`]),
+//! - the disturbances of the six cases of spec §7: table shaking ([`TableShake`]),
 //!   scheduled pushes ([`Push`]) and seeded random pushes ([`RandomPushes`]);
 //! - the chain of 1–3 carts integrated by fixed-step RK4 under a zero-order-held motor force,
 //!   with stick–slip friction and hard end stops resolved between substeps, and the watch of
@@ -30,15 +30,15 @@ pub use actuator::{Actuator, OneTickDelay};
 pub use encoder::{ECP210_COUNTS_PER_M, Encoder};
 pub use true_plant::{HoldWatch, TruePlant};
 
-/// The rig takes one to three carts in a chain (control-spec §7: cart 1 driven, cart 2
+/// The rig takes one to three carts in a chain (spec §7: cart 1 driven, cart 2
 /// coupled by a spring; a third can be chained the same way).
 pub const MAX_CARTS: usize = 3;
 
-/// The slowest internal RK4 rate accepted: 10 kHz, the prototype's rate (control-spec §8),
+/// The slowest internal RK4 rate accepted: 10 kHz, the prototype's rate (spec §8),
 /// ten times the fastest control loop.
 pub const MIN_SUBSTEP_HZ: f64 = 10_000.0;
 
-/// Default internal RK4 rate \[Hz\] (control-spec §8).
+/// Default internal RK4 rate \[Hz\] (spec §8).
 pub const DEFAULT_SUBSTEP_HZ: f64 = 10_000.0;
 
 /// Default static (breakaway) friction as a multiple of the Coulomb level, `Fs = 1.5·Fc`
@@ -57,7 +57,7 @@ fn default_end_stop_m() -> f64 {
     DEFAULT_END_STOP_M
 }
 
-/// One cart of the chain (control-spec §7).
+/// One cart of the chain (spec §7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CartParams {
@@ -117,7 +117,7 @@ pub struct Sine {
     pub phase_rad: f64,
 }
 
-/// Shaking the table (control-spec §7 cases 3 and 5): the base acceleration
+/// Shaking the table (spec §7 cases 3 and 5): the base acceleration
 /// `a_b(t) = Σ sines + n(t)`.
 ///
 /// The noise `n` is seeded Gaussian white noise through a first-order low-pass of corner
@@ -146,7 +146,7 @@ pub struct TableShake {
     pub seed: u64,
 }
 
-/// A rectangular force pulse on one cart ("pushing cart 2", control-spec §7 case 6), active
+/// A rectangular force pulse on one cart ("pushing cart 2", spec §7 case 6), active
 /// on `start_s ≤ t < start_s + duration_s`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

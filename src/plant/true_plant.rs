@@ -131,7 +131,7 @@ impl TruePlant {
     }
 
     /// Advances the plant by `dt_s` with the motor force held at `motor_force_n` on cart 0
-    /// (the zero-order hold of the DAC, control-spec §8), in `ceil(dt_s·substep_hz)` equal
+    /// (the zero-order hold of the DAC, spec §8), in `ceil(dt_s·substep_hz)` equal
     /// RK4 substeps. Time-varying disturbances (sines, pushes) are evaluated at each RK4
     /// stage's time; the table noise is held over each substep. Friction events and the end
     /// stops are resolved after each substep, and the [`HoldWatch`] of the call is kept. A

@@ -72,7 +72,8 @@ impl Topic {
             Topic::Events => schema_for!(EventRecord),
             Topic::Stats => schema_for!(StatsRecord),
         };
-        serde_json::to_vec(&schema).map_err(|cause| RecordError::Serialise { what: Serialised::Schema(self), cause })
+        serde_json::to_vec(&schema)
+            .map_err(|cause| RecordError::Serialise { what: Serialised::Schema(self.name()), cause })
     }
 
     /// The CSV file a per-topic export writes: the topic with `/` replaced by `_`.

@@ -10,8 +10,6 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
-use super::convert::Topic;
-
 #[derive(Debug, Error)]
 pub enum RecordError {
     /// A recording or export never overwrites a file.
@@ -74,8 +72,10 @@ impl RecordError {
 /// What [`RecordError::Serialise`] failed to serialise.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Serialised {
-    Message(Topic),
-    Schema(Topic),
+    /// A message of this topic (its name).
+    Message(&'static str),
+    /// The schema of this topic (its name).
+    Schema(&'static str),
     Digest,
 }
 
@@ -133,7 +133,7 @@ mod tests {
         assert_eq!(e.to_string(), want);
         assert_eq!(format!("{:#}", anyhow::Error::from(e)), want);
         assert_eq!(SummaryError::NoFooter.to_string(), "no footer");
-        assert_eq!(Serialised::Message(Topic::Tick).to_string(), "/control/tick message does not serialise");
-        assert_eq!(Serialised::Schema(Topic::Events).to_string(), "schema of /events");
+        assert_eq!(Serialised::Message("/control/tick").to_string(), "/control/tick message does not serialise");
+        assert_eq!(Serialised::Schema("/events").to_string(), "schema of /events");
     }
 }

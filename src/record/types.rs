@@ -118,7 +118,7 @@ pub mod topics {
         pub above_s: f64,
     }
 
-    /// `/control/tick`: the tick report (control-spec §6) and what was sent.
+    /// `/control/tick`: the tick report (spec §6) and what was sent.
     #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
     pub struct TickMsg {
         pub tick: u64,

@@ -332,7 +332,7 @@ impl Sink {
         let g = group_of(topic);
         let batch = &mut self.batches[g];
         serde_json::to_writer(&mut batch.data, msg)
-            .map_err(|cause| RecordError::Serialise { what: Serialised::Message(topic), cause })?;
+            .map_err(|cause| RecordError::Serialise { what: Serialised::Message(topic.name()), cause })?;
         batch.msgs.push((topic, log_time_ns(self.start_unix_ns, t_s), batch.data.len()));
         if batch.data.len() >= self.chunk_target_bytes {
             self.write_group(g)?;

@@ -14,7 +14,7 @@ use crate::config::parse_toml;
 use crate::plant::{Disturbances, MAX_CARTS, PlantParams};
 use convert::{Conversions, MAX_CHANNELS};
 
-/// The six simulated cases of the paper's Fig. 7 (control-spec §7), embedded in the binary so
+/// The six simulated cases of the paper's Fig. 7 (spec §7), embedded in the binary so
 /// `--case N` works from any directory.
 pub const SIM_CASES: [(&str, &str); 6] = [
     ("sim-case1.toml", include_str!("../../rigs/sim-case1.toml")),
@@ -46,6 +46,13 @@ struct SerialToml {
     port: Option<PathBuf>,
     baud: u32,
     sample_rate_hz: u32,
+    #[serde(default = "default_command_delay")]
+    command_delay_ticks: u32,
+}
+
+/// A bridge writes the DAC at its next interrupt: the command of sample k acts from k + 1.
+fn default_command_delay() -> u32 {
+    1
 }
 
 #[derive(Debug, Deserialize)]
@@ -54,6 +61,8 @@ struct UdpToml {
     bind: String,
     peer: String,
     sample_rate_hz: u32,
+    #[serde(default = "default_command_delay")]
+    command_delay_ticks: u32,
 }
 
 #[derive(Debug, Deserialize)]
@@ -163,9 +172,21 @@ pub struct Rig {
     pub sim: Option<SimSpec>,
     /// The bridge link (serial and UDP rigs).
     pub link: Option<LinkSpec>,
+    /// Bridge rigs: ticks between a sample and the instant its command acts
+    /// (`serial.command_delay_ticks` / `udp.command_delay_ticks`, default 1).
+    pub link_delay_ticks: u32,
 }
 
 impl Rig {
+    /// Ticks between a sample and the instant its command acts (spec §9): the simulator's
+    /// `[sim] compute_delay_ticks`, or the bridge's `command_delay_ticks`.
+    pub fn command_delay_ticks(&self) -> u32 {
+        match &self.sim {
+            Some(sim) => sim.compute_delay_ticks,
+            None => self.link_delay_ticks,
+        }
+    }
+
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text =
             std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
@@ -294,6 +315,18 @@ impl Rig {
             a.parse::<SocketAddr>()
                 .map_err(|e| err(key, format!("`{a}` is not an IP address with a port (e.g. 192.168.1.20:50000): {e}")))
         };
+        let delay = |key: &str, d: u32| {
+            if d as usize <= crate::control::MAX_DELAY_TICKS {
+                Ok(d)
+            } else {
+                Err(err(key, format!("must be 0 to {} ticks, got {d}", crate::control::MAX_DELAY_TICKS)))
+            }
+        };
+        let link_delay_ticks = match (&raw.serial, &raw.udp) {
+            (Some(s), _) => delay("serial.command_delay_ticks", s.command_delay_ticks)?,
+            (_, Some(u)) => delay("udp.command_delay_ticks", u.command_delay_ticks)?,
+            _ => 0,
+        };
         let link = match (backend, raw.serial, raw.udp) {
             (BackendKind::Serial, Some(s), None) => {
                 if !(1_200..=12_000_000).contains(&s.baud) {
@@ -323,6 +356,7 @@ impl Rig {
             (BackendKind::Sim, None, None) => None,
         };
         Ok(Rig {
+            link_delay_ticks,
             source: file.to_path_buf(),
             name: raw.name,
             backend,
