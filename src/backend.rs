@@ -62,7 +62,7 @@ pub trait Diagnostics {
 /// The true state of the plant, where the backend knows it (the simulator).
 pub trait GroundTruth {
     fn truth(&self) -> Truth;
-    /// The level [m] that [`Truth::above_s`] measures x1 against from the next command on
+    /// The level \[m\] that [`Truth::above_s`] measures x1 against from the next command on
     /// (the engine sets the x_max in force before each send). The default ignores it.
     fn watch_level(&mut self, _level_m: f64) {}
 }

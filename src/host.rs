@@ -19,7 +19,7 @@ pub fn try_realtime_priority() -> bool {
     }
 }
 
-/// User + system CPU time of the process [s].
+/// User + system CPU time of the process \[s\].
 pub fn cpu_time_s() -> f64 {
     // SAFETY: getrusage fills the struct we own.
     unsafe {

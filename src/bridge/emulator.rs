@@ -46,13 +46,13 @@ pub struct Faults {
     pub corrupt: f64,
     /// Probability that garbage follows a frame.
     pub garbage: f64,
-    /// Every frame is sent this much later [ms].
+    /// Every frame is sent this much later \[ms\].
     pub delay_ms: f64,
-    /// … plus a uniform random 0 to `jitter_ms` [ms] (frames stay in order).
+    /// … plus a uniform random 0 to `jitter_ms` \[ms\] (frames stay in order).
     pub jitter_ms: f64,
-    /// The link is cut (pty closed, UDP silent both ways) at this plant time [s].
+    /// The link is cut (pty closed, UDP silent both ways) at this plant time \[s\].
     pub disconnect_after_s: Option<f64>,
-    /// … and restored at this plant time [s] (a new pty, the same UDP socket).
+    /// … and restored at this plant time \[s\] (a new pty, the same UDP socket).
     pub reconnect_after_s: Option<f64>,
 }
 
@@ -60,9 +60,9 @@ pub struct Faults {
 pub struct EmulatorOptions {
     pub sample_rate_hz: u32,
     pub bridge_id: u32,
-    /// Bridge-side watchdog [µs] (reported in the Hello).
+    /// Bridge-side watchdog \[µs\] (reported in the Hello).
     pub watchdog_us: u32,
-    /// Stop after this much plant time [s].
+    /// Stop after this much plant time \[s\].
     pub duration_s: Option<f64>,
     /// Seed of the fault injection.
     pub seed: u64,
@@ -121,7 +121,7 @@ pub struct EmulatorReport {
     pub watchdog_trips: u64,
     /// Sampling instants the emulator was late for by more than a period (host preemption).
     pub overruns: u64,
-    /// Sample written → its Command received [µs]: the loop's full round trip.
+    /// Sample written → its Command received \[µs\]: the loop's full round trip.
     pub rtt_p50_us: f64,
     pub rtt_p99_us: f64,
     pub rtt_max_us: f64,
@@ -130,7 +130,7 @@ pub struct EmulatorReport {
     pub reconnects: u64,
     /// Frames the line could not take at once (nobody reading the console's end).
     pub tx_dropped: u64,
-    /// Plant time of the last watchdog trip [s].
+    /// Plant time of the last watchdog trip \[s\].
     pub last_trip_s: Option<f64>,
 }
 

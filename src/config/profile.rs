@@ -122,7 +122,7 @@ pub struct Profile {
     /// Where it came from (a path, or `embedded:NAME`).
     pub source: PathBuf,
     pub model: SpringCartModel,
-    /// `x_max` [m] of the barrier `h = x_max − x1`.
+    /// `x_max` \[m\] of the barrier `h = x_max − x1`.
     pub x_max: f64,
     pub loop_rate_hz: f64,
     pub settings: QpSettings,

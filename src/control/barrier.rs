@@ -26,7 +26,7 @@ pub trait OutputBarrier {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UpperLimit {
     pub output: usize,
-    /// `x_max` [m].
+    /// `x_max` \[m\].
     pub limit: f64,
 }
 

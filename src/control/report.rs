@@ -30,7 +30,7 @@ pub struct TickReport {
     pub n_outputs: usize,
     /// CLF value `V(η)`.
     pub v: f64,
-    /// Barrier `h` (for the cart `x_max − x1`) [m].
+    /// Barrier `h` (for the cart `x_max − x1`) \[m\].
     pub h: f64,
     /// `ḣ` [m/s].
     pub h_dot: f64,
@@ -40,9 +40,9 @@ pub struct TickReport {
     pub delta_slack: f64,
     /// Output-level virtual input μ (the commanded nominal `ÿ`) [m/s²].
     pub mu: [f64; MAX_OUTPUTS],
-    /// Input from (42) before saturation [N].
+    /// Input from (42) before saturation \[N\].
     pub u_qp: [f64; MAX_OUTPUTS],
-    /// Input after saturation to `[u_min, u_max]` [N].
+    /// Input after saturation to `[u_min, u_max]` \[N\].
     pub u: [f64; MAX_OUTPUTS],
     /// CLF virtual input `μ_v = L_G V μ`.
     pub mu_v: f64,
@@ -57,7 +57,7 @@ pub struct TickReport {
     pub active_rows: u128,
     pub n_rows: usize,
     pub iterations: u32,
-    /// Wall time of the QP solve [µs].
+    /// Wall time of the QP solve \[µs\].
     pub solve_time_us: f64,
     /// Theorem-1 monitor `w(t) = ∫ max(δ, 0)/V dt` (spec §6).
     pub w_monitor: f64,

@@ -33,14 +33,14 @@ pub struct SamplingSpec {
     /// Pole of the barrier's decay on the braking vertex [1/s] (spec §9, "the braking
     /// side"); `None`: the same as the barrier's `p2`.
     pub brake_pole: Option<f64>,
-    /// Loop period T [s] (the session's).
+    /// Loop period T \[s\] (the session's).
     pub period_s: f64,
     /// Ticks between a sample and the instant its command acts (the rig's).
     pub delay_ticks: u32,
-    /// Lag of the velocity estimate behind the true velocity [s] (half a period of the
+    /// Lag of the velocity estimate behind the true velocity \[s\] (half a period of the
     /// backward difference plus the low-pass's time constant).
     pub velocity_lag_s: f64,
-    /// Half an encoder count [m]: the position's quantisation error.
+    /// Half an encoder count \[m\]: the position's quantisation error.
     pub position_error_m: f64,
 }
 

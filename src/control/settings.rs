@@ -14,12 +14,12 @@ use super::qp::{MAX_ROWS, SolverKind};
 use super::robust::{ConstantBound, Robustness, Uncertainty};
 
 /// Everything that shapes a controller's QP. All of it can change between ticks through
-/// [`QpController::reconfigure`].
+/// [`QpController::reconfigure`](super::QpController::reconfigure).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct QpSettings {
     pub kind: ControllerKind,
     pub solver: SolverKind,
-    /// Output targets `y_d` (for the cart `x_d` [m]).
+    /// Output targets `y_d` (for the cart `x_d` \[m\]).
     pub y_d: Vec<f64>,
     /// CLF weight `Q` (`2m × 2m`, symmetric positive definite), row-major.
     pub q: Vec<f64>,
@@ -28,7 +28,7 @@ pub struct QpSettings {
     pub barrier: BarrierSpec,
     /// Slack weight `p` in `μᵀμ + p δ²`.
     pub slack_weight: f64,
-    /// Input bounds [N].
+    /// Input bounds \[N\].
     pub u_min: Vec<f64>,
     pub u_max: Vec<f64>,
     /// Limit on each output's true acceleration `|ÿ_i| ≤ a_max` [m/s²] (constrained kinds).

@@ -2,10 +2,10 @@
 //! backend → estimator → controller → safety layer → backend — and hands a copy of what
 //! happened to the taps (recorder, UI, stats), none of which can delay it.
 //!
-//! Three pacings ([`pacer`]): host-paced real time against absolute deadlines (the
+//! Three pacings (`pacer`): host-paced real time against absolute deadlines (the
 //! simulator), rig-paced (a bridge's samples drive the tick), and lock-step as fast as
 //! possible (headless experiments). Operator intents arrive on a bounded channel
-//! ([`handle`]) and are validated and applied between ticks ([`live`] for the controllers,
+//! (`handle`) and are validated and applied between ticks (`live` for the controllers,
 //! [`safety`] for arming); a refused intent changes nothing and is recorded with its reason.
 //! The engine is built in one place, `crate::session`.
 //!

@@ -19,14 +19,14 @@ pub struct RunSummary {
     pub period_error_p99_us: f64,
     pub period_error_max_us: f64,
     pub missed_deadlines: u64,
-    /// The control step: sample arrival → just before the send [µs].
+    /// The control step: sample arrival → just before the send \[µs\].
     pub step_p50_us: f64,
     pub step_p99_us: f64,
     pub solve_p99_us: f64,
-    /// Sample → just after the send (on the simulator, with its integration) [µs].
+    /// Sample → just after the send (on the simulator, with its integration) \[µs\].
     pub latency_p99_us: f64,
     pub controller: ControllerKind,
-    /// Largest x1 [m]: where the backend knows the truth (the simulator), the true peak
+    /// Largest x1 \[m\]: where the backend knows the truth (the simulator), the true peak
     /// over each hold, seen on the plant's RK4 substeps; else the estimate at each tick.
     pub max_x1_m: f64,
     pub x1_source: &'static str,

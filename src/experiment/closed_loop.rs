@@ -36,11 +36,11 @@ pub struct RunMetrics {
     pub delay_ticks: u32,
     pub duration_s: f64,
     pub x_max_m: f64,
-    /// Largest *true* x1 [m], over the plant's RK4 substeps (not only at the ticks).
+    /// Largest *true* x1 \[m\], over the plant's RK4 substeps (not only at the ticks).
     pub max_x1_m: f64,
-    /// Time the true x1 spent above x_max [s], over the substeps (crossings interpolated).
+    /// Time the true x1 spent above x_max \[s\], over the substeps (crossings interpolated).
     pub time_above_s: f64,
-    /// Mean true x1 over the last 2 s [m].
+    /// Mean true x1 over the last 2 s \[m\].
     pub mean_x1_last2s_m: f64,
     pub max_abs_u_n: f64,
     pub mean_delta: f64,

@@ -10,9 +10,9 @@ use super::closed_loop::run;
 use super::fig7::{Fig7Error, case_rig, profiles};
 use crate::control::ControllerKind;
 
-/// The loop rates of the study [Hz].
+/// The loop rates of the study \[Hz\].
 pub const RATES_HZ: [f64; 4] = [1000.0, 500.0, 200.0, 100.0];
-/// The command delays of the study [ticks].
+/// The command delays of the study \[ticks\].
 pub const DELAYS: [u32; 2] = [0, 1];
 
 /// One run of the study.
@@ -27,7 +27,7 @@ pub struct RateRow {
     pub mean_x1_last2s_m: f64,
     pub infeasible_ticks: usize,
     pub violated: bool,
-    /// Control step p99 [µs] (estimate, QP, safety; not the simulator).
+    /// Control step p99 \[µs\] (estimate, QP, safety; not the simulator).
     pub step_p99_us: f64,
 }
 

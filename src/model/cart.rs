@@ -8,7 +8,7 @@ use super::{ControlAffineModel, OutputDynamics};
 /// input `u` in N, output `y = x1`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SpringCartModel {
-    /// Nominal moving mass m̃ [kg] (cart, motor and pinion reflected inertia).
+    /// Nominal moving mass m̃ \[kg\] (cart, motor and pinion reflected inertia).
     pub mass_kg: f64,
     /// Nominal viscous damping c̃ [N·s/m].
     pub damping_n_s_per_m: f64,

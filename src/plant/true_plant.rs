@@ -262,7 +262,7 @@ impl TruePlant {
         }
     }
 
-    /// Sets the level [m] that [`HoldWatch::above_s`] measures cart 0 against from the next
+    /// Sets the level \[m\] that [`HoldWatch::above_s`] measures cart 0 against from the next
     /// [`TruePlant::advance`] on (+∞, never crossed, until set).
     pub fn set_watch_level(&mut self, level_m: f64) {
         self.watch_level_m = level_m;

@@ -22,7 +22,7 @@ use crate::control::ControllerKind;
 
 /// Name of the digest metadata record.
 pub const DIGEST_METADATA: &str = "cartlab.digest";
-/// One encoder count of the rig [m]: an excursion past `x_max` by less is quantisation.
+/// One encoder count of the rig \[m\]: an excursion past `x_max` by less is quantisation.
 pub const ENCODER_COUNT_M: f64 = 1.0 / 226_628.9;
 
 /// Ticks run by one controller.

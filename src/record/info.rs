@@ -100,7 +100,7 @@ pub struct InfoMethod {
 pub struct InfoReport {
     pub path: String,
     pub session: Option<SessionInfo>,
-    /// From the first to the last message of any topic [s].
+    /// From the first to the last message of any topic \[s\].
     pub duration_s: f64,
     pub topics: Vec<TopicInfo>,
     pub controllers: Vec<ControllerUse>,

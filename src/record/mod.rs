@@ -6,7 +6,7 @@
 //! - [`writer`]: [`Recorder`] and [`RecorderTap`];
 //! - [`reader`]: [`read_recording`], complete or truncated;
 //! - [`digest`]: the per-flush tick digests the writer adds for a fast `info`;
-//! - [`info`]: the summary `cartlab info` prints;
+//! - [`info`](mod@info): the summary `cartlab info` prints;
 //! - [`export`]: CSV per topic, or merged at tick rate.
 
 pub mod convert;

@@ -24,7 +24,7 @@ pub struct SessionInfo {
 }
 
 impl SessionInfo {
-    /// The input bounds `(u_min, u_max)` [N] in force when the session started, read from
+    /// The input bounds `(u_min, u_max)` \[N\] in force when the session started, read from
     /// the settings the session recorded (`profile` is their JSON); `None` for a recording
     /// that kept only their debug text (cartlab before 0.1's composition root).
     pub fn input_bounds_n(&self) -> Option<(f64, f64)> {
@@ -106,12 +106,12 @@ pub mod topics {
         #[serde(deserialize_with = "nullable::vec_f64")]
         #[schemars(with = "Vec<Option<f64>>")]
         pub v_m_s: Vec<f64>,
-        /// Highest x1 during the hold [m]; NaN (absent) in recordings made before it was
+        /// Highest x1 during the hold \[m\]; NaN (absent) in recordings made before it was
         /// recorded.
         #[serde(default = "nullable::absent", deserialize_with = "nullable::f64")]
         #[schemars(with = "Option<f64>")]
         pub x1_peak_m: f64,
-        /// Time x1 spent above the x_max in force during the hold [s]; NaN (absent) in
+        /// Time x1 spent above the x_max in force during the hold \[s\]; NaN (absent) in
         /// older recordings.
         #[serde(default = "nullable::absent", deserialize_with = "nullable::f64")]
         #[schemars(with = "Option<f64>")]

@@ -15,13 +15,13 @@ pub struct Conversions {
     pub counts_per_m: [f64; MAX_CHANNELS],
     /// +1 or −1 per channel: the sign that makes positive counts mean "away from the motor".
     pub sign: [f64; MAX_CHANNELS],
-    /// DAC resolution [bits]; codes span `[−2^(bits−1), 2^(bits−1) − 1]`.
+    /// DAC resolution \[bits\]; codes span `[−2^(bits−1), 2^(bits−1) − 1]`.
     pub dac_bits: u32,
-    /// DAC full scale [V].
+    /// DAC full scale \[V\].
     pub dac_full_scale_v: f64,
     /// Motor force per volt at the DAC output [N/V].
     pub n_per_volt: f64,
-    /// Largest force the console ever commands [N] (amplifier/motor limit).
+    /// Largest force the console ever commands \[N\] (amplifier/motor limit).
     pub force_limit_n: f64,
 }
 
@@ -37,17 +37,17 @@ impl Conversions {
         ((1i64 << (self.dac_bits - 1)) - 1) as i32
     }
 
-    /// Encoder counts of channel `ch` → position [m].
+    /// Encoder counts of channel `ch` → position \[m\].
     pub fn counts_to_m(&self, ch: usize, counts: i32) -> f64 {
         self.sign[ch] * counts as f64 / self.counts_per_m[ch]
     }
 
-    /// Position [m] → the nearest encoder count of channel `ch`.
+    /// Position \[m\] → the nearest encoder count of channel `ch`.
     pub fn m_to_counts(&self, ch: usize, x_m: f64) -> i32 {
         (self.sign[ch] * x_m * self.counts_per_m[ch]).round() as i32
     }
 
-    /// Force [N] → DAC code: limited to ±`force_limit_n`, rounded to the nearest code and
+    /// Force \[N\] → DAC code: limited to ±`force_limit_n`, rounded to the nearest code and
     /// saturated to the DAC range. A non-finite force gives code 0 (no drive).
     pub fn force_to_dac(&self, force_n: f64) -> i32 {
         self.force_to_dac_toward(force_n, 0)
@@ -73,7 +73,7 @@ impl Conversions {
         code.clamp(self.dac_min() as f64, self.dac_max() as f64) as i32
     }
 
-    /// DAC code → the force it asks of the motor [N].
+    /// DAC code → the force it asks of the motor \[N\].
     pub fn dac_to_force(&self, code: i32) -> f64 {
         code as f64 / self.dac_counts_per_volt() * self.n_per_volt
     }

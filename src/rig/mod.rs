@@ -165,7 +165,7 @@ pub struct Rig {
     pub backend: BackendKind,
     pub conv: Conversions,
     pub velocity_cutoff_hz: f64,
-    /// Software travel limit [m]: beyond it the safety layer zeroes and disarms.
+    /// Software travel limit \[m\]: beyond it the safety layer zeroes and disarms.
     pub x_hard_m: f64,
     /// Missing samples tolerated before the watchdog trips.
     pub watchdog_periods: u32,

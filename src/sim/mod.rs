@@ -104,7 +104,7 @@ impl SimRig {
         &self.plant
     }
 
-    /// The level [m] the plant's hold watch measures cart 1 against (`TruePlant::set_watch_level`).
+    /// The level \[m\] the plant's hold watch measures cart 1 against (`TruePlant::set_watch_level`).
     pub fn set_watch_level(&mut self, level_m: f64) {
         self.plant.set_watch_level(level_m);
     }

@@ -9,7 +9,7 @@ pub const MAX_CHANNELS: usize = 3;
 pub struct Sample {
     /// Sequence number, incremented by the rig for every sample.
     pub seq: u32,
-    /// Rig time of the sample [µs].
+    /// Rig time of the sample \[µs\].
     pub t_us: u64,
     /// Encoder counts per channel.
     pub counts: [i32; MAX_CHANNELS],

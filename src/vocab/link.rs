@@ -38,7 +38,7 @@ pub struct LinkHealth {
     /// Times the link went down, and came back.
     pub disconnects: u64,
     pub reconnects: u64,
-    /// Ping → Pong round trip of the link alone [µs] (0 before the first Pong).
+    /// Ping → Pong round trip of the link alone \[µs\] (0 before the first Pong).
     pub rtt_p50_us: f64,
     pub rtt_p99_us: f64,
     pub pongs: u64,

@@ -14,7 +14,7 @@ use crate::control::{ControllerKind, TickReport};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickRecord {
     pub tick: u64,
-    /// Session time of the sample [s].
+    /// Session time of the sample \[s\].
     pub t_s: f64,
     pub sample_seq: u32,
     pub sample_t_us: u64,
@@ -32,9 +32,9 @@ pub struct TickRecord {
     pub dac: i32,
     pub u_sent_n: f64,
     pub safety: SafetyState,
-    /// Sample → command latency, to just after the send [µs].
+    /// Sample → command latency, to just after the send \[µs\].
     pub latency_us: f64,
-    /// Lateness of the tick against its deadline [µs] (0 when backend-paced or lock-step).
+    /// Lateness of the tick against its deadline \[µs\] (0 when backend-paced or lock-step).
     pub period_error_us: f64,
 }
 
@@ -45,9 +45,9 @@ pub struct Truth {
     pub carts: u8,
     pub x_m: [f64; MAX_CHANNELS],
     pub v_m_s: [f64; MAX_CHANNELS],
-    /// Highest true x1 during the hold [m] (≥ `x_m[0]`, its end point).
+    /// Highest true x1 during the hold \[m\] (≥ `x_m[0]`, its end point).
     pub x1_peak_m: f64,
-    /// Time the true x1 spent above the watch level (the x_max in force) during the hold [s].
+    /// Time the true x1 spent above the watch level (the x_max in force) during the hold \[s\].
     pub above_s: f64,
 }
 
@@ -94,7 +94,7 @@ pub struct StatsRecord {
     pub latency_p99_us: f64,
     pub solve_p99_us: f64,
     /// The control step, sample arrival → just before the send (without the backend's
-    /// send: on the simulator, without its integration) [µs].
+    /// send: on the simulator, without its integration) \[µs\].
     pub step_p50_us: f64,
     pub step_p99_us: f64,
     /// Ticks the recorder could not take (its queue was full) since the start.

@@ -20,13 +20,13 @@ use crate::rig::convert::MAX_CHANNELS;
 pub struct HelloMsg {
     /// The bridge's identity (serial number or configured id).
     pub bridge_id: u32,
-    /// Sampling rate [Hz], ≥ 1.
+    /// Sampling rate \[Hz\], ≥ 1.
     pub sample_rate_hz: u32,
     /// Encoder channels in every Sample, 1 to 3.
     pub channels: u8,
-    /// DAC resolution [bits], 2 to 32.
+    /// DAC resolution \[bits\], 2 to 32.
     pub dac_bits: u8,
-    /// Watchdog period [µs], ≥ 1: without a valid Command for this long the output goes to 0 V.
+    /// Watchdog period \[µs\], ≥ 1: without a valid Command for this long the output goes to 0 V.
     pub watchdog_us: u32,
 }
 
@@ -35,7 +35,7 @@ pub struct HelloMsg {
 pub struct SampleMsg {
     /// Incremented by one for every sample (wrapping).
     pub seq: u32,
-    /// Bridge time at which the encoders were latched [µs].
+    /// Bridge time at which the encoders were latched \[µs\].
     pub t_us: u64,
     /// Status bits ([`status`]); bits 4–7 must be zero.
     pub status: u8,
@@ -61,7 +61,7 @@ pub struct CommandMsg {
 pub struct PingMsg {
     /// Any number; echoed.
     pub nonce: u32,
-    /// Console time at sending [µs]; echoed.
+    /// Console time at sending \[µs\]; echoed.
     pub console_t_us: u64,
 }
 
@@ -70,9 +70,9 @@ pub struct PingMsg {
 pub struct PongMsg {
     /// The Ping's nonce.
     pub nonce: u32,
-    /// The Ping's console time [µs].
+    /// The Ping's console time \[µs\].
     pub console_t_us: u64,
-    /// Bridge time at sending the Pong [µs].
+    /// Bridge time at sending the Pong \[µs\].
     pub bridge_t_us: u64,
 }
 
