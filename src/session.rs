@@ -229,6 +229,17 @@ impl SessionConfig {
         }
     }
 
+    /// The profile as this session runs it at `rate_hz` (spec §9): the loop's period, the rig's
+    /// command delay, and what its estimator knows — the velocity's lag (half a period of the
+    /// backward difference plus the low-pass's `(1 − α)/α` periods) and half an encoder count.
+    pub fn session_profile(&self, rate_hz: f64) -> Profile {
+        let t = 1.0 / rate_hz;
+        let alpha = 1.0 - (-std::f64::consts::TAU * self.rig.velocity_cutoff_hz * t).exp();
+        let lag = t / 2.0 + if alpha > 1e-9 { t * (1.0 - alpha) / alpha } else { 0.0 };
+        let half_count = 0.5 / self.rig.conv.counts_per_m[0];
+        self.profile.sampled_at(rate_hz, self.rig.command_delay_ticks(), lag, half_count)
+    }
+
     /// Opens the rig's link to its bridge; returns the backend and the bridge's sample rate.
     fn bridge_backend(&self, clock: &dyn Clock) -> Result<(BridgeBackend, u32), SessionError> {
         let fail = |reason: String| SessionError::Backend { rig: self.rig.name.clone(), reason };
@@ -270,12 +281,13 @@ impl SessionConfig {
             realtime_priority: self.mode == LoopMode::RealTime || self.rig.backend != BackendKind::Sim,
         };
         let (mut engine, mut handle) = match self.rig.backend {
-            BackendKind::Sim => sim_engine(&self.rig, &self.profile, opts, clock)?,
+            BackendKind::Sim => sim_engine(&self.rig, &self.session_profile(opts.rate_hz), opts, clock)?,
             BackendKind::Serial | BackendKind::Udp => {
                 let (backend, rate) = self.bridge_backend(clock.as_ref())?;
                 // The bridge's rate is the loop's rate (its Hello must agree).
                 opts.rate_hz = f64::from(rate);
-                assemble(Box::new(backend), clock, &self.rig, &self.profile, opts)?
+                let profile = self.session_profile(opts.rate_hz);
+                assemble(Box::new(backend), clock, &self.rig, &profile, opts)?
             }
         };
         if let Some(stop) = stop {

@@ -5,12 +5,13 @@
 
 mod common;
 
+use cartlab::config::Profile;
 use cartlab::control::care::{care_residual, solve_care};
 use cartlab::control::{
     BarrierSpec, ConstantBound, ControllerKind, OutputBarrier, QpController, QpSettings, QpStatus, ResClf, SolverKind,
     TickReport, Uncertainty,
 };
-use cartlab::control::{BarrierValues, CartController};
+use cartlab::control::{BarrierValues, CartController, RowLabel, SamplingSpec};
 use cartlab::model::{ControlAffineModel, OutputDynamics, Rk4, SpringCartModel};
 use common::{Rng, profile};
 use nalgebra::{DMatrix, DVector};
@@ -104,6 +105,8 @@ fn planar_settings(kind: ControllerKind, solver: SolverKind) -> QpSettings {
         u_max: vec![20.0, 20.0],
         a_max: 15.0,
         uncertainty: Uncertainty::symmetric(0.3, 0.3),
+        sampling: SamplingSpec::default(),
+        cross_check_every: 0,
     }
 }
 
@@ -229,8 +232,14 @@ fn clf_values_match_their_definitions() {
 
 // ---------------------------------------------------------------- sampling helpers
 
+/// The robust profile with the continuous rows of spec §3–§4 and the gains the closed forms
+/// below are written for (poles 60/60).
+fn continuous_profile() -> Profile {
+    Profile::load(&common::repo_path("tests/fixtures/profiles/continuous-poles-60.toml")).expect("fixture")
+}
+
 fn cart_controller(kind: ControllerKind, solver: SolverKind) -> CartController {
-    profile("robust-cbf-clf-qp.toml").with_kind(kind).with_solver(solver).controller().expect("controller builds")
+    continuous_profile().with_kind(kind).with_solver(solver).controller().expect("controller builds")
 }
 
 fn random_cart_state(rng: &mut Rng) -> [f64; 2] {
@@ -503,7 +512,7 @@ fn robust_controllers_satisfy_the_true_conditions_and_the_nominal_one_does_not()
 #[test]
 fn constant_overrides_replace_the_mapped_bounds() {
     // With the paper's constant Δb override the barrier rows read (1 ± Δb2) μ ≤ k1ḣ + k0h − Δb1.
-    let mut p = profile("robust-cbf-clf-qp.toml");
+    let mut p = continuous_profile();
     p.settings.uncertainty.cbf_override = Some(ConstantBound { d1_max: 10.0, d2_min: -0.5, d2_max: 0.5 });
     let mut ctl = p.controller().expect("builds");
     let x = [0.005, 0.02];
@@ -515,7 +524,7 @@ fn constant_overrides_replace_the_mapped_bounds() {
 
 #[test]
 fn asymmetric_delta2_interval_uses_its_own_vertices() {
-    let mut p = profile("robust-cbf-clf-qp.toml");
+    let mut p = continuous_profile();
     p.settings.uncertainty = Uncertainty { delta2_min: -0.75, delta2_max: 0.1, ..Uncertainty::symmetric(4.0, 0.75) };
     let mut ctl = p.controller().expect("builds");
     let x = [0.005, 0.02];
@@ -634,4 +643,85 @@ fn theorem1_monitor_integrates_slack_over_v() {
     assert!(inc[1..].iter().all(|d| (d - inc[4]).abs() < 1e-3 * inc[4]) && inc[4] > 0.1, "linear growth: {inc:?}");
     // CLF-QP (17) has no slack: w stays exactly zero.
     assert!(run("cbf-clf-qp.toml", ControllerKind::ClfQp).iter().all(|w| *w == 0.0));
+}
+
+// ---------------------------------------------------------------- the sampled-data barrier (spec §9)
+
+/// The shipped robust profile told a loop period and delay (what a session does).
+fn sampled_profile(period_s: f64, delay: u32) -> Profile {
+    let p = Profile::embedded_default().expect("profile");
+    assert!(p.settings.sampling.aware, "the shipped robust profile is sampling-aware");
+    p.sampled_at(1.0 / period_s, delay, 0.0, 0.0)
+}
+
+/// The sampled form with its plain rows only: one pole for both vertices, no approach cap
+/// (spec §9.3's reduction is stated for these).
+fn plain_sampled(period_s: f64, delay: u32) -> Profile {
+    let mut p = sampled_profile(period_s, delay);
+    p.settings.sampling.brake_pole = None;
+    p.settings.sampling.approach = None;
+    p
+}
+
+/// The continuous robust ECBF rows (spec §3–§4) for the same profile and state.
+fn continuous_barrier_rows(p: &Profile, x: &[f64]) -> Vec<(f64, f64)> {
+    let mut q = p.clone();
+    q.settings.sampling.aware = false;
+    let mut c = q.controller().expect("builds");
+    c.step(x, 1e-3);
+    (0..c.row_labels().len())
+        .filter(|&i| matches!(c.row_labels()[i], RowLabel::Barrier { .. }))
+        .map(|i| {
+            let (g, r) = c.unscaled_row(i);
+            (g[0], r)
+        })
+        .collect()
+}
+
+#[test]
+fn the_sampled_barrier_reduces_to_the_continuous_rows_as_the_period_vanishes() {
+    // spec §9.3: for T → 0, d = 0 the decay row divided by T (its μ coefficient → 1 + Δ2)
+    // is the robust ECBF row (1 + Δ2) μ ≤ k1 ḣ + k0 h − Δ1max, with k1 = λ + p2, k0 = λ p2.
+    for x in [[0.0, 0.0], [0.004, 0.05], [0.0095, -0.02], [-0.01, 0.3]] {
+        let cont = continuous_barrier_rows(&Profile::embedded_default().expect("profile"), &x);
+        // The rows differ from the limit by O(p2 T) relative: T = 1e-12 puts that below 1e-9.
+        let t = 1e-12;
+        let p = plain_sampled(t, 0);
+        let mut c = p.controller().expect("builds");
+        c.step(&x, t);
+        let decay: Vec<(f64, f64)> = (0..c.row_labels().len())
+            .filter(|&i| matches!(c.row_labels()[i], RowLabel::Barrier { vertex: 0 | 1 }))
+            .map(|i| c.unscaled_row(i))
+            .map(|(g, r)| (g[0], r))
+            .collect();
+        assert_eq!(decay.len(), 2);
+        assert_eq!(cont.len(), 2);
+        // Continuous rows: −(1+Δ2)·(−μ) form; compare normalised by the μ coefficient.
+        for ((gd, rd), (gc, rc)) in decay.iter().zip(&cont) {
+            let (nd, nc) = (rd / gd, rc / gc);
+            assert!((nd - nc).abs() <= 1e-9 * (1.0 + nc.abs()), "x = {x:?}: {nd} vs {nc}");
+        }
+    }
+}
+
+#[test]
+fn the_sampled_barrier_brakes_for_the_command_still_in_flight() {
+    // With a one-tick delay the command already sent towards the limit is in the prediction:
+    // the same state allows less push when a push is still in flight.
+    let p = sampled_profile(0.01, 1);
+    let x = [0.006, 0.0];
+    let mut idle = p.controller().expect("builds");
+    let calm = idle.step(&x, 0.01);
+    let mut pushed = p.controller().expect("builds");
+    pushed.step(&x, 0.01);
+    pushed.commanded(40.0);
+    let after_push = pushed.step(&x, 0.01);
+    let mut idle2 = p.controller().expect("builds");
+    idle2.step(&x, 0.01);
+    idle2.commanded(0.0);
+    let after_idle = idle2.step(&x, 0.01);
+    assert!(calm.mu[0].is_finite());
+    assert!(after_push.mu[0] < after_idle.mu[0] - 1.0, "{} vs {}", after_push.mu[0], after_idle.mu[0]);
+    // And the pre-control law is evaluated at the predicted state: u = m̃ μ + c̃ v_pred.
+    assert!(after_push.h < after_idle.h, "the prediction moved the cart towards x_max");
 }

@@ -8,8 +8,8 @@ use serde::Deserialize;
 
 use super::error::{ConfigError, parse_toml};
 use crate::control::{
-    BarrierSpec, CartController, ConstantBound, ControlError, ControllerKind, QpSettings, SolverKind, Uncertainty,
-    UpperLimit,
+    BarrierSpec, CartController, ConstantBound, ControlError, ControllerKind, QpSettings, SamplingSpec, SolverKind,
+    Uncertainty, UpperLimit,
 };
 use crate::model::SpringCartModel;
 
@@ -33,6 +33,18 @@ struct ProfileFile {
     qp: QpFile,
     limits: LimitsFile,
     robust: RobustFile,
+    #[serde(default)]
+    sampling: SamplingFile,
+}
+
+/// `[sampling]`: the sampled-data form of the robust barrier (spec §9).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SamplingFile {
+    #[serde(default)]
+    aware: bool,
+    brake_pole: Option<f64>,
+    approach: Option<f64>,
 }
 
 fn default_solver() -> String {
@@ -250,6 +262,16 @@ impl Profile {
             u_max: vec![raw.limits.u_max],
             a_max: raw.limits.a_max,
             uncertainty,
+            // The loop's period and the rig's delay are the session's (`Profile::sampled_at`);
+            // until then the profile's own rate, with the command acting at once.
+            sampling: SamplingSpec {
+                aware: raw.sampling.aware,
+                brake_pole: raw.sampling.brake_pole,
+                approach: raw.sampling.approach,
+                period_s: 1.0 / loop_rate_hz,
+                ..SamplingSpec::default()
+            },
+            cross_check_every: 0,
         };
         settings.validate(1).map_err(|e| err(e.key, e.reason))?;
         Ok(Profile { source: file.to_path_buf(), model, x_max, loop_rate_hz, settings })
@@ -258,6 +280,21 @@ impl Profile {
     /// Builds the cart controller this profile describes.
     pub fn controller(&self) -> Result<CartController, ControlError> {
         CartController::new(self.model, UpperLimit { output: 0, limit: self.x_max }, self.settings.clone())
+    }
+
+    /// The profile as a session runs it (spec §9): the sampled-data barrier told the loop's
+    /// period, the ticks until a command acts, the estimator's velocity lag and the
+    /// position's quantisation error.
+    pub fn sampled_at(&self, rate_hz: f64, delay_ticks: u32, velocity_lag_s: f64, position_error_m: f64) -> Self {
+        let mut p = self.clone();
+        p.settings.sampling = SamplingSpec {
+            period_s: 1.0 / rate_hz,
+            delay_ticks,
+            velocity_lag_s,
+            position_error_m,
+            ..self.settings.sampling
+        };
+        p
     }
 
     /// The same profile with another controller kind (same gains and bounds).

@@ -20,6 +20,11 @@ pub struct BarrierValues {
 pub trait OutputBarrier {
     /// Evaluates `h`, `ḣ`, the curvature term, and writes `∇h` (length m) into `grad`.
     fn evaluate(&self, y: &[f64], y_dot: &[f64], grad: &mut [f64]) -> BarrierValues;
+    /// `Some((output, limit))` if the barrier is `h = limit − y_output`: the one shape the
+    /// sampled-data rows are written for (spec §9.3).
+    fn upper_limit(&self) -> Option<(usize, f64)> {
+        None
+    }
 }
 
 /// The cart's barrier `h = x_max − y_k` (spec §3): keep output `k` below `limit`.
@@ -35,6 +40,9 @@ impl OutputBarrier for UpperLimit {
         grad.fill(0.0);
         grad[self.output] = -1.0;
         BarrierValues { h: self.limit - y[self.output], h_dot: -y_dot[self.output], curvature: 0.0 }
+    }
+    fn upper_limit(&self) -> Option<(usize, f64)> {
+        Some((self.output, self.limit))
     }
 }
 

@@ -12,10 +12,14 @@ use thiserror::Error;
 use super::barrier::{BarrierForm, OutputBarrier};
 use super::care::CareError;
 use super::clf::ResClf;
-use super::qp::{QpBuildError, QpSolveError, QpSolver, QpStatus, ScaledQp, build_solver};
+use super::qp::{
+    ExactQp, QpBuildError, QpSolution, QpSolveError, QpSolver, QpStatus, ScaledQp, SolverKind, build_solver,
+};
 use super::report::{RowLabel, TickReport};
+use super::robust::Robustness;
 use super::rows::{RowInputs, Rows};
-use super::settings::{QpSettings, SettingsError};
+use super::sampled::{Bounds, DiscreteRow, Hold, SentForces, barrier_rows, predict};
+use super::settings::{BarrierSpec, QpSettings, SettingsError};
 use crate::model::{ControlAffineModel, MAX_OUTPUTS, OutputDynamics};
 
 /// Why a controller could not be built or reconfigured.
@@ -47,6 +51,42 @@ pub struct QpController<M: ControlAffineModel, B: OutputBarrier> {
     rows: Box<Rows>,
     qp: ScaledQp,
     w_monitor: f64,
+    /// The sampled-data barrier's hold, for the output it limits (spec §9).
+    hold: Option<(usize, Hold)>,
+    /// The forces sent most recently (spec §9.2).
+    sent: SentForces,
+    /// Answers a QP clarabel could not, or proves it infeasible (spec §5).
+    exact: ExactQp,
+    /// Clarabel beside the exact solver, every `cross_check_every`-th tick.
+    checker: Option<Box<dyn QpSolver>>,
+    ticks: u64,
+}
+
+/// The hold of the sampled-data barrier for these settings (spec §9), or why it cannot be
+/// written for this model and barrier.
+fn sampled_hold<M: ControlAffineModel, B: OutputBarrier>(
+    model: &M,
+    barrier: &B,
+    settings: &QpSettings,
+) -> Result<Option<(usize, Hold)>, SettingsError> {
+    if !settings.sampled_barrier() {
+        return Ok(None);
+    }
+    let refuse = |reason: &str| SettingsError { key: "sampling.aware", reason: reason.into() };
+    let (output, _) = barrier
+        .upper_limit()
+        .ok_or_else(|| refuse("the sampled-data rows are written for an upper limit on one output"))?;
+    let (a, omega2) = model
+        .held_output_law(output)
+        .ok_or_else(|| refuse("the model has no linear output law under a held input (spec §9.1)"))?;
+    Ok(Some((output, Hold::new(a, omega2, settings.sampling.period_s))))
+}
+
+fn cross_checker(settings: &QpSettings, n: usize) -> Result<Option<Box<dyn QpSolver>>, QpBuildError> {
+    if settings.cross_check_every == 0 || settings.solver != SolverKind::Exact {
+        return Ok(None);
+    }
+    build_solver(SolverKind::Clarabel, n, settings.row_count(n - 1)).map(Some)
 }
 
 impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
@@ -58,7 +98,14 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         settings.validate(m)?;
         let clf = ResClf::new(m, &settings.q_matrix(m), settings.epsilon)?;
         let solver = build_solver(settings.solver, m + 1, settings.row_count(m))?;
+        let hold = sampled_hold(&model, &barrier, &settings)?;
+        let checker = cross_checker(&settings, m + 1)?;
         Ok(Self {
+            hold,
+            sent: SentForces::default(),
+            exact: ExactQp::default(),
+            checker,
+            ticks: 0,
             form: settings.barrier.form(),
             model,
             barrier,
@@ -110,6 +157,19 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         } else {
             None
         };
+        let hold = sampled_hold(&self.model, &self.barrier, &settings)?;
+        let checker = if settings.cross_check_every != self.settings.cross_check_every
+            || settings.solver != self.settings.solver
+            || rows != self.settings.row_count(self.m)
+        {
+            Some(cross_checker(&settings, self.m + 1)?)
+        } else {
+            None
+        };
+        self.hold = hold;
+        if let Some(checker) = checker {
+            self.checker = checker;
+        }
         if let Some(clf) = clf {
             self.clf = clf;
         }
@@ -124,6 +184,21 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
     /// Restarts the Theorem-1 monitor.
     pub fn reset_monitor(&mut self) {
         self.w_monitor = 0.0;
+    }
+
+    /// The forces the last steps actually sent (spec §9.2): the engine reports each one after
+    /// the safety layer and the DAC, so the prediction uses what acts, not what was asked.
+    pub fn commanded(&mut self, u_sent: f64) {
+        self.sent.correct_last(u_sent);
+    }
+
+    /// The history of sent forces (a controller switched in takes the one in force).
+    pub fn sent_forces(&self) -> SentForces {
+        self.sent
+    }
+
+    pub fn adopt_sent_forces(&mut self, sent: SentForces) {
+        self.sent = sent;
     }
 
     /// Why the solver last ended [`QpStatus::SolverFailed`] before it could run (clarabel
@@ -167,6 +242,8 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             iterations: 0,
             solve_time_us: 0.0,
             w_monitor: self.w_monitor,
+            round_toward: [0; MAX_OUTPUTS],
+            cross_check: f64::NAN,
         };
         if x.len() != self.model.n_states() || x.iter().any(|v| !v.is_finite()) {
             report.status = QpStatus::InvalidState;
@@ -178,6 +255,39 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         if !invertible || self.a_inv.iter().chain(self.od.b.iter()).any(|v| !v.is_finite()) {
             report.status = QpStatus::InvalidState;
             return report;
+        }
+
+        // The sampled-data form (spec §9.2): carry the estimate to the instant this tick's
+        // command starts to act, and evaluate everything — CLF, barrier, the pre-control
+        // law — there.
+        let mut discrete: Option<(usize, [DiscreteRow; 4])> = None;
+        if let Some((k, hold)) = self.hold {
+            let spec = self.settings.sampling;
+            let d = spec.delay_ticks as usize;
+            let bounds = self.barrier_bounds();
+            let accel_bound = self.input_reach() + bounds.delta1_max;
+            let gain = self.od.a[(k, k)];
+            let (y, v_est) = (self.od.y[k], self.od.y_dot[k]);
+            // The estimated velocity lags the truth by `velocity_lag_s`; the nominal
+            // acceleration over the period just ended undoes most of that lag, the rest is
+            // in the error box.
+            let acc_before = gain * self.sent.acting_before(d) - hold.a * v_est - hold.omega2 * y;
+            let lag = spec.velocity_lag_s;
+            let err0 = [spec.position_error_m, lag * bounds.deviation(acc_before, &hold, accel_bound)];
+            let s0 = [y, v_est + lag * acc_before];
+            let pred = predict(&hold, s0, err0, self.sent.in_flight(d), gain, &bounds, accel_bound);
+            self.od.y[k] = pred.s[0];
+            self.od.y_dot[k] = pred.s[1];
+            self.od.b[k] = -hold.a * pred.s[1] - hold.omega2 * pred.s[0];
+            let limit = self.barrier.upper_limit().map_or(f64::INFINITY, |(_, l)| l);
+            let (lambda, p2) = match self.settings.barrier {
+                BarrierSpec::Exponential { p1, p2 } => (p1, p2),
+                BarrierSpec::Reciprocal { lambda, gamma } => {
+                    let h1 = -pred.s[1] + lambda * (limit - pred.s[0]);
+                    (lambda, gamma * h1 * h1)
+                }
+            };
+            discrete = Some((k, barrier_rows(&hold, &pred, limit, lambda, p2, &spec, &bounds)));
         }
 
         // Transverse state η = [y − y_d; ẏ] and the RES-CLF (spec §2).
@@ -203,13 +313,35 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             grad: &grad[..m],
             curvature: bar.curvature,
             hdd_bound,
+            discrete,
         };
         self.rows.assemble(&self.settings, &at);
 
         let scale = self.scale_rows();
         let t0 = Instant::now();
-        let sol = self.solver.solve(&self.qp);
+        let mut sol = self.solver.solve(&self.qp);
+        if sol.status != QpStatus::Solved && self.solver.kind() != SolverKind::Exact {
+            // Never brake on a failure the exact solver can answer: it finds the optimum of
+            // any feasible QP or proves there is none, and only then does the tick brake
+            // (spec §5).
+            let exact = self.exact.solve(&self.qp);
+            report.solver = SolverKind::Exact;
+            sol = QpSolution { iterations: sol.iterations + exact.iterations, ..exact };
+        }
         report.solve_time_us = t0.elapsed().as_secs_f64() * 1e6;
+        self.ticks += 1;
+        if let Some(checker) = &mut self.checker
+            && self.ticks.is_multiple_of(u64::from(self.settings.cross_check_every))
+        {
+            let other = checker.solve(&self.qp);
+            report.cross_check = match (sol.status, other.status) {
+                (QpStatus::Solved, QpStatus::Solved) => {
+                    (0..=m).map(|i| (sol.z[i] - other.z[i]).abs()).fold(0.0, f64::max)
+                }
+                (a, b) if a == b => 0.0,
+                _ => f64::INFINITY,
+            };
+        }
         report.iterations = sol.iterations;
         report.status = sol.status;
         report.active_rows = sol.active;
@@ -246,6 +378,22 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             }
             delta = 0.0;
         }
+        // With a barrier row active (or braking) round each input to the DAC towards the
+        // side that raises ḧ, so the command sent still meets the condition.
+        let barrier_active = (0..self.rows.count)
+            .any(|r| report.row_active(r) && matches!(self.rows.labels[r], RowLabel::Barrier { .. }));
+        if barrier_active || report.fallback {
+            for i in 0..m {
+                let dhdd_du: f64 = (0..m).map(|j| grad[j] * self.od.a[(j, i)]).sum();
+                report.round_toward[i] = if dhdd_du < 0.0 {
+                    -1
+                } else if dhdd_du > 0.0 {
+                    1
+                } else {
+                    0
+                };
+            }
+        }
         let mu_v: f64 = (0..m).map(|i| lg_v[i] * mu[i]).sum();
         let mu_b: f64 = (0..m).map(|i| grad[i] * mu[i]).sum::<f64>() + bar.curvature;
         report.clf_condition = clf.lf_v + mu_v + rate * clf.v;
@@ -264,6 +412,9 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         report.mu_b = mu_b;
         report.barrier_condition = mu_b + hdd_bound;
 
+        // What this step asks to send, until the engine says what it sent (spec §9.2).
+        self.sent.push(report.u[self.hold.map_or(0, |(k, _)| k)]);
+
         // Theorem 1 monitor (spec §6): w = ∫ max(δ, 0)/V dt.
         let d = report.delta_slack.max(0.0);
         if d > 0.0 && clf.v > 1e-300 && dt.is_finite() && dt > 0.0 {
@@ -273,11 +424,19 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         report
     }
 
-    /// Scales the rows into `self.qp` (module `qp` docs) and returns the variable scales.
-    fn scale_rows(&mut self) -> VarScale {
+    /// The bounds of the uncertainty the barrier is robust to (spec §4): the mapped Δ bounds,
+    /// or the barrier's constant override.
+    fn barrier_bounds(&self) -> Bounds {
+        let u = &self.settings.uncertainty;
+        match Robustness::for_condition(u, u.cbf_override) {
+            Robustness::Constant(b) => Bounds { delta1_max: b.d1_max, delta2_min: b.d2_min, delta2_max: b.d2_max },
+            _ => Bounds { delta1_max: u.delta1_max, delta2_min: u.delta2_min, delta2_max: u.delta2_max },
+        }
+    }
+
+    /// `s_μ`: the largest virtual acceleration the input bounds can produce.
+    fn input_reach(&self) -> f64 {
         let m = self.m;
-        let n = m + 1;
-        // s_μ: the largest virtual acceleration the input bounds can produce.
         let mut s_mu: f64 = 0.0;
         for i in 0..m {
             let reach: f64 = (0..m)
@@ -285,9 +444,14 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
                 .sum();
             s_mu = s_mu.max(reach);
         }
-        if !(s_mu.is_finite() && s_mu > 1e-9) {
-            s_mu = 1.0;
-        }
+        if s_mu.is_finite() && s_mu > 1e-9 { s_mu } else { 1.0 }
+    }
+
+    /// Scales the rows into `self.qp` (module `qp` docs) and returns the variable scales.
+    fn scale_rows(&mut self) -> VarScale {
+        let m = self.m;
+        let n = m + 1;
+        let s_mu = self.input_reach();
         let scale = VarScale { mu: s_mu, delta: s_mu / self.settings.slack_weight.sqrt() };
         self.qp.rows = self.rows.count;
         for r in 0..self.rows.count {
@@ -324,4 +488,74 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
 struct VarScale {
     mu: f64,
     delta: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::barrier::UpperLimit;
+    use crate::control::qp::QpSolution;
+    use crate::model::SpringCartModel;
+
+    /// A solver that always fails, standing for clarabel on a tick it cannot answer.
+    struct Failing;
+    impl QpSolver for Failing {
+        fn kind(&self) -> SolverKind {
+            SolverKind::Clarabel
+        }
+        fn solve(&mut self, _qp: &ScaledQp) -> QpSolution {
+            QpSolution { status: QpStatus::SolverFailed, ..QpSolution::default() }
+        }
+    }
+
+    fn controller() -> QpController<SpringCartModel, UpperLimit> {
+        let profile = crate::config::Profile::embedded_default().expect("profile");
+        let mut s = profile.settings.clone();
+        s.solver = SolverKind::Clarabel;
+        QpController::new(profile.model, UpperLimit { output: 0, limit: profile.x_max }, s).expect("builds")
+    }
+
+    #[test]
+    fn a_solver_failure_on_a_feasible_qp_is_answered_by_the_exact_solver_not_by_braking() {
+        let mut good = controller();
+        let expected = good.step(&[0.003, 0.01], 1e-3);
+        assert_eq!(expected.status, QpStatus::Solved);
+        let mut c = controller();
+        c.solver = Box::new(Failing);
+        let r = c.step(&[0.003, 0.01], 1e-3);
+        assert_eq!(r.status, QpStatus::Solved, "the exact solver answers");
+        assert_eq!(r.solver, SolverKind::Exact, "the report says who answered");
+        assert!(!r.fallback, "no braking on a feasible QP");
+        assert!((r.u[0] - expected.u[0]).abs() < 1e-6 * 50.0, "{} vs {}", r.u[0], expected.u[0]);
+    }
+
+    #[test]
+    fn a_proven_infeasible_qp_brakes() {
+        // Beyond x_max and moving towards it faster than the input can stop: no μ meets the
+        // barrier; the exact solver proves it and the tick brakes at u_min.
+        let mut c = controller();
+        c.solver = Box::new(Failing);
+        let r = c.step(&[0.0099, 2.0], 1e-3);
+        assert_eq!(r.status, QpStatus::Infeasible);
+        assert!(r.fallback);
+        assert_eq!(r.u[0], c.settings().u_min[0]);
+        assert_eq!(r.round_toward[0], -1, "braking rounds down");
+    }
+
+    #[test]
+    fn an_active_barrier_rounds_the_command_towards_braking() {
+        let mut c = controller();
+        // Resting against the limit: the barrier binds.
+        let r = c.step(&[0.0095, 0.0], 1e-3);
+        let barrier_active =
+            (0..c.row_labels().len()).any(|i| r.row_active(i) && matches!(c.row_labels()[i], RowLabel::Barrier { .. }));
+        assert!(barrier_active, "the barrier binds at 0.5 mm from x_max");
+        assert_eq!(r.round_toward[0], -1);
+        // At rest on a target well below the limit nothing binds: the nearest code.
+        let mut s = c.settings().clone();
+        s.y_d[0] = -0.02;
+        c.reconfigure(s).expect("reconfigures");
+        let r = c.step(&[-0.02, 0.0], 1e-3);
+        assert_eq!(r.round_toward[0], 0, "far from the limit: nearest");
+    }
 }

@@ -61,6 +61,13 @@ pub struct TickReport {
     pub solve_time_us: f64,
     /// Theorem-1 monitor `w(t) = ∫ max(δ, 0)/V dt` (spec §6).
     pub w_monitor: f64,
+    /// Which way to round each input to the DAC's grid: −1 down, +1 up, 0 to the nearest.
+    /// With a barrier row active the command sits on the robust condition, so it is rounded
+    /// towards the side that brakes (spec §5).
+    pub round_toward: [i8; MAX_OUTPUTS],
+    /// With a cross-checking exact solver: the largest difference between its solution and
+    /// clarabel's on this tick, in the scaled variables (NaN when not checked).
+    pub cross_check: f64,
 }
 
 impl TickReport {

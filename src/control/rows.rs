@@ -9,6 +9,7 @@ use super::family::ConstraintRows;
 use super::qp::{MAX_ROWS, MAX_VARS};
 use super::report::RowLabel;
 use super::robust::Robustness;
+use super::sampled::DiscreteRow;
 use super::settings::QpSettings;
 use crate::model::MAX_OUTPUTS;
 
@@ -33,6 +34,8 @@ pub(super) struct RowInputs<'a> {
     pub curvature: f64,
     /// The barrier form's bound on `−μ_b`.
     pub hdd_bound: f64,
+    /// The sampled-data barrier's rows on output `k` in place of the continuous ones (spec §9.3).
+    pub discrete: Option<(usize, [DiscreteRow; 4])>,
 }
 
 /// Unscaled rows `G z ≤ g` in `z = [μ, δ]`, with labels.
@@ -127,7 +130,14 @@ impl Rows {
 
         // Barrier: μ_b + bound ≥ 0 with μ_b = ∇h μ + ẏᵀ∇²hẏ, i.e. −μ_b ≤ bound (§3); robust
         // form (67)–(73).
-        if kind.has_barrier() {
+        if let Some((k, rows)) = at.discrete {
+            // spec §9.3: decay rows (vertices 0, 1: Δ2min, Δ2max), then hold rows (2, 3).
+            for (vertex, row) in rows.iter().enumerate() {
+                let mut coef = zero;
+                coef[k] = row.coef;
+                self.push(&coef[..m], 0.0, row.rhs, RowLabel::Barrier { vertex: vertex as u8 });
+            }
+        } else if kind.has_barrier() {
             let rob =
                 if kind.is_robust() { Robustness::for_condition(&unc, unc.cbf_override) } else { Robustness::Nominal };
             self.push_condition(at.grad, at.curvature, -1.0, 0.0, at.hdd_bound, rob, |vertex| RowLabel::Barrier {

@@ -15,10 +15,8 @@
 //! nominal acceleration at the instant the command starts to act, `μ = w − a ẏ_a − ω² y_a`,
 //! so that the pre-control law (42) is evaluated at the *predicted* state `s_a`.
 
-use nalgebra::{Matrix3, Vector2};
+use nalgebra::Matrix3;
 use serde::Serialize;
-
-use super::barrier::BarrierForm;
 
 /// The most ticks a command may wait before it acts.
 pub const MAX_DELAY_TICKS: usize = 4;
@@ -33,6 +31,9 @@ pub struct SamplingSpec {
     /// Pole of the barrier's decay on the braking vertex [1/s] (spec §9, "the braking
     /// side"); `None`: the same as the barrier's `p2`.
     pub brake_pole: Option<f64>,
+    /// The fastest `h1` may fall towards the limit [m/s²] (spec §9.5): far from the limit
+    /// the decay `κ h1` per period is capped at `approach · T`; `None`: no cap.
+    pub approach: Option<f64>,
     /// Loop period T \[s\] (the session's).
     pub period_s: f64,
     /// Ticks between a sample and the instant its command acts (the rig's).
@@ -49,6 +50,7 @@ impl Default for SamplingSpec {
         Self {
             aware: false,
             brake_pole: None,
+            approach: None,
             period_s: 1e-3,
             delay_ticks: 0,
             velocity_lag_s: 0.0,
@@ -58,55 +60,74 @@ impl Default for SamplingSpec {
 }
 
 /// The exact ZOH discretisation of `ÿ = w − a ẏ − ω² y` over one period:
-/// `s⁺ = Φ s + Γ w` for `s = [y, ẏ]`.
+/// `s⁺ = Φ s + Γ w` for `s = [y, ẏ]`. `Φ − I` is kept rather than `Φ`: the barrier's rows
+/// subtract `h1` from `h1⁺`, which for a short period would cancel most digits of `Φ s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hold {
     pub period_s: f64,
     pub a: f64,
     pub omega2: f64,
-    pub phi: [[f64; 2]; 2],
+    /// `Φ − I`.
+    pub phi_m_i: [[f64; 2]; 2],
     pub gamma: [f64; 2],
 }
 
 impl Hold {
-    /// Discretises over `period_s` by the exponential of the augmented matrix
-    /// `[[0, 1, 0], [−ω², −a, 1], [0, 0, 0]]·T` (its top right column is Γ).
+    /// Discretises over `period_s`: `exp(X) − I` of the augmented matrix
+    /// `X = [[0, 1, 0], [−ω², −a, 1], [0, 0, 0]]·T` by its series (its top right column is Γ,
+    /// its top left block Φ − I). The series converges for any `T`; it is summed until a
+    /// term no longer changes the sum.
     pub fn new(a: f64, omega2: f64, period_s: f64) -> Self {
-        let m = Matrix3::new(0.0, 1.0, 0.0, -omega2, -a, 1.0, 0.0, 0.0, 0.0) * period_s;
-        let e = m.exp();
+        let x = Matrix3::new(0.0, 1.0, 0.0, -omega2, -a, 1.0, 0.0, 0.0, 0.0) * period_s;
+        let mut term = x;
+        let mut sum = x;
+        for k in 2..200 {
+            term = term * x / k as f64;
+            sum += term;
+            if term.amax() <= f64::EPSILON * sum.amax() {
+                break;
+            }
+        }
         Self {
             period_s,
             a,
             omega2,
-            phi: [[e[(0, 0)], e[(0, 1)]], [e[(1, 0)], e[(1, 1)]]],
-            gamma: [e[(0, 2)], e[(1, 2)]],
+            phi_m_i: [[sum[(0, 0)], sum[(0, 1)]], [sum[(1, 0)], sum[(1, 1)]]],
+            gamma: [sum[(0, 2)], sum[(1, 2)]],
         }
+    }
+
+    /// `Φ`.
+    pub fn phi(&self) -> [[f64; 2]; 2] {
+        let d = self.phi_m_i;
+        [[1.0 + d[0][0], d[0][1]], [d[1][0], 1.0 + d[1][1]]]
     }
 
     /// One period of held `w` from `s`.
     pub fn step(&self, s: [f64; 2], w: f64) -> [f64; 2] {
+        let d = self.phi_m_i;
         [
-            self.phi[0][0] * s[0] + self.phi[0][1] * s[1] + self.gamma[0] * w,
-            self.phi[1][0] * s[0] + self.phi[1][1] * s[1] + self.gamma[1] * w,
+            s[0] + d[0][0] * s[0] + d[0][1] * s[1] + self.gamma[0] * w,
+            s[1] + d[1][0] * s[0] + d[1][1] * s[1] + self.gamma[1] * w,
         ]
     }
 
-    /// `s⁺ = M s + N μ` in terms of the virtual input at the start of the hold,
-    /// `μ = w − a ẏ − ω² y`: `M = Φ + Γ [ω², a]`, `N = Γ`.
+    /// `s⁺ − s = (M − I) s + N μ` in terms of the virtual input at the start of the hold,
+    /// `μ = w − a ẏ − ω² y`: `M − I = (Φ − I) + Γ [ω², a]`, `N = Γ`.
     pub fn in_mu(&self) -> ([[f64; 2]; 2], [f64; 2]) {
-        let g = self.gamma;
-        let m = [
-            [self.phi[0][0] + g[0] * self.omega2, self.phi[0][1] + g[0] * self.a],
-            [self.phi[1][0] + g[1] * self.omega2, self.phi[1][1] + g[1] * self.a],
+        let (g, d) = (self.gamma, self.phi_m_i);
+        let m_m_i = [
+            [d[0][0] + g[0] * self.omega2, d[0][1] + g[0] * self.a],
+            [d[1][0] + g[1] * self.omega2, d[1][1] + g[1] * self.a],
         ];
-        (m, g)
+        (m_m_i, g)
     }
 
     /// Propagates an error box `|e| ≤ (e_y, e_v)` one period under a worst-case
     /// acceleration deviation `|d| ≤ dev` held over it: `|Φ| e + Γ dev` (Γ ≥ 0 for a damped
     /// output, spec §9).
     pub fn grow(&self, e: [f64; 2], dev: f64) -> [f64; 2] {
-        let p = self.phi;
+        let p = self.phi();
         [
             p[0][0].abs() * e[0] + p[0][1].abs() * e[1] + self.gamma[0].abs() * dev,
             p[1][0].abs() * e[0] + p[1][1].abs() * e[1] + self.gamma[1].abs() * dev,
@@ -144,20 +165,22 @@ pub struct Prediction {
     pub err: [f64; 2],
 }
 
-/// Predicts `[y, ẏ]` from the estimate `s0` through the pending held inputs `pending_w`
-/// (oldest first: the one acting now first), and bounds the error: the estimate's own
-/// (`err0`), then each hold's worst-case acceleration deviation.
+/// Predicts `[y, ẏ]` from the estimate `s0` through the forces in flight (oldest first: the
+/// one acting now first), each acting as `w = gain · u`, and bounds the error: the
+/// estimate's own (`err0`), then each hold's worst-case acceleration deviation.
 pub fn predict(
     hold: &Hold,
     s0: [f64; 2],
     err0: [f64; 2],
-    pending_w: &[f64],
+    in_flight: &[f64],
+    gain: f64,
     bounds: &Bounds,
     accel_bound: f64,
 ) -> Prediction {
     let mut s = s0;
     let mut err = err0;
-    for &w in pending_w {
+    for &u in in_flight {
+        let w = gain * u;
         let mu = w - hold.a * s[1] - hold.omega2 * s[0];
         err = hold.grow(err, bounds.deviation(mu, hold, accel_bound));
         s = hold.step(s, w);
@@ -176,110 +199,98 @@ pub struct DiscreteRow {
 ///
 /// - two **decay** rows on `h1 = ḣ + λh` (`h = limit − y`) at the end of the hold,
 ///   `h1⁺ ≥ (1 − κ) h1` for every vertex of Δ and every state in the prediction's error box,
-///   with `κ = 1 − e^(−p2 T)` on the `Δ2max` vertex and `κ_b = 1 − e^(−p_b T)` on the
-///   `Δ2min` (braking) vertex;
+///   with `κ = 1 − e^(−p2 T)` (capped by `approach`) on the `Δ2max` vertex and
+///   `κ_b = 1 − e^(−p_b T)` on the `Δ2min` (braking) vertex;
 /// - two **hold** rows, `h⁺ ≥ 0` over the same vertices and box, which with `λT ≤ 1` keep
 ///   `y ≤ limit` at every instant of the hold, not only at its ends.
 ///
-/// Returns `[decay at Δ2max, decay at Δ2min, hold at Δ2max, hold at Δ2min]`. For the
-/// reciprocal form the decay rows use `λ` and the continuous rate `γ h1²` as `p2`.
+/// `lambda` is the `λ` of `h1` and `p2` the decay rate (for an exponential barrier its two
+/// poles, the first as `λ`; for the reciprocal form its `λ` and the continuous rate `γ h1²`).
+/// Returns `[decay at Δ2min, decay at Δ2max, hold at Δ2min, hold at Δ2max]` (the vertex
+/// order of the continuous rows).
 pub fn barrier_rows(
     hold: &Hold,
     pred: &Prediction,
     limit: f64,
-    form: &BarrierForm,
-    brake_pole: Option<f64>,
+    lambda: f64,
+    p2: f64,
+    spec: &SamplingSpec,
     bounds: &Bounds,
 ) -> [DiscreteRow; 4] {
     let t = hold.period_s;
-    let (lambda, p2) = match *form {
-        BarrierForm::Exponential { k0, k1 } => lambda_p2(k0, k1),
-        BarrierForm::Reciprocal { lambda, gamma } => {
-            let h1 = -pred.s[1] + lambda * (limit - pred.s[0]);
-            (lambda, gamma * h1 * h1)
-        }
-    };
-    let kappa = 1.0 - (-p2 * t).exp();
-    let kappa_b = 1.0 - (-brake_pole.unwrap_or(p2) * t).exp();
-    let (m, n) = hold.in_mu();
+    let (mi, n) = hold.in_mu();
     let s = pred.s;
-    let free = [m[0][0] * s[0] + m[0][1] * s[1], m[1][0] * s[0] + m[1][1] * s[1]];
-    let h1_now = -s[1] + lambda * (limit - s[0]);
-    // h1⁺ = −v⁺ + λ(limit − y⁺): its μ coefficient and the part free of μ.
+    // The change over the hold free of μ: (M − I) s.
+    let dy = mi[0][0] * s[0] + mi[0][1] * s[1];
+    let dv = mi[1][0] * s[0] + mi[1][1] * s[1];
+    let h_now = limit - s[0];
+    let h1_now = -s[1] + lambda * h_now;
+    let mut kappa = -(-p2 * t).exp_m1();
+    if let Some(a) = spec.approach
+        && h1_now > 0.0
+    {
+        // Any κ in (0, 1] keeps h1 ≥ 0; far from the limit a smaller one caps how fast the
+        // cart may be sent towards it (spec §9.5).
+        kappa = kappa.min(a * t / h1_now);
+    }
+    let kappa_b = -(-spec.brake_pole.unwrap_or(p2) * t).exp_m1();
+    // h1⁺ = −v⁺ + λ(limit − y⁺): its μ coefficient is −c, and h1⁺ − h1 free of μ is
+    // −Δv − λΔy.
     let c = n[1] + lambda * n[0];
-    let h1_free = -free[1] + lambda * (limit - free[0]);
+    let dh1_free = -dv - lambda * dy;
     // The acceleration deviation enters like μ (through Γ = N), worst case +Δ1max.
     let d1 = bounds.delta1_max;
     let decay = |k: f64, d2: f64| {
-        // h1⁺ − (1 − k) h1 is linear in the state error e: its coefficients, bounded over the box.
-        let ce_y = -(m[1][0] + lambda * m[0][0]) + (1.0 - k) * lambda;
-        let ce_v = -(m[1][1] + lambda * m[0][1]) + (1.0 - k);
+        // h1⁺ − (1 − k) h1 = k h1 + (h1⁺ − h1) is linear in the state error e: its
+        // coefficients, bounded over the box.
+        let ce_y = -(mi[1][0] + lambda * mi[0][0]) - k * lambda;
+        let ce_v = -(mi[1][1] + lambda * mi[0][1]) - k;
         let margin = ce_y.abs() * pred.err[0] + ce_v.abs() * pred.err[1];
-        DiscreteRow { coef: c * (1.0 + d2), rhs: h1_free - (1.0 - k) * h1_now - c * d1 - margin }
+        DiscreteRow { coef: c * (1.0 + d2), rhs: k * h1_now + dh1_free - c * d1 - margin }
     };
     let hold_row = |d2: f64| {
-        let margin = m[0][0].abs() * pred.err[0] + m[0][1].abs() * pred.err[1];
-        DiscreteRow { coef: n[0] * (1.0 + d2), rhs: limit - free[0] - n[0] * d1 - margin }
+        let margin = (1.0 + mi[0][0]).abs() * pred.err[0] + mi[0][1].abs() * pred.err[1];
+        DiscreteRow { coef: n[0] * (1.0 + d2), rhs: h_now - dy - n[0] * d1 - margin }
     };
+    // The continuous rows' vertex order (spec §4): Δ2min first.
     [
-        decay(kappa, bounds.delta2_max),
         decay(kappa_b, bounds.delta2_min),
-        hold_row(bounds.delta2_max),
+        decay(kappa, bounds.delta2_max),
         hold_row(bounds.delta2_min),
+        hold_row(bounds.delta2_max),
     ]
 }
 
-/// The poles `(λ, p2)` of `s² + k1 s + k0` (λ the larger), for the discrete form of an
-/// exponential barrier `ḧ + k1 ḣ + k0 h ≥ 0` (spec §3): `k1 = λ + p2`, `k0 = λ p2`.
-pub fn lambda_p2(k0: f64, k1: f64) -> (f64, f64) {
-    let disc = (k1 * k1 / 4.0 - k0).max(0.0).sqrt();
-    (k1 / 2.0 + disc, k1 / 2.0 - disc)
+/// The forces sent most recently (newest last), zero before the first: the inputs still in
+/// flight when a sample arrives and the one that acted over the period before it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SentForces {
+    u: [f64; MAX_DELAY_TICKS + 1],
 }
 
-/// A fixed ring of the held inputs still pending (those computed but not yet acting or
-/// acting now), oldest first.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Pending {
-    w: [f64; MAX_DELAY_TICKS + 1],
-    len: usize,
-}
-
-impl Pending {
-    /// The inputs acting from now until the next command acts (at most `delay` of them).
-    pub fn as_slice(&self) -> &[f64] {
-        &self.w[..self.len]
+impl SentForces {
+    /// The `delay` forces still to act after this sample (oldest first).
+    pub fn in_flight(&self, delay: usize) -> &[f64] {
+        let d = delay.min(MAX_DELAY_TICKS);
+        &self.u[MAX_DELAY_TICKS + 1 - d..]
     }
 
-    /// Appends the input just sent, keeping the newest `delay`.
-    pub fn push(&mut self, w: f64, delay: usize) {
-        let delay = delay.min(MAX_DELAY_TICKS);
-        if delay == 0 {
-            self.len = 0;
-            return;
-        }
-        if self.len == delay {
-            self.w.copy_within(1..self.len, 0);
-            self.len -= 1;
-        }
-        self.w[self.len] = w;
-        self.len += 1;
+    /// The force that acted over the period just ended.
+    pub fn acting_before(&self, delay: usize) -> f64 {
+        self.u[MAX_DELAY_TICKS - delay.min(MAX_DELAY_TICKS)]
     }
 
-    /// Replaces the newest entry (the engine's correction: what was actually sent).
-    pub fn correct_last(&mut self, w: f64) {
-        if self.len > 0 {
-            self.w[self.len - 1] = w;
-        }
+    /// Appends the force just computed.
+    pub fn push(&mut self, u: f64) {
+        self.u.copy_within(1.., 0);
+        self.u[MAX_DELAY_TICKS] = u;
     }
 
-    pub fn clear(&mut self) {
-        self.len = 0;
+    /// Replaces the newest entry with what was actually sent (after the safety layer and the
+    /// DAC).
+    pub fn correct_last(&mut self, u: f64) {
+        self.u[MAX_DELAY_TICKS] = u;
     }
-}
-
-/// `[y, ẏ]` as a vector (tests).
-pub fn vec2(s: [f64; 2]) -> Vector2<f64> {
-    Vector2::new(s[0], s[1])
 }
 
 #[cfg(test)]
@@ -294,30 +305,29 @@ mod tests {
         let phi = (-a * t).exp();
         let gamma = (1.0 - phi) / a;
         let zeta = (t - gamma) / a;
-        assert!((h.phi[1][1] - phi).abs() < 1e-14);
+        assert!((h.phi()[1][1] - phi).abs() < 1e-14);
         assert!((h.gamma[1] - gamma).abs() < 1e-14);
         assert!((h.gamma[0] - zeta).abs() < 1e-14);
-        let (m, n) = h.in_mu();
+        let (mi, n) = h.in_mu();
         // In μ: v⁺ = v + γ μ, x⁺ = x + T v + ζ μ.
-        assert!((m[1][1] - 1.0).abs() < 1e-14 && (m[0][1] - t).abs() < 1e-14 && (n[0] - zeta).abs() < 1e-14);
+        assert!(mi[1][1].abs() < 1e-14 && (mi[0][1] - t).abs() < 1e-14 && (n[0] - zeta).abs() < 1e-14);
+        // And it agrees with nalgebra's matrix exponential.
+        let e = (Matrix3::new(0.0, 1.0, 0.0, -4.0, -a, 1.0, 0.0, 0.0, 0.0) * 0.2).exp();
+        let h = Hold::new(a, 4.0, 0.2);
+        assert!((h.phi()[0][1] - e[(0, 1)]).abs() < 1e-13 && (h.gamma[0] - e[(0, 2)]).abs() < 1e-13);
     }
 
     #[test]
-    fn the_pending_ring_keeps_the_newest_delay_inputs() {
-        let mut p = Pending::default();
-        for w in [1.0, 2.0, 3.0] {
-            p.push(w, 2);
+    fn the_sent_forces_say_what_is_in_flight_and_what_acted_before() {
+        let mut p = SentForces::default();
+        for u in [1.0, 2.0, 3.0] {
+            p.push(u);
         }
-        assert_eq!(p.as_slice(), &[2.0, 3.0]);
+        assert_eq!(p.in_flight(2), &[2.0, 3.0]);
+        assert_eq!(p.acting_before(2), 1.0);
+        assert_eq!(p.in_flight(0), &[] as &[f64]);
+        assert_eq!(p.acting_before(0), 3.0);
         p.correct_last(0.0);
-        assert_eq!(p.as_slice(), &[2.0, 0.0]);
-        p.push(9.0, 0);
-        assert!(p.as_slice().is_empty());
-    }
-
-    #[test]
-    fn lambda_and_p2_are_the_barriers_poles() {
-        let (l, p) = lambda_p2(60.0 * 40.0, 100.0);
-        assert!((l - 60.0).abs() < 1e-12 && (p - 40.0).abs() < 1e-12);
+        assert_eq!(p.in_flight(1), &[0.0]);
     }
 }

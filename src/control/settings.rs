@@ -12,6 +12,7 @@ use super::care::{CareError, check_positive_definite};
 use super::family::{ConstraintRows, ControllerKind};
 use super::qp::{MAX_ROWS, SolverKind};
 use super::robust::{ConstantBound, Robustness, Uncertainty};
+use super::sampled::{MAX_DELAY_TICKS, SamplingSpec};
 
 /// Everything that shapes a controller's QP. All of it can change between ticks through
 /// [`QpController::reconfigure`](super::QpController::reconfigure).
@@ -34,6 +35,12 @@ pub struct QpSettings {
     /// Limit on each output's true acceleration `|ÿ_i| ≤ a_max` [m/s²] (constrained kinds).
     pub a_max: f64,
     pub uncertainty: Uncertainty,
+    /// The sampled-data form of the robust barrier and what it needs to know of the loop
+    /// (spec §9).
+    pub sampling: SamplingSpec,
+    /// With the exact solver: every this many ticks clarabel solves the same QP too and the
+    /// largest disagreement is reported (`TickReport::cross_check`); 0: never.
+    pub cross_check_every: u32,
 }
 
 /// Serializable mirror of [`BarrierForm`].
@@ -139,9 +146,55 @@ impl QpSettings {
                 check_delta2(key2, key2min, c.d2_min, c.d2_max)?;
             }
         }
+        self.validate_sampling()?;
         let rows = self.row_count(m);
         if rows > MAX_ROWS {
             return Err(bad("controller", format!("needs {rows} QP rows, more than {MAX_ROWS}")));
+        }
+        Ok(())
+    }
+
+    /// Whether this controller uses the sampled-data barrier rows (spec §9): asked for, and a
+    /// robust controller with a barrier (the paper's nominal controllers keep their rows).
+    pub fn sampled_barrier(&self) -> bool {
+        self.sampling.aware && self.kind.is_robust() && self.kind.has_barrier()
+    }
+
+    fn validate_sampling(&self) -> Result<(), SettingsError> {
+        let s = &self.sampling;
+        if let Some(p) = s.brake_pole {
+            positive("sampling.brake_pole", p)?;
+        }
+        if let Some(a) = s.approach {
+            positive("sampling.approach", a)?;
+        }
+        if !self.sampled_barrier() {
+            return Ok(());
+        }
+        let t = positive("loop_rate_hz", s.period_s)?;
+        if s.delay_ticks as usize > MAX_DELAY_TICKS {
+            return Err(bad(
+                "sampling.delay_ticks",
+                format!("must be at most {MAX_DELAY_TICKS}, got {}", s.delay_ticks),
+            ));
+        }
+        finite("sampling.velocity_lag_s", s.velocity_lag_s)?;
+        finite("sampling.position_error_m", s.position_error_m)?;
+        // The hold rows keep y ≤ x_max at every instant of a hold only when λT ≤ 1 (spec §9.3).
+        let lambda = match self.barrier {
+            BarrierSpec::Exponential { p1, .. } => p1,
+            BarrierSpec::Reciprocal { lambda, .. } => lambda,
+        };
+        if lambda * t > 1.0 + 1e-12 {
+            return Err(bad(
+                "barrier.poles",
+                format!(
+                    "the sampled barrier needs its first pole λ ≤ 1/T: λ = {lambda} 1/s at a {:.0} Hz loop (λT = {:.2}); \
+                     slow that pole or speed up the loop",
+                    1.0 / t,
+                    lambda * t
+                ),
+            ));
         }
         Ok(())
     }
@@ -156,7 +209,10 @@ impl QpSettings {
         let u = &self.uncertainty;
         let robust = |ov: Option<ConstantBound>| Robustness::for_condition(u, ov);
         let mut rows = if self.kind.is_robust() { robust(u.clf_override).rows(m) } else { 1 };
-        if self.kind.has_barrier() {
+        if self.sampled_barrier() {
+            // Two decay and two hold rows (spec §9.3).
+            rows += 4;
+        } else if self.kind.has_barrier() {
             rows += if self.kind.is_robust() { robust(u.cbf_override).rows(m) } else { 1 };
         }
         if self.kind.has_input_bounds() {

@@ -53,6 +53,11 @@ impl LiveControllers {
         self.x_max
     }
 
+    /// The force the engine sent for the last step, after the safety layer and the DAC.
+    pub fn commanded(&mut self, u_sent_n: f64) {
+        self.controllers[self.active].commanded(u_sent_n);
+    }
+
     /// Restarts every controller's Theorem-1 monitor (spec §6).
     pub fn reset_monitors(&mut self) {
         for c in &mut self.controllers {
@@ -71,6 +76,9 @@ impl LiveControllers {
             self.stale[i] = false;
         }
         let from = self.kind();
+        // The controller switched in predicts from the forces actually sent (spec §9.2).
+        let sent = self.controllers[self.active].sent_forces();
+        self.controllers[i].adopt_sent_forces(sent);
         self.active = i;
         self.settings.kind = kind;
         Ok(format!("{from} → {kind}"))

@@ -354,7 +354,9 @@ impl Engine {
         if let Some((kind, message)) = verdict.event {
             self.event(kind, message);
         }
-        let dac = if verdict.drive { self.rig.conv.force_to_dac(report.u[0]) } else { 0 };
+        let dac =
+            if verdict.drive { self.rig.conv.force_to_dac_toward(report.u[0], report.round_toward[0]) } else { 0 };
+        self.live.commanded(self.rig.conv.dac_to_force(dac));
         let cmd = Command { seq: sample.seq, dac, armed: verdict.drive };
         // A simulator measures the true x1 over the hold this command starts against the
         // x_max in force.

@@ -41,4 +41,8 @@ impl ControlAffineModel for SpringCartModel {
         out.a[(0, 0)] = 1.0 / self.mass_kg;
         out.b[0] = (-self.damping_n_s_per_m * x[1] - self.stiffness_n_per_m * x[0]) / self.mass_kg;
     }
+    fn held_output_law(&self, output: usize) -> Option<(f64, f64)> {
+        // spec §9.1: ÿ = u/m̃ − (c̃/m̃) ẏ − (k̃/m̃) y, linear with u held.
+        (output == 0).then(|| (self.damping_n_s_per_m / self.mass_kg, self.stiffness_n_per_m / self.mass_kg))
+    }
 }

@@ -53,6 +53,12 @@ pub trait ControlAffineModel {
     fn output(&self, x: &[f64], y: &mut [f64]);
     /// `y`, `ẏ`, `A(x)` and `b(x)` (spec §1), analytically.
     fn output_dynamics(&self, x: &[f64], out: &mut OutputDynamics);
+    /// The linear law of output `i` under a held input, if the model has one:
+    /// `ÿ_i = w_i − a ẏ_i − ω² y_i` with `w = A u` constant, as `(a, ω²)` (spec §9). The
+    /// sampled-data barrier needs it; `None` (the default) keeps a model to the continuous rows.
+    fn held_output_law(&self, _output: usize) -> Option<(f64, f64)> {
+        None
+    }
 }
 
 /// Fixed-step RK4 of `ẋ = f̃(x) + g̃(x) u` with `u` held constant over the step.
