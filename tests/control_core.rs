@@ -235,7 +235,7 @@ fn clf_values_match_their_definitions() {
 /// The robust profile with the continuous rows of spec §3–§4 and the gains the closed forms
 /// below are written for (poles 60/60).
 fn continuous_profile() -> Profile {
-    Profile::load(&common::repo_path("tests/fixtures/profiles/continuous-poles-60.toml")).expect("fixture")
+    Profile::load(&common::repo_path("tests/fixtures/continuous-poles-60.toml")).expect("fixture")
 }
 
 fn cart_controller(kind: ControllerKind, solver: SolverKind) -> CartController {

@@ -196,15 +196,19 @@ fn shipped_numbers_are_the_documented_ones() {
     assert_eq!((s.y_d[0], p.x_max), (0.02, 0.01));
     assert_eq!(s.q, vec![1.0e4, 0.0, 0.0, 1.0e4]);
     assert_eq!(s.epsilon, 0.2);
-    assert_eq!(s.barrier, BarrierSpec::Exponential { p1: 60.0, p2: 60.0 });
+    assert_eq!(s.barrier, BarrierSpec::Exponential { p1: 90.0, p2: 150.0 });
     assert_eq!(s.slack_weight, 1.0);
     assert_eq!((s.u_min[0], s.u_max[0], s.a_max), (-50.0, 50.0, 60.0));
     let u = &s.uncertainty;
     assert_eq!((u.delta1_max, u.delta2_min, u.delta2_max), (4.0, -0.75, 0.75));
     assert_eq!((u.clf_override, u.cbf_override, u.constraint_override), (None, None, None));
-    // Standing margin of the robust ECBF at rest: Δ1max / k0 ≈ 1.1 mm.
-    let margin = u.delta1_max / (60.0 * 60.0);
-    assert!((margin - 1.1e-3).abs() < 0.05e-3, "{margin}");
+    // Standing margin of the continuous robust ECBF at rest: Δ1max / k0 ≈ 0.3 mm.
+    let margin = u.delta1_max / (90.0 * 150.0);
+    assert!((margin - 0.3e-3).abs() < 0.01e-3, "{margin}");
+    // The sampled-data barrier (spec §9), with its braking pole and approach cap.
+    let t = &s.sampling;
+    assert!(t.aware);
+    assert_eq!((t.brake_pole, t.approach), (Some(1000.0), Some(35.0)));
 }
 
 #[test]
@@ -256,7 +260,7 @@ fn optional_keys_documented_in_the_readme_are_accepted() {
     assert_eq!(p.settings.q, vec![1.0e4, 10.0, 10.0, 1.0e4]);
     // Reciprocal barrier.
     let p = parse(&default_with(
-        "form = \"exponential\"\npoles = [60.0, 60.0]   # 1/s: k0 = 3600, k1 = 120",
+        "form = \"exponential\"\npoles = [90.0, 150.0]   # 1/s: λ = 90 (λT ≤ 1 at 100 Hz), decay p2 = 150 (spec §9); k0 = 13500, k1 = 240",
         "form = \"reciprocal\"\nlambda = 10.0\ngamma = 1.0e5",
     ))
     .unwrap();
@@ -264,7 +268,7 @@ fn optional_keys_documented_in_the_readme_are_accepted() {
     p.controller().unwrap();
     // Barrier form defaults to exponential; model stiffness defaults to 0.
     let p = parse(&default_with("form = \"exponential\"\n", "")).unwrap();
-    assert_eq!(p.settings.barrier, BarrierSpec::Exponential { p1: 60.0, p2: 60.0 });
+    assert_eq!(p.settings.barrier, BarrierSpec::Exponential { p1: 90.0, p2: 150.0 });
     let p = parse(&default_with("stiffness = 0.0    # N/m\n", "")).unwrap();
     assert_eq!(p.model.stiffness_n_per_m, 0.0);
     // Asymmetric Δ2 interval and the three constant-bound overrides (d2_min defaults to −d2_max).

@@ -95,7 +95,7 @@ impl Default for QpSolution {
 }
 
 /// Which solver a profile selects.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum SolverKind {
     Clarabel,

@@ -8,7 +8,7 @@ use serde::Serialize;
 use thiserror::Error;
 
 use crate::config::Profile;
-use crate::control::ControllerKind;
+use crate::control::{ControllerKind, SolverKind};
 use crate::engine::{Intent, LoopMode, Script};
 use crate::rig::Rig;
 use crate::session::{Session, SessionConfig, SessionError};
@@ -24,6 +24,8 @@ pub enum RunError {
     Record(#[from] crate::record::RecordError),
     #[error("rig `{0}` is not a simulated rig")]
     NotSimulated(String),
+    #[error("rig `{rig}`, tick {tick}: the exact solver and clarabel disagree by {disagreement:e} of s_μ")]
+    CrossCheck { rig: String, tick: u64, disagreement: f64 },
 }
 
 /// The figures of one run (a row of `cartlab experiment fig7`).
@@ -48,7 +50,16 @@ pub struct RunMetrics {
     pub step_p99_us: f64,
     /// The true x1 exceeded x_max by more than one encoder count at some substep.
     pub violated: bool,
+    /// Ticks clarabel solved beside the exact solver, and their largest disagreement (in
+    /// the scaled variables: a fraction of the input's reach `s_μ`).
+    pub cross_checked_ticks: usize,
+    pub worst_cross_check: f64,
 }
+
+/// Every this many ticks clarabel solves the exact solver's QP too.
+pub const CROSS_CHECK_EVERY: u32 = 64;
+/// The largest disagreement accepted, as a fraction of `s_μ` (scaled variables).
+pub const CROSS_CHECK_TOLERANCE: f64 = 1e-6;
 
 /// Runs `profile` on the simulated `rig` for `duration_s` at `rate_hz`; `on_tick` sees every
 /// tick afterwards; `record` writes the run to an MCAP file.
@@ -63,6 +74,11 @@ pub fn run(
     if rig.sim.is_none() {
         return Err(RunError::NotSimulated(rig.name.clone()));
     }
+    // The cart's QP is tiny: the exact solver answers it in a few µs, and clarabel checks it
+    // on a sample of ticks (spec §5).
+    let mut profile = profile.with_solver(SolverKind::Exact);
+    profile.settings.cross_check_every = CROSS_CHECK_EVERY;
+    let profile = &profile;
     let ticks = (duration_s * rate_hz).round() as usize;
     let cfg = SessionConfig {
         mode: LoopMode::LockStep,
@@ -100,6 +116,8 @@ pub fn run(
         infeasible_ticks: 0,
         step_p99_us: summary.step_p99_us,
         violated: false,
+        cross_checked_ticks: 0,
+        worst_cross_check: 0.0,
     };
     let (mut n, mut sum_last2, mut n_last2) = (0usize, 0.0, 0usize);
     for msg in rx.try_iter() {
@@ -123,6 +141,14 @@ pub fn run(
         m.max_abs_u_n = m.max_abs_u_n.max(t.report.u[0].abs());
         m.mean_delta += t.report.delta_slack;
         m.infeasible_ticks += usize::from(t.report.fallback);
+        let check = t.report.cross_check;
+        if !check.is_nan() {
+            m.cross_checked_ticks += 1;
+            m.worst_cross_check = m.worst_cross_check.max(check);
+            if check > CROSS_CHECK_TOLERANCE {
+                return Err(RunError::CrossCheck { rig: rig.name.clone(), tick: t.tick, disagreement: check });
+            }
+        }
         n += 1;
         on_tick(&t);
     }

@@ -159,6 +159,7 @@ pub fn tick_messages(r: &TickRecord) -> TickMessages {
             tick: r.tick,
             t_s: r.t_s,
             controller: rep.controller,
+            solver: Some(rep.solver),
             status: rep.status,
             fallback: rep.fallback,
             x_d_m: r.x_d_m,

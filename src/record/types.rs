@@ -5,7 +5,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::control::{ControllerKind, QpStatus};
+use crate::control::{ControllerKind, QpStatus, SolverKind};
 use crate::vocab::SafetyState;
 
 /// Session metadata written once (MCAP metadata record `session`).
@@ -124,6 +124,10 @@ pub mod topics {
         pub tick: u64,
         pub t_s: f64,
         pub controller: ControllerKind,
+        /// The solver that answered this tick (the exact one when clarabel could not,
+        /// spec §5); absent in recordings made before it was recorded.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        pub solver: Option<SolverKind>,
         pub status: QpStatus,
         pub fallback: bool,
         #[serde(deserialize_with = "nullable::f64")]
