@@ -338,7 +338,11 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
                 (QpStatus::Solved, QpStatus::Solved) => {
                     (0..=m).map(|i| (sol.z[i] - other.z[i]).abs()).fold(0.0, f64::max)
                 }
+                // Clarabel giving up is not a disagreement (the live path answers it with
+                // the exact solver): nothing to compare.
+                (_, QpStatus::SolverFailed) => f64::NAN,
                 (a, b) if a == b => 0.0,
+                // One solves what the other proves infeasible.
                 _ => f64::INFINITY,
             };
         }

@@ -66,7 +66,8 @@ pub struct TickReport {
     /// towards the side that brakes (spec §5).
     pub round_toward: [i8; MAX_OUTPUTS],
     /// With a cross-checking exact solver: the largest difference between its solution and
-    /// clarabel's on this tick, in the scaled variables (NaN when not checked).
+    /// clarabel's on this tick, in the scaled variables; infinite when one proves infeasible
+    /// what the other solves; NaN when not checked or clarabel gave no answer.
     pub cross_check: f64,
 }
 
