@@ -322,6 +322,7 @@ mod tests {
     use super::*;
     use crate::bridge::protocol::{CodecError, CommandMsg, DecoderStats, PongMsg, SampleMsg};
     use crate::bridge::transport::Received;
+    use crate::clock::ManualClock;
 
     /// A transport that plays a script: each `recv` returns the next item (`Err` = the link
     /// failing), then nothing.
@@ -385,8 +386,14 @@ mod tests {
         }))))
     }
 
+    /// The backend on a manual clock: its logic is tested without the host's timing.
+    fn backend_on(items: Vec<Result<Received, ()>>, clock: &ManualClock) -> BridgeBackend {
+        let link = Scripted { items: items.into(), up: true, sent: Default::default() };
+        BridgeBackend::with_clock(Box::new(link), EXPECT, Box::new(clock.clone()))
+    }
+
     fn backend(items: Vec<Result<Received, ()>>) -> BridgeBackend {
-        BridgeBackend::new(Box::new(Scripted { items: items.into(), up: true, sent: Default::default() }), EXPECT)
+        backend_on(items, &ManualClock::default())
     }
 
     /// Every sample `recv` hands the engine, until the script runs dry (the deadline is far
@@ -430,10 +437,26 @@ mod tests {
     }
 
     #[test]
+    fn a_sample_more_than_one_and_a_half_periods_after_the_last_is_late() {
+        // On the manual clock: 1.0 and 1.5 periods are on time, 1.6 is late (rigs/README.md).
+        let clock = ManualClock::default();
+        let mut b = backend_on(vec![hello(1), sample(1), sample(2), sample(3), sample(4)], &clock);
+        let far = |c: &ManualClock| c.now() + Duration::from_secs(5);
+        assert_eq!(b.recv(far(&clock)).ok().flatten().map(|s| s.seq), Some(1));
+        for (gap_us, seq) in [(1000, 2), (1500, 3), (1600, 4)] {
+            clock.advance(Duration::from_micros(gap_us));
+            assert_eq!(b.recv(far(&clock)).ok().flatten().map(|s| s.seq), Some(seq));
+        }
+        assert_eq!(b.link_health().late_samples, 1);
+    }
+
+    #[test]
     fn a_flood_of_bad_frames_does_not_hold_recv_past_its_deadline() {
         let bad = || Ok(Some(Err(CodecError::Crc { received: 1, computed: 2 })));
-        let mut b = backend((0..1000).map(|_| bad()).collect());
-        assert!(matches!(b.recv(Instant::now()), Ok(None)));
+        let clock = ManualClock::default();
+        let mut b = backend_on((0..1000).map(|_| bad()).collect(), &clock);
+        // A deadline that is now on the backend's own clock.
+        assert!(matches!(b.recv(clock.now()), Ok(None)));
         // One frame taken, not the thousand: the engine gets its turn at once.
         let mut rest = 0;
         while let Ok(Some(Err(_))) = b.link.recv(Instant::now()) {
