@@ -1,6 +1,7 @@
 //! The command line: clap definitions and one dispatch function per command. Library calls
 //! only; errors become `anyhow` here, at the application edge.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
@@ -342,9 +343,13 @@ fn run(args: RunArgs) -> Result<()> {
     let stop = shutdown_flag().context("installing the signal handler")?;
     if !args.headless {
         let (summary, recording) = cartlab::tui::run_live(&cfg, stop)?;
-        println!("session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
+        // The terminal may be gone (the session ended because it went away): the closing
+        // lines are a courtesy, and a failure to print them is not the session's.
+        let mut out = std::io::stdout();
+        let _ = writeln!(out, "session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
         if let (Some(r), Some(p)) = (recording, &record) {
-            println!(
+            let _ = writeln!(
+                out,
                 "recorded {} ({} messages); review with: cartlab review {}",
                 p.display(),
                 r.messages_total,
@@ -360,12 +365,14 @@ fn run(args: RunArgs) -> Result<()> {
         if let Some(r) = &recording {
             v["recording"] = serde_json::to_value(r)?;
         }
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&v)?).context("writing the summary")?;
     } else {
-        print!("{}", summary_text(&summary));
+        let mut text = summary_text(&summary);
         if let (Some(r), Some(path)) = (&recording, &args.record) {
-            println!("recording      {} ({} messages, {} dropped)", path.display(), r.messages_total, r.dropped);
+            text +=
+                &format!("recording      {} ({} messages, {} dropped)\n", path.display(), r.messages_total, r.dropped);
         }
+        write!(std::io::stdout(), "{text}").context("writing the summary")?;
     }
     Ok(())
 }

@@ -32,12 +32,26 @@ pub fn cpu_time_s() -> f64 {
     }
 }
 
-/// Ctrl-C, SIGTERM and a panic in any thread all raise one flag the loop polls each tick.
-/// Installed once per process by whichever entry point runs a loop (a session, the bridge
-/// emulator).
+/// The signals that end a session the one orderly way (zero command, summary, finished
+/// recording, terminal restored): Ctrl-C, a service manager's TERM, a terminal or ssh
+/// session that went away (HUP), Ctrl-\ (QUIT), the user signals, and a pipe whose reader
+/// left (PIPE, which would otherwise kill the process mid-write).
+pub const SHUTDOWN_SIGNALS: [i32; 7] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+    signal_hook::consts::SIGQUIT,
+    signal_hook::consts::SIGUSR1,
+    signal_hook::consts::SIGUSR2,
+    signal_hook::consts::SIGPIPE,
+];
+
+/// Every signal of [`SHUTDOWN_SIGNALS`] and a panic in any thread raise one flag the loop
+/// polls each tick. Installed once per process by whichever entry point runs a loop (a
+/// session, the bridge emulator).
 pub fn shutdown_flag() -> std::io::Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in SHUTDOWN_SIGNALS {
         signal_hook::flag::register(sig, stop.clone())?;
     }
     let flag = stop.clone();
@@ -47,4 +61,37 @@ pub fn shutdown_flag() -> std::io::Result<Arc<AtomicBool>> {
         previous(info);
     }));
     Ok(stop)
+}
+
+/// What the terminal on standard input did within a wait.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TerminalWait {
+    /// Input is waiting to be read.
+    Input,
+    /// Nothing came.
+    Quiet,
+    /// The terminal is gone (hung up, closed): nothing will come, writes will fail.
+    Gone,
+}
+
+/// Waits up to `timeout` for input on standard input. The console asks this before letting
+/// its terminal library read, because that library, on a terminal that hung up, sees input
+/// for ever and never returns.
+pub fn wait_for_terminal(timeout: std::time::Duration) -> TerminalWait {
+    let mut pfd = libc::pollfd { fd: 0, events: libc::POLLIN, revents: 0 };
+    let ms = timeout.as_millis().min(i32::MAX as u128) as i32;
+    // SAFETY: one valid pollfd we own.
+    let n = unsafe { libc::poll(&mut pfd, 1, ms) };
+    if n < 0 {
+        // Interrupted by a signal (the console's SIGHUP among them): let the caller look at
+        // its stop flag.
+        return TerminalWait::Quiet;
+    }
+    if pfd.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+        TerminalWait::Gone
+    } else if pfd.revents & libc::POLLIN != 0 {
+        TerminalWait::Input
+    } else {
+        TerminalWait::Quiet
+    }
 }

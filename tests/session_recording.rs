@@ -145,3 +145,76 @@ fn review_draws_the_input_bounds_the_recording_ran_with() {
     assert!(points.iter().filter(|p| p.t_s < 0.499).all(|p| p.u_min == -35.0), "u_min before the edit");
     assert!(points.iter().filter(|p| p.t_s > 0.501).all(|p| p.u_min == -20.0), "u_min after the edit");
 }
+
+/// A headless, real-time, armed session recording to `rec`, its stdout captured.
+fn armed_session(dir: &Path, rec: &Path, duration_s: &str) -> std::process::Child {
+    let script = dir.join("arm.toml");
+    std::fs::write(&script, "[[step]]\nat = 0.0\narm = true\n").expect("script");
+    common::cartlab()
+        .args(["run", "--sim", "--headless", "--json", "--duration", duration_s, "--script"])
+        .arg(&script)
+        .arg("--record")
+        .arg(rec)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn")
+}
+
+fn signal(child: &std::process::Child, sig: i32) {
+    // SAFETY: a plain kill(2) to our own child's pid.
+    let rc = unsafe { libc::kill(child.id() as i32, sig) };
+    assert_eq!(rc, 0, "kill({sig})");
+}
+
+#[test]
+fn every_catchable_signal_ends_in_a_zero_command_a_summary_and_a_complete_recording() {
+    // An ssh session dropped at the rig (HUP), Ctrl-\ (QUIT), the user signals and a reader
+    // gone from a pipe (PIPE) end the session the same orderly way as Ctrl-C and TERM.
+    for (name, sig) in
+        [("hup", libc::SIGHUP), ("quit", libc::SIGQUIT), ("usr1", libc::SIGUSR1), ("pipe", libc::SIGPIPE)]
+    {
+        let dir = scratch(&format!("signal-{name}"));
+        let rec = dir.join("run.mcap");
+        let child = armed_session(&dir, &rec, "20");
+        std::thread::sleep(Duration::from_millis(1500));
+        signal(&child, sig);
+        let out = child.wait_with_output().expect("waits");
+        assert!(out.status.success(), "SIG{name}: exit {:?}", out.status);
+        let summary = common::json(&out);
+        let events = summary["events"].as_array().expect("events");
+        let last = events.last().expect("an event");
+        assert_eq!(last["kind"], "shutdown", "SIG{name}: {last}");
+        assert!(last["message"].as_str().unwrap_or("").contains("zero command sent"), "{last}");
+        assert!(summary["duration_s"].as_f64().unwrap_or(99.0) < 19.0, "SIG{name} stopped it early");
+        let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+        assert_eq!(info["recovery"]["complete"], true, "SIG{name}: the recording is finished: {info}");
+    }
+}
+
+#[test]
+fn a_stopped_process_disarms_on_resuming_and_replays_no_ticks() {
+    // SIGSTOP for 1.5 s while armed: on SIGCONT the loop moves its schedule on (an event, the
+    // rig disarmed) instead of running 1500 catch-up ticks back to back.
+    let dir = scratch("sigstop");
+    let rec = dir.join("run.mcap");
+    let started = Instant::now();
+    let child = armed_session(&dir, &rec, "4");
+    std::thread::sleep(Duration::from_millis(1200));
+    signal(&child, libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(&child, libc::SIGCONT);
+    let out = child.wait_with_output().expect("waits");
+    let wall_s = started.elapsed().as_secs_f64();
+    assert!(out.status.success());
+    let summary = common::json(&out);
+    let events = summary["events"].as_array().expect("events");
+    let stall = events.iter().find(|e| e["kind"] == "stall").unwrap_or_else(|| panic!("a stall event: {events:?}"));
+    let held = stall["message"].as_str().unwrap_or("");
+    assert!(held.contains("disarmed"), "{held}");
+    // 4 s of session time at 1 kHz, with the stopped 1.5 s not replayed.
+    let ticks = summary["ticks"].as_u64().expect("ticks");
+    assert!((3900..=4001).contains(&ticks), "{ticks} ticks");
+    // Catching up would have run the 4 s of session time in about 4 s of wall time; moving
+    // the schedule on takes the stopped 1.5 s on top.
+    assert!(wall_s >= 5.3, "the session took {wall_s:.2} s of wall time: ticks were replayed");
+}

@@ -398,3 +398,35 @@ fn sigterm_restores_the_terminal_and_finalises_the_recording() {
     assert!(r.recovery.complete, "the recording was finalised");
     assert!(r.events.iter().any(|e| e.kind == EventKind::Shutdown), "the zero command on the way out is recorded");
 }
+
+#[test]
+fn a_console_whose_terminal_goes_away_still_stops_the_cart_and_finishes_the_recording() {
+    // `tmux kill-session` (or an ssh session dropped at the rig): the console gets SIGHUP and
+    // its terminal is gone. The engine still sends its zero command and the recording is
+    // finished, although nothing can be drawn any more.
+    let (rec, socket) = console_in_tmux("hup", "120", "40");
+    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "hup", "-p"]);
+    assert!(wait_for_pane(&pane, "DISARMED"), "console did not start:\n{}", pane());
+    tmux(&["-L", &socket, "send-keys", "-t", "hup", "Space"]);
+    assert!(wait_for_pane(&pane, "ARMED "), "not armed:\n{}", pane());
+    let pattern = format!("^{} run --sim --record {}", env!("CARGO_BIN_EXE_cartlab"), rec.display());
+    let before = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
+    assert!(!before.stdout.is_empty(), "the console runs before its terminal goes");
+    tmux(&["-L", &socket, "kill-server"]);
+    // The console finishes on its own after losing its terminal.
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while std::time::Instant::now() < deadline {
+        let alive = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
+        if alive.stdout.is_empty() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let alive = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
+    assert!(alive.stdout.is_empty(), "the console outlived its terminal");
+    let r = cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
+    assert!(r.recovery.complete, "the recording was finalised");
+    let last = r.events.last().expect("events");
+    assert_eq!(last.kind, EventKind::Shutdown, "{:?}", r.events);
+    assert!(last.message.contains("zero command sent"), "{}", last.message);
+}

@@ -25,7 +25,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, sync_channel};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use serde::Serialize;
 use thiserror::Error;
@@ -283,7 +283,23 @@ impl Engine {
             self.t_s = t_next;
             self.apply_pending_intents();
 
-            let slot = pacer.wait(self.tick, self.clock.as_ref());
+            // A wake-up as late as the watchdog and at least 50 ms is a stall, not a shared host's
+            // jitter (this VM's steal reaches tens of ms; a stopped process, seconds).
+            let stall_after =
+                pacer.period().mul_f64(f64::from(self.rig.watchdog_periods)).max(Duration::from_millis(50));
+            let slot = pacer.wait(self.tick, self.clock.as_ref(), stall_after);
+            if let Some(late) = slot.stalled {
+                let was_armed = self.safety.stall();
+                self.estimator.reset();
+                self.event(
+                    EventKind::Stall,
+                    format!(
+                        "the loop was held up for {:.3} s (a stopped process or a host stall): {}no catch-up ticks",
+                        late.as_secs_f64(),
+                        if was_armed { "disarmed, re-arm to drive; " } else { "" }
+                    ),
+                );
+            }
             let sample = self.backend.recv(slot.recv_deadline);
             let received = self.clock.now();
             self.drain_backend_events();

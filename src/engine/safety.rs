@@ -60,6 +60,16 @@ impl Safety {
         }
     }
 
+    /// The loop was held up (a stopped process, a host stall): an armed rig is disarmed, since the
+    /// operator did not see what the cart did meanwhile. Returns whether it was armed.
+    pub fn stall(&mut self) -> bool {
+        let armed = self.state == SafetyState::Armed;
+        if armed {
+            self.state = SafetyState::Disarmed;
+        }
+        armed
+    }
+
     pub fn trip_watchdog(&mut self) {
         // An e-stop stays latched through a link outage.
         if self.state != SafetyState::EStop {

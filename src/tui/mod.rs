@@ -42,13 +42,38 @@ pub enum TuiError {
 const FRAME: Duration = Duration::from_millis(33);
 
 /// Puts the terminal back however the console ends (normal exit, error, panic unwinding).
+/// Quietly: on a terminal that went away every write fails, and a report of that on the
+/// same dead terminal would itself fail — which `eprintln!` turns into a panic, and a panic
+/// there into an abort that would leave the recording unfinished.
 struct TerminalGuard;
 
 impl Drop for TerminalGuard {
     fn drop(&mut self) {
         let _ = execute!(std::io::stdout(), DisableMouseCapture);
-        ratatui::restore();
+        let _ = ratatui::try_restore();
     }
+}
+
+/// Raw mode, the alternate screen and mouse capture, without ratatui's panic hook (which
+/// reports a failed restore with `eprintln!`, see [`TerminalGuard`]); the guard restores.
+fn open_terminal() -> Result<(ratatui::DefaultTerminal, TerminalGuard), std::io::Error> {
+    ratatui::crossterm::terminal::enable_raw_mode()?;
+    let guard = TerminalGuard;
+    execute!(std::io::stdout(), ratatui::crossterm::terminal::EnterAlternateScreen, EnableMouseCapture)?;
+    let terminal = ratatui::Terminal::new(ratatui::backend::CrosstermBackend::new(std::io::stdout()))?;
+    Ok((terminal, guard))
+}
+
+/// Runs `f` on the console's terminal and puts the terminal back on every way out. The
+/// `Terminal` is not dropped but forgotten: its drop shows the cursor and reports a failure
+/// to do so with `eprintln!` (a panic on a terminal that went away).
+fn with_terminal<R>(f: impl FnOnce(&mut ratatui::DefaultTerminal) -> Result<R, TuiError>) -> Result<R, TuiError> {
+    let (mut terminal, guard) = open_terminal()?;
+    let out = f(&mut terminal);
+    let _ = terminal.show_cursor();
+    std::mem::forget(terminal);
+    drop(guard);
+    out
 }
 
 /// Runs the live console until `q` (or a signal raises `stop`). Returns the engine's summary.
@@ -78,60 +103,74 @@ pub fn run_live(
     let engine = session.engine;
     let thread = std::thread::Builder::new().name("cartlab-engine".into()).spawn(move || engine.run())?;
 
-    let mut terminal = ratatui::init();
-    let _guard = TerminalGuard;
-    execute!(std::io::stdout(), EnableMouseCapture)?;
-    let mut next_frame = Instant::now();
-    let mut table_top = 0;
-    'ui: loop {
-        if stop.load(Ordering::Relaxed) || thread.is_finished() {
-            break;
-        }
-        while event::poll(next_frame.saturating_duration_since(Instant::now()))? {
-            let actions = match event::read()? {
-                Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
-                Event::Mouse(m) => input::handle_mouse(&mut app, m, table_top),
-                _ => vec![],
-            };
-            for a in actions {
-                match a {
-                    Action::Intent(i) => {
-                        if let Err(e) = handle.send(i, IntentSource::Operator) {
-                            app.status = Some(format!("refused: {i} — {e}"));
+    // Whatever ends the screen — `q`, a signal, a terminal that went away (an ssh session
+    // dropped: its writes fail) — the engine is stopped with its zero command and the
+    // recording finished before the error, if any, is returned.
+    let ui = with_terminal(|terminal| {
+        let mut next_frame = Instant::now();
+        let mut table_top = 0;
+        'ui: loop {
+            if stop.load(Ordering::Relaxed) || thread.is_finished() {
+                break;
+            }
+            // Our own wait on the terminal first: on one that hung up (an ssh session dropped,
+            // `tmux kill-session`) the terminal library sees input for ever and never returns,
+            // so the loop would not see the SIGHUP that came with it. At most a frame's worth
+            // of input between two looks at the stop flag.
+            let wait = next_frame.saturating_duration_since(Instant::now());
+            if crate::host::wait_for_terminal(wait) == crate::host::TerminalWait::Gone {
+                break 'ui;
+            }
+            let mut budget = 256;
+            while budget > 0 && !stop.load(Ordering::Relaxed) && event::poll(Duration::ZERO)? {
+                budget -= 1;
+                let actions = match event::read()? {
+                    Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
+                    Event::Mouse(m) => input::handle_mouse(&mut app, m, table_top),
+                    _ => vec![],
+                };
+                for a in actions {
+                    match a {
+                        Action::Intent(i) => {
+                            if let Err(e) = handle.send(i, IntentSource::Operator) {
+                                app.status = Some(format!("refused: {i} — {e}"));
+                            }
                         }
+                        Action::Quit => break 'ui,
+                        Action::ToggleRecording => {
+                            app.recording_on = !app.recording_on;
+                            gate.store(app.recording_on, Ordering::SeqCst);
+                        }
+                        Action::ExportWindow => app.status = Some("export is a review-mode key".into()),
                     }
-                    Action::Quit => break 'ui,
-                    Action::ToggleRecording => {
-                        app.recording_on = !app.recording_on;
-                        gate.store(app.recording_on, Ordering::SeqCst);
-                    }
-                    Action::ExportWindow => app.status = Some("export is a review-mode key".into()),
                 }
             }
+            for msg in rx.try_iter() {
+                app.ingest(&msg);
+            }
+            if let Some(p) = &cfg.record {
+                app.header.recording_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+            }
+            terminal.draw(|f| {
+                table_top = view::table_top(f.area());
+                view::draw(f, &app);
+            })?;
+            next_frame += FRAME;
+            if next_frame < Instant::now() {
+                next_frame = Instant::now() + FRAME;
+            }
         }
-        for msg in rx.try_iter() {
-            app.ingest(&msg);
-        }
-        if let Some(p) = &cfg.record {
-            app.header.recording_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
-        }
-        terminal.draw(|f| {
-            table_top = view::table_top(f.area());
-            view::draw(f, &app);
-        })?;
-        next_frame += FRAME;
-        if next_frame < Instant::now() {
-            next_frame = Instant::now() + FRAME;
-        }
-    }
-    // q: disarm, zero (the engine sends it on its way out), finish the recording.
+        Ok(())
+    });
+    // Disarm, zero (the engine sends it on its way out), finish the recording.
     let _ = handle.send(Intent::Disarm, IntentSource::Operator);
     std::thread::sleep(Duration::from_millis(20));
     handle.stop();
-    let summary = thread.join().map_err(|_| TuiError::Engine("panicked".into()))?;
-    let recording = session.recorder.map(|r| r.finish()).transpose()?;
-    drop(_guard);
-    Ok((summary.map_err(SessionError::from)?, recording))
+    let summary = thread.join().map_err(|_| TuiError::Engine("panicked".into()));
+    let recording = session.recorder.map(|r| r.finish()).transpose();
+    ui?;
+    let summary = summary?.map_err(SessionError::from)?;
+    Ok((summary, recording?))
 }
 
 /// Loads a recording (complete or truncated) into a review-mode app.
@@ -232,30 +271,35 @@ pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Er
 /// Runs review mode on a recording until `q`.
 pub fn run_review(path: &Path) -> Result<(), TuiError> {
     let mut app = review_app(path)?;
-    let mut terminal = ratatui::init();
-    let _guard = TerminalGuard;
-    execute!(std::io::stdout(), EnableMouseCapture)?;
-    loop {
-        terminal.draw(|f| view::draw(f, &app))?;
-        if !event::poll(FRAME)? {
-            continue;
-        }
-        let actions = match event::read()? {
-            Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
-            Event::Mouse(m) => input::handle_mouse(&mut app, m, 0),
-            _ => vec![],
-        };
-        for a in actions {
-            match a {
-                Action::Quit => return Ok(()),
-                Action::ExportWindow => {
-                    app.status = Some(match export_window(&app, path) {
-                        Ok(p) => format!("exported {}", p.display()),
-                        Err(e) => format!("export failed: {e}"),
-                    })
+    with_terminal(|terminal| {
+        loop {
+            terminal.draw(|f| view::draw(f, &app))?;
+            // As in the live console: a terminal that went away ends the review.
+            match crate::host::wait_for_terminal(FRAME) {
+                crate::host::TerminalWait::Gone => return Ok(()),
+                crate::host::TerminalWait::Quiet => continue,
+                crate::host::TerminalWait::Input => {}
+            }
+            if !event::poll(Duration::ZERO)? {
+                continue;
+            }
+            let actions = match event::read()? {
+                Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
+                Event::Mouse(m) => input::handle_mouse(&mut app, m, 0),
+                _ => vec![],
+            };
+            for a in actions {
+                match a {
+                    Action::Quit => return Ok(()),
+                    Action::ExportWindow => {
+                        app.status = Some(match export_window(&app, path) {
+                            Ok(p) => format!("exported {}", p.display()),
+                            Err(e) => format!("export failed: {e}"),
+                        })
+                    }
+                    Action::Intent(_) | Action::ToggleRecording => {}
                 }
-                Action::Intent(_) | Action::ToggleRecording => {}
             }
         }
-    }
+    })
 }

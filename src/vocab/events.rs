@@ -40,6 +40,9 @@ pub enum EventKind {
     BridgeHello,
     /// An Error message from the bridge (logged, never acted on).
     BridgeError,
+    /// The host-paced loop woke far past its deadline (a stopped process, a host stall):
+    /// disarmed, the schedule moved on without catch-up ticks.
+    Stall,
 }
 
 /// One entry of the event log (`/events`).
