@@ -132,7 +132,7 @@ pub struct ExportArgs {
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// Use the built-in simulator (the default when no --rig is given).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "rig")]
     pub sim: bool,
     /// Simulated case 1–6 of the paper's Fig. 7 (default 1).
     #[arg(long, conflicts_with = "rig")]
@@ -153,13 +153,13 @@ pub struct RunArgs {
     #[arg(long)]
     pub profile: Option<PathBuf>,
     /// Control rate [Hz] (default: the profile's).
-    #[arg(long)]
+    #[arg(long, value_parser = loop_rate, allow_negative_numbers = true)]
     pub rate: Option<f64>,
     /// No console UI: run for --duration and print a summary.
     #[arg(long)]
     pub headless: bool,
     /// Session length [s] (headless: required).
-    #[arg(long)]
+    #[arg(long, value_parser = seconds, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Record the session to this MCAP file (never overwritten).
     #[arg(long)]
@@ -168,11 +168,30 @@ pub struct RunArgs {
     #[arg(long)]
     pub script: Option<PathBuf>,
     /// Headless: run as fast as possible instead of in real time.
-    #[arg(long)]
+    #[arg(long, requires = "headless")]
     pub lock_step: bool,
-    /// Print the summary as one JSON object.
-    #[arg(long)]
+    /// Print the summary as one JSON object (headless).
+    #[arg(long, requires = "headless")]
     pub json: bool,
+}
+
+/// A duration on the command line: finite and > 0 (a NaN or infinite one would never end).
+fn seconds(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
+        Ok(s) => Err(format!("must be a finite number of seconds > 0, got {s}")),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A loop rate on the command line: 1 Hz to 20 kHz (a rate of 1e-9 Hz would sit in one tick
+/// for ever; above 20 kHz the host cannot keep the period).
+fn loop_rate(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(hz) if (1.0..=20_000.0).contains(&hz) => Ok(hz),
+        Ok(hz) => Err(format!("must be 1 to 20000 Hz, got {hz}")),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 #[derive(Debug, Args)]
@@ -184,7 +203,7 @@ pub struct SweepArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Length of each run [s].
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = seconds, allow_negative_numbers = true)]
     pub duration: f64,
     /// Print one JSON object (with every draw) instead of the summary.
     #[arg(long)]
@@ -202,7 +221,7 @@ pub enum ExperimentCommand {
 #[derive(Debug, Args)]
 pub struct RatesArgs {
     /// Length of each run [s].
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = seconds, allow_negative_numbers = true)]
     pub duration: f64,
     /// Print one JSON object instead of the table.
     #[arg(long)]
@@ -212,13 +231,13 @@ pub struct RatesArgs {
 #[derive(Debug, Args)]
 pub struct Fig7Args {
     /// Control rate [Hz] (default: the profile's, 1000).
-    #[arg(long)]
+    #[arg(long, value_parser = loop_rate, allow_negative_numbers = true)]
     pub rate: Option<f64>,
     /// Ticks between a sample and the instant its command acts (default: the case files', 0).
     #[arg(long)]
     pub delay_ticks: Option<u32>,
     /// Length of each run [s].
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = seconds, allow_negative_numbers = true)]
     pub duration: f64,
     /// Write one MCAP recording per run into this directory.
     #[arg(long)]
@@ -246,6 +265,11 @@ pub struct BenchArgs {
     #[arg(long)]
     pub json: bool,
 }
+
+/// A command line that cannot run as given (exit code 2, as for clap's own usage errors).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
 
 pub fn load_profile(path: Option<&PathBuf>) -> Result<Profile> {
     Ok(match path {
@@ -326,6 +350,13 @@ fn run(args: RunArgs) -> Result<()> {
         Some(p) => Script::load(p)?,
         None => Script::default(),
     };
+    if !args.headless && !cartlab::host::on_a_terminal() {
+        // Before anything is created: no recording of a console that never drew.
+        return Err(UsageError(
+            "the console needs a terminal on stdin and stdout: run it in one, or add --headless --duration S".into(),
+        )
+        .into());
+    }
     // The console records every session; headless runs record when asked.
     let record = match (&args.record, args.headless) {
         (Some(p), _) => Some(p.clone()),

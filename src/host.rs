@@ -95,3 +95,10 @@ pub fn wait_for_terminal(timeout: std::time::Duration) -> TerminalWait {
         TerminalWait::Quiet
     }
 }
+
+/// Whether standard input and output are both a terminal (the console needs one to draw on
+/// and to read keys from).
+pub fn on_a_terminal() -> bool {
+    // SAFETY: isatty on the process's own standard descriptors.
+    unsafe { libc::isatty(0) == 1 && libc::isatty(1) == 1 }
+}

@@ -2,6 +2,7 @@
 
 mod cli;
 
+use std::io::Write;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -12,8 +13,9 @@ fn main() -> ExitCode {
         Err(e) => {
             // One line with the whole chain ("rigs/x.toml: `dac.bits`: …"), never a backtrace:
             // the reader is an operator with a rig file to fix, whatever RUST_BACKTRACE says.
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // Written, not `eprintln!`ed: a closed stderr must not turn an error into a panic.
+            let _ = writeln!(std::io::stderr(), "error: {e:#}");
+            if e.downcast_ref::<cli::UsageError>().is_some() { ExitCode::from(2) } else { ExitCode::FAILURE }
         }
     }
 }

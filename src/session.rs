@@ -162,12 +162,13 @@ pub fn loop_rate_hz(rig: &Rig, profile: &Profile, requested_hz: Option<f64>) -> 
     }
 }
 
-/// `recordings/cartlab-<unix time>.mcap` in the current directory (created if need be).
+/// `recordings/cartlab-<unix time>-<pid>.mcap` in the current directory (created if need
+/// be): two consoles started in the same second get two files.
 pub fn default_recording_path() -> Result<PathBuf, SessionError> {
     let dir = PathBuf::from("recordings");
     std::fs::create_dir_all(&dir).map_err(|source| SessionError::RecordingDir { path: dir.clone(), source })?;
     let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    Ok(dir.join(format!("cartlab-{secs}.mcap")))
+    Ok(dir.join(format!("cartlab-{secs}-{}.mcap", std::process::id())))
 }
 
 /// Builds an engine over any backend: the one call of `Engine::new` in the crate.

@@ -33,6 +33,12 @@ pub fn profiles() -> Result<[Profile; 2], crate::config::ConfigError> {
 /// Shipped case `case` with its command acting `delay_ticks` ticks after its sample (the
 /// case file's own delay when `None`).
 pub fn case_rig(case: usize, delay_ticks: Option<u32>) -> Result<Rig, Fig7Error> {
+    if let Some(d) = delay_ticks
+        && d > 1
+    {
+        // The simulator's compute delay is zero or one tick (`[sim] compute_delay_ticks`).
+        return Err(Fig7Error::Delay(d));
+    }
     let mut rig = Rig::sim_case(case)?;
     if let (Some(d), Some(sim)) = (delay_ticks, rig.sim.as_mut()) {
         sim.compute_delay_ticks = d;
@@ -74,6 +80,8 @@ pub enum Fig7Error {
     Run(#[from] RunError),
     #[error("--duration must be a finite number of seconds > 0, got {0}")]
     Duration(f64),
+    #[error("--delay-ticks: the simulator delays a command by 0 or 1 tick, got {0}")]
+    Delay(u32),
 }
 
 impl Fig7Report {
