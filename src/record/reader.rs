@@ -296,11 +296,16 @@ fn for_each_inner_record(
     record: &[u8],
     mut f: impl FnMut(u8, &[u8]) -> Result<(), VisitError>,
 ) -> Result<(), ChunkFailure> {
+    check_chunk_size(record)?;
+    // No record inside may be longer than the chunk could hold either: a damaged inner length
+    // would otherwise be allocated for before it is read.
+    let limit = usize::try_from(chunk_size_bound(record.len())).unwrap_or(usize::MAX);
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
             .with_skip_end_magic(true)
-            .with_validate_chunk_crcs(true),
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(limit),
     );
     let mut rest = record;
     while let Some(event) = reader.next_event() {
@@ -317,6 +322,31 @@ fn for_each_inner_record(
     Ok(())
 }
 
+/// The most a chunk may say it decompresses to: 256 times its compressed bytes (JSON under
+/// zstd compresses about tenfold), at least 64 MiB, at most 1 GiB. A damaged length field
+/// could otherwise ask mcap's decompressor for exabytes, and the allocation failure aborts the
+/// process — a reader must never trust a length it has not bounded by the file.
+fn chunk_size_bound(compressed: usize) -> u64 {
+    (256 * compressed as u64).clamp(64 << 20, 1 << 30)
+}
+
+/// Refuses a chunk record whose declared uncompressed size is beyond [`chunk_size_bound`]
+/// before anything is allocated for it. Layout: opcode, length (u64), message start and end
+/// times (u64 each), uncompressed size (u64), …
+fn check_chunk_size(record: &[u8]) -> Result<(), ChunkFailure> {
+    if record.first() != Some(&op::CHUNK) {
+        return Ok(());
+    }
+    let Some(field) = record.get(25..33) else {
+        return Err(ChunkFailure::Implausible { declared: 0, bound: 0 });
+    };
+    let mut le = [0u8; 8];
+    le.copy_from_slice(field);
+    let declared = u64::from_le_bytes(le);
+    let bound = chunk_size_bound(record.len());
+    if declared > bound { Err(ChunkFailure::Implausible { declared, bound }) } else { Ok(()) }
+}
+
 /// A message the visitor refused.
 #[derive(Debug)]
 struct VisitError {
@@ -328,15 +358,20 @@ struct VisitError {
 enum ChunkFailure {
     /// CRC, decompression or framing: the chunk is skipped.
     Damaged(mcap::McapError),
+    /// A size field beyond any this file could hold: the chunk is skipped unread.
+    Implausible { declared: u64, bound: u64 },
     /// The visitor refused a message: a real error.
     Visitor(VisitError),
 }
 
 /// The recovery note for a chunk skipped because of `failure`.
 fn skipped_note(start: usize, failure: &ChunkFailure) -> String {
-    let why: &dyn std::fmt::Display = match failure {
-        ChunkFailure::Damaged(e) => e,
-        ChunkFailure::Visitor(v) => &v.cause,
+    let why = match failure {
+        ChunkFailure::Damaged(e) => e.to_string(),
+        ChunkFailure::Implausible { declared, bound } => {
+            format!("it claims {declared} bytes uncompressed, more than the {bound} this chunk could hold")
+        }
+        ChunkFailure::Visitor(v) => v.cause.to_string(),
     };
     format!("skipped a damaged chunk at byte {start}: {why}")
 }
@@ -669,7 +704,9 @@ impl<'a> Index<'a> {
         for r in results {
             match r {
                 Ok(acc) => out.push(acc),
-                Err((start, failure @ ChunkFailure::Damaged(_))) => notes.push(skipped_note(start, &failure)),
+                Err((start, failure @ (ChunkFailure::Damaged(_) | ChunkFailure::Implausible { .. }))) => {
+                    notes.push(skipped_note(start, &failure))
+                }
                 Err((_, ChunkFailure::Visitor(v))) => {
                     return Err(RecordError::Decode {
                         path: self.path.clone(),
@@ -687,8 +724,10 @@ impl<'a> Index<'a> {
 /// Runs mcap's linear reader over the summary section (from the data-end record to the end
 /// of the file) with the summary CRC check on.
 fn check_summary(from_data_end: &[u8]) -> Result<(), SummaryError> {
+    let limit = usize::try_from(chunk_size_bound(from_data_end.len())).unwrap_or(usize::MAX);
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
+            .with_record_length_limit(limit)
             .with_skip_start_magic(true)
             .with_emit_chunks(true)
             .with_validate_summary_section_crc(true)
