@@ -16,6 +16,7 @@ pub mod control;
 pub mod engine;
 pub mod estimator;
 pub mod experiment;
+pub mod figure;
 pub mod host;
 pub mod model;
 pub mod plant;

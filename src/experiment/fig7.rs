@@ -24,6 +24,16 @@ pub struct Fig7Report {
     pub rows: Vec<Fig7Row>,
 }
 
+/// One run's true x1 at every tick, for the figure (`cartlab experiment fig7 --plot`).
+#[derive(Debug, Clone, Default)]
+pub struct Fig7Trace {
+    pub t_s: Vec<f64>,
+    /// True x1 at the end of each tick's hold \[m\].
+    pub x1_m: Vec<f64>,
+    /// Highest true x1 during each hold \[m\] (what a crossing between ticks shows in).
+    pub x1_peak_m: Vec<f64>,
+}
+
 /// The two controllers of the experiment: the shipped nominal and robust profiles (the same
 /// gains; only the controller differs).
 pub fn profiles() -> Result<[Profile; 2], crate::config::ConfigError> {
@@ -48,22 +58,44 @@ pub fn run_fig7(
     duration_s: f64,
     record_dir: Option<&Path>,
 ) -> Result<Fig7Report, Fig7Error> {
+    Ok(run_fig7_traced(rate_hz, delay_ticks, duration_s, record_dir, false)?.0)
+}
+
+/// [`run_fig7`], and with `traced` each run's x1 trace (in the report's row order; empty
+/// traces without it).
+pub fn run_fig7_traced(
+    rate_hz: Option<f64>,
+    delay_ticks: Option<u32>,
+    duration_s: f64,
+    record_dir: Option<&Path>,
+    traced: bool,
+) -> Result<(Fig7Report, Vec<Fig7Trace>), Fig7Error> {
     if !(duration_s.is_finite() && duration_s > 0.0) {
         return Err(Fig7Error::Duration(duration_s));
     }
     let profiles = profiles()?;
     let jobs: Vec<(usize, &Profile)> = (1..=6).flat_map(|case| profiles.iter().map(move |p| (case, p))).collect();
-    let rows = jobs
+    let runs = jobs
         .par_iter()
         .map(|&(case, profile)| {
             let rig = case_rig(case, delay_ticks)?;
             let rate = rate_hz.unwrap_or(profile.loop_rate_hz);
             let path = record_dir.map(|d| d.join(format!("fig7-case{case}-{}.mcap", profile.settings.kind.name())));
-            let metrics = run(&rig, profile, rate, duration_s, path.as_deref(), |_| {})?;
-            Ok(Fig7Row { case, metrics })
+            let mut trace = Fig7Trace::default();
+            let metrics = run(&rig, profile, rate, duration_s, path.as_deref(), |t| {
+                // Truth is always there on a simulated rig; the estimate stands in otherwise.
+                if traced {
+                    let (x1, peak) = t.truth.as_ref().map_or((t.x_m[0], t.x_m[0]), |tr| (tr.x_m[0], tr.x1_peak_m));
+                    trace.t_s.push(t.t_s);
+                    trace.x1_m.push(x1);
+                    trace.x1_peak_m.push(peak);
+                }
+            })?;
+            Ok((Fig7Row { case, metrics }, trace))
         })
         .collect::<Result<Vec<_>, Fig7Error>>()?;
-    Ok(Fig7Report { rows })
+    let (rows, traces) = runs.into_iter().unzip();
+    Ok((Fig7Report { rows }, traces))
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -1,0 +1,310 @@
+//! `cartlab plot`: a recording as a stack of panels on one time axis — x1 against x_max
+//! (each crossing marked), δ, u with its bounds, h, V, w — each trace coloured by the controller
+//! in force at its tick, the spans where the loop was not armed shaded, events ticked at the
+//! panels' tops, and the controllers and Δ bounds in force (spec §4) in the notes, all read
+//! from the recording itself.
+
+use std::path::Path;
+use std::str::FromStr;
+
+use super::FigureError;
+use super::backend::save;
+use super::decimate::{Columns, min_max, runs, up_crossings, window};
+use super::layout::GridFigure;
+use super::panel::{Line, Panel, Span, lines_by_key, y_range};
+use super::style;
+use crate::control::ControllerKind;
+use crate::record::{Recording, TopicFilter, read_recording};
+use crate::vocab::SafetyState;
+
+/// The quantities `--panels` can ask for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PanelKind {
+    /// x1 (true when the recording has the simulator's truth, else the estimate), x_d, x_max.
+    X,
+    /// δ, the CLF row's slack (spec §2).
+    Delta,
+    /// u sent to the rig, with u_min and u_max.
+    U,
+    /// h = x_max − x1 (spec §3).
+    H,
+    /// V(η) (spec §2).
+    V,
+    /// The Theorem 1 monitor w (spec §6).
+    W,
+}
+
+impl PanelKind {
+    /// What a plain `cartlab plot` draws.
+    pub const DEFAULT: [PanelKind; 4] = [PanelKind::X, PanelKind::Delta, PanelKind::U, PanelKind::V];
+}
+
+impl FromStr for PanelKind {
+    type Err = FigureError;
+    fn from_str(s: &str) -> Result<Self, FigureError> {
+        Ok(match s.trim() {
+            "x" | "x1" => PanelKind::X,
+            "delta" | "δ" => PanelKind::Delta,
+            "u" => PanelKind::U,
+            "h" => PanelKind::H,
+            "V" | "v" => PanelKind::V,
+            "w" => PanelKind::W,
+            other => return Err(FigureError::Panel(other.to_string())),
+        })
+    }
+}
+
+/// What `cartlab plot` was asked for.
+#[derive(Debug, Clone, Default)]
+pub struct PlotOptions {
+    pub from_s: Option<f64>,
+    pub to_s: Option<f64>,
+    /// Empty: [`PanelKind::DEFAULT`].
+    pub panels: Vec<PanelKind>,
+}
+
+/// The figure's width \[px\]; each panel is [`PANEL_PX`] high.
+pub const WIDTH_PX: u32 = 1400;
+pub const PANEL_PX: u32 = 230;
+
+/// Reads `recording` and writes its figure to `out` (SVG or PNG by extension).
+pub fn plot_recording(recording: &Path, out: &Path, opts: &PlotOptions) -> Result<(), FigureError> {
+    // Fail on a bad extension before reading a possibly large recording.
+    super::backend::Format::of(out)?;
+    let rec = read_recording(recording, &TopicFilter::all())
+        .map_err(|cause| FigureError::Recording { path: recording.to_path_buf(), cause })?;
+    save(&recording_figure(&rec, opts)?, out)
+}
+
+/// Per-tick columns of a recording, in tick order.
+struct Series {
+    t: Vec<f64>,
+    controller: Vec<ControllerKind>,
+    safety: Vec<SafetyState>,
+    x1: Vec<f64>,
+    x1_true: bool,
+    x_d: Vec<f64>,
+    x_max: Vec<f64>,
+    delta: Vec<f64>,
+    u: Vec<f64>,
+    h: Vec<f64>,
+    v: Vec<f64>,
+    w: Vec<f64>,
+}
+
+impl Series {
+    fn of(rec: &Recording) -> Self {
+        let mut order: Vec<usize> = (0..rec.ticks.len()).collect();
+        order.sort_by_key(|&i| rec.ticks[i].tick);
+        let x1_true = !rec.truth.is_empty();
+        // x1 per tick by walking the (tick-ordered) truth or state messages beside the ticks.
+        let mut source: Vec<(u64, f64)> = if x1_true {
+            rec.truth.iter().map(|m| (m.tick, m.x_m.first().copied().unwrap_or(f64::NAN))).collect()
+        } else {
+            rec.states.iter().map(|m| (m.tick, m.x_m.first().copied().unwrap_or(f64::NAN))).collect()
+        };
+        source.sort_by_key(|p| p.0);
+        let mut j = 0;
+        let n = order.len();
+        let mut s = Series {
+            t: Vec::with_capacity(n),
+            controller: Vec::with_capacity(n),
+            safety: Vec::with_capacity(n),
+            x1: Vec::with_capacity(n),
+            x1_true,
+            x_d: Vec::with_capacity(n),
+            x_max: Vec::with_capacity(n),
+            delta: Vec::with_capacity(n),
+            u: Vec::with_capacity(n),
+            h: Vec::with_capacity(n),
+            v: Vec::with_capacity(n),
+            w: Vec::with_capacity(n),
+        };
+        for i in order {
+            let m = &rec.ticks[i];
+            while j < source.len() && source[j].0 < m.tick {
+                j += 1;
+            }
+            let x1 = if j < source.len() && source[j].0 == m.tick { source[j].1 } else { f64::NAN };
+            s.t.push(m.t_s);
+            s.controller.push(m.controller);
+            s.safety.push(m.safety);
+            s.x1.push(x1);
+            s.x_d.push(m.x_d_m);
+            s.x_max.push(m.x_max_m);
+            s.delta.push(m.delta_slack);
+            s.u.push(m.u_sent_n);
+            s.h.push(m.h);
+            s.v.push(m.v);
+            s.w.push(m.w_monitor);
+        }
+        s
+    }
+}
+
+/// The Δ bounds of the settings JSON a session recorded (spec §4).
+fn delta_bounds(profile_json: &str) -> Option<(f64, f64)> {
+    let v: serde_json::Value = serde_json::from_str(profile_json).ok()?;
+    let u = v.get("uncertainty")?;
+    Some((u.get("delta1_max")?.as_f64()?, u.get("delta2_max")?.as_f64()?))
+}
+
+/// The notes under the title: the controllers in force and the Δ bounds, with the times
+/// they changed inside the window.
+fn notes(rec: &Recording, s: &Series, range: std::ops::Range<usize>, t0: f64, t1: f64) -> Vec<String> {
+    let controllers: Vec<String> = runs(&s.controller[range.clone()])
+        .into_iter()
+        .map(|(k, r)| format!("{} from {:.2} s", k.name(), s.t[range.start + r.start]))
+        .collect();
+    let mut bounds = Vec::new();
+    let start = rec.session.as_ref().and_then(|si| delta_bounds(&si.profile));
+    // The bounds at t0: the last applied edit before it, else the session's start.
+    let mut current = start;
+    for p in rec.params.iter().filter(|p| p.applied && p.t_s <= t0) {
+        current = Some((p.delta1_max, p.delta2_max));
+    }
+    if let Some((d1, d2)) = current {
+        bounds.push(format!("Δ1max = {d1} m/s², Δ2max = {d2} at {t0:.2} s"));
+    }
+    for p in rec.params.iter().filter(|p| p.applied && p.t_s > t0 && p.t_s <= t1) {
+        if current != Some((p.delta1_max, p.delta2_max)) {
+            current = Some((p.delta1_max, p.delta2_max));
+            bounds.push(format!("Δ1max = {}, Δ2max = {} from {:.2} s", p.delta1_max, p.delta2_max, p.t_s));
+        }
+    }
+    let mut out = vec![format!("controller: {}", controllers.join(", "))];
+    if !bounds.is_empty() {
+        out.push(format!("Δ bounds (spec §4): {}", bounds.join(", ")));
+    }
+    let events: Vec<String> = rec
+        .events
+        .iter()
+        .filter(|e| e.t_s >= t0 && e.t_s <= t1)
+        .take(8)
+        .map(|e| {
+            format!(
+                "{:.2} s {}",
+                e.t_s,
+                serde_json::to_value(e.kind).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
+            )
+        })
+        .collect();
+    if !events.is_empty() {
+        out.push(format!(
+            "events (ticks at the panels' tops; grey: disarmed, red: e-stop/watchdog): {}",
+            events.join(", ")
+        ));
+    }
+    out
+}
+
+/// The figure of `rec` (its ticks in `opts`' window).
+pub fn recording_figure(rec: &Recording, opts: &PlotOptions) -> Result<GridFigure, FigureError> {
+    let path = rec.path.clone();
+    if rec.ticks.is_empty() {
+        return Err(FigureError::NoTicks { path });
+    }
+    let s = Series::of(rec);
+    let (first, last) = (s.t[0], s.t[s.t.len() - 1]);
+    let t0 = opts.from_s.unwrap_or(first);
+    let t1 = opts.to_s.unwrap_or(last);
+    let range = window(&s.t, t0, t1);
+    // `t1 <= t0` is false for a NaN bound, so NaN bounds are refused by asking the other way.
+    if range.is_empty() || t1.partial_cmp(&t0) != Some(std::cmp::Ordering::Greater) {
+        return Err(FigureError::EmptyWindow { path, from_s: t0, to_s: t1, first_s: first, last_s: last });
+    }
+    // The axis spans what was recorded inside the window, not an asked-for range past the end.
+    let (t0, t1) = (t0.max(first), t1.min(last).max(t0.max(first) + 1e-9));
+    let grid = Columns { t0, t1, columns: WIDTH_PX as usize };
+    let kinds = if opts.panels.is_empty() { PanelKind::DEFAULT.to_vec() } else { opts.panels.clone() };
+
+    // Not-armed spans, shaded in every panel.
+    let mut spans = Vec::new();
+    let dt = rec.session.as_ref().map_or(0.0, |si| 1.0 / si.rate_hz.max(1e-9));
+    for (state, r) in runs(&s.safety[range.clone()]) {
+        let colour = match state {
+            SafetyState::Armed => continue,
+            SafetyState::Disarmed => style::DISARMED,
+            SafetyState::EStop | SafetyState::Watchdog => style::STOPPED,
+        };
+        let (a, b) = (range.start + r.start, range.start + r.end - 1);
+        spans.push(Span { t0: s.t[a], t1: (s.t[b] + dt).min(t1), colour });
+    }
+    let events: Vec<f64> = rec.events.iter().map(|e| e.t_s).filter(|t| *t >= t0 && *t <= t1).collect();
+
+    let traces = |v: &[f64]| {
+        lines_by_key(&s.t, v, &s.controller, range.clone(), &grid, style::controller, |k| k.name().to_string())
+    };
+    let reference = |v: &[f64], colour, width, label: &str| Line {
+        points: min_max(&s.t, v, range.clone(), &grid),
+        colour,
+        width,
+        label: Some(label.to_string()),
+    };
+    let mut panels = Vec::new();
+    for kind in &kinds {
+        let mut p = Panel { x_range: (t0, t1), spans: spans.clone(), events: events.clone(), ..Panel::default() };
+        match kind {
+            PanelKind::X => {
+                p.y_label = if s.x1_true { "x₁ (true) [m]" } else { "x₁ (estimate) [m]" }.to_string();
+                p.lines = traces(&s.x1);
+                p.lines.push(reference(&s.x_d, style::BOUND, 1, "x_d"));
+                p.lines.push(reference(&s.x_max, style::X_MAX, 2, "x_max"));
+                let marks = Columns { columns: grid.columns / 4, ..grid };
+                p.markers = up_crossings(&s.t, &s.x1, |i| s.x_max[i], range.clone(), &marks);
+            }
+            // Traces alone: the slack, the CLF and the monitor have no reference line.
+            PanelKind::Delta | PanelKind::V | PanelKind::W => {
+                let (label, v) = match kind {
+                    PanelKind::Delta => ("δ, CLF slack [1/s]", &s.delta),
+                    PanelKind::V => ("V(η), CLF [1]", &s.v),
+                    _ => ("w, Theorem 1 monitor [1]", &s.w),
+                };
+                p.y_label = label.to_string();
+                p.lines = traces(v);
+            }
+            PanelKind::U => {
+                p.y_label = "u sent [N]".to_string();
+                p.lines = traces(&s.u);
+                if let Some((lo, hi)) = rec.session.as_ref().and_then(|si| si.input_bounds_n()) {
+                    for (b, name) in [(lo, "u_min"), (hi, "u_max")] {
+                        p.lines.push(Line {
+                            points: vec![(t0, b), (t1, b)],
+                            colour: style::BOUND,
+                            width: 1,
+                            label: (name == "u_max").then(|| "u_min, u_max".to_string()),
+                        });
+                    }
+                }
+            }
+            PanelKind::H => {
+                p.y_label = "h = x_max − x₁ [m]".to_string();
+                p.lines = traces(&s.h);
+                p.lines.push(Line { points: vec![(t0, 0.0), (t1, 0.0)], colour: style::X_MAX, width: 1, label: None });
+            }
+        }
+        p.y_range = y_range(&p.lines, &[]);
+        panels.push(p);
+    }
+    if let Some(last) = panels.last_mut() {
+        last.x_label = Some("t [s]".to_string());
+    }
+    let name = rec.path.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let title = match &rec.session {
+        Some(si) => {
+            format!("{name} — rig {} ({}), {} Hz, t ∈ [{t0:.2}, {t1:.2}] s", si.rig_name, si.backend, si.rate_hz)
+        }
+        None => format!("{name} — t ∈ [{t0:.2}, {t1:.2}] s"),
+    };
+    let notes = notes(rec, &s, range, t0, t1);
+    let n = panels.len();
+    Ok(GridFigure {
+        title,
+        height: super::layout::header_px(notes.len()) + PANEL_PX * n as u32,
+        notes,
+        panels,
+        rows: n,
+        cols: 1,
+        width: WIDTH_PX,
+    })
+}
