@@ -11,6 +11,7 @@ use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{LoopMode, Script};
 use cartlab::experiment::{bench, fig7, rates, sweep};
+use cartlab::figure;
 use cartlab::host::shutdown_flag;
 use cartlab::rig::Rig;
 use cartlab::session::{self, LinkOverrides, SessionConfig};
@@ -39,6 +40,8 @@ pub enum Command {
     Info(InfoArgs),
     /// Export a recording to CSV.
     Export(ExportArgs),
+    /// Draw a recording as a figure (SVG or PNG): x1 and x_max, δ, u, h, V, w on one time axis.
+    Plot(PlotArgs),
     /// Play a bridge: the simulated plant behind the wire protocol, on a pty or UDP.
     Emulate(EmulateArgs),
 }
@@ -129,6 +132,23 @@ pub struct ExportArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct PlotArgs {
+    pub file: PathBuf,
+    /// Output figure: .svg or .png.
+    #[arg(short = 'o', long = "out")]
+    pub out: PathBuf,
+    /// Start of the window [s] (default: the first tick).
+    #[arg(long)]
+    pub from: Option<f64>,
+    /// End of the window [s] (default: the last tick).
+    #[arg(long)]
+    pub to: Option<f64>,
+    /// Panels, top to bottom, from x, delta, u, h, V, w (default: x,delta,u,V).
+    #[arg(long, value_delimiter = ',')]
+    pub panels: Vec<String>,
+}
+
+#[derive(Debug, Args)]
 pub struct RunArgs {
     /// Use the built-in simulator (the default when no --rig is given).
     #[arg(long)]
@@ -203,6 +223,9 @@ pub struct RatesArgs {
     /// Length of each run [s].
     #[arg(long, default_value_t = 10.0)]
     pub duration: f64,
+    /// Also draw the study (peak x1 against the rate, per case) to this .svg or .png.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -222,6 +245,10 @@ pub struct Fig7Args {
     /// Write one MCAP recording per run into this directory.
     #[arg(long)]
     pub record: Option<PathBuf>,
+    /// Also draw the figure (one panel per case, x1 of both controllers against x_max) to
+    /// this .svg or .png.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -267,7 +294,14 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Experiment(ExperimentCommand::Fig7(args)) => experiment_fig7(args)?,
         Command::Experiment(ExperimentCommand::Rates(args)) => {
+            if let Some(out) = &args.plot {
+                figure::Format::of(out)?;
+            }
             let report = rates::run_rates(args.duration)?;
+            if let Some(out) = &args.plot {
+                figure::plot_rates(&report, out)?;
+                eprintln!("figure written to {}", out.display());
+            }
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
@@ -285,6 +319,12 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             }
         }
         Command::Emulate(args) => emulate(args)?,
+        Command::Plot(args) => {
+            let panels = args.panels.iter().map(|p| p.parse()).collect::<Result<Vec<figure::PanelKind>, _>>()?;
+            let opts = figure::PlotOptions { from_s: args.from, to_s: args.to, panels };
+            figure::plot_recording(&args.file, &args.out, &opts)?;
+            println!("{}", args.out.display());
+        }
         Command::Export(args) => {
             let summary = cartlab::record::export::export_csv(&args.file, &args.csv, &args.topics, args.merged)?;
             println!("{}", serde_json::to_string(&summary)?);
@@ -305,7 +345,16 @@ fn experiment_fig7(args: Fig7Args) -> Result<()> {
     if let Some(dir) = &args.record {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let report = fig7::run_fig7(args.rate, args.delay_ticks, args.duration, args.record.as_deref())?;
+    if let Some(out) = &args.plot {
+        // A bad extension fails before twelve runs, not after.
+        figure::Format::of(out)?;
+    }
+    let (report, traces) =
+        fig7::run_fig7_traced(args.rate, args.delay_ticks, args.duration, args.record.as_deref(), args.plot.is_some())?;
+    if let Some(out) = &args.plot {
+        figure::plot_fig7(&report, &traces, out)?;
+        eprintln!("figure written to {}", out.display());
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
