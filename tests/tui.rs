@@ -118,6 +118,24 @@ fn keys_map_to_intents() {
 }
 
 #[test]
+fn closing_a_dialog_with_esc_never_latches_the_e_stop() {
+    // `c` then Esc, `?` then Esc: the dialog closes and nothing is sent; `!` still e-stops
+    // from inside any dialog.
+    let mut app = live_app();
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('c'))), vec![]);
+    assert!(app.picker.is_some());
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![], "Esc closes the picker");
+    assert!(app.picker.is_none());
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('?'))), vec![]);
+    assert!(app.help);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![], "Esc closes the help");
+    assert!(!app.help);
+    input::handle_key(&mut app, key(KeyCode::Char('c')));
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('!'))), vec![Action::Intent(Intent::EStop)]);
+    assert!(app.picker.is_none(), "the e-stop closes the dialog too");
+}
+
+#[test]
 fn render_disarmed() {
     let mut app = live_app();
     fill(&mut app, false);

@@ -1,5 +1,6 @@
-//! Keys (and mouse) → actions. E-stop (`!`, and Esc outside an edit) is handled before
-//! anything else in every mode.
+//! Keys (and mouse) → actions. E-stop is handled before anything else in every mode: `!`
+//! always, Esc when no dialog is open. With a dialog open (an edit, the picker, the help)
+//! Esc only closes it: an operator closing a dialog must never latch an e-stop.
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers, MouseEvent, MouseEventKind};
 
@@ -12,7 +13,8 @@ const NUDGE: f64 = 0.01;
 
 pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     // E-stop first, whatever else is open.
-    if key.code == KeyCode::Char('!') || (key.code == KeyCode::Esc && app.edit.is_none()) {
+    let dialog_open = app.edit.is_some() || app.picker.is_some() || app.help;
+    if key.code == KeyCode::Char('!') || (key.code == KeyCode::Esc && !dialog_open) {
         if app.mode == Mode::Live {
             app.picker = None;
             app.help = false;
@@ -61,7 +63,7 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
                 app.picker = None;
                 return vec![Action::Intent(Intent::SelectController(ControllerKind::ALL[i]))];
             }
-            KeyCode::Char('c') | KeyCode::Char('q') => app.picker = None,
+            KeyCode::Char('c') | KeyCode::Char('q') | KeyCode::Esc => app.picker = None,
             _ => {}
         }
         return vec![];

@@ -13,7 +13,8 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     f.render_widget(Clear, r);
     let text = match app.mode {
         Mode::Live => vec![
-            "!  or Esc      E-STOP (zero command, latched) — works everywhere",
+            "!              E-STOP (zero command, latched) — works everywhere",
+            "Esc            E-STOP, or closes the open dialog (never both)",
             "R              reset a latched e-stop (stays disarmed)",
             "Space          arm / disarm",
             "c              choose the controller",
