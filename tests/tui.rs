@@ -183,6 +183,11 @@ fn render_bridge_link_up_and_down() {
         message: "serial /dev/ttyACM0: the other end closed: zero command, waiting for the link".into(),
     });
     insta::assert_snapshot!("link_down", render(&app, 120, 40));
+    // The last tick said ARMED, then the link died (no tick since): the badge must not say
+    // ARMED beside LINK DOWN while zero commands go out.
+    app.safety = SafetyState::Armed;
+    let stale = render(&app, 120, 40);
+    assert!(stale.contains("NO LINK") && !stale.contains(" ARMED "), "{stale}");
 }
 
 #[test]
