@@ -14,7 +14,7 @@ use super::layout::GridFigure;
 use super::panel::{Line, Panel, Span, lines_by_key, y_range};
 use super::style;
 use crate::control::ControllerKind;
-use crate::record::{Recording, TopicFilter, read_recording};
+use crate::record::{Recording, Topic, TopicFilter, read_recording};
 use crate::vocab::SafetyState;
 
 /// The quantities `--panels` can ask for.
@@ -71,8 +71,17 @@ pub const PANEL_PX: u32 = 230;
 pub fn plot_recording(recording: &Path, out: &Path, opts: &PlotOptions) -> Result<(), FigureError> {
     // Fail on a bad extension before reading a possibly large recording.
     super::backend::Format::of(out)?;
-    let rec = read_recording(recording, &TopicFilter::all())
-        .map_err(|cause| FigureError::Recording { path: recording.to_path_buf(), cause })?;
+    // Only what the figure draws: the raw samples and the loop statistics are most of a
+    // recording's bytes and none of its panels. The estimate stands in for the truth only
+    // when the recording has none (a rig's).
+    let read = |filter: TopicFilter| {
+        read_recording(recording, &filter)
+            .map_err(|cause| FigureError::Recording { path: recording.to_path_buf(), cause })
+    };
+    let mut rec = read(TopicFilter::only(&[Topic::Tick, Topic::Truth, Topic::Params, Topic::Events]))?;
+    if rec.truth.is_empty() && !rec.ticks.is_empty() {
+        rec.states = read(TopicFilter::only(&[Topic::State]))?.states;
+    }
     save(&recording_figure(&rec, opts)?, out)
 }
 
