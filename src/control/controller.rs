@@ -73,6 +73,10 @@ fn sampled_hold<M: ControlAffineModel, B: OutputBarrier>(
         return Ok(None);
     }
     let refuse = |reason: &str| SettingsError { key: "sampling.aware", reason: reason.into() };
+    if model.n_outputs() != 1 {
+        // The rows are written for one output (spec §9): the hold ignores any coupling.
+        return Err(refuse("the sampled-data rows are written for a model with one output"));
+    }
     let (output, _) = barrier
         .upper_limit()
         .ok_or_else(|| refuse("the sampled-data rows are written for an upper limit on one output"))?;
@@ -247,6 +251,8 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         };
         if x.len() != self.model.n_states() || x.iter().any(|v| !v.is_finite()) {
             report.status = QpStatus::InvalidState;
+            // Nothing is driven on such a tick: the history of sent forces says so.
+            self.sent.push(0.0);
             return report;
         }
         self.model.output_dynamics(x, &mut self.od);
@@ -254,6 +260,8 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         let invertible = self.a_inv.try_inverse_mut();
         if !invertible || self.a_inv.iter().chain(self.od.b.iter()).any(|v| !v.is_finite()) {
             report.status = QpStatus::InvalidState;
+            // Nothing is driven on such a tick: the history of sent forces says so.
+            self.sent.push(0.0);
             return report;
         }
 
@@ -273,7 +281,19 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             // in the error box.
             let acc_before = gain * self.sent.acting_before(d) - hold.a * v_est - hold.omega2 * y;
             let lag = spec.velocity_lag_s;
-            let err0 = [spec.position_error_m, lag * bounds.deviation(acc_before, &hold, accel_bound)];
+            // What the correction cannot know: the deviation from the nominal acceleration
+            // over the lag; the low-pass's memory of older, different forces (beyond the
+            // backward difference's half period); and the quantised positions' difference,
+            // up to two half-counts over one period.
+            let lpf_lag = (lag - 0.5 * spec.period_s).max(0.0);
+            let before = self.sent.acting_before(d);
+            let spread = self.sent.older_than(d).iter().map(|u| (gain * (u - before)).abs()).fold(0.0, f64::max);
+            let err0 = [
+                spec.position_error_m,
+                lag * bounds.deviation(acc_before, &hold, accel_bound)
+                    + lpf_lag * spread
+                    + 2.0 * spec.position_error_m / spec.period_s,
+            ];
             let s0 = [y, v_est + lag * acc_before];
             let pred = predict(&hold, s0, err0, self.sent.in_flight(d), gain, &bounds, accel_bound);
             self.od.y[k] = pred.s[0];
@@ -287,7 +307,7 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
                     (lambda, gamma * h1 * h1)
                 }
             };
-            discrete = Some((k, barrier_rows(&hold, &pred, limit, lambda, p2, &spec, &bounds)));
+            discrete = Some((k, barrier_rows(&hold, &pred, limit, (lambda, p2), &spec, &bounds, accel_bound)));
         }
 
         // Transverse state η = [y − y_d; ẏ] and the RES-CLF (spec §2).

@@ -204,7 +204,8 @@ pub struct DiscreteRow {
 /// - two **hold** rows, `h⁺ ≥ 0` over the same vertices and box, which with `λT ≤ 1` keep
 ///   `y ≤ limit` at every instant of the hold, not only at its ends.
 ///
-/// `lambda` is the `λ` of `h1` and `p2` the decay rate (for an exponential barrier its two
+/// `accel_bound` bounds |ÿ| over the hold (for the damping's drift, [`Bounds::deviation`]).
+/// `(lambda, p2)` are the `λ` of `h1` and the decay rate (for an exponential barrier its two
 /// poles, the first as `λ`; for the reciprocal form its `λ` and the continuous rate `γ h1²`).
 /// Returns `[decay at Δ2min, decay at Δ2max, hold at Δ2min, hold at Δ2max]` (the vertex
 /// order of the continuous rows).
@@ -212,10 +213,10 @@ pub fn barrier_rows(
     hold: &Hold,
     pred: &Prediction,
     limit: f64,
-    lambda: f64,
-    p2: f64,
+    (lambda, p2): (f64, f64),
     spec: &SamplingSpec,
     bounds: &Bounds,
+    accel_bound: f64,
 ) -> [DiscreteRow; 4] {
     let t = hold.period_s;
     let (mi, n) = hold.in_mu();
@@ -238,8 +239,10 @@ pub fn barrier_rows(
     // −Δv − λΔy.
     let c = n[1] + lambda * n[0];
     let dh1_free = -dv - lambda * dy;
-    // The acceleration deviation enters like μ (through Γ = N), worst case +Δ1max.
-    let d1 = bounds.delta1_max;
+    // The acceleration deviation enters like μ (through Γ = N): worst case +Δ1max, plus the
+    // drift of the true damping (1 + Δ2)·a against the nominal one over the hold; the part
+    // proportional to |μ| is the vertex's own (1 + Δ2) factor.
+    let d1 = bounds.deviation(0.0, hold, accel_bound);
     let decay = |k: f64, d2: f64| {
         // h1⁺ − (1 − k) h1 = k h1 + (h1⁺ − h1) is linear in the state error e: its
         // coefficients, bounded over the box.
@@ -273,6 +276,12 @@ impl SentForces {
     pub fn in_flight(&self, delay: usize) -> &[f64] {
         let d = delay.min(MAX_DELAY_TICKS);
         &self.u[MAX_DELAY_TICKS + 1 - d..]
+    }
+
+    /// The forces sent before [`SentForces::acting_before`] (oldest first): what the
+    /// velocity filter still remembers.
+    pub fn older_than(&self, delay: usize) -> &[f64] {
+        &self.u[..MAX_DELAY_TICKS - delay.min(MAX_DELAY_TICKS)]
     }
 
     /// The force that acted over the period just ended.

@@ -178,8 +178,13 @@ impl QpSettings {
                 format!("must be at most {MAX_DELAY_TICKS}, got {}", s.delay_ticks),
             ));
         }
-        finite("sampling.velocity_lag_s", s.velocity_lag_s)?;
-        finite("sampling.position_error_m", s.position_error_m)?;
+        // Negative margins would relax the rows they are meant to tighten.
+        if finite("sampling.velocity_lag_s", s.velocity_lag_s)? < 0.0 {
+            return Err(bad("sampling.velocity_lag_s", "must be ≥ 0"));
+        }
+        if finite("sampling.position_error_m", s.position_error_m)? < 0.0 {
+            return Err(bad("sampling.position_error_m", "must be ≥ 0"));
+        }
         // The hold rows keep y ≤ x_max at every instant of a hold only when λT ≤ 1 (spec §9.3).
         let lambda = match self.barrier {
             BarrierSpec::Exponential { p1, .. } => p1,

@@ -106,62 +106,67 @@ pub fn run_live(
     // Whatever ends the screen — `q`, a signal, a terminal that went away (an ssh session
     // dropped: its writes fail) — the engine is stopped with its zero command and the
     // recording finished before the error, if any, is returned.
-    let ui = with_terminal(|terminal| {
-        let mut next_frame = Instant::now();
-        let mut table_top = 0;
-        'ui: loop {
-            if stop.load(Ordering::Relaxed) || thread.is_finished() {
-                break;
-            }
-            // Our own wait on the terminal first: on one that hung up (an ssh session dropped,
-            // `tmux kill-session`) the terminal library sees input for ever and never returns,
-            // so the loop would not see the SIGHUP that came with it. At most a frame's worth
-            // of input between two looks at the stop flag.
-            let wait = next_frame.saturating_duration_since(Instant::now());
-            if crate::host::wait_for_terminal(wait) == crate::host::TerminalWait::Gone {
-                break 'ui;
-            }
-            let mut budget = 256;
-            while budget > 0 && !stop.load(Ordering::Relaxed) && event::poll(Duration::ZERO)? {
-                budget -= 1;
-                let actions = match event::read()? {
-                    Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
-                    Event::Mouse(m) => input::handle_mouse(&mut app, m, table_top),
-                    _ => vec![],
-                };
-                for a in actions {
-                    match a {
-                        Action::Intent(i) => {
-                            if let Err(e) = handle.send(i, IntentSource::Operator) {
-                                app.status = Some(format!("refused: {i} — {e}"));
+    // A panic while drawing must not skip the shutdown below either: it is caught, the
+    // engine stopped and the recording finished, and then it is reported.
+    let ui = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        with_terminal(|terminal| {
+            let mut next_frame = Instant::now();
+            let mut table_top = 0;
+            'ui: loop {
+                if stop.load(Ordering::Relaxed) || thread.is_finished() {
+                    break;
+                }
+                // Our own wait on the terminal first: on one that hung up (an ssh session dropped,
+                // `tmux kill-session`) the terminal library sees input for ever and never returns,
+                // so the loop would not see the SIGHUP that came with it. At most a frame's worth
+                // of input between two looks at the stop flag.
+                let wait = next_frame.saturating_duration_since(Instant::now());
+                if crate::host::wait_for_terminal(wait) == crate::host::TerminalWait::Gone {
+                    break 'ui;
+                }
+                let mut budget = 256;
+                while budget > 0 && !stop.load(Ordering::Relaxed) && event::poll(Duration::ZERO)? {
+                    budget -= 1;
+                    let actions = match event::read()? {
+                        Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
+                        Event::Mouse(m) => input::handle_mouse(&mut app, m, table_top),
+                        _ => vec![],
+                    };
+                    for a in actions {
+                        match a {
+                            Action::Intent(i) => {
+                                if let Err(e) = handle.send(i, IntentSource::Operator) {
+                                    app.status = Some(format!("refused: {i} — {e}"));
+                                }
                             }
+                            Action::Quit => break 'ui,
+                            Action::ToggleRecording => {
+                                app.recording_on = !app.recording_on;
+                                gate.store(app.recording_on, Ordering::SeqCst);
+                            }
+                            Action::ExportWindow => app.status = Some("export is a review-mode key".into()),
                         }
-                        Action::Quit => break 'ui,
-                        Action::ToggleRecording => {
-                            app.recording_on = !app.recording_on;
-                            gate.store(app.recording_on, Ordering::SeqCst);
-                        }
-                        Action::ExportWindow => app.status = Some("export is a review-mode key".into()),
                     }
                 }
+                for msg in rx.try_iter() {
+                    app.ingest(&msg);
+                }
+                if let Some(p) = &cfg.record {
+                    app.header.recording_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+                }
+                terminal.draw(|f| {
+                    table_top = view::table_top(f.area());
+                    view::draw(f, &app);
+                })?;
+                next_frame += FRAME;
+                if next_frame < Instant::now() {
+                    next_frame = Instant::now() + FRAME;
+                }
             }
-            for msg in rx.try_iter() {
-                app.ingest(&msg);
-            }
-            if let Some(p) = &cfg.record {
-                app.header.recording_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
-            }
-            terminal.draw(|f| {
-                table_top = view::table_top(f.area());
-                view::draw(f, &app);
-            })?;
-            next_frame += FRAME;
-            if next_frame < Instant::now() {
-                next_frame = Instant::now() + FRAME;
-            }
-        }
-        Ok(())
-    });
+            Ok(())
+        })
+    }))
+    .unwrap_or_else(|_| Err(TuiError::Engine("the console's screen panicked".into())));
     // Disarm, zero (the engine sends it on its way out), finish the recording.
     let _ = handle.send(Intent::Disarm, IntentSource::Operator);
     std::thread::sleep(Duration::from_millis(20));
