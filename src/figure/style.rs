@@ -41,5 +41,5 @@ pub const FONT: &str = "sans-serif";
 pub const TITLE_PX: u32 = 18;
 pub const LABEL_PX: u32 = 14;
 pub const TICK_PX: u32 = 12;
-/// Trace width [px]: 2 keeps a trace visible in a PNG scaled down in a README.
+/// Trace width \[px\]: 2 keeps a trace visible in a PNG scaled down in a README.
 pub const TRACE_PX: u32 = 2;
