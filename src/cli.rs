@@ -558,6 +558,12 @@ fn summary_text(s: &cartlab::engine::RunSummary) -> String {
             l.rtt_p99_us
         );
     }
+    if s.script_steps_not_run > 0 {
+        out += &format!(
+            "script         {} intent(s) timed after the session's end were not run\n",
+            s.script_steps_not_run
+        );
+    }
     for e in &s.events {
         out += &format!("event          {:>8.3} s  {:?}: {}\n", e.t_s, e.kind, e.message);
     }

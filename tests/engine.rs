@@ -306,3 +306,22 @@ fn the_summary_measures_x1_over_the_holds_not_at_the_ticks() {
     assert!(above > 0.0 && above <= 4.0, "{above}");
     assert!((above - ticks_above).abs() < 0.5, "{above} s vs {ticks_above} s from the tick ends");
 }
+
+#[test]
+fn script_steps_out_of_time_order_are_refused_with_the_step_index() {
+    let text = "[[step]]\nat = 1.0\narm = true\n[[step]]\nat = 0.5\narm = false\n";
+    let err = Script::parse(std::path::Path::new("s.toml"), text).expect_err("unsorted");
+    let msg = err.to_string();
+    assert!(msg.contains("s.toml") && msg.contains("step[1].at") && msg.contains("time order"), "{msg}");
+}
+
+#[test]
+fn script_steps_after_the_end_are_counted_in_the_summary() {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = "[[step]]\nat = 0.1\narm = true\n[[step]]\nat = 5.0\nset = { x_d = 0.005, x_max = 0.008 }\n";
+    let (engine, _h) = sim_engine(&rig, &profile, opts(1.0, script), Box::new(ManualClock::default())).expect("engine");
+    let summary = engine.run().expect("runs");
+    assert_eq!(summary.intents_applied, 1);
+    assert_eq!(summary.script_steps_not_run, 2, "the two sets at 5 s never ran in a 1 s session");
+}

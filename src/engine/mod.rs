@@ -227,6 +227,7 @@ impl Engine {
             infeasible_ticks: s.infeasible_ticks,
             intents_applied: self.monitor.applied,
             intents_refused: self.monitor.refused,
+            script_steps_not_run: self.opts.script.steps.len().saturating_sub(self.script_pos),
             events: self.monitor.events.clone(),
             tap_dropped: self.tap_dropped(),
             realtime_scheduling: self.realtime,

@@ -37,6 +37,8 @@ pub struct RunSummary {
     pub infeasible_ticks: u64,
     pub intents_applied: u64,
     pub intents_refused: u64,
+    /// Script intents timed after the session's end, never run.
+    pub script_steps_not_run: usize,
     pub events: Vec<EventRecord>,
     pub tap_dropped: u64,
     pub realtime_scheduling: bool,

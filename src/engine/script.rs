@@ -64,6 +64,17 @@ impl Script {
             if !(s.at.is_finite() && s.at >= 0.0) {
                 return Err(ConfigError::invalid(file, key("at"), format!("must be a time ≥ 0 s, got {}", s.at)));
             }
+            // A script reads top to bottom as it runs: a step out of order is more likely a
+            // typo than an intent, so it is refused rather than silently sorted.
+            if let Some(prev) = i.checked_sub(1).map(|j| raw.step[j].at)
+                && s.at < prev
+            {
+                return Err(ConfigError::invalid(
+                    file,
+                    key("at"),
+                    format!("{} s is earlier than step[{}] at {prev} s: steps must be in time order", s.at, i - 1),
+                ));
+            }
             let before = steps.len();
             match s.arm {
                 Some(true) => steps.push((s.at, Intent::Arm)),
@@ -96,7 +107,6 @@ impl Script {
                 ));
             }
         }
-        steps.sort_by(|a, b| a.0.total_cmp(&b.0));
         Ok(Script { steps })
     }
 }
