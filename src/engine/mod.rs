@@ -267,6 +267,9 @@ impl Engine {
     fn run_loop(&mut self) {
         let rig_paced = self.backend.pacing() == BackendPacing::Rig;
         let mut pacer = Pacer::new(self.opts.rate_hz, self.clock.now(), rig_paced, self.opts.mode);
+        // A wake-up as late as the watchdog and at least 50 ms is a stall, not a shared host's
+        // jitter (this VM's steal reaches tens of ms; a stopped process, seconds).
+        let stall_after = pacer.period().mul_f64(f64::from(self.rig.watchdog_periods)).max(Duration::from_millis(50));
         let period_s = pacer.period_s();
         let mut next_stats_s = 1.0;
         let mut last_sample: Option<Sample> = None;
@@ -284,10 +287,6 @@ impl Engine {
             self.t_s = t_next;
             self.apply_pending_intents();
 
-            // A wake-up as late as the watchdog and at least 50 ms is a stall, not a shared host's
-            // jitter (this VM's steal reaches tens of ms; a stopped process, seconds).
-            let stall_after =
-                pacer.period().mul_f64(f64::from(self.rig.watchdog_periods)).max(Duration::from_millis(50));
             let slot = pacer.wait(self.tick, self.clock.as_ref(), stall_after);
             if let Some(late) = slot.stalled {
                 let was_armed = self.safety.stall();
