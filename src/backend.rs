@@ -76,9 +76,10 @@ pub trait Backend: SampleSource + Actuator + Send {
         Ok(())
     }
     /// Called once on every way out of a session: leaves the motor undriven. The default
-    /// sends the unarmed zero command answering `last_seq` (the last sample answered).
-    fn stop(&mut self, last_seq: u32) -> Result<(), LinkError> {
-        self.send(&Command::zero(last_seq))
+    /// sends the unarmed zero command answering `last_seq` (the last sample answered), with
+    /// the brake flag when `brake` (the session ends armed driving; a 1.1 bridge brakes).
+    fn stop(&mut self, last_seq: u32, brake: bool) -> Result<(), LinkError> {
+        self.send(&if brake { Command::stop(last_seq) } else { Command::zero(last_seq) })
     }
     /// The link's diagnostics, if this backend has a link.
     fn diagnostics(&mut self) -> Option<&mut dyn Diagnostics> {

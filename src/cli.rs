@@ -71,8 +71,9 @@ pub struct EmulateArgs {
     /// Sampling rate [Hz].
     #[arg(long, default_value_t = 1000)]
     pub rate: u32,
-    /// Bridge-side watchdog [µs].
-    #[arg(long, default_value_t = 3000)]
+    /// Bridge-side watchdog [µs] (≥ (N + 2) periods for a console that rides through N
+    /// missing samples: 5000 at 1 kHz with the shipped N = 3).
+    #[arg(long, default_value_t = 5000)]
     pub watchdog_us: u32,
     /// Stop after this much time [s] (default: until Ctrl-C).
     #[arg(long)]
@@ -172,9 +173,14 @@ pub struct RunArgs {
     /// Profile file (default: the embedded robust-cbf-clf-qp profile).
     #[arg(long)]
     pub profile: Option<PathBuf>,
-    /// Control rate [Hz] (default: the profile's).
+    /// Control rate [Hz] (default: the profile's). A bridge rig runs at its bridge's
+    /// sample_rate_hz and refuses any other --rate.
     #[arg(long, value_parser = loop_rate, allow_negative_numbers = true)]
     pub rate: Option<f64>,
+    /// Consecutive missing samples the console rides through before its watchdog trips
+    /// (overrides the rig's safety.watchdog_periods; rigs/README.md, "Arming and the watchdogs").
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub watchdog_periods: Option<u32>,
     /// No console UI: run for --duration and print a summary.
     #[arg(long)]
     pub headless: bool,
@@ -394,6 +400,9 @@ fn run(args: RunArgs) -> Result<()> {
         None => Rig::sim_case(args.case.unwrap_or(1))?,
     };
     LinkOverrides { port: args.port.clone(), bind: args.bind, peer: args.peer }.apply(&mut rig)?;
+    if let Some(n) = args.watchdog_periods {
+        rig.watchdog_periods = n;
+    }
     let profile = load_profile(args.profile.as_ref())?;
     let script = match &args.script {
         Some(p) => Script::load(p)?,

@@ -14,6 +14,7 @@ use thiserror::Error;
 
 use crate::backend::Backend;
 use crate::bridge::console::{BridgeBackend, BridgeExpectations};
+use crate::bridge::failsafe::failsafe_msg;
 use crate::bridge::transport::{DatagramTransport, SerialLink, Transport, TransportError};
 use crate::clock::{Clock, RealClock};
 use crate::config::Profile;
@@ -245,6 +246,16 @@ impl SessionConfig {
     fn bridge_backend(&self, clock: &dyn Clock) -> Result<(BridgeBackend, u32), SessionError> {
         let fail = |reason: String| SessionError::Backend { rig: self.rig.name.clone(), reason };
         let link = self.rig.link.as_ref().ok_or_else(|| fail("no [serial] or [udp] table".into()))?;
+        let rate = link.sample_rate_hz();
+        // Protocol 1.1's failsafe in the bridge's units: needs the profile's nominal mass
+        // (the braking gain's stability check) and the bridge's rate.
+        let failsafe = self
+            .rig
+            .failsafe
+            .as_ref()
+            .map(|f| failsafe_msg(f, &self.rig.conv, rate, self.profile.model.mass_kg))
+            .transpose()
+            .map_err(|e| fail(e.to_string()))?;
         let transport: Box<dyn Transport> = match link {
             LinkSpec::Serial { port: Some(port), baud, .. } => {
                 Box::new(SerialLink::open(port, *baud)?.with_clock(clock.clone_box()))
@@ -256,8 +267,7 @@ impl SessionConfig {
                 Box::new(DatagramTransport::bind(*bind, *peer)?.with_clock(clock.clone_box()))
             }
         };
-        let rate = link.sample_rate_hz();
-        let expect = BridgeExpectations::of(&self.rig, rate);
+        let expect = BridgeExpectations::of(&self.rig, rate).with_failsafe(failsafe);
         Ok((BridgeBackend::with_clock(transport, expect, clock.clone_box()), rate))
     }
 

@@ -22,11 +22,11 @@ fn drive_then_stop(backend: &mut dyn Backend, ticks: usize, dac: i32) -> u32 {
     for _ in 0..ticks {
         let deadline = Instant::now() + Duration::from_millis(500);
         let s = backend.recv(deadline).expect("recv").expect("a sample");
-        backend.send(&Command { seq: s.seq, dac, armed: true }).expect("send");
+        backend.send(&Command { seq: s.seq, dac, armed: true, brake: false }).expect("send");
         last = Some(s.seq);
     }
     let last = last.expect("drove at least one tick");
-    backend.stop(last).expect("stop");
+    backend.stop(last, true).expect("stop");
     last
 }
 
@@ -44,13 +44,20 @@ fn the_simulator_is_undriven_after_stop_with_or_without_its_compute_delay() {
         sim.start().expect("start");
         for _ in 0..3 {
             let s = sim.recv(Instant::now()).expect("recv").expect("sample");
-            sim.send(&Command { seq: s.seq, dac: 3000, armed: true }).expect("send");
+            sim.send(&Command { seq: s.seq, dac: 3000, armed: true, brake: false }).expect("send");
         }
         assert_eq!(sim.sim().applied_dac(), 3000);
     }
 }
 
-const EXPECT: BridgeExpectations = BridgeExpectations { channels: 1, dac_bits: 16, sample_rate_hz: 1000 };
+const EXPECT: BridgeExpectations = BridgeExpectations {
+    channels: 1,
+    dac_bits: 16,
+    sample_rate_hz: 1000,
+    watchdog_periods: 3,
+    m_per_count: 1e-5,
+    failsafe: None,
+};
 
 /// The bridge's side: a Hello and `n` Samples, queued on the link before the console reads.
 fn play_bridge(peer: &mut dyn Transport, n: u32) {
@@ -90,7 +97,8 @@ fn check_bridge(console: Box<dyn Transport>, mut peer: Box<dyn Transport>) {
     assert_eq!(commands.len(), 5, "four answers and the stop: {commands:?}");
     assert!(commands[..4].iter().all(|c| c.armed && c.dac == 2500), "driven first: {commands:?}");
     let stop = commands.last().expect("the stop command");
-    assert_eq!(*stop, Command { seq: last, dac: 0, armed: false }, "the last thing on the wire is the zero command");
+    // A bridge that has not confirmed a Failsafe (this one sent none) gets no brake flag.
+    assert_eq!(*stop, Command::zero(last), "the last thing on the wire is the zero command");
 }
 
 #[test]

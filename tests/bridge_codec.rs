@@ -2,15 +2,17 @@
 //! datagram decoder, resynchronisation, detection of every single corrupted byte, counters,
 //! the sequence rules, and the exact bytes of the layouts documented in `rigs/README.md`.
 
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use cartlab::backend;
 use cartlab::bridge::protocol::cobs;
 use cartlab::bridge::protocol::{
-    CRC_LEN, CodecError, CommandMsg, DecoderStats, ErrorKind, ErrorMsg, FrameDecoder, HelloMsg, MAX_FRAME_LEN,
-    MAX_PAYLOAD_LEN, Message, PingMsg, PongMsg, SampleMsg, SeqClass, SeqTracker, command_is_current, crc32,
-    decode_datagram, encode_frame, error_code, msg_type, status,
+    CRC_LEN, CodecError, CommandMsg, DecoderStats, ErrorKind, ErrorMsg, FailsafeMsg, FrameDecoder, HelloMsg,
+    MAX_FRAME_LEN, MAX_PAYLOAD_LEN, Message, PingMsg, PongMsg, SampleMsg, SeqClass, SeqTracker, command_is_current,
+    crc32, decode_datagram, encode_frame, error_code, msg_type, status,
 };
 use proptest::prelude::*;
 use proptest::sample::Index;
@@ -114,13 +116,26 @@ fn fixed_messages() -> Vec<Message> {
         sample(1000, 1_000_000, status::ARMED, &[2266, -1]),
         sample(0, 0, 0, &[0]),
         sample(u32::MAX, u64::MAX, 0x0F, &[i32::MIN, i32::MAX, -1]),
-        Message::Command(CommandMsg { seq: 1000, dac: -1234, armed: true }),
-        Message::Command(CommandMsg { seq: 0, dac: 0, armed: false }),
+        Message::Command(CommandMsg { seq: 1000, dac: -1234, armed: true, brake: false }),
+        Message::Command(CommandMsg { seq: 0, dac: 0, armed: false, brake: false }),
+        Message::Command(CommandMsg { seq: 7, dac: 0, armed: false, brake: true }),
         Message::Ping(PingMsg { nonce: 7, console_t_us: 123_456_789 }),
         Message::Pong(PongMsg { nonce: 7, console_t_us: 123_456_789, bridge_t_us: u64::MAX }),
         Message::Error(ErrorMsg { code: error_code::STALE_COMMAND, detail: 999 }),
+        Message::Failsafe(WORKED_FAILSAFE),
+        Message::FailsafeAck(FailsafeMsg {
+            brake_gain_q16: i32::MIN,
+            brake_limit_dac: u32::MAX,
+            v_stop_counts_per_s: 0,
+            brake_max_us: 1,
+        }),
     ]
 }
+
+/// The worked Failsafe of rigs/README.md: b = 385 N·s/m, 50 N, 5 mm/s, 0.5 s on the ECP-210
+/// serial rig (16-bit DAC, ±10 V, 5.5 N/V, 226 628.9 counts/m).
+const WORKED_FAILSAFE: FailsafeMsg =
+    FailsafeMsg { brake_gain_q16: 66_330, brake_limit_dac: 29_789, v_stop_counts_per_s: 1133, brake_max_us: 500_000 };
 
 // ---- strategies ------------------------------------------------------------------------------
 
@@ -131,17 +146,26 @@ fn arb_message() -> impl Strategy<Value = Message> {
                 Message::Hello(HelloMsg { bridge_id, sample_rate_hz, channels, dac_bits, watchdog_us })
             }
         ),
-        (any::<u32>(), any::<u64>(), 0u8..16, 1u8..=3, any::<[i32; 3]>()).prop_map(
+        (any::<u32>(), any::<u64>(), 0u8..64, 1u8..=3, any::<[i32; 3]>()).prop_map(
             |(seq, t_us, status, channels, mut counts)| {
                 counts[channels as usize..].fill(0);
                 Message::Sample(SampleMsg { seq, t_us, status, channels, counts })
             }
         ),
-        (any::<u32>(), any::<i32>(), any::<bool>()).prop_map(|(seq, dac, armed)| Message::Command(CommandMsg {
-            seq,
-            dac,
-            armed
-        })),
+        (any::<u32>(), any::<i32>(), any::<bool>(), any::<bool>()).prop_map(|(seq, dac, armed, brake)| {
+            Message::Command(CommandMsg { seq, dac, armed, brake: brake && !armed })
+        }),
+        (any::<bool>(), any::<i32>(), 1..=u32::MAX, any::<u32>(), 1..=u32::MAX).prop_map(
+            |(ack, gain, brake_limit_dac, v_stop_counts_per_s, brake_max_us)| {
+                let f = FailsafeMsg {
+                    brake_gain_q16: if gain == 0 { 1 } else { gain },
+                    brake_limit_dac,
+                    v_stop_counts_per_s,
+                    brake_max_us,
+                };
+                if ack { Message::FailsafeAck(f) } else { Message::Failsafe(f) }
+            }
+        ),
         (any::<u32>(), any::<u64>()).prop_map(|(nonce, console_t_us)| Message::Ping(PingMsg { nonce, console_t_us })),
         (any::<u32>(), any::<u64>(), any::<u64>()).prop_map(|(nonce, console_t_us, bridge_t_us)| {
             Message::Pong(PongMsg { nonce, console_t_us, bridge_t_us })
@@ -197,7 +221,7 @@ fn arb_injected() -> impl Strategy<Value = Injected> {
             let mut p = payload(&m);
             match how {
                 0 => p[1] = if x == 1 { 2 } else { x },              // another version
-                1 => p[0] = [0x00, 0x07, 0x42, 0xFF][x as usize % 4], // unknown type
+                1 => p[0] = [0x00, 0x09, 0x42, 0xFF][x as usize % 4], // unknown type
                 // one byte too long (a frame over MAX_FRAME_LEN would be overlong instead)
                 2 if p.len() < MAX_PAYLOAD_LEN => p.push(x),
                 _ => { p.pop(); }                                    // one byte too short
@@ -421,7 +445,8 @@ fn check_corruption(m1: &Message, m2: &Message, m3: &Message, pos: usize, xor: u
 
 #[test]
 fn every_single_byte_corruption_of_fixed_frames_is_detected() {
-    let after = [Message::Command(CommandMsg { seq: 5, dac: 77, armed: true }), sample(6, 6000, 0, &[1, 2, 3])];
+    let after =
+        [Message::Command(CommandMsg { seq: 5, dac: 77, armed: true, brake: false }), sample(6, 6000, 0, &[1, 2, 3])];
     let mut cases = 0;
     for m in fixed_messages() {
         for pos in 0..m.frame_len() {
@@ -473,7 +498,7 @@ fn wire_bytes_of_a_sample() {
 
 #[test]
 fn wire_bytes_of_a_command() {
-    let cmd = backend::Command { seq: 1000, dac: -1234, armed: true };
+    let cmd = backend::Command { seq: 1000, dac: -1234, armed: true, brake: false };
     let m = Message::from(cmd);
     #[rustfmt::skip]
     let payload_bytes: [u8; 11] = [
@@ -509,10 +534,44 @@ fn wire_bytes_of_a_hello() {
     assert_eq!(frame(&m), wire);
 }
 
+/// The worked Failsafe of rigs/README.md, byte for byte, and what the console computes for the
+/// shipped serial rig with the shipped profile (the default gain 0.5·m̃/T = 385 N·s/m at 1 kHz).
+#[test]
+fn the_worked_failsafe_frame_is_pinned_and_is_what_the_console_sends_for_the_shipped_rig() {
+    let wire: [u8; 24] = [
+        0x06, 0x07, 0x01, 0x1A, 0x03, 0x01, 0x03, 0x5D, 0x74, 0x01, 0x03, 0x6D, 0x04, 0x01, 0x04, 0x20, 0xA1, 0x07,
+        0x05, 0x93, 0xE4, 0x32, 0xFB, 0x00,
+    ];
+    assert_eq!(frame(&Message::Failsafe(WORKED_FAILSAFE)), wire);
+    assert_eq!(crc32(&payload(&Message::Failsafe(WORKED_FAILSAFE))), 0xFB32_E493);
+    let rig = cartlab::rig::Rig::load(&common::repo_path("rigs/ecp210-serial.toml")).expect("shipped rig");
+    let profile = common::profile("robust-cbf-clf-qp.toml");
+    let spec = rig.failsafe.expect("a bridge rig brakes by default");
+    let sent = cartlab::bridge::failsafe::failsafe_msg(&spec, &rig.conv, 1000, profile.model.mass_kg).expect("valid");
+    assert_eq!(sent, WORKED_FAILSAFE);
+}
+
 #[test]
 fn payload_lengths_are_pinned() {
     let lens: Vec<(u8, usize)> = fixed_messages().iter().map(|m| (m.msg_type(), m.payload_len())).collect();
-    assert_eq!(lens, [(1, 16), (1, 16), (2, 24), (2, 20), (2, 28), (3, 11), (3, 11), (4, 14), (5, 22), (6, 8)]);
+    assert_eq!(
+        lens,
+        [
+            (1, 16),
+            (1, 16),
+            (2, 24),
+            (2, 20),
+            (2, 28),
+            (3, 11),
+            (3, 11),
+            (3, 11),
+            (4, 14),
+            (5, 22),
+            (6, 8),
+            (7, 18),
+            (8, 18)
+        ]
+    );
     assert_eq!(MAX_PAYLOAD_LEN, 28);
     assert_eq!(MAX_FRAME_LEN, 34);
 }
@@ -520,12 +579,12 @@ fn payload_lengths_are_pinned() {
 #[test]
 fn decode_rejects_what_is_not_a_message() {
     use CodecError::*;
-    let cmd = payload(&Message::Command(CommandMsg { seq: 1, dac: 2, armed: true }));
+    let cmd = payload(&Message::Command(CommandMsg { seq: 1, dac: 2, armed: true, brake: false }));
     assert_eq!(Message::decode(&[]), Err(TooShort { len: 0 }));
     assert_eq!(Message::decode(&[3]), Err(TooShort { len: 1 }));
     let mut p = cmd.clone();
-    p[0] = 0x07;
-    assert_eq!(Message::decode(&p), Err(UnknownType(0x07)));
+    p[0] = 0x09;
+    assert_eq!(Message::decode(&p), Err(UnknownType(0x09)));
     p[0] = 0x00;
     assert_eq!(Message::decode(&p), Err(UnknownType(0x00)));
     let mut p = cmd.clone();
@@ -534,8 +593,24 @@ fn decode_rejects_what_is_not_a_message() {
     p[1] = 0;
     assert_eq!(Message::decode(&p), Err(Version { msg_type: msg_type::COMMAND, got: 0 }));
     let mut p = cmd.clone();
+    // Armed and brake together, and a reserved flag bit.
     p[10] = 0x03;
     assert!(matches!(Message::decode(&p), Err(Field { field: "flags", value: 3, .. })));
+    p[10] = 0x04;
+    assert!(matches!(Message::decode(&p), Err(Field { field: "flags", value: 4, .. })));
+    // A Failsafe with a zero gain, limit or time limit.
+    let fs = payload(&Message::Failsafe(WORKED_FAILSAFE));
+    for (at, field) in [(2, "brake_gain_q16"), (6, "brake_limit_dac"), (14, "brake_max_us")] {
+        let mut p = fs.clone();
+        p[at..at + 4].fill(0);
+        assert!(matches!(Message::decode(&p), Err(Field { field: f, .. }) if f == field), "{field}");
+    }
+    // Status bits 6 and 7 stay reserved; 4 and 5 (1.1) decode.
+    let s = payload(&sample(1, 1, status::FAILSAFE_READY | status::BRAKING, &[5]));
+    assert!(Message::decode(&s).is_ok());
+    let mut bad = s.clone();
+    bad[14] = 0x40;
+    assert!(matches!(Message::decode(&bad), Err(Field { field: "status", .. })));
     // every type, one byte short and one byte long
     for m in fixed_messages() {
         let p = payload(&m);
@@ -577,8 +652,8 @@ fn decode_rejects_what_is_not_a_message() {
     let mut q = h.clone();
     q[12..16].fill(0);
     assert!(matches!(Message::decode(&q), Err(Field { field: "watchdog_us", .. })));
-    // reserved status bits
-    for bit in 4..8 {
+    // reserved status bits (4 and 5 are protocol 1.1's)
+    for bit in 6..8 {
         let mut q = s.clone();
         q[14] = 1 << bit;
         assert!(matches!(Message::decode(&q), Err(Field { field: "status", .. })), "{bit}");
@@ -596,7 +671,10 @@ fn encode_refuses_invalid_messages_and_short_buffers() {
         Message::Hello(HelloMsg { bridge_id: 1, sample_rate_hz: 0, channels: 1, dac_bits: 16, watchdog_us: 1 }),
         Message::Hello(HelloMsg { bridge_id: 1, sample_rate_hz: 1, channels: 1, dac_bits: 16, watchdog_us: 0 }),
         Message::Sample(SampleMsg { seq: 0, t_us: 0, status: 0, channels: 4, counts: [0; 3] }),
-        Message::Sample(SampleMsg { seq: 0, t_us: 0, status: 0x10, channels: 1, counts: [0; 3] }),
+        Message::Sample(SampleMsg { seq: 0, t_us: 0, status: 0x40, channels: 1, counts: [0; 3] }),
+        Message::Command(CommandMsg { seq: 0, dac: 0, armed: true, brake: true }),
+        Message::Failsafe(FailsafeMsg { brake_gain_q16: 0, ..WORKED_FAILSAFE }),
+        Message::FailsafeAck(FailsafeMsg { brake_max_us: 0, ..WORKED_FAILSAFE }),
     ];
     let mut buf = [0u8; MAX_FRAME_LEN];
     for m in bad {

@@ -232,8 +232,23 @@ fn flaky_engine(answers: u32, panic_at: Option<u32>, script: &str) -> (Engine, L
     flaky_engine_with(answers, panic_at, script, Duration::ZERO)
 }
 
+fn flaky_engine_n(answers: u32, script: &str, watchdog_periods: u32) -> (Engine, Log) {
+    flaky_engine_on(answers, None, script, Duration::ZERO, watchdog_periods)
+}
+
 fn flaky_engine_with(answers: u32, panic_at: Option<u32>, script: &str, send_cost: Duration) -> (Engine, Log) {
-    let rig = Rig::sim_case(1).expect("case");
+    flaky_engine_on(answers, panic_at, script, send_cost, 3)
+}
+
+fn flaky_engine_on(
+    answers: u32,
+    panic_at: Option<u32>,
+    script: &str,
+    send_cost: Duration,
+    watchdog_periods: u32,
+) -> (Engine, Log) {
+    let mut rig = Rig::sim_case(1).expect("case");
+    rig.watchdog_periods = watchdog_periods;
     let profile = Profile::embedded_default().expect("profile");
     let clock = ManualClock::default();
     let log = Log::default();
@@ -243,17 +258,35 @@ fn flaky_engine_with(answers: u32, panic_at: Option<u32>, script: &str, send_cos
     (engine, log)
 }
 
+/// rigs/README.md, "Arming and the watchdogs": with N = `watchdog_periods` the console rides
+/// through N missing samples and trips once none has come for N + 1.5 periods. On the manual
+/// clock the engine waits a period at a time, then the last half: the zero command goes out
+/// on its N + 2-th wait after the last sample (N + 1 full periods and the half).
 #[test]
-fn a_rig_that_stops_answering_gets_a_zero_command_within_three_periods() {
-    let (engine, log) = flaky_engine(300, None, "[[step]]\nat = 0.05\narm = true\n");
-    let summary = engine.run().expect("runs");
-    let log = log.0.lock().expect("log").clone();
-    let last_answer = log.iter().filter(|(_, c)| c.seq == 300 && c.armed).map(|(r, _)| *r).max().expect("answered 300");
-    assert!(log.iter().any(|(_, c)| c.seq == 300 && c.armed && c.dac != 0), "driving before the silence");
-    let first_zero =
-        log.iter().find(|(r, c)| *r > last_answer && !c.armed && c.dac == 0).map(|(r, _)| *r).expect("a zero command");
-    assert!(first_zero - last_answer <= 3, "zero command {} periods after the last sample", first_zero - last_answer);
-    assert!(summary.events.iter().any(|e| e.kind == EventKind::WatchdogTrip));
+fn a_rig_that_stops_answering_gets_a_zero_command_after_n_and_a_half_more_periods() {
+    for n in [1u32, 3, 7] {
+        let (engine, log) = flaky_engine_n(300, "[[step]]\nat = 0.05\narm = true\n", n);
+        let summary = engine.run().expect("runs");
+        let log = log.0.lock().expect("log").clone();
+        let last_answer =
+            log.iter().filter(|(_, c)| c.seq == 300 && c.armed).map(|(r, _)| *r).max().expect("answered 300");
+        assert!(log.iter().any(|(_, c)| c.seq == 300 && c.armed && c.dac != 0), "driving before the silence");
+        let (first_zero, zero) = log
+            .iter()
+            .find(|(r, c)| *r > last_answer && !c.armed && c.dac == 0)
+            .map(|(r, c)| (*r, *c))
+            .expect("a zero command");
+        assert_eq!(first_zero - last_answer, n + 2, "N = {n}: the zero command came on the wrong wait");
+        // It ends armed driving: it asks the rig to brake, answering the last sample.
+        assert_eq!(zero, Command::stop(300), "N = {n}");
+        let trip = summary.events.iter().find(|e| e.kind == EventKind::WatchdogTrip).expect("trip event");
+        let want_ms = f64::from(n) + 1.5;
+        assert!(
+            trip.message.starts_with(&format!("no sample for {want_ms:.1} ms ({n} missing tolerated")),
+            "{}",
+            trip.message
+        );
+    }
 }
 
 #[test]

@@ -56,7 +56,16 @@ const CASES: &[Case] = &[
     case("n-per-volt-zero.toml", "dac.n_per_volt", "> 0, got 0"),
     case("velocity-cutoff-nan.toml", "estimator.velocity_cutoff_hz", "finite"),
     case("x-hard-negative.toml", "safety.x_hard_m", "> 0, got -0.03"),
-    case("watchdog-zero.toml", "safety.watchdog_periods", "at least 1"),
+    case("watchdog-zero.toml", "safety.watchdog_periods", "must be 1 to 1000 periods, got 0"),
+    case("watchdog-too-long.toml", "safety.watchdog_periods", "must be 1 to 1000 periods, got 5000"),
+    // [failsafe] (bridge rigs only).
+    case(
+        "failsafe-force-above-limit.toml",
+        "failsafe.brake_force_n",
+        "must not exceed dac.force_limit_n = 50 N, got 80",
+    ),
+    case("failsafe-brake-max-zero.toml", "failsafe.brake_max_s", "must be 0.001 to 60 s, got 0"),
+    case("failsafe-on-sim.toml", "failsafe", "only a bridge rig (serial or udp) has a [failsafe] table"),
     // [sim] scalars.
     case("compute-delay-two.toml", "sim.compute_delay_ticks", "must be 0 or 1, got 2"),
     case("encoder-noise-negative.toml", "sim.encoder_noise_counts_rms", "≥ 0"),

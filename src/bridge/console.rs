@@ -2,14 +2,18 @@
 //! engine [`Backend`]: the bridge paces the loop, each accepted Sample is answered by exactly
 //! one Command, Samples count only after a matching Hello, stale and duplicate Samples are
 //! dropped, and the link's health is counted — frames, gaps, late samples, the bridge's own
-//! Error reports, and the link's round trip from Ping/Pong.
+//! Error reports, and the link's round trip from Ping/Pong. With a protocol 1.1 bridge it also
+//! negotiates the failsafe braking (a Failsafe after each accepted Hello until the bridge echoes
+//! it) and turns the status bits into events: alarms (bits 0–2), braking (bit 5).
 
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 
-use super::protocol::{CodecError, HelloMsg, Message, PingMsg, SeqTracker, error_code, msg_type};
+use super::protocol::{
+    CodecError, FailsafeMsg, HelloMsg, Message, PingMsg, SampleMsg, SeqTracker, error_code, msg_type, status,
+};
 use super::transport::{Transport, TransportError};
 use crate::backend::{Actuator, Backend, BackendPacing, Diagnostics, LinkError, SampleSource};
 use crate::clock::{Clock, RealClock};
@@ -22,11 +26,35 @@ pub struct BridgeExpectations {
     pub channels: u8,
     pub dac_bits: u8,
     pub sample_rate_hz: u32,
+    /// The console's watchdog N (`[safety] watchdog_periods`), to check the bridge's against.
+    pub watchdog_periods: u32,
+    /// Metres per count of channel 0, sign included, for the braking events.
+    pub m_per_count: f64,
+    /// Protocol 1.1: the Failsafe to negotiate (`None`: none, a 1.0 link).
+    pub failsafe: Option<FailsafeMsg>,
 }
 
 impl BridgeExpectations {
+    /// From the rig file, without a failsafe ([`BridgeExpectations::with_failsafe`] adds it).
     pub fn of(rig: &Rig, sample_rate_hz: u32) -> Self {
-        Self { channels: rig.conv.channels as u8, dac_bits: rig.conv.dac_bits as u8, sample_rate_hz }
+        Self {
+            channels: rig.conv.channels as u8,
+            dac_bits: rig.conv.dac_bits as u8,
+            sample_rate_hz,
+            watchdog_periods: rig.watchdog_periods,
+            m_per_count: rig.conv.counts_to_m(0, 1),
+            failsafe: None,
+        }
+    }
+
+    pub fn with_failsafe(self, failsafe: Option<FailsafeMsg>) -> Self {
+        Self { failsafe, ..self }
+    }
+
+    /// The shortest bridge watchdog that rides through what the console does: N lost samples
+    /// are N periods without a Command, plus the round trip (rigs/README.md).
+    fn shortest_bridge_watchdog_us(&self) -> u64 {
+        (u64::from(self.watchdog_periods) + 2) * 1_000_000 / u64::from(self.sample_rate_hz.max(1))
     }
 
     /// Why this Hello's samples cannot be used, if they cannot.
@@ -46,6 +74,23 @@ impl BridgeExpectations {
 
 /// How often the link's round trip is probed.
 const PING_INTERVAL: Duration = Duration::from_millis(100);
+
+/// Hellos answered by a Failsafe without a FailsafeAck before the console says the bridge
+/// seems to speak 1.0 (it goes on asking at every Hello).
+const FAILSAFE_PATIENCE: u32 = 3;
+
+/// The failsafe negotiation with the bridge (rigs/README.md, "Failsafe braking").
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct FailsafeLink {
+    /// The bridge echoed our Failsafe and has not lost it since (status bit 4).
+    confirmed: bool,
+    /// Failsafes sent since the last confirmation.
+    unanswered: u32,
+    /// "no failsafe" has been logged for this link.
+    reported_missing: bool,
+    /// Braking began at this x1 \[m\] (status bit 5 rose).
+    braking_from_m: Option<f64>,
+}
 
 /// A serial or UDP bridge as an engine backend.
 pub struct BridgeBackend {
@@ -67,6 +112,12 @@ pub struct BridgeBackend {
     rtt_us: Option<Histogram<u64>>,
     last_arrival: Option<Instant>,
     late_threshold: Duration,
+    /// The status byte of the last Sample used since the Hello (`None`: none yet).
+    last_status: Option<u8>,
+    /// The detail of the bridge's last watchdog Error \[µs\], for the alarm's reason.
+    bridge_watchdog_detail: Option<u32>,
+    failsafe: FailsafeLink,
+    wrong_channels: u64,
     was_up: bool,
     health: LinkHealth,
     events: VecDeque<(EventKind, String)>,
@@ -98,6 +149,10 @@ impl BridgeBackend {
             rtt_us,
             last_arrival: None,
             late_threshold: period.mul_f64(1.5),
+            last_status: None,
+            bridge_watchdog_detail: None,
+            failsafe: FailsafeLink::default(),
+            wrong_channels: 0,
             was_up: true,
             health: LinkHealth { up: true, ..LinkHealth::default() },
             events: VecDeque::with_capacity(16),
@@ -134,6 +189,8 @@ impl BridgeBackend {
             self.health.hello = false;
             self.seq.reset();
             self.last_arrival = None;
+            self.last_status = None;
+            self.failsafe = FailsafeLink::default();
             self.push_event(
                 EventKind::LinkUp,
                 format!("{} is back: waiting for the bridge's Hello", self.link.describe()),
@@ -141,7 +198,7 @@ impl BridgeBackend {
         }
     }
 
-    fn on_hello(&mut self, h: HelloMsg) {
+    fn on_hello(&mut self, h: HelloMsg) -> Result<(), LinkError> {
         // Bridges repeat their Hello once a second while unarmed: log each new one once.
         let new = self.seen_hello != Some(h);
         self.seen_hello = Some(h);
@@ -151,15 +208,29 @@ impl BridgeBackend {
                     let msg = format!("bridge {:#010x} ignored: it reports {reason}", h.bridge_id);
                     self.push_event(EventKind::BridgeHello, msg);
                 }
+                // A later Hello that does not match revokes the link (rigs/README.md).
                 self.hello = None;
             }
             None => {
                 if new {
+                    let shortest = self.expect.shortest_bridge_watchdog_us();
+                    let warning = if u64::from(h.watchdog_us) < shortest {
+                        format!(
+                            "; shorter than the {shortest} µs that {} missing samples need: the bridge trips on gaps the console rides through",
+                            self.expect.watchdog_periods
+                        )
+                    } else {
+                        String::new()
+                    };
                     let msg = format!(
-                        "bridge {:#010x}: {} Hz, {} channel(s), {}-bit DAC, watchdog {} µs",
+                        "bridge {:#010x}: {} Hz, {} channel(s), {}-bit DAC, watchdog {} µs{warning}",
                         h.bridge_id, h.sample_rate_hz, h.channels, h.dac_bits, h.watchdog_us
                     );
                     self.push_event(EventKind::BridgeHello, msg);
+                }
+                if self.hello.is_none() {
+                    // Bits already set on the first Sample under this Hello count as rising.
+                    self.last_status = None;
                 }
                 // A Hello restarts the count (rigs/README.md, "Sequence numbers"): a restarted
                 // bridge may start anywhere, and one restarted with the same settings sends the
@@ -168,9 +239,95 @@ impl BridgeBackend {
                 // gaps still counted.
                 self.resync = true;
                 self.hello = Some(h);
+                self.offer_failsafe()?;
             }
         }
         self.health.hello = self.hello.is_some();
+        Ok(())
+    }
+
+    /// Protocol 1.1: asks for the failsafe braking until the bridge confirms it; after
+    /// [`FAILSAFE_PATIENCE`] unanswered Hellos says once that the bridge seems to speak 1.0.
+    fn offer_failsafe(&mut self) -> Result<(), LinkError> {
+        let Some(f) = self.expect.failsafe else { return Ok(()) };
+        if self.failsafe.confirmed {
+            return Ok(());
+        }
+        if self.failsafe.unanswered >= FAILSAFE_PATIENCE && !self.failsafe.reported_missing {
+            self.failsafe.reported_missing = true;
+            self.push_event(
+                EventKind::Failsafe,
+                "no failsafe braking: the bridge did not confirm (a 1.0 bridge?): a trip leaves the cart to coast"
+                    .into(),
+            );
+        }
+        self.failsafe.unanswered = self.failsafe.unanswered.saturating_add(1);
+        self.link.send(&Message::Failsafe(f)).map_err(|e| self.link_failed(&e))
+    }
+
+    fn on_failsafe_ack(&mut self, echo: FailsafeMsg) {
+        let Some(sent) = self.expect.failsafe else { return };
+        if echo == sent {
+            if !self.failsafe.confirmed {
+                self.failsafe.confirmed = true;
+                self.failsafe.unanswered = 0;
+                self.push_event(
+                    EventKind::Failsafe,
+                    format!(
+                        "failsafe braking confirmed: gain {} (Q16.16 codes per count/s), limit {} codes, stop below {} counts/s or after {} µs",
+                        sent.brake_gain_q16, sent.brake_limit_dac, sent.v_stop_counts_per_s, sent.brake_max_us
+                    ),
+                );
+            }
+        } else {
+            self.failsafe.confirmed = false;
+            self.push_event(EventKind::Failsafe, format!("the bridge echoed {echo:?} for {sent:?}: failsafe not used"));
+        }
+    }
+
+    /// The status bits' rising edges as events (rigs/README.md, "What the console does with the
+    /// status bits"); a lost failsafe configuration is asked for again.
+    fn on_status(&mut self, s: &SampleMsg) -> Result<(), LinkError> {
+        let prev = self.last_status.unwrap_or(0);
+        self.last_status = Some(s.status);
+        let rose = s.status & !prev;
+        let fell = prev & !s.status;
+        let x1_m = f64::from(s.counts[0]) * self.expect.m_per_count;
+        if rose & status::AMP_FAULT != 0 {
+            self.push_event(EventKind::BridgeAlarm, "bridge alarm: amplifier fault (status bit 0)".into());
+        }
+        if rose & status::LIMIT_SWITCH != 0 {
+            self.push_event(EventKind::BridgeAlarm, "bridge alarm: limit switch (status bit 1)".into());
+        }
+        if rose & status::WATCHDOG != 0 {
+            let why = match self.bridge_watchdog_detail.take() {
+                Some(us) => format!("{us} µs without a command"),
+                None => "no command within its watchdog period".into(),
+            };
+            self.push_event(EventKind::BridgeAlarm, format!("bridge alarm: its watchdog tripped ({why})"));
+        }
+        if rose & status::BRAKING != 0 {
+            self.failsafe.braking_from_m = Some(x1_m);
+            self.push_event(EventKind::BridgeBraking, format!("bridge braking from x1 = {:.2} mm", x1_m * 1e3));
+        }
+        if fell & status::BRAKING != 0 {
+            let from = self.failsafe.braking_from_m.take().unwrap_or(x1_m);
+            self.push_event(
+                EventKind::BridgeBraking,
+                format!(
+                    "bridge stopped the cart at x1 = {:.2} mm: stop distance {:.2} mm",
+                    x1_m * 1e3,
+                    (x1_m - from) * 1e3
+                ),
+            );
+        }
+        if fell & status::FAILSAFE_READY != 0 && self.failsafe.confirmed {
+            // The bridge restarted (or lost it): ask again at once.
+            self.failsafe.confirmed = false;
+            self.push_event(EventKind::Failsafe, "the bridge lost its failsafe configuration: sent again".into());
+            self.offer_failsafe()?;
+        }
+        Ok(())
     }
 
     fn on_decode_error(&mut self, e: CodecError) {
@@ -220,10 +377,14 @@ impl SampleSource for BridgeBackend {
                 Some(Ok(m)) => m,
             };
             match msg {
-                Message::Hello(h) => self.on_hello(h),
+                Message::Hello(h) => self.on_hello(h)?,
                 Message::Sample(s) => {
-                    if self.hello.is_none() {
+                    let Some(hello) = self.hello else {
                         self.health.samples_before_hello += 1;
+                        continue;
+                    };
+                    if s.channels != hello.channels {
+                        self.wrong_channels += 1;
                         continue;
                     }
                     if std::mem::take(&mut self.resync) && !self.seq.classify(s.seq).is_accepted() {
@@ -232,6 +393,7 @@ impl SampleSource for BridgeBackend {
                     if !self.seq.accept(s.seq).is_accepted() {
                         continue;
                     }
+                    self.on_status(&s)?;
                     let now = self.clock.now();
                     if self.last_arrival.is_some_and(|t| now.duration_since(t) > self.late_threshold) {
                         self.health.late_samples += 1;
@@ -250,14 +412,21 @@ impl SampleSource for BridgeBackend {
                     self.health.bridge_errors += 1;
                     // The watchdog report is the one worth a line; the rest are counted.
                     if e.code == error_code::WATCHDOG {
+                        self.bridge_watchdog_detail = Some(e.detail);
                         self.push_event(
                             EventKind::BridgeError,
                             format!("bridge watchdog tripped ({} µs without a command)", e.detail),
                         );
+                    } else if e.code == error_code::FAILSAFE_REFUSED {
+                        self.push_event(
+                            EventKind::Failsafe,
+                            format!("the bridge refused the Failsafe (field at offset {})", e.detail),
+                        );
                     }
                 }
+                Message::FailsafeAck(f) => self.on_failsafe_ack(f),
                 // Messages meant for a bridge: counted as the wrong thing on this link.
-                Message::Command(_) | Message::Ping(_) => self.health.decode_errors += 1,
+                Message::Command(_) | Message::Ping(_) | Message::Failsafe(_) => self.health.decode_errors += 1,
             }
             // A bridge flooding anything but Samples must not hold the loop past its deadline:
             // the engine's watchdog runs between two calls.
@@ -270,7 +439,10 @@ impl SampleSource for BridgeBackend {
 
 impl Actuator for BridgeBackend {
     fn send(&mut self, cmd: &Command) -> Result<(), LinkError> {
-        let msg = Message::from(*cmd);
+        // The brake flag goes only to a bridge that holds our Failsafe: a 1.0 bridge would
+        // reject the Command, and a zero command must always get through.
+        let cmd = Command { brake: cmd.brake && self.failsafe.confirmed, ..*cmd };
+        let msg = Message::from(cmd);
         self.link.send(&msg).map_err(|e| self.link_failed(&e))
     }
 }
@@ -301,7 +473,12 @@ impl Diagnostics for BridgeBackend {
             foreign_datagrams: self.link.foreign_datagrams(),
             samples: self.seq.accepted,
             missed_samples: self.seq.missed,
-            stale_samples: self.seq.duplicates + self.seq.stale,
+            stale_samples: self.seq.stale,
+            duplicate_samples: self.seq.duplicates,
+            wrong_channels: self.wrong_channels,
+            bytes_discarded: d.bytes_discarded,
+            failsafe_ready: self.failsafe.confirmed,
+            braking: self.last_status.is_some_and(|s| s & status::BRAKING != 0),
             reconnects: self.link.reconnects(),
             tx_dropped: self.link.tx_dropped(),
             rtt_p50_us: q(0.5),
@@ -320,7 +497,7 @@ mod tests {
     use std::collections::VecDeque;
 
     use super::*;
-    use crate::bridge::protocol::{CodecError, CommandMsg, DecoderStats, PongMsg, SampleMsg};
+    use crate::bridge::protocol::{CodecError, CommandMsg, DecoderStats, ErrorMsg, PongMsg, SampleMsg};
     use crate::bridge::transport::Received;
     use crate::clock::ManualClock;
 
@@ -364,7 +541,14 @@ mod tests {
         }
     }
 
-    const EXPECT: BridgeExpectations = BridgeExpectations { channels: 1, dac_bits: 16, sample_rate_hz: 1000 };
+    const EXPECT: BridgeExpectations = BridgeExpectations {
+        channels: 1,
+        dac_bits: 16,
+        sample_rate_hz: 1000,
+        watchdog_periods: 3,
+        m_per_count: 1e-5,
+        failsafe: None,
+    };
 
     fn hello(channels: u8) -> Result<Received, ()> {
         Ok(Some(Ok(Message::Hello(HelloMsg {
@@ -419,7 +603,10 @@ mod tests {
         let mut b = backend(vec![sample(1), hello(1), sample(5), sample(6), sample(6), sample(4), sample(9)]);
         assert_eq!(samples(&mut b), vec![5, 6, 9]);
         let h = b.link_health();
-        assert_eq!((h.samples_before_hello, h.stale_samples, h.missed_samples, h.samples), (1, 2, 2, 3));
+        assert_eq!(
+            (h.samples_before_hello, h.duplicate_samples, h.stale_samples, h.missed_samples, h.samples),
+            (1, 1, 1, 2, 3)
+        );
         let ev = events(&mut b);
         assert_eq!(ev.len(), 1, "{ev:?}");
         assert!(ev[0].1.contains("1000 Hz, 1 channel(s), 16-bit DAC"), "{ev:?}");
@@ -433,7 +620,11 @@ mod tests {
         let mut b = backend(script.into_iter().chain([sample(1), sample(1)]).collect());
         assert_eq!(samples(&mut b), vec![100, 101, 102, 104, 0, 1]);
         let h = b.link_health();
-        assert_eq!((h.missed_samples, h.stale_samples), (1, 1), "the gap across a repeated Hello, the duplicate 1");
+        assert_eq!(
+            (h.missed_samples, h.duplicate_samples, h.stale_samples),
+            (1, 1, 0),
+            "the gap across a repeated Hello, the duplicate 1"
+        );
     }
 
     #[test]
@@ -509,10 +700,143 @@ mod tests {
         let h = b.link_health();
         assert_eq!(h.pongs, 1);
         assert!((1500.0..1700.0).contains(&h.rtt_p50_us), "rtt {}", h.rtt_p50_us);
-        b.send(&Command { seq: 41, dac: -7, armed: true }).expect("send");
+        b.send(&Command { seq: 41, dac: -7, armed: true, brake: false }).expect("send");
         let sent = sent.lock().expect("lock");
         // A Ping went out first (the console pings as soon as it reads), then the Command.
         assert!(matches!(sent.first(), Some(Message::Ping(_))), "{sent:?}");
-        assert_eq!(sent.last(), Some(&Message::Command(CommandMsg { seq: 41, dac: -7, armed: true })));
+        assert_eq!(sent.last(), Some(&Message::Command(CommandMsg { seq: 41, dac: -7, armed: true, brake: false })));
+    }
+
+    fn sample_with(seq: u32, status: u8, channels: u8, count: i32) -> Result<Received, ()> {
+        Ok(Some(Ok(Message::Sample(SampleMsg {
+            seq,
+            t_us: u64::from(seq) * 1000,
+            status,
+            channels,
+            counts: [count, 0, 0],
+        }))))
+    }
+
+    const FAILSAFE: FailsafeMsg = FailsafeMsg {
+        brake_gain_q16: 224_000,
+        brake_limit_dac: 29_789,
+        v_stop_counts_per_s: 1133,
+        brake_max_us: 500_000,
+    };
+
+    fn with_failsafe(
+        items: Vec<Result<Received, ()>>,
+    ) -> (BridgeBackend, std::sync::Arc<std::sync::Mutex<Vec<Message>>>) {
+        let sent = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let link = Scripted { items: items.into(), up: true, sent: sent.clone() };
+        let expect = EXPECT.with_failsafe(Some(FAILSAFE));
+        (BridgeBackend::with_clock(Box::new(link), expect, Box::new(ManualClock::default())), sent)
+    }
+
+    fn failsafes_sent(sent: &std::sync::Mutex<Vec<Message>>) -> usize {
+        sent.lock().expect("lock").iter().filter(|m| matches!(m, Message::Failsafe(f) if *f == FAILSAFE)).count()
+    }
+
+    #[test]
+    fn the_failsafe_is_offered_at_each_hello_until_echoed_and_only_then_does_a_stop_brake() {
+        let ack = Ok(Some(Ok(Message::FailsafeAck(FAILSAFE))));
+        let (mut b, sent) = with_failsafe(vec![hello(1), sample(1), hello(1), sample(2)]);
+        assert_eq!(samples(&mut b), vec![1, 2]);
+        assert_eq!(failsafes_sent(&sent), 2, "one per Hello while unconfirmed");
+        // Not confirmed: the brake flag is dropped (a 1.0 bridge would reject the Command).
+        b.send(&Command::stop(2)).expect("send");
+        assert_eq!(
+            sent.lock().expect("lock").last(),
+            Some(&Message::Command(CommandMsg { seq: 2, dac: 0, armed: false, brake: false }))
+        );
+        // The echo, then a Hello: confirmed, no more offers, and the stop brakes.
+        b.link = Box::new(Scripted {
+            items: vec![ack, hello(1), sample_with(3, status::FAILSAFE_READY, 1, 0)].into(),
+            up: true,
+            sent: sent.clone(),
+        });
+        assert_eq!(samples(&mut b), vec![3]);
+        assert_eq!(failsafes_sent(&sent), 2);
+        assert!(b.link_health().failsafe_ready);
+        b.send(&Command::stop(3)).expect("send");
+        assert_eq!(
+            sent.lock().expect("lock").last(),
+            Some(&Message::Command(CommandMsg { seq: 3, dac: 0, armed: false, brake: true }))
+        );
+        let ev = events(&mut b);
+        assert!(
+            ev.iter().any(|(k, m)| *k == EventKind::Failsafe && m.starts_with("failsafe braking confirmed")),
+            "{ev:?}"
+        );
+        // Bit 4 falls (the bridge restarted): offered again at once.
+        b.link = Box::new(Scripted { items: vec![sample_with(4, 0, 1, 0)].into(), up: true, sent: sent.clone() });
+        assert_eq!(samples(&mut b), vec![4]);
+        assert_eq!(failsafes_sent(&sent), 3);
+        assert!(!b.link_health().failsafe_ready);
+    }
+
+    #[test]
+    fn a_bridge_that_never_echoes_is_reported_once_as_without_failsafe() {
+        let mut script = Vec::new();
+        for seq in 0..6 {
+            script.push(hello(1));
+            script.push(sample(seq));
+        }
+        let (mut b, sent) = with_failsafe(script);
+        assert_eq!(samples(&mut b).len(), 6);
+        assert_eq!(failsafes_sent(&sent), 6, "it goes on asking");
+        let missing: Vec<_> = events(&mut b).into_iter().filter(|(k, _)| *k == EventKind::Failsafe).collect();
+        assert_eq!(missing.len(), 1, "{missing:?}");
+        assert!(missing[0].1.contains("a 1.0 bridge?"), "{missing:?}");
+    }
+
+    #[test]
+    fn status_bits_rising_give_alarms_and_braking_gives_its_stop_distance() {
+        let (w, l, a, br) = (status::WATCHDOG, status::LIMIT_SWITCH, status::AMP_FAULT, status::BRAKING);
+        let watchdog_error = Ok(Some(Ok(Message::Error(ErrorMsg { code: error_code::WATCHDOG, detail: 5123 }))));
+        let script = vec![
+            hello(1),
+            sample_with(1, 0, 1, 100),
+            watchdog_error,
+            sample_with(2, w | br, 1, 120),
+            sample_with(3, w | br, 1, 150),
+            sample_with(4, w, 1, 160),
+            sample_with(5, w | l | a, 1, 160),
+            sample_with(6, w | l | a, 1, 160),
+        ];
+        let mut b = backend(script);
+        assert_eq!(samples(&mut b).len(), 6);
+        let ev: Vec<_> = events(&mut b).into_iter().filter(|(k, _)| *k != EventKind::BridgeHello).collect();
+        let text: Vec<&str> = ev.iter().map(|(_, m)| m.as_str()).collect();
+        assert_eq!(
+            text,
+            vec![
+                "bridge watchdog tripped (5123 µs without a command)",
+                "bridge alarm: its watchdog tripped (5123 µs without a command)",
+                "bridge braking from x1 = 1.20 mm",
+                "bridge stopped the cart at x1 = 1.60 mm: stop distance 0.40 mm",
+                "bridge alarm: amplifier fault (status bit 0)",
+                "bridge alarm: limit switch (status bit 1)",
+            ],
+            "each rise once, not at every Sample"
+        );
+        assert_eq!(ev.iter().filter(|(k, _)| *k == EventKind::BridgeAlarm).count(), 3);
+    }
+
+    #[test]
+    fn samples_of_another_channel_count_are_dropped_and_counted_and_a_short_bridge_watchdog_is_warned_of() {
+        let mut b = backend(vec![hello(1), sample_with(1, 0, 2, 5), sample(2)]);
+        assert_eq!(samples(&mut b), vec![2]);
+        assert_eq!(b.link_health().wrong_channels, 1);
+        let ev = events(&mut b);
+        // 3000 µs at 1 kHz against N = 3: (3 + 2) periods = 5000 µs needed.
+        assert!(ev[0].1.contains("shorter than the 5000 µs that 3 missing samples need"), "{ev:?}");
+    }
+
+    #[test]
+    fn a_later_hello_that_does_not_match_revokes_the_link() {
+        let mut b = backend(vec![hello(1), sample(1), hello(2), sample(2), sample(3), hello(1), sample(4)]);
+        assert_eq!(samples(&mut b), vec![1, 4]);
+        assert_eq!(b.link_health().samples_before_hello, 2);
     }
 }

@@ -1,7 +1,11 @@
 //! A bridge in software (`cartlab emulate`): the simulated plant of a `backend = "sim"` rig
 //! behind the wire protocol, sampling at its own rate on its own clock, with the bridge-side
-//! watchdog of rigs/README.md ("Arming and the watchdog") and fault injection, so that the
-//! console's serial and UDP backends can be exercised here without hardware.
+//! watchdog of rigs/README.md ("Arming and the watchdogs"), the failsafe braking of protocol
+//! 1.1 ("Failsafe braking", [`Braking`]) and fault injection, so that the console's serial and
+//! UDP backends can be exercised here without hardware.
+//!
+//! CPU: between two sampling instants it sleeps in `ppoll` on its link until the next instant
+//! or the next frame due out; nothing spins (about 3 % of a core at 1 kHz on this VM).
 //!
 //! Timing. Sample `k` is latched every `T` on the host clock and carries `t_us = k·T` (the
 //! plant's time). A Command applied at host time `t` changes the plant's force from that
@@ -27,9 +31,10 @@ use serde::Serialize;
 use serialport::{SerialPort, TTYPort};
 use thiserror::Error;
 
+use super::failsafe::Braking;
 use super::protocol::{
-    CommandMsg, ErrorMsg, HelloMsg, MAX_FRAME_LEN, Message, PongMsg, SampleMsg, command_is_current, encode_frame,
-    error_code, status,
+    CommandMsg, ErrorMsg, FailsafeMsg, HelloMsg, MAX_FRAME_LEN, Message, PongMsg, SampleMsg, command_is_current,
+    encode_frame, error_code, status,
 };
 use super::transport::{DatagramTransport, StreamTransport, Transport, TransportError};
 use crate::plant::PlantError;
@@ -132,7 +137,24 @@ pub struct EmulatorReport {
     pub tx_dropped: u64,
     /// Plant time of the last watchdog trip \[s\].
     pub last_trip_s: Option<f64>,
+    /// Protocol 1.1: the console's Failsafe is held.
+    pub failsafe_configured: bool,
+    /// Braking episodes (a trip or a brake Command with a Failsafe held).
+    pub failsafe_trips: u64,
+    /// True x1 at the last trip or brake Command that began braking or coasting \[m\].
+    pub x1_at_trip_m: Option<f64>,
+    /// True ẋ1 then \[m/s\].
+    pub v1_at_trip_m_s: Option<f64>,
+    /// The highest true x1 from then to the end \[m\].
+    pub max_x1_after_trip_m: Option<f64>,
+    /// |x1 when the cart first stopped (|ẋ1| below the stop speed) − x1 at the trip| \[m\];
+    /// `None` if it was still moving at the end.
+    pub stop_distance_m: Option<f64>,
 }
+
+/// Speed below which a cart counts as stopped for [`EmulatorReport::stop_distance_m`] when no
+/// Failsafe says otherwise \[m/s\].
+const STOPPED_M_S: f64 = 0.005;
 
 /// Where the emulator's link comes from; asked again after a cut when it reconnects.
 pub trait EmulatorPort: Send {
@@ -279,6 +301,8 @@ pub struct Emulator {
     dac_max: i32,
     channels: u8,
     dac_bits: u8,
+    /// Counts per metre of channel 0 (sign dropped: for speeds).
+    counts_per_m: f64,
     opts: EmulatorOptions,
     rng: Rng,
     report: EmulatorReport,
@@ -317,6 +341,7 @@ impl Emulator {
             dac_max: rig.conv.dac_max(),
             channels: rig.conv.channels as u8,
             dac_bits: rig.conv.dac_bits as u8,
+            counts_per_m: rig.conv.counts_per_m[0],
             rng: Rng::seed_from_u64(opts.seed),
             opts,
             report: EmulatorReport::default(),
@@ -347,6 +372,12 @@ impl Emulator {
         let mut out: VecDeque<Outgoing> = VecDeque::with_capacity(256);
         let t0 = Instant::now();
         let mut state = BridgeState {
+            t0,
+            failsafe: None,
+            braking: None,
+            counts: 0,
+            prev_counts: 0,
+            after_trip: None,
             code: 0,
             armed: false,
             tripped: false,
@@ -401,8 +432,19 @@ impl Emulator {
             let latched = Instant::now();
             let mut sample = self.sim.sample(&self.sign);
             sample.t_us = (plant_t * 1e6).round() as u64;
-            sample.status =
-                (if state.tripped { status::WATCHDOG } else { 0 }) | (if state.armed { status::ARMED } else { 0 });
+            state.prev_counts = std::mem::replace(&mut state.counts, sample.counts[0]);
+            // rigs/README.md, "Failsafe braking": the law runs at every sampling instant.
+            if let Some(b) = &mut state.braking {
+                let now_us = latched.saturating_duration_since(t0).as_micros() as u64;
+                if !b.step(now_us, state.counts, state.prev_counts) {
+                    state.braking = None;
+                }
+            }
+            let armed = state.armed && !state.tripped && state.braking.is_none();
+            sample.status = (if state.tripped { status::WATCHDOG } else { 0 })
+                | (if armed { status::ARMED } else { 0 })
+                | (if state.failsafe.is_some() { status::FAILSAFE_READY } else { 0 })
+                | (if state.braking.is_some() { status::BRAKING } else { 0 });
             self.report.samples_latched += 1;
             state.latest_seq = sample.seq;
             if link.is_some() {
@@ -454,10 +496,11 @@ impl Emulator {
                         let new = self.output(&state);
                         if new != old {
                             let at = (arrived.saturating_duration_since(latched).as_secs_f64()).clamp(seg_s, period_s);
-                            self.sim.hold(old, at - seg_s);
+                            self.hold(&state, old, at - seg_s);
                             seg_s = at;
                         }
                     }
+                    Some(Ok(Message::Failsafe(f))) => self.on_failsafe(&mut state, f, arrived, &mut out),
                     Some(Ok(Message::Ping(p))) => {
                         let pong = PongMsg {
                             nonce: p.nonce,
@@ -481,11 +524,11 @@ impl Emulator {
                 let new = self.output(&state);
                 if new != old {
                     let at = (arrived.saturating_duration_since(latched).as_secs_f64()).clamp(seg_s, period_s);
-                    self.sim.hold(old, at - seg_s);
+                    self.hold(&state, old, at - seg_s);
                     seg_s = at;
                 }
             }
-            self.sim.hold(self.output(&state), period_s - seg_s);
+            self.hold(&state, self.output(&state), period_s - seg_s);
             k += 1;
             t_k = t_next;
         }
@@ -506,14 +549,18 @@ impl Emulator {
 
     /// The DAC code on the output now: the last applied Command's while armed, else 0 V.
     fn output(&self, s: &BridgeState) -> i32 {
-        if s.armed && !s.tripped { s.code } else { 0 }
+        match &s.braking {
+            Some(b) => b.code(),
+            None if s.armed && !s.tripped => s.code,
+            None => 0,
+        }
     }
 
-    /// rigs/README.md, "Sequence numbers": apply only a current Command, never an older one
-    /// than the last applied.
+    /// rigs/README.md, "Sequence numbers": apply an armed Command only if current and no older
+    /// than the last applied; an unarmed one whatever its seq (stopping is always current).
     fn on_command(&mut self, s: &mut BridgeState, c: CommandMsg, arrived: Instant) {
         let newer = s.last_applied_seq.is_none_or(|last| c.seq.wrapping_sub(last) < 1 << 31);
-        if !(command_is_current(s.latest_seq, c.seq) && newer) {
+        if c.armed && !(command_is_current(s.latest_seq, c.seq) && newer) {
             self.report.commands_stale += 1;
             return;
         }
@@ -530,13 +577,67 @@ impl Emulator {
         }
         self.report.commands_applied += 1;
         s.last_applied = arrived;
-        s.last_applied_seq = Some(c.seq);
+        if newer {
+            s.last_applied_seq = Some(c.seq);
+        }
         s.code = c.dac.clamp(self.dac_min, self.dac_max);
-        // An unarmed Command keeps the timer alive but does not clear a trip.
+        // An unarmed Command keeps the timer alive but does not clear a trip; an armed one
+        // clears it and ends braking (the operator re-armed).
         if c.armed {
             s.tripped = false;
+            s.braking = None;
+        } else if c.brake {
+            self.begin_braking(s, arrived);
         }
         s.armed = c.armed;
+    }
+
+    /// A trip or a brake Command: braking if a Failsafe is held (and not braking already),
+    /// else the cart coasts; either way the stop distance is measured from here.
+    fn begin_braking(&mut self, s: &mut BridgeState, now: Instant) {
+        if s.braking.is_some() {
+            return;
+        }
+        let x1 = self.sim.plant().positions_m()[0];
+        self.report.x1_at_trip_m = Some(x1);
+        self.report.v1_at_trip_m_s = Some(self.sim.plant().velocities_m_s()[0]);
+        self.report.max_x1_after_trip_m = Some(x1);
+        self.report.stop_distance_m = None;
+        s.after_trip = Some(x1);
+        if let Some(cfg) = s.failsafe {
+            let now_us = now.saturating_duration_since(s.t0).as_micros() as u64;
+            s.braking = Braking::start(cfg, self.opts.sample_rate_hz, now_us, s.counts, s.prev_counts);
+            if s.braking.is_some() {
+                self.report.failsafe_trips += 1;
+            }
+        }
+    }
+
+    /// Protocol 1.1: a Failsafe is held and echoed if the DAC can give its limit, else
+    /// refused with Error 0x0006 naming the field's offset (6, `brake_limit_dac`).
+    fn on_failsafe(&mut self, s: &mut BridgeState, f: FailsafeMsg, now: Instant, out: &mut VecDeque<Outgoing>) {
+        if i64::from(f.brake_limit_dac) > i64::from(self.dac_max) {
+            let e = Message::Error(ErrorMsg { code: error_code::FAILSAFE_REFUSED, detail: 6 });
+            self.queue(out, &e, now, None);
+            return;
+        }
+        s.failsafe = Some(f);
+        self.report.failsafe_configured = true;
+        self.queue(out, &Message::FailsafeAck(f), now, None);
+    }
+
+    /// Holds `dac` for `dt_s` and follows the cart after a trip: its highest x1 and where it
+    /// first stops.
+    fn hold(&mut self, s: &BridgeState, dac: i32, dt_s: f64) {
+        self.sim.hold(dac, dt_s);
+        let Some(x_trip) = s.after_trip else { return };
+        let peak = self.sim.plant().hold_watch().peak_x0_m;
+        let m = self.report.max_x1_after_trip_m.get_or_insert(peak);
+        *m = m.max(peak);
+        let stop_m_s = s.failsafe.map_or(STOPPED_M_S, |f| f64::from(f.v_stop_counts_per_s) / self.counts_per_m);
+        if self.report.stop_distance_m.is_none() && self.sim.plant().velocities_m_s()[0].abs() <= stop_m_s {
+            self.report.stop_distance_m = Some((self.sim.plant().positions_m()[0] - x_trip).abs());
+        }
     }
 
     fn check_watchdog(
@@ -555,6 +656,7 @@ impl Emulator {
         s.armed = false;
         self.report.watchdog_trips += 1;
         self.report.last_trip_s = Some(plant_t);
+        self.begin_braking(s, now);
         if linked {
             let since = now.saturating_duration_since(s.last_applied).as_micros().min(u128::from(u32::MAX)) as u32;
             let e = Message::Error(ErrorMsg { code: error_code::WATCHDOG, detail: since });
@@ -649,6 +751,16 @@ impl Emulator {
 }
 
 struct BridgeState {
+    /// The bridge clock's origin.
+    t0: Instant,
+    /// Protocol 1.1: the console's Failsafe, once received.
+    failsafe: Option<FailsafeMsg>,
+    braking: Option<Braking>,
+    /// The last two latched counts of channel 0.
+    counts: i32,
+    prev_counts: i32,
+    /// True x1 at the trip the stop distance is measured from.
+    after_trip: Option<f64>,
     code: i32,
     armed: bool,
     tripped: bool,

@@ -15,8 +15,10 @@
 //!   its number ([`protocol::SeqTracker`], [`protocol::command_is_current`]).
 //!
 //! On top of the protocol: [`transport`] carries frames over a serial line or UDP,
-//! [`console`] is the console's side as an engine backend, and [`emulator`] plays a bridge in
-//! front of the simulated plant, with fault injection.
+//! [`console`] is the console's side as an engine backend, [`failsafe`] the braking a 1.1
+//! bridge applies after a trip (and the Failsafe that asks for it), and [`emulator`] plays a
+//! bridge in front of the simulated plant, with fault injection. `rigs/bridge/` holds a
+//! reference bridge in portable C, written from the document.
 //!
 //! Nothing in [`protocol`] does I/O or allocates: the encoders write into caller buffers, the
 //! stream decoder keeps one fixed buffer of [`protocol::MAX_FRAME_LEN`] bytes, and every
@@ -24,6 +26,7 @@
 
 pub mod console;
 pub mod emulator;
+pub mod failsafe;
 pub mod protocol;
 pub mod transport;
 

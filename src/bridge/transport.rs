@@ -343,7 +343,10 @@ fn wait_readable(fd: RawFd, timeout: Duration) -> io::Result<bool> {
         n if n > 0 => Ok(true),
         _ => {
             let e = io::Error::last_os_error();
-            if e.kind() == io::ErrorKind::Interrupted { Ok(true) } else { Err(e) }
+            // A signal (a shutdown among them): nothing to read, so that the caller looks at
+            // its stop flag. Reporting "readable" here sent a blocking read into a line with
+            // nothing on it, where SIGTERM then never ended the emulator.
+            if e.kind() == io::ErrorKind::Interrupted { Ok(false) } else { Err(e) }
         }
     }
 }

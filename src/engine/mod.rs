@@ -106,6 +106,8 @@ pub struct Engine {
     tick: u64,
     t_s: f64,
     last_seq: u32,
+    /// The last command sent was armed: the next unarmed one carries the brake flag.
+    driving: bool,
     was_infeasible: bool,
     realtime: bool,
 }
@@ -142,6 +144,7 @@ impl Engine {
             tick: 0,
             t_s: 0.0,
             last_seq: 0,
+            driving: false,
             was_infeasible: false,
             realtime: false,
         };
@@ -185,7 +188,8 @@ impl Engine {
         let outcome = catch_unwind(AssertUnwindSafe(|| self.run_loop()));
         // Whatever happened, the motor is left undriven: the backend's stop contract.
         let last_seq = self.last_seq;
-        let sent = catch_unwind(AssertUnwindSafe(|| self.backend.stop(last_seq)));
+        let brake = self.driving;
+        let sent = catch_unwind(AssertUnwindSafe(|| self.backend.stop(last_seq, brake)));
         let message = match &outcome {
             Ok(()) => "session ended: zero command sent".to_string(),
             Err(p) => format!("control loop panicked ({}): zero command sent", panic_text(p)),
@@ -240,6 +244,14 @@ impl Engine {
     /// the event log.
     fn drain_backend_events(&mut self) {
         while let Some((kind, message)) = self.backend.diagnostics().and_then(|d| d.take_event()) {
+            // A bridge alarm means the drive is cut or faulty on the rig's side: the console
+            // stops driving too, so that the armed Command that clears it is a new arm
+            // (rigs/README.md, "Arming and the watchdogs").
+            let message = if kind == EventKind::BridgeAlarm && self.safety.drop_arm() {
+                format!("{message}: disarmed, re-arm to drive")
+            } else {
+                message
+            };
             self.event(kind, message);
         }
     }
@@ -258,10 +270,13 @@ impl Engine {
         self.taps.iter().map(|t| t.dropped()).sum()
     }
 
-    /// The zero command answering the last sample (watchdog, shutdown).
+    /// The zero command answering the last sample (watchdog, shutdown), with the brake flag
+    /// if it ends armed driving (rigs/README.md, "Sequence numbers").
     fn send_zero(&mut self) {
+        let cmd = if self.driving { Command::stop(self.last_seq) } else { Command::zero(self.last_seq) };
+        self.driving = false;
         // A failed send is the link's to report (as a LinkDown event); the loop goes on.
-        let _ = self.backend.send(&Command::zero(self.last_seq));
+        let _ = self.backend.send(&cmd);
     }
 
     fn run_loop(&mut self) {
@@ -274,6 +289,12 @@ impl Engine {
         let mut next_stats_s = 1.0;
         let mut last_sample: Option<Sample> = None;
         let mut missing = 0u32;
+        // rigs/README.md, "Arming and the watchdogs": N missing samples are ridden through; a
+        // rig-paced loop trips once none has come for N + 1.5 periods (the N + 1-th sample
+        // late by more than half a period), a host-paced one at the N + 1-th empty period.
+        let tolerated = self.rig.watchdog_periods;
+        let silence_limit = pacer.period().mul_f64(f64::from(tolerated) + 1.5);
+        let mut last_arrival = self.clock.now();
         loop {
             if self.stop.load(Ordering::Relaxed) {
                 break;
@@ -289,7 +310,7 @@ impl Engine {
 
             let slot = pacer.wait(self.tick, self.clock.as_ref(), stall_after);
             if let Some(late) = slot.stalled {
-                let was_armed = self.safety.stall();
+                let was_armed = self.safety.drop_arm();
                 self.estimator.reset();
                 self.event(
                     EventKind::Stall,
@@ -300,7 +321,13 @@ impl Engine {
                     ),
                 );
             }
-            let sample = self.backend.recv(slot.recv_deadline);
+            let watchdog_at = last_arrival + silence_limit;
+            let recv_deadline = if rig_paced && self.safety.state() != SafetyState::Watchdog {
+                slot.recv_deadline.min(watchdog_at.max(self.clock.now()))
+            } else {
+                slot.recv_deadline
+            };
+            let sample = self.backend.recv(recv_deadline);
             let received = self.clock.now();
             self.drain_backend_events();
             // Rig-paced, session time is host time since the start: it keeps advancing through a
@@ -315,17 +342,26 @@ impl Engine {
                     // No sample this period (rig-paced), or a link that is down (the backend
                     // reports that as an event). The clock moves on to the deadline so a test
                     // clock advances like the real one.
-                    self.clock.sleep_until(slot.recv_deadline);
+                    self.clock.sleep_until(recv_deadline);
+                    let now = self.clock.now();
                     if rig_paced {
                         // A link that is down fails at once; the period it misses ends now.
-                        self.t_s = pacer.since_start(self.clock.now());
+                        self.t_s = pacer.since_start(now);
                     }
                     missing += 1;
-                    if missing >= self.rig.watchdog_periods && self.safety.state() != SafetyState::Watchdog {
+                    let trips = if rig_paced { now >= watchdog_at } else { missing > tolerated };
+                    if trips && self.safety.state() != SafetyState::Watchdog {
                         self.safety.trip_watchdog();
                         self.estimator.reset();
                         self.send_zero();
-                        self.event(EventKind::WatchdogTrip, format!("no sample for {missing} periods: zero command"));
+                        let silent_ms = now.saturating_duration_since(last_arrival).as_secs_f64() * 1e3;
+                        self.event(
+                            EventKind::WatchdogTrip,
+                            format!(
+                                "no sample for {silent_ms:.1} ms ({tolerated} missing tolerated at {:.0} Hz): zero command",
+                                1.0 / period_s
+                            ),
+                        );
                     } else if self.safety.state() == SafetyState::Watchdog {
                         self.send_zero();
                     }
@@ -340,6 +376,7 @@ impl Engine {
                 self.event(EventKind::WatchdogClear, "samples are back: disarmed, re-arm to drive".into());
             }
             missing = 0;
+            last_arrival = received;
             pacer.sample_arrived(received);
             let dt = match (&last_sample, rig_paced) {
                 (Some(prev), true) => (sample.t_us.saturating_sub(prev.t_us)) as f64 * 1e-6,
@@ -373,7 +410,10 @@ impl Engine {
         let dac =
             if verdict.drive { self.rig.conv.force_to_dac_toward(report.u[0], report.round_toward[0]) } else { 0 };
         self.live.commanded(self.rig.conv.dac_to_force(dac));
-        let cmd = Command { seq: sample.seq, dac, armed: verdict.drive };
+        // The first unarmed command after armed ones asks the rig to brake, whatever ended the
+        // driving (a disarm, an e-stop, the travel limit, a bridge alarm).
+        let cmd = Command { seq: sample.seq, dac, armed: verdict.drive, brake: self.driving && !verdict.drive };
+        self.driving = verdict.drive;
         // A simulator measures the true x1 over the hold this command starts against the
         // x_max in force.
         let x_max = self.live.x_max();

@@ -60,9 +60,11 @@ impl Safety {
         }
     }
 
-    /// The loop was held up (a stopped process, a host stall): an armed rig is disarmed, since the
-    /// operator did not see what the cart did meanwhile. Returns whether it was armed.
-    pub fn stall(&mut self) -> bool {
+    /// Disarms an armed rig: the loop was held up (a stopped process, a host stall), so the
+    /// operator did not see what the cart did meanwhile, or the bridge raised an alarm (an
+    /// amplifier fault, a limit switch, its own watchdog). Re-arming is the operator's.
+    /// Returns whether it was armed.
+    pub fn drop_arm(&mut self) -> bool {
         let armed = self.state == SafetyState::Armed;
         if armed {
             self.state = SafetyState::Disarmed;

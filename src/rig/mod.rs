@@ -37,7 +37,50 @@ struct RigToml {
     sim: Option<SimToml>,
     serial: Option<SerialToml>,
     udp: Option<UdpToml>,
+    failsafe: Option<FailsafeToml>,
 }
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FailsafeToml {
+    #[serde(default = "default_true")]
+    enabled: bool,
+    brake_gain_n_s_per_m: Option<f64>,
+    brake_force_n: Option<f64>,
+    #[serde(default = "default_v_stop")]
+    v_stop_m_per_s: f64,
+    #[serde(default = "default_brake_max")]
+    brake_max_s: f64,
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_v_stop() -> f64 {
+    0.005
+}
+fn default_brake_max() -> f64 {
+    0.5
+}
+
+/// The braking a protocol 1.1 bridge applies after a trip (`[failsafe]` of a bridge rig; see
+/// rigs/README.md, "Failsafe braking"), in SI. The bridge's own units are worked out when a
+/// session starts, from the conversions, the bridge's rate and the profile's nominal mass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FailsafeSpec {
+    /// b \[N·s/m\]; `None`: 0.5·m̃/T, from the profile and the rate.
+    pub brake_gain_n_s_per_m: Option<f64>,
+    /// The largest braking force \[N\], ≤ the DAC's force limit.
+    pub brake_force_n: f64,
+    /// Braking ends below this speed \[m/s\].
+    pub v_stop_m_per_s: f64,
+    /// Braking ends this long after it began \[s\].
+    pub brake_max_s: f64,
+}
+
+/// Most periods `safety.watchdog_periods` may be: beyond it a cart whose console died runs on
+/// its last command for too long (1 s at 1 kHz).
+pub const MAX_WATCHDOG_PERIODS: u32 = 1000;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -167,8 +210,11 @@ pub struct Rig {
     pub velocity_cutoff_hz: f64,
     /// Software travel limit \[m\]: beyond it the safety layer zeroes and disarms.
     pub x_hard_m: f64,
-    /// Missing samples tolerated before the watchdog trips.
+    /// N: consecutive missing samples the console rides through; it trips when none has come
+    /// for N + 1.5 periods (rigs/README.md, "Arming and the watchdogs").
     pub watchdog_periods: u32,
+    /// Bridge rigs: the failsafe braking asked of the bridge (`None`: disabled, or a sim rig).
+    pub failsafe: Option<FailsafeSpec>,
     pub sim: Option<SimSpec>,
     /// The bridge link (serial and UDP rigs).
     pub link: Option<LinkSpec>,
@@ -255,9 +301,50 @@ impl Rig {
         };
         let velocity_cutoff_hz = positive("estimator.velocity_cutoff_hz", raw.estimator.velocity_cutoff_hz)?;
         let x_hard_m = positive("safety.x_hard_m", raw.safety.x_hard_m)?;
-        if raw.safety.watchdog_periods == 0 {
-            return Err(err("safety.watchdog_periods", "must be at least 1".into()));
+        if !(1..=MAX_WATCHDOG_PERIODS).contains(&raw.safety.watchdog_periods) {
+            return Err(err(
+                "safety.watchdog_periods",
+                format!("must be 1 to {MAX_WATCHDOG_PERIODS} periods, got {}", raw.safety.watchdog_periods),
+            ));
         }
+        let failsafe = match (backend, raw.failsafe) {
+            (BackendKind::Sim, Some(_)) => {
+                return Err(err(
+                    "failsafe",
+                    "only a bridge rig (serial or udp) has a [failsafe] table: the simulator is not a bridge".into(),
+                ));
+            }
+            (BackendKind::Sim, None) => None,
+            (_, Some(f)) if !f.enabled => None,
+            (_, f) => {
+                let f = f.unwrap_or(FailsafeToml {
+                    enabled: true,
+                    brake_gain_n_s_per_m: None,
+                    brake_force_n: None,
+                    v_stop_m_per_s: default_v_stop(),
+                    brake_max_s: default_brake_max(),
+                });
+                let brake_gain_n_s_per_m =
+                    f.brake_gain_n_s_per_m.map(|b| positive("failsafe.brake_gain_n_s_per_m", b)).transpose()?;
+                let brake_force_n = positive("failsafe.brake_force_n", f.brake_force_n.unwrap_or(conv.force_limit_n))?;
+                if brake_force_n > conv.force_limit_n {
+                    return Err(err(
+                        "failsafe.brake_force_n",
+                        format!("must not exceed dac.force_limit_n = {} N, got {brake_force_n}", conv.force_limit_n),
+                    ));
+                }
+                let brake_max_s = f.brake_max_s;
+                if !(brake_max_s.is_finite() && (0.001..=60.0).contains(&brake_max_s)) {
+                    return Err(err("failsafe.brake_max_s", format!("must be 0.001 to 60 s, got {brake_max_s}")));
+                }
+                Some(FailsafeSpec {
+                    brake_gain_n_s_per_m,
+                    brake_force_n,
+                    v_stop_m_per_s: positive("failsafe.v_stop_m_per_s", f.v_stop_m_per_s)?,
+                    brake_max_s,
+                })
+            }
+        };
         let sim = match (backend, raw.sim) {
             (BackendKind::Sim, Some(s)) => {
                 let carts = s.plant.carts.len();
@@ -364,6 +451,7 @@ impl Rig {
             velocity_cutoff_hz,
             x_hard_m,
             watchdog_periods: raw.safety.watchdog_periods,
+            failsafe,
             sim,
             link,
         })

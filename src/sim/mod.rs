@@ -170,7 +170,7 @@ impl Backend for SimBackend {
     fn describe(&self) -> String {
         self.label.clone()
     }
-    fn stop(&mut self, _last_seq: u32) -> Result<(), LinkError> {
+    fn stop(&mut self, _last_seq: u32, _brake: bool) -> Result<(), LinkError> {
         // Not the default (a zero command through `send`): with a compute delay the command
         // before it would still act for a period.
         self.rig.stop(self.period_s);

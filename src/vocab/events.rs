@@ -40,6 +40,13 @@ pub enum EventKind {
     BridgeHello,
     /// An Error message from the bridge (logged, never acted on).
     BridgeError,
+    /// A bridge status bit that stops the drive rose (amplifier fault, limit switch, the
+    /// bridge's watchdog): an armed console disarms.
+    BridgeAlarm,
+    /// The bridge's failsafe braking began or ended (protocol 1.1), with the stop distance.
+    BridgeBraking,
+    /// Whether the bridge confirmed the console's Failsafe (protocol 1.1), and what was sent.
+    Failsafe,
     /// The host-paced loop woke far past its deadline (a stopped process, a host stall):
     /// disarmed, the schedule moved on without catch-up ticks.
     Stall,

@@ -25,11 +25,19 @@ pub struct Command {
     /// DAC code for the motor amplifier.
     pub dac: i32,
     pub armed: bool,
+    /// Unarmed only: the rig should stop the cart (a protocol 1.1 bridge brakes; see
+    /// rigs/README.md, "Failsafe braking"), not only cut the drive.
+    pub brake: bool,
 }
 
 impl Command {
     /// The unarmed DAC-0 command answering `seq`: what every way out of a session sends.
     pub fn zero(seq: u32) -> Self {
-        Self { seq, dac: 0, armed: false }
+        Self { seq, dac: 0, armed: false, brake: false }
+    }
+
+    /// The zero command that also asks the rig to brake: what ends armed driving.
+    pub fn stop(seq: u32) -> Self {
+        Self { brake: true, ..Self::zero(seq) }
     }
 }

@@ -25,8 +25,23 @@ pub struct LinkHealth {
     pub samples: u64,
     /// Samples never received (gaps in seq).
     pub missed_samples: u64,
-    /// Duplicate or stale samples dropped.
+    /// Samples dropped as older than the last one used.
     pub stale_samples: u64,
+    /// Samples dropped as a repeat of the last one used.
+    #[serde(default)]
+    pub duplicate_samples: u64,
+    /// Samples dropped whose channel count differs from the Hello's.
+    #[serde(default)]
+    pub wrong_channels: u64,
+    /// Bytes of every dropped run or datagram (the decoder's `bytes_discarded`).
+    #[serde(default)]
+    pub bytes_discarded: u64,
+    /// Protocol 1.1: the bridge confirmed the console's Failsafe and reports it held.
+    #[serde(default)]
+    pub failsafe_ready: bool,
+    /// Protocol 1.1: the bridge reports its failsafe braking running.
+    #[serde(default)]
+    pub braking: bool,
     /// Samples that arrived more than 1.5 sampling periods after the one before.
     pub late_samples: u64,
     /// Samples dropped because no matching Hello had been received yet.

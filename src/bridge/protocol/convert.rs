@@ -25,13 +25,13 @@ impl From<SampleMsg> for backend::Sample {
 
 impl From<backend::Command> for CommandMsg {
     fn from(c: backend::Command) -> Self {
-        Self { seq: c.seq, dac: c.dac, armed: c.armed }
+        Self { seq: c.seq, dac: c.dac, armed: c.armed, brake: c.brake && !c.armed }
     }
 }
 
 impl From<CommandMsg> for backend::Command {
     fn from(c: CommandMsg) -> Self {
-        Self { seq: c.seq, dac: c.dac, armed: c.armed }
+        Self { seq: c.seq, dac: c.dac, armed: c.armed, brake: c.brake }
     }
 }
 

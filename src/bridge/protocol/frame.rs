@@ -82,7 +82,7 @@ mod tests {
     #[test]
     fn frame_lengths_are_payload_plus_six() {
         assert_eq!(MAX_FRAME_LEN, MAX_PAYLOAD_LEN + 6);
-        let c = Message::Command(CommandMsg { seq: 0, dac: 0, armed: false });
+        let c = Message::Command(CommandMsg { seq: 0, dac: 0, armed: false, brake: false });
         assert_eq!(c.frame_len(), COMMAND_LEN + 6);
     }
 }

@@ -8,8 +8,8 @@
 use super::cobs;
 use super::error::CodecError;
 use super::wire::{
-    COMMAND_LEN, CRC_LEN, ERROR_LEN, HELLO_LEN, PING_LEN, PONG_LEN, PROTOCOL_VERSION, flags, msg_type, sample_len,
-    status, type_name,
+    COMMAND_LEN, CRC_LEN, ERROR_LEN, FAILSAFE_LEN, HELLO_LEN, PING_LEN, PONG_LEN, PROTOCOL_VERSION, flags, msg_type,
+    sample_len, status, type_name,
 };
 use crate::rig::convert::MAX_CHANNELS;
 
@@ -54,6 +54,22 @@ pub struct CommandMsg {
     pub dac: i32,
     /// Drive the DAC with `dac`; unarmed means 0 V whatever the code.
     pub armed: bool,
+    /// 1.1, unarmed only: start the failsafe braking now.
+    pub brake: bool,
+}
+
+/// Failsafe (console → bridge, 1.1) and FailsafeAck (bridge → console, its echo): the braking
+/// law after a trip, in the bridge's own units (rigs/README.md, "Failsafe braking").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FailsafeMsg {
+    /// DAC codes per (count/s) of channel 0, Q16.16, signed: `dac = −(gain · v) / 65536`; ≠ 0.
+    pub brake_gain_q16: i32,
+    /// The largest |DAC code| while braking, ≥ 1.
+    pub brake_limit_dac: u32,
+    /// Braking ends once |v| ≤ this \[counts/s\].
+    pub v_stop_counts_per_s: u32,
+    /// Braking ends this long after it began \[µs\], ≥ 1.
+    pub brake_max_us: u32,
 }
 
 /// Ping (console → bridge): asks for a Pong, to measure the link's round trip.
@@ -92,6 +108,8 @@ pub enum Message {
     Ping(PingMsg),
     Pong(PongMsg),
     Error(ErrorMsg),
+    Failsafe(FailsafeMsg),
+    FailsafeAck(FailsafeMsg),
 }
 
 // ---- payload layout --------------------------------------------------------------------------
@@ -172,6 +190,8 @@ impl Message {
             Self::Ping(_) => msg_type::PING,
             Self::Pong(_) => msg_type::PONG,
             Self::Error(_) => msg_type::ERROR,
+            Self::Failsafe(_) => msg_type::FAILSAFE,
+            Self::FailsafeAck(_) => msg_type::FAILSAFE_ACK,
         }
     }
 
@@ -190,6 +210,7 @@ impl Message {
             Self::Ping(_) => PING_LEN,
             Self::Pong(_) => PONG_LEN,
             Self::Error(_) => ERROR_LEN,
+            Self::Failsafe(_) | Self::FailsafeAck(_) => FAILSAFE_LEN,
         }
     }
 
@@ -227,11 +248,33 @@ impl Message {
                         msg_type: ty,
                         field: "status",
                         value: s.status.into(),
-                        valid: "bits 4 to 7 clear",
+                        valid: "bits 6 and 7 clear",
                     });
                 }
             }
-            Self::Command(_) | Self::Ping(_) | Self::Pong(_) | Self::Error(_) => {}
+            Self::Command(c) => {
+                if c.armed && c.brake {
+                    return Err(CodecError::Field {
+                        msg_type: ty,
+                        field: "flags",
+                        value: u64::from(flags::ARMED | flags::BRAKE),
+                        valid: "brake only in an unarmed Command",
+                    });
+                }
+            }
+            Self::Failsafe(f) | Self::FailsafeAck(f) => {
+                let bad = |field, value: u64, valid| Err(CodecError::Field { msg_type: ty, field, value, valid });
+                if f.brake_gain_q16 == 0 {
+                    return bad("brake_gain_q16", 0, "≠ 0");
+                }
+                if f.brake_limit_dac == 0 {
+                    return bad("brake_limit_dac", 0, "≥ 1");
+                }
+                if f.brake_max_us == 0 {
+                    return bad("brake_max_us", 0, "≥ 1");
+                }
+            }
+            Self::Ping(_) | Self::Pong(_) | Self::Error(_) => {}
         }
         Ok(())
     }
@@ -267,7 +310,7 @@ impl Message {
             Self::Command(c) => {
                 w.u32(c.seq);
                 w.i32(c.dac);
-                w.u8(if c.armed { flags::ARMED } else { 0 });
+                w.u8(if c.armed { flags::ARMED } else { 0 } | if c.brake { flags::BRAKE } else { 0 });
             }
             Self::Ping(p) => {
                 w.u32(p.nonce);
@@ -281,6 +324,12 @@ impl Message {
             Self::Error(e) => {
                 w.u16(e.code);
                 w.u32(e.detail);
+            }
+            Self::Failsafe(f) | Self::FailsafeAck(f) => {
+                w.i32(f.brake_gain_q16);
+                w.u32(f.brake_limit_dac);
+                w.u32(f.v_stop_counts_per_s);
+                w.u32(f.brake_max_us);
             }
         }
         debug_assert_eq!(w.at, need);
@@ -313,6 +362,7 @@ impl Message {
             msg_type::PING => PING_LEN,
             msg_type::PONG => PONG_LEN,
             msg_type::ERROR => ERROR_LEN,
+            msg_type::FAILSAFE | msg_type::FAILSAFE_ACK => FAILSAFE_LEN,
             other => return Err(CodecError::UnknownType(other)),
         };
         if len != expected {
@@ -347,10 +397,19 @@ impl Message {
                         msg_type: ty,
                         field: "flags",
                         value: fl.into(),
-                        valid: "bits 1 to 7 clear",
+                        valid: "bits 2 to 7 clear",
                     });
                 }
-                Self::Command(CommandMsg { seq, dac, armed: fl & flags::ARMED != 0 })
+                Self::Command(CommandMsg { seq, dac, armed: fl & flags::ARMED != 0, brake: fl & flags::BRAKE != 0 })
+            }
+            msg_type::FAILSAFE | msg_type::FAILSAFE_ACK => {
+                let f = FailsafeMsg {
+                    brake_gain_q16: r.i32(),
+                    brake_limit_dac: r.u32(),
+                    v_stop_counts_per_s: r.u32(),
+                    brake_max_us: r.u32(),
+                };
+                if ty == msg_type::FAILSAFE { Self::Failsafe(f) } else { Self::FailsafeAck(f) }
             }
             msg_type::PING => Self::Ping(PingMsg { nonce: r.u32(), console_t_us: r.u64() }),
             msg_type::PONG => Self::Pong(PongMsg { nonce: r.u32(), console_t_us: r.u64(), bridge_t_us: r.u64() }),

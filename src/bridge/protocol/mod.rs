@@ -35,10 +35,10 @@ mod wire;
 pub use decoder::FrameDecoder;
 pub use error::{CodecError, ErrorKind};
 pub use frame::{crc32, decode_datagram, encode_frame};
-pub use message::{CommandMsg, ErrorMsg, HelloMsg, Message, PingMsg, PongMsg, SampleMsg};
+pub use message::{CommandMsg, ErrorMsg, FailsafeMsg, HelloMsg, Message, PingMsg, PongMsg, SampleMsg};
 pub use sequence::{SeqClass, SeqTracker, command_is_current};
 pub use stats::DecoderStats;
 pub use wire::{
-    COMMAND_LEN, CRC_LEN, ERROR_LEN, HELLO_LEN, MAX_FRAME_LEN, MAX_PAYLOAD_LEN, PING_LEN, PONG_LEN, PROTOCOL_VERSION,
-    error_code, flags, msg_type, sample_len, status,
+    COMMAND_LEN, CRC_LEN, ERROR_LEN, FAILSAFE_LEN, HELLO_LEN, MAX_FRAME_LEN, MAX_PAYLOAD_LEN, PING_LEN, PONG_LEN,
+    PROTOCOL_VERSION, error_code, flags, msg_type, sample_len, status,
 };

@@ -6,7 +6,9 @@
 use super::cobs;
 use crate::rig::convert::MAX_CHANNELS;
 
-/// The protocol version this console speaks: byte 1 of every payload.
+/// The protocol version this console speaks: byte 1 of every payload. Revision 1 of it
+/// ("1.1") adds the failsafe messages, two status bits and the brake flag, used only once
+/// both sides have said they speak it (rigs/README.md, "Versioning").
 pub const PROTOCOL_VERSION: u8 = 1;
 
 /// Message type bytes (byte 0 of every payload).
@@ -24,6 +26,10 @@ pub mod msg_type {
     pub const PONG: u8 = 0x05;
     /// Bridge → console, a report (informational).
     pub const ERROR: u8 = 0x06;
+    /// Console → bridge (1.1): how to brake the cart after a trip.
+    pub const FAILSAFE: u8 = 0x07;
+    /// Bridge → console (1.1): the Failsafe as the bridge now holds it.
+    pub const FAILSAFE_ACK: u8 = 0x08;
 }
 
 /// The status bits of a Sample.
@@ -36,16 +42,22 @@ pub mod status {
     pub const WATCHDOG: u8 = 1 << 2;
     /// The bridge is driving the DAC with the console's codes.
     pub const ARMED: u8 = 1 << 3;
-    /// Bits 4–7: zero in version 1; a payload with any of them set is rejected.
-    pub const RESERVED: u8 = 0xF0;
+    /// 1.1: the bridge holds a Failsafe configuration from this console.
+    pub const FAILSAFE_READY: u8 = 1 << 4;
+    /// 1.1: the bridge is running its failsafe braking.
+    pub const BRAKING: u8 = 1 << 5;
+    /// Bits 6–7: always zero; a payload with either set is rejected.
+    pub const RESERVED: u8 = 0xC0;
 }
 
 /// The flag bits of a Command.
 pub mod flags {
     /// Drive the DAC with this command's code. Without it the output is 0 V whatever the code.
     pub const ARMED: u8 = 1 << 0;
-    /// Bits 1–7: zero in version 1; a payload with any of them set is rejected.
-    pub const RESERVED: u8 = 0xFE;
+    /// 1.1, only in an unarmed Command, only to a bridge holding a Failsafe: start braking.
+    pub const BRAKE: u8 = 1 << 1;
+    /// Bits 2–7: always zero; a payload with any of them set is rejected.
+    pub const RESERVED: u8 = 0xFC;
 }
 
 /// The codes of an Error message. Codes the console does not know are still decoded.
@@ -64,6 +76,9 @@ pub mod error_code {
     pub const WATCHDOG: u16 = 0x0004;
     /// The bridge missed sampling instants. Detail: how many.
     pub const OVERRUN: u16 = 0x0005;
+    /// 1.1: a Failsafe the bridge cannot honour (no FailsafeAck follows). Detail: the offset
+    /// of the first field it refused.
+    pub const FAILSAFE_REFUSED: u16 = 0x0006;
     /// Codes from here to 0xFFFF are the bridge's own; their detail is the bridge's to define.
     pub const VENDOR_FIRST: u16 = 0x8000;
 }
@@ -78,6 +93,8 @@ pub const PING_LEN: usize = 14;
 pub const PONG_LEN: usize = 22;
 /// Payload length of an Error.
 pub const ERROR_LEN: usize = 8;
+/// Payload length of a Failsafe and of a FailsafeAck.
+pub const FAILSAFE_LEN: usize = 18;
 /// Payload length of a Sample with `channels` encoder channels: 16 + 4 · channels.
 pub const fn sample_len(channels: usize) -> usize {
     16 + 4 * channels
@@ -101,6 +118,8 @@ pub(super) fn type_name(msg_type: &u8) -> &'static str {
         msg_type::PING => "Ping",
         msg_type::PONG => "Pong",
         msg_type::ERROR => "Error",
+        msg_type::FAILSAFE => "Failsafe",
+        msg_type::FAILSAFE_ACK => "FailsafeAck",
         _ => "message of unknown type",
     }
 }
