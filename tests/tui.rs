@@ -171,7 +171,12 @@ fn render_bridge_link_up_and_down() {
     let healthy = LinkHealth { up: true, hello: true, samples: 12_000, rtt_p99_us: 251.0, ..LinkHealth::default() };
     app.stats = Some(bridge_stats(healthy));
     let up = render(&app, 120, 40);
-    assert!(up.contains("link up rtt p99 251 µs  bad 0  missed 0  late 0"), "{up}");
+    // A 1.0 bridge (no failsafe confirmed): the operator is told a trip coasts.
+    assert!(up.contains("link up no brake rtt p99 251 µs  bad 0  missed 0  late 0"), "{up}");
+    app.stats = Some(bridge_stats(LinkHealth { failsafe_ready: true, ..healthy }));
+    assert!(render(&app, 120, 40).contains("link up BRAKE rtt p99"), "failsafe confirmed");
+    app.stats = Some(bridge_stats(LinkHealth { failsafe_ready: true, braking: true, ..healthy }));
+    assert!(render(&app, 120, 40).contains("link up BRAKING  rtt p99"), "the bridge braking");
     let broken =
         LinkHealth { up: false, crc_errors: 3, framing_errors: 1, missed_samples: 12, late_samples: 4, ..healthy };
     app.stats = Some(bridge_stats(broken));

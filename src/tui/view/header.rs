@@ -81,5 +81,11 @@ fn link_spans(l: &LinkHealth) -> Vec<Span<'static>> {
         l.late_samples
     );
     let style = if trouble > 0 { theme::WARNING } else { Style::new() };
-    vec![state, Span::styled(counts, style)]
+    // Protocol 1.1 (rigs/README.md, "Failsafe braking"): whether a trip brakes or coasts.
+    let brake = match (l.braking, l.failsafe_ready) {
+        (true, _) => Span::styled(" BRAKING ", theme::ALARM),
+        (false, true) => Span::styled(" BRAKE", theme::LINK_UP),
+        (false, false) => Span::styled(" no brake", theme::WARNING),
+    };
+    vec![state, brake, Span::styled(counts, style)]
 }
