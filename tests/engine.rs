@@ -194,6 +194,8 @@ struct FlakyRig {
     recvs: u32,
     /// How long each send takes on the clock (a simulator advancing its plant in `send`).
     send_cost: Duration,
+    /// `recv` calls (counted from 1) that get no sample: a gap in the link.
+    silent: std::ops::Range<u32>,
 }
 
 impl Backend for FlakyRig {
@@ -211,7 +213,7 @@ impl SampleSource for FlakyRig {
         if Some(self.n) == self.panic_at {
             panic!("injected panic in the control thread");
         }
-        if self.n >= self.answers {
+        if self.n >= self.answers || self.silent.contains(&self.recvs) {
             return Ok(None);
         }
         self.clock.advance(Duration::from_millis(1));
@@ -252,7 +254,8 @@ fn flaky_engine_on(
     let profile = Profile::embedded_default().expect("profile");
     let clock = ManualClock::default();
     let log = Log::default();
-    let backend = FlakyRig { log: log.clone(), answers, panic_at, clock: clock.clone(), n: 0, recvs: 0, send_cost };
+    let backend =
+        FlakyRig { log: log.clone(), answers, panic_at, clock: clock.clone(), n: 0, recvs: 0, send_cost, silent: 0..0 };
     let (engine, _) =
         Engine::new(Box::new(backend), Box::new(clock), &rig, &profile, opts(1.0, script)).expect("engine");
     (engine, log)
@@ -287,6 +290,49 @@ fn a_rig_that_stops_answering_gets_a_zero_command_after_n_and_a_half_more_period
             trip.message
         );
     }
+}
+
+/// rigs/README.md, "Arming and the watchdogs": N missing samples are ridden through armed; a
+/// longer gap trips, and when samples come back the console stays disarmed until an arm — it
+/// never re-arms by itself.
+#[test]
+fn a_gap_of_n_is_ridden_through_and_a_longer_one_leaves_the_rig_disarmed_until_re_armed() {
+    let clock = ManualClock::default();
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let run = |silent: std::ops::Range<u32>, script: &str| {
+        let log = Log::default();
+        let backend = FlakyRig {
+            log: log.clone(),
+            answers: 900,
+            panic_at: None,
+            clock: clock.clone(),
+            n: 0,
+            recvs: 0,
+            send_cost: Duration::ZERO,
+            silent,
+        };
+        let (engine, _) =
+            Engine::new(Box::new(backend), Box::new(clock.clone()), &rig, &profile, opts(0.9, script)).expect("engine");
+        let summary = engine.run().expect("runs");
+        let log = log.0.lock().expect("log").clone();
+        (summary, log)
+    };
+    let arm = "[[step]]\nat = 0.01\narm = true\n";
+    // Three silent waits (N = 3) from the 200th: ridden through, still armed after.
+    let (summary, log) = run(200..203, arm);
+    assert!(summary.events.iter().all(|e| e.kind != EventKind::WatchdogTrip), "{:?}", summary.events);
+    assert!(log.iter().any(|(r, c)| *r > 203 && c.armed), "driving after the short gap");
+    // Five: a trip; samples come back; no armed command until the operator's arm at 0.6 s.
+    let rearm = format!("{arm}[[step]]\nat = 0.6\narm = true\n");
+    let (summary, log) = run(200..205, &rearm);
+    let kinds: Vec<EventKind> = summary.events.iter().map(|e| e.kind).collect();
+    assert!(kinds.contains(&EventKind::WatchdogTrip) && kinds.contains(&EventKind::WatchdogClear), "{kinds:?}");
+    let back = log.iter().position(|(r, _)| *r > 205).expect("samples came back");
+    let rearmed_at = summary.events.iter().filter(|e| e.kind == EventKind::Armed).nth(1).expect("re-armed").t_s;
+    assert!(rearmed_at > 0.59, "armed again only by the operator's arm at 0.6 s: {rearmed_at}");
+    let driving_again = log[back..].iter().position(|(_, c)| c.armed).expect("driving again") + back;
+    assert!(log[back..driving_again].len() > 100, "disarmed from the return until the arm");
 }
 
 #[test]
