@@ -155,14 +155,9 @@ fn arb_message() -> impl Strategy<Value = Message> {
         (any::<u32>(), any::<i32>(), any::<bool>(), any::<bool>()).prop_map(|(seq, dac, armed, brake)| {
             Message::Command(CommandMsg { seq, dac, armed, brake: brake && !armed })
         }),
-        (any::<bool>(), any::<i32>(), 1..=u32::MAX, any::<u32>(), 1..=u32::MAX).prop_map(
+        (any::<bool>(), any::<i32>(), any::<u32>(), any::<u32>(), any::<u32>()).prop_map(
             |(ack, gain, brake_limit_dac, v_stop_counts_per_s, brake_max_us)| {
-                let f = FailsafeMsg {
-                    brake_gain_q16: if gain == 0 { 1 } else { gain },
-                    brake_limit_dac,
-                    v_stop_counts_per_s,
-                    brake_max_us,
-                };
+                let f = FailsafeMsg { brake_gain_q16: gain, brake_limit_dac, v_stop_counts_per_s, brake_max_us };
                 if ack { Message::FailsafeAck(f) } else { Message::Failsafe(f) }
             }
         ),
@@ -598,12 +593,13 @@ fn decode_rejects_what_is_not_a_message() {
     assert!(matches!(Message::decode(&p), Err(Field { field: "flags", value: 3, .. })));
     p[10] = 0x04;
     assert!(matches!(Message::decode(&p), Err(Field { field: "flags", value: 4, .. })));
-    // A Failsafe with a zero gain, limit or time limit.
+    // A Failsafe with a zero gain, limit or time limit still decodes: the bridge judges it
+    // and answers Error 0x0006 (rigs/README.md, "Failsafe braking").
     let fs = payload(&Message::Failsafe(WORKED_FAILSAFE));
-    for (at, field) in [(2, "brake_gain_q16"), (6, "brake_limit_dac"), (14, "brake_max_us")] {
+    for at in [2, 6, 14] {
         let mut p = fs.clone();
         p[at..at + 4].fill(0);
-        assert!(matches!(Message::decode(&p), Err(Field { field: f, .. }) if f == field), "{field}");
+        assert!(matches!(Message::decode(&p), Ok(Message::Failsafe(_))), "offset {at}");
     }
     // Status bits 6 and 7 stay reserved; 4 and 5 (1.1) decode.
     let s = payload(&sample(1, 1, status::FAILSAFE_READY | status::BRAKING, &[5]));
@@ -673,8 +669,6 @@ fn encode_refuses_invalid_messages_and_short_buffers() {
         Message::Sample(SampleMsg { seq: 0, t_us: 0, status: 0, channels: 4, counts: [0; 3] }),
         Message::Sample(SampleMsg { seq: 0, t_us: 0, status: 0x40, channels: 1, counts: [0; 3] }),
         Message::Command(CommandMsg { seq: 0, dac: 0, armed: true, brake: true }),
-        Message::Failsafe(FailsafeMsg { brake_gain_q16: 0, ..WORKED_FAILSAFE }),
-        Message::FailsafeAck(FailsafeMsg { brake_max_us: 0, ..WORKED_FAILSAFE }),
     ];
     let mut buf = [0u8; MAX_FRAME_LEN];
     for m in bad {

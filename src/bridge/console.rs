@@ -118,6 +118,8 @@ pub struct BridgeBackend {
     bridge_watchdog_detail: Option<u32>,
     failsafe: FailsafeLink,
     wrong_channels: u64,
+    /// The last Command sent was armed: a watchdog trip of the bridge is then an alarm.
+    driving: bool,
     was_up: bool,
     health: LinkHealth,
     events: VecDeque<(EventKind, String)>,
@@ -153,6 +155,7 @@ impl BridgeBackend {
             bridge_watchdog_detail: None,
             failsafe: FailsafeLink::default(),
             wrong_channels: 0,
+            driving: false,
             was_up: true,
             health: LinkHealth { up: true, ..LinkHealth::default() },
             events: VecDeque::with_capacity(16),
@@ -299,7 +302,9 @@ impl BridgeBackend {
         if rose & status::LIMIT_SWITCH != 0 {
             self.push_event(EventKind::BridgeAlarm, "bridge alarm: limit switch (status bit 1)".into());
         }
-        if rose & status::WATCHDOG != 0 {
+        // A bridge trips at start-up, before any console talks to it: only a trip while the
+        // console drives is an alarm.
+        if rose & status::WATCHDOG != 0 && self.driving {
             let why = match self.bridge_watchdog_detail.take() {
                 Some(us) => format!("{us} µs without a command"),
                 None => "no command within its watchdog period".into(),
@@ -442,6 +447,7 @@ impl Actuator for BridgeBackend {
         // The brake flag goes only to a bridge that holds our Failsafe: a 1.0 bridge would
         // reject the Command, and a zero command must always get through.
         let cmd = Command { brake: cmd.brake && self.failsafe.confirmed, ..*cmd };
+        self.driving = cmd.armed;
         let msg = Message::from(cmd);
         self.link.send(&msg).map_err(|e| self.link_failed(&e))
     }
@@ -804,7 +810,12 @@ mod tests {
             sample_with(5, w | l | a, 1, 160),
             sample_with(6, w | l | a, 1, 160),
         ];
+        let mut idle = backend(script.clone());
+        assert_eq!(samples(&mut idle).len(), 6);
+        let idle_alarms: Vec<_> = events(&mut idle).into_iter().filter(|(k, _)| *k == EventKind::BridgeAlarm).collect();
+        assert_eq!(idle_alarms.len(), 2, "a trip while not driving is no alarm, the faults are: {idle_alarms:?}");
         let mut b = backend(script);
+        b.send(&Command { seq: 1, dac: 100, armed: true, brake: false }).expect("driving");
         assert_eq!(samples(&mut b).len(), 6);
         let ev: Vec<_> = events(&mut b).into_iter().filter(|(k, _)| *k != EventKind::BridgeHello).collect();
         let text: Vec<&str> = ev.iter().map(|(_, m)| m.as_str()).collect();

@@ -577,7 +577,10 @@ impl Emulator {
         }
         self.report.commands_applied += 1;
         s.last_applied = arrived;
-        if newer {
+        // The "no older" mark is the last armed Command's: unarmed ones, applied whatever
+        // their seq, would otherwise make a bridge restarted under a console refuse every
+        // armed Command after a zero command with a seq from before the restart.
+        if c.armed {
             s.last_applied_seq = Some(c.seq);
         }
         s.code = c.dac.clamp(self.dac_min, self.dac_max);
@@ -613,11 +616,21 @@ impl Emulator {
         }
     }
 
-    /// Protocol 1.1: a Failsafe is held and echoed if the DAC can give its limit, else
-    /// refused with Error 0x0006 naming the field's offset (6, `brake_limit_dac`).
+    /// Protocol 1.1: a Failsafe is held and echoed, or refused with Error 0x0006 naming the
+    /// offset of the first field the bridge cannot honour (a zero gain, a limit of 0 or beyond
+    /// the DAC, a zero time limit), keeping what it had.
     fn on_failsafe(&mut self, s: &mut BridgeState, f: FailsafeMsg, now: Instant, out: &mut VecDeque<Outgoing>) {
-        if i64::from(f.brake_limit_dac) > i64::from(self.dac_max) {
-            let e = Message::Error(ErrorMsg { code: error_code::FAILSAFE_REFUSED, detail: 6 });
+        let refused = if f.brake_gain_q16 == 0 {
+            Some(2)
+        } else if f.brake_limit_dac == 0 || i64::from(f.brake_limit_dac) > i64::from(self.dac_max) {
+            Some(6)
+        } else if f.brake_max_us == 0 {
+            Some(14)
+        } else {
+            None
+        };
+        if let Some(offset) = refused {
+            let e = Message::Error(ErrorMsg { code: error_code::FAILSAFE_REFUSED, detail: offset });
             self.queue(out, &e, now, None);
             return;
         }

@@ -262,19 +262,9 @@ impl Message {
                     });
                 }
             }
-            Self::Failsafe(f) | Self::FailsafeAck(f) => {
-                let bad = |field, value: u64, valid| Err(CodecError::Field { msg_type: ty, field, value, valid });
-                if f.brake_gain_q16 == 0 {
-                    return bad("brake_gain_q16", 0, "≠ 0");
-                }
-                if f.brake_limit_dac == 0 {
-                    return bad("brake_limit_dac", 0, "≥ 1");
-                }
-                if f.brake_max_us == 0 {
-                    return bad("brake_max_us", 0, "≥ 1");
-                }
-            }
-            Self::Ping(_) | Self::Pong(_) | Self::Error(_) => {}
+            // A Failsafe's fields are the bridge's to judge (it answers Error 0x0006 for one it
+            // cannot honour, rigs/README.md "Failsafe braking"), so every value decodes.
+            Self::Failsafe(_) | Self::FailsafeAck(_) | Self::Ping(_) | Self::Pong(_) | Self::Error(_) => {}
         }
         Ok(())
     }
