@@ -47,8 +47,11 @@ fn scripted_run_changes_x_max_and_controller_at_their_ticks() {
         at = 0.5
         arm = true
         [[step]]
-        at = 3.0
+        at = 2.9
         set = { x_max = 0.008 }
+        [[step]]
+        at = 3.0
+        set = { x_max = 0.012 }
         [[step]]
         at = 5.0
         controller = "cbf-clf-qp"
@@ -64,28 +67,36 @@ fn scripted_run_changes_x_max_and_controller_at_their_ticks() {
     assert_eq!(ticks.len(), 7000);
 
     let params = params(&msgs);
-    assert_eq!(params.len(), 3, "{params:?}");
-    assert!(params.iter().all(|p| p.applied && p.source == IntentSource::Script));
+    assert_eq!(params.len(), 4, "{params:?}");
+    assert!(params.iter().all(|p| p.source == IntentSource::Script));
+    // The cart rests at about 9.7 mm: an x_max of 8 mm would put it outside the safe set.
     assert_eq!(params[1].intent, "set x_max = 0.008");
-    assert_eq!(params[1].tick, 3000);
-    assert_eq!(params[2].tick, 5000);
+    assert!(
+        !params[1].applied && params[1].reason.as_deref().is_some_and(|r| r.contains("below the cart")),
+        "{:?}",
+        params[1]
+    );
+    assert!(params[2].applied && params[3].applied, "{params:#?}");
+    assert_eq!(params[2].intent, "set x_max = 0.012");
+    assert_eq!(params[2].tick, 3000);
+    assert_eq!(params[3].tick, 5000);
 
     // Before 0.5 s nothing is driven; after, the robust controller drives.
     assert!(ticks[..500].iter().all(|t| t.dac == 0 && t.safety == SafetyState::Disarmed));
     assert!(ticks[500..].iter().any(|t| t.dac != 0));
     // x_max changes exactly at tick 3000 and the controller at tick 5000.
     assert_eq!(ticks[2999].x_max_m, 0.01);
-    assert_eq!(ticks[3000].x_max_m, 0.008);
+    assert_eq!(ticks[3000].x_max_m, 0.012);
     assert_eq!(ticks[4999].report.controller, ControllerKind::RobustCbfClfQp);
     assert_eq!(ticks[5000].report.controller, ControllerKind::CbfClfQp);
     // Effect: the robust controller holds the loaded cart below the new x_max…
     let truth_max = |range: std::ops::Range<usize>| {
         ticks[range].iter().map(|t| t.truth.expect("sim truth").x_m[0]).fold(f64::MIN, f64::max)
     };
-    assert!(truth_max(3000..5000) <= 0.01, "the cart must stay below the old limit while moving to the new");
-    assert!(truth_max(4000..5000) <= 0.008, "settled below the new x_max");
+    assert!(truth_max(3000..5000) > 0.01, "the cart moves up to the new limit");
+    assert!(truth_max(4000..5000) <= 0.012, "settled below the new x_max");
     // …and the nominal controller on the loaded cart then crosses it (case 2, Fig. 7).
-    assert!(truth_max(5000..7000) > 0.008 + 1.0 / 226_628.9, "nominal crosses x_max on the loaded cart");
+    assert!(truth_max(5000..7000) > 0.012 + 1.0 / 226_628.9, "nominal crosses x_max on the loaded cart");
 }
 
 #[test]
@@ -116,7 +127,15 @@ fn a_refused_intent_is_recorded_with_its_reason_and_the_loop_keeps_going() {
 
 #[test]
 fn safety_layer_disarmed_estop_latch_and_travel_limit() {
-    let rig = Rig::sim_case(1).expect("case");
+    let mut rig = Rig::sim_case(1).expect("case");
+    // A hand that shoves the armed cart past the 3 cm travel limit (the barrier cannot hold
+    // against 120 N: the motor gives 50).
+    rig.sim.as_mut().expect("simulated").disturbances.pushes.push(cartlab::plant::Push {
+        cart: 0,
+        start_s: 0.8,
+        duration_s: 0.1,
+        force_n: 120.0,
+    });
     let profile = Profile::embedded_default().expect("profile");
     let script = r#"
         [[step]]
@@ -134,9 +153,6 @@ fn safety_layer_disarmed_estop_latch_and_travel_limit() {
         [[step]]
         at = 0.7
         arm = true
-        [[step]]
-        at = 0.8
-        set = { x_d = 0.2, x_max = 0.2 }
     "#;
     let (mut engine, _h) =
         sim_engine(&rig, &profile, opts(3.0, script), Box::new(ManualClock::default())).expect("engine");
@@ -153,7 +169,7 @@ fn safety_layer_disarmed_estop_latch_and_travel_limit() {
     let arm_in_estop = params.iter().find(|p| p.tick == 500).expect("arm at 0.5 s");
     assert!(!arm_in_estop.applied && arm_in_estop.reason.as_deref().unwrap_or("").contains("reset"));
     assert!(ticks[700..800].iter().any(|t| t.dac != 0));
-    // x_d = x_max = 20 cm drives the cart past the 3 cm travel limit: zero + disarm + event.
+    // The push takes the cart past the 3 cm travel limit: zero + disarm + event.
     let hit = summary.events.iter().find(|e| e.kind == EventKind::TravelLimit).expect("travel limit event");
     let after = ticks.iter().filter(|t| t.t_s > hit.t_s).collect::<Vec<_>>();
     assert!(after.iter().all(|t| t.dac == 0 && t.safety == SafetyState::Disarmed));
@@ -402,5 +418,76 @@ fn script_steps_after_the_end_are_counted_in_the_summary() {
     let (engine, _h) = sim_engine(&rig, &profile, opts(1.0, script), Box::new(ManualClock::default())).expect("engine");
     let summary = engine.run().expect("runs");
     assert_eq!(summary.intents_applied, 1);
-    assert_eq!(summary.script_steps_not_run, 2, "the two sets at 5 s never ran in a 1 s session");
+    assert_eq!(summary.script_steps_not_run, 1, "the step of two sets at 5 s (one intent) never ran in a 1 s session");
+}
+
+/// Runs case 1 armed from 0.1 s with `steps` after it (lock-step); returns the parameter
+/// records and the ticks.
+fn edits_run(steps: &str, duration_s: f64) -> (Vec<ParamRecord>, Vec<TickRecord>) {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = format!("[[step]]\nat = 0.1\narm = true\n{steps}");
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(duration_s, &script), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 16);
+    engine.add_tap(Box::new(tap));
+    engine.run().expect("runs");
+    let msgs = drain(&rx);
+    (params(&msgs), ticks(&msgs))
+}
+
+fn reason(p: &ParamRecord) -> &str {
+    p.reason.as_deref().unwrap_or("")
+}
+
+/// Finding: live `set={x_max=0.05, x_d=0.04}` was applied and the cart hit x_hard_m,
+/// overshooting to 35 mm. The safe set must lie inside the travel limit: refused, both keys.
+#[test]
+fn a_live_x_max_beyond_the_travel_limit_is_refused_whole() {
+    let (params, ticks) = edits_run("[[step]]\nat = 0.5\nset = { x_max = 0.05, x_d = 0.04 }\n", 1.0);
+    let p = &params[1];
+    assert!(!p.applied && reason(p).contains("beyond the travel limit x_hard_m = 3.00 cm"), "{p:?}");
+    assert!(ticks.iter().all(|t| t.x_max_m == 0.01 && t.x_d_m == 0.02), "nothing of the step applied");
+    let x_d_only = edits_run("[[step]]\nat = 0.5\nset = { x_d = -0.04 }\n", 0.6).0;
+    assert!(
+        !x_d_only[1].applied && reason(&x_d_only[1]).contains("x_d = -4.00 cm is beyond the travel limit ±3.00 cm")
+    );
+}
+
+/// Finding: live `set={x_max=-0.01}` (below the cart) gave −50 N at once.
+#[test]
+fn a_live_x_max_below_the_cart_is_refused() {
+    let (params, ticks) = edits_run("[[step]]\nat = 0.5\nset = { x_max = -0.01 }\n", 1.0);
+    assert!(!params[1].applied && reason(&params[1]).contains("is below the cart"), "{:?}", params[1]);
+    assert!(ticks.iter().all(|t| t.u_sent_n > -49.0), "no full braking");
+}
+
+/// Finding: a multi-key `set={x_max=0.005, delta2_max=1.5}` refused Δ2max but applied x_max.
+#[test]
+fn a_multi_key_set_is_applied_all_or_nothing() {
+    let (params, ticks) = edits_run(
+        "[[step]]\nat = 0.5\nset = { x_max = 0.005, delta2_max = 1.5 }\n[[step]]\nat = 0.6\nset = { x_max = 0.012, delta1_max = 3.0 }\n",
+        0.7,
+    );
+    assert_eq!(params[1].intent, "set {x_max = 0.005, delta2_max = 1.5}");
+    assert!(!params[1].applied, "{:?}", params[1]);
+    assert!(ticks.iter().filter(|t| t.t_s < 0.6).all(|t| t.x_max_m == 0.01), "x_max untouched by the refused step");
+    assert!(params[2].applied && params[2].x_max_m == 0.012 && params[2].delta1_max == 3.0, "{:?}", params[2]);
+}
+
+/// Finding: a live switch to `clf-qp` went to 16.8 mm against x_max 10 mm with no warning. From
+/// a script, a switch to a controller without a barrier while armed needs `force = true`.
+#[test]
+fn a_scripted_switch_to_a_controller_without_a_barrier_while_armed_needs_force() {
+    let (params, _) = edits_run(
+        "[[step]]\nat = 0.3\ncontroller = \"clf-qp\"\n[[step]]\nat = 0.4\ncontroller = \"clf-qp\"\nforce = true\n",
+        0.5,
+    );
+    assert!(!params[1].applied && reason(&params[1]).contains("clf-qp has no barrier"), "{:?}", params[1]);
+    assert!(params[2].applied && params[2].controller == ControllerKind::ClfQp, "{:?}", params[2]);
+    assert_eq!(params[2].intent, "controller = clf-qp (forced)");
+    // `force` without a controller is a script error naming the step.
+    let err = Script::parse(std::path::Path::new("s.toml"), "[[step]]\nat = 1.0\narm = true\nforce = true\n")
+        .expect_err("force alone");
+    assert!(err.to_string().contains("step[0].force"), "{err}");
 }

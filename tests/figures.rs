@@ -26,7 +26,7 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// A 3 s lock-step session of case 2: armed at 0.2 s, x_max lowered at 1 s, Δ2max lowered at
+/// A 3 s lock-step session of case 2: armed at 0.2 s, x_max raised at 1 s, Δ2max lowered at
 /// 1.5 s, the nominal controller from 2 s (so both controllers' traces are in it).
 fn record_session(dir: &Path) -> PathBuf {
     let rec = dir.join("session.mcap");
@@ -36,9 +36,9 @@ fn record_session(dir: &Path) -> PathBuf {
         script: Script {
             steps: vec![
                 (0.2, Intent::Arm),
-                (1.0, Intent::Set(Param::XMax, 0.008)),
+                (1.0, Intent::Set(Param::XMax, 0.012)),
                 (1.5, Intent::Set(Param::Delta2Max, 0.6)),
-                (2.0, Intent::SelectController(ControllerKind::CbfClfQp)),
+                (2.0, Intent::SelectController { kind: ControllerKind::CbfClfQp, force: false }),
             ],
         },
         record: Some(rec.clone()),

@@ -21,7 +21,7 @@ fn scripted_recorded_run_reads_back_everywhere() {
     let script = dir.join("script.toml");
     std::fs::write(
         &script,
-        "[[step]]\nat = 0.2\narm = true\n[[step]]\nat = 1.0\nset = { x_max = 0.008 }\n\
+        "[[step]]\nat = 0.2\narm = true\n[[step]]\nat = 1.0\nset = { x_max = 0.012 }\n\
          [[step]]\nat = 1.5\nset = { delta2_max = 1.2 }\n[[step]]\nat = 2.0\ncontroller = \"cbf-clf-qp\"\n",
     )
     .expect("script");
@@ -81,7 +81,7 @@ fn scripted_recorded_run_reads_back_everywhere() {
     assert_eq!(rows.len(), 3000);
     let x_max_at = |tick: usize| rows[tick][col("x_max_m")].parse::<f64>().expect("number");
     assert_eq!(x_max_at(999), 0.01);
-    assert_eq!(x_max_at(1000), 0.008, "x_max changed at the scripted tick");
+    assert_eq!(x_max_at(1000), 0.012, "x_max changed at the scripted tick");
     assert_eq!(rows[1999][col("controller")], "robust-cbf-clf-qp");
     assert_eq!(rows[2000][col("controller")], "cbf-clf-qp");
 }

@@ -65,6 +65,40 @@ fn render(app: &App, w: u16, h: u16) -> String {
     (0..h).map(|y| (0..w).map(|x| buf[(x, y)].symbol().to_string()).collect::<String>() + "\n").collect()
 }
 
+/// A switch to a controller without a barrier while armed asks first (finding: a live switch
+/// to clf-qp went to 16.8 mm against x_max 10 mm with no warning): `y` sends it forced, any
+/// other key keeps the controller, and the dialog's Esc closes it without an e-stop.
+#[test]
+fn a_switch_to_a_controller_without_a_barrier_while_armed_needs_a_confirmation() {
+    let mut app = live_app();
+    app.safety = SafetyState::Armed;
+    app.controller = ControllerKind::RobustCbfClfQp;
+    let pick_clf_qp = |app: &mut App| {
+        input::handle_key(app, key(KeyCode::Char('c')));
+        while ControllerKind::ALL[app.picker.expect("picker open")] != ControllerKind::ClfQp {
+            input::handle_key(app, key(KeyCode::Down));
+        }
+        input::handle_key(app, key(KeyCode::Enter))
+    };
+    assert!(pick_clf_qp(&mut app).is_empty(), "nothing sent before the confirmation");
+    assert_eq!(app.confirm, Some(ControllerKind::ClfQp));
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("clf-qp has no barrier: x_max = 1.00 cm is not held."), "{screen}");
+    assert_eq!(
+        input::handle_key(&mut app, key(KeyCode::Char('y'))),
+        vec![Action::Intent(Intent::SelectController { kind: ControllerKind::ClfQp, force: true })]
+    );
+    assert!(pick_clf_qp(&mut app).is_empty());
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![], "Esc cancels, no e-stop");
+    assert!(app.confirm.is_none() && app.status.as_deref().is_some_and(|s| s.contains("cancelled")));
+    // Disarmed, no question: the barrier matters only while driving.
+    app.safety = SafetyState::Disarmed;
+    assert_eq!(
+        pick_clf_qp(&mut app),
+        vec![Action::Intent(Intent::SelectController { kind: ControllerKind::ClfQp, force: false })]
+    );
+}
+
 #[test]
 fn keys_map_to_intents() {
     let mut app = live_app();
@@ -106,7 +140,7 @@ fn keys_map_to_intents() {
     input::handle_key(&mut app, key(KeyCode::Down));
     assert_eq!(
         input::handle_key(&mut app, key(KeyCode::Enter)),
-        vec![Action::Intent(Intent::SelectController(ControllerKind::CbfClfQpConstrained))]
+        vec![Action::Intent(Intent::SelectController { kind: ControllerKind::CbfClfQpConstrained, force: false })]
     );
     // window, freeze, record, quit
     input::handle_key(&mut app, key(KeyCode::Char('-')));
@@ -371,14 +405,20 @@ fn end_to_end_in_tmux() {
     assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
     keys(&["Space"]);
     assert!(wait_for("ARMED "), "not armed:\n{}", pane());
-    // The robust controller is the default; pick the nominal one, then back to the robust one.
+    // The robust controller is the default; pick the one above it (robust-clf-qp, no barrier:
+    // armed, that takes a confirmation), then back to the robust one.
     keys(&["c", "Up", "Enter"]);
-    assert!(wait_for("robust-clf-qp"), "picker did not switch:\n{}", pane());
+    assert!(wait_for("robust-clf-qp has no barrier"), "no confirmation asked:\n{}", pane());
+    keys(&["y"]);
+    assert!(wait_for(" robust-clf-qp "), "picker did not switch:\n{}", pane());
     keys(&["c", "Down", "Enter"]);
     assert!(wait_for("robust-cbf-clf-qp "), "not back on the robust controller:\n{}", pane());
-    // x_max is the selected row: Enter, 0.8, Enter.
-    keys(&["Enter", "0.8", "Enter"]);
-    assert!(wait_for("0.8000"), "x_max not shown as 0.8 cm:\n{}", pane());
+    // x_max is the selected row: Enter, 0.5, Enter is refused (the cart rests near 0.9 cm, it
+    // would be outside the safe set); Enter, 1.2, Enter is applied.
+    keys(&["Enter", "0.5", "Enter"]);
+    assert!(wait_for("below the cart"), "the refusal is not on screen:\n{}", pane());
+    keys(&["Enter", "1.2", "Enter"]);
+    assert!(wait_for("1.2000"), "x_max not shown as 1.2 cm:\n{}", pane());
     let screen = pane();
     assert!(screen.contains("robust-cbf-clf-qp") && screen.contains("ARMED"), "{screen}");
     keys(&["q"]);
@@ -395,8 +435,11 @@ fn end_to_end_in_tmux() {
     assert!(rec_read.recovery.complete, "the recording was finalised");
     let intents: Vec<String> = rec_read.params.iter().filter(|p| p.applied).map(|p| p.intent.clone()).collect();
     assert!(intents.iter().any(|i| i == "arm"), "{intents:?}");
+    assert!(intents.iter().any(|i| i == "controller = robust-clf-qp (forced)"), "{intents:?}");
     assert!(intents.iter().any(|i| i == "controller = robust-cbf-clf-qp"), "{intents:?}");
-    assert!(intents.iter().any(|i| i == "set x_max = 0.008"), "{intents:?}");
+    assert!(intents.iter().any(|i| i == "set x_max = 0.012"), "{intents:?}");
+    let refused = rec_read.params.iter().find(|p| !p.applied).expect("the refused edit is recorded");
+    assert_eq!(refused.intent, "set x_max = 0.005");
     assert!(rec_read.params.iter().all(|p| p.source == IntentSource::Operator));
 }
 

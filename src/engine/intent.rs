@@ -25,6 +25,15 @@ pub enum Refusal {
     Settings(#[from] SettingsError),
     #[error("{0}")]
     Control(String),
+    /// A switch to a controller without a barrier while armed, unconfirmed.
+    #[error(
+        "{kind} has no barrier: x_max would not be enforced while armed (confirm in the console, or `force = true` in a script step)"
+    )]
+    NoBarrierWhileArmed { kind: ControllerKind },
+    /// An edit that would put the cart outside the safe set, or the safe set outside the travel
+    /// limit.
+    #[error("{0}")]
+    Unsafe(String),
 }
 
 impl From<ControlError> for Refusal {
@@ -211,8 +220,44 @@ pub enum Intent {
     EStop,
     /// Clears an e-stop (the rig stays disarmed) and restarts the Theorem-1 monitor.
     Reset,
-    SelectController(ControllerKind),
+    /// `force`: switch even to a controller without a barrier while armed (the operator
+    /// confirmed it, or a script step says `force = true`).
+    SelectController {
+        kind: ControllerKind,
+        force: bool,
+    },
     Set(Param, f64),
+    /// Several parameters at once, applied all or nothing (a script step's `set` table).
+    SetMany(Edits),
+}
+
+/// Up to one value per parameter, applied together ([`Intent::SetMany`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Edits {
+    values: [Option<f64>; Param::ALL.len()],
+}
+
+impl Edits {
+    /// Sets `param` (a later value for the same parameter replaces the earlier one).
+    pub fn with(mut self, param: Param, value: f64) -> Self {
+        if let Some(i) = Param::ALL.iter().position(|p| *p == param) {
+            self.values[i] = Some(value);
+        }
+        self
+    }
+
+    /// The edits, in [`Param::ALL`] order.
+    pub fn iter(&self) -> impl Iterator<Item = (Param, f64)> + '_ {
+        Param::ALL.iter().zip(self.values.iter()).filter_map(|(p, v)| v.map(|v| (*p, v)))
+    }
+
+    pub fn len(&self) -> usize {
+        self.values.iter().flatten().count()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 impl fmt::Display for Intent {
@@ -222,8 +267,13 @@ impl fmt::Display for Intent {
             Intent::Disarm => f.write_str("disarm"),
             Intent::EStop => f.write_str("e-stop"),
             Intent::Reset => f.write_str("reset"),
-            Intent::SelectController(k) => write!(f, "controller = {k}"),
+            Intent::SelectController { kind, force: false } => write!(f, "controller = {kind}"),
+            Intent::SelectController { kind, force: true } => write!(f, "controller = {kind} (forced)"),
             Intent::Set(p, v) => write!(f, "set {p} = {v}"),
+            Intent::SetMany(edits) => {
+                let list: Vec<String> = edits.iter().map(|(p, v)| format!("{p} = {v}")).collect();
+                write!(f, "set {{{}}}", list.join(", "))
+            }
         }
     }
 }

@@ -5,7 +5,53 @@
 use crate::config::Profile;
 use crate::control::{CartController, ControlError, ControllerKind, QpSettings};
 
-use super::intent::{Param, Refusal};
+use super::intent::{Edits, Param, Refusal};
+
+/// Where the cart is and where it may go, for judging an edit (the engine's last estimate and
+/// the rig's travel limit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct SafeSetGuard {
+    /// The estimated x1 of the last tick \[m\] (`None` before the first sample).
+    pub x1_m: Option<f64>,
+    /// The software travel limit \[m\].
+    pub x_hard_m: f64,
+}
+
+impl SafeSetGuard {
+    /// Why `edits`, taking `x_max`/`x_d` from `old` to `new`, would leave the cart outside the
+    /// safe set {x1 ≤ x_max} or the safe set outside the travel limit (spec §4: the barrier
+    /// keeps a state inside the set; one put outside it gets full braking at once).
+    fn judge(&self, edits: &Edits, new_x_max: f64, new_x_d: f64) -> Result<(), Refusal> {
+        let cm = |m: f64| format!("{:.2} cm", m * 100.0);
+        let changes = |p: Param| edits.iter().any(|(q, _)| q == p);
+        if changes(Param::XMax) {
+            if new_x_max >= self.x_hard_m {
+                return Err(Refusal::Unsafe(format!(
+                    "x_max = {} is at or beyond the travel limit x_hard_m = {}: the cart would reach the limit before the barrier",
+                    cm(new_x_max),
+                    cm(self.x_hard_m)
+                )));
+            }
+            if let Some(x1) = self.x1_m
+                && x1 > new_x_max
+            {
+                return Err(Refusal::Unsafe(format!(
+                    "x_max = {} is below the cart (x1 = {}): the barrier would brake at full force at once",
+                    cm(new_x_max),
+                    cm(x1)
+                )));
+            }
+        }
+        if changes(Param::XD) && new_x_d.abs() >= self.x_hard_m {
+            return Err(Refusal::Unsafe(format!(
+                "x_d = {} is beyond the travel limit ±{}",
+                cm(new_x_d),
+                cm(self.x_hard_m)
+            )));
+        }
+        Ok(())
+    }
+}
 
 pub(super) struct LiveControllers {
     controllers: Vec<CartController>,
@@ -84,13 +130,18 @@ impl LiveControllers {
         Ok(format!("{from} → {kind}"))
     }
 
-    /// A live edit of one parameter: validated as a whole profile would be, then applied to
-    /// the active controller; the others are brought up to date when selected.
-    pub fn set(&mut self, param: Param, value: f64) -> Result<(), Refusal> {
+    /// A live edit of one or more parameters, all or nothing: every value applied to a copy,
+    /// the copy validated as a whole profile would be and judged against the cart's state and
+    /// the travel limit, then given to the active controller; the others are brought up to
+    /// date when selected.
+    pub fn set_many(&mut self, edits: &Edits, guard: &SafeSetGuard) -> Result<(), Refusal> {
         let mut s = self.settings.clone();
         let mut x_max = self.x_max;
-        param.set(&mut s, &mut x_max, value)?;
+        for (param, value) in edits.iter() {
+            param.set(&mut s, &mut x_max, value)?;
+        }
         s.validate(1)?;
+        guard.judge(edits, x_max, s.y_d[0])?;
         self.controllers[self.active].reconfigure(s.clone())?;
         self.controllers[self.active].barrier_mut().limit = x_max;
         for (i, stale) in self.stale.iter_mut().enumerate() {

@@ -42,8 +42,8 @@ use crate::vocab::{
     TickRecord,
 };
 pub use handle::{EngineHandle, SendError};
-pub use intent::{Intent, IntentMsg, Param, Refusal, UnknownParam};
-use live::LiveControllers;
+pub use intent::{Edits, Intent, IntentMsg, Param, Refusal, UnknownParam};
+use live::{LiveControllers, SafeSetGuard};
 pub use monitor::RunSummary;
 use monitor::SessionMonitor;
 use pacer::Pacer;
@@ -108,6 +108,8 @@ pub struct Engine {
     last_seq: u32,
     /// The last command sent was armed: the next unarmed one carries the brake flag.
     driving: bool,
+    /// The last tick's estimated x1 \[m\], for judging live edits.
+    x1_est_m: Option<f64>,
     was_infeasible: bool,
     realtime: bool,
 }
@@ -144,6 +146,7 @@ impl Engine {
             tick: 0,
             t_s: 0.0,
             last_seq: 0,
+            x1_est_m: None,
             driving: false,
             was_infeasible: false,
             realtime: false,
@@ -397,6 +400,7 @@ impl Engine {
     fn process(&mut self, sample: Sample, dt: f64, received: Instant, period_error_us: Option<f64>) {
         let channels = (sample.channels as usize).min(self.rig.conv.channels);
         let est = self.estimator.update(&sample.counts[..channels], dt);
+        self.x1_est_m = Some(est.x_m[0]);
         let report = self
             .live
             .active_mut()
@@ -516,9 +520,23 @@ impl Engine {
                 }
                 Ok(out)
             }
-            Intent::SelectController(kind) => Ok(Some((EventKind::ControllerChanged, self.live.select(kind)?))),
-            Intent::Set(param, value) => self.live.set(param, value).map(|()| None),
+            Intent::SelectController { kind, force } => {
+                // Without a barrier nothing holds x_max: armed, that takes a confirmation.
+                if !kind.has_barrier() && !force && self.safety.state() == SafetyState::Armed {
+                    return Err(Refusal::NoBarrierWhileArmed { kind });
+                }
+                Ok(Some((EventKind::ControllerChanged, self.live.select(kind)?)))
+            }
+            Intent::Set(param, value) => self.set_many(&Edits::default().with(param, value)),
+            Intent::SetMany(edits) => self.set_many(&edits),
         }
+    }
+}
+
+impl Engine {
+    fn set_many(&mut self, edits: &Edits) -> Result<Option<(EventKind, String)>, Refusal> {
+        let guard = SafeSetGuard { x1_m: self.x1_est_m, x_hard_m: self.rig.x_hard_m };
+        self.live.set_many(edits, &guard).map(|()| None)
     }
 }
 

@@ -56,7 +56,7 @@ impl Safety {
                 Ok(Some((EventKind::Reset, "e-stop reset: disarmed".into())))
             }
             (Intent::Reset, _) => Ok(Some((EventKind::Reset, "reset".into()))),
-            (Intent::SelectController(_) | Intent::Set(..), _) => Ok(None),
+            (Intent::SelectController { .. } | Intent::Set(..) | Intent::SetMany(_), _) => Ok(None),
         }
     }
 

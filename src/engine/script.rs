@@ -15,14 +15,16 @@
 //! ```
 //!
 //! Each step has a time `at` [s of session time] and one or more of: `arm` (true arms, false
-//! disarms), `estop = true`, `reset = true`, `controller = "name"`, `set = { param = value }`.
+//! disarms), `estop = true`, `reset = true`, `controller = "name"` (with `force = true` to
+//! switch to a controller without a barrier while armed), `set = { param = value, … }` (every
+//! value of one step applied together or none of them).
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::Deserialize;
 
-use super::intent::{Intent, Param, UnknownParam};
+use super::intent::{Edits, Intent, Param, UnknownParam};
 use crate::config::{ConfigError, parse_toml};
 
 #[derive(Debug, Deserialize)]
@@ -40,6 +42,8 @@ struct StepFile {
     estop: Option<bool>,
     reset: Option<bool>,
     controller: Option<String>,
+    /// With `controller`: switch even to one without a barrier while armed.
+    force: Option<bool>,
     set: Option<BTreeMap<String, f64>>,
 }
 
@@ -91,13 +95,25 @@ impl Script {
                 let kind = name.parse().map_err(|e: crate::control::UnknownController| {
                     ConfigError::invalid(file, key("controller"), e.to_string())
                 })?;
-                steps.push((s.at, Intent::SelectController(kind)));
+                steps.push((s.at, Intent::SelectController { kind, force: s.force == Some(true) }));
+            } else if s.force.is_some() {
+                return Err(ConfigError::invalid(file, key("force"), "applies to a `controller` switch only"));
             }
-            for (name, &value) in s.set.iter().flatten() {
-                let p: Param = name.parse().map_err(|e: UnknownParam| {
-                    ConfigError::invalid(file, key(&format!("set.{name}")), e.to_string())
-                })?;
-                steps.push((s.at, Intent::Set(p, value)));
+            if let Some(set) = &s.set {
+                let mut edits = Edits::default();
+                for (name, &value) in set {
+                    let p: Param = name.parse().map_err(|e: UnknownParam| {
+                        ConfigError::invalid(file, key(&format!("set.{name}")), e.to_string())
+                    })?;
+                    edits = edits.with(p, value);
+                }
+                // One key stays a plain edit (it reads so in the recording); several are one
+                // all-or-nothing intent.
+                match edits.iter().collect::<Vec<_>>().as_slice() {
+                    [] => {}
+                    [(p, v)] => steps.push((s.at, Intent::Set(*p, *v))),
+                    _ => steps.push((s.at, Intent::SetMany(edits))),
+                }
             }
             if steps.len() == before {
                 return Err(ConfigError::invalid(

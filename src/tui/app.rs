@@ -62,6 +62,8 @@ pub struct App {
     /// Controller picker open, with the highlighted entry.
     pub picker: Option<usize>,
     pub help: bool,
+    /// A switch to this controller (no barrier) waits for the operator's `y` while armed.
+    pub confirm: Option<ControllerKind>,
     pub frozen: bool,
     pub window_s: f64,
     pub recording_on: bool,
@@ -94,6 +96,7 @@ impl App {
             edit: None,
             picker: None,
             help: false,
+            confirm: None,
             frozen: false,
             window_s: 10.0,
             recording_on: true,

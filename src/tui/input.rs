@@ -13,11 +13,12 @@ const NUDGE: f64 = 0.01;
 
 pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     // E-stop first, whatever else is open.
-    let dialog_open = app.edit.is_some() || app.picker.is_some() || app.help;
+    let dialog_open = app.edit.is_some() || app.picker.is_some() || app.help || app.confirm.is_some();
     if key.code == KeyCode::Char('!') || (key.code == KeyCode::Esc && !dialog_open) {
         if app.mode == Mode::Live {
             app.picker = None;
             app.help = false;
+            app.confirm = None;
             return vec![Action::Intent(Intent::EStop)];
         }
         if key.code == KeyCode::Esc {
@@ -30,6 +31,14 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     }
     if app.help {
         app.help = false;
+        return vec![];
+    }
+    if let Some(kind) = app.confirm.take() {
+        // `y` confirms; any other key (Esc included, see above) cancels.
+        if key.code == KeyCode::Char('y') {
+            return vec![Action::Intent(Intent::SelectController { kind, force: true })];
+        }
+        app.status = Some(format!("kept {}: the switch to {kind} was cancelled", app.controller));
         return vec![];
     }
     if let Some(buf) = app.edit.as_mut() {
@@ -61,7 +70,13 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             KeyCode::Down => app.picker = Some((i + 1) % n),
             KeyCode::Enter => {
                 app.picker = None;
-                return vec![Action::Intent(Intent::SelectController(ControllerKind::ALL[i]))];
+                let kind = ControllerKind::ALL[i];
+                // Without a barrier nothing holds x_max: armed, the operator confirms first.
+                if !kind.has_barrier() && app.safety == crate::vocab::SafetyState::Armed {
+                    app.confirm = Some(kind);
+                    return vec![];
+                }
+                return vec![Action::Intent(Intent::SelectController { kind, force: false })];
             }
             KeyCode::Char('c') | KeyCode::Char('q') | KeyCode::Esc => app.picker = None,
             _ => {}

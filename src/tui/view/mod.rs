@@ -4,6 +4,7 @@
 //! window, where the parameter table sits for the mouse); each panel draws itself in its own
 //! file, with the styles of `theme`.
 
+mod confirm;
 mod events;
 mod footer;
 mod header;
@@ -57,6 +58,9 @@ pub fn draw(f: &mut Frame, app: &App) {
     footer::draw(f, app, footer);
     if let Some(i) = app.picker {
         picker::draw(f, app, i, area);
+    }
+    if let Some(kind) = app.confirm {
+        confirm::draw(f, app, kind, area);
     }
     if app.help {
         help::draw(f, app, area);

@@ -1,0 +1,26 @@
+//! The confirmation a switch to a controller without a barrier needs while armed: nothing
+//! would hold x_max, so the operator says so with `y`; any other key keeps the controller.
+
+use ratatui::Frame;
+use ratatui::layout::Rect;
+use ratatui::text::Line;
+use ratatui::widgets::{Block, Clear, Paragraph, Wrap};
+
+use super::{centered, theme};
+use crate::control::ControllerKind;
+use crate::tui::app::App;
+
+pub(super) fn draw(f: &mut Frame, app: &App, kind: ControllerKind, area: Rect) {
+    let r = centered(area, 58, 6);
+    f.render_widget(Clear, r);
+    let text = vec![
+        Line::styled(
+            format!("{kind} has no barrier: x_max = {:.2} cm is not held.", app.x_max * 100.0),
+            theme::WARNING,
+        ),
+        Line::from(format!("Switch from {} while armed?", app.controller)),
+        Line::from("y: switch    any other key: keep it"),
+    ];
+    let block = Block::bordered().title(" confirm ");
+    f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }).block(block), r);
+}
