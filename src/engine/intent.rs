@@ -231,32 +231,38 @@ pub enum Intent {
     SetMany(Edits),
 }
 
-/// Up to one value per parameter, applied together ([`Intent::SetMany`]).
+/// Up to one value per parameter, applied together ([`Intent::SetMany`]): a value per
+/// [`Param::ALL`] slot and a bit per slot saying whether it is set (compact, so an intent stays
+/// a small `Copy` value on the engine's channel).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Edits {
-    values: [Option<f64>; Param::ALL.len()],
+    values: [f64; Param::ALL.len()],
+    set: u16,
 }
+
+const _: () = assert!(Param::ALL.len() <= 16, "one bit of Edits::set per parameter");
 
 impl Edits {
     /// Sets `param` (a later value for the same parameter replaces the earlier one).
     pub fn with(mut self, param: Param, value: f64) -> Self {
         if let Some(i) = Param::ALL.iter().position(|p| *p == param) {
-            self.values[i] = Some(value);
+            self.values[i] = value;
+            self.set |= 1 << i;
         }
         self
     }
 
     /// The edits, in [`Param::ALL`] order.
     pub fn iter(&self) -> impl Iterator<Item = (Param, f64)> + '_ {
-        Param::ALL.iter().zip(self.values.iter()).filter_map(|(p, v)| v.map(|v| (*p, v)))
+        (0..Param::ALL.len()).filter(|i| self.set & (1 << i) != 0).map(|i| (Param::ALL[i], self.values[i]))
     }
 
     pub fn len(&self) -> usize {
-        self.values.iter().flatten().count()
+        self.set.count_ones() as usize
     }
 
     pub fn is_empty(&self) -> bool {
-        self.len() == 0
+        self.set == 0
     }
 }
 
