@@ -39,6 +39,9 @@ pub enum SessionError {
     Option { flag: &'static str, reason: String },
     #[error("creating {path}: {source}")]
     RecordingDir { path: PathBuf, source: std::io::Error },
+    /// A profile value the rig cannot hold (named by the profile's file and key).
+    #[error("{profile}: `{key}`: {reason}")]
+    ProfileRig { profile: PathBuf, key: &'static str, reason: String },
 }
 
 /// Everything a session needs.
@@ -242,6 +245,25 @@ impl SessionConfig {
         self.profile.sampled_at(rate_hz, self.rig.command_delay_ticks(), lag, half_count)
     }
 
+    /// The safe set and the target must lie inside the rig's travel limit: an `x_max` at or
+    /// beyond `x_hard_m` would let the cart reach the limit before the barrier holds it.
+    fn check_profile_fits_rig(&self) -> Result<(), SessionError> {
+        let (p, r) = (&self.profile, &self.rig);
+        let cm = |m: f64| format!("{:.2} cm", m * 100.0);
+        let refuse = |key, what: String| SessionError::ProfileRig {
+            profile: p.source.clone(),
+            key,
+            reason: format!("{what} the travel limit x_hard_m = {} of {}", cm(r.x_hard_m), r.source.display()),
+        };
+        if p.x_max >= r.x_hard_m {
+            return Err(refuse("targets.x_max", format!("{} is at or beyond", cm(p.x_max))));
+        }
+        if p.settings.y_d.iter().any(|x| x.abs() >= r.x_hard_m) {
+            return Err(refuse("targets.x_d", format!("{} is beyond", cm(p.settings.y_d[0]))));
+        }
+        Ok(())
+    }
+
     /// Opens the rig's link to its bridge; returns the backend and the bridge's sample rate.
     fn bridge_backend(&self, clock: &dyn Clock) -> Result<(BridgeBackend, u32), SessionError> {
         let fail = |reason: String| SessionError::Backend { rig: self.rig.name.clone(), reason };
@@ -283,6 +305,7 @@ impl SessionConfig {
         clock: Box<dyn Clock>,
         stop: Option<Arc<AtomicBool>>,
     ) -> Result<Session, SessionError> {
+        self.check_profile_fits_rig()?;
         let mut opts = EngineOptions {
             rate_hz: self.rate_hz,
             mode: self.mode,

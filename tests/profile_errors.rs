@@ -76,7 +76,7 @@ const CASES: &[Case] = &[
     case("mass-zero.toml", "model.mass", "> 0"),
     case("mass-negative.toml", "model.mass", "> 0"),
     case("nan-damping.toml", "model.damping", "finite"),
-    case("loop-rate-zero.toml", "loop_rate_hz", "> 0"),
+    case("loop-rate-zero.toml", "loop_rate_hz", "from 1 to 20000 Hz, got 0"),
     // Names.
     case("unknown-controller.toml", "controller", "unknown controller `robust-cbf-qp`"),
     case("unknown-solver.toml", "solver", "unknown solver `osqp`"),
@@ -91,7 +91,7 @@ const CASES: &[Case] = &[
     case("wrong-type-in-array.toml", "barrier.poles[1]", "invalid type"),
     case("syntax-error.toml", "line 16", "must be quoted"),
     case("syntax-error-header.toml", "line 29", "unclosed table"),
-    case("duplicate-key.toml", "line 13", "duplicate"),
+    case("duplicate-key.toml", "line 13: mass", "duplicate key `mass`"),
 ];
 
 /// Loads one fixture and returns what is wrong with the error it gives, if anything.

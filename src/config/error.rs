@@ -6,12 +6,9 @@ use thiserror::Error;
 /// A configuration file that cannot be used.
 #[derive(Debug, Error)]
 pub enum ConfigError {
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        file: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The OS's reason is in the message, not chained as a source: printed once.
+    #[error("{file}: cannot read: {cause}")]
+    Io { file: PathBuf, cause: std::io::Error },
     #[error("{file}: `{key}`: {reason}")]
     Invalid { file: PathBuf, key: String, reason: String },
 }
@@ -28,6 +25,44 @@ impl ConfigError {
             ConfigError::Io { .. } => None,
         }
     }
+}
+
+/// The largest configuration file read \[bytes\]: a profile, rig or script is a few KiB; a
+/// bigger file is a mistake (a recording given as a profile), refused before it is read.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// Reads a configuration file as text: only a regular file (a FIFO or a device would block
+/// the console for ever, a directory is a mistake), at most [`MAX_CONFIG_BYTES`], and UTF-8,
+/// a bad byte named by its line and column.
+pub fn read_config(path: &std::path::Path) -> Result<String, ConfigError> {
+    let io = |cause| ConfigError::Io { file: path.to_path_buf(), cause };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() { "a directory" } else { "not a regular file (a FIFO, a socket or a device)" };
+        return Err(ConfigError::invalid(
+            path,
+            "(file)",
+            format!("is {what}: refused, a configuration is a regular file"),
+        ));
+    }
+    if meta.len() > MAX_CONFIG_BYTES {
+        return Err(ConfigError::invalid(
+            path,
+            "(file)",
+            format!("is {} bytes, more than any configuration ({MAX_CONFIG_BYTES} at most)", meta.len()),
+        ));
+    }
+    let bytes = std::fs::read(path).map_err(io)?;
+    String::from_utf8(bytes).map_err(|e| {
+        let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+        let line = good.iter().filter(|b| **b == b'\n').count() + 1;
+        let column = good.iter().rev().take_while(|b| **b != b'\n').count() + 1;
+        ConfigError::invalid(
+            path,
+            format!("line {line}"),
+            format!("is not valid UTF-8 (a bad byte at column {column})"),
+        )
+    })
 }
 
 /// Parses TOML into `T`, naming the key of any type error, unknown field or syntax error.
@@ -55,5 +90,15 @@ fn syntax_error(file: &std::path::Path, text: &str, e: &toml::de::Error) -> Conf
         Some(l) => format!("line {l}"),
         None => "(syntax)".to_string(),
     };
-    ConfigError::invalid(file, key, e.message().to_string())
+    // toml says "duplicate key" without the key: it is the text its span covers.
+    let message = e.message().trim().to_string();
+    let named = e
+        .span()
+        .and_then(|s| text.get(s))
+        .map(|k| k.trim().trim_matches('"'))
+        .filter(|k| message.starts_with("duplicate key") && !k.is_empty() && !k.contains('\n'));
+    match named {
+        Some(k) => ConfigError::invalid(file, format!("{key}: {k}"), format!("duplicate key `{k}`")),
+        None => ConfigError::invalid(file, key, message),
+    }
 }

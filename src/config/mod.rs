@@ -4,5 +4,5 @@
 mod error;
 pub mod profile;
 
-pub use error::{ConfigError, parse_toml};
+pub use error::{ConfigError, MAX_CONFIG_BYTES, parse_toml, read_config};
 pub use profile::Profile;

@@ -143,8 +143,7 @@ pub struct Profile {
 impl Profile {
     /// Reads and validates a profile file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        let text = crate::config::read_config(path)?;
         Self::parse(path, &text)
     }
 
@@ -172,23 +171,34 @@ impl Profile {
                 Err(err(key, format!("must be a finite number > 0, got {v}")))
             }
         };
-        let loop_rate_hz = positive("loop_rate_hz", raw.loop_rate_hz)?;
-        let model = SpringCartModel {
-            mass_kg: positive("model.mass", raw.model.mass)?,
-            damping_n_s_per_m: finite_key(file, "model.damping", raw.model.damping)?,
-            stiffness_n_per_m: finite_key(file, "model.stiffness", raw.model.stiffness)?,
+        // Plausibility ranges (profiles/README.md): a rate of 1e-9 Hz sat inside one tick for
+        // ever, 1e9 Hz ran 10⁶ ticks in no time.
+        let within = |key: &str, v: f64, lo: f64, hi: f64, unit: &str| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(err(key, format!("must be a finite number from {lo} to {hi} {unit}, got {v}")))
+            }
         };
-        let x_max = finite_key(file, "targets.x_max", raw.targets.x_max)?;
+        let loop_rate_hz = within("loop_rate_hz", raw.loop_rate_hz, 1.0, 20_000.0, "Hz")?;
+        let mass_kg = positive("model.mass", raw.model.mass)?;
+        let model = SpringCartModel {
+            mass_kg: within("model.mass", mass_kg, 1e-3, 1e3, "kg")?,
+            damping_n_s_per_m: within("model.damping", raw.model.damping, -1e4, 1e4, "N·s/m")?,
+            stiffness_n_per_m: within("model.stiffness", raw.model.stiffness, -1e6, 1e6, "N/m")?,
+        };
+        let x_max = within("targets.x_max", raw.targets.x_max, -1.0, 1.0, "m")?;
 
         let q = match (&raw.clf.q_diag, &raw.clf.q) {
             (Some(d), None) => {
                 if d.len() != 2 {
                     return Err(err("clf.q_diag", format!("needs 2 values (position, velocity), got {}", d.len())));
                 }
-                if let Some(bad) = d.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                let most = crate::control::settings_ranges::Q;
+                if let Some(bad) = d.iter().find(|v| !(v.is_finite() && **v > 0.0 && **v <= most)) {
                     return Err(err(
                         "clf.q_diag",
-                        format!("entries must be finite and > 0 (Q positive definite), got {bad}"),
+                        format!("entries must be > 0 (Q positive definite) and at most {most:e}, got {bad:e}"),
                     ));
                 }
                 vec![d[0], 0.0, 0.0, d[1]]
@@ -253,7 +263,7 @@ impl Profile {
         let settings = QpSettings {
             kind,
             solver,
-            y_d: vec![raw.targets.x_d],
+            y_d: vec![within("targets.x_d", raw.targets.x_d, -1.0, 1.0, "m")?],
             q,
             epsilon: raw.clf.epsilon,
             barrier,
@@ -309,13 +319,5 @@ impl Profile {
         let mut p = self.clone();
         p.settings.solver = solver;
         p
-    }
-}
-
-fn finite_key(file: &Path, key: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(ConfigError::invalid(file, key, format!("must be a finite number, got {v}")))
     }
 }

@@ -20,6 +20,8 @@ pub use qp::{QpSolveError, QpStatus, SolverKind};
 pub use report::{RowLabel, TickReport};
 pub use robust::{ConstantBound, Uncertainty};
 pub use sampled::{MAX_DELAY_TICKS, SamplingSpec};
+/// The plausibility ranges every profile value and live edit is checked against.
+pub use settings::ranges as settings_ranges;
 pub use settings::{BarrierSpec, QpSettings, SettingsError};
 
 use crate::model::SpringCartModel;

@@ -80,6 +80,47 @@ fn positive(key: &'static str, v: f64) -> Result<f64, SettingsError> {
     if finite(key, v)? > 0.0 { Ok(v) } else { Err(bad(key, format!("must be > 0, got {v}"))) }
 }
 
+/// Plausibility ranges (profiles/README.md): generous for any spring-cart session, but a
+/// value beyond them is a typo or an attack (`u_max = 1e308` made the solver fail from tick 0;
+/// poles of 10⁶ 1/s let the cart run 717 ticks past x_max).
+pub mod ranges {
+    /// |Q| entries.
+    pub const Q: f64 = 1e12;
+    /// ε of the CLF \[1/s\].
+    pub const EPSILON: f64 = 1e3;
+    /// Barrier poles, λ, the braking pole \[1/s\].
+    pub const POLE_PER_S: f64 = 1e4;
+    /// γ of the reciprocal barrier (its own units: a gain on 1/B).
+    pub const GAMMA: f64 = 1e9;
+    /// The slack weight.
+    pub const SLACK_WEIGHT: f64 = 1e12;
+    /// |u_min|, |u_max| \[N\].
+    pub const FORCE_N: f64 = 1e3;
+    /// a_max and the approach cap \[m/s²\].
+    pub const ACCEL_M_S2: f64 = 1e4;
+    /// Δ1max \[m/s²\].
+    pub const DELTA1_M_S2: f64 = 1e3;
+}
+
+/// Positive and at most `hi` (`unit` for the message).
+fn positive_upto(key: &'static str, v: f64, hi: f64, unit: &str) -> Result<f64, SettingsError> {
+    positive(key, v)?;
+    if v > hi { Err(bad(key, format!("must be at most {hi:e}{}, got {v:e}", with_unit(unit)))) } else { Ok(v) }
+}
+
+/// Finite and within ±`hi`.
+fn within(key: &'static str, v: f64, hi: f64, unit: &str) -> Result<f64, SettingsError> {
+    if finite(key, v)?.abs() > hi {
+        Err(bad(key, format!("must be within ±{hi:e}{}, got {v:e}", with_unit(unit))))
+    } else {
+        Ok(v)
+    }
+}
+
+fn with_unit(unit: &str) -> String {
+    if unit.is_empty() { String::new() } else { format!(" {unit}") }
+}
+
 impl QpSettings {
     /// Checks every invariant the controller relies on, for `m` outputs. The keys are the
     /// profile's (`profiles/README.md`), so the same check serves files and live edits.
@@ -94,38 +135,38 @@ impl QpSettings {
             return Err(bad("clf.q", format!("must be {n}×{n}", n = 2 * m)));
         }
         for &q in &self.q {
-            finite("clf.q", q)?;
+            within("clf.q", q, ranges::Q, "")?;
         }
         match check_positive_definite(&self.q_matrix(m)) {
             Ok(()) => {}
             Err(CareError::BadShape { .. }) => return Err(bad("clf.q", "must be symmetric")),
             Err(_) => return Err(bad("clf.q", "must be positive definite")),
         }
-        positive("clf.epsilon", self.epsilon)?;
+        positive_upto("clf.epsilon", self.epsilon, ranges::EPSILON, "1/s")?;
         match self.barrier {
             BarrierSpec::Exponential { p1, p2 } => {
-                positive("barrier.poles", p1)?;
-                positive("barrier.poles", p2)?;
+                positive_upto("barrier.poles", p1, ranges::POLE_PER_S, "1/s")?;
+                positive_upto("barrier.poles", p2, ranges::POLE_PER_S, "1/s")?;
             }
             BarrierSpec::Reciprocal { lambda, gamma } => {
-                positive("barrier.lambda", lambda)?;
-                positive("barrier.gamma", gamma)?;
+                positive_upto("barrier.lambda", lambda, ranges::POLE_PER_S, "1/s")?;
+                positive_upto("barrier.gamma", gamma, ranges::GAMMA, "")?;
             }
         }
-        positive("qp.slack_weight", self.slack_weight)?;
+        positive_upto("qp.slack_weight", self.slack_weight, ranges::SLACK_WEIGHT, "")?;
         if self.u_min.len() != m || self.u_max.len() != m {
             return Err(bad("limits.u_min", format!("needs {m} value(s)")));
         }
         for (&lo, &hi) in self.u_min.iter().zip(&self.u_max) {
-            finite("limits.u_min", lo)?;
-            finite("limits.u_max", hi)?;
+            within("limits.u_min", lo, ranges::FORCE_N, "N")?;
+            within("limits.u_max", hi, ranges::FORCE_N, "N")?;
             if lo >= hi {
                 return Err(bad("limits.u_min", format!("u_min ({lo}) must be below u_max ({hi})")));
             }
         }
-        positive("limits.a_max", self.a_max)?;
+        positive_upto("limits.a_max", self.a_max, ranges::ACCEL_M_S2, "m/s²")?;
         let u = &self.uncertainty;
-        if finite("robust.delta1_max", u.delta1_max)? < 0.0 {
+        if within("robust.delta1_max", u.delta1_max, ranges::DELTA1_M_S2, "m/s²")? < 0.0 {
             return Err(bad("robust.delta1_max", "must be ≥ 0"));
         }
         check_delta2("robust.delta2_max", "robust.delta2_min", u.delta2_min, u.delta2_max)?;
@@ -163,10 +204,10 @@ impl QpSettings {
     fn validate_sampling(&self) -> Result<(), SettingsError> {
         let s = &self.sampling;
         if let Some(p) = s.brake_pole {
-            positive("sampling.brake_pole", p)?;
+            positive_upto("sampling.brake_pole", p, 10.0 * ranges::POLE_PER_S, "1/s")?;
         }
         if let Some(a) = s.approach {
-            positive("sampling.approach", a)?;
+            positive_upto("sampling.approach", a, ranges::ACCEL_M_S2, "m/s²")?;
         }
         if !self.sampled_barrier() {
             return Ok(());

@@ -55,8 +55,7 @@ pub struct Script {
 
 impl Script {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        let text = crate::config::read_config(path)?;
         Self::parse(path, &text)
     }
 

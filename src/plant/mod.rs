@@ -37,6 +37,10 @@ pub const MAX_CARTS: usize = 3;
 /// The slowest internal RK4 rate accepted: 10 kHz, the prototype's rate (spec §8),
 /// ten times the fastest control loop.
 pub const MIN_SUBSTEP_HZ: f64 = 10_000.0;
+/// The fastest internal RK4 rate a rig may ask for \[Hz\].
+pub const MAX_SUBSTEP_HZ: f64 = 1e6;
+/// The shortest mean interval of random pushes \[s\].
+pub const MIN_PUSH_INTERVAL_S: f64 = 1e-3;
 
 /// Default internal RK4 rate \[Hz\] (spec §8).
 pub const DEFAULT_SUBSTEP_HZ: f64 = 10_000.0;
@@ -273,6 +277,14 @@ impl PlantParams {
         if !(self.substep_hz.is_finite() && self.substep_hz >= min_substep_hz) {
             return Err(PlantError::SubstepTooSlow(self.substep_hz));
         }
+        // 10¹² substeps a second sat inside one tick for ever.
+        if self.substep_hz > MAX_SUBSTEP_HZ {
+            return Err(PlantError::Value {
+                field: "substep_hz".into(),
+                reason: "must be at most 1e6 Hz (a microsecond step; more only burns the CPU)",
+                value: self.substep_hz,
+            });
+        }
         // Rough per-cart spectral radius: the viscous damping rate plus the natural frequency
         // bound from Gershgorin on the stiffness matrix. Friction adds nothing: it is
         // constant over each substep (see `TruePlant`).
@@ -316,6 +328,14 @@ impl Disturbances {
         if let Some(r) = &self.random_pushes {
             cart_index(r.cart, carts, || "random_pushes.cart".into())?;
             positive(r.mean_interval_s, || "random_pushes.mean_interval_s".into())?;
+            // A push every picosecond drew pushes for ever inside one tick.
+            if r.mean_interval_s < MIN_PUSH_INTERVAL_S {
+                return Err(PlantError::Value {
+                    field: "random_pushes.mean_interval_s".into(),
+                    reason: "must be at least 1e-3 s (a hand pushes a few times a second at most)",
+                    value: r.mean_interval_s,
+                });
+            }
             non_negative(r.max_force_n, || "random_pushes.max_force_n".into())?;
             non_negative(r.duration_s, || "random_pushes.duration_s".into())?;
         }

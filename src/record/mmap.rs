@@ -27,6 +27,15 @@ unsafe impl Sync for FileBytes {}
 
 impl FileBytes {
     pub(crate) fn open(path: &Path) -> Result<FileBytes, RecordError> {
+        // Opening a FIFO for reading waits for a writer: refuse anything but a regular file
+        // before opening it.
+        let meta = std::fs::metadata(path).map_err(|e| RecordError::io(path, e))?;
+        if !meta.is_file() {
+            return Err(RecordError::io(
+                path,
+                std::io::Error::other("not a regular file (a FIFO, a device or a directory)"),
+            ));
+        }
         let file = File::open(path).map_err(|e| RecordError::io(path, e))?;
         let len = file.metadata().map_err(|e| RecordError::io(path, e))?.len();
         let Ok(len) = usize::try_from(len) else {

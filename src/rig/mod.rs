@@ -78,6 +78,9 @@ pub struct FailsafeSpec {
     pub brake_max_s: f64,
 }
 
+/// The fastest bridge a rig may name \[Hz\] (the console's loop runs at most 20 kHz).
+pub const MAX_SAMPLE_RATE_HZ: u32 = 20_000;
+
 /// Most periods `safety.watchdog_periods` may be: beyond it a cart whose console died runs on
 /// its last command for too long (1 s at 1 kHz).
 pub const MAX_WATCHDOG_PERIODS: u32 = 1000;
@@ -234,8 +237,7 @@ impl Rig {
     }
 
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|source| ConfigError::Io { file: path.to_path_buf(), source })?;
+        let text = crate::config::read_config(path)?;
         Self::parse(path, &text)
     }
 
@@ -257,6 +259,16 @@ impl Rig {
                 Err(err(key, format!("must be a finite number > 0, got {v}")))
             }
         };
+        // Plausibility ranges (rigs/README.md): `counts_per_m = [1e-300]` made the encoder
+        // blind while the true cart ran 10 m.
+        let between = |key: &str, v: f64, lo: f64, hi: f64, unit: &str| {
+            let v = positive(key, v)?;
+            if (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(err(key, format!("must be {lo:e} to {hi:e} {unit}, got {v:e}")))
+            }
+        };
         let backend = match raw.backend.as_str() {
             "sim" => BackendKind::Sim,
             "serial" => BackendKind::Serial,
@@ -269,7 +281,7 @@ impl Rig {
         }
         let mut counts_per_m = [1.0; MAX_CHANNELS];
         for (i, &c) in raw.encoder.counts_per_m.iter().enumerate() {
-            counts_per_m[i] = positive("encoder.counts_per_m", c)?;
+            counts_per_m[i] = between("encoder.counts_per_m", c, 1e2, 1e9, "counts/m")?;
         }
         let mut sign = [1.0; MAX_CHANNELS];
         if let Some(signs) = &raw.encoder.sign {
@@ -295,12 +307,13 @@ impl Rig {
             counts_per_m,
             sign,
             dac_bits: raw.dac.bits,
-            dac_full_scale_v: positive("dac.full_scale_v", raw.dac.full_scale_v)?,
-            n_per_volt: positive("dac.n_per_volt", raw.dac.n_per_volt)?,
-            force_limit_n: positive("dac.force_limit_n", raw.dac.force_limit_n)?,
+            dac_full_scale_v: between("dac.full_scale_v", raw.dac.full_scale_v, 1e-3, 100.0, "V")?,
+            n_per_volt: between("dac.n_per_volt", raw.dac.n_per_volt, 1e-3, 1e3, "N/V")?,
+            force_limit_n: between("dac.force_limit_n", raw.dac.force_limit_n, 1e-3, 1e3, "N")?,
         };
-        let velocity_cutoff_hz = positive("estimator.velocity_cutoff_hz", raw.estimator.velocity_cutoff_hz)?;
-        let x_hard_m = positive("safety.x_hard_m", raw.safety.x_hard_m)?;
+        let velocity_cutoff_hz =
+            between("estimator.velocity_cutoff_hz", raw.estimator.velocity_cutoff_hz, 1e-2, 1e5, "Hz")?;
+        let x_hard_m = between("safety.x_hard_m", raw.safety.x_hard_m, 1e-4, 1.0, "m")?;
         if !(1..=MAX_WATCHDOG_PERIODS).contains(&raw.safety.watchdog_periods) {
             return Err(err(
                 "safety.watchdog_periods",
@@ -392,10 +405,10 @@ impl Rig {
             (_, None) => None,
         };
         let rate = |key: &str, hz: u32| {
-            if (1..=100_000).contains(&hz) {
+            if (1..=MAX_SAMPLE_RATE_HZ).contains(&hz) {
                 Ok(hz)
             } else {
-                Err(err(key, format!("must be 1 to 100000 Hz, got {hz}")))
+                Err(err(key, format!("must be 1 to {MAX_SAMPLE_RATE_HZ} Hz (the console's fastest loop), got {hz}")))
             }
         };
         let addr = |key: &str, a: &str| {
@@ -418,6 +431,20 @@ impl Rig {
             (BackendKind::Serial, Some(s), None) => {
                 if !(1_200..=12_000_000).contains(&s.baud) {
                     return Err(err("serial.baud", format!("must be 1200 to 12000000, got {}", s.baud)));
+                }
+                // rigs/README.md, "Carriage": a Sample every period at 8N1 (10 bit times a
+                // byte), within 80 % of the line for the Pongs, Hellos and Errors beside it.
+                // A Sample's frame: 16 + 4·N payload bytes + 6 of framing (rigs/README.md).
+                let frame = 16 + 4 * channels + 6;
+                let need = (u64::from(s.sample_rate_hz) * 10 * frame as u64 * 5).div_ceil(4);
+                if u64::from(s.baud) < need {
+                    return Err(err(
+                        "serial.baud",
+                        format!(
+                            "{} baud cannot carry {}-byte Samples at {} Hz: needs at least {need} (rigs/README.md, \"Carriage\")",
+                            s.baud, frame, s.sample_rate_hz
+                        ),
+                    ));
                 }
                 Some(LinkSpec::Serial {
                     port: s.port,
