@@ -436,7 +436,7 @@ fn run(args: RunArgs) -> Result<()> {
         // lines are a courtesy, and a failure to print them is not the session's.
         let mut out = std::io::stdout();
         let _ = writeln!(out, "session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
-        if let (Some(r), Some(p)) = (recording, &record) {
+        if let (Some(r), Some(p)) = (&recording, &record) {
             let _ = writeln!(
                 out,
                 "recorded {} ({} messages); review with: cartlab review {}",
@@ -445,7 +445,7 @@ fn run(args: RunArgs) -> Result<()> {
                 p.display()
             );
         }
-        return Ok(());
+        return recording_outcome(recording.as_ref());
     }
     anyhow::ensure!(args.duration.is_some(), "--headless needs --duration S");
     let (summary, recording) = session::run_headless(&cfg, stop)?;
@@ -463,7 +463,21 @@ fn run(args: RunArgs) -> Result<()> {
         }
         write!(std::io::stdout(), "{text}").context("writing the summary")?;
     }
-    Ok(())
+    recording_outcome(recording.as_ref())
+}
+
+/// A recording that stopped early fails the command (exit 1) after the summary has printed:
+/// the session ran, but its record is not whole.
+fn recording_outcome(recording: Option<&cartlab::record::RecordingSummary>) -> Result<()> {
+    match recording.and_then(|r| r.error.as_ref().map(|e| (r, e))) {
+        Some((r, e)) => Err(anyhow::anyhow!(
+            "the recording {} stopped early: {e}; {} messages ({} bytes) kept, readable with cartlab info",
+            r.path.display(),
+            r.messages_total,
+            r.bytes
+        )),
+        None => Ok(()),
+    }
 }
 
 fn emulate(args: EmulateArgs) -> Result<()> {

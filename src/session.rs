@@ -86,6 +86,9 @@ impl<T: Tap> Tap for GatedTap<T> {
     fn dropped(&self) -> u64 {
         self.inner.dropped()
     }
+    fn failure(&self) -> Option<&str> {
+        self.inner.failure()
+    }
 }
 
 /// The command line's replacements for a rig file's link settings (`--port`, `--bind`,

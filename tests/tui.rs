@@ -501,3 +501,19 @@ fn a_console_whose_terminal_goes_away_still_stops_the_cart_and_finishes_the_reco
     assert_eq!(last.kind, EventKind::Shutdown, "{:?}", r.events);
     assert!(last.message.contains("zero command sent"), "{}", last.message);
 }
+
+/// A recording whose writes fail is an alarm on the screen, not a quiet `● REC`.
+#[test]
+fn a_failed_recording_is_shown_in_the_header() {
+    let mut app = live_app();
+    fill(&mut app, false);
+    assert!(render(&app, 120, 40).contains("● REC recordings/test.mcap"));
+    app.ingest(&RecordMsg::Event(EventRecord {
+        tick: 4770,
+        t_s: 4.77,
+        kind: EventKind::RecorderFailed,
+        message: "recording failed: recordings/test.mcap: No space left on device (at session time 4.77 s): disarmed, the session goes on unrecorded".into(),
+    }));
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("✖ RECORDING FAILED recordings/test.mcap") && !screen.contains("● REC"), "{screen}");
+}

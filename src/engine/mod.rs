@@ -110,6 +110,8 @@ pub struct Engine {
     driving: bool,
     /// The last tick's estimated x1 \[m\], for judging live edits.
     x1_est_m: Option<f64>,
+    /// A tap's failure (the recording's disk full) has been raised.
+    tap_failed: bool,
     was_infeasible: bool,
     realtime: bool,
 }
@@ -147,6 +149,7 @@ impl Engine {
             t_s: 0.0,
             last_seq: 0,
             x1_est_m: None,
+            tap_failed: false,
             driving: false,
             was_infeasible: false,
             realtime: false,
@@ -269,6 +272,25 @@ impl Engine {
         }
     }
 
+    /// A recording that stopped (a write failed) is an alarm at once: an experiment without
+    /// its record is not what the operator thinks it is, so the rig is disarmed and the session
+    /// goes on, unrecorded, until the operator decides. One atomic load per tap and tick.
+    fn watch_taps(&mut self) {
+        if self.tap_failed {
+            return;
+        }
+        let Some(why) = self.taps.iter().find_map(|t| t.failure().map(str::to_owned)) else { return };
+        self.tap_failed = true;
+        let was_armed = self.safety.drop_arm();
+        self.event(
+            EventKind::RecorderFailed,
+            format!(
+                "recording failed: {why}: {}the session goes on unrecorded",
+                if was_armed { "disarmed, " } else { "" }
+            ),
+        );
+    }
+
     fn tap_dropped(&self) -> u64 {
         self.taps.iter().map(|t| t.dropped()).sum()
     }
@@ -309,6 +331,7 @@ impl Engine {
                 break;
             }
             self.t_s = t_next;
+            self.watch_taps();
             self.apply_pending_intents();
 
             let slot = pacer.wait(self.tick, self.clock.as_ref(), stall_after);

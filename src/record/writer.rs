@@ -21,9 +21,9 @@ use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::{BufWriter, ErrorKind};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -109,6 +109,10 @@ pub struct RecordingSummary {
     /// File size.
     pub bytes: u64,
     pub chunks: u64,
+    /// Why writing stopped before the end (a full disk, an I/O error), with the session time:
+    /// what is in the file up to there is kept, unfinished (`cartlab info` recovers it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// Failures the tests inject into the writer thread (hidden from the docs: not for users).
@@ -134,6 +138,8 @@ enum Envelope {
 pub struct RecorderTap {
     tx: SyncSender<Envelope>,
     dropped: Arc<AtomicU64>,
+    /// Set once by the writer thread when writing fails (read without a lock).
+    failure: Arc<OnceLock<String>>,
 }
 
 impl RecorderTap {
@@ -160,6 +166,9 @@ impl crate::vocab::Tap for RecorderTap {
     fn dropped(&self) -> u64 {
         RecorderTap::dropped(self)
     }
+    fn failure(&self) -> Option<&str> {
+        self.failure.get().map(String::as_str)
+    }
 }
 
 /// An open recording. Finish it with [`Recorder::finish`]; dropping it finishes it too (so
@@ -168,6 +177,7 @@ pub struct Recorder {
     path: PathBuf,
     tx: SyncSender<Envelope>,
     dropped: Arc<AtomicU64>,
+    failure: Arc<OnceLock<String>>,
     thread: Option<JoinHandle<Result<RecordingSummary, RecordError>>>,
 }
 
@@ -199,12 +209,14 @@ impl Recorder {
         let dropped = Arc::new(AtomicU64::new(0));
         let (tx, rx) = sync_channel(opts.queue_capacity.max(1));
         let thread_dropped = dropped.clone();
+        let failure = Arc::new(OnceLock::new());
+        let thread_failure = failure.clone();
         let flush_interval = opts.flush_interval;
         let thread = std::thread::Builder::new()
             .name("cartlab-recorder".into())
-            .spawn(move || run(sink, rx, thread_dropped, flush_interval))
+            .spawn(move || run(sink, rx, thread_dropped, thread_failure, flush_interval))
             .map_err(|e| RecordError::Thread(format!("cannot start the writer thread: {e}")))?;
-        Ok(Recorder { path: path.to_path_buf(), tx, dropped, thread: Some(thread) })
+        Ok(Recorder { path: path.to_path_buf(), tx, dropped, failure, thread: Some(thread) })
     }
 
     pub fn path(&self) -> &Path {
@@ -213,7 +225,7 @@ impl Recorder {
 
     /// A handle to send records with; clone it freely.
     pub fn tap(&self) -> RecorderTap {
-        RecorderTap { tx: self.tx.clone(), dropped: self.dropped.clone() }
+        RecorderTap { tx: self.tx.clone(), dropped: self.dropped.clone(), failure: self.failure.clone() }
     }
 
     pub fn dropped(&self) -> u64 {
@@ -430,6 +442,20 @@ impl Sink {
         Ok(())
     }
 
+    /// What was written before a failure: counted messages and the file's size on disk.
+    fn abandoned(self, error: String) -> RecordingSummary {
+        let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
+        RecordingSummary {
+            messages: Topic::ALL.iter().map(|t| (t.name().to_string(), self.written[t.index()])).collect(),
+            messages_total: self.written.iter().sum(),
+            dropped: self.dropped_reported,
+            bytes,
+            chunks: 0,
+            error: Some(error),
+            path: self.path,
+        }
+    }
+
     fn finish(mut self, dropped: &AtomicU64) -> Result<RecordingSummary, RecordError> {
         self.flush_all(dropped)?;
         let summary = self.mcap.finish().map_err(RecordError::mcap)?;
@@ -445,18 +471,39 @@ impl Sink {
             dropped: self.dropped_reported,
             bytes,
             chunks: summary.chunk_indexes.len() as u64,
+            error: None,
         })
     }
 }
 
-/// The writer thread. Returns on `Finish` (or when every sender is gone); an error stops it
-/// at once, which drops the queue so taps count what follows as dropped.
+/// The writer thread. Returns on `Finish` (or when every sender is gone). A write error
+/// stops it at once: the failure is published for the engine to raise an alarm (with the
+/// session time it happened at), the queue is dropped so taps count what follows as dropped,
+/// and what was written before is summarised — the file stays as far as it got, readable by
+/// recovery.
 fn run(
     mut sink: Sink,
     rx: Receiver<Envelope>,
     dropped: Arc<AtomicU64>,
+    failure: Arc<OnceLock<String>>,
     flush_interval: Duration,
 ) -> Result<RecordingSummary, RecordError> {
+    match write_until_finished(&mut sink, rx, &dropped, flush_interval) {
+        Ok(()) => sink.finish(&dropped),
+        Err(e) => {
+            let why = format!("{e} (at session time {:.2} s)", sink.last_t_s);
+            let _ = failure.set(why.clone());
+            Ok(sink.abandoned(why))
+        }
+    }
+}
+
+fn write_until_finished(
+    sink: &mut Sink,
+    rx: Receiver<Envelope>,
+    dropped: &AtomicU64,
+    flush_interval: Duration,
+) -> Result<(), RecordError> {
     let mut last_flush = Instant::now();
     loop {
         let wait = flush_interval.saturating_sub(last_flush.elapsed());
@@ -468,7 +515,7 @@ fn run(
             Err(RecvTimeoutError::Timeout) => {}
         }
         if last_flush.elapsed() >= flush_interval {
-            sink.flush_all(&dropped)?;
+            sink.flush_all(dropped)?;
             last_flush = Instant::now();
         }
     }
@@ -478,6 +525,5 @@ fn run(
             sink.push(msg)?;
         }
     }
-    drop(rx);
-    sink.finish(&dropped)
+    Ok(())
 }

@@ -64,6 +64,8 @@ pub struct App {
     pub help: bool,
     /// A switch to this controller (no barrier) waits for the operator's `y` while armed.
     pub confirm: Option<ControllerKind>,
+    /// The recording stopped (a write failed): the header says so in red.
+    pub recording_failed: bool,
     pub frozen: bool,
     pub window_s: f64,
     pub recording_on: bool,
@@ -97,6 +99,7 @@ impl App {
             picker: None,
             help: false,
             confirm: None,
+            recording_failed: false,
             frozen: false,
             window_s: 10.0,
             recording_on: true,
@@ -113,6 +116,9 @@ impl App {
             RecordMsg::Tick(t) => self.ingest_tick(t),
             RecordMsg::Param(p) => self.ingest_param(p),
             RecordMsg::Event(e) => {
+                if e.kind == crate::vocab::EventKind::RecorderFailed {
+                    self.recording_failed = true;
+                }
                 if self.events.len() == 500 {
                     self.events.pop_front();
                 }

@@ -30,6 +30,8 @@ pub enum EventKind {
     ControllerChanged,
     Refused,
     RecorderDropped,
+    /// The recording stopped: a write failed (a full disk). The session goes on, disarmed.
+    RecorderFailed,
     Panic,
     Shutdown,
     /// The link to a bridge failed (serial port gone, socket error): watchdog state.

@@ -13,6 +13,11 @@ pub trait Tap: Send {
     fn offer(&self, msg: &RecordMsg);
     /// Records this tap has dropped so far.
     fn dropped(&self) -> u64;
+    /// Why this tap stopped taking records for good (a recording whose disk is full), once it
+    /// has: the engine raises an alarm at once. Read every tick, so it must not block.
+    fn failure(&self) -> Option<&str> {
+        None
+    }
 }
 
 /// A bounded channel as a tap (the console's UI, tests).

@@ -47,11 +47,13 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         (Some(p), _) if app.mode == Mode::Review => {
             format!("   {p} ({:.1} MB)", app.header.recording_bytes as f64 / 1e6)
         }
+        (Some(p), _) if app.recording_failed => format!("   ✖ RECORDING FAILED {p}"),
         (Some(p), true) => format!("   ● REC {p} ({:.1} MB)", app.header.recording_bytes as f64 / 1e6),
         (Some(p), false) => format!("   ‖ paused {p}"),
         (None, _) => "   not recording".into(),
     };
-    let lines = vec![Line::from(first), Line::from(vec![Span::raw(stats), Span::styled(rec, theme::RECORDING)])];
+    let rec_style = if app.recording_failed { theme::ALARM } else { theme::RECORDING };
+    let lines = vec![Line::from(first), Line::from(vec![Span::raw(stats), Span::styled(rec, rec_style)])];
     f.render_widget(Paragraph::new(lines).block(Block::new().borders(Borders::BOTTOM)), area);
 }
 
