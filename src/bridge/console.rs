@@ -118,6 +118,10 @@ pub struct BridgeBackend {
     bridge_watchdog_detail: Option<u32>,
     failsafe: FailsafeLink,
     wrong_channels: u64,
+    /// `t_us` of the last Sample used since the Hello, and whether the clock is in a fault.
+    last_t_us: Option<u64>,
+    clock_fault: bool,
+    clock_faults: u64,
     /// The last Command sent was armed: a watchdog trip of the bridge is then an alarm.
     driving: bool,
     was_up: bool,
@@ -155,6 +159,9 @@ impl BridgeBackend {
             bridge_watchdog_detail: None,
             failsafe: FailsafeLink::default(),
             wrong_channels: 0,
+            last_t_us: None,
+            clock_fault: false,
+            clock_faults: 0,
             driving: false,
             was_up: true,
             health: LinkHealth { up: true, ..LinkHealth::default() },
@@ -193,6 +200,7 @@ impl BridgeBackend {
             self.seq.reset();
             self.last_arrival = None;
             self.last_status = None;
+            self.last_t_us = None;
             self.failsafe = FailsafeLink::default();
             self.push_event(
                 EventKind::LinkUp,
@@ -235,6 +243,8 @@ impl BridgeBackend {
                     // Bits already set on the first Sample under this Hello count as rising.
                     self.last_status = None;
                 }
+                // A restarted bridge restarts its clock too.
+                self.last_t_us = None;
                 // A Hello restarts the count (rigs/README.md, "Sequence numbers"): a restarted
                 // bridge may start anywhere, and one restarted with the same settings sends the
                 // same Hello. So the next Sample is taken whatever its seq if it would otherwise
@@ -285,6 +295,28 @@ impl BridgeBackend {
         } else {
             self.failsafe.confirmed = false;
             self.push_event(EventKind::Failsafe, format!("the bridge echoed {echo:?} for {sent:?}: failsafe not used"));
+        }
+    }
+
+    /// rigs/README.md, "Sequence numbers and timing": `t_us` must advance. A bridge clock that
+    /// goes backwards or stops gives the estimator no time step: counted, and an alarm (the
+    /// console disarms) once per episode; the engine uses the nominal period meanwhile.
+    fn check_clock(&mut self, s: &SampleMsg) {
+        let prev = self.last_t_us.replace(s.t_us);
+        let Some(prev) = prev else { return };
+        if s.t_us > prev {
+            self.clock_fault = false;
+            return;
+        }
+        self.clock_faults += 1;
+        if !self.clock_fault {
+            self.clock_fault = true;
+            let what =
+                if s.t_us == prev { "did not advance".to_string() } else { format!("went back {} µs", prev - s.t_us) };
+            self.push_event(
+                EventKind::BridgeAlarm,
+                format!("bridge clock fault: t_us {what} (sample {}, t_us {} after {prev})", s.seq, s.t_us),
+            );
         }
     }
 
@@ -399,6 +431,7 @@ impl SampleSource for BridgeBackend {
                         continue;
                     }
                     self.on_status(&s)?;
+                    self.check_clock(&s);
                     let now = self.clock.now();
                     if self.last_arrival.is_some_and(|t| now.duration_since(t) > self.late_threshold) {
                         self.health.late_samples += 1;
@@ -482,6 +515,7 @@ impl Diagnostics for BridgeBackend {
             stale_samples: self.seq.stale,
             duplicate_samples: self.seq.duplicates,
             wrong_channels: self.wrong_channels,
+            clock_faults: self.clock_faults,
             bytes_discarded: d.bytes_discarded,
             failsafe_ready: self.failsafe.confirmed,
             braking: self.last_status.is_some_and(|s| s & status::BRAKING != 0),
@@ -849,5 +883,22 @@ mod tests {
         let mut b = backend(vec![hello(1), sample(1), hello(2), sample(2), sample(3), hello(1), sample(4)]);
         assert_eq!(samples(&mut b), vec![1, 4]);
         assert_eq!(b.link_health().samples_before_hello, 2);
+    }
+
+    /// Finding: a bridge `t_us` going backwards or frozen was not flagged.
+    #[test]
+    fn a_bridge_clock_that_freezes_or_goes_back_is_an_alarm_once_per_episode() {
+        let at = |seq: u32, t_us: u64| {
+            Ok(Some(Ok(Message::Sample(SampleMsg { seq, t_us, status: 0, channels: 1, counts: [0; 3] }))))
+        };
+        let script = vec![hello(1), at(1, 1000), at(2, 2000), at(3, 2000), at(4, 1500), at(5, 3000), at(6, 2500)];
+        let mut b = backend(script);
+        assert_eq!(samples(&mut b), vec![1, 2, 3, 4, 5, 6], "used, with the nominal period");
+        assert_eq!(b.link_health().clock_faults, 3);
+        let alarms: Vec<String> =
+            events(&mut b).into_iter().filter(|(k, _)| *k == EventKind::BridgeAlarm).map(|(_, m)| m).collect();
+        assert_eq!(alarms.len(), 2, "one per episode: {alarms:?}");
+        assert!(alarms[0].contains("t_us did not advance (sample 3, t_us 2000 after 2000)"), "{alarms:?}");
+        assert!(alarms[1].contains("t_us went back 500 µs (sample 6"), "{alarms:?}");
     }
 }

@@ -405,7 +405,9 @@ impl Engine {
             last_arrival = received;
             pacer.sample_arrived(received);
             let dt = match (&last_sample, rig_paced) {
-                (Some(prev), true) => (sample.t_us.saturating_sub(prev.t_us)) as f64 * 1e-6,
+                // A bridge clock that did not advance (the backend flags it): the nominal period.
+                (Some(prev), true) if sample.t_us <= prev.t_us => period_s,
+                (Some(prev), true) => (sample.t_us - prev.t_us) as f64 * 1e-6,
                 (Some(_), false) => period_s,
                 (None, _) => 0.0,
             };

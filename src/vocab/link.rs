@@ -33,6 +33,10 @@ pub struct LinkHealth {
     /// Samples dropped whose channel count differs from the Hello's.
     #[serde(default)]
     pub wrong_channels: u64,
+    /// Samples whose `t_us` did not advance past the previous one's (a bridge clock that
+    /// went backwards or froze); used with the nominal period.
+    #[serde(default)]
+    pub clock_faults: u64,
     /// Bytes of every dropped run or datagram (the decoder's `bytes_discarded`).
     #[serde(default)]
     pub bytes_discarded: u64,
