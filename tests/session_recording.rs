@@ -218,3 +218,32 @@ fn a_stopped_process_disarms_on_resuming_and_replays_no_ticks() {
     // the schedule on takes the stopped 1.5 s on top.
     assert!(wall_s >= 5.3, "the session took {wall_s:.2} s of wall time: ticks were replayed");
 }
+
+/// Finding: the headless summary said 0 violations where `info` said 1 867. Both judge the
+/// true x1 (the peak over each hold, where the simulator knows it) against the x_max in force,
+/// one encoder count of tolerance: on a run that crosses, they agree tick for tick.
+#[test]
+fn headless_and_info_agree_on_violations() {
+    let dir = scratch("agree");
+    let script = dir.join("arm.toml");
+    std::fs::write(&script, "[[step]]\nat = 0.1\narm = true\n").expect("script");
+    let rec = dir.join("nominal.mcap");
+    let out = common::cartlab()
+        .args(["run", "--sim", "--case", "5", "--headless", "--duration", "4", "--lock-step", "--json", "--profile"])
+        .arg(common::repo_path("profiles/cbf-clf-qp.toml"))
+        .arg("--script")
+        .arg(&script)
+        .arg("--record")
+        .arg(&rec)
+        .output()
+        .expect("runs");
+    let summary = common::json(&out);
+    let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+    let travel = &info["travel"];
+    let violations = summary["violations"].as_u64().expect("violations");
+    assert!(violations > 100, "the nominal controller crosses on case 5: {violations}");
+    assert_eq!(summary["x1_source"], "true");
+    assert_eq!(travel["x1_source"], "/sim/truth");
+    assert_eq!(travel["violation_samples"].as_u64(), Some(violations), "{travel}");
+    assert_eq!(travel["max_x1_m"].as_f64(), summary["max_x1_m"].as_f64(), "{travel}");
+}
