@@ -67,6 +67,15 @@ pub trait GroundTruth {
     fn watch_level(&mut self, _level_m: f64) {}
 }
 
+/// The operator's hands on a simulated plant (the console's re-home and push keys). A real
+/// rig has none: its cart is moved by hand.
+pub trait SimControls {
+    /// Puts every cart back at rest at 0, the motor undriven (the delay line emptied).
+    fn rehome(&mut self);
+    /// A push starting now: `force_n` on cart `cart` (0-based) for `duration_s`.
+    fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), String>;
+}
+
 /// Anything the engine can drive: the simulator, a serial bridge, a UDP DAQ bridge.
 pub trait Backend: SampleSource + Actuator + Send {
     /// Human-readable description for headers and recordings ("SIM case 2", "serial /dev/ttyACM0").
@@ -87,6 +96,10 @@ pub trait Backend: SampleSource + Actuator + Send {
     }
     /// The plant's true state, if this backend knows it.
     fn ground_truth(&self) -> Option<&dyn GroundTruth> {
+        None
+    }
+    /// The operator's hands on the plant, if it is simulated.
+    fn sim_controls(&mut self) -> Option<&mut dyn SimControls> {
         None
     }
     /// [`Backend::ground_truth`], to set its watch level.

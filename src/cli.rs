@@ -107,20 +107,35 @@ pub struct EmulateArgs {
     pub json: bool,
 }
 
+/// Keys in review: ←/→ move the cursor (Shift ×10), `[`/`]` the previous/next applied edit or
+/// x_max crossing, `+`/`-` the window, `?` help, `q` quit. The parameters shown at the cursor
+/// are those the recording says were in force there.
 #[derive(Debug, Args)]
+#[command(
+    after_help = "A truncated or damaged recording is reviewed as far as it reads; the header says what was lost."
+)]
 pub struct ReviewArgs {
+    /// A recording made by cartlab (.mcap), complete, truncated or damaged.
     pub file: PathBuf,
 }
 
+/// What a recording holds: the session (rig, profile, rate, link), each topic's messages and
+/// rate, the controllers in force, the travel against x_max (violations), events, and what was
+/// recovered or lost.
 #[derive(Debug, Args)]
 pub struct InfoArgs {
+    /// A recording made by cartlab (.mcap), complete, truncated or damaged.
     pub file: PathBuf,
+    /// One JSON object instead of the text (the same facts, for scripts).
     #[arg(long)]
     pub json: bool,
 }
 
+/// Every message of a recording as CSV: one file per topic in a directory, or one table at
+/// tick rate (--merged). Parameters come from the recording, never from today's profiles.
 #[derive(Debug, Args)]
 pub struct ExportArgs {
+    /// A recording made by cartlab (.mcap), complete, truncated or damaged.
     pub file: PathBuf,
     /// Output: a directory (one CSV per topic) or, with --merged, one CSV file.
     #[arg(long)]
@@ -436,12 +451,23 @@ fn run(args: RunArgs) -> Result<()> {
         // lines are a courtesy, and a failure to print them is not the session's.
         let mut out = std::io::stdout();
         let _ = writeln!(out, "session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
+        // What the operator checks before leaving the rig: the worst x1 against x_max.
+        let _ = writeln!(
+            out,
+            "max x1 {:.3} cm ({}) against x_max {:.3} cm: {} violation ticks, {} infeasible",
+            summary.max_x1_m * 100.0,
+            summary.x1_source,
+            summary.x_max_m * 100.0,
+            summary.violations,
+            summary.infeasible_ticks
+        );
         if let (Some(r), Some(p)) = (&recording, &record) {
             let _ = writeln!(
                 out,
-                "recorded {} ({} messages); review with: cartlab review {}",
+                "recorded {} ({} messages, {:.1} MB); review with: cartlab review {}",
                 p.display(),
                 r.messages_total,
+                r.bytes as f64 / 1e6,
                 p.display()
             );
         }

@@ -220,8 +220,14 @@ impl SessionConfig {
             rig_name: self.rig.name.clone(),
             rig_source: self.rig.source.display().to_string(),
             backend: match &self.rig.link {
-                Some(link) => format!("{:?} {link:?}", self.rig.backend),
-                None => format!("{:?}", self.rig.backend),
+                Some(LinkSpec::Serial { port, baud, sample_rate_hz }) => format!(
+                    "serial {} at {baud} baud, {sample_rate_hz} Hz",
+                    port.as_ref().map_or("(no port)".to_string(), |p| p.display().to_string())
+                ),
+                Some(LinkSpec::Udp { bind, peer, sample_rate_hz }) => {
+                    format!("udp {bind} ↔ bridge {peer}, {sample_rate_hz} Hz")
+                }
+                None => "simulator".into(),
             },
             profile_source: self.profile.source.display().to_string(),
             // The settings in force at the start as JSON, so a review reads what ran (input

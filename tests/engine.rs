@@ -491,3 +491,63 @@ fn a_scripted_switch_to_a_controller_without_a_barrier_while_armed_needs_force()
         .expect_err("force alone");
     assert!(err.to_string().contains("step[0].force"), "{err}");
 }
+
+/// Re-home and push (the console's `h` and `p` keys) on the simulator: a push moves the cart,
+/// re-home is refused while armed and puts it back at rest at 0 when disarmed; an applied
+/// edit is confirmed in the event log with old → new.
+#[test]
+fn push_and_rehome_drive_the_simulated_cart_and_edits_are_confirmed() {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = r#"
+        [[step]]
+        at = 0.2
+        push = { cart = 1, force_n = 3.0, duration_s = 0.03 }
+        [[step]]
+        at = 0.5
+        arm = true
+        [[step]]
+        at = 0.6
+        rehome = true
+        [[step]]
+        at = 0.7
+        arm = false
+        set = { x_max = 0.012 }
+        [[step]]
+        at = 0.8
+        rehome = true
+    "#;
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(1.0, script), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 14);
+    engine.add_tap(Box::new(tap));
+    let summary = engine.run().expect("runs");
+    let msgs = drain(&rx);
+    let ticks = ticks(&msgs);
+    let x1 = |tick: usize| ticks[tick].truth.expect("truth").x_m[0];
+    assert!(x1(150) == 0.0 && x1(450) > 0.001 && x1(450) < 0.03, "the push moved the resting cart: {}", x1(450));
+    let params = params(&msgs);
+    let rehome_armed = params.iter().find(|p| p.tick == 600).expect("re-home at 0.6 s");
+    assert!(!rehome_armed.applied && rehome_armed.reason.as_deref() == Some("re-home moves the cart: disarm first"));
+    let rehomed = params.iter().find(|p| p.tick == 800).expect("re-home at 0.8 s");
+    assert!(rehomed.applied, "{rehomed:?}");
+    assert!(x1(801).abs() < 1e-9 && ticks[801].truth.expect("truth").v_m_s[0].abs() < 1e-9, "at rest at 0");
+    let kinds: Vec<EventKind> = summary.events.iter().map(|e| e.kind).collect();
+    assert!(kinds.contains(&EventKind::Push) && kinds.contains(&EventKind::Rehomed), "{kinds:?}");
+    let edited = summary.events.iter().find(|e| e.kind == EventKind::Edited).expect("edited event");
+    assert_eq!(edited.message, "applied: x_max 0.01 → 0.012 m");
+}
+
+#[test]
+fn push_and_rehome_are_refused_on_a_real_rig() {
+    let (engine, _log) = flaky_engine(
+        300,
+        None,
+        "[[step]]\nat = 0.05\nrehome = true\npush = { cart = 1, force_n = 5.0, duration_s = 0.1 }\n",
+    );
+    let summary = engine.run().expect("runs");
+    let refused: Vec<&str> =
+        summary.events.iter().filter(|e| e.kind == EventKind::Refused).map(|e| e.message.as_str()).collect();
+    assert_eq!(refused.len(), 2, "{refused:?}");
+    assert!(refused[0].contains("re-home is for the simulator") && refused[1].contains("a push is for the simulator"));
+}

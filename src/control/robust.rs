@@ -20,7 +20,7 @@
 use serde::Serialize;
 
 /// Constant bounds on one virtual input's uncertainty (the paper's Δv / Δb / Δc, §4).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct ConstantBound {
     /// Bound on the additive term (same unit as the virtual input).
     pub d1_max: f64,
@@ -31,7 +31,7 @@ pub struct ConstantBound {
 }
 
 /// The uncertainty the robust controllers must tolerate.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct Uncertainty {
     /// `Δ1max` [m/s²] per output.
     pub delta1_max: f64,

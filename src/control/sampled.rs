@@ -24,7 +24,7 @@ pub const MAX_DELAY_TICKS: usize = 4;
 /// How the loop samples and when its commands act: the profile says whether the barrier
 /// accounts for it (`[sampling] aware`, `brake_pole`); the session fills in the period, the
 /// rig's delay and what the estimator can know.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct SamplingSpec {
     /// Use the discrete, delay-aware barrier rows (spec §9) instead of the continuous ones.
     pub aware: bool,

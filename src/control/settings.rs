@@ -16,7 +16,7 @@ use super::sampled::{MAX_DELAY_TICKS, SamplingSpec};
 
 /// Everything that shapes a controller's QP. All of it can change between ticks through
 /// [`QpController::reconfigure`](super::QpController::reconfigure).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct QpSettings {
     pub kind: ControllerKind,
     pub solver: SolverKind,
@@ -44,7 +44,7 @@ pub struct QpSettings {
 }
 
 /// Serializable mirror of [`BarrierForm`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case", tag = "form")]
 pub enum BarrierSpec {
     Exponential { p1: f64, p2: f64 },

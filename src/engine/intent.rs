@@ -34,6 +34,12 @@ pub enum Refusal {
     /// limit.
     #[error("{0}")]
     Unsafe(String),
+    #[error("{0} is for the simulator: a real cart is moved by hand")]
+    NotSimulated(&'static str),
+    #[error("re-home moves the cart: disarm first")]
+    RehomeArmed,
+    #[error("{0}")]
+    Push(String),
 }
 
 impl From<ControlError> for Refusal {
@@ -59,6 +65,9 @@ pub enum Param {
     XMax,
     Delta1Max,
     Delta2Max,
+    /// Δ2min, the lower end of Δ2 (its own key; see [`Param::Delta2Max`] for the rule when
+    /// only the upper end is set).
+    Delta2Min,
     Pole1,
     Pole2,
     Lambda,
@@ -73,11 +82,14 @@ pub enum Param {
 }
 
 impl Param {
-    pub const ALL: [Param; 15] = [
+    /// In the order a multi-key set applies them: `delta2_min` after `delta2_max`, so that
+    /// setting both gives exactly both.
+    pub const ALL: [Param; 16] = [
         Param::XD,
         Param::XMax,
         Param::Delta1Max,
         Param::Delta2Max,
+        Param::Delta2Min,
         Param::Pole1,
         Param::Pole2,
         Param::Lambda,
@@ -97,6 +109,7 @@ impl Param {
             Param::XMax => "x_max",
             Param::Delta1Max => "delta1_max",
             Param::Delta2Max => "delta2_max",
+            Param::Delta2Min => "delta2_min",
             Param::Pole1 => "p1",
             Param::Pole2 => "p2",
             Param::Lambda => "lambda",
@@ -130,6 +143,7 @@ impl Param {
             Param::XMax => x_max,
             Param::Delta1Max => s.uncertainty.delta1_max,
             Param::Delta2Max => s.uncertainty.delta2_max,
+            Param::Delta2Min => s.uncertainty.delta2_min,
             Param::Pole1 => match s.barrier {
                 BarrierSpec::Exponential { p1, .. } => p1,
                 BarrierSpec::Reciprocal { .. } => return None,
@@ -169,12 +183,14 @@ impl Param {
             }
             Param::Delta1Max => s.uncertainty.delta1_max = v,
             Param::Delta2Max => {
-                // A symmetric interval moves both ends; an asymmetric one keeps its lower end.
+                // profiles/README.md, "Live edits": a symmetric interval moves both ends; an
+                // asymmetric one keeps its lower end (set `delta2_min` for that one).
                 if s.uncertainty.delta2_min == -s.uncertainty.delta2_max {
                     s.uncertainty.delta2_min = -v;
                 }
                 s.uncertainty.delta2_max = v
             }
+            Param::Delta2Min => s.uncertainty.delta2_min = v,
             Param::Pole1 | Param::Pole2 => match &mut s.barrier {
                 BarrierSpec::Exponential { p1, p2 } => *(if self == Param::Pole1 { p1 } else { p2 }) = v,
                 BarrierSpec::Reciprocal { .. } => return wrong_form("exponential"),
@@ -229,6 +245,16 @@ pub enum Intent {
     Set(Param, f64),
     /// Several parameters at once, applied all or nothing (a script step's `set` table).
     SetMany(Edits),
+    /// Simulator only, not while armed: every cart back at rest at 0 (after a drift past the
+    /// travel limit, an e-stop).
+    Rehome,
+    /// Simulator only: the experimenter's hand, `force_n` on cart `cart` (0-based) for
+    /// `duration_s`, as the paper's experimenter pushed the real cart.
+    Push {
+        cart: u8,
+        force_n: f64,
+        duration_s: f64,
+    },
 }
 
 /// Up to one value per parameter, applied together ([`Intent::SetMany`]): a value per
@@ -279,6 +305,10 @@ impl fmt::Display for Intent {
             Intent::SetMany(edits) => {
                 let list: Vec<String> = edits.iter().map(|(p, v)| format!("{p} = {v}")).collect();
                 write!(f, "set {{{}}}", list.join(", "))
+            }
+            Intent::Rehome => f.write_str("re-home"),
+            Intent::Push { cart, force_n, duration_s } => {
+                write!(f, "push cart {} {force_n:+} N for {duration_s} s", u32::from(*cart) + 1)
             }
         }
     }

@@ -554,14 +554,42 @@ impl Engine {
             }
             Intent::Set(param, value) => self.set_many(&Edits::default().with(param, value)),
             Intent::SetMany(edits) => self.set_many(&edits),
+            Intent::Rehome => {
+                self.safety.request(intent)?;
+                let sim = self.backend.sim_controls().ok_or(Refusal::NotSimulated("re-home"))?;
+                sim.rehome();
+                // The estimate and the controller's memory of forces sent start afresh.
+                self.estimator.reset();
+                self.x1_est_m = Some(0.0);
+                Ok(Some((EventKind::Rehomed, "re-homed: the simulated carts are at rest at 0, disarmed".into())))
+            }
+            Intent::Push { cart, force_n, duration_s } => {
+                let sim = self.backend.sim_controls().ok_or(Refusal::NotSimulated("a push"))?;
+                sim.push(usize::from(cart), force_n, duration_s).map_err(Refusal::Push)?;
+                Ok(Some((EventKind::Push, intent.to_string())))
+            }
         }
     }
 }
 
 impl Engine {
+    /// A live edit; an applied one is confirmed in the event log with each value it changed
+    /// ("x_max 0.01 → 0.012 m"), so the log alone tells what was in force when.
     fn set_many(&mut self, edits: &Edits) -> Result<Option<(EventKind, String)>, Refusal> {
         let guard = SafeSetGuard { x1_m: self.x1_est_m, x_hard_m: self.rig.x_hard_m };
-        self.live.set_many(edits, &guard).map(|()| None)
+        let before: Vec<(Param, Option<f64>)> =
+            edits.iter().map(|(p, _)| (p, p.get(self.live.settings(), self.live.x_max()))).collect();
+        self.live.set_many(edits, &guard)?;
+        let changes: Vec<String> = before
+            .into_iter()
+            .map(|(p, old)| {
+                let new = p.get(self.live.settings(), self.live.x_max());
+                let show = |v: Option<f64>| v.map_or("—".to_string(), |v| v.to_string());
+                let unit = if p.unit().is_empty() { String::new() } else { format!(" {}", p.unit()) };
+                format!("{p} {} → {}{unit}", show(old), show(new))
+            })
+            .collect();
+        Ok(Some((EventKind::Edited, format!("applied: {}", changes.join(", ")))))
     }
 }
 

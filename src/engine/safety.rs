@@ -56,7 +56,15 @@ impl Safety {
                 Ok(Some((EventKind::Reset, "e-stop reset: disarmed".into())))
             }
             (Intent::Reset, _) => Ok(Some((EventKind::Reset, "reset".into()))),
-            (Intent::SelectController { .. } | Intent::Set(..) | Intent::SetMany(_), _) => Ok(None),
+            (Intent::Rehome, Armed) => Err(Refusal::RehomeArmed),
+            (
+                Intent::SelectController { .. }
+                | Intent::Set(..)
+                | Intent::SetMany(_)
+                | Intent::Rehome
+                | Intent::Push { .. },
+                _,
+            ) => Ok(None),
         }
     }
 

@@ -15,7 +15,8 @@
 //! ```
 //!
 //! Each step has a time `at` [s of session time] and one or more of: `arm` (true arms, false
-//! disarms), `estop = true`, `reset = true`, `controller = "name"` (with `force = true` to
+//! disarms), `estop = true`, `reset = true`, `rehome = true` (simulator), `push = { cart = 1,
+//! force_n = 20.0, duration_s = 0.2 }` (simulator, cart from 1), `controller = "name"` (with `force = true` to
 //! switch to a controller without a barrier while armed), `set = { param = value, … }` (every
 //! value of one step applied together or none of them).
 
@@ -41,10 +42,21 @@ struct StepFile {
     arm: Option<bool>,
     estop: Option<bool>,
     reset: Option<bool>,
+    rehome: Option<bool>,
+    push: Option<PushFile>,
     controller: Option<String>,
     /// With `controller`: switch even to one without a barrier while armed.
     force: Option<bool>,
     set: Option<BTreeMap<String, f64>>,
+}
+
+/// A push on a simulated cart (carts counted from 1, as on screen).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PushFile {
+    cart: u8,
+    force_n: f64,
+    duration_s: f64,
 }
 
 /// Timed intents, sorted by time.
@@ -90,6 +102,15 @@ impl Script {
             if s.reset == Some(true) {
                 steps.push((s.at, Intent::Reset));
             }
+            if s.rehome == Some(true) {
+                steps.push((s.at, Intent::Rehome));
+            }
+            if let Some(p) = &s.push {
+                if p.cart == 0 {
+                    return Err(ConfigError::invalid(file, key("push.cart"), "carts are counted from 1"));
+                }
+                steps.push((s.at, Intent::Push { cart: p.cart - 1, force_n: p.force_n, duration_s: p.duration_s }));
+            }
             if let Some(name) = &s.controller {
                 let kind = name.parse().map_err(|e: crate::control::UnknownController| {
                     ConfigError::invalid(file, key("controller"), e.to_string())
@@ -118,7 +139,7 @@ impl Script {
                 return Err(ConfigError::invalid(
                     file,
                     format!("step[{i}]"),
-                    "has no intent (arm, estop, reset, controller or set)",
+                    "has no intent (arm, estop, reset, rehome, push, controller or set)",
                 ));
             }
         }

@@ -313,6 +313,12 @@ impl TruePlant {
         v.copy_from_slice(velocities);
     }
 
+    /// A push starting now (the experimenter's hand, from the console): `force_n` on cart
+    /// `cart` for `duration_s`, on top of the scheduled disturbances.
+    pub fn push_now(&mut self, cart: usize, force_n: f64, duration_s: f64) {
+        self.pushes.push(Push { cart, start_s: self.time_s, duration_s, force_n });
+    }
+
     /// Number of carts.
     pub fn n_carts(&self) -> usize {
         self.masses_kg.len()

@@ -3,10 +3,15 @@
 //! hardware. Owns the plant-side actuator and encoders, the optional compute delay and the
 //! sample clock.
 
-use crate::backend::{self, Backend, BackendPacing, GroundTruth, LinkError, SampleSource};
+use crate::backend::{self, Backend, BackendPacing, GroundTruth, LinkError, SampleSource, SimControls};
 use crate::plant::{Actuator, Encoder, OneTickDelay, PlantError, TruePlant};
 use crate::rig::{Rig, SimSpec};
 use crate::vocab::{Command, MAX_CHANNELS, Sample, Truth};
+
+/// The strongest push the console may give \[N\] (a firm hand on the ECP-210's cart).
+pub const MAX_PUSH_N: f64 = 200.0;
+/// The longest push \[s\].
+pub const MAX_PUSH_S: f64 = 2.0;
 
 /// A simulated rig stepping in lock-step with the caller.
 pub struct SimRig {
@@ -86,6 +91,33 @@ impl SimRig {
             *d = OneTickDelay::new();
         }
         self.hold(0, dt_s);
+    }
+
+    /// Every cart at rest at 0 and the motor undriven; time and disturbances carry on.
+    pub fn rehome(&mut self) {
+        if let Some(d) = &mut self.delay {
+            *d = OneTickDelay::new();
+        }
+        self.applied_dac = 0;
+        let zeros = vec![0.0; self.plant.n_carts()];
+        self.plant.set_state(&zeros, &zeros);
+    }
+
+    /// A push starting now, checked: an existing cart, at most [`MAX_PUSH_N`], at most
+    /// [`MAX_PUSH_S`].
+    pub fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), String> {
+        let n = self.plant.n_carts();
+        if cart >= n {
+            return Err(format!("there is no cart {} (this rig has {n})", cart + 1));
+        }
+        if !(force_n.is_finite() && force_n.abs() <= MAX_PUSH_N) {
+            return Err(format!("a push of {force_n} N: at most ±{MAX_PUSH_N} N"));
+        }
+        if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= MAX_PUSH_S) {
+            return Err(format!("a push of {duration_s} s: more than 0 and at most {MAX_PUSH_S} s"));
+        }
+        self.plant.push_now(cart, force_n, duration_s);
+        Ok(())
     }
 
     /// The DAC code acting on the plant now.
@@ -179,7 +211,19 @@ impl Backend for SimBackend {
     fn ground_truth(&self) -> Option<&dyn GroundTruth> {
         Some(self)
     }
+    fn sim_controls(&mut self) -> Option<&mut dyn SimControls> {
+        Some(self)
+    }
     fn ground_truth_mut(&mut self) -> Option<&mut dyn GroundTruth> {
         Some(self)
+    }
+}
+
+impl SimControls for SimBackend {
+    fn rehome(&mut self) {
+        self.rig.rehome();
+    }
+    fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), String> {
+        self.rig.push(cart, force_n, duration_s)
     }
 }

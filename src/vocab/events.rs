@@ -32,6 +32,12 @@ pub enum EventKind {
     RecorderDropped,
     /// The recording stopped: a write failed (a full disk). The session goes on, disarmed.
     RecorderFailed,
+    /// A live edit was applied: each value it changed, old → new.
+    Edited,
+    /// The simulated carts were put back at rest at 0 (the console's re-home).
+    Rehomed,
+    /// The operator pushed a simulated cart.
+    Push,
     Panic,
     Shutdown,
     /// The link to a bridge failed (serial port gone, socket error): watchdog state.
