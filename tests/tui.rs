@@ -148,6 +148,11 @@ fn keys_map_to_intents() {
     input::handle_key(&mut app, key(KeyCode::Char('f')));
     assert!(app.frozen);
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('r'))), vec![Action::ToggleRecording]);
+    // Armed, `q` asks first (see `quitting_while_armed_asks_first`); disarmed it quits.
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('q'))), vec![]);
+    assert!(app.quit_confirm);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('y'))), vec![Action::Quit]);
+    app.safety = SafetyState::Disarmed;
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('q'))), vec![Action::Quit]);
 }
 
@@ -292,7 +297,8 @@ fn render_review_with_cursor_on_an_event() {
         message: "set x_max = nan: refused".into(),
     });
     app.cursor_s = 1.0;
-    input::handle_key(&mut app, key(KeyCode::Char(']')));
+    // `{` `}` step through the events; `[` `]` through the edits and crossings.
+    input::handle_key(&mut app, key(KeyCode::Char('}')));
     assert_eq!(app.cursor_s, 6.0);
     insta::assert_snapshot!("review", render(&app, 120, 40));
 }
@@ -421,7 +427,14 @@ fn end_to_end_in_tmux() {
     assert!(wait_for("1.2000"), "x_max not shown as 1.2 cm:\n{}", pane());
     let screen = pane();
     assert!(screen.contains("robust-cbf-clf-qp") && screen.contains("ARMED"), "{screen}");
+    // Armed, `q` asks first: Esc keeps the console running (and is no e-stop there), `q` `y`
+    // quits.
     keys(&["q"]);
+    assert!(wait_for("Quit now?"), "no quit confirmation while armed:\n{}", pane());
+    keys(&["Escape"]);
+    assert!(wait_for("quit cancelled"), "Esc did not cancel the quit:\n{}", pane());
+    assert!(pane().contains(" ARMED "), "Esc in the quit dialog must not e-stop:\n{}", pane());
+    keys(&["q", "y"]);
     assert!(wait_for("CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
     // The terminal was restored: the shell's output is on a normal screen, no UI left.
     let after = pane();
@@ -516,4 +529,410 @@ fn a_failed_recording_is_shown_in_the_header() {
     }));
     let screen = render(&app, 120, 40);
     assert!(screen.contains("✖ RECORDING FAILED recordings/test.mcap") && !screen.contains("● REC"), "{screen}");
+}
+
+// ---------------------------------------------------------------- the console's new panes
+
+/// A tick as the engine hands it to the console: cart 1 at `x1` against `x_max`, command `u`.
+fn tick_record(k: u64, x1: f64, x_max: f64, u: f64) -> cartlab::vocab::TickRecord {
+    use cartlab::vocab::{TickRecord, Truth};
+    let p = Profile::embedded_default().expect("profile");
+    let mut report = p.controller().expect("controller").step(&[0.0, 0.0], 1e-3);
+    report.v = 0.0123;
+    report.h = x_max - x1;
+    report.delta_slack = 0.5;
+    report.w_monitor = 0.25;
+    report.solve_time_us = 12.0;
+    TickRecord {
+        tick: k,
+        t_s: k as f64 * 1e-3,
+        sample_seq: k as u32,
+        sample_t_us: k * 1000,
+        counts: [0; 3],
+        channels: 1,
+        status: 0,
+        x_m: [x1, 0.0, 0.0],
+        v_m_s: [0.0123, 0.0, 0.0],
+        truth: Some(Truth { carts: 1, x_m: [x1, 0.0, 0.0], v_m_s: [0.0123, 0.0, 0.0], x1_peak_m: x1, above_s: 0.0 }),
+        x_d_m: 0.005,
+        x_max_m: x_max,
+        report,
+        dac: 0,
+        u_sent_n: u,
+        safety: SafetyState::Armed,
+        latency_us: 60.0,
+        period_error_us: 0.0,
+    }
+}
+
+/// 12 s of ticks through `ingest`: a cart settling at 0.95 cm under x_max = 1 cm, u → 12.5 N.
+fn ingest_run(app: &mut App) {
+    for k in 0..12_000_u64 {
+        let t = k as f64 * 1e-3;
+        let x1 = 0.0095 * (1.0 - (-t).exp());
+        app.ingest(&RecordMsg::Tick(tick_record(k, x1, 0.01, 12.5 + 10.0 * (-t).exp())));
+    }
+}
+
+fn event(t_s: f64, kind: EventKind, message: &str) -> RecordMsg {
+    RecordMsg::Event(EventRecord { tick: (t_s * 1e3) as u64, t_s, kind, message: message.into() })
+}
+
+fn applied(t_s: f64, intent: &str, x_max_m: f64, delta2_max: f64) -> ParamRecord {
+    ParamRecord {
+        tick: (t_s * 1e3) as u64,
+        t_s,
+        source: IntentSource::Operator,
+        intent: intent.into(),
+        applied: true,
+        reason: None,
+        controller: ControllerKind::RobustCbfClfQp,
+        x_d_m: 0.005,
+        x_max_m,
+        delta1_max: 4.0,
+        delta2_max,
+    }
+}
+
+/// The screen's row holding `needle` (the first one).
+fn row_of(screen: &str, needle: &str) -> Option<usize> {
+    screen.lines().position(|l| l.contains(needle))
+}
+
+#[test]
+fn rehome_and_push_keys() {
+    let mut app = live_app();
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('h'))), vec![Action::Intent(Intent::Rehome)]);
+    assert_eq!(
+        input::handle_key(&mut app, key(KeyCode::Char('p'))),
+        vec![Action::Intent(Intent::Push { cart: 0, force_n: 20.0, duration_s: 0.2 })]
+    );
+    // Shift+p arrives as `P` with the Shift modifier (and as a bare `P` on some terminals).
+    let expected = vec![Action::Intent(Intent::Push { cart: 0, force_n: -20.0, duration_s: 0.2 })];
+    assert_eq!(input::handle_key(&mut app, KeyEvent::new(KeyCode::Char('P'), KeyModifiers::SHIFT)), expected);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('P'))), expected);
+    // In review they move nothing.
+    app.mode = Mode::Review;
+    assert!(input::handle_key(&mut app, key(KeyCode::Char('h'))).is_empty());
+    assert!(input::handle_key(&mut app, key(KeyCode::Char('p'))).is_empty());
+    // Documented in the help and the footer.
+    app.mode = Mode::Live;
+    let screen = render(&app, 200, 50);
+    assert!(screen.contains("h re-home") && screen.contains("p/P push ±20 N"), "{screen}");
+    app.help = true;
+    let help = render(&app, 120, 40);
+    assert!(help.contains("re-home: simulated carts back to 0"), "{help}");
+    assert!(help.contains("push cart 1 by +20 N / −20 N for 0.2 s"), "{help}");
+}
+
+#[test]
+fn a_refused_intent_shows_its_reason_until_the_next_key() {
+    let mut app = live_app();
+    ingest_run(&mut app);
+    app.ingest(&event(12.0, EventKind::Refused, "arm: no samples from the rig (watchdog): cannot arm"));
+    assert_eq!(app.status.as_deref(), Some("arming refused: no samples from the rig (watchdog): cannot arm"));
+    // At once, on the smallest screen too.
+    let screen = render(&app, 80, 24);
+    assert!(screen.contains("arming refused: no samples from the rig (watchdog): cannot arm"), "{screen}");
+    // The refused record that follows says the same.
+    app.ingest(&RecordMsg::Param(ParamRecord {
+        applied: false,
+        reason: Some("re-home moves the cart: disarm first".into()),
+        ..applied(12.0, "re-home", 0.01, 0.75)
+    }));
+    assert!(render(&app, 80, 24).contains("re-home refused: re-home moves the cart: disarm first"));
+    // An applied record does not hide it; the next key does.
+    app.ingest(&RecordMsg::Param(applied(12.1, "set x_max = 0.012", 0.012, 0.75)));
+    assert!(app.status.is_some());
+    input::handle_key(&mut app, key(KeyCode::Down));
+    assert!(app.status.is_none());
+    assert!(!render(&app, 80, 24).contains("refused"));
+}
+
+#[test]
+fn the_numbers_pane_shows_the_newest_tick_with_units() {
+    let mut app = live_app();
+    ingest_run(&mut app);
+    let screen = render(&app, 120, 40);
+    for needle in [
+        "x1    +0.9500 cm",
+        "v1 +0.0123 m/s",
+        "x_max +1.0000 cm",
+        "x_d +0.500 cm",
+        "margin +0.500 mm to x_max",
+        "u     +12.50 N  25 % of +50 N",
+        "δ     0.500 V/s",
+        "h +0.050 cm",
+        "V     0.0123  w 0.2500",
+        "QP solved  solve 12 µs  step 60 µs",
+        "worst x1 +0.950 cm +0.50 mm",
+    ] {
+        assert!(screen.contains(needle), "`{needle}` missing:\n{screen}");
+    }
+    // Beyond x_max: the margin goes negative, in the alarm colour, and the worst follows.
+    app.ingest(&RecordMsg::Tick(tick_record(12_000, 0.0105, 0.01, -50.0)));
+    let mut term = Terminal::new(TestBackend::new(120, 40)).expect("terminal");
+    term.draw(|f| view::draw(f, &app)).expect("draw");
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("margin -0.500 mm") && screen.contains("100 % of -50 N"), "{screen}");
+    assert!(screen.contains("worst x1 +1.050 cm -0.50 mm @12.0 s"), "{screen}");
+    let y = row_of(&screen, "margin -0.500 mm").expect("margin row") as u16;
+    let x = screen.lines().nth(y as usize).unwrap().chars().position(|c| c == '-').unwrap() as u16;
+    assert_eq!(term.backend().buffer()[(x, y)].bg, ratatui::style::Color::Red, "a negative margin is red");
+    // Frozen plots do not freeze the numbers.
+    app.frozen = true;
+    app.ingest(&RecordMsg::Tick(tick_record(12_001, 0.009, 0.01, 1.0)));
+    assert!(render(&app, 120, 40).contains("margin +1.000 mm"));
+    // A reset starts the worst afresh.
+    app.ingest(&event(12.002, EventKind::Reset, "e-stop reset: disarmed"));
+    assert!(app.worst.is_none());
+    app.ingest(&RecordMsg::Tick(tick_record(12_003, 0.009, 0.01, 1.0)));
+    assert!(render(&app, 120, 40).contains("worst x1 +0.900 cm +1.00 mm"));
+}
+
+#[test]
+fn the_event_log_scrolls_filters_and_coalesces() {
+    let mut app = live_app();
+    ingest_run(&mut app);
+    app.ingest(&event(0.5, EventKind::Armed, "armed"));
+    // 37 watchdog trips in 10.2 s, alike but for their numbers.
+    for i in 0..37 {
+        let t = 1.0 + i as f64 * 10.2 / 36.0;
+        app.ingest(&event(
+            t,
+            EventKind::WatchdogTrip,
+            &format!("no sample for {:.1} ms: zero command", 20.0 + i as f64),
+        ));
+    }
+    app.ingest(&event(11.5, EventKind::LinkDown, "serial /dev/ttyACM0: the other end closed"));
+    app.ingest(&RecordMsg::Param(applied(11.8, "set x_max = 0.012", 0.012, 0.75)));
+    app.ingest(&event(11.9, EventKind::Push, "push cart 1 +20 N for 0.2 s"));
+    assert_eq!(app.events.len(), 40, "the list itself is kept whole");
+    let screen = render(&app, 200, 50);
+    assert!(screen.contains("1.000 s  watchdog-trip ×37 in 10.2 s: no sample for 56.0 ms: zero command"), "{screen}");
+    assert!(screen.contains("11.800 s  edit: set x_max = 0.012"), "applied edits are in the log:\n{screen}");
+    assert!(screen.contains("armed: armed") && screen.contains("push: push cart 1"), "{screen}");
+    // `l` cycles the filter: alarms/safety, link, edits, all.
+    let cycle = |app: &mut App| {
+        input::handle_key(app, key(KeyCode::Char('l')));
+        render(app, 200, 50)
+    };
+    let alarms = cycle(&mut app);
+    assert!(alarms.contains("events [alarms/safety]") && alarms.contains("armed: armed"), "{alarms}");
+    assert!(!alarms.contains("edit: set x_max") && !alarms.contains("link-down"), "{alarms}");
+    let link = cycle(&mut app);
+    assert!(link.contains("link-down: serial") && !link.contains("armed: armed"), "{link}");
+    let edits = cycle(&mut app);
+    assert!(edits.contains("edit: set x_max = 0.012") && edits.contains("push: push cart 1"), "{edits}");
+    assert!(!edits.contains("watchdog-trip"), "{edits}");
+    assert!(cycle(&mut app).contains("armed: armed"));
+    // Scrolling: Home shows the oldest, End the newest again.
+    for i in 0..30 {
+        app.ingest(&event(20.0 + i as f64 * 20.0, EventKind::ControllerChanged, &format!("controller switch {i}")));
+    }
+    let newest = render(&app, 200, 50);
+    assert!(newest.contains("controller switch 29") && !newest.contains("armed: armed"), "{newest}");
+    input::handle_key(&mut app, key(KeyCode::Home));
+    let oldest = render(&app, 200, 50);
+    assert!(oldest.contains("armed: armed") && !oldest.contains("controller switch 29"), "{oldest}");
+    input::handle_key(&mut app, key(KeyCode::PageDown));
+    assert!(render(&app, 200, 50).contains("newer below"));
+    input::handle_key(&mut app, key(KeyCode::End));
+    assert!(render(&app, 200, 50).contains("controller switch 29"));
+    input::handle_key(&mut app, key(KeyCode::PageUp));
+    let up = render(&app, 200, 50);
+    assert!(up.contains("controller switch 24") && !up.contains("controller switch 29"), "{up}");
+}
+
+#[test]
+fn plots_say_stale_when_no_tick_arrives() {
+    let mut app = live_app();
+    let t0 = std::time::Instant::now();
+    app.clock = Some(t0);
+    ingest_run(&mut app);
+    assert!(!render(&app, 120, 40).contains("STALE"));
+    app.clock = Some(t0 + Duration::from_millis(400));
+    assert!(!render(&app, 120, 40).contains("STALE"), "0.4 s is not stale yet");
+    app.clock = Some(t0 + Duration::from_millis(2300));
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("STALE (no data for 2.3 s)"), "{screen}");
+    assert!(screen.matches("STALE (no data for 2.3 s)").count() >= 4, "on every plot's title:\n{screen}");
+    // A new tick clears it; the watchdog state alone marks it.
+    app.ingest(&RecordMsg::Tick(tick_record(12_000, 0.0095, 0.01, 12.5)));
+    assert!(!render(&app, 120, 40).contains("STALE"));
+    app.safety = SafetyState::Watchdog;
+    assert!(render(&app, 120, 40).contains("STALE (watchdog: no samples)"));
+    app.clock = Some(t0 + Duration::from_millis(3000));
+    assert!(render(&app, 120, 40).contains("STALE (no data for 0.7 s)"));
+    // Never in review: a recording is not late.
+    app.mode = Mode::Review;
+    app.clock = Some(t0 + Duration::from_secs(60));
+    assert!(!render(&app, 120, 40).contains("STALE"));
+}
+
+/// The footer's first line holds whole keys only (ending on a key's label), and the help's
+/// first line is on screen whole.
+fn assert_first_help_line_whole(app: &mut App, w: u16, h: u16) {
+    let screen = render(app, w, h);
+    let footer = screen.lines().find(|l| l.starts_with("! E-STOP")).unwrap_or_else(|| panic!("no footer:\n{screen}"));
+    let labels = [
+        "E-STOP",
+        "arm/disarm",
+        "quit",
+        "help",
+        "reset",
+        "controller",
+        "select",
+        "nudge",
+        "type",
+        "re-home",
+        "push ±20 N",
+        "log filter",
+        "log",
+        "rec",
+        "freeze",
+        "window",
+    ];
+    assert!(labels.iter().any(|l| footer.trim_end().ends_with(l)), "footer cut at {w}×{h}: `{footer}`");
+    assert!(footer.contains("? help"), "{footer}");
+    app.help = true;
+    let help = render(app, w, h);
+    assert!(help.contains("!              E-STOP (zero command, latched) — works everywhere"), "{w}×{h}:\n{help}");
+    app.help = false;
+}
+
+#[test]
+fn small_terminals_keep_what_matters() {
+    let mut app = live_app();
+    ingest_run(&mut app);
+    app.ingest(&event(0.5, EventKind::Armed, "armed"));
+    app.ingest(&RecordMsg::Param(applied(3.0, "set x_max = 0.01", 0.01, 0.75)));
+    app.status = Some("arming refused: e-stop is latched: reset first".into());
+    let small = render(&app, 80, 24);
+    for needle in [
+        " ARMED ",
+        "robust-cbf-clf-qp",
+        "x [cm]",
+        "slack δ [V/s]",
+        "x1    +0.9500 cm",
+        "x_max +1.0000 cm",
+        "margin +0.500 mm",
+        "u     +12.50 N",
+        "arming refused: e-stop is latched",
+    ] {
+        assert!(small.contains(needle), "`{needle}` missing at 80×24:\n{small}");
+    }
+    insta::assert_snapshot!("live_80x24", small);
+    let mid = render(&app, 120, 40);
+    // δ and u: at least 4 rows of plot inside their borders.
+    let (d, u, v) =
+        (row_of(&mid, "slack δ").unwrap(), row_of(&mid, " u [N]").unwrap(), row_of(&mid, "V — CLF").unwrap());
+    assert!(u - d >= 6 && v - u >= 6, "δ {} rows, u {} rows:\n{mid}", u - d, v - u);
+    insta::assert_snapshot!("live_120x40", mid);
+    let big = render(&app, 200, 50);
+    for needle in ["x [cm]", "slack δ", " u [N]", "V — CLF", "w(t)", "barrier h", "events", "delta1_max", "a_max"] {
+        assert!(big.contains(needle), "`{needle}` missing at 200×50:\n{big}");
+    }
+    insta::assert_snapshot!("live_200x50", big);
+    app.status = None;
+    for (w, h) in [(80, 24), (120, 40), (200, 50)] {
+        assert_first_help_line_whole(&mut app, w, h);
+    }
+    // The legend and the time axis in seconds.
+    assert!(mid.contains("━x1 ━x_max") && mid.contains("━u ━u_min/u_max") && mid.contains("12.0 s"), "{mid}");
+}
+
+#[test]
+fn a_click_selects_the_row_drawn_under_it() {
+    use ratatui::crossterm::event::{MouseButton, MouseEvent, MouseEventKind};
+    let mut app = live_app();
+    ingest_run(&mut app);
+    let screen = render(&app, 120, 40);
+    let row = row_of(&screen, "epsilon").expect("epsilon row") as u16;
+    let click =
+        MouseEvent { kind: MouseEventKind::Down(MouseButton::Left), column: 3, row, modifiers: KeyModifiers::NONE };
+    input::handle_mouse(&mut app, click, 0);
+    assert_eq!(cartlab::tui::app::TABLE[app.selected], Param::Epsilon);
+}
+
+#[test]
+fn quitting_while_armed_asks_first() {
+    let mut app = live_app();
+    ingest_run(&mut app);
+    assert_eq!(app.safety, SafetyState::Armed);
+    assert!(input::handle_key(&mut app, key(KeyCode::Char('q'))).is_empty());
+    let screen = render(&app, 80, 24);
+    assert!(screen.contains("The rig is ARMED. Quit now?") && screen.contains("y: quit"), "{screen}");
+    // Esc in the dialog keeps running and is no e-stop; so is any other key.
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![]);
+    assert!(!app.quit_confirm && app.status.as_deref() == Some("still running: quit cancelled"));
+    input::handle_key(&mut app, key(KeyCode::Char('q')));
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('n'))), vec![]);
+    assert!(!app.quit_confirm);
+    // `!` in the dialog e-stops and closes it.
+    input::handle_key(&mut app, key(KeyCode::Char('q')));
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('!'))), vec![Action::Intent(Intent::EStop)]);
+    assert!(!app.quit_confirm);
+    input::handle_key(&mut app, key(KeyCode::Char('q')));
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('y'))), vec![Action::Quit]);
+    // Esc with no dialog open is still the e-stop.
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![Action::Intent(Intent::EStop)]);
+    // Disarmed, `q` quits as before.
+    app.safety = SafetyState::Disarmed;
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('q'))), vec![Action::Quit]);
+}
+
+/// A review app over `fill`'s 12 s (crossing x_max from about 2.4 s), with the recording's
+/// edits: delta2_max 0.75 → 0.5 at 4 s, x_max → 1.2 cm at 8 s (the ticks carry it).
+fn review_with_edits() -> App {
+    let mut app = live_app();
+    app.mode = Mode::Review;
+    fill(&mut app, true);
+    for p in app.series.iter_mut().filter(|p| p.t_s >= 8.0) {
+        p.x_max = 0.012;
+    }
+    app.load_params(&[
+        ParamRecord { applied: false, reason: Some("no".into()), ..applied(1.0, "set delta2_max = 1.5", 0.01, 0.75) },
+        applied(2.0, "arm", 0.01, 0.75),
+        applied(4.0, "set delta2_max = 0.5", 0.01, 0.5),
+        applied(8.0, "set x_max = 0.012", 0.012, 0.5),
+    ]);
+    app.cursor_s = 0.0;
+    app
+}
+
+#[test]
+fn review_shows_the_values_in_force_at_the_cursor() {
+    let mut app = review_with_edits();
+    let value = |app: &App, p: Param| app.table_value(p).unwrap();
+    assert_eq!(value(&app, Param::Delta2Max), 0.75, "the session's start value");
+    assert_eq!(value(&app, Param::XMax), 1.0);
+    app.cursor_s = 5.0;
+    assert_eq!(value(&app, Param::Delta2Max), 0.5);
+    assert_eq!(value(&app, Param::XMax), 1.0);
+    app.cursor_s = 9.0;
+    assert_eq!(value(&app, Param::XMax), 1.2);
+    app.cursor_s = 3.9;
+    assert_eq!(value(&app, Param::Delta2Max), 0.75, "before the edit");
+    // `]` / `[`: the x_max crossing, then the edits (not the arm, not the refusal).
+    app.cursor_s = 0.0;
+    let crossing = app.series.iter().find(|p| p.x1 > p.x_max).unwrap().t_s;
+    input::handle_key(&mut app, key(KeyCode::Char(']')));
+    assert_eq!(app.cursor_s, crossing);
+    assert!(app.status.as_deref().unwrap().contains("crosses x_max"), "{:?}", app.status);
+    input::handle_key(&mut app, key(KeyCode::Char(']')));
+    assert_eq!(app.cursor_s, 4.0);
+    assert_eq!(app.status.as_deref(), Some("at 4.000 s: set delta2_max = 0.5"));
+    input::handle_key(&mut app, key(KeyCode::Char(']')));
+    assert_eq!(app.cursor_s, 8.0);
+    // Under the raised x_max x1 stays below it: nothing further; the cursor stays.
+    input::handle_key(&mut app, key(KeyCode::Char(']')));
+    assert_eq!(app.cursor_s, 8.0);
+    assert!(app.status.as_deref().unwrap().starts_with("no further"), "{:?}", app.status);
+    input::handle_key(&mut app, key(KeyCode::Char('[')));
+    assert_eq!(app.cursor_s, 4.0);
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("in force at cursor") && screen.contains("delta2_max    0.5000"), "{screen}");
+    assert!(screen.contains("at cursor 4.000 s"), "{screen}");
+    insta::assert_snapshot!("review_after_edit", screen);
 }

@@ -2,8 +2,9 @@
 //! recording (review). Pure data and pure updates — rendering (`view`) and key handling
 //! (`input`) are functions of it, so both are tested without a terminal.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::collections::VecDeque;
+use std::time::{Duration, Instant};
 
 use super::plot::Decimation;
 /// The series' element. It lives in `plot`, which reads it, so that `plot` needs nothing
@@ -12,7 +13,20 @@ pub use super::plot::Point;
 
 use crate::control::{ControllerKind, QpSettings};
 use crate::engine::{Intent, Param};
-use crate::vocab::{EventRecord, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord};
+use crate::vocab::{EventKind, EventRecord, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord};
+
+/// Wall time without a tick after which the plots say STALE.
+pub const STALE_AFTER: Duration = Duration::from_millis(500);
+/// Events kept for the log (the oldest are dropped).
+pub const EVENTS_KEPT: usize = 5000;
+/// Parameter records kept (live; review keeps the recording's all).
+pub const PARAMS_KEPT: usize = 5000;
+/// Consecutive log entries of one kind and one message pattern, each within this of the
+/// previous, are shown as one line.
+pub const COALESCE_GAP_S: f64 = 10.0;
+/// The push keys: cart 1, ±this force, for [`PUSH_S`].
+pub const PUSH_N: f64 = 20.0;
+pub const PUSH_S: f64 = 0.2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -74,6 +88,30 @@ pub struct App {
     /// Review: cursor time and the full recording's span.
     pub cursor_s: f64,
     pub ticks_seen: u64,
+    /// `q` while armed: waits for the operator's `y`.
+    pub quit_confirm: bool,
+    /// The newest tick (live), for the numbers pane; kept while the plots are frozen.
+    pub last_tick: Option<TickRecord>,
+    /// The newest tick as a plotted point, frozen or not.
+    pub latest: Option<Point>,
+    /// Wall time the newest tick was ingested (for the STALE mark).
+    pub last_tick_wall: Option<Instant>,
+    /// "Now" for the STALE mark; `None` is the wall clock (tests set it).
+    pub clock: Option<Instant>,
+    /// The smallest margin x_max − x1 seen since the start or the last reset.
+    pub worst: Option<Worst>,
+    /// Every intent's record (`/control/params`), applied or refused, in time order.
+    pub params: VecDeque<ParamRecord>,
+    /// The settings and x_max the session started with (review rebuilds the values at the
+    /// cursor from these and the records up to it).
+    pub initial_settings: QpSettings,
+    pub initial_x_max: f64,
+    /// The event log's filter and its scroll (lines up from the newest; 0 follows).
+    pub log_filter: LogFilter,
+    pub log_scroll: usize,
+    /// Where the parameter table was last drawn: its header row, its first shown row and how
+    /// many rows it shows (for mouse clicks). A memo of the last frame, like `decimation`.
+    pub table_view: Cell<(u16, usize, usize)>,
     /// The plots' per-column min/max, kept between frames so a frame reads only the columns
     /// that changed. A memo, not state: it checks itself against `series` and the window, so
     /// nothing that changes the App has to invalidate it, and drawing stays a function of
@@ -90,7 +128,6 @@ impl App {
             capacity,
             safety: SafetyState::Disarmed,
             controller: settings.kind,
-            settings,
             x_max,
             stats: None,
             events: VecDeque::new(),
@@ -106,7 +143,45 @@ impl App {
             status: None,
             cursor_s: 0.0,
             ticks_seen: 0,
+            quit_confirm: false,
+            last_tick: None,
+            latest: None,
+            last_tick_wall: None,
+            clock: None,
+            worst: None,
+            params: VecDeque::new(),
+            initial_settings: settings.clone(),
+            initial_x_max: x_max,
+            log_filter: LogFilter::All,
+            log_scroll: 0,
+            table_view: Cell::new((0, 0, TABLE.len())),
             decimation: RefCell::default(),
+            settings,
+        }
+    }
+
+    /// Loads a recording's parameter records (review): the log's edits, the values at the
+    /// cursor and the `[` `]` jumps are built from them.
+    pub fn load_params(&mut self, params: &[ParamRecord]) {
+        self.params = params.iter().cloned().collect();
+    }
+
+    /// "Now" for the STALE mark.
+    pub fn now(&self) -> Instant {
+        self.clock.unwrap_or_else(Instant::now)
+    }
+
+    /// Live: the wall time since the last tick when the data is stale (no tick for more than
+    /// [`STALE_AFTER`], or the watchdog holds the rig), else `None`. Never in review.
+    pub fn stale_for(&self) -> Option<Duration> {
+        if self.mode != Mode::Live {
+            return None;
+        }
+        let age = self.last_tick_wall.map(|w| self.now().saturating_duration_since(w));
+        match age {
+            Some(a) if a > STALE_AFTER => Some(a),
+            _ if self.safety == SafetyState::Watchdog => Some(age.unwrap_or_default()),
+            _ => None,
         }
     }
 
@@ -116,10 +191,13 @@ impl App {
             RecordMsg::Tick(t) => self.ingest_tick(t),
             RecordMsg::Param(p) => self.ingest_param(p),
             RecordMsg::Event(e) => {
-                if e.kind == crate::vocab::EventKind::RecorderFailed {
-                    self.recording_failed = true;
+                match e.kind {
+                    EventKind::RecorderFailed => self.recording_failed = true,
+                    EventKind::Reset | EventKind::Rehomed => self.worst = None,
+                    EventKind::Refused => self.status = Some(refusal_text(&e.message)),
+                    _ => {}
                 }
-                if self.events.len() == 500 {
+                if self.events.len() == EVENTS_KEPT {
                     self.events.pop_front();
                 }
                 self.events.push_back(e.clone());
@@ -132,16 +210,15 @@ impl App {
         self.ticks_seen += 1;
         self.safety = t.safety;
         self.controller = t.report.controller;
-        if self.frozen {
-            return;
-        }
+        self.last_tick = Some(*t);
+        self.last_tick_wall = Some(self.now());
         let x1 = t.truth.map(|tr| tr.x_m[0]).unwrap_or(t.x_m[0]);
         let x2 = match t.truth {
             Some(tr) if tr.carts > 1 => Some(tr.x_m[1]),
             _ if t.channels > 1 => Some(t.x_m[1]),
             _ => None,
         };
-        self.push(Point {
+        let p = Point {
             t_s: t.t_s,
             x1,
             x2,
@@ -156,10 +233,27 @@ impl App {
             w: t.report.w_monitor,
             tick: t.tick,
             controller: Some(t.report.controller),
-        });
+        };
+        self.latest = Some(p);
+        self.track_worst(&p);
+        if !self.frozen {
+            self.push(p);
+        }
+    }
+
+    /// Keeps the smallest margin to x_max (the worst x1 against the limit in force).
+    fn track_worst(&mut self, p: &Point) {
+        let margin = p.x_max - p.x1;
+        if !margin.is_finite() {
+            return;
+        }
+        if self.worst.is_none_or(|w| margin < w.margin_m()) {
+            self.worst = Some(Worst { t_s: p.t_s, x1: p.x1, x_max: p.x_max });
+        }
     }
 
     pub fn push(&mut self, p: Point) {
+        self.track_worst(&p);
         if self.series.len() == self.capacity {
             self.series.pop_front();
         }
@@ -167,18 +261,22 @@ impl App {
     }
 
     fn ingest_param(&mut self, p: &ParamRecord) {
+        if self.params.len() == PARAMS_KEPT {
+            self.params.pop_front();
+        }
+        self.params.push_back(p.clone());
         if p.applied {
             self.controller = p.controller;
             self.settings.kind = p.controller;
             self.x_max = p.x_max_m;
-            if let Some((param, v)) = parse_set(&p.intent) {
-                let mut x_max = self.x_max;
+            let mut x_max = self.x_max;
+            for (param, v) in parse_sets(&p.intent) {
                 let _ = param.set(&mut self.settings, &mut x_max, v);
-                self.x_max = x_max;
             }
-            self.status = None;
+            self.x_max = x_max;
         } else {
-            self.status = Some(format!("refused: {} — {}", p.intent, p.reason.as_deref().unwrap_or("")));
+            self.status =
+                Some(refusal_text(&format!("{}: {}", p.intent, p.reason.as_deref().unwrap_or("no reason given"))));
         }
     }
 
@@ -191,6 +289,287 @@ impl App {
     pub fn t_end(&self) -> f64 {
         self.series.back().map(|p| p.t_s).unwrap_or(0.0)
     }
+
+    /// A table value in display units: live, the value in force; in review, the value in
+    /// force at the cursor.
+    pub fn table_value(&self, p: Param) -> Option<f64> {
+        match self.mode {
+            Mode::Live => self.display_value(p),
+            Mode::Review => {
+                let (s, x_max) = self.settings_at(self.cursor_s);
+                p.get(&s, x_max).map(|v| v * display_scale(p))
+            }
+        }
+    }
+
+    /// The settings and x_max in force at `t_s`: the session's start values, then every
+    /// applied record up to `t_s` (controller, x_d, x_max, Δ1max, Δ2max as the record
+    /// carries them, and whatever else its `set` intent names); x_d, x_max and the controller
+    /// are then those of the tick at `t_s` when there is one (ticks carry them).
+    pub fn settings_at(&self, t_s: f64) -> (QpSettings, f64) {
+        let mut s = self.initial_settings.clone();
+        let mut x_max = self.initial_x_max;
+        for p in self.params.iter().take_while(|p| p.t_s <= t_s + 1e-9).filter(|p| p.applied) {
+            for (param, v) in parse_sets(&p.intent) {
+                let _ = param.set(&mut s, &mut x_max, v);
+            }
+            s.kind = p.controller;
+            s.y_d[0] = p.x_d_m;
+            x_max = p.x_max_m;
+            s.uncertainty.delta1_max = p.delta1_max;
+            let _ = Param::Delta2Max.set(&mut s, &mut x_max, p.delta2_max);
+        }
+        if let Some(pt) = self.point_at(t_s) {
+            s.y_d[0] = pt.x_d;
+            x_max = pt.x_max;
+            if let Some(k) = pt.controller {
+                s.kind = k;
+            }
+        }
+        (s, x_max)
+    }
+
+    /// The first sample at or after `t_s` (the last one past the end).
+    pub fn point_at(&self, t_s: f64) -> Option<&Point> {
+        let i = self.series.partition_point(|p| p.t_s < t_s - 1e-9);
+        self.series.get(i.min(self.series.len().saturating_sub(1)))
+    }
+
+    /// What the numbers pane shows: the newest tick live, the cursor's sample in review.
+    pub fn shown_point(&self) -> Option<Point> {
+        match self.mode {
+            Mode::Live => self.latest.or_else(|| self.series.back().copied()),
+            Mode::Review => self.point_at(self.cursor_s).copied(),
+        }
+    }
+
+    /// The review's jump marks, in time order: every applied edit (a `set` or a controller
+    /// switch) and every tick where x1 goes above x_max.
+    pub fn marks(&self) -> Vec<(f64, String)> {
+        let mut marks: Vec<(f64, String)> =
+            self.params.iter().filter(|p| p.applied && is_edit(&p.intent)).map(|p| (p.t_s, p.intent.clone())).collect();
+        let mut above = false;
+        for p in &self.series {
+            let now = p.x1 > p.x_max;
+            if now && !above {
+                marks.push((p.t_s, format!("x1 {:.3} cm crosses x_max {:.3} cm", p.x1 * 100.0, p.x_max * 100.0)));
+            }
+            above = now;
+        }
+        marks.sort_by(|a, b| a.0.total_cmp(&b.0));
+        marks
+    }
+
+    /// The event log as shown: events and applied edits merged in time order, filtered, and
+    /// runs of the same kind and message pattern coalesced. The lists themselves are kept
+    /// whole.
+    pub fn log_lines(&self) -> Vec<LogLine> {
+        let edits = self.params.iter().filter(|p| p.applied && p.intent.starts_with("set ")).map(|p| LogLine {
+            t_s: p.t_s,
+            t_last: p.t_s,
+            kind: None,
+            count: 1,
+            message: p.intent.clone(),
+        });
+        let events = self.events.iter().map(|e| LogLine {
+            t_s: e.t_s,
+            t_last: e.t_s,
+            kind: Some(e.kind),
+            count: 1,
+            message: e.message.clone(),
+        });
+        let mut all: Vec<LogLine> = events.chain(edits).filter(|l| self.log_filter.admits(l.kind)).collect();
+        // Stable: an edit and an event at the same instant keep their order (events first).
+        all.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        let mut out: Vec<LogLine> = Vec::with_capacity(all.len());
+        for l in all {
+            if let Some(prev) = out.last_mut()
+                && prev.kind == l.kind
+                && l.t_s - prev.t_last <= COALESCE_GAP_S
+                && pattern(&prev.message) == pattern(&l.message)
+            {
+                prev.count += 1;
+                prev.t_last = l.t_s;
+                prev.message = l.message;
+                continue;
+            }
+            out.push(l);
+        }
+        out
+    }
+}
+
+/// The worst x1 against x_max: where the margin x_max − x1 was smallest.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Worst {
+    pub t_s: f64,
+    pub x1: f64,
+    pub x_max: f64,
+}
+
+impl Worst {
+    pub fn margin_m(&self) -> f64 {
+        self.x_max - self.x1
+    }
+}
+
+/// Which events the log shows (`l` cycles).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogFilter {
+    All,
+    /// Alarms and the safety layer: e-stops, limits, trips, refusals, arming.
+    Alarms,
+    /// The link to a bridge.
+    Link,
+    /// Edits: applied parameter changes, controller switches, refusals, re-homes, pushes.
+    Edits,
+}
+
+impl LogFilter {
+    pub fn next(self) -> Self {
+        match self {
+            LogFilter::All => LogFilter::Alarms,
+            LogFilter::Alarms => LogFilter::Link,
+            LogFilter::Link => LogFilter::Edits,
+            LogFilter::Edits => LogFilter::All,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            LogFilter::All => "all",
+            LogFilter::Alarms => "alarms/safety",
+            LogFilter::Link => "link",
+            LogFilter::Edits => "edits",
+        }
+    }
+
+    /// Whether a line of this kind (`None`: an applied edit) is shown.
+    pub fn admits(self, kind: Option<EventKind>) -> bool {
+        use EventKind as K;
+        match (self, kind) {
+            (LogFilter::All, _) => true,
+            (LogFilter::Edits, None) => true,
+            (_, None) => false,
+            (LogFilter::Alarms, Some(k)) => matches!(
+                k,
+                K::Armed
+                    | K::Disarmed
+                    | K::EStop
+                    | K::Reset
+                    | K::TravelLimit
+                    | K::WatchdogTrip
+                    | K::WatchdogClear
+                    | K::NonFinite
+                    | K::Infeasible
+                    | K::Refused
+                    | K::RecorderDropped
+                    | K::RecorderFailed
+                    | K::Panic
+                    | K::Shutdown
+                    | K::BridgeAlarm
+                    | K::BridgeBraking
+                    | K::Stall
+            ),
+            (LogFilter::Link, Some(k)) => matches!(
+                k,
+                K::LinkDown
+                    | K::LinkUp
+                    | K::BridgeHello
+                    | K::BridgeError
+                    | K::BridgeAlarm
+                    | K::BridgeBraking
+                    | K::Failsafe
+                    | K::WatchdogTrip
+                    | K::WatchdogClear
+            ),
+            (LogFilter::Edits, Some(k)) => {
+                matches!(k, K::ControllerChanged | K::Refused | K::Rehomed | K::Push)
+            }
+        }
+    }
+}
+
+/// One line of the log as shown: one entry, or a run of `count` alike ones from `t_s` to
+/// `t_last` (the message is the last one's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogLine {
+    pub t_s: f64,
+    pub t_last: f64,
+    /// `None`: an applied edit (from `/control/params`).
+    pub kind: Option<EventKind>,
+    pub count: usize,
+    pub message: String,
+}
+
+impl LogLine {
+    /// `watchdog-trip`, or `edit` for an applied edit.
+    pub fn kind_name(&self) -> String {
+        self.kind.map(kind_name).unwrap_or_else(|| "edit".into())
+    }
+
+    /// The line's text after its time: `kind: message`, or for a run
+    /// `kind ×37 in 10.2 s: last message`.
+    pub fn text(&self) -> String {
+        if self.count > 1 {
+            format!("{} ×{} in {:.1} s: {}", self.kind_name(), self.count, self.t_last - self.t_s, self.message)
+        } else {
+            format!("{}: {}", self.kind_name(), self.message)
+        }
+    }
+}
+
+/// An event kind as the log writes it: kebab-case (`WatchdogTrip` → `watchdog-trip`).
+pub fn kind_name(k: EventKind) -> String {
+    let mut out = String::new();
+    for (i, c) in format!("{k:?}").chars().enumerate() {
+        if c.is_ascii_uppercase() {
+            if i > 0 {
+                out.push('-');
+            }
+            out.push(c.to_ascii_lowercase());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A message with its numbers blanked: two messages alike but for their numbers are one
+/// pattern.
+fn pattern(msg: &str) -> String {
+    let mut out = String::with_capacity(msg.len());
+    let mut in_number = false;
+    for c in msg.chars() {
+        let numeric = c.is_ascii_digit() || (in_number && matches!(c, '.' | 'e'));
+        if numeric {
+            if !in_number {
+                out.push('#');
+            }
+        } else {
+            out.push(c);
+        }
+        in_number = numeric;
+    }
+    out
+}
+
+/// Whether an intent's record is an edit (the review's `[` `]` stop there).
+fn is_edit(intent: &str) -> bool {
+    intent.starts_with("set ") || intent.starts_with("controller ")
+}
+
+/// `INTENT: REASON` (a Refused event's message, a refused record) as the status line says
+/// it: `arming refused: e-stop is latched: reset first`.
+pub fn refusal_text(message: &str) -> String {
+    let (intent, reason) = message.split_once(": ").unwrap_or((message, ""));
+    let what = match intent {
+        "arm" => "arming".to_string(),
+        "disarm" => "disarming".to_string(),
+        "re-home" => "re-home".to_string(),
+        other => other.to_string(),
+    };
+    if reason.is_empty() { format!("{what} refused") } else { format!("{what} refused: {reason}") }
 }
 
 /// Positions are shown in cm (the operator's unit), everything else in SI.
@@ -213,6 +592,21 @@ pub fn parse_set(intent: &str) -> Option<(Param, f64)> {
     let rest = intent.strip_prefix("set ")?;
     let (name, value) = rest.split_once(" = ")?;
     Some((name.trim().parse().ok()?, value.trim().parse().ok()?))
+}
+
+/// Every `NAME = VALUE` of a `set` intent: `set x = 1` or `set {x = 1, y = 2}`
+/// (`Intent::SetMany`). Anything else is no edit.
+pub fn parse_sets(intent: &str) -> Vec<(Param, f64)> {
+    let Some(rest) = intent.strip_prefix("set ") else { return vec![] };
+    let rest = rest.trim();
+    let inner = rest.strip_prefix('{').and_then(|r| r.strip_suffix('}')).unwrap_or(rest);
+    inner
+        .split(", ")
+        .filter_map(|kv| {
+            let (name, value) = kv.split_once(" = ")?;
+            Some((name.trim().parse().ok()?, value.trim().parse().ok()?))
+        })
+        .collect()
 }
 
 /// What a key asks the console to do.

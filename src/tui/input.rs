@@ -1,24 +1,36 @@
 //! Keys (and mouse) → actions. E-stop is handled before anything else in every mode: `!`
-//! always, Esc when no dialog is open. With a dialog open (an edit, the picker, the help)
-//! Esc only closes it: an operator closing a dialog must never latch an e-stop.
+//! always, Esc when no dialog is open. With a dialog open (an edit, the picker, the help, a
+//! confirmation, the quit question) Esc only closes it: an operator closing a dialog must
+//! never latch an e-stop.
+//!
+//! A key also ends the status line's message (a refusal stays on screen until the next key).
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers, MouseEvent, MouseEventKind};
 
-use super::app::{Action, App, Mode, TABLE, display_scale};
+use super::app::{Action, App, Mode, PUSH_N, PUSH_S, TABLE, display_scale};
 use crate::control::ControllerKind;
 use crate::engine::Intent;
 
 /// Relative nudge per ←/→ press (×10 with Shift).
 const NUDGE: f64 = 0.01;
+/// Lines per PgUp/PgDn in the live event log.
+const LOG_PAGE: usize = 5;
+
+/// Whether a dialog is open: then Esc closes it and never e-stops.
+pub fn dialog_open(app: &App) -> bool {
+    app.edit.is_some() || app.picker.is_some() || app.help || app.confirm.is_some() || app.quit_confirm
+}
 
 pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     // E-stop first, whatever else is open.
-    let dialog_open = app.edit.is_some() || app.picker.is_some() || app.help || app.confirm.is_some();
+    let dialog_open = dialog_open(app);
+    app.status = None;
     if key.code == KeyCode::Char('!') || (key.code == KeyCode::Esc && !dialog_open) {
         if app.mode == Mode::Live {
             app.picker = None;
             app.help = false;
             app.confirm = None;
+            app.quit_confirm = false;
             return vec![Action::Intent(Intent::EStop)];
         }
         if key.code == KeyCode::Esc {
@@ -31,6 +43,15 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     }
     if app.help {
         app.help = false;
+        return vec![];
+    }
+    if app.quit_confirm {
+        // `y` quits; any other key (Esc included, see above) keeps the console running.
+        app.quit_confirm = false;
+        if key.code == KeyCode::Char('y') {
+            return vec![Action::Quit];
+        }
+        app.status = Some("still running: quit cancelled".into());
         return vec![];
     }
     if let Some(kind) = app.confirm.take() {
@@ -128,6 +149,30 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             app.help = true;
             vec![]
         }
+        KeyCode::Char('h') => vec![Action::Intent(Intent::Rehome)],
+        KeyCode::Char('p') => vec![Action::Intent(Intent::Push { cart: 0, force_n: PUSH_N, duration_s: PUSH_S })],
+        KeyCode::Char('P') => vec![Action::Intent(Intent::Push { cart: 0, force_n: -PUSH_N, duration_s: PUSH_S })],
+        KeyCode::Char('q') if app.safety == crate::vocab::SafetyState::Armed => {
+            app.quit_confirm = true;
+            vec![]
+        }
+        // The event log: older / newer by a page, the oldest, the newest (and follow).
+        KeyCode::PageUp => {
+            app.log_scroll = app.log_scroll.saturating_add(LOG_PAGE).min(app.log_lines().len());
+            vec![]
+        }
+        KeyCode::PageDown => {
+            app.log_scroll = app.log_scroll.saturating_sub(LOG_PAGE);
+            vec![]
+        }
+        KeyCode::Home => {
+            app.log_scroll = app.log_lines().len();
+            vec![]
+        }
+        KeyCode::End => {
+            app.log_scroll = 0;
+            vec![]
+        }
         KeyCode::Char(c) => common_key(app, c),
         _ => vec![],
     }
@@ -141,6 +186,10 @@ fn common_key(app: &mut App, c: char) -> Vec<Action> {
         '?' => app.help = true,
         'q' => return vec![Action::Quit],
         'e' => return vec![Action::ExportWindow],
+        'l' => {
+            app.log_filter = app.log_filter.next();
+            app.log_scroll = 0;
+        }
         _ => {}
     }
     vec![]
@@ -156,12 +205,29 @@ fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
         KeyCode::PageDown => app.cursor_s = (app.cursor_s + app.window_s).min(t1),
         KeyCode::Home => app.cursor_s = t0,
         KeyCode::End => app.cursor_s = t1,
-        KeyCode::Char('[') => {
+        // The previous / next applied edit or x_max crossing.
+        KeyCode::Char('[') | KeyCode::Char(']') => {
+            let marks = app.marks();
+            let found = if key.code == KeyCode::Char('[') {
+                marks.iter().rev().find(|m| m.0 < app.cursor_s - 1e-9)
+            } else {
+                marks.iter().find(|m| m.0 > app.cursor_s + 1e-9)
+            };
+            match found {
+                Some((t, what)) => {
+                    app.cursor_s = *t;
+                    app.status = Some(format!("at {t:.3} s: {what}"));
+                }
+                None => app.status = Some("no further edit or x_max crossing that way".into()),
+            }
+        }
+        // The previous / next event.
+        KeyCode::Char('{') => {
             if let Some(e) = app.events.iter().rev().find(|e| e.t_s < app.cursor_s - 1e-9) {
                 app.cursor_s = e.t_s;
             }
         }
-        KeyCode::Char(']') => {
+        KeyCode::Char('}') => {
             if let Some(e) = app.events.iter().find(|e| e.t_s > app.cursor_s + 1e-9) {
                 app.cursor_s = e.t_s;
             }
@@ -172,15 +238,19 @@ fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     vec![]
 }
 
-/// Mouse: a click on a table row selects it; the wheel changes the time window.
+/// Mouse: a click on a table row selects it; the wheel changes the time window. The table is
+/// where the last frame drew it (`App::table_view`); `table_top` is used only before the
+/// first frame.
 pub fn handle_mouse(app: &mut App, ev: MouseEvent, table_top: u16) -> Vec<Action> {
+    let (drawn_top, offset, shown) = app.table_view.get();
+    let top = if drawn_top > 0 { drawn_top } else { table_top };
     match ev.kind {
         MouseEventKind::ScrollUp => app.window_s = (app.window_s / 1.25).clamp(2.0, 60.0),
         MouseEventKind::ScrollDown => app.window_s = (app.window_s * 1.25).clamp(2.0, 60.0),
-        MouseEventKind::Down(_) if ev.row > table_top => {
-            let row = (ev.row - table_top - 1) as usize;
-            if row < TABLE.len() {
-                app.selected = row;
+        MouseEventKind::Down(_) if ev.row > top => {
+            let row = (ev.row - top - 1) as usize;
+            if row < shown && offset + row < TABLE.len() {
+                app.selected = offset + row;
             }
         }
         _ => {}

@@ -1,5 +1,7 @@
-//! The event log under the plots: the newest events live; in review, the events around the
-//! cursor with the nearest one highlighted.
+//! The event log: events and applied edits, filtered (`l`) and with runs of alike entries
+//! coalesced (`App::log_lines`). Live, the newest lines, or older ones scrolled to with
+//! PgUp/PgDn/Home/End; in review, the lines around the cursor with the nearest one
+//! highlighted.
 
 use ratatui::Frame;
 use ratatui::layout::Rect;
@@ -7,13 +9,14 @@ use ratatui::style::Style;
 use ratatui::widgets::{Block, List, ListItem};
 
 use super::theme;
-use crate::tui::app::{App, Mode};
+use crate::tui::app::{App, LogFilter, Mode};
 use crate::vocab::EventKind;
 
 pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let n = area.height.saturating_sub(2) as usize;
+    let lines = app.log_lines();
     let near = if app.mode == Mode::Review {
-        app.events
+        lines
             .iter()
             .enumerate()
             .min_by(|a, b| (a.1.t_s - app.cursor_s).abs().total_cmp(&(b.1.t_s - app.cursor_s).abs()))
@@ -21,25 +24,50 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     } else {
         None
     };
+    let scroll = app.log_scroll.min(lines.len());
     let skip = match near {
         Some(i) => i.saturating_sub(n / 2),
-        None => app.events.len().saturating_sub(n),
+        None => lines.len().saturating_sub(scroll).saturating_sub(n),
     };
-    let items: Vec<ListItem> = app
-        .events
+    let items: Vec<ListItem> = lines
         .iter()
         .enumerate()
         .skip(skip)
         .take(n)
-        .map(|(i, e)| {
-            let style = match e.kind {
-                EventKind::EStop | EventKind::TravelLimit | EventKind::Panic => theme::FAULT,
-                EventKind::Refused | EventKind::WatchdogTrip | EventKind::Infeasible => theme::WARNING,
+        .map(|(i, l)| {
+            let style = match l.kind {
+                None => theme::EDIT,
+                Some(
+                    EventKind::EStop
+                    | EventKind::TravelLimit
+                    | EventKind::Panic
+                    | EventKind::RecorderFailed
+                    | EventKind::BridgeAlarm
+                    | EventKind::LinkDown,
+                ) => theme::FAULT,
+                Some(
+                    EventKind::Refused
+                    | EventKind::WatchdogTrip
+                    | EventKind::Infeasible
+                    | EventKind::Stall
+                    | EventKind::BridgeBraking
+                    | EventKind::RecorderDropped,
+                ) => theme::WARNING,
                 _ => Style::new(),
             };
             let style = if Some(i) == near { style.add_modifier(theme::AT_CURSOR) } else { style };
-            ListItem::new(format!("{:>8.3} s  {:?}: {}", e.t_s, e.kind, e.message)).style(style)
+            ListItem::new(format!("{:>8.3} s  {}", l.t_s, l.text())).style(style)
         })
         .collect();
-    f.render_widget(List::new(items).block(Block::bordered().title(" events ")), area);
+    let filter = match app.log_filter {
+        LogFilter::All => String::new(),
+        other => format!(" [{}]", other.name()),
+    };
+    let position = if app.mode == Mode::Live && scroll > 0 {
+        format!(" — {scroll} newer below, End follows")
+    } else {
+        String::new()
+    };
+    let title = format!(" events{filter}{position} (l filter, PgUp/PgDn) ");
+    f.render_widget(List::new(items).block(Block::bordered().title(title)), area);
 }

@@ -8,36 +8,48 @@ use ratatui::widgets::{Block, Clear, Paragraph};
 use super::centered;
 use crate::tui::app::{App, Mode};
 
-pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
-    let r = centered(area, 64, 20);
-    f.render_widget(Clear, r);
-    let text = match app.mode {
-        Mode::Live => vec![
+/// The overlay's lines; each fits the overlay's 70 columns inside its border.
+pub(super) fn text(mode: Mode) -> &'static [&'static str] {
+    match mode {
+        Mode::Live => &[
             "!              E-STOP (zero command, latched) — works everywhere",
             "Esc            E-STOP, or closes the open dialog (never both)",
             "R              reset a latched e-stop (stays disarmed)",
             "Space          arm / disarm",
+            "q              quit (asks first while armed): disarm, zero, finish",
             "c              choose the controller",
             "↑ ↓            select a parameter",
             "← →            nudge it by 1 % (Shift: 10 %)",
             "Enter          type a value (cm for x_d, x_max); Esc cancels",
+            "h              re-home: simulated carts back to 0 (disarmed only)",
+            "p / P          push cart 1 by +20 N / −20 N for 0.2 s (simulator)",
+            "l              event log filter: all, alarms, link, edits",
+            "PgUp PgDn      scroll the event log; Home oldest, End newest",
             "r              pause / resume recording",
-            "f              freeze the plots",
-            "+ / -          time window 2–60 s (mouse wheel too)",
+            "f              freeze the plots    + / -  window 2–60 s (wheel)",
             "click          select a parameter",
-            "q              quit: disarm, zero, finish the recording",
             "",
-            "A refused edit keeps the old value; the reason is shown in red.",
+            "A refused intent changes nothing: its reason stays until a key.",
         ],
-        Mode::Review => vec![
+        Mode::Review => &[
             "← →            move the cursor",
             "PgUp PgDn      jump a window",
-            "[ ]            previous / next event",
+            "[ ]            previous / next applied edit or x_max crossing",
+            "{ }            previous / next event",
             "Home End       start / end of the recording",
             "e              export the visible window to CSV",
+            "l              event log filter: all, alarms, link, edits",
             "f              freeze    + / -  window    q  quit",
+            "",
+            "The table shows the values in force at the cursor.",
         ],
-    };
-    let lines: Vec<Line> = text.into_iter().map(Line::raw).collect();
+    }
+}
+
+pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
+    let lines = text(app.mode);
+    let r = centered(area, 72, lines.len() as u16 + 2);
+    f.render_widget(Clear, r);
+    let lines: Vec<Line> = lines.iter().map(|l| Line::raw(*l)).collect();
     f.render_widget(Paragraph::new(lines).block(Block::bordered().title(" help — any key closes ")), r);
 }

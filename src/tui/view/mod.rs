@@ -3,20 +3,29 @@
 //! This file owns the screen's layout and the public entry points (the frame, the plots' time
 //! window, where the parameter table sits for the mouse); each panel draws itself in its own
 //! file, with the styles of `theme`.
+//!
+//! The layout goes by priority, not fixed fractions: the header, the status line and the
+//! footer always; on the left the numbers pane (always) over the parameter table (what is
+//! left, scrolled to the selected row); on the right the plots (`plots::layout`: x against
+//! x_max first, then δ, u, V, w, h as rows allow); the event log under both only on screens
+//! tall enough for it.
 
 mod confirm;
 mod events;
 mod footer;
 mod header;
 mod help;
+mod numbers;
 mod params;
 mod picker;
 mod plots;
+mod quit;
 mod theme;
 
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
-use ratatui::widgets::Paragraph;
+use ratatui::text::Line;
+use ratatui::widgets::{Paragraph, Wrap};
 
 use crate::tui::app::{App, Mode};
 use crate::tui::plot::Grid;
@@ -28,9 +37,25 @@ pub const MIN_HEIGHT: u16 = 24;
 /// table is drawn.
 const HEADER_HEIGHT: u16 = 3;
 
-/// Where the parameter table's top border sits (for mouse clicks).
+/// Where the parameter table's header row sits (for mouse clicks; the table also records
+/// where it was drawn in `App::table_view`).
 pub fn table_top(area: Rect) -> u16 {
-    area.y + HEADER_HEIGHT + 1
+    area.y + HEADER_HEIGHT + numbers::HEIGHT + 1
+}
+
+/// Rows of the event log for a screen `height` rows tall (none on short screens: the status
+/// line still shows the last refusal).
+fn events_height(height: u16) -> u16 {
+    match height {
+        0..34 => 0,
+        34..48 => 5,
+        _ => 8,
+    }
+}
+
+/// The left column's width.
+fn left_width(width: u16) -> u16 {
+    if width >= 120 { 40 } else { 36 }
 }
 
 pub fn draw(f: &mut Frame, app: &App) {
@@ -43,24 +68,43 @@ pub fn draw(f: &mut Frame, app: &App) {
         f.render_widget(Paragraph::new(msg).style(theme::WARNING), area);
         return;
     }
-    let [header, body, events, footer] = Layout::vertical([
+    let footer_lines = footer::lines(app, area.width, if area.height >= 30 { 2 } else { 1 });
+    // A long refusal gets a second line rather than losing its end.
+    let status_rows = match &app.status {
+        Some(s) if s.chars().count() > area.width as usize => 2,
+        _ => 1,
+    };
+    let [header, body, events, status, footer] = Layout::vertical([
         Constraint::Length(HEADER_HEIGHT),
         Constraint::Min(12),
-        Constraint::Length(6),
-        Constraint::Length(1),
+        Constraint::Length(events_height(area.height)),
+        Constraint::Length(status_rows),
+        Constraint::Length(footer_lines.len() as u16),
     ])
     .areas(area);
     header::draw(f, app, header);
-    let [left, right] = Layout::horizontal([Constraint::Length(36), Constraint::Min(40)]).areas(body);
-    params::draw(f, app, left);
+    let [left, right] =
+        Layout::horizontal([Constraint::Length(left_width(area.width)), Constraint::Min(40)]).areas(body);
+    let [numbers_area, table] = Layout::vertical([Constraint::Length(numbers::HEIGHT), Constraint::Min(0)]).areas(left);
+    numbers::draw(f, app, numbers_area);
+    params::draw(f, app, table);
     plots::draw(f, app, right);
-    events::draw(f, app, events);
-    footer::draw(f, app, footer);
+    if events.height > 0 {
+        events::draw(f, app, events);
+    }
+    if let Some(s) = &app.status {
+        let text = Paragraph::new(Line::styled(s.clone(), theme::STATUS)).wrap(Wrap { trim: true });
+        f.render_widget(text, status);
+    }
+    footer::draw(f, footer_lines, footer);
     if let Some(i) = app.picker {
         picker::draw(f, app, i, area);
     }
     if let Some(kind) = app.confirm {
         confirm::draw(f, app, kind, area);
+    }
+    if app.quit_confirm {
+        quit::draw(f, area);
     }
     if app.help {
         help::draw(f, app, area);

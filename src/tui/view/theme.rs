@@ -38,6 +38,10 @@ pub const STATUS: Style = Style::new().fg(Color::Red).add_modifier(Modifier::BOL
 pub const WARNING: Style = Style::new().fg(Color::Yellow);
 /// Events that stopped the cart: E-STOP, the travel limit, a panic.
 pub const FAULT: Style = Style::new().fg(Color::Red);
+/// An applied edit in the event log.
+pub const EDIT: Style = Style::new().fg(Color::Cyan);
+/// A number's label in the numbers pane.
+pub const LABEL: Style = Style::new().fg(Color::Gray);
 /// The event nearest the review cursor.
 pub const AT_CURSOR: Modifier = Modifier::REVERSED;
 /// The review cursor's column across the plots (a background, so the traces stay visible).
