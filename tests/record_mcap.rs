@@ -191,6 +191,7 @@ fn param(tick: u64, controller: ControllerKind, intent: &str, applied: bool) -> 
         x_max_m: X_MAX,
         delta1_max: 0.25,
         delta2_max: 1.5,
+        settings: None,
     }
 }
 

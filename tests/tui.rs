@@ -277,6 +277,7 @@ fn render_refused_edit_with_reason() {
         x_max_m: 0.01,
         delta1_max: 4.0,
         delta2_max: 0.75,
+        settings: None,
     }));
     let screen = render(&app, 120, 40);
     assert!(screen.contains("must be < 1"));
@@ -591,6 +592,7 @@ fn applied(t_s: f64, intent: &str, x_max_m: f64, delta2_max: f64) -> ParamRecord
         x_max_m,
         delta1_max: 4.0,
         delta2_max,
+        settings: None,
     }
 }
 

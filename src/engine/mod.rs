@@ -532,6 +532,8 @@ impl Engine {
             x_max_m: self.live.x_max(),
             delta1_max: s.uncertainty.delta1_max,
             delta2_max: s.uncertainty.delta2_max,
+            // An intent is rare: the copy is not a per-tick allocation.
+            settings: Some(s.clone()),
         };
         self.emit(RecordMsg::Param(record));
     }

@@ -79,6 +79,12 @@ pub struct ParamRecord {
     pub x_max_m: f64,
     pub delta1_max: f64,
     pub delta2_max: f64,
+    /// Every controller setting in force after the intent (gains, bounds, poles, Δ2min, the
+    /// sampled-data fields), structured: with the session metadata's nominal model, what a
+    /// reviewer needs to re-solve any tick from the recording alone. `None` in recordings made
+    /// before cartlab recorded it.
+    #[serde(default)]
+    pub settings: Option<crate::control::QpSettings>,
 }
 
 /// `/loop/stats` (1 Hz): cumulative loop health.
