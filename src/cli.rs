@@ -360,6 +360,10 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             let report = cartlab::record::info::info(&args.file)?;
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
+                // The text says it in its first lines; a script reading JSON gets it on stderr.
+                if let Some(d) = report.recovery.damage_summary() {
+                    let _ = writeln!(std::io::stderr(), "warning: {}: {d}", args.file.display());
+                }
             } else {
                 print!("{}", report.text());
             }
@@ -373,6 +377,10 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Export(args) => {
             let summary = cartlab::record::export::export_csv(&args.file, &args.csv, &args.topics, args.merged)?;
+            // Everything readable is exported; what was lost is said on stderr (exit 0).
+            if let Some(w) = summary.warning() {
+                let _ = writeln!(std::io::stderr(), "warning: {}: {w}", args.file.display());
+            }
             println!("{}", serde_json::to_string(&summary)?);
         }
         Command::Sweep(args) => {

@@ -100,7 +100,7 @@ pub enum MessageError {
     ShortRecord,
 }
 
-/// The summary section of a file does not check out.
+/// The summary section of a file, or a record in it, does not check out.
 #[derive(Debug, Error)]
 pub enum SummaryError {
     /// mcap's reader refused it: a bad CRC, a record cut short or unparseable.
@@ -108,6 +108,9 @@ pub enum SummaryError {
     Mcap(#[from] mcap::McapError),
     #[error("no footer")]
     NoFooter,
+    /// A record whose string or map lengths run past its end (refused before parsing).
+    #[error("a record (opcode 0x{opcode:02x}) whose lengths run past its end")]
+    Lengths { opcode: u8 },
 }
 
 /// A value that does not flatten into CSV cells ("`x_m`: cannot flatten a map into CSV").

@@ -18,7 +18,7 @@ use serde::ser::{self, Impossible};
 
 use super::convert::Topic;
 use super::error::{FlattenError, MessageError, RecordError};
-use super::reader::{Index, TopicFilter};
+use super::reader::{Index, Recovery, TopicFilter};
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 
@@ -28,6 +28,44 @@ pub struct ExportSummary {
     pub files: Vec<(PathBuf, u64)>,
     /// The recovery note of the recording read.
     pub recovery_note: String,
+    /// Chunks of the exported topics skipped as damaged (their rows are missing; every other
+    /// chunk's are written), the session time and the messages they held.
+    pub damaged_chunks: u64,
+    pub damaged_s: f64,
+    pub damaged_messages: u64,
+    /// Whether the recording has its summary and footer (else it was cut short).
+    pub complete: bool,
+}
+
+impl ExportSummary {
+    fn new(files: Vec<(PathBuf, u64)>, recovery: Recovery) -> Self {
+        ExportSummary {
+            files,
+            recovery_note: recovery.note,
+            damaged_chunks: recovery.damaged_chunks,
+            damaged_s: recovery.damaged_s,
+            damaged_messages: recovery.damaged_messages,
+            complete: recovery.complete,
+        }
+    }
+
+    /// What a user must be told of rows the export could not write (for stderr), or `None`
+    /// when every message of the exported topics was written: `"…: damaged: 1 chunk, 1.00 s
+    /// lost (1000 messages); their rows are missing from the export; skipped a damaged chunk
+    /// at byte …"`.
+    pub fn warning(&self) -> Option<String> {
+        if self.damaged_chunks == 0 {
+            return None;
+        }
+        Some(format!(
+            "damaged: {} chunk{}, {:.2} s lost ({} messages); their rows are missing from the export ({})",
+            self.damaged_chunks,
+            if self.damaged_chunks == 1 { "" } else { "s" },
+            self.damaged_s,
+            self.damaged_messages,
+            self.recovery_note
+        ))
+    }
 }
 
 /// Exports `topics` (all seven when empty) of the recording at `path`.
@@ -37,10 +75,28 @@ pub struct ExportSummary {
 /// per `/control/tick` message joined with `/cart/state` (columns `state_…`) and
 /// `/sim/truth` (`truth_…`) of the same tick; `topics` may then name a subset of those three.
 /// An existing output file is an error naming it, raised before anything is written.
+///
+/// A damaged chunk loses only its own rows: it is skipped and reported in the summary
+/// ([`ExportSummary::warning`]); a message that does not decode in an intact chunk is an error.
 pub fn export_csv(path: &Path, out: &Path, topics: &[String], merged: bool) -> Result<ExportSummary, RecordError> {
-    let requested: Vec<Topic> = topics.iter().map(|t| t.parse()).collect::<Result<_, _>>()?;
+    // An unknown topic is named before the file is opened.
+    for t in topics {
+        t.parse::<Topic>()?;
+    }
     let bytes = super::mmap::FileBytes::open(path)?;
-    let index = Index::build(path, bytes.as_slice())?;
+    export_csv_bytes(path, bytes.as_slice(), out, topics, merged)
+}
+
+/// [`export_csv`] of a recording already in memory; `path` only names it.
+pub fn export_csv_bytes(
+    path: &Path,
+    bytes: &[u8],
+    out: &Path,
+    topics: &[String],
+    merged: bool,
+) -> Result<ExportSummary, RecordError> {
+    let requested: Vec<Topic> = topics.iter().map(|t| t.parse()).collect::<Result<_, _>>()?;
+    let index = Index::build(path, bytes)?;
     if merged {
         let joinable = [Topic::Tick, Topic::State, Topic::Truth];
         if let Some(t) = requested.iter().find(|t| !joinable.contains(t)) {
@@ -251,7 +307,7 @@ fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<E
             files.push(out.finish()?);
         }
     }
-    Ok(ExportSummary { files, recovery_note: index.recovery(&notes).note })
+    Ok(ExportSummary::new(files, index.recovery(&notes)))
 }
 
 /// Streams in tick order, joined as they arrive; a tick row waits until each joined stream
@@ -371,21 +427,27 @@ fn export_merged(
     }
     join.ready(true, &mut emit)?;
     let file = csv.finish()?;
-    Ok(ExportSummary { files: vec![file], recovery_note: index.recovery(&notes).note })
+    Ok(ExportSummary::new(vec![file], index.recovery(&notes)))
 }
 
-/// The joined columns of `topic` (without its `tick` and `t_s`), from its first message.
+/// The joined columns of `topic` (without its `tick` and `t_s`), from its first message in a
+/// chunk that is not damaged.
 fn first_columns(index: &Index<'_>, topic: Topic, prefix: &str) -> Result<Option<Vec<String>>, RecordError> {
     let filter = TopicFilter::only(&[topic]);
-    let units = index.units_with(&filter);
-    let Some(first) = units.first() else { return Ok(None) };
-    let (parts, _) = index.decode_units(std::slice::from_ref(first), &filter, |acc: &mut Batch, t, _, json| {
-        if acc.msgs.is_empty() {
-            acc.msgs.push((t, decode_msg(t, json)?));
+    let mut first = None;
+    for unit in index.units_with(&filter) {
+        let (parts, _) = index.decode_units(&[unit], &filter, |acc: &mut Batch, t, _, json| {
+            if acc.msgs.is_empty() {
+                acc.msgs.push((t, decode_msg(t, json)?));
+            }
+            Ok(())
+        })?;
+        first = parts.into_iter().flat_map(|p| p.msgs).next();
+        if first.is_some() {
+            break;
         }
-        Ok(())
-    })?;
-    let Some((_, msg)) = parts.into_iter().flat_map(|p| p.msgs).next() else { return Ok(None) };
+    }
+    let Some((_, msg)) = first else { return Ok(None) };
     let mut fields = Vec::new();
     msg.flatten(prefix, &mut fields).map_err(|cause| RecordError::Flatten { path: index_path(index), cause })?;
     Ok(Some(

@@ -265,7 +265,16 @@ pub fn info(path: &Path) -> Result<InfoReport, RecordError> {
 /// [`info`] with options.
 pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordError> {
     let bytes = FileBytes::open(path)?;
-    let index = Index::build(path, bytes.as_slice())?;
+    info_bytes(path, bytes.as_slice(), opts)
+}
+
+/// [`info_with`] of a file already in memory; `path` only names it.
+///
+/// Every chunk is verified (decompressed, its CRC and sizes checked, in parallel), also those
+/// whose ticks the digests cover: a damaged chunk is found without decoding a message, and
+/// reported in [`InfoReport::recovery`].
+pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoReport, RecordError> {
+    let index = Index::build(path, bytes)?;
     let counts = index.topic_counts();
     let digests: &[TickDigest] = if opts.use_digests { &index.digests } else { &[] };
     let coverage = Coverage::new(digests);
@@ -273,7 +282,7 @@ pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordEr
     let units = index
         .units_where(|t, a, b| matches!(t, Topic::Params | Topic::Events) || (per_tick(t) && !coverage.covers(a, b)));
     let filter = TopicFilter::only(&[Topic::Tick, Topic::Truth, Topic::State, Topic::Params, Topic::Events]);
-    let (parts, notes) = index.decode_units(&units, &filter, |acc: &mut Acc, topic, log_time, json| {
+    let (parts, mut skips) = index.decode_units(&units, &filter, |acc: &mut Acc, topic, log_time, json| {
         if per_tick(topic) && coverage.covers(log_time, log_time) {
             return Ok(());
         }
@@ -290,6 +299,9 @@ pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordEr
         }
         Ok(())
     })?;
+    // The chunks not decoded (those the digests cover, /cart/sample, /loop/stats) are verified
+    // all the same; the decoded ones were as they were decoded.
+    skips.extend(index.verify_chunks(&units));
     let mut all = Acc::default();
     for mut p in parts {
         all.ticks.append(&mut p.ticks);
@@ -337,7 +349,7 @@ pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordEr
         events: all.events,
         travel: travel(&total),
         method: InfoMethod { digests: digests.len() as u64, ticks_from_digests, ticks_decoded: decoded.ticks },
-        recovery: index.recovery(&notes),
+        recovery: index.recovery(&skips),
     })
 }
 
@@ -457,7 +469,12 @@ impl InfoReport {
         let _ = writeln!(
             s,
             "  {}: {:.3} s, {} messages, {} bytes{}",
-            if r.complete { "complete" } else { "INCOMPLETE" },
+            match (r.complete, r.damaged_chunks > 0) {
+                (true, false) => "complete",
+                (true, true) => "complete, DAMAGED",
+                (false, false) => "INCOMPLETE",
+                (false, true) => "INCOMPLETE, DAMAGED",
+            },
             self.duration_s,
             r.messages_recovered,
             r.bytes_total,
@@ -467,6 +484,12 @@ impl InfoReport {
                 String::new()
             }
         );
+        if let Some(damage) = r.damage_summary() {
+            let _ = writeln!(s, "  {damage}");
+            for d in &r.damaged {
+                let _ = writeln!(s, "    {}", d.note());
+            }
+        }
         if !r.complete {
             let _ = writeln!(s, "  recovery: {}", r.note);
         }

@@ -6,14 +6,21 @@
 //! record: what follows is the unreadable tail. Message counts per topic come from the
 //! lengths of the message indexes (their entries are not read), so topics nobody asked for
 //! are never decompressed, nor even paged in. Chunks holding a wanted topic are then
-//! decompressed in parallel (rayon), through mcap's sans-io linear reader with chunk CRCs
-//! checked, and their messages are handed to a visitor as borrowed JSON — no allocation per
-//! message beyond what the caller's decoding does.
+//! decompressed in parallel (rayon), through mcap's sans-io linear reader with each chunk's
+//! CRC checked *before* any of its records is handed out, and their messages are handed to a
+//! visitor as borrowed JSON — no allocation per message beyond what the caller's decoding does.
+//!
+//! A damaged chunk (CRC, decompression, framing, a size beyond what the file could hold) is
+//! skipped and reported — which topics, which session seconds, why — in [`Recovery`]; every
+//! other chunk is read. A message that does not decode inside a chunk that verifies is a real
+//! error ([`RecordError::Decode`]): a writer and a reader that disagree. `info` verifies every
+//! chunk ([`Index::verify_chunks`]); the other readers verify the chunks they decode.
 //!
 //! A file is `complete` when it has its data-end record, a summary whose CRC checks, the
-//! footer and the closing magic.
+//! footer and the closing magic; a complete file may still have damaged chunks.
 
 use std::collections::{BTreeMap, HashMap};
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use mcap::records::{Record, op};
@@ -73,16 +80,71 @@ impl TopicFilter {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Recovery {
     /// Data end, a summary whose CRC checks, the footer and the end magic are all there.
+    /// Says nothing about the chunks: see `damaged_chunks`.
     pub complete: bool,
-    /// Messages in the readable part (all topics, decoded or not).
+    /// Messages in the complete records of the file (all topics, decoded or not), counted from
+    /// the message indexes; those of damaged chunks included (`damaged_messages`).
     pub messages_recovered: u64,
     /// Latest log time among them.
     pub last_log_time_ns: Option<u64>,
     pub bytes_total: u64,
     /// Bytes after the last complete record (0 for a complete file).
     pub bytes_unread_tail: u64,
+    /// Chunks skipped as damaged (CRC, decompression, framing, sizes). `info` verifies every
+    /// chunk; `read_recording` and `export` the chunks of the topics they read.
+    pub damaged_chunks: u64,
+    /// Session time the damaged chunks covered (the union of their spans) \[s\].
+    pub damaged_s: f64,
+    /// Messages of the damaged chunks (from their message indexes; 0 where they had none).
+    pub damaged_messages: u64,
+    /// The damaged chunks, in file order.
+    pub damaged: Vec<DamagedChunk>,
     /// What was found, for a human.
     pub note: String,
+}
+
+impl Recovery {
+    /// `"damaged: 1 chunk, 0.25 s lost (250 messages)"`, or `None` when no chunk is damaged.
+    pub fn damage_summary(&self) -> Option<String> {
+        (self.damaged_chunks > 0).then(|| {
+            format!(
+                "damaged: {} chunk{}, {:.2} s lost ({} messages)",
+                self.damaged_chunks,
+                if self.damaged_chunks == 1 { "" } else { "s" },
+                self.damaged_s,
+                self.damaged_messages
+            )
+        })
+    }
+}
+
+/// A chunk skipped because it is damaged.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DamagedChunk {
+    /// Offset of the chunk record in the file.
+    pub at_byte: u64,
+    /// Topics its message indexes name (empty when it had none).
+    pub topics: Vec<String>,
+    /// Messages its message indexes count.
+    pub messages: u64,
+    /// Session time of its first and last message \[s\] (from its message indexes, else its
+    /// header when that is plausible).
+    pub first_t_s: Option<f64>,
+    pub last_t_s: Option<f64>,
+    /// Why it was skipped.
+    pub reason: String,
+}
+
+impl DamagedChunk {
+    /// `"skipped a damaged chunk at byte 264 (/cart/state; t = 1.20 … 2.41 s): CRC mismatch …"`.
+    pub fn note(&self) -> String {
+        let topics = if self.topics.is_empty() { "topics unknown".to_string() } else { self.topics.join(", ") };
+        let time = match (self.first_t_s, self.last_t_s) {
+            (Some(a), Some(b)) => format!("; t = {a:.2} … {b:.2} s"),
+            _ => String::new(),
+        };
+        format!("skipped a damaged chunk at byte {} ({topics}{time}): {}", self.at_byte, self.reason)
+    }
 }
 
 /// Messages of one topic (any topic on any channel of that name).
@@ -120,8 +182,14 @@ impl Recording {
 /// Reads `path` and decodes the topics in `filter`.
 pub fn read_recording(path: &Path, filter: &TopicFilter) -> Result<Recording, RecordError> {
     let bytes = FileBytes::open(path)?;
-    let index = Index::build(path, bytes.as_slice())?;
-    let (parts, notes) =
+    read_recording_bytes(path, bytes.as_slice(), filter)
+}
+
+/// [`read_recording`] of a file already in memory; `path` only names it (in errors and in
+/// [`Recording::path`]).
+pub fn read_recording_bytes(path: &Path, bytes: &[u8], filter: &TopicFilter) -> Result<Recording, RecordError> {
+    let index = Index::build(path, bytes)?;
+    let (parts, skips) =
         index.decode(filter, |acc: &mut Decoded, topic, log_time, data| acc.push(topic, log_time, data))?;
     let mut rec = Recording {
         path: path.to_path_buf(),
@@ -134,7 +202,7 @@ pub fn read_recording(path: &Path, filter: &TopicFilter) -> Result<Recording, Re
         events: Vec::new(),
         stats: Vec::new(),
         topics: index.topic_counts(),
-        recovery: index.recovery(&notes),
+        recovery: index.recovery(&skips),
     };
     for mut p in parts {
         rec.samples.append(&mut p.samples);
@@ -225,6 +293,8 @@ pub(crate) struct Index<'a> {
     complete: bool,
     readable_end: usize,
     notes: Vec<String>,
+    /// Chunks found damaged by the walk itself (those it had to decode to index them).
+    skips: Vec<Skip>,
 }
 
 fn u16_at(b: &[u8], at: usize) -> Option<u16> {
@@ -300,11 +370,14 @@ fn for_each_inner_record(
     // No record inside may be longer than the chunk could hold either: a damaged inner length
     // would otherwise be allocated for before it is read.
     let limit = usize::try_from(chunk_size_bound(record.len())).unwrap_or(usize::MAX);
+    // The CRC is checked before the first record is handed out (the chunk is decompressed
+    // whole first): a damaged chunk's garbage never reaches the visitor, which could only
+    // refuse it as a message that does not decode.
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
             .with_skip_start_magic(true)
             .with_skip_end_magic(true)
-            .with_validate_chunk_crcs(true)
+            .with_prevalidate_chunk_crcs(true)
             .with_record_length_limit(limit),
     );
     let mut rest = record;
@@ -347,6 +420,74 @@ fn check_chunk_size(record: &[u8]) -> Result<(), ChunkFailure> {
     if declared > bound { Err(ChunkFailure::Implausible { declared, bound }) } else { Ok(()) }
 }
 
+/// Walks the length-prefixed fields of a record body without allocating.
+struct Fields<'b> {
+    body: &'b [u8],
+    at: usize,
+}
+
+impl Fields<'_> {
+    fn rest(&self) -> usize {
+        self.body.len().saturating_sub(self.at)
+    }
+    fn skip(&mut self, n: usize) -> bool {
+        if n > self.rest() {
+            return false;
+        }
+        self.at += n;
+        true
+    }
+    /// A u32 length and that many bytes.
+    fn prefixed(&mut self) -> bool {
+        match u32_at(self.body, self.at) {
+            Some(n) => self.skip(4) && self.skip(n as usize),
+            None => false,
+        }
+    }
+    /// A map of strings to strings: a u32 byte length, then the pairs.
+    fn string_map(&mut self) -> bool {
+        let Some(n) = u32_at(self.body, self.at) else { return false };
+        if !self.skip(4) || n as usize > self.rest() {
+            return false;
+        }
+        let end = self.at + n as usize;
+        while self.at < end {
+            if !(self.prefixed() && self.prefixed()) {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// Whether mcap's record parser may be handed `body`: every length-prefixed string and map in
+/// it fits in the body. The parser reserves a string's announced length before reading it (a
+/// damaged length asks for up to 4 GiB), and slices an attachment by its lengths unchecked.
+fn parse_is_bounded(opcode: u8, body: &[u8]) -> bool {
+    let mut f = Fields { body, at: 0 };
+    match opcode {
+        op::HEADER => f.prefixed() && f.prefixed(),
+        op::SCHEMA => f.skip(2) && f.prefixed() && f.prefixed(),
+        op::CHANNEL => f.skip(4) && f.prefixed() && f.prefixed() && f.string_map(),
+        op::CHUNK => f.skip(28) && f.prefixed(),
+        op::CHUNK_INDEX => f.skip(32) && f.prefixed() && f.skip(8) && f.prefixed(),
+        op::ATTACHMENT => f.skip(16) && f.prefixed() && f.prefixed() && f.skip(8) && f.rest() >= 4,
+        op::ATTACHMENT_INDEX => f.skip(40) && f.prefixed() && f.prefixed(),
+        op::METADATA => f.prefixed() && f.string_map(),
+        op::METADATA_INDEX => f.skip(16) && f.prefixed(),
+        _ => true,
+    }
+}
+
+/// `mcap::parse_record`, refusing a record whose lengths run past its end before mcap
+/// allocates for them.
+fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, SummaryError> {
+    if !parse_is_bounded(opcode, body) {
+        return Err(SummaryError::Lengths { opcode });
+    }
+    Ok(mcap::parse_record(opcode, body)?)
+}
+
 /// A message the visitor refused.
 #[derive(Debug)]
 struct VisitError {
@@ -364,17 +505,44 @@ enum ChunkFailure {
     Visitor(VisitError),
 }
 
-/// The recovery note for a chunk skipped because of `failure`.
-fn skipped_note(start: usize, failure: &ChunkFailure) -> String {
-    let why = match failure {
+/// Why a chunk was skipped because of `failure`, for a human.
+fn failure_reason(failure: &ChunkFailure) -> String {
+    match failure {
+        ChunkFailure::Damaged(mcap::McapError::BadChunkCrc { saved, calculated }) => {
+            format!("CRC mismatch (stored {saved:08x}, computed {calculated:08x})")
+        }
         ChunkFailure::Damaged(e) => e.to_string(),
         ChunkFailure::Implausible { declared, bound } => {
             format!("it claims {declared} bytes uncompressed, more than the {bound} this chunk could hold")
         }
-        ChunkFailure::Visitor(v) => v.cause.to_string(),
-    };
-    format!("skipped a damaged chunk at byte {start}: {why}")
+        ChunkFailure::Visitor(v) => format!("a {} message does not decode: {}", v.topic, v.cause),
+    }
 }
+
+/// Decompresses `record` (a whole chunk record) and checks its CRC, sizes and the framing of
+/// the records inside, handing them to no one.
+fn verify_chunk(record: &[u8]) -> Result<(), ChunkFailure> {
+    for_each_inner_record(record, |_, _| Ok(()))
+}
+
+/// A unit skipped as damaged, with what its message indexes said of it.
+#[derive(Debug, Clone)]
+pub(crate) struct Skip {
+    unit: usize,
+    start: usize,
+    spans: Vec<ChannelSpan>,
+    times: Option<(u64, u64)>,
+    reason: String,
+}
+
+impl Skip {
+    fn new(unit: usize, u: &Unit, failure: &ChunkFailure) -> Skip {
+        Skip { unit, start: u.start, spans: u.spans.clone(), times: u.times, reason: failure_reason(failure) }
+    }
+}
+
+/// Longest a chunk header's time range may be to be believed for a chunk without indexes.
+const PLAUSIBLE_CHUNK_SPAN_NS: u64 = 24 * 3600 * 1_000_000_000;
 
 /// Channel, log time and JSON of a message record body.
 fn split_message(body: &[u8]) -> Option<(u16, u64, &[u8])> {
@@ -400,6 +568,7 @@ impl<'a> Index<'a> {
             complete: false,
             readable_end: MAGIC_LEN,
             notes: Vec::new(),
+            skips: Vec::new(),
         };
         let mut pos = MAGIC_LEN;
         let mut data_end_at = None;
@@ -492,7 +661,7 @@ impl<'a> Index<'a> {
     }
 
     fn top_level_record(&mut self, opcode: u8, body: &[u8], pos: usize) {
-        match mcap::parse_record(opcode, body) {
+        match parse_record(opcode, body) {
             Ok(Record::Channel(c)) => {
                 let known = Topic::from_name(&c.topic);
                 self.channels.insert(c.id, (c.topic, known));
@@ -537,7 +706,7 @@ impl<'a> Index<'a> {
                         }
                     }
                     op::CHANNEL => {
-                        if let Ok(Record::Channel(c)) = mcap::parse_record(opcode, body) {
+                        if let Ok(Record::Channel(c)) = parse_record(opcode, body) {
                             channels.push(c);
                         }
                     }
@@ -556,7 +725,8 @@ impl<'a> Index<'a> {
                     u.indexed = true;
                 }
                 Err(failure) => {
-                    self.notes.push(skipped_note(start, &failure));
+                    let skip = Skip::new(i, &self.units[i], &failure);
+                    self.skips.push(skip);
                     self.units[i].spans.clear();
                 }
             }
@@ -605,12 +775,74 @@ impl<'a> Index<'a> {
         out
     }
 
-    /// The recovery block, with `extra` notes (from [`Index::decode`]).
-    pub(crate) fn recovery(&self, extra: &[String]) -> Recovery {
+    /// Log time of session time 0: the session's start, else the first message's log time.
+    fn time_origin(&self) -> u64 {
+        match self.session.as_ref().map(|s| s.start_unix_ns) {
+            Some(t) if t > 0 => t,
+            _ => self.units.iter().flat_map(|u| u.spans.iter()).map(|s| s.first).min().unwrap_or(0),
+        }
+    }
+
+    /// What the recovery block says of a skipped chunk.
+    fn damaged_chunk(&self, skip: &Skip, origin: u64) -> (DamagedChunk, Option<(u64, u64)>) {
+        let mut topics: Vec<String> = Vec::new();
+        for s in &skip.spans {
+            let name =
+                self.channels.get(&s.channel).map_or_else(|| format!("<channel {}>", s.channel), |c| c.0.clone());
+            if !topics.contains(&name) {
+                topics.push(name);
+            }
+        }
+        let range = if skip.spans.is_empty() {
+            // Only the chunk header's times, which nothing checks: believed when they make sense.
+            skip.times.filter(|&(a, b)| a > 0 && a <= b && b - a <= PLAUSIBLE_CHUNK_SPAN_NS && a >= origin)
+        } else {
+            let first = skip.spans.iter().map(|s| s.first).min().unwrap_or(0);
+            let last = skip.spans.iter().map(|s| s.last).max().unwrap_or(0);
+            Some((first, last.max(first)))
+        };
+        let t_s = |ns: u64| (ns as i128 - origin as i128) as f64 * 1e-9;
+        let d = DamagedChunk {
+            at_byte: skip.start as u64,
+            topics,
+            messages: skip.spans.iter().map(|s| s.messages).sum(),
+            first_t_s: range.map(|r| t_s(r.0)),
+            last_t_s: range.map(|r| t_s(r.1)),
+            reason: skip.reason.clone(),
+        };
+        (d, range)
+    }
+
+    /// The recovery block, with the chunks `extra` skipped (from [`Index::decode`] and
+    /// [`Index::verify_chunks`]; one unit reported once however often it was skipped).
+    pub(crate) fn recovery(&self, extra: &[Skip]) -> Recovery {
         let spans = self.units.iter().flat_map(|u| u.spans.iter());
         let messages: u64 = spans.clone().map(|s| s.messages).sum();
         let last = spans.map(|s| s.last).max();
         let tail = (self.bytes.len() - self.readable_end) as u64;
+
+        let mut skips: Vec<&Skip> = self.skips.iter().chain(extra).collect();
+        skips.sort_by_key(|s| s.unit);
+        skips.dedup_by_key(|s| s.unit);
+        let origin = self.time_origin();
+        let mut damaged = Vec::with_capacity(skips.len());
+        let mut ranges = Vec::with_capacity(skips.len());
+        for s in skips {
+            let (d, range) = self.damaged_chunk(s, origin);
+            damaged.push(d);
+            ranges.extend(range);
+        }
+        // The union of the damaged ranges.
+        ranges.sort_unstable();
+        let (mut lost_ns, mut covered_to) = (0u64, None::<u64>);
+        for (a, b) in ranges {
+            let from = covered_to.map_or(a, |c| a.max(c));
+            lost_ns += b.saturating_sub(from);
+            covered_to = Some(covered_to.map_or(b, |c| c.max(b)));
+        }
+        let damaged_messages = damaged.iter().map(|d| d.messages).sum();
+        let damaged_s = lost_ns as f64 * 1e-9;
+
         let mut note = if self.complete {
             "complete: summary and footer present and valid".to_string()
         } else {
@@ -618,9 +850,18 @@ impl<'a> Index<'a> {
                 "incomplete (no valid summary/footer): {messages} messages recovered, {tail} trailing bytes unreadable"
             )
         };
-        for n in self.notes.iter().chain(extra) {
+        if !damaged.is_empty() {
+            let n = damaged.len();
+            let _ = write!(
+                note,
+                "{} {n} damaged chunk{} skipped ({damaged_s:.2} s, {damaged_messages} messages lost)",
+                if self.complete { ", but" } else { ";" },
+                if n == 1 { "" } else { "s" }
+            );
+        }
+        for n in self.notes.iter().cloned().chain(damaged.iter().map(DamagedChunk::note)) {
             note.push_str("; ");
-            note.push_str(n);
+            note.push_str(&n);
         }
         Recovery {
             complete: self.complete,
@@ -628,14 +869,39 @@ impl<'a> Index<'a> {
             last_log_time_ns: last,
             bytes_total: self.bytes.len() as u64,
             bytes_unread_tail: tail,
+            damaged_chunks: damaged.len() as u64,
+            damaged_s,
+            damaged_messages,
+            damaged,
             note,
         }
     }
 
+    /// Verifies, in parallel, every chunk not in `done` (sorted unit indices already decoded
+    /// — and so verified, or skipped — by [`Index::decode_units`]) nor skipped by the walk:
+    /// decompression, CRC, sizes and the framing inside. The damaged ones, for
+    /// [`Index::recovery`].
+    pub(crate) fn verify_chunks(&self, done: &[usize]) -> Vec<Skip> {
+        let todo: Vec<usize> = (0..self.units.len())
+            .filter(|&i| self.units[i].kind == UnitKind::Chunk)
+            .filter(|i| done.binary_search(i).is_err() && !self.skips.iter().any(|s| s.unit == *i))
+            .collect();
+        let mut skips: Vec<Skip> = todo
+            .par_iter()
+            .filter_map(|&i| {
+                let u = &self.units[i];
+                verify_chunk(&self.bytes[u.start..u.end]).err().map(|f| Skip::new(i, u, &f))
+            })
+            .collect();
+        skips.sort_by_key(|s| s.unit);
+        skips
+    }
+
     /// Visits every message of a topic in `filter`, in file order within each topic. Units are
     /// decoded in parallel, each into its own `A`; the accumulators come back in file order,
-    /// with a note for each damaged chunk skipped (its messages stay counted from its index).
-    pub(crate) fn decode<A, F>(&self, filter: &TopicFilter, visit: F) -> Result<(Vec<A>, Vec<String>), RecordError>
+    /// with each damaged chunk skipped (its messages stay counted from its index; the visitor
+    /// may have seen some of them, but its accumulator for that chunk is dropped).
+    pub(crate) fn decode<A, F>(&self, filter: &TopicFilter, visit: F) -> Result<(Vec<A>, Vec<Skip>), RecordError>
     where
         A: Default + Send,
         F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
@@ -668,15 +934,15 @@ impl<'a> Index<'a> {
         units: &[usize],
         filter: &TopicFilter,
         visit: F,
-    ) -> Result<(Vec<A>, Vec<String>), RecordError>
+    ) -> Result<(Vec<A>, Vec<Skip>), RecordError>
     where
         A: Default + Send,
         F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
     {
         let results: Vec<Result<A, (usize, ChunkFailure)>> = units
             .par_iter()
-            .filter_map(|&i| self.units.get(i))
-            .map(|u| {
+            .filter_map(|&i| Some((i, self.units.get(i)?)))
+            .map(|(i, u)| {
                 let mut acc = A::default();
                 let mut on_message = |body: &[u8]| -> Result<(), VisitError> {
                     let Some((channel, t, data)) = split_message(body) else {
@@ -688,24 +954,31 @@ impl<'a> Index<'a> {
                         _ => Ok(()),
                     }
                 };
+                let record = &self.bytes[u.start..u.end];
                 let r = match u.kind {
-                    UnitKind::Chunk => for_each_inner_record(&self.bytes[u.start..u.end], |opcode, body| {
-                        if opcode == op::MESSAGE { on_message(body) } else { Ok(()) }
-                    }),
-                    UnitKind::Message => {
-                        on_message(&self.bytes[u.start + RECORD_HEAD..u.end]).map_err(ChunkFailure::Visitor)
+                    UnitKind::Chunk => {
+                        match for_each_inner_record(record, |opcode, body| {
+                            if opcode == op::MESSAGE { on_message(body) } else { Ok(()) }
+                        }) {
+                            // The CRC was checked before the first message (where the chunk has
+                            // one): still, a message the visitor refuses is a real error only in
+                            // a chunk that verifies through to its end.
+                            Err(refused @ ChunkFailure::Visitor(_)) => verify_chunk(record).and(Err(refused)),
+                            r => r,
+                        }
                     }
+                    UnitKind::Message => on_message(&record[RECORD_HEAD..]).map_err(ChunkFailure::Visitor),
                 };
-                r.map(|()| acc).map_err(|failure| (u.start, failure))
+                r.map(|()| acc).map_err(|failure| (i, failure))
             })
             .collect();
         let mut out = Vec::with_capacity(results.len());
-        let mut notes = Vec::new();
+        let mut skips = Vec::new();
         for r in results {
             match r {
                 Ok(acc) => out.push(acc),
-                Err((start, failure @ (ChunkFailure::Damaged(_) | ChunkFailure::Implausible { .. }))) => {
-                    notes.push(skipped_note(start, &failure))
+                Err((i, failure @ (ChunkFailure::Damaged(_) | ChunkFailure::Implausible { .. }))) => {
+                    skips.push(Skip::new(i, &self.units[i], &failure))
                 }
                 Err((_, ChunkFailure::Visitor(v))) => {
                     return Err(RecordError::Decode {
@@ -717,7 +990,7 @@ impl<'a> Index<'a> {
                 }
             }
         }
-        Ok((out, notes))
+        Ok((out, skips))
     }
 }
 
@@ -747,10 +1020,35 @@ fn check_summary(from_data_end: &[u8]) -> Result<(), SummaryError> {
                 if opcode == op::FOOTER {
                     saw_footer = true;
                 } else if opcode != op::DATA_END {
-                    mcap::parse_record(opcode, data)?;
+                    parse_record(opcode, data)?;
                 }
             }
         }
     }
     if saw_footer { Ok(()) } else { Err(SummaryError::NoFooter) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_record_whose_string_length_runs_past_its_end_is_refused_before_mcap_allocates_for_it() {
+        // A channel record: id, schema id, then a topic "announcing" 4 GiB (mcap's parser would
+        // reserve that much before finding the record too short).
+        let mut body = vec![1, 0, 1, 0];
+        body.extend_from_slice(&0xffff_fff0u32.to_le_bytes());
+        body.extend_from_slice(b"/cart/state");
+        assert!(matches!(parse_record(op::CHANNEL, &body), Err(SummaryError::Lengths { opcode: op::CHANNEL })));
+        // The same record with honest lengths parses.
+        let mut ok = vec![1, 0, 1, 0];
+        for s in ["/cart/state", "json"] {
+            ok.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            ok.extend_from_slice(s.as_bytes());
+        }
+        ok.extend_from_slice(&0u32.to_le_bytes());
+        assert!(matches!(parse_record(op::CHANNEL, &ok), Ok(Record::Channel(c)) if c.topic == "/cart/state"));
+        // An attachment too short for its CRC is refused (mcap would slice out of bounds).
+        assert!(!parse_is_bounded(op::ATTACHMENT, &[0; 34]));
+    }
 }

@@ -185,9 +185,11 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
     let header = Header {
         backend: rec.session.as_ref().map(|s| s.rig_name.clone()).unwrap_or_else(|| "recording".into()),
         rate_hz: rec.session.as_ref().map(|s| s.rate_hz).unwrap_or(0.0),
+        // A cut file and damaged chunks both show: what is on screen is not the whole session.
         recording: Some(format!(
-            "{}{}",
+            "{}{}{}",
             path.display(),
+            rec.recovery.damage_summary().map(|d| format!(" ({d})")).unwrap_or_default(),
             if rec.recovery.complete { String::new() } else { format!(" (truncated: {})", rec.recovery.note) }
         )),
         recording_bytes: rec.recovery.bytes_total,
