@@ -235,6 +235,14 @@ impl SessionConfig {
             profile: serde_json::to_string_pretty(&self.profile.settings)
                 .unwrap_or_else(|_| format!("{:#?}", self.profile.settings)),
             cartlab_version: env!("CARGO_PKG_VERSION").to_string(),
+            // What the controllers ran: the profile at this rate, the rig's delay filled in.
+            settings: serde_json::to_string(&self.session_profile(self.rate_hz).settings).unwrap_or_default(),
+            settings_schema: serde_json::to_string(&schemars::schema_for!(crate::control::QpSettings))
+                .unwrap_or_default(),
+            x_max_m: self.profile.x_max,
+            model: serde_json::to_string(&self.profile.model).unwrap_or_default(),
+            profile_text: self.profile.text.clone(),
+            rig_text: self.rig.text.clone(),
             rate_hz: self.rate_hz,
             start_unix_ns: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)

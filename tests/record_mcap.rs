@@ -106,6 +106,12 @@ fn session() -> SessionInfo {
         cartlab_version: env!("CARGO_PKG_VERSION").into(),
         rate_hz: 1000.0,
         start_unix_ns: START_NS,
+        settings: "{}".into(),
+        settings_schema: "{}".into(),
+        x_max_m: 0.01,
+        model: "{}".into(),
+        profile_text: "controller = \"cbf-clf-qp\"\n".into(),
+        rig_text: "name = \"test-rig\"\n".into(),
     }
 }
 

@@ -247,3 +247,52 @@ fn headless_and_info_agree_on_violations() {
     assert_eq!(travel["violation_samples"].as_u64(), Some(violations), "{travel}");
     assert_eq!(travel["max_x1_m"].as_f64(), summary["max_x1_m"].as_f64(), "{travel}");
 }
+
+/// The recording says everything that was in force: ten live edits of different keys, and a
+/// Python reader that knows nothing of cartlab's code rebuilds the settings at every tick
+/// from the session metadata and `/control/params` alone, then recomputes what the controller
+/// computed — the barrier h, the CLF value V (its CARE in closed form), the input bounds —
+/// and matches every tick (tests/support/rebuild_settings.py).
+#[test]
+fn ten_live_edits_rebuild_exactly_from_the_recording_alone() {
+    let dir = scratch("rebuild");
+    let script = dir.join("edits.toml");
+    std::fs::write(
+        &script,
+        "[[step]]\nat = 0.1\narm = true\n\
+         [[step]]\nat = 0.5\nset = { x_d = 0.015 }\n\
+         [[step]]\nat = 0.8\nset = { x_max = 0.012 }\n\
+         [[step]]\nat = 1.1\nset = { q1 = 20000.0 }\n\
+         [[step]]\nat = 1.4\nset = { q2 = 5000.0 }\n\
+         [[step]]\nat = 1.7\nset = { epsilon = 0.3 }\n\
+         [[step]]\nat = 2.0\nset = { u_max = 30.0, u_min = -40.0 }\n\
+         [[step]]\nat = 2.3\nset = { p1 = 70.0 }\n\
+         [[step]]\nat = 2.6\nset = { slack_weight = 2.0 }\n\
+         [[step]]\nat = 2.9\nset = { delta1_max = 3.0, delta2_max = 0.5, delta2_min = -0.7 }\n\
+         [[step]]\nat = 3.2\nset = { a_max = 40.0 }\n",
+    )
+    .expect("script");
+    let rec = dir.join("edits.mcap");
+    let out = common::cartlab()
+        .args(["run", "--sim", "--case", "1", "--headless", "--duration", "3.5", "--lock-step", "--json", "--profile"])
+        .arg(common::repo_path("profiles/cbf-clf-qp.toml"))
+        .arg("--script")
+        .arg(&script)
+        .arg("--record")
+        .arg(&rec)
+        .output()
+        .expect("runs");
+    let summary = common::json(&out);
+    assert_eq!(summary["intents_applied"], 11, "every edit applied: {}", summary["events"]);
+    let py = common::python();
+    let out = Command::new(py)
+        .arg(common::repo_path("tests/support/rebuild_settings.py"))
+        .arg(&rec)
+        .output()
+        .expect("python");
+    assert!(out.status.success(), "the rebuild disagrees: {}", String::from_utf8_lossy(&out.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the rebuild's report");
+    eprintln!("rebuild: {report}");
+    assert!(report["ticks_checked"].as_u64().is_some_and(|n| n >= 3400), "{report}");
+    assert_eq!(report["edits_checked"], 13, "every key of the ten steps' edits: {report}");
+}

@@ -138,6 +138,8 @@ pub struct Profile {
     pub x_max: f64,
     pub loop_rate_hz: f64,
     pub settings: QpSettings,
+    /// The file's text as read, for the recording (what ran, in the operator's own words).
+    pub text: String,
 }
 
 impl Profile {
@@ -284,7 +286,7 @@ impl Profile {
             cross_check_every: 0,
         };
         settings.validate(1).map_err(|e| err(e.key, e.reason))?;
-        Ok(Profile { source: file.to_path_buf(), model, x_max, loop_rate_hz, settings })
+        Ok(Profile { source: file.to_path_buf(), model, x_max, loop_rate_hz, settings, text: text.to_string() })
     }
 
     /// Builds the cart controller this profile describes.

@@ -6,7 +6,7 @@ use super::{ControlAffineModel, OutputDynamics};
 
 /// Single-cart nominal model of the ECP-210 rectilinear plant. State `[x1, ẋ1]` in m and m/s,
 /// input `u` in N, output `y = x1`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct SpringCartModel {
     /// Nominal moving mass m̃ \[kg\] (cart, motor and pinion reflected inertia).
     pub mass_kg: f64,

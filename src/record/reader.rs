@@ -356,6 +356,12 @@ fn session_from_metadata(m: &BTreeMap<String, String>) -> SessionInfo {
         cartlab_version: s("cartlab_version"),
         rate_hz: m.get("rate_hz").and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
         start_unix_ns: m.get("start_unix_ns").and_then(|v| v.parse().ok()).unwrap_or(0),
+        settings: s("settings"),
+        settings_schema: s("settings_schema"),
+        x_max_m: m.get("x_max_m").and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
+        model: s("model"),
+        profile_text: s("profile_text"),
+        rig_text: s("rig_text"),
     }
 }
 

@@ -21,6 +21,19 @@ pub struct SessionInfo {
     pub cartlab_version: String,
     pub rate_hz: f64,
     pub start_unix_ns: u64,
+    /// The settings the session started with as its controllers ran them (the profile at the
+    /// session's rate, with the sampling fields the rig and the rate fill in), JSON of
+    /// `QpSettings` (its schema in `settings_schema`); empty in older recordings.
+    pub settings: String,
+    /// JSON schema of `settings` and of every `/control/params` message's `settings`.
+    pub settings_schema: String,
+    /// `x_max` \[m\] at the start (NaN in older recordings).
+    pub x_max_m: f64,
+    /// The nominal model (m̃, c̃, k̃) as JSON.
+    pub model: String,
+    /// The profile's and the rig's files as read.
+    pub profile_text: String,
+    pub rig_text: String,
 }
 
 impl SessionInfo {

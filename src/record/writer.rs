@@ -77,6 +77,12 @@ pub fn session_metadata(info: &SessionInfo) -> BTreeMap<String, String> {
     // `{}` of an f64 is the shortest text that parses back to the same value.
     m.insert("rate_hz".into(), info.rate_hz.to_string());
     m.insert("start_unix_ns".into(), info.start_unix_ns.to_string());
+    m.insert("settings".into(), info.settings.clone());
+    m.insert("settings_schema".into(), info.settings_schema.clone());
+    m.insert("x_max_m".into(), info.x_max_m.to_string());
+    m.insert("model".into(), info.model.clone());
+    m.insert("profile_text".into(), info.profile_text.clone());
+    m.insert("rig_text".into(), info.rig_text.clone());
     m
 }
 

@@ -221,6 +221,8 @@ pub struct Rig {
     pub sim: Option<SimSpec>,
     /// The bridge link (serial and UDP rigs).
     pub link: Option<LinkSpec>,
+    /// The file's text as read, for the recording.
+    pub text: String,
     /// Bridge rigs: ticks between a sample and the instant its command acts
     /// (`serial.command_delay_ticks` / `udp.command_delay_ticks`, default 1).
     pub link_delay_ticks: u32,
@@ -470,6 +472,7 @@ impl Rig {
             (BackendKind::Sim, None, None) => None,
         };
         Ok(Rig {
+            text: text.to_string(),
             link_delay_ticks,
             source: file.to_path_buf(),
             name: raw.name,

@@ -303,13 +303,20 @@ impl App {
     }
 
     /// The settings and x_max in force at `t_s`: the session's start values, then every
-    /// applied record up to `t_s` (controller, x_d, x_max, Δ1max, Δ2max as the record
-    /// carries them, and whatever else its `set` intent names); x_d, x_max and the controller
+    /// applied record up to `t_s` (its complete settings where it carries them; in older
+    /// recordings controller, x_d, x_max, Δ1max, Δ2max and its `set`); x_d, x_max and the controller
     /// are then those of the tick at `t_s` when there is one (ticks carry them).
     pub fn settings_at(&self, t_s: f64) -> (QpSettings, f64) {
         let mut s = self.initial_settings.clone();
         let mut x_max = self.initial_x_max;
         for p in self.params.iter().take_while(|p| p.t_s <= t_s + 1e-9).filter(|p| p.applied) {
+            // A record that carries the complete settings in force is the whole answer.
+            if let Some(recorded) = &p.settings {
+                s = recorded.clone();
+                x_max = p.x_max_m;
+                continue;
+            }
+            // Older recordings: replay the edit and the fields the record carries.
             for (param, v) in parse_sets(&p.intent) {
                 let _ = param.set(&mut s, &mut x_max, v);
             }

@@ -194,7 +194,14 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
         )),
         recording_bytes: rec.recovery.bytes_total,
     };
-    let mut app = App::new(Mode::Review, header, profile.settings.clone(), profile.x_max, rec.ticks.len().max(1));
+    // The settings the recording says the session started with; today's embedded profile only
+    // for a recording made before cartlab recorded them.
+    let recorded = rec.session.as_ref().and_then(|s| {
+        let settings = serde_json::from_str::<crate::control::QpSettings>(&s.settings).ok()?;
+        Some((settings, if s.x_max_m.is_finite() { s.x_max_m } else { profile.x_max }))
+    });
+    let (settings, x_max) = recorded.unwrap_or_else(|| (profile.settings.clone(), profile.x_max));
+    let mut app = App::new(Mode::Review, header, settings, x_max, rec.ticks.len().max(1));
     // The input bounds are the recording's, not today's profile's: those in force at the
     // start, then every applied live edit of them at its tick.
     let (mut u_min, mut u_max) = rec
@@ -242,6 +249,8 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
         app.controller = t.controller;
     }
     app.events = rec.events.iter().cloned().collect();
+    // The parameters in force at the cursor, rebuilt from every applied edit.
+    app.load_params(&rec.params);
     app.cursor_s = app.series.front().map(|p| p.t_s).unwrap_or(0.0);
     Ok(app)
 }
