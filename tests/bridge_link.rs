@@ -600,6 +600,16 @@ fn a_bridge_session_through_the_binaries_records_its_link() {
     assert!(check.status.success(), "python reader: {}", String::from_utf8_lossy(&check.stderr));
     let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
     assert!(info.to_string().contains("BridgeHello") || info.to_string().contains("bridge-hello"), "{info}");
+    // The link's health at the end is in the recording, and `info` says it.
+    let link = &info["last_stats"]["link"];
+    assert!(link["samples"].as_u64().is_some_and(|n| n > 500), "{info}");
+    assert_eq!(link["failsafe_ready"], true, "the emulator confirmed the shipped rig's failsafe: {link}");
+    let text = common::cartlab().arg("info").arg(&rec).output().expect("info");
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(
+        text.contains("link: ") && text.contains("failsafe confirmed") && text.contains("backend serial "),
+        "{text}"
+    );
 }
 
 /// CPU time stolen by the hypervisor over a run, in percent of all CPU time (`/proc/stat`).

@@ -22,7 +22,7 @@ use super::reader::{Index, Recovery, TopicFilter};
 use super::types::SessionInfo;
 use super::types::topics::{StateMsg, TickMsg, TruthMsg};
 use crate::control::ControllerKind;
-use crate::vocab::{EventRecord, ParamRecord};
+use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 
 pub use super::digest::ENCODER_COUNT_M;
 
@@ -105,6 +105,9 @@ pub struct InfoReport {
     pub topics: Vec<TopicInfo>,
     pub controllers: Vec<ControllerUse>,
     pub events: Vec<EventRecord>,
+    /// The last `/loop/stats`: the loop's health at the end, with the bridge link's counters
+    /// for a bridge session.
+    pub last_stats: Option<StatsRecord>,
     pub travel: Option<TravelInfo>,
     pub method: InfoMethod,
     pub recovery: Recovery,
@@ -133,6 +136,7 @@ struct Acc {
     hold: Vec<(u64, Hold)>,
     params: Vec<ParamRecord>,
     events: Vec<EventRecord>,
+    stats: Vec<StatsRecord>,
 }
 
 /// The raw text of the value of `"key":` in a flat JSON object (up to the next `,` `}` `]`).
@@ -279,9 +283,11 @@ pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoR
     let digests: &[TickDigest] = if opts.use_digests { &index.digests } else { &[] };
     let coverage = Coverage::new(digests);
     let per_tick = |t: Topic| matches!(t, Topic::Tick | Topic::Truth | Topic::State);
-    let units = index
-        .units_where(|t, a, b| matches!(t, Topic::Params | Topic::Events) || (per_tick(t) && !coverage.covers(a, b)));
-    let filter = TopicFilter::only(&[Topic::Tick, Topic::Truth, Topic::State, Topic::Params, Topic::Events]);
+    let units = index.units_where(|t, a, b| {
+        matches!(t, Topic::Params | Topic::Events | Topic::Stats) || (per_tick(t) && !coverage.covers(a, b))
+    });
+    let filter =
+        TopicFilter::only(&[Topic::Tick, Topic::Truth, Topic::State, Topic::Params, Topic::Events, Topic::Stats]);
     let (parts, mut skips) = index.decode_units(&units, &filter, |acc: &mut Acc, topic, log_time, json| {
         if per_tick(topic) && coverage.covers(log_time, log_time) {
             return Ok(());
@@ -295,7 +301,8 @@ pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoR
             Topic::State => acc.state.extend(x1_lite(json, topic)?),
             Topic::Params => acc.params.push(serde_json::from_slice(json)?),
             Topic::Events => acc.events.push(serde_json::from_slice(json)?),
-            Topic::Sample | Topic::Stats => {}
+            Topic::Stats => acc.stats.push(serde_json::from_slice(json)?),
+            Topic::Sample => {}
         }
         Ok(())
     })?;
@@ -310,7 +317,9 @@ pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoR
         all.hold.append(&mut p.hold);
         all.params.append(&mut p.params);
         all.events.append(&mut p.events);
+        all.stats.append(&mut p.stats);
     }
+    let last_stats = std::mem::take(&mut all.stats).into_iter().max_by(|a, b| a.t_s.total_cmp(&b.t_s));
 
     let rate_hz = index.session.as_ref().map_or(f64::NAN, |s| s.rate_hz);
     let decoded = digest_decoded(&mut all, digests, rate_hz);
@@ -347,6 +356,7 @@ pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoR
         topics,
         controllers: controllers_used(&total, &all.params),
         events: all.events,
+        last_stats,
         travel: travel(&total),
         method: InfoMethod { digests: digests.len() as u64, ticks_from_digests, ticks_decoded: decoded.ticks },
         recovery: index.recovery(&skips),
@@ -536,6 +546,36 @@ impl InfoReport {
         let m = &self.method;
         let _ =
             writeln!(s, "  ({} ticks from {} digests, {} decoded)", m.ticks_from_digests, m.digests, m.ticks_decoded);
+        if let Some(st) = &self.last_stats {
+            let _ = writeln!(
+                s,
+                "loop (last /loop/stats at {:.1} s): {} ticks, period error p99 {:.0} µs, missed deadlines {}, infeasible {}",
+                st.t_s, st.ticks, st.period_error_p99_us, st.missed_deadlines, st.infeasible_ticks
+            );
+            if let Some(l) = &st.link {
+                let _ = writeln!(
+                    s,
+                    "link: {} samples, {} missed, {} late, {} stale, {} duplicate; bad frames {} (crc {}, framing {}, decode {}, overlong {}); \
+                     bridge errors {}, clock faults {}; disconnects {}; rtt p50 {:.0} µs p99 {:.0} µs; failsafe {}",
+                    l.samples,
+                    l.missed_samples,
+                    l.late_samples,
+                    l.stale_samples,
+                    l.duplicate_samples,
+                    l.bad_frames(),
+                    l.crc_errors,
+                    l.framing_errors,
+                    l.decode_errors,
+                    l.overlong,
+                    l.bridge_errors,
+                    l.clock_faults,
+                    l.disconnects,
+                    l.rtt_p50_us,
+                    l.rtt_p99_us,
+                    if l.failsafe_ready { "confirmed" } else { "none" }
+                );
+            }
+        }
         let _ = writeln!(s, "events ({}):", self.events.len());
         for e in &self.events {
             let kind =
