@@ -551,3 +551,20 @@ fn push_and_rehome_are_refused_on_a_real_rig() {
     assert_eq!(refused.len(), 2, "{refused:?}");
     assert!(refused[0].contains("re-home is for the simulator") && refused[1].contains("a push is for the simulator"));
 }
+
+/// Finding: Δ2max 0.1 on the loaded cart was applied without a word (and the cart then
+/// crossed). Narrower uncertainty bounds stay allowed, but the edit's event says what the
+/// robust rows now cover; widening them says nothing more.
+#[test]
+fn narrowing_the_uncertainty_bounds_is_applied_with_a_warning() {
+    let rig = Rig::sim_case(2).expect("case 2");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = "[[step]]\nat = 0.1\nset = { delta2_max = 0.1 }\n[[step]]\nat = 0.2\nset = { delta2_max = 0.6 }\n";
+    let (engine, _h) = sim_engine(&rig, &profile, opts(0.3, script), Box::new(ManualClock::default())).expect("engine");
+    let summary = engine.run().expect("runs");
+    let edits: Vec<&str> =
+        summary.events.iter().filter(|e| e.kind == EventKind::Edited).map(|e| e.message.as_str()).collect();
+    assert_eq!(edits.len(), 2, "{edits:?}");
+    assert!(edits[0].contains("narrower uncertainty") && edits[0].contains("Δ2 ∈ [-0.1, 0.1]"), "{edits:?}");
+    assert!(!edits[1].contains("narrower"), "widening is not a warning: {edits:?}");
+}

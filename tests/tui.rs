@@ -384,18 +384,72 @@ fn wait_for_pane(pane: &dyn Fn() -> String, needle: &str) -> bool {
 /// session named `name`), `w`×`h`; the shell echoes the exit code and lingers. Returns the
 /// recording's path and the socket.
 fn console_in_tmux(name: &str, w: &str, h: &str) -> (PathBuf, String) {
+    console_in_tmux_with(name, w, h, "")
+}
+
+/// [`console_in_tmux`] with more `cartlab run` arguments (`--case 3`).
+fn console_in_tmux_with(name: &str, w: &str, h: &str, args: &str) -> (PathBuf, String) {
     let dir = std::env::temp_dir().join(format!("cartlab-tmux-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let rec = dir.join(format!("{name}.mcap"));
     let socket = format!("cartlab-{name}-{}", std::process::id());
     let cmd = format!(
-        "{} run --sim --record {}; echo CARTLAB-EXITED-$?; sleep 120",
+        "{} run --sim {args} --record {}; echo CARTLAB-EXITED-$?; sleep 120",
         env!("CARGO_BIN_EXE_cartlab"),
         rec.display()
     );
     tmux(&["-L", &socket, "new-session", "-d", "-s", name, "-x", w, "-y", h, &cmd]);
     (rec, socket)
+}
+
+/// Findings: cases 3 and 5 could not be armed (the cart drifted past the travel limit on the
+/// shaken table while disarmed), and after an e-stop there was no way back. In a real terminal:
+/// case 3, wait 3 s, Space arms; `!` e-stops, `R` resets, `h` re-homes, Space arms again;
+/// `?` then Esc closes the help and leaves it armed.
+#[test]
+fn case_3_arms_and_comes_back_from_an_e_stop_in_tmux() {
+    let (_rec, socket) = console_in_tmux_with("case3", "160", "48", "--case 3");
+    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "case3", "-p"]);
+    let keys = |k: &[&str]| {
+        let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "case3"];
+        a.extend_from_slice(k);
+        tmux(&a);
+        std::thread::sleep(Duration::from_millis(400));
+    };
+    let wait_for = |needle: &str| wait_for_pane(&pane, needle);
+    let header = || pane().lines().next().unwrap_or_default().to_string();
+    assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
+    std::thread::sleep(Duration::from_secs(3));
+    keys(&["Space"]);
+    assert!(wait_for(" ARMED "), "case 3 not armed after 3 s:\n{}", pane());
+    assert!(!pane().contains("refused"), "{}", pane());
+    keys(&["!"]);
+    assert!(wait_for("E-STOP"), "no e-stop:\n{}", pane());
+    keys(&["R"]);
+    assert!(wait_for("e-stop reset"), "no reset:\n{}", pane());
+    keys(&["h"]);
+    assert!(wait_for("re-homed"), "no re-home:\n{}", pane());
+    keys(&["Space"]);
+    for _ in 0..50 {
+        if header().contains(" ARMED ") {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(header().contains(" ARMED "), "not armed again:\n{}", pane());
+    keys(&["?"]);
+    keys(&["Escape"]);
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        header().contains(" ARMED ") && !header().contains("E-STOP"),
+        "Esc closing the help e-stopped:\n{}",
+        pane()
+    );
+    keys(&["q"]);
+    keys(&["y"]);
+    assert!(wait_for("CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+    tmux(&["-L", &socket, "kill-server"]);
 }
 
 #[test]

@@ -579,6 +579,7 @@ impl Engine {
     /// ("x_max 0.01 → 0.012 m"), so the log alone tells what was in force when.
     fn set_many(&mut self, edits: &Edits) -> Result<Option<(EventKind, String)>, Refusal> {
         let guard = SafeSetGuard { x1_m: self.x1_est_m, x_hard_m: self.rig.x_hard_m };
+        let old_bounds = self.live.settings().uncertainty;
         let before: Vec<(Param, Option<f64>)> =
             edits.iter().map(|(p, _)| (p, p.get(self.live.settings(), self.live.x_max()))).collect();
         self.live.set_many(edits, &guard)?;
@@ -591,7 +592,21 @@ impl Engine {
                 format!("{p} {} → {}{unit}", show(old), show(new))
             })
             .collect();
-        Ok(Some((EventKind::Edited, format!("applied: {}", changes.join(", ")))))
+        // Narrower uncertainty bounds are allowed but said: the robust guarantee (spec §4)
+        // then covers fewer carts, and a loaded one may cross (Δ2max 0.1 on case 2 did).
+        let new_bounds = self.live.settings().uncertainty;
+        let narrower = new_bounds.delta1_max < old_bounds.delta1_max
+            || new_bounds.delta2_max < old_bounds.delta2_max
+            || new_bounds.delta2_min > old_bounds.delta2_min;
+        let warning = if narrower && self.live.kind().is_robust() {
+            format!(
+                "; narrower uncertainty: the robust rows now hold only for |Δ1| ≤ {} m/s² and Δ2 ∈ [{}, {}] (m̃/m1 − 1), a cart outside them may cross x_max",
+                new_bounds.delta1_max, new_bounds.delta2_min, new_bounds.delta2_max
+            )
+        } else {
+            String::new()
+        };
+        Ok(Some((EventKind::Edited, format!("applied: {}{warning}", changes.join(", ")))))
     }
 }
 

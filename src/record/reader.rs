@@ -14,7 +14,7 @@
 //! skipped and reported — which topics, which session seconds, why — in [`Recovery`]; every
 //! other chunk is read. A message that does not decode inside a chunk that verifies is a real
 //! error ([`RecordError::Decode`]): a writer and a reader that disagree. `info` verifies every
-//! chunk ([`Index::verify_chunks`]); the other readers verify the chunks they decode.
+//! chunk (`Index::verify_chunks`); the other readers verify the chunks they decode.
 //!
 //! A file is `complete` when it has its data-end record, a summary whose CRC checks, the
 //! footer and the closing magic; a complete file may still have damaged chunks.
