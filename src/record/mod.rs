@@ -9,6 +9,7 @@
 //! - [`info`](mod@info): the summary `cartlab info` prints;
 //! - [`export`]: CSV per topic, or merged at tick rate.
 
+mod chunk;
 pub mod convert;
 pub mod digest;
 pub mod error;
@@ -16,6 +17,7 @@ pub mod export;
 pub mod info;
 mod mmap;
 pub mod reader;
+mod recovery;
 pub mod types;
 pub mod writer;
 

@@ -24,15 +24,19 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use mcap::records::{Record, op};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
+use super::chunk::{
+    ChunkFailure, VisitError, check_summary, failure_reason, for_each_inner_record, parse_record, split_message,
+    u16_at, u32_at, u64_at, verify_chunk,
+};
 use super::convert::Topic;
 use super::digest::{DIGEST_METADATA, TickDigest};
-use super::error::{MessageError, RecordError, SummaryError};
+use super::error::{MessageError, RecordError};
 use super::mmap::FileBytes;
+pub use super::recovery::{DamagedChunk, Recovery};
 use super::types::SessionInfo;
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use super::writer::SESSION_METADATA;
@@ -73,77 +77,6 @@ impl TopicFilter {
     }
     pub fn topics(&self) -> impl Iterator<Item = Topic> + '_ {
         Topic::ALL.into_iter().filter(|t| self.contains(*t))
-    }
-}
-
-/// How much of the file could be read.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Recovery {
-    /// Data end, a summary whose CRC checks, the footer and the end magic are all there.
-    /// Says nothing about the chunks: see `damaged_chunks`.
-    pub complete: bool,
-    /// Messages in the complete records of the file (all topics, decoded or not), counted from
-    /// the message indexes; those of damaged chunks included (`damaged_messages`).
-    pub messages_recovered: u64,
-    /// Latest log time among them.
-    pub last_log_time_ns: Option<u64>,
-    pub bytes_total: u64,
-    /// Bytes after the last complete record (0 for a complete file).
-    pub bytes_unread_tail: u64,
-    /// Chunks skipped as damaged (CRC, decompression, framing, sizes). `info` verifies every
-    /// chunk; `read_recording` and `export` the chunks of the topics they read.
-    pub damaged_chunks: u64,
-    /// Session time the damaged chunks covered (the union of their spans) \[s\].
-    pub damaged_s: f64,
-    /// Messages of the damaged chunks (from their message indexes; 0 where they had none).
-    pub damaged_messages: u64,
-    /// The damaged chunks, in file order.
-    pub damaged: Vec<DamagedChunk>,
-    /// What was found, for a human.
-    pub note: String,
-}
-
-impl Recovery {
-    /// `"damaged: 1 chunk, 0.25 s lost (250 messages)"`, or `None` when no chunk is damaged.
-    pub fn damage_summary(&self) -> Option<String> {
-        (self.damaged_chunks > 0).then(|| {
-            format!(
-                "damaged: {} chunk{}, {:.2} s lost ({} messages)",
-                self.damaged_chunks,
-                if self.damaged_chunks == 1 { "" } else { "s" },
-                self.damaged_s,
-                self.damaged_messages
-            )
-        })
-    }
-}
-
-/// A chunk skipped because it is damaged.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DamagedChunk {
-    /// Offset of the chunk record in the file.
-    pub at_byte: u64,
-    /// Topics its message indexes name (empty when it had none).
-    pub topics: Vec<String>,
-    /// Messages its message indexes count.
-    pub messages: u64,
-    /// Session time of its first and last message \[s\] (from its message indexes, else its
-    /// header when that is plausible).
-    pub first_t_s: Option<f64>,
-    pub last_t_s: Option<f64>,
-    /// Why it was skipped.
-    pub reason: String,
-}
-
-impl DamagedChunk {
-    /// `"skipped a damaged chunk at byte 264 (/cart/state; t = 1.20 … 2.41 s): CRC mismatch …"`.
-    pub fn note(&self) -> String {
-        let topics = if self.topics.is_empty() { "topics unknown".to_string() } else { self.topics.join(", ") };
-        let time = match (self.first_t_s, self.last_t_s) {
-            (Some(a), Some(b)) => format!("; t = {a:.2} … {b:.2} s"),
-            _ => String::new(),
-        };
-        format!("skipped a damaged chunk at byte {} ({topics}{time}): {}", self.at_byte, self.reason)
     }
 }
 
@@ -249,7 +182,6 @@ impl Decoded {
 
 const MAGIC_LEN: usize = 8;
 const RECORD_HEAD: usize = 9; // opcode u8 + length u64
-const MESSAGE_HEAD: usize = 2 + 4 + 8 + 8; // channel, sequence, log time, publish time
 
 /// Messages of one channel in one place (a chunk or the top level).
 #[derive(Debug, Clone, Copy)]
@@ -295,16 +227,6 @@ pub(crate) struct Index<'a> {
     notes: Vec<String>,
     /// Chunks found damaged by the walk itself (those it had to decode to index them).
     skips: Vec<Skip>,
-}
-
-fn u16_at(b: &[u8], at: usize) -> Option<u16> {
-    Some(u16::from_le_bytes(b.get(at..at + 2)?.try_into().ok()?))
-}
-fn u32_at(b: &[u8], at: usize) -> Option<u32> {
-    Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
-}
-fn u64_at(b: &[u8], at: usize) -> Option<u64> {
-    Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
 }
 
 /// Entries up to which a message index is scanned for its exact first and last log times;
@@ -365,172 +287,6 @@ fn session_from_metadata(m: &BTreeMap<String, String>) -> SessionInfo {
     }
 }
 
-/// Feeds `record` (one whole top-level record, opcode and length included) through mcap's
-/// sans-io reader and hands every record it yields — a chunk's inner records, decompressed
-/// and CRC-checked — to `f`.
-fn for_each_inner_record(
-    record: &[u8],
-    mut f: impl FnMut(u8, &[u8]) -> Result<(), VisitError>,
-) -> Result<(), ChunkFailure> {
-    check_chunk_size(record)?;
-    // No record inside may be longer than the chunk could hold either: a damaged inner length
-    // would otherwise be allocated for before it is read.
-    let limit = usize::try_from(chunk_size_bound(record.len())).unwrap_or(usize::MAX);
-    // The CRC is checked before the first record is handed out (the chunk is decompressed
-    // whole first): a damaged chunk's garbage never reaches the visitor, which could only
-    // refuse it as a message that does not decode.
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_skip_start_magic(true)
-            .with_skip_end_magic(true)
-            .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(limit),
-    );
-    let mut rest = record;
-    while let Some(event) = reader.next_event() {
-        match event.map_err(ChunkFailure::Damaged)? {
-            LinearReadEvent::ReadRequest(n) => {
-                let k = n.min(rest.len());
-                reader.insert(k).copy_from_slice(&rest[..k]);
-                reader.notify_read(k);
-                rest = &rest[k..];
-            }
-            LinearReadEvent::Record { opcode, data } => f(opcode, data).map_err(ChunkFailure::Visitor)?,
-        }
-    }
-    Ok(())
-}
-
-/// The most a chunk may say it decompresses to: 256 times its compressed bytes (JSON under
-/// zstd compresses about tenfold), at least 64 MiB, at most 1 GiB. A damaged length field
-/// could otherwise ask mcap's decompressor for exabytes, and the allocation failure aborts the
-/// process — a reader must never trust a length it has not bounded by the file.
-fn chunk_size_bound(compressed: usize) -> u64 {
-    (256 * compressed as u64).clamp(64 << 20, 1 << 30)
-}
-
-/// Refuses a chunk record whose declared uncompressed size is beyond [`chunk_size_bound`]
-/// before anything is allocated for it. Layout: opcode, length (u64), message start and end
-/// times (u64 each), uncompressed size (u64), …
-fn check_chunk_size(record: &[u8]) -> Result<(), ChunkFailure> {
-    if record.first() != Some(&op::CHUNK) {
-        return Ok(());
-    }
-    let Some(field) = record.get(25..33) else {
-        return Err(ChunkFailure::Implausible { declared: 0, bound: 0 });
-    };
-    let mut le = [0u8; 8];
-    le.copy_from_slice(field);
-    let declared = u64::from_le_bytes(le);
-    let bound = chunk_size_bound(record.len());
-    if declared > bound { Err(ChunkFailure::Implausible { declared, bound }) } else { Ok(()) }
-}
-
-/// Walks the length-prefixed fields of a record body without allocating.
-struct Fields<'b> {
-    body: &'b [u8],
-    at: usize,
-}
-
-impl Fields<'_> {
-    fn rest(&self) -> usize {
-        self.body.len().saturating_sub(self.at)
-    }
-    fn skip(&mut self, n: usize) -> bool {
-        if n > self.rest() {
-            return false;
-        }
-        self.at += n;
-        true
-    }
-    /// A u32 length and that many bytes.
-    fn prefixed(&mut self) -> bool {
-        match u32_at(self.body, self.at) {
-            Some(n) => self.skip(4) && self.skip(n as usize),
-            None => false,
-        }
-    }
-    /// A map of strings to strings: a u32 byte length, then the pairs.
-    fn string_map(&mut self) -> bool {
-        let Some(n) = u32_at(self.body, self.at) else { return false };
-        if !self.skip(4) || n as usize > self.rest() {
-            return false;
-        }
-        let end = self.at + n as usize;
-        while self.at < end {
-            if !(self.prefixed() && self.prefixed()) {
-                return false;
-            }
-        }
-        true
-    }
-}
-
-/// Whether mcap's record parser may be handed `body`: every length-prefixed string and map in
-/// it fits in the body. The parser reserves a string's announced length before reading it (a
-/// damaged length asks for up to 4 GiB), and slices an attachment by its lengths unchecked.
-fn parse_is_bounded(opcode: u8, body: &[u8]) -> bool {
-    let mut f = Fields { body, at: 0 };
-    match opcode {
-        op::HEADER => f.prefixed() && f.prefixed(),
-        op::SCHEMA => f.skip(2) && f.prefixed() && f.prefixed(),
-        op::CHANNEL => f.skip(4) && f.prefixed() && f.prefixed() && f.string_map(),
-        op::CHUNK => f.skip(28) && f.prefixed(),
-        op::CHUNK_INDEX => f.skip(32) && f.prefixed() && f.skip(8) && f.prefixed(),
-        op::ATTACHMENT => f.skip(16) && f.prefixed() && f.prefixed() && f.skip(8) && f.rest() >= 4,
-        op::ATTACHMENT_INDEX => f.skip(40) && f.prefixed() && f.prefixed(),
-        op::METADATA => f.prefixed() && f.string_map(),
-        op::METADATA_INDEX => f.skip(16) && f.prefixed(),
-        _ => true,
-    }
-}
-
-/// `mcap::parse_record`, refusing a record whose lengths run past its end before mcap
-/// allocates for them.
-fn parse_record(opcode: u8, body: &[u8]) -> Result<Record<'_>, SummaryError> {
-    if !parse_is_bounded(opcode, body) {
-        return Err(SummaryError::Lengths { opcode });
-    }
-    Ok(mcap::parse_record(opcode, body)?)
-}
-
-/// A message the visitor refused.
-#[derive(Debug)]
-struct VisitError {
-    topic: &'static str,
-    log_time_ns: u64,
-    cause: MessageError,
-}
-
-enum ChunkFailure {
-    /// CRC, decompression or framing: the chunk is skipped.
-    Damaged(mcap::McapError),
-    /// A size field beyond any this file could hold: the chunk is skipped unread.
-    Implausible { declared: u64, bound: u64 },
-    /// The visitor refused a message: a real error.
-    Visitor(VisitError),
-}
-
-/// Why a chunk was skipped because of `failure`, for a human.
-fn failure_reason(failure: &ChunkFailure) -> String {
-    match failure {
-        ChunkFailure::Damaged(mcap::McapError::BadChunkCrc { saved, calculated }) => {
-            format!("CRC mismatch (stored {saved:08x}, computed {calculated:08x})")
-        }
-        ChunkFailure::Damaged(e) => e.to_string(),
-        ChunkFailure::Implausible { declared, bound } => {
-            format!("it claims {declared} bytes uncompressed, more than the {bound} this chunk could hold")
-        }
-        ChunkFailure::Visitor(v) => format!("a {} message does not decode: {}", v.topic, v.cause),
-    }
-}
-
-/// Decompresses `record` (a whole chunk record) and checks its CRC, sizes and the framing of
-/// the records inside, handing them to no one.
-fn verify_chunk(record: &[u8]) -> Result<(), ChunkFailure> {
-    for_each_inner_record(record, |_, _| Ok(()))
-}
-
 /// A unit skipped as damaged, with what its message indexes said of it.
 #[derive(Debug, Clone)]
 pub(crate) struct Skip {
@@ -549,14 +305,6 @@ impl Skip {
 
 /// Longest a chunk header's time range may be to be believed for a chunk without indexes.
 const PLAUSIBLE_CHUNK_SPAN_NS: u64 = 24 * 3600 * 1_000_000_000;
-
-/// Channel, log time and JSON of a message record body.
-fn split_message(body: &[u8]) -> Option<(u16, u64, &[u8])> {
-    if body.len() < MESSAGE_HEAD {
-        return None;
-    }
-    Some((u16_at(body, 0)?, u64_at(body, 6)?, &body[MESSAGE_HEAD..]))
-}
 
 impl<'a> Index<'a> {
     /// Walks the top-level records of `bytes` (the whole file).
@@ -997,64 +745,5 @@ impl<'a> Index<'a> {
             }
         }
         Ok((out, skips))
-    }
-}
-
-/// Runs mcap's linear reader over the summary section (from the data-end record to the end
-/// of the file) with the summary CRC check on.
-fn check_summary(from_data_end: &[u8]) -> Result<(), SummaryError> {
-    let limit = usize::try_from(chunk_size_bound(from_data_end.len())).unwrap_or(usize::MAX);
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_record_length_limit(limit)
-            .with_skip_start_magic(true)
-            .with_emit_chunks(true)
-            .with_validate_summary_section_crc(true)
-            .with_check_finishes_after_end_magic(true),
-    );
-    let mut rest = from_data_end;
-    let mut saw_footer = false;
-    while let Some(event) = reader.next_event() {
-        match event? {
-            LinearReadEvent::ReadRequest(n) => {
-                let k = n.min(rest.len());
-                reader.insert(k).copy_from_slice(&rest[..k]);
-                reader.notify_read(k);
-                rest = &rest[k..];
-            }
-            LinearReadEvent::Record { opcode, data } => {
-                if opcode == op::FOOTER {
-                    saw_footer = true;
-                } else if opcode != op::DATA_END {
-                    parse_record(opcode, data)?;
-                }
-            }
-        }
-    }
-    if saw_footer { Ok(()) } else { Err(SummaryError::NoFooter) }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_record_whose_string_length_runs_past_its_end_is_refused_before_mcap_allocates_for_it() {
-        // A channel record: id, schema id, then a topic "announcing" 4 GiB (mcap's parser would
-        // reserve that much before finding the record too short).
-        let mut body = vec![1, 0, 1, 0];
-        body.extend_from_slice(&0xffff_fff0u32.to_le_bytes());
-        body.extend_from_slice(b"/cart/state");
-        assert!(matches!(parse_record(op::CHANNEL, &body), Err(SummaryError::Lengths { opcode: op::CHANNEL })));
-        // The same record with honest lengths parses.
-        let mut ok = vec![1, 0, 1, 0];
-        for s in ["/cart/state", "json"] {
-            ok.extend_from_slice(&(s.len() as u32).to_le_bytes());
-            ok.extend_from_slice(s.as_bytes());
-        }
-        ok.extend_from_slice(&0u32.to_le_bytes());
-        assert!(matches!(parse_record(op::CHANNEL, &ok), Ok(Record::Channel(c)) if c.topic == "/cart/state"));
-        // An attachment too short for its CRC is refused (mcap would slice out of bounds).
-        assert!(!parse_is_bounded(op::ATTACHMENT, &[0; 34]));
     }
 }
