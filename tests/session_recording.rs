@@ -219,25 +219,32 @@ fn a_stopped_process_disarms_on_resuming_and_replays_no_ticks() {
     assert!(wall_s >= 5.3, "the session took {wall_s:.2} s of wall time: ticks were replayed");
 }
 
+/// A lock-step headless session of the nominal controller on simulated `case` for `duration`
+/// seconds, with `script` (TOML text), recorded; returns its JSON summary and the recording.
+fn nominal_run(name: &str, case: &str, duration: &str, script: &str) -> (serde_json::Value, PathBuf) {
+    let dir = scratch(name);
+    let script_path = dir.join("script.toml");
+    std::fs::write(&script_path, script).expect("script");
+    let rec = dir.join("run.mcap");
+    let out = common::cartlab()
+        .args(["run", "--sim", "--case", case, "--headless", "--duration", duration, "--lock-step", "--json"])
+        .arg("--profile")
+        .arg(common::repo_path("profiles/cbf-clf-qp.toml"))
+        .arg("--script")
+        .arg(&script_path)
+        .arg("--record")
+        .arg(&rec)
+        .output()
+        .expect("runs");
+    (common::json(&out), rec)
+}
+
 /// Finding: the headless summary said 0 violations where `info` said 1 867. Both judge the
 /// true x1 (the peak over each hold, where the simulator knows it) against the x_max in force,
 /// one encoder count of tolerance: on a run that crosses, they agree tick for tick.
 #[test]
 fn headless_and_info_agree_on_violations() {
-    let dir = scratch("agree");
-    let script = dir.join("arm.toml");
-    std::fs::write(&script, "[[step]]\nat = 0.1\narm = true\n").expect("script");
-    let rec = dir.join("nominal.mcap");
-    let out = common::cartlab()
-        .args(["run", "--sim", "--case", "5", "--headless", "--duration", "4", "--lock-step", "--json", "--profile"])
-        .arg(common::repo_path("profiles/cbf-clf-qp.toml"))
-        .arg("--script")
-        .arg(&script)
-        .arg("--record")
-        .arg(&rec)
-        .output()
-        .expect("runs");
-    let summary = common::json(&out);
+    let (summary, rec) = nominal_run("agree", "5", "4", "[[step]]\nat = 0.1\narm = true\n");
     let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
     let travel = &info["travel"];
     let violations = summary["violations"].as_u64().expect("violations");
@@ -255,10 +262,10 @@ fn headless_and_info_agree_on_violations() {
 /// and matches every tick (tests/support/rebuild_settings.py).
 #[test]
 fn ten_live_edits_rebuild_exactly_from_the_recording_alone() {
-    let dir = scratch("rebuild");
-    let script = dir.join("edits.toml");
-    std::fs::write(
-        &script,
+    let (summary, rec) = nominal_run(
+        "rebuild",
+        "1",
+        "3.5",
         "[[step]]\nat = 0.1\narm = true\n\
          [[step]]\nat = 0.5\nset = { x_d = 0.015 }\n\
          [[step]]\nat = 0.8\nset = { x_max = 0.012 }\n\
@@ -270,19 +277,7 @@ fn ten_live_edits_rebuild_exactly_from_the_recording_alone() {
          [[step]]\nat = 2.6\nset = { slack_weight = 2.0 }\n\
          [[step]]\nat = 2.9\nset = { delta1_max = 3.0, delta2_max = 0.5, delta2_min = -0.7 }\n\
          [[step]]\nat = 3.2\nset = { a_max = 40.0 }\n",
-    )
-    .expect("script");
-    let rec = dir.join("edits.mcap");
-    let out = common::cartlab()
-        .args(["run", "--sim", "--case", "1", "--headless", "--duration", "3.5", "--lock-step", "--json", "--profile"])
-        .arg(common::repo_path("profiles/cbf-clf-qp.toml"))
-        .arg("--script")
-        .arg(&script)
-        .arg("--record")
-        .arg(&rec)
-        .output()
-        .expect("runs");
-    let summary = common::json(&out);
+    );
     assert_eq!(summary["intents_applied"], 11, "every edit applied: {}", summary["events"]);
     let py = common::python();
     let out = Command::new(py)
