@@ -383,12 +383,22 @@ fn wait_for_pane(pane: &dyn Fn() -> String, needle: &str) -> bool {
 /// Starts `cartlab run --sim --record <rec>` in a fresh tmux server of its own (socket and
 /// session named `name`), `w`×`h`; the shell echoes the exit code and lingers. Returns the
 /// recording's path and the socket.
-fn console_in_tmux(name: &str, w: &str, h: &str) -> (PathBuf, String) {
+fn console_in_tmux(name: &str, w: &str, h: &str) -> (PathBuf, String, TmuxServer) {
     console_in_tmux_with(name, w, h, "")
 }
 
+/// Kills its tmux server when dropped: a test that fails half-way must not leave a console
+/// running (one spun a core for 40 minutes once and skewed every timing after it).
+struct TmuxServer(String);
+
+impl Drop for TmuxServer {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux").args(["-L", &self.0, "kill-server"]).output();
+    }
+}
+
 /// [`console_in_tmux`] with more `cartlab run` arguments (`--case 3`).
-fn console_in_tmux_with(name: &str, w: &str, h: &str, args: &str) -> (PathBuf, String) {
+fn console_in_tmux_with(name: &str, w: &str, h: &str, args: &str) -> (PathBuf, String, TmuxServer) {
     let dir = std::env::temp_dir().join(format!("cartlab-tmux-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
@@ -400,7 +410,8 @@ fn console_in_tmux_with(name: &str, w: &str, h: &str, args: &str) -> (PathBuf, S
         rec.display()
     );
     tmux(&["-L", &socket, "new-session", "-d", "-s", name, "-x", w, "-y", h, &cmd]);
-    (rec, socket)
+    let server = TmuxServer(socket.clone());
+    (rec, socket, server)
 }
 
 /// Findings: cases 3 and 5 could not be armed (the cart drifted past the travel limit on the
@@ -409,7 +420,7 @@ fn console_in_tmux_with(name: &str, w: &str, h: &str, args: &str) -> (PathBuf, S
 /// `?` then Esc closes the help and leaves it armed.
 #[test]
 fn case_3_arms_and_comes_back_from_an_e_stop_in_tmux() {
-    let (_rec, socket) = console_in_tmux_with("case3", "160", "48", "--case 3");
+    let (_rec, socket, _server) = console_in_tmux_with("case3", "160", "48", "--case 3");
     let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "case3", "-p"]);
     let keys = |k: &[&str]| {
         let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "case3"];
@@ -454,7 +465,7 @@ fn case_3_arms_and_comes_back_from_an_e_stop_in_tmux() {
 
 #[test]
 fn end_to_end_in_tmux() {
-    let (rec, socket) = console_in_tmux("e2e", "160", "48");
+    let (rec, socket, _server) = console_in_tmux("e2e", "160", "48");
     let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "e2e", "-p"]);
     let keys = |k: &[&str]| {
         let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "e2e"];
@@ -513,7 +524,7 @@ fn end_to_end_in_tmux() {
 
 #[test]
 fn sigterm_restores_the_terminal_and_finalises_the_recording() {
-    let (rec, socket) = console_in_tmux("t", "120", "40");
+    let (rec, socket, _server) = console_in_tmux("t", "120", "40");
     let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "t", "-p"]);
     let alternate = || tmux(&["-L", &socket, "display-message", "-p", "-t", "t", "#{alternate_on}"]);
     let wait_for = |needle: &str| wait_for_pane(&pane, needle);
@@ -543,7 +554,7 @@ fn a_console_whose_terminal_goes_away_still_stops_the_cart_and_finishes_the_reco
     // `tmux kill-session` (or an ssh session dropped at the rig): the console gets SIGHUP and
     // its terminal is gone. The engine still sends its zero command and the recording is
     // finished, although nothing can be drawn any more.
-    let (rec, socket) = console_in_tmux("hup", "120", "40");
+    let (rec, socket, _server) = console_in_tmux("hup", "120", "40");
     let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "hup", "-p"]);
     assert!(wait_for_pane(&pane, "DISARMED"), "console did not start:\n{}", pane());
     tmux(&["-L", &socket, "send-keys", "-t", "hup", "Space"]);
