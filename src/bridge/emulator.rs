@@ -79,7 +79,9 @@ impl Default for EmulatorOptions {
         Self {
             sample_rate_hz: 1000,
             bridge_id: 0xCA27_0210,
-            watchdog_us: 3000,
+            // (N + 2) periods at 1 kHz for the console's shipped N = 3 (rigs/README.md, "The two
+            // watchdogs together"), as `cartlab emulate` defaults to.
+            watchdog_us: 5000,
             duration_s: None,
             seed: 1,
             faults: Faults::default(),
