@@ -568,3 +568,22 @@ fn narrowing_the_uncertainty_bounds_is_applied_with_a_warning() {
     assert!(edits[0].contains("narrower uncertainty") && edits[0].contains("Δ2 ∈ [-0.1, 0.1]"), "{edits:?}");
     assert!(!edits[1].contains("narrower"), "widening is not a warning: {edits:?}");
 }
+
+/// Review finding: after an e-stop, a rig that went silent made the loop trip its watchdog
+/// again on every pass with a zero deadline (the e-stop stays latched, so the state never
+/// read "watchdog"): a flat-out spin of zero commands and events. One trip, then one zero
+/// command a period; the e-stop stays latched when samples come back.
+#[test]
+fn an_e_stopped_rig_that_goes_silent_trips_once_and_does_not_spin() {
+    let (engine, log) = flaky_engine(300, None, "[[step]]\nat = 0.05\narm = true\n[[step]]\nat = 0.1\nestop = true\n");
+    let summary = engine.run().expect("runs (a spin on the manual clock would never end)");
+    let trips = summary.events.iter().filter(|e| e.kind == EventKind::WatchdogTrip).count();
+    assert_eq!(trips, 1, "{:?}", summary.events);
+    let log = log.0.lock().expect("log").clone();
+    let after = log.iter().filter(|(_, c)| c.seq == 300 && !c.armed).count();
+    assert!((600..=720).contains(&after), "one zero command a period over the 0.7 s of silence, got {after}");
+    assert!(
+        log.iter().skip_while(|(_, c)| !(c.seq == 100 && !c.armed)).all(|(_, c)| !c.armed),
+        "never driven after the e-stop"
+    );
+}

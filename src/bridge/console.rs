@@ -54,7 +54,7 @@ impl BridgeExpectations {
     /// The shortest bridge watchdog that rides through what the console does: N lost samples
     /// are N periods without a Command, plus the round trip (rigs/README.md).
     fn shortest_bridge_watchdog_us(&self) -> u64 {
-        (u64::from(self.watchdog_periods) + 2) * 1_000_000 / u64::from(self.sample_rate_hz.max(1))
+        ((u64::from(self.watchdog_periods) + 2) * 1_000_000).div_ceil(u64::from(self.sample_rate_hz.max(1)))
     }
 
     /// Why this Hello's samples cannot be used, if they cannot.
@@ -170,8 +170,9 @@ impl BridgeBackend {
     }
 
     fn push_event(&mut self, kind: EventKind, message: String) {
-        // Bounded: a bridge flooding Errors must not grow memory between two engine polls.
-        if self.events.len() < 64 {
+        // Bounded: a bridge flooding Errors must not grow memory between two engine polls. An
+        // alarm is never dropped (the engine disarms on it), and alarms come only on edges.
+        if self.events.len() < 64 || kind == EventKind::BridgeAlarm {
             self.events.push_back((kind, message));
         }
     }
@@ -210,6 +211,16 @@ impl BridgeBackend {
     }
 
     fn on_hello(&mut self, h: HelloMsg) -> Result<(), LinkError> {
+        // A bridge sends Hellos only while not armed: one that was armed under our armed
+        // commands and now says Hello has restarted (its encoder zero and its failsafe are
+        // gone). The console must not drive it on: an alarm, which disarms.
+        if self.driving && self.last_status.is_some_and(|st| st & status::ARMED != 0) {
+            self.push_event(
+                EventKind::BridgeAlarm,
+                format!("bridge alarm: a Hello from bridge {:#010x} while driving (it restarted?)", h.bridge_id),
+            );
+            self.last_status = None;
+        }
         // Bridges repeat their Hello once a second while unarmed: log each new one once.
         let new = self.seen_hello != Some(h);
         self.seen_hello = Some(h);
@@ -219,8 +230,10 @@ impl BridgeBackend {
                     let msg = format!("bridge {:#010x} ignored: it reports {reason}", h.bridge_id);
                     self.push_event(EventKind::BridgeHello, msg);
                 }
-                // A later Hello that does not match revokes the link (rigs/README.md).
+                // A later Hello that does not match revokes the link (rigs/README.md), and with
+                // it the failsafe: whatever answers next must confirm it again.
                 self.hello = None;
+                self.failsafe = FailsafeLink::default();
             }
             None => {
                 if new {
@@ -336,8 +349,11 @@ impl BridgeBackend {
         }
         // A bridge trips at start-up, before any console talks to it: only a trip while the
         // console drives is an alarm.
+        // The detail belongs to this rise, whoever it alarms: a start-up trip's must not be
+        // reported for a later one.
+        let detail = if rose & status::WATCHDOG != 0 { self.bridge_watchdog_detail.take() } else { None };
         if rose & status::WATCHDOG != 0 && self.driving {
-            let why = match self.bridge_watchdog_detail.take() {
+            let why = match detail {
                 Some(us) => format!("{us} µs without a command"),
                 None => "no command within its watchdog period".into(),
             };
@@ -359,7 +375,14 @@ impl BridgeBackend {
             );
         }
         if fell & status::FAILSAFE_READY != 0 && self.failsafe.confirmed {
-            // The bridge restarted (or lost it): ask again at once.
+            // The bridge restarted (or lost it): ask again at once; if it happened under our
+            // armed commands, the console must not drive on.
+            if self.driving {
+                self.push_event(
+                    EventKind::BridgeAlarm,
+                    "bridge alarm: it lost its failsafe configuration while driving (it restarted?)".into(),
+                );
+            }
             self.failsafe.confirmed = false;
             self.push_event(EventKind::Failsafe, "the bridge lost its failsafe configuration: sent again".into());
             self.offer_failsafe()?;
@@ -416,18 +439,28 @@ impl SampleSource for BridgeBackend {
             match msg {
                 Message::Hello(h) => self.on_hello(h)?,
                 Message::Sample(s) => {
+                    // A Sample dropped here must not hold the loop past its deadline either (a
+                    // flood of them would keep the engine's watchdog from running).
                     let Some(hello) = self.hello else {
                         self.health.samples_before_hello += 1;
+                        if self.clock.now() >= deadline {
+                            return Ok(None);
+                        }
                         continue;
                     };
-                    if s.channels != hello.channels {
+                    let dropped = if s.channels != hello.channels {
                         self.wrong_channels += 1;
-                        continue;
-                    }
-                    if std::mem::take(&mut self.resync) && !self.seq.classify(s.seq).is_accepted() {
-                        self.seq.reset();
-                    }
-                    if !self.seq.accept(s.seq).is_accepted() {
+                        true
+                    } else {
+                        if std::mem::take(&mut self.resync) && !self.seq.classify(s.seq).is_accepted() {
+                            self.seq.reset();
+                        }
+                        !self.seq.accept(s.seq).is_accepted()
+                    };
+                    if dropped {
+                        if self.clock.now() >= deadline {
+                            return Ok(None);
+                        }
                         continue;
                     }
                     self.on_status(&s)?;

@@ -359,3 +359,45 @@ fn a_bridge_clock_that_freezes_or_goes_back_is_an_alarm_once_per_episode() {
     assert!(alarms[0].contains("t_us did not advance (sample 3, t_us 2000 after 2000)"), "{alarms:?}");
     assert!(alarms[1].contains("t_us went back 500 µs (sample 6"), "{alarms:?}");
 }
+
+/// Review finding: a bridge that restarted within the console's watchdog while armed was
+/// driven on. Its Hello (a bridge says Hello only when not armed) after armed Samples, under
+/// armed commands, is an alarm, which disarms.
+#[test]
+fn a_hello_from_a_bridge_that_was_armed_while_driving_is_an_alarm() {
+    let armed = |seq: u32| sample_with(seq, status::ARMED, 1, 0);
+    let mut b = backend(vec![hello(1), armed(1), armed(2), hello(1), sample(0)]);
+    b.send(&Command { seq: 0, dac: 100, armed: true, brake: false }).expect("driving");
+    assert_eq!(samples(&mut b), vec![1, 2, 0]);
+    let alarms: Vec<String> =
+        events(&mut b).into_iter().filter(|(k, _)| *k == EventKind::BridgeAlarm).map(|(_, m)| m).collect();
+    assert_eq!(alarms.len(), 1, "{alarms:?}");
+    assert!(alarms[0].contains("a Hello from bridge 0x00000007 while driving"), "{alarms:?}");
+    // Not driving (disarmed): a Hello is only a Hello.
+    let mut idle = backend(vec![hello(1), armed(1), hello(1), sample(0)]);
+    assert_eq!(samples(&mut idle).len(), 2);
+    assert!(events(&mut idle).iter().all(|(k, _)| *k != EventKind::BridgeAlarm));
+}
+
+/// Review finding: a confirmed failsafe survived a revoked link, so brake-flagged commands
+/// went to whatever answered next (a 1.0 bridge rejects them, the session-end stop included).
+#[test]
+fn a_revoked_link_forgets_the_failsafe_and_the_stop_goes_without_the_brake_flag() {
+    let ack = Ok(Some(Ok(Message::FailsafeAck(FAILSAFE))));
+    let (mut b, sent) = with_failsafe(vec![hello(1), ack, sample_with(1, status::FAILSAFE_READY, 1, 0), hello(2)]);
+    assert_eq!(samples(&mut b), vec![1]);
+    assert!(!b.link_health().failsafe_ready, "revoked with the link");
+    b.send(&Command::stop(1)).expect("send");
+    let last = *sent.lock().expect("lock").last().expect("sent");
+    assert_eq!(last, Message::Command(CommandMsg { seq: 1, dac: 0, armed: false, brake: false }));
+}
+
+/// Review finding: Samples dropped before the Hello, of the wrong channel count or stale kept
+/// `recv` past its deadline, so a flood of them starved the engine's watchdog.
+#[test]
+fn a_flood_of_dropped_samples_does_not_hold_recv_past_its_deadline() {
+    let clock = ManualClock::default();
+    let mut b = backend_on((0..1000).map(|i| sample(i)).collect(), &clock);
+    assert!(matches!(b.recv(clock.now()), Ok(None)), "returns at the deadline");
+    assert_eq!(b.link_health().samples_before_hello, 1, "one Sample taken, not the thousand");
+}

@@ -320,6 +320,10 @@ impl Engine {
         let tolerated = self.rig.watchdog_periods;
         let silence_limit = pacer.period().mul_f64(f64::from(tolerated) + 1.5);
         let mut last_arrival = self.clock.now();
+        // The watchdog has tripped and no sample has come since. Kept here, not read from the
+        // safety state: an e-stop stays latched through a trip, and the loop must still know it
+        // tripped (else it would trip again at once, every pass, with a zero deadline).
+        let mut tripped = false;
         loop {
             if self.stop.load(Ordering::Relaxed) {
                 break;
@@ -348,7 +352,7 @@ impl Engine {
                 );
             }
             let watchdog_at = last_arrival + silence_limit;
-            let recv_deadline = if rig_paced && self.safety.state() != SafetyState::Watchdog {
+            let recv_deadline = if rig_paced && !tripped {
                 slot.recv_deadline.min(watchdog_at.max(self.clock.now()))
             } else {
                 slot.recv_deadline
@@ -376,7 +380,8 @@ impl Engine {
                     }
                     missing += 1;
                     let trips = if rig_paced { now >= watchdog_at } else { missing > tolerated };
-                    if trips && self.safety.state() != SafetyState::Watchdog {
+                    if trips && !tripped {
+                        tripped = true;
                         self.safety.trip_watchdog();
                         self.estimator.reset();
                         self.send_zero();
@@ -388,7 +393,7 @@ impl Engine {
                                 1.0 / period_s
                             ),
                         );
-                    } else if self.safety.state() == SafetyState::Watchdog {
+                    } else if tripped {
                         self.send_zero();
                     }
                     // Loop health keeps coming while the link is dead: it is when the operator
@@ -397,9 +402,15 @@ impl Engine {
                     continue;
                 }
             };
-            if self.safety.state() == SafetyState::Watchdog {
+            if std::mem::take(&mut tripped) {
+                let latched = self.safety.state() == SafetyState::EStop;
                 self.safety.clear_watchdog();
-                self.event(EventKind::WatchdogClear, "samples are back: disarmed, re-arm to drive".into());
+                let msg = if latched {
+                    "samples are back: the e-stop stays latched"
+                } else {
+                    "samples are back: disarmed, re-arm to drive"
+                };
+                self.event(EventKind::WatchdogClear, msg.into());
             }
             missing = 0;
             last_arrival = received;
