@@ -397,7 +397,7 @@ fn a_revoked_link_forgets_the_failsafe_and_the_stop_goes_without_the_brake_flag(
 #[test]
 fn a_flood_of_dropped_samples_does_not_hold_recv_past_its_deadline() {
     let clock = ManualClock::default();
-    let mut b = backend_on((0..1000).map(|i| sample(i)).collect(), &clock);
+    let mut b = backend_on((0..1000).map(sample).collect(), &clock);
     assert!(matches!(b.recv(clock.now()), Ok(None)), "returns at the deadline");
     assert_eq!(b.link_health().samples_before_hello, 1, "one Sample taken, not the thousand");
 }
