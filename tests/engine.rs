@@ -583,7 +583,7 @@ fn an_e_stopped_rig_that_goes_silent_trips_once_and_does_not_spin() {
     let after = log.iter().filter(|(_, c)| c.seq == 300 && !c.armed).count();
     assert!((600..=720).contains(&after), "one zero command a period over the 0.7 s of silence, got {after}");
     assert!(
-        log.iter().skip_while(|(_, c)| !(c.seq == 100 && !c.armed)).all(|(_, c)| !c.armed),
+        log.iter().skip_while(|(_, c)| c.seq != 100 || c.armed).all(|(_, c)| !c.armed),
         "never driven after the e-stop"
     );
 }
