@@ -9,6 +9,8 @@
 
 mod common;
 
+use common::bridge::{ARM_AT_0, keep_armed, link_profile, tolerant};
+
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -26,7 +28,6 @@ use cartlab::bridge::emulator::{
 use cartlab::bridge::protocol::{Message, SampleMsg, encode_frame};
 use cartlab::bridge::transport::{DatagramTransport, SerialLink, StreamTransport, Transport};
 use cartlab::clock::{ManualClock, RealClock};
-use cartlab::config::Profile;
 use cartlab::engine::{Engine, EngineOptions, LoopMode, RunSummary, Script};
 use cartlab::rig::Rig;
 use cartlab::session::sim_engine;
@@ -46,31 +47,6 @@ fn repo(rel: &str) -> PathBuf {
 
 fn bridge_rig(file: &str) -> Rig {
     Rig::load(&repo(file)).unwrap_or_else(|e| panic!("{e}"))
-}
-
-/// The closed-loop comparisons are about control, not the watchdog (tested below with the
-/// shipped 3 periods): on a shared 2-core CI machine a thread can be preempted for a few ms
-/// (the README's measurements), which would disarm the cart mid-run with 3 periods.
-const TOLERANT_WATCHDOG_PERIODS: u32 = 30;
-
-fn tolerant(mut rig: Rig) -> Rig {
-    rig.watchdog_periods = TOLERANT_WATCHDOG_PERIODS;
-    rig
-}
-
-const ARM_AT_0: &str = "[[step]]\nat = 0.0\narm = true\n";
-
-/// An operator who keeps the rig armed: an arm every 50 ms in `[from, to)` of console time (a
-/// no-op while armed), so that one host stall tripping the watchdog does not leave the rest of
-/// a test disarmed.
-fn keep_armed(from_s: f64, to_s: f64) -> String {
-    let mut s = String::new();
-    let mut t = from_s;
-    while t < to_s {
-        s += &format!("[[step]]\nat = {t:.3}\narm = true\n");
-        t += 0.05;
-    }
-    s
 }
 
 fn opts(duration_s: f64, script: &str, mode: LoopMode) -> EngineOptions {
@@ -195,15 +171,6 @@ fn emulator_with_watchdog(faults: Faults, duration_s: f64, serial: bool, watchdo
     let case2 = Rig::sim_case(2).expect("case 2");
     let opts = EmulatorOptions { duration_s: Some(duration_s), faults, watchdog_us, ..EmulatorOptions::default() };
     Emulator::new(&case2, opts, serial).expect("emulator")
-}
-
-/// The controller of the link tests, on both sides of every comparison: the robust profile with
-/// the continuous rows and poles 60/60. These tests check the link, not the controller. The
-/// bridge's command acts a round trip (~0.1 ms) after its sample, and the shipped profile's
-/// faster sampled-data barrier (poles 90/150) turns that sub-tick difference into another,
-/// equally safe, transient on some runs (p90 14–26 counts against 2–4); this one does not.
-fn link_profile() -> Profile {
-    Profile::load(&common::repo_path("tests/fixtures/continuous-poles-60.toml")).expect("fixture profile")
 }
 
 /// The in-process simulator's case 2 with the same controller, armed at 0: encoder counts of

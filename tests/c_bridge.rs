@@ -8,6 +8,8 @@
 //! These run in real time, one at a time (a lock), so that two loops do not share the two cores
 //! of the CI machine. A missing C compiler is a failure, not a skip.
 
+mod common;
+
 use std::io::{BufRead, BufReader, Read};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
@@ -20,20 +22,17 @@ use std::time::{Duration, Instant};
 use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
 use cartlab::bridge::transport::{DatagramTransport, SerialLink, Transport};
 use cartlab::clock::RealClock;
-use cartlab::config::Profile;
 use cartlab::engine::{Engine, EngineOptions, LoopMode, RunSummary, Script};
 use cartlab::rig::Rig;
 use cartlab::vocab::{ChannelTap, LinkHealth, RecordMsg, TickRecord};
+use common::bridge::{ARM_AT_0, keep_armed, link_profile, tolerant};
+use common::repo_path as repo;
 use serde_json::Value;
 
 static REAL_TIME: Mutex<()> = Mutex::new(());
 
 fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     REAL_TIME.lock().unwrap_or_else(|p| p.into_inner())
-}
-
-fn repo(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
 }
 
 // ---- building the C bridge ----------------------------------------------------------------
@@ -164,28 +163,6 @@ fn bridge_rig(file: &str) -> Rig {
     Rig::load(&repo(file)).unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Closed-loop runs are about control, not the watchdog: on a shared 2-core VM a thread can be
-/// preempted for a few ms, which would disarm the cart mid-run with the shipped 3 periods.
-fn tolerant(mut rig: Rig) -> Rig {
-    rig.watchdog_periods = 30;
-    rig
-}
-
-const ARM_AT_0: &str = "[[step]]\nat = 0.0\narm = true\n";
-
-/// An operator who keeps the rig armed (an arm every 50 ms in `[from, to)` of console time, a
-/// no-op while armed), so that one host stall tripping the console's watchdog does not leave
-/// the rest of a test disarmed.
-fn keep_armed(from_s: f64, to_s: f64) -> String {
-    let mut s = String::new();
-    let mut t = from_s;
-    while t < to_s {
-        s += &format!("[[step]]\nat = {t:.3}\narm = true\n");
-        t += 0.05;
-    }
-    s
-}
-
 fn opts(duration_s: f64, script: &str) -> EngineOptions {
     EngineOptions {
         rate_hz: 1000.0,
@@ -194,11 +171,6 @@ fn opts(duration_s: f64, script: &str) -> EngineOptions {
         script: Script::parse(Path::new("test-script.toml"), script).expect("script"),
         realtime_priority: true,
     }
-}
-
-/// tests/bridge_link.rs's link profile: the robust controller, continuous rows, poles 60/60.
-fn link_profile() -> Profile {
-    Profile::load(&repo("tests/fixtures/continuous-poles-60.toml")).expect("fixture profile")
 }
 
 struct Console {

@@ -126,3 +126,40 @@ pub fn json(out: &std::process::Output) -> serde_json::Value {
     );
     serde_json::from_slice(&out.stdout).expect("JSON output")
 }
+
+/// The bridge tests' shared pieces (`tests/bridge_link.rs`, `tests/c_bridge.rs`).
+pub mod bridge {
+    use cartlab::config::Profile;
+    use cartlab::rig::Rig;
+
+    /// The closed-loop comparisons are about control, not the watchdog (tested with the
+    /// shipped 3 periods): on a shared 2-core CI machine a thread can be preempted for a few ms
+    /// (the README's measurements), which would disarm the cart mid-run with 3 periods.
+    pub const TOLERANT_WATCHDOG_PERIODS: u32 = 30;
+
+    pub fn tolerant(mut rig: Rig) -> Rig {
+        rig.watchdog_periods = TOLERANT_WATCHDOG_PERIODS;
+        rig
+    }
+
+    pub const ARM_AT_0: &str = "[[step]]\nat = 0.0\narm = true\n";
+
+    /// An operator who keeps the rig armed: an arm every 50 ms in `[from, to)` of console time
+    /// (a no-op while armed), so that one host stall tripping the watchdog does not leave the
+    /// rest of a test disarmed.
+    pub fn keep_armed(from_s: f64, to_s: f64) -> String {
+        let mut s = String::new();
+        let mut t = from_s;
+        while t < to_s {
+            s += &format!("[[step]]\nat = {t:.3}\narm = true\n");
+            t += 0.05;
+        }
+        s
+    }
+
+    /// The controller of the link tests: the robust profile with the continuous rows and poles
+    /// 60/60 (these tests check the link, not the controller; see tests/bridge_link.rs).
+    pub fn link_profile() -> Profile {
+        Profile::load(&super::repo_path("tests/fixtures/continuous-poles-60.toml")).expect("fixture profile")
+    }
+}
