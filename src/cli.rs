@@ -163,6 +163,10 @@ pub struct PlotArgs {
     /// Panels, top to bottom, from x, delta, u, h, V, w (default: x,delta,u,V).
     #[arg(long, value_delimiter = ',')]
     pub panels: Vec<String>,
+    /// Decode every tick, even for a window long enough to draw from the recording's
+    /// 100 ms min/max preview (which is what makes an hour plot in a second).
+    #[arg(long)]
+    pub exact: bool,
 }
 
 #[derive(Debug, Args)]
@@ -371,7 +375,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Emulate(args) => emulate(args)?,
         Command::Plot(args) => {
             let panels = args.panels.iter().map(|p| p.parse()).collect::<Result<Vec<figure::PanelKind>, _>>()?;
-            let opts = figure::PlotOptions { from_s: args.from, to_s: args.to, panels };
+            let opts = figure::PlotOptions { from_s: args.from, to_s: args.to, panels, exact: args.exact };
             figure::plot_recording(&args.file, &args.out, &opts)?;
             println!("{}", args.out.display());
         }

@@ -133,7 +133,8 @@ fn window_panels_and_errors() {
     let dir = scratch("window");
     let rec = record_session(&dir);
     let svg = dir.join("late.svg");
-    let opts = PlotOptions { from_s: Some(2.2), to_s: Some(2.9), panels: vec![PanelKind::H, PanelKind::W] };
+    let opts =
+        PlotOptions { from_s: Some(2.2), to_s: Some(2.9), panels: vec![PanelKind::H, PanelKind::W], exact: false };
     figure::plot_recording(&rec, &svg, &opts).expect("plots");
     let (texts, strokes) = svg_texts_and_strokes(&svg);
     assert!(texts.iter().any(|t| t == "h = x_max − x₁ [m]") && texts.iter().any(|t| t == "w, Theorem 1 monitor [1]"));
@@ -193,12 +194,13 @@ fn fig7_plots_six_panels_with_both_controllers() {
     assert!(counts.iter().all(|&n| n > 500), "x_max, robust, nominal pixels: {counts:?}");
 }
 
-/// Item 4 of the issue: a one-hour 1 kHz series (3.6 M points), decimated per pixel column
+/// The drawing alone: a one-hour 1 kHz series (3.6 M points), decimated per pixel column
 /// and drawn to PNG in four panels (with a controller switch, so two runs per panel).
-/// `cargo test --release --test figures -- --ignored --nocapture`.
+/// `cargo test --release --test figures -- --ignored --nocapture` (reading the recording:
+/// `tests/figure_preview.rs`).
 #[test]
-#[ignore]
-fn one_hour_at_1khz_plots_in_under_two_seconds() {
+#[ignore = "measurement: run in release"]
+fn an_hours_series_decimates_and_draws_in_under_two_seconds() {
     use cartlab::figure::decimate::{Columns, window};
     use cartlab::figure::layout::GridFigure;
     use cartlab::figure::panel::{Panel, lines_by_key, y_range};

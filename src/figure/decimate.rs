@@ -115,6 +115,23 @@ pub fn up_crossings(
     out
 }
 
+/// The time-ordered `points`, at most one per column (the first in each).
+pub fn one_per_column(points: impl Iterator<Item = (f64, f64)>, grid: &Columns) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    if !grid.is_usable() {
+        return out;
+    }
+    let mut last_col = usize::MAX;
+    for (t, v) in points {
+        let c = grid.of(t);
+        if c != last_col {
+            out.push((t, v));
+            last_col = c;
+        }
+    }
+    out
+}
+
 /// The runs of equal consecutive keys: `(key, index range)`, in order.
 pub fn runs<K: PartialEq + Copy>(keys: &[K]) -> Vec<(K, Range<usize>)> {
     let mut out: Vec<(K, Range<usize>)> = Vec::new();

@@ -21,7 +21,7 @@ use thiserror::Error;
 
 pub use backend::{Figure, Format, render, save};
 pub use fig7::{fig7_figure, plot_fig7, plot_rates, rates_figure};
-pub use recording::{PanelKind, PlotOptions, plot_recording, recording_figure};
+pub use recording::{PanelKind, PlotOptions, plot_recording, read_figure, recording_figure};
 
 #[derive(Debug, Error)]
 pub enum FigureError {

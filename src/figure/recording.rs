@@ -9,12 +9,13 @@ use std::str::FromStr;
 
 use super::FigureError;
 use super::backend::save;
-use super::decimate::{Columns, min_max, runs, up_crossings, window};
+use super::decimate::{Columns, min_max, one_per_column, runs, up_crossings, window};
 use super::layout::GridFigure;
 use super::panel::{Line, Panel, Span, lines_by_key, y_range};
 use super::style;
 use crate::control::ControllerKind;
-use crate::record::{Recording, Topic, TopicFilter, read_recording};
+use crate::record::preview::{BUCKET_S, Bucket, MIN_BUCKETS_PER_COLUMN, Preview, QUANTITIES, Quantity};
+use crate::record::{Recording, RecordingFile, Topic, TopicFilter};
 use crate::vocab::SafetyState;
 
 /// The quantities `--panels` can ask for.
@@ -61,6 +62,8 @@ pub struct PlotOptions {
     pub to_s: Option<f64>,
     /// Empty: [`PanelKind::DEFAULT`].
     pub panels: Vec<PanelKind>,
+    /// Decode every tick even where the recording's preview would draw the same figure.
+    pub exact: bool,
 }
 
 /// The figure's width \[px\]; each panel is [`PANEL_PX`] high.
@@ -68,24 +71,51 @@ pub const WIDTH_PX: u32 = 1400;
 pub const PANEL_PX: u32 = 230;
 
 /// Reads `recording` and writes its figure to `out` (SVG or PNG by extension).
+///
+/// A window whose pixel columns each span several of the preview's buckets is drawn from
+/// the preview the recorder wrote (`record::preview`: min/max per 100 ms), which a one-hour
+/// 1 kHz recording reads in a fraction of a second; a shorter window decodes its own chunks
+/// only. Either way the sparse topics (parameters, events) are decoded whole: the bounds in
+/// force at the window's start come from the last edit before it.
 pub fn plot_recording(recording: &Path, out: &Path, opts: &PlotOptions) -> Result<(), FigureError> {
     // Fail on a bad extension before reading a possibly large recording.
     super::backend::Format::of(out)?;
+    save(&read_figure(recording, opts)?, out)
+}
+
+/// The figure [`plot_recording`] draws of `recording`.
+pub fn read_figure(recording: &Path, opts: &PlotOptions) -> Result<GridFigure, FigureError> {
+    let failed = |cause| FigureError::Recording { path: recording.to_path_buf(), cause };
+    let file = RecordingFile::open(recording).map_err(failed)?;
+    let index = file.index().map_err(failed)?;
+    let mut rec = index.read(&TopicFilter::only(&[Topic::Params, Topic::Events]), None).map_err(failed)?;
+    let Some((first, last)) = index.span_s(Topic::Tick) else {
+        return Err(FigureError::NoTicks { path: recording.to_path_buf() });
+    };
+    let span_s = opts.to_s.unwrap_or(last).min(last) - opts.from_s.unwrap_or(first).max(first);
+    let wide = span_s / f64::from(WIDTH_PX) >= MIN_BUCKETS_PER_COLUMN * BUCKET_S;
+    if let Some(preview) = index.preview().filter(|_| wide && !opts.exact) {
+        return figure_of(&rec, &Series::from_preview(&preview), opts);
+    }
     // Only what the figure draws: the raw samples and the loop statistics are most of a
     // recording's bytes and none of its panels. The estimate stands in for the truth only
     // when the recording has none (a rig's).
-    let read = |filter: TopicFilter| {
-        read_recording(recording, &filter)
-            .map_err(|cause| FigureError::Recording { path: recording.to_path_buf(), cause })
-    };
-    let mut rec = read(TopicFilter::only(&[Topic::Tick, Topic::Truth, Topic::Params, Topic::Events]))?;
-    if rec.truth.is_empty() && !rec.ticks.is_empty() {
-        rec.states = read(TopicFilter::only(&[Topic::State]))?.states;
+    let window = (opts.from_s.is_some() || opts.to_s.is_some())
+        .then(|| (opts.from_s.unwrap_or(f64::NEG_INFINITY), opts.to_s.unwrap_or(f64::INFINITY)));
+    let dense = index.read(&TopicFilter::only(&[Topic::Tick, Topic::Truth]), window).map_err(failed)?;
+    (rec.ticks, rec.truth) = (dense.ticks, dense.truth);
+    if rec.ticks.is_empty() {
+        let (from_s, to_s) = (opts.from_s.unwrap_or(first), opts.to_s.unwrap_or(last));
+        return Err(FigureError::EmptyWindow { path: rec.path, from_s, to_s, first_s: first, last_s: last });
     }
-    save(&recording_figure(&rec, opts)?, out)
+    if rec.truth.is_empty() && !rec.ticks.is_empty() {
+        rec.states = index.read(&TopicFilter::only(&[Topic::State]), window).map_err(failed)?.states;
+    }
+    recording_figure(&rec, opts)
 }
 
-/// Per-tick columns of a recording, in tick order.
+/// Per-tick columns of a recording, in tick order — or two entries per preview bucket, its
+/// extremes in the order they occurred at its first and last tick's times.
 struct Series {
     t: Vec<f64>,
     controller: Vec<ControllerKind>,
@@ -99,23 +129,13 @@ struct Series {
     h: Vec<f64>,
     v: Vec<f64>,
     w: Vec<f64>,
+    /// The preview's up-crossings of x_max (`None`: find them in the ticks).
+    crossings: Option<Vec<(f64, f64)>>,
 }
 
 impl Series {
-    fn of(rec: &Recording) -> Self {
-        let mut order: Vec<usize> = (0..rec.ticks.len()).collect();
-        order.sort_by_key(|&i| rec.ticks[i].tick);
-        let x1_true = !rec.truth.is_empty();
-        // x1 per tick by walking the (tick-ordered) truth or state messages beside the ticks.
-        let mut source: Vec<(u64, f64)> = if x1_true {
-            rec.truth.iter().map(|m| (m.tick, m.x_m.first().copied().unwrap_or(f64::NAN))).collect()
-        } else {
-            rec.states.iter().map(|m| (m.tick, m.x_m.first().copied().unwrap_or(f64::NAN))).collect()
-        };
-        source.sort_by_key(|p| p.0);
-        let mut j = 0;
-        let n = order.len();
-        let mut s = Series {
+    fn with_capacity(n: usize, x1_true: bool) -> Self {
+        Series {
             t: Vec::with_capacity(n),
             controller: Vec::with_capacity(n),
             safety: Vec::with_capacity(n),
@@ -128,25 +148,67 @@ impl Series {
             h: Vec::with_capacity(n),
             v: Vec::with_capacity(n),
             w: Vec::with_capacity(n),
+            crossings: None,
+        }
+    }
+
+    fn push(&mut self, t: f64, controller: ControllerKind, safety: SafetyState, q: [f64; QUANTITIES]) {
+        self.t.push(t);
+        self.controller.push(controller);
+        self.safety.push(safety);
+        for (column, value) in [
+            (&mut self.x1, q[Quantity::X1.index()]),
+            (&mut self.x_d, q[Quantity::XD.index()]),
+            (&mut self.x_max, q[Quantity::XMax.index()]),
+            (&mut self.delta, q[Quantity::Delta.index()]),
+            (&mut self.u, q[Quantity::U.index()]),
+            (&mut self.h, q[Quantity::H.index()]),
+            (&mut self.v, q[Quantity::V.index()]),
+            (&mut self.w, q[Quantity::W.index()]),
+        ] {
+            column.push(value);
+        }
+    }
+
+    fn of(rec: &Recording) -> Self {
+        let mut order: Vec<usize> = (0..rec.ticks.len()).collect();
+        order.sort_by_key(|&i| rec.ticks[i].tick);
+        let x1_true = !rec.truth.is_empty();
+        // x1 per tick by walking the (tick-ordered) truth or state messages beside the ticks.
+        let mut source: Vec<(u64, f64)> = if x1_true {
+            rec.truth.iter().map(|m| (m.tick, m.x_m.first().copied().unwrap_or(f64::NAN))).collect()
+        } else {
+            rec.states.iter().map(|m| (m.tick, m.x_m.first().copied().unwrap_or(f64::NAN))).collect()
         };
+        source.sort_by_key(|p| p.0);
+        let mut j = 0;
+        let mut s = Series::with_capacity(order.len(), x1_true);
         for i in order {
             let m = &rec.ticks[i];
             while j < source.len() && source[j].0 < m.tick {
                 j += 1;
             }
             let x1 = if j < source.len() && source[j].0 == m.tick { source[j].1 } else { f64::NAN };
-            s.t.push(m.t_s);
-            s.controller.push(m.controller);
-            s.safety.push(m.safety);
-            s.x1.push(x1);
-            s.x_d.push(m.x_d_m);
-            s.x_max.push(m.x_max_m);
-            s.delta.push(m.delta_slack);
-            s.u.push(m.u_sent_n);
-            s.h.push(m.h);
-            s.v.push(m.v);
-            s.w.push(m.w_monitor);
+            s.push(
+                m.t_s,
+                m.controller,
+                m.safety,
+                [x1, m.x_d_m, m.x_max_m, m.delta_slack, m.u_sent_n, m.h, m.v, m.w_monitor],
+            );
         }
+        s
+    }
+
+    fn from_preview(p: &Preview) -> Self {
+        let mut s = Series::with_capacity(2 * p.buckets.len(), p.x1_truth);
+        let value = |b: &Bucket, i: usize| b.q.map(|q| q.map_or(f64::NAN, |pair| f64::from(pair[i])));
+        for b in &p.buckets {
+            s.push(b.t0, b.controller, b.safety, value(b, 0));
+            if b.n > 1 {
+                s.push(b.t1, b.controller, b.safety, value(b, 1));
+            }
+        }
+        s.crossings = Some(p.buckets.iter().filter_map(|b| b.crossing).map(|(t, x)| (t, f64::from(x))).collect());
         s
     }
 }
@@ -209,11 +271,15 @@ fn notes(rec: &Recording, s: &Series, range: std::ops::Range<usize>, t0: f64, t1
 
 /// The figure of `rec` (its ticks in `opts`' window).
 pub fn recording_figure(rec: &Recording, opts: &PlotOptions) -> Result<GridFigure, FigureError> {
+    figure_of(rec, &Series::of(rec), opts)
+}
+
+/// The figure of `s`, with the session, parameters and events of `rec`.
+fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigure, FigureError> {
     let path = rec.path.clone();
-    if rec.ticks.is_empty() {
+    if s.t.is_empty() {
         return Err(FigureError::NoTicks { path });
     }
-    let s = Series::of(rec);
     let (first, last) = (s.t[0], s.t[s.t.len() - 1]);
     let t0 = opts.from_s.unwrap_or(first);
     let t1 = opts.to_s.unwrap_or(last);
@@ -260,7 +326,10 @@ pub fn recording_figure(rec: &Recording, opts: &PlotOptions) -> Result<GridFigur
                 p.lines.push(reference(&s.x_d, style::BOUND, 1, "x_d"));
                 p.lines.push(reference(&s.x_max, style::X_MAX, 2, "x_max"));
                 let marks = Columns { columns: grid.columns / 4, ..grid };
-                p.markers = up_crossings(&s.t, &s.x1, |i| s.x_max[i], range.clone(), &marks);
+                p.markers = match &s.crossings {
+                    Some(c) => one_per_column(c.iter().copied().filter(|&(t, _)| t >= t0 && t <= t1), &marks),
+                    None => up_crossings(&s.t, &s.x1, |i| s.x_max[i], range.clone(), &marks),
+                };
             }
             // Traces alone: the slack, the CLF and the monitor have no reference line.
             PanelKind::Delta | PanelKind::V | PanelKind::W => {
@@ -305,7 +374,13 @@ pub fn recording_figure(rec: &Recording, opts: &PlotOptions) -> Result<GridFigur
         }
         None => format!("{name} — t ∈ [{t0:.2}, {t1:.2}] s"),
     };
-    let notes = notes(rec, &s, range, t0, t1);
+    let mut notes = notes(rec, s, range, t0, t1);
+    if s.crossings.is_some() {
+        notes.push(format!(
+            "drawn from the recording's preview: min/max per {} ms, exact to a pixel column (--exact decodes every tick)",
+            BUCKET_S * 1e3
+        ));
+    }
     let n = panels.len();
     Ok(GridFigure {
         title,

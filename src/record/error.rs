@@ -77,6 +77,7 @@ pub enum Serialised {
     /// The schema of this topic (its name).
     Schema(&'static str),
     Digest,
+    Preview,
 }
 
 impl fmt::Display for Serialised {
@@ -85,6 +86,7 @@ impl fmt::Display for Serialised {
             Serialised::Message(t) => write!(f, "{t} message does not serialise"),
             Serialised::Schema(t) => write!(f, "schema of {t}"),
             Serialised::Digest => f.write_str("the tick digest does not serialise"),
+            Serialised::Preview => f.write_str("the drawing preview does not serialise"),
         }
     }
 }

@@ -6,6 +6,7 @@
 //! - [`writer`]: [`Recorder`] and [`RecorderTap`];
 //! - [`reader`]: [`read_recording`], complete or truncated;
 //! - [`digest`]: the per-flush tick digests the writer adds for a fast `info`;
+//! - [`preview`]: the per-flush min/max buckets the writer adds for a fast `plot`;
 //! - [`info`](mod@info): the summary `cartlab info` prints;
 //! - [`export`]: CSV per topic, or merged at tick rate.
 
@@ -14,8 +15,10 @@ pub mod convert;
 pub mod digest;
 pub mod error;
 pub mod export;
+mod filter;
 pub mod info;
 mod mmap;
+pub mod preview;
 pub mod reader;
 mod recovery;
 pub mod types;
@@ -25,6 +28,6 @@ pub use convert::{TickMessages, Topic, active_rows_string, parse_active_rows, ti
 pub use error::RecordError;
 pub use export::export_csv;
 pub use info::{InfoOptions, InfoReport, info, info_with};
-pub use reader::{Recording, Recovery, TopicCount, TopicFilter, read_recording};
+pub use reader::{Recording, RecordingFile, RecordingIndex, Recovery, TopicCount, TopicFilter, read_recording};
 pub use types::*;
 pub use writer::{Recorder, RecorderOptions, RecorderTap, RecordingSummary};

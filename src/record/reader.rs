@@ -33,52 +33,17 @@ use super::chunk::{
     u16_at, u32_at, u64_at, verify_chunk,
 };
 use super::convert::Topic;
+use super::convert::log_time_ns;
 use super::digest::{DIGEST_METADATA, TickDigest};
 use super::error::{MessageError, RecordError};
+pub use super::filter::TopicFilter;
 use super::mmap::FileBytes;
+use super::preview::{PREVIEW_METADATA, Preview};
 pub use super::recovery::{DamagedChunk, Recovery};
 use super::types::SessionInfo;
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use super::writer::SESSION_METADATA;
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
-
-/// Which topics a reader decodes. Message counts are reported for every topic regardless.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct TopicFilter {
-    bits: u8,
-}
-
-impl TopicFilter {
-    pub fn all() -> Self {
-        TopicFilter { bits: 0x7f }
-    }
-    pub fn none() -> Self {
-        TopicFilter { bits: 0 }
-    }
-    pub fn only(topics: &[Topic]) -> Self {
-        topics.iter().fold(Self::none(), |f, &t| f.with(t))
-    }
-    /// From topic names; an unknown name is an error.
-    pub fn from_names<S: AsRef<str>>(names: &[S]) -> Result<Self, RecordError> {
-        let mut f = Self::none();
-        for n in names {
-            f = f.with(n.as_ref().parse()?);
-        }
-        Ok(f)
-    }
-    pub fn with(self, topic: Topic) -> Self {
-        TopicFilter { bits: self.bits | (1 << topic.index()) }
-    }
-    pub fn contains(&self, topic: Topic) -> bool {
-        self.bits & (1 << topic.index()) != 0
-    }
-    pub fn is_empty(&self) -> bool {
-        self.bits == 0
-    }
-    pub fn topics(&self) -> impl Iterator<Item = Topic> + '_ {
-        Topic::ALL.into_iter().filter(|t| self.contains(*t))
-    }
-}
 
 /// Messages of one topic (any topic on any channel of that name).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -121,32 +86,66 @@ pub fn read_recording(path: &Path, filter: &TopicFilter) -> Result<Recording, Re
 /// [`read_recording`] of a file already in memory; `path` only names it (in errors and in
 /// [`Recording::path`]).
 pub fn read_recording_bytes(path: &Path, bytes: &[u8], filter: &TopicFilter) -> Result<Recording, RecordError> {
-    let index = Index::build(path, bytes)?;
-    let (parts, skips) =
-        index.decode(filter, |acc: &mut Decoded, topic, log_time, data| acc.push(topic, log_time, data))?;
-    let mut rec = Recording {
-        path: path.to_path_buf(),
-        session: index.session.clone(),
-        samples: Vec::new(),
-        states: Vec::new(),
-        truth: Vec::new(),
-        ticks: Vec::new(),
-        params: Vec::new(),
-        events: Vec::new(),
-        stats: Vec::new(),
-        topics: index.topic_counts(),
-        recovery: index.recovery(&skips),
-    };
-    for mut p in parts {
-        rec.samples.append(&mut p.samples);
-        rec.states.append(&mut p.states);
-        rec.truth.append(&mut p.truth);
-        rec.ticks.append(&mut p.ticks);
-        rec.params.append(&mut p.params);
-        rec.events.append(&mut p.events);
-        rec.stats.append(&mut p.stats);
+    Index::build(path, bytes)?.read(filter, None)
+}
+
+/// An open recording, for a reader that decodes it in several passes over one index (a
+/// figure: the sparse topics whole, the dense ones only inside its window, or the preview
+/// instead of them).
+pub struct RecordingFile {
+    path: PathBuf,
+    bytes: FileBytes,
+}
+
+impl RecordingFile {
+    pub fn open(path: &Path) -> Result<RecordingFile, RecordError> {
+        Ok(RecordingFile { path: path.to_path_buf(), bytes: FileBytes::open(path)? })
     }
-    Ok(rec)
+
+    /// The top-level walk (no decompression).
+    pub fn index(&self) -> Result<RecordingIndex<'_>, RecordError> {
+        Ok(RecordingIndex { index: Index::build(&self.path, self.bytes.as_slice())? })
+    }
+}
+
+/// The index of a [`RecordingFile`].
+pub struct RecordingIndex<'a> {
+    index: Index<'a>,
+}
+
+impl RecordingIndex<'_> {
+    pub fn session(&self) -> Option<&SessionInfo> {
+        self.index.session.as_ref()
+    }
+
+    /// The drawing preview (`super::preview`) when it covers every tick in the file — as
+    /// many ticks as `/control/tick` has messages; `None` otherwise (no preview, a file cut
+    /// before its last flush, an unreadable preview record).
+    pub fn preview(&self) -> Option<Preview> {
+        let mut whole = Preview::default();
+        for &(start, end) in &self.index.previews {
+            match parse_record(op::METADATA, &self.index.bytes[start..end]) {
+                Ok(Record::Metadata(m)) => whole.merge(Preview::from_metadata(&m.metadata)?),
+                _ => return None,
+            }
+        }
+        let ticks = self.index.topic_counts().iter().find(|t| t.topic == Topic::Tick.name()).map_or(0, |t| t.messages);
+        (ticks > 0 && whole.ticks() == ticks).then_some(whole)
+    }
+
+    /// Session times of the first and the last message of `topic` (from the message indexes).
+    pub fn span_s(&self, topic: Topic) -> Option<(f64, f64)> {
+        let c = self.index.topic_counts().into_iter().find(|t| t.topic == topic.name())?;
+        let origin = self.index.time_origin();
+        let s = |ns: u64| ns.saturating_sub(origin) as f64 * 1e-9;
+        Some((s(c.first_log_time_ns?), s(c.last_log_time_ns?)))
+    }
+
+    /// Decodes the topics in `filter`, only the messages inside `window_s` (session time,
+    /// both ends included) when given — and only the chunks that hold some.
+    pub fn read(&self, filter: &TopicFilter, window_s: Option<(f64, f64)>) -> Result<Recording, RecordError> {
+        self.index.read(filter, window_s)
+    }
 }
 
 /// Per-chunk accumulator of [`read_recording`].
@@ -222,6 +221,9 @@ pub(crate) struct Index<'a> {
     pub(crate) session: Option<SessionInfo>,
     /// Tick digests, in file order.
     pub(crate) digests: Vec<TickDigest>,
+    /// Body ranges of the preview metadata records, in file order (parsed on demand: an
+    /// hour's are megabytes of JSON that only a figure reads).
+    previews: Vec<(usize, usize)>,
     complete: bool,
     readable_end: usize,
     notes: Vec<String>,
@@ -319,6 +321,7 @@ impl<'a> Index<'a> {
             channels: HashMap::new(),
             session: None,
             digests: Vec::new(),
+            previews: Vec::new(),
             complete: false,
             readable_end: MAGIC_LEN,
             notes: Vec::new(),
@@ -423,6 +426,9 @@ impl<'a> Index<'a> {
             Ok(Record::Metadata(m)) if m.name == SESSION_METADATA => {
                 self.session = Some(session_from_metadata(&m.metadata));
             }
+            Ok(Record::Metadata(m)) if m.name == PREVIEW_METADATA => {
+                self.previews.push((pos + RECORD_HEAD, pos + RECORD_HEAD + body.len()))
+            }
             Ok(Record::Metadata(m)) if m.name == DIGEST_METADATA => match TickDigest::from_metadata(&m.metadata) {
                 Some(d) => self.digests.push(d),
                 None => self.notes.push(format!("an unreadable tick digest at byte {pos}")),
@@ -489,6 +495,50 @@ impl<'a> Index<'a> {
 
     pub(crate) fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// See [`RecordingIndex::read`].
+    fn read(&self, filter: &TopicFilter, window_s: Option<(f64, f64)>) -> Result<Recording, RecordError> {
+        let origin = self.time_origin();
+        // An open end (infinite) is the end of the file.
+        let ns = |s: f64| if s == f64::INFINITY { u64::MAX } else { log_time_ns(origin, s) };
+        let window = window_s.map(|(a, b)| (ns(a), ns(b)));
+        let inside = |t: u64| window.is_none_or(|(a, b)| a <= t && t <= b);
+        let units = match window {
+            None => self.units_with(filter),
+            Some((a, b)) => self.units_where(|topic, first, last| filter.contains(topic) && first <= b && last >= a),
+        };
+        let (parts, skips) =
+            self.decode_units(
+                &units,
+                filter,
+                |acc: &mut Decoded, topic, log_time, data| {
+                    if inside(log_time) { acc.push(topic, log_time, data) } else { Ok(()) }
+                },
+            )?;
+        let mut rec = Recording {
+            path: self.path.clone(),
+            session: self.session.clone(),
+            samples: Vec::new(),
+            states: Vec::new(),
+            truth: Vec::new(),
+            ticks: Vec::new(),
+            params: Vec::new(),
+            events: Vec::new(),
+            stats: Vec::new(),
+            topics: self.topic_counts(),
+            recovery: self.recovery(&skips),
+        };
+        for mut p in parts {
+            rec.samples.append(&mut p.samples);
+            rec.states.append(&mut p.states);
+            rec.truth.append(&mut p.truth);
+            rec.ticks.append(&mut p.ticks);
+            rec.params.append(&mut p.params);
+            rec.events.append(&mut p.events);
+            rec.stats.append(&mut p.stats);
+        }
+        Ok(rec)
     }
 
     fn topic_of(&self, channel: u16) -> Option<Topic> {
@@ -651,18 +701,6 @@ impl<'a> Index<'a> {
         skips
     }
 
-    /// Visits every message of a topic in `filter`, in file order within each topic. Units are
-    /// decoded in parallel, each into its own `A`; the accumulators come back in file order,
-    /// with each damaged chunk skipped (its messages stay counted from its index; the visitor
-    /// may have seen some of them, but its accumulator for that chunk is dropped).
-    pub(crate) fn decode<A, F>(&self, filter: &TopicFilter, visit: F) -> Result<(Vec<A>, Vec<Skip>), RecordError>
-    where
-        A: Default + Send,
-        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
-    {
-        self.decode_units(&self.units_with(filter), filter, visit)
-    }
-
     /// Units (in file order) holding a message of a topic in `filter`.
     pub(crate) fn units_with(&self, filter: &TopicFilter) -> Vec<usize> {
         (0..self.units.len())
@@ -682,7 +720,11 @@ impl<'a> Index<'a> {
             .collect()
     }
 
-    /// [`Index::decode`] of some units only (indices from [`Index::units_with`]).
+    /// Visits every message of a topic in `filter` in `units` (from [`Index::units_with`] or
+    /// [`Index::units_where`]), in file order within each topic. Units are decoded in
+    /// parallel, each into its own `A`; the accumulators come back in file order, with each
+    /// damaged chunk skipped (its messages stay counted from its index; the visitor may have
+    /// seen some of them, but its accumulator for that chunk is dropped).
     pub(crate) fn decode_units<A, F>(
         &self,
         units: &[usize],

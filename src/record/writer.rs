@@ -14,7 +14,9 @@
 //! - chunks are zstd-compressed ([`COMPRESSION`]) on the writer thread alone (no zstd worker
 //!   threads: the loop's CPU is not the recorder's to take);
 //! - after each flush's chunks, a metadata record `cartlab.digest` ([`super::digest`])
-//!   summarising the ticks written since the previous one, for a fast `info`;
+//!   summarising the ticks written since the previous one, for a fast `info`, and a
+//!   metadata record `cartlab.preview` ([`super::preview`]) of their min/max per 100 ms, for a
+//!   fast `plot`;
 //! - log time = publish time = `start_unix_ns + t_s·1e9`.
 
 use std::collections::BTreeMap;
@@ -34,6 +36,7 @@ use serde::Serialize;
 use super::convert::{Topic, log_time_ns, tick_messages};
 use super::digest::{Accumulator, DIGEST_METADATA, TickFacts};
 use super::error::{RecordError, Serialised};
+use super::preview::{PREVIEW_METADATA, PreviewAccumulator};
 use super::types::SessionInfo;
 use crate::vocab::{EventKind, EventRecord, RecordMsg};
 
@@ -306,6 +309,8 @@ struct Sink {
     dropped_reported: u64,
     /// Digest of the ticks since the last one written.
     digest: Accumulator,
+    /// Drawing preview of the same ticks.
+    preview: PreviewAccumulator,
 }
 
 impl Sink {
@@ -343,6 +348,7 @@ impl Sink {
             last_t_s: 0.0,
             dropped_reported: 0,
             digest: Accumulator::new(info.rate_hz, None),
+            preview: PreviewAccumulator::default(),
         })
     }
 
@@ -377,6 +383,7 @@ impl Sink {
                     hold: r.truth.filter(|t| t.carts > 0).map(|t| (t.x1_peak_m, t.above_s)),
                 });
                 let m = tick_messages(&r);
+                self.preview.add(&m.tick, &m.state, m.truth.as_ref());
                 self.queue(Topic::Sample, r.t_s, &m.sample)?;
                 self.queue(Topic::State, r.t_s, &m.state)?;
                 if let Some(truth) = &m.truth {
@@ -442,6 +449,17 @@ impl Sink {
                 d.to_metadata().map_err(|cause| RecordError::Serialise { what: Serialised::Digest, cause })?;
             self.mcap
                 .write_metadata(&Metadata { name: DIGEST_METADATA.into(), metadata })
+                .map_err(RecordError::mcap)?;
+            self.mcap.flush().map_err(RecordError::mcap)?;
+        }
+        if self.preview.ticks() > 0 {
+            let metadata = self
+                .preview
+                .take()
+                .to_metadata()
+                .map_err(|cause| RecordError::Serialise { what: Serialised::Preview, cause })?;
+            self.mcap
+                .write_metadata(&Metadata { name: PREVIEW_METADATA.into(), metadata })
                 .map_err(RecordError::mcap)?;
             self.mcap.flush().map_err(RecordError::mcap)?;
         }
