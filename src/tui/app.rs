@@ -28,6 +28,18 @@ pub const COALESCE_GAP_S: f64 = 10.0;
 pub const PUSH_N: f64 = 20.0;
 pub const PUSH_S: f64 = 0.2;
 
+/// Per tick of a recording: the residual r = ÿ − μ of the acceleration the encoder shows
+/// against the virtual input in force under the session's nominal model (spec §10), for
+/// review's scatter.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Residuals {
+    pub t_s: Vec<f64>,
+    /// μ \[m/s²\].
+    pub mu: Vec<f64>,
+    /// r \[m/s²\].
+    pub r: Vec<f64>,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
     Live,
@@ -112,6 +124,10 @@ pub struct App {
     /// Where the parameter table was last drawn: its header row, its first shown row and how
     /// many rows it shows (for mouse clicks). A memo of the last frame, like `decimation`.
     pub table_view: Cell<(u16, usize, usize)>,
+    /// Review: the recording's residuals (spec §10) for the scatter, or why there are none.
+    pub residuals: Result<Residuals, String>,
+    /// Review: the right pane shows the residual scatter instead of the time plots.
+    pub scatter: bool,
     /// The plots' per-column min/max, kept between frames so a frame reads only the columns
     /// that changed. A memo, not state: it checks itself against `series` and the window, so
     /// nothing that changes the App has to invalidate it, and drawing stays a function of
@@ -155,6 +171,8 @@ impl App {
             log_filter: LogFilter::All,
             log_scroll: 0,
             table_view: Cell::new((0, 0, TABLE.len())),
+            residuals: Err("the residual scatter is a review of a recording".into()),
+            scatter: false,
             decimation: RefCell::default(),
             settings,
         }

@@ -232,6 +232,11 @@ fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
                 app.cursor_s = e.t_s;
             }
         }
+        // The residual scatter (spec §10) in place of the time plots, and back.
+        KeyCode::Char('s') => match &app.residuals {
+            Ok(_) => app.scatter = !app.scatter,
+            Err(why) => app.status = Some(format!("no residual scatter: {why}")),
+        },
         KeyCode::Char(c) => return common_key(app, c),
         _ => {}
     }

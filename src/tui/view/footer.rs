@@ -40,6 +40,7 @@ fn keys(mode: Mode) -> &'static [(&'static str, &'static str)] {
             ("PgUp/PgDn", "jump"),
             ("Home/End", "ends"),
             ("e", "export"),
+            ("s", "residuals"),
             ("l", "log filter"),
             ("f", "freeze"),
             ("+/-", "window"),

@@ -38,6 +38,7 @@ pub(super) fn text(mode: Mode) -> &'static [&'static str] {
             "{ }            previous / next event",
             "Home End       start / end of the recording",
             "e              export the visible window to CSV",
+            "s              residual scatter r = ÿ − μ vs μ with the Δ bounds",
             "l              event log filter: all, alarms, link, edits",
             "f              freeze    + / -  window    q  quit",
             "",

@@ -20,6 +20,7 @@ mod params;
 mod picker;
 mod plots;
 mod quit;
+pub mod scatter;
 mod theme;
 
 use ratatui::Frame;
@@ -88,7 +89,10 @@ pub fn draw(f: &mut Frame, app: &App) {
     let [numbers_area, table] = Layout::vertical([Constraint::Length(numbers::HEIGHT), Constraint::Min(0)]).areas(left);
     numbers::draw(f, app, numbers_area);
     params::draw(f, app, table);
-    plots::draw(f, app, right);
+    match (&app.residuals, app.scatter) {
+        (Ok(res), true) => scatter::draw(f, app, res, right),
+        _ => plots::draw(f, app, right),
+    }
     if events.height > 0 {
         events::draw(f, app, events);
     }
