@@ -11,7 +11,7 @@ use cartlab::bridge::emulator::{Emulator, EmulatorOptions, EmulatorPort, Faults,
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{LoopMode, Script};
-use cartlab::experiment::{bench, fig7, rates, sweep};
+use cartlab::experiment::{bench, fig7, identify as identify_experiment, rates, sweep};
 use cartlab::figure;
 use cartlab::host::shutdown_flag;
 use cartlab::rig::Rig;
@@ -45,6 +45,27 @@ pub enum Command {
     Plot(PlotArgs),
     /// Play a bridge: the simulated plant behind the wire protocol, on a pty or UDP.
     Emulate(EmulateArgs),
+    /// Identify the nominal model and the Δ bounds from an excitation recording (spec §10).
+    Identify(IdentifyArgs),
+}
+
+/// The model by least squares, the Δ bounds by split conformal over held-out segments, the
+/// Pareto front of (Δ2max, Δ1max); refuses a recording that lacks excitation, with the reason.
+#[derive(Debug, Args)]
+pub struct IdentifyArgs {
+    /// A recording made by cartlab (.mcap) of an excitation session (README, "Identifying Δ
+    /// bounds").
+    pub file: PathBuf,
+    /// One JSON object: model, bounds, pareto, samples, warnings.
+    #[arg(long)]
+    pub json: bool,
+    /// Coverage of the bounds on a new segment, in (0, 1).
+    #[arg(long, default_value_t = cartlab::identify::DEFAULT_COVERAGE)]
+    pub coverage: f64,
+    /// Write the recorded profile with the identified model and bounds to this file (never
+    /// overwritten).
+    #[arg(long)]
+    pub write_profile: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -257,6 +278,22 @@ pub enum ExperimentCommand {
     Fig7(Fig7Args),
     /// The six cases × {nominal, robust} × {1000, 500, 200, 100} Hz × command delay {0, 1} ticks.
     Rates(RatesArgs),
+    /// Excite a simulated case, identify, and validate the identified profile against the
+    /// shipped one and the simulator's true Δ.
+    Identify(IdentifyExperimentArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct IdentifyExperimentArgs {
+    /// Simulated case 1–6 (default: all six).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=6))]
+    pub case: Option<u8>,
+    /// Control rate of both sessions [Hz] (default: the shipped profile's, 1000).
+    #[arg(long, value_parser = loop_rate, allow_negative_numbers = true)]
+    pub rate: Option<f64>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -339,6 +376,28 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             }
         }
         Command::Experiment(ExperimentCommand::Fig7(args)) => experiment_fig7(args)?,
+        Command::Experiment(ExperimentCommand::Identify(args)) => {
+            let cases: Vec<usize> = args.case.map_or((1..=6).collect(), |c| vec![usize::from(c)]);
+            let report = identify_experiment::run_cases(&cases, args.rate)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", report.table());
+            }
+        }
+        Command::Identify(args) => {
+            let opts = cartlab::identify::IdentifyOptions { coverage: args.coverage, ..Default::default() };
+            let id = cartlab::identify::identify(&args.file, &opts)?;
+            if let Some(out) = &args.write_profile {
+                cartlab::identify::profile_out::write_profile(&id, out)?;
+                eprintln!("profile written to {}", out.display());
+            }
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&id)?);
+            } else {
+                print!("{}", id.text());
+            }
+        }
         Command::Experiment(ExperimentCommand::Rates(args)) => {
             if let Some(out) = &args.plot {
                 figure::Format::of(out)?;

@@ -185,6 +185,15 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         Ok(())
     }
 
+    /// Moves output `i`'s target `y_d` for the next step, with nothing re-validated or rebuilt:
+    /// for a set point that moves every tick (an excitation, `engine::excite`). No allocation;
+    /// an `i` beyond the outputs changes nothing.
+    pub fn set_target(&mut self, i: usize, y_d: f64) {
+        if let Some(t) = self.settings.y_d.get_mut(i) {
+            *t = y_d;
+        }
+    }
+
     /// Restarts the Theorem-1 monitor.
     pub fn reset_monitor(&mut self) {
         self.w_monitor = 0.0;

@@ -40,6 +40,10 @@ pub enum Refusal {
     RehomeArmed,
     #[error("{0}")]
     Push(String),
+    /// An excitation that cannot start, or an edit that would change what a running one was
+    /// judged against (`super::excite`).
+    #[error("{0}")]
+    Excitation(String),
 }
 
 impl From<ControlError> for Refusal {
@@ -255,6 +259,9 @@ pub enum Intent {
         force_n: f64,
         duration_s: f64,
     },
+    /// Moves `x_d` along a multisine or a chirp below `x_max` for an identification session
+    /// (spec §10.1); ends by itself, or at a disarm or an e-stop.
+    Excite(super::excite::Excitation),
 }
 
 /// Up to one value per parameter, applied together ([`Intent::SetMany`]): a value per
@@ -310,6 +317,7 @@ impl fmt::Display for Intent {
             Intent::Push { cart, force_n, duration_s } => {
                 write!(f, "push cart {} {force_n:+} N for {duration_s} s", u32::from(*cart) + 1)
             }
+            Intent::Excite(e) => write!(f, "{e}"),
         }
     }
 }

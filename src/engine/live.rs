@@ -99,6 +99,16 @@ impl LiveControllers {
         self.x_max
     }
 
+    /// Moves `x_d` for the next step without an edit's checks (an excitation, whose whole path
+    /// was judged when it started, `super::excite`): the active controller's target and the
+    /// settings a switch brings the others up to. No allocation.
+    pub fn move_x_d(&mut self, x_d: f64) {
+        if let Some(t) = self.settings.y_d.get_mut(0) {
+            *t = x_d;
+        }
+        self.controllers[self.active].set_target(0, x_d);
+    }
+
     /// The force the engine sent for the last step, after the safety layer and the DAC.
     pub fn commanded(&mut self, u_sent_n: f64) {
         self.controllers[self.active].commanded(u_sent_n);

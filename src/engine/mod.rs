@@ -9,9 +9,10 @@
 //! [`safety`] for arming); a refused intent changes nothing and is recorded with its reason.
 //! The engine is built in one place, `crate::session`.
 //!
-//! - [`stats`]: loop statistics; [`script`]: timed intents; `monitor`: the figures of the
-//!   [`RunSummary`]. Time comes from a [`crate::clock::Clock`].
+//! - [`stats`]: loop statistics; [`script`]: timed intents; [`excite`]: the excitation
+//!   session's moving set point; `monitor`: the figures of the [`RunSummary`]. Time comes from a [`crate::clock::Clock`].
 
+pub mod excite;
 mod handle;
 pub mod intent;
 mod live;
@@ -42,6 +43,7 @@ use crate::vocab::{
     TickRecord,
 };
 pub use handle::{EngineHandle, SendError};
+pub use excite::{Excitation, ExcitationSignal, SignalKind};
 pub use intent::{Edits, Intent, IntentMsg, Param, Refusal, UnknownParam};
 use live::{LiveControllers, SafeSetGuard};
 pub use monitor::RunSummary;
@@ -114,6 +116,15 @@ pub struct Engine {
     tap_failed: bool,
     was_infeasible: bool,
     realtime: bool,
+    excitation: Option<RunningExcitation>,
+}
+
+/// An excitation in progress: its signal, when it started, and the `x_d` it returns to.
+#[derive(Debug, Clone, Copy)]
+struct RunningExcitation {
+    signal: ExcitationSignal,
+    t0_s: f64,
+    x_d_before_m: f64,
 }
 
 impl Engine {
@@ -153,6 +164,7 @@ impl Engine {
             driving: false,
             was_infeasible: false,
             realtime: false,
+            excitation: None,
         };
         Ok((engine, EngineHandle { tx, stop }))
     }
@@ -432,8 +444,64 @@ impl Engine {
         }
     }
 
+    /// An excitation's set point for this tick (a sum of sines, no allocation), and its end.
+    fn move_excitation(&mut self) {
+        let Some(run) = self.excitation else { return };
+        let t = self.t_s - run.t0_s;
+        if t <= run.signal.spec().duration_s {
+            self.live.move_x_d(run.signal.x_d(t));
+        } else {
+            self.end_excitation("finished");
+        }
+    }
+
+    fn end_excitation(&mut self, why: &str) {
+        if let Some(run) = self.excitation.take() {
+            self.live.move_x_d(run.x_d_before_m);
+            self.event(EventKind::Edited, format!("excitation {why}: x_d back to {} m", run.x_d_before_m));
+        }
+    }
+
+    /// Starts an excitation (spec §10.1) after the checks that make it safe by construction.
+    fn start_excitation(&mut self, e: Excitation) -> Result<Option<(EventKind, String)>, Refusal> {
+        let kind = self.live.kind();
+        if !(kind.is_robust() && kind.has_barrier()) {
+            return Err(Refusal::Excitation(format!(
+                "an excitation needs a robust controller with a barrier in charge, not {kind}"
+            )));
+        }
+        if self.excitation.is_some() {
+            return Err(Refusal::Excitation("an excitation is already running".into()));
+        }
+        if let Some(why) = e.check(self.opts.rate_hz, self.live.x_max(), self.rig.x_hard_m) {
+            return Err(Refusal::Excitation(why));
+        }
+        self.excitation =
+            Some(RunningExcitation { signal: ExcitationSignal::new(e), t0_s: self.t_s, x_d_before_m: self.live.x_d() });
+        Ok(Some((EventKind::Edited, format!("{e}: started"))))
+    }
+
+    /// While an excitation runs, `x_max`, `x_d` and the controller stay what it was judged
+    /// against.
+    fn guard_excitation(&self, intent: &Intent) -> Result<(), Refusal> {
+        let touches = |p: Param| p == Param::XD || p == Param::XMax;
+        let blocked = match intent {
+            Intent::SelectController { .. } => true,
+            Intent::Set(p, _) => touches(*p),
+            Intent::SetMany(edits) => edits.iter().any(|(p, _)| touches(p)),
+            _ => false,
+        };
+        if blocked && self.excitation.is_some() {
+            return Err(Refusal::Excitation(format!(
+                "{intent}: an excitation is running (it ends by itself, or at a disarm or an e-stop)"
+            )));
+        }
+        Ok(())
+    }
+
     /// One tick: estimate, control, safety, send, record.
     fn process(&mut self, sample: Sample, dt: f64, received: Instant, period_error_us: Option<f64>) {
+        self.move_excitation();
         let channels = (sample.channels as usize).min(self.rig.conv.channels);
         let est = self.estimator.update(&sample.counts[..channels], dt);
         self.x1_est_m = Some(est.x_m[0]);
@@ -550,9 +618,13 @@ impl Engine {
     }
 
     fn try_apply(&mut self, intent: Intent) -> Result<Option<(EventKind, String)>, Refusal> {
+        self.guard_excitation(&intent)?;
         match intent {
             Intent::Arm | Intent::Disarm | Intent::EStop | Intent::Reset => {
                 let out = self.safety.request(intent)?;
+                if matches!(intent, Intent::Disarm | Intent::EStop) {
+                    self.end_excitation("stopped");
+                }
                 if intent == Intent::Reset {
                     self.live.reset_monitors();
                 }
@@ -581,6 +653,7 @@ impl Engine {
                 sim.push(usize::from(cart), force_n, duration_s).map_err(Refusal::Push)?;
                 Ok(Some((EventKind::Push, intent.to_string())))
             }
+            Intent::Excite(e) => self.start_excitation(e),
         }
     }
 }

@@ -62,7 +62,8 @@ impl Safety {
                 | Intent::Set(..)
                 | Intent::SetMany(_)
                 | Intent::Rehome
-                | Intent::Push { .. },
+                | Intent::Push { .. }
+                | Intent::Excite(_),
                 _,
             ) => Ok(None),
         }

@@ -18,13 +18,17 @@
 //! disarms), `estop = true`, `reset = true`, `rehome = true` (simulator), `push = { cart = 1,
 //! force_n = 20.0, duration_s = 0.2 }` (simulator, cart from 1), `controller = "name"` (with `force = true` to
 //! switch to a controller without a barrier while armed), `set = { param = value, … }` (every
-//! value of one step applied together or none of them).
+//! value of one step applied together or none of them), `excite = { signal = "multisine",
+//! center_m = 0.0, amplitude_m = 0.006, f_min_hz = 0.5, f_max_hz = 8.0, duration_s = 120.0,
+//! tones = 8 }` (an identification session, `super::excite`; `signal` multisine or chirp,
+//! `tones` for a multisine only, default 8).
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::Deserialize;
 
+use super::excite::{Excitation, MAX_TONES, SignalKind};
 use super::intent::{Edits, Intent, Param, UnknownParam};
 use crate::config::{ConfigError, parse_toml};
 
@@ -48,7 +52,24 @@ struct StepFile {
     /// With `controller`: switch even to one without a barrier while armed.
     force: Option<bool>,
     set: Option<BTreeMap<String, f64>>,
+    excite: Option<ExciteFile>,
 }
+
+/// An excitation (`super::excite::Excitation`), every value SI.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ExciteFile {
+    signal: String,
+    center_m: f64,
+    amplitude_m: f64,
+    f_min_hz: f64,
+    f_max_hz: f64,
+    duration_s: f64,
+    tones: Option<u8>,
+}
+
+/// Tones of a multisine when a step does not say.
+const DEFAULT_TONES: u8 = 8;
 
 /// A push on a simulated cart (carts counted from 1, as on screen).
 #[derive(Debug, Deserialize)]
@@ -135,11 +156,47 @@ impl Script {
                     _ => steps.push((s.at, Intent::SetMany(edits))),
                 }
             }
+            if let Some(x) = &s.excite {
+                let signal = match x.signal.as_str() {
+                    "multisine" => SignalKind::Multisine,
+                    "chirp" => SignalKind::Chirp,
+                    other => {
+                        return Err(ConfigError::invalid(
+                            file,
+                            key("excite.signal"),
+                            format!("unknown signal `{other}` (expected multisine or chirp)"),
+                        ));
+                    }
+                };
+                if signal == SignalKind::Chirp && x.tones.is_some() {
+                    return Err(ConfigError::invalid(file, key("excite.tones"), "applies to a multisine only"));
+                }
+                let tones = x.tones.unwrap_or(DEFAULT_TONES);
+                if !(1..=MAX_TONES as u8).contains(&tones) {
+                    return Err(ConfigError::invalid(
+                        file,
+                        key("excite.tones"),
+                        format!("must be 1 to {MAX_TONES}, got {tones}"),
+                    ));
+                }
+                steps.push((
+                    s.at,
+                    Intent::Excite(Excitation {
+                        signal,
+                        center_m: x.center_m,
+                        amplitude_m: x.amplitude_m,
+                        f_min_hz: x.f_min_hz,
+                        f_max_hz: x.f_max_hz,
+                        duration_s: x.duration_s,
+                        tones,
+                    }),
+                ));
+            }
             if steps.len() == before {
                 return Err(ConfigError::invalid(
                     file,
                     format!("step[{i}]"),
-                    "has no intent (arm, estop, reset, rehome, push, controller or set)",
+                    "has no intent (arm, estop, reset, rehome, push, controller, set or excite)",
                 ));
             }
         }

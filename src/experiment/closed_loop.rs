@@ -69,6 +69,19 @@ pub fn run(
     rate_hz: f64,
     duration_s: f64,
     record: Option<&Path>,
+    on_tick: impl FnMut(&TickRecord),
+) -> Result<RunMetrics, RunError> {
+    run_scripted(rig, profile, rate_hz, duration_s, Script { steps: vec![(0.0, Intent::Arm)] }, record, on_tick)
+}
+
+/// [`run`] with `script` instead of arming at 0 (an excitation session, `experiment identify`).
+pub fn run_scripted(
+    rig: &Rig,
+    profile: &Profile,
+    rate_hz: f64,
+    duration_s: f64,
+    script: Script,
+    record: Option<&Path>,
     mut on_tick: impl FnMut(&TickRecord),
 ) -> Result<RunMetrics, RunError> {
     if rig.sim.is_none() {
@@ -83,7 +96,7 @@ pub fn run(
     let cfg = SessionConfig {
         mode: LoopMode::LockStep,
         duration_s: Some(duration_s),
-        script: Script { steps: vec![(0.0, Intent::Arm)] },
+        script,
         record: record.map(Path::to_path_buf),
         // Room for every tick plus the intents, events and stats: nothing may be dropped here.
         recorder_queue: ticks + 1024,

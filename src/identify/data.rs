@@ -1,0 +1,98 @@
+//! What the identification takes from a recording (spec §10.1): per tick, the position the
+//! encoder counts give, the force sent (after clipping and the DAC), whether the rig was
+//! armed, and what the session says of the loop — period, command delay, input bounds,
+//! encoder resolution, the velocity filter's lag, the profile it ran.
+
+use std::path::Path;
+
+use super::error::IdentifyError;
+use crate::control::QpSettings;
+use crate::record::{Recording, SessionInfo, Topic, TopicFilter, read_recording};
+use crate::rig::Rig;
+use crate::vocab::SafetyState;
+
+/// Ticks on one grid from the first recorded tick; a tick missing from the recording is
+/// `present = false`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub period_s: f64,
+    /// Ticks between a sample and the period its command acts in (`[sim]
+    /// compute_delay_ticks`, a bridge's `command_delay_ticks`).
+    pub delay_ticks: usize,
+    pub x_m: Vec<f64>,
+    pub u_sent_n: Vec<f64>,
+    pub armed: Vec<bool>,
+    pub present: Vec<bool>,
+    /// The force sent sat at an input bound.
+    pub saturated: Vec<bool>,
+    /// One encoder count \[m\] and the simulated encoder's noise (0 on a real rig: unknown).
+    pub count_m: f64,
+    pub noise_counts_rms: f64,
+    /// Lag of the console's velocity estimate \[s\] (spec §9.2).
+    pub velocity_lag_s: f64,
+    pub session: SessionInfo,
+}
+
+impl Series {
+    pub fn len(&self) -> usize {
+        self.x_m.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.x_m.is_empty()
+    }
+}
+
+/// Reads `path`'s ticks and states.
+pub fn read(path: &Path) -> Result<Series, IdentifyError> {
+    let rec = read_recording(path, &TopicFilter::only(&[Topic::Tick, Topic::State]))?;
+    from_recording(path, &rec)
+}
+
+pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyError> {
+    let session = rec.session.clone().ok_or_else(|| IdentifyError::NoSession { path: path.into() })?;
+    let settings: QpSettings = serde_json::from_str(&session.settings)
+        .map_err(|e| IdentifyError::Settings { path: path.into(), cause: e.to_string() })?;
+    let period_s = if settings.sampling.period_s > 0.0 { settings.sampling.period_s } else { 1.0 / session.rate_hz };
+    // The rig file as recorded gives the encoder; the settings' half count stands in for it.
+    let rig = Rig::parse(Path::new(&session.rig_source), &session.rig_text).ok();
+    let count_m = rig
+        .as_ref()
+        .map(|r| 1.0 / r.conv.counts_per_m[0])
+        .unwrap_or(2.0 * settings.sampling.position_error_m);
+    let noise_counts_rms = rig.as_ref().and_then(|r| r.sim.as_ref()).map_or(0.0, |s| s.encoder_noise_counts_rms);
+    let (u_min, u_max) = (settings.u_min.first().copied().unwrap_or(f64::MIN), settings.u_max.first().copied().unwrap_or(f64::MAX));
+    let first = rec.ticks.first().map_or(0, |t| t.tick);
+    let last = rec.ticks.last().map_or(0, |t| t.tick);
+    let n = if rec.ticks.is_empty() { 0 } else { (last - first + 1) as usize };
+    let mut s = Series {
+        period_s,
+        delay_ticks: settings.sampling.delay_ticks as usize,
+        x_m: vec![f64::NAN; n],
+        u_sent_n: vec![0.0; n],
+        armed: vec![false; n],
+        present: vec![false; n],
+        saturated: vec![false; n],
+        count_m,
+        noise_counts_rms,
+        velocity_lag_s: settings.sampling.velocity_lag_s,
+        session,
+    };
+    // Half a DAC step inside the bound still counts as at it.
+    let tol = 1e-3 * (u_max - u_min).abs().max(1.0);
+    for t in &rec.ticks {
+        let Some(i) = t.tick.checked_sub(first).map(|i| i as usize).filter(|&i| i < n) else { continue };
+        s.u_sent_n[i] = t.u_sent_n;
+        s.armed[i] = t.safety == SafetyState::Armed;
+        s.saturated[i] = t.u_sent_n >= u_max - tol || t.u_sent_n <= u_min + tol;
+        s.present[i] = t.u_sent_n.is_finite();
+    }
+    for st in &rec.states {
+        if let (Some(i), Some(&x)) = (st.tick.checked_sub(first).map(|i| i as usize).filter(|&i| i < n), st.x_m.first()) {
+            s.x_m[i] = x;
+        }
+    }
+    for i in 0..n {
+        s.present[i] &= s.x_m[i].is_finite();
+    }
+    Ok(s)
+}

@@ -1,0 +1,445 @@
+//! `cartlab identify`: the nominal model and the Δ bounds from a recording (spec §10). Owns
+//! the pipeline — the ticks taken from the recording ([`data`]), the smoothing differentiator
+//! ([`differentiator`]), the least-squares fit ([`fit`]), the bounds, the Pareto front and the
+//! conformal quantile ([`bounds`]), the refusals ([`error`]) and the profile written from the
+//! result ([`profile_out`]).
+
+pub mod bounds;
+pub mod data;
+pub mod differentiator;
+pub mod error;
+pub mod fit;
+pub mod profile_out;
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use bounds::{ParetoPoint, Quantile, Residual, calibration_needed, conformal_quantile, pareto, segment_scores};
+use data::Series;
+use differentiator::SavitzkyGolay;
+pub use error::IdentifyError;
+use fit::{Fit, Row};
+
+/// The coverage of `--coverage` when not given.
+pub const DEFAULT_COVERAGE: f64 = 0.99;
+/// The longest a conformal segment lasts \[s\] (spec §10.4): short enough that a 60 s session
+/// holds the 99 held-out segments coverage 0.99 needs, long enough to span the
+/// differentiator's window several times.
+pub const SEGMENT_S: f64 = 0.25;
+/// The differentiator's half-width \[s\] (spec §10.2).
+pub const HALF_WIDTH_S: f64 = 0.015;
+/// Refusal thresholds (spec §10.5).
+pub const MIN_ARMED_FRACTION: f64 = 0.5;
+pub const MAX_SATURATED_FRACTION: f64 = 0.05;
+pub const MAX_CONDITION: f64 = 1e3;
+pub const MAX_MASS_RELATIVE_SE: f64 = 0.05;
+pub const MIN_MOVING_FRACTION: f64 = 0.2;
+/// Below this speed \[m/s\] a tick is left out of the fit: a cart at rest is held by static
+/// friction, which `F_c sgn(ẋ)` does not model (its residual still enters the bounds).
+pub const STICK_SPEED_M_S: f64 = 2e-3;
+/// Δ2's interval is the mass's `±3` standard errors (spec §10.4).
+pub const MASS_SIGMAS: f64 = 3.0;
+/// Interleaved batches of the batch standard error.
+pub const BATCHES: usize = 8;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IdentifyOptions {
+    /// Conformal coverage `C` in (0, 1).
+    pub coverage: f64,
+    pub segment_s: f64,
+    pub half_width_s: f64,
+}
+
+impl Default for IdentifyOptions {
+    fn default() -> Self {
+        Self { coverage: DEFAULT_COVERAGE, segment_s: SEGMENT_S, half_width_s: HALF_WIDTH_S }
+    }
+}
+
+/// The identified nominal model (SI). `coulomb_n` is reported but the controller's model has
+/// no friction term: it is part of Δ1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IdentifiedModel {
+    pub mass_kg: f64,
+    pub damping_n_s_per_m: f64,
+    pub coulomb_n: f64,
+    pub stiffness_n_per_m: f64,
+}
+
+/// The chosen bounds (rounded outwards to 1e-3, as written to a profile) and the coverage
+/// split conformal guarantees for them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct IdentifiedBounds {
+    pub delta1_max: f64,
+    pub delta2_min: f64,
+    pub delta2_max: f64,
+    pub coverage: f64,
+}
+
+/// What the identification measured beyond the JSON (the text report, the profile's comment).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Details {
+    pub recording: PathBuf,
+    /// Standard errors of `[m, c, F_c, k]` (the order of [`IdentifiedModel`]).
+    pub std_error: [f64; 4],
+    pub fit: Fit,
+    pub quantile: Quantile,
+    pub coverage_asked: f64,
+    /// Error terms added to Δ1max [m/s²]: the differentiator's noise bound and the
+    /// estimator's lag; the largest smoothing bias added to a tick's score.
+    pub noise_term: f64,
+    pub estimator_term: f64,
+    pub max_bias: f64,
+    /// Fraction of the fit's own segments (not used to calibrate) inside the bounds.
+    pub fit_segments_covered: f64,
+    pub half_width_ticks: usize,
+    pub period_s: f64,
+    pub delay_ticks: usize,
+    pub segments: (usize, usize),
+    pub profile_source: String,
+    pub profile_text: String,
+    pub rig_name: String,
+}
+
+/// `cartlab identify --json` prints exactly this.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Identification {
+    pub model: IdentifiedModel,
+    pub bounds: IdentifiedBounds,
+    pub pareto: Vec<ParetoPoint>,
+    /// Ticks whose residual entered the bounds.
+    pub samples: usize,
+    pub warnings: Vec<String>,
+    #[serde(skip)]
+    pub details: Details,
+}
+
+/// Identifies from the recording at `path`.
+pub fn identify(path: &Path, opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
+    let series = data::read(path)?;
+    identify_series(path, &series, opts)
+}
+
+fn up(v: f64) -> f64 {
+    (v * 1e3).ceil() / 1e3
+}
+fn down(v: f64) -> f64 {
+    (v * 1e3).floor() / 1e3
+}
+
+/// Ticks `k` whose whole window — positions `k − M..=k + M` and the forces acting over it,
+/// sent `d` ticks earlier — was recorded, armed and unsaturated.
+fn usable_ticks(s: &Series, m: usize) -> Vec<usize> {
+    let ok: Vec<bool> = (0..s.len()).map(|i| s.present[i] && s.armed[i] && !s.saturated[i]).collect();
+    let mut prefix = vec![0usize; ok.len() + 1];
+    for (i, &b) in ok.iter().enumerate() {
+        prefix[i + 1] = prefix[i] + usize::from(b);
+    }
+    let d = s.delay_ticks;
+    (m + d..s.len().saturating_sub(m)).filter(|&k| prefix[k + m + 1] - prefix[k - m - d] == 2 * m + d + 1).collect()
+}
+
+/// One tick's terms of the law, every one averaged by the acceleration's own kernel
+/// (spec §10.2): position, velocity, acceleration, force, and the Coulomb regressor
+/// `sgn(ẋ)`, the velocity and its sign taken per tick from the window's velocity estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Terms {
+    pos: f64,
+    vel: f64,
+    acc: f64,
+    force: f64,
+    sgn: f64,
+    /// The velocity at the tick itself (for leaving out a cart at rest).
+    vel_here: f64,
+}
+
+fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usize) -> Option<Terms> {
+    let m = sg.half_width;
+    let (_, vel_here, acc) = sg.estimate(x, k)?;
+    let (mut pos, mut vel, mut sgn) = (0.0, 0.0, 0.0);
+    for (i, w) in sg.hold.iter().enumerate() {
+        // Period k − M + i, from tick j to j + 1: its mean position and velocity.
+        let j = (k + i).checked_sub(m)?;
+        let (_, v0, _) = sg.estimate(x, j)?;
+        let (_, v1, _) = sg.estimate(x, j + 1)?;
+        let v = 0.5 * (v0 + v1);
+        pos += w * 0.5 * (x[j] + x[j + 1]);
+        vel += w * v;
+        sgn += w * v.signum();
+    }
+    Some(Terms { pos, vel, acc, force: sg.held_force(u_acting, k)?, sgn, vel_here })
+}
+
+pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
+    let c = opts.coverage;
+    if !(c.is_finite() && c > 0.0 && c < 1.0) {
+        return Err(IdentifyError::Coverage(c));
+    }
+    let path_buf = path.to_path_buf();
+    let recorded = s.present.iter().filter(|p| **p).count();
+    let armed = (0..s.len()).filter(|&i| s.present[i] && s.armed[i]).count();
+    let armed_fraction = if recorded > 0 { armed as f64 / recorded as f64 } else { 0.0 };
+    if armed_fraction < MIN_ARMED_FRACTION {
+        return Err(IdentifyError::MostlyDisarmed { path: path_buf, armed_fraction, ticks: recorded });
+    }
+    let saturated = (0..s.len()).filter(|&i| s.present[i] && s.armed[i] && s.saturated[i]).count();
+    let fraction = saturated as f64 / armed as f64;
+    if fraction > MAX_SATURATED_FRACTION {
+        return Err(IdentifyError::Saturated { path: path_buf, fraction, limit: MAX_SATURATED_FRACTION });
+    }
+
+    let t = s.period_s;
+    let sg = SavitzkyGolay::for_half_width_s(opts.half_width_s, t);
+    let m = sg.half_width;
+    let sg_half = SavitzkyGolay::new((m / 2).max(1), t);
+    // The force acting over period j was sent at tick j − d (spec §9).
+    let u_acting: Vec<f64> = (0..s.len()).map(|j| j.checked_sub(s.delay_ticks).map_or(0.0, |i| s.u_sent_n[i])).collect();
+
+    // Segments of `segment_s`; a segment counts when at least half its ticks are usable.
+    // Even segments fit the model, odd ones calibrate the bound (spec §10.4).
+    let seg_ticks = ((opts.segment_s / t).round() as usize).max(1);
+    let usable = usable_ticks(s, m);
+    let mut per_segment = vec![0usize; s.len() / seg_ticks + 1];
+    for &k in &usable {
+        per_segment[k / seg_ticks] += 1;
+    }
+    let kept = |seg: usize| per_segment[seg] * 2 >= seg_ticks;
+    let ticks: Vec<(usize, Terms, Terms)> = usable
+        .iter()
+        .filter(|&&k| kept(k / seg_ticks))
+        .filter_map(|&k| Some((k, estimates(&sg, &s.x_m, &u_acting, k)?, estimates(&sg_half, &s.x_m, &u_acting, k)?)))
+        .collect();
+    let calibration_segments = (0..per_segment.len()).filter(|&g| g % 2 == 1 && kept(g)).count();
+    let fit_segments = (0..per_segment.len()).filter(|&g| g % 2 == 0 && kept(g)).count();
+    let needed = calibration_needed(c);
+    if calibration_segments < needed {
+        return Err(IdentifyError::TooShort {
+            path: path_buf,
+            usable_s: usable.len() as f64 * t,
+            segments: calibration_segments,
+            segment_s: opts.segment_s,
+            coverage: c,
+            needed,
+            needed_s: 2.0 * needed as f64 * opts.segment_s,
+        });
+    }
+
+    // The fit: moving ticks of the even segments.
+    let fit_ticks: Vec<&(usize, _, _)> = ticks.iter().filter(|(k, _, _)| (k / seg_ticks) % 2 == 0).collect();
+    let rows: Vec<Row> = fit_ticks
+        .iter()
+        .filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S)
+        .map(|(_, e, _)| Row { acc_m_s2: e.acc, vel_m_s: e.vel, pos_m: e.pos, sgn: e.sgn, force_n: e.force })
+        .collect();
+    let moving = rows.len() as f64 / fit_ticks.len().max(1) as f64;
+    if moving < MIN_MOVING_FRACTION {
+        return Err(IdentifyError::Unexcited {
+            path: path_buf,
+            reason: format!(
+                "the cart moved faster than {} mm/s in only {:.0} % of the usable ticks (at least {:.0} %)",
+                STICK_SPEED_M_S * 1e3,
+                moving * 100.0,
+                MIN_MOVING_FRACTION * 100.0
+            ),
+        });
+    }
+    let moving_ticks: Vec<usize> =
+        fit_ticks.iter().filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S).map(|(k, _, _)| *k).collect();
+    let batch: Vec<usize> = moving_ticks.iter().map(|k| (k / seg_ticks / 2) % BATCHES).collect();
+    let Some(fit) = fit::fit(&rows, &batch, BATCHES) else {
+        return Err(IdentifyError::IllConditioned { path: path_buf, condition: f64::INFINITY, limit: MAX_CONDITION });
+    };
+    if !(fit.condition <= MAX_CONDITION) {
+        return Err(IdentifyError::IllConditioned { path: path_buf, condition: fit.condition, limit: MAX_CONDITION });
+    }
+    let [mass, damping, stiffness, coulomb] = fit.theta;
+    let mass_se = fit.std_error[0];
+    if !(mass > 0.0 && mass_se / mass <= MAX_MASS_RELATIVE_SE) {
+        return Err(IdentifyError::Unexcited {
+            path: path_buf,
+            reason: format!(
+                "the mass comes out as {mass:.4} ± {mass_se:.4} kg (a relative standard error above {:.0} %): the acceleration is lost in the differentiator's noise",
+                MAX_MASS_RELATIVE_SE * 100.0
+            ),
+        });
+    }
+
+    // Error terms (spec §10.2). The quantisation's hard bound on the acceleration (and, through
+    // the model, on μ), plus four standard deviations of a simulated encoder's noise; the
+    // console's velocity lag τ times the largest acceleration, through c̃ / m̃.
+    let half_count = s.count_m / 2.0;
+    let sigma_x = s.noise_counts_rms * s.count_m;
+    let l1 = |w: &[f64]| w.iter().map(|c| c.abs()).sum::<f64>();
+    let l2 = |w: &[f64]| w.iter().map(|c| c * c).sum::<f64>().sqrt();
+    let noise_term = (half_count * l1(&sg.acceleration) + 4.0 * sigma_x * l2(&sg.acceleration))
+        + (damping.abs() / mass) * (half_count * l1(&sg.velocity) + 4.0 * sigma_x * l2(&sg.velocity))
+        + (stiffness.abs() / mass) * (half_count * l1(&sg.position) + 4.0 * sigma_x * l2(&sg.position));
+    let max_acc = ticks.iter().map(|(_, e, _)| e.acc.abs()).fold(0.0, f64::max);
+    let max_vel = ticks.iter().map(|(_, e, _)| e.vel.abs()).fold(0.0, f64::max);
+    let estimator_term = s.velocity_lag_s * (damping.abs() * max_acc + stiffness.abs() * max_vel) / mass;
+    let extra = noise_term + estimator_term;
+
+    // Smoothing bias (spec §10.2): the residual with the half-width window against the full
+    // one; the part beyond both windows' noise bound, scaled by M²/(M² − M_h²) (a bias growing
+    // as the width squared), is added to that tick's score.
+    let mh = sg_half.half_width;
+    let diff_weights: Vec<f64> =
+        (0..2 * m + 1).map(|i| sg.acceleration[i] - if i + mh >= m && i <= m + mh { sg_half.acceleration[i + mh - m] } else { 0.0 }).collect();
+    let diff_noise = half_count * l1(&diff_weights) + 4.0 * sigma_x * l2(&diff_weights);
+    let richardson = (m * m) as f64 / (m * m - mh * mh).max(1) as f64;
+    let residual = |e: &Terms| {
+        let mu = (e.force - damping * e.vel - stiffness * e.pos) / mass;
+        (e.acc - mu, mu)
+    };
+    let res: Vec<Residual> = ticks
+        .iter()
+        .map(|(k, e, eh)| {
+            let (r, mu) = residual(e);
+            let (rh, _) = residual(eh);
+            let bias = richardson * ((r - rh).abs() - diff_noise).max(0.0);
+            Residual { r_m_s2: r, mu_m_s2: mu, bias_m_s2: bias, segment: k / seg_ticks }
+        })
+        .collect();
+    let max_bias = res.iter().map(|r| r.bias_m_s2).fold(0.0, f64::max);
+
+    // The rule (spec §10.4): Δ2 = m̃/m − 1 over every mass m the data support — the fit of
+    // each of BATCHES contiguous stretches of the session (for a chirp, each part of the
+    // band) ± MASS_SIGMAS of its standard error, and the whole fit's ± MASS_SIGMAS; Δ1max is
+    // the conformal quantile of the held-out segments' scores against that interval, plus the
+    // error terms.
+    let mut warnings = Vec::new();
+    let stretch: Vec<usize> = (0..rows.len()).map(|i| i * BATCHES / rows.len()).collect();
+    let (mut m_lo, mut m_hi) = (mass - MASS_SIGMAS * mass_se, mass + MASS_SIGMAS * mass_se);
+    for b in 0..BATCHES {
+        let part: Vec<Row> = rows.iter().zip(&stretch).filter(|(_, s)| **s == b).map(|(r, _)| *r).collect();
+        if let Some(f) = fit::fit(&part, &vec![0; part.len()], 1) {
+            m_lo = m_lo.min(f.theta[0] - MASS_SIGMAS * f.classical_std_error[0]);
+            m_hi = m_hi.max(f.theta[0] + MASS_SIGMAS * f.classical_std_error[0]);
+        }
+    }
+    let mut d2_min = mass / m_hi - 1.0;
+    let mut d2_max = if m_lo > 0.0 { mass / m_lo - 1.0 } else { 0.95 };
+    if d2_max >= 1.0 {
+        warnings.push(format!("Δ2max {d2_max:.3} capped at 0.95 (it must stay below 1, spec §4)"));
+        d2_max = 0.95;
+    }
+    d2_min = d2_min.max(-0.95);
+    let calibrating = |g: usize| g % 2 == 1;
+    let scores = segment_scores(&res, d2_min, d2_max, calibrating);
+    let quantile = conformal_quantile(&scores, c).ok_or_else(|| IdentifyError::TooShort {
+        path: path.to_path_buf(),
+        usable_s: usable.len() as f64 * t,
+        segments: scores.len(),
+        segment_s: opts.segment_s,
+        coverage: c,
+        needed,
+        needed_s: 2.0 * needed as f64 * opts.segment_s,
+    })?;
+    let delta1_max = up(quantile.value + extra);
+    let (d2_min, d2_max) = (down(d2_min), up(d2_max));
+    let fit_scores = segment_scores(&res, d2_min, d2_max, |g| g % 2 == 0);
+    let fit_segments_covered =
+        fit_scores.iter().filter(|&&v| v + extra <= delta1_max).count() as f64 / fit_scores.len().max(1) as f64;
+    if fit_segments_covered < c {
+        warnings.push(format!(
+            "the fit's own segments are inside the bounds in {:.1} % of cases, below the coverage {c}: the session may not be stationary",
+            fit_segments_covered * 100.0
+        ));
+    }
+    if stiffness.abs() < 2.0 * fit.std_error[2] {
+        warnings.push(format!(
+            "stiffness {stiffness:.2} ± {:.2} N/m is within two standard errors of 0",
+            fit.std_error[2]
+        ));
+    }
+    warnings.push(format!(
+        "Coulomb friction {coulomb:.3} ± {:.3} N is not in the controller's model: it is part of Δ1",
+        fit.std_error[3]
+    ));
+
+    let info = &s.session;
+    Ok(Identification {
+        model: IdentifiedModel { mass_kg: mass, damping_n_s_per_m: damping, coulomb_n: coulomb, stiffness_n_per_m: stiffness },
+        bounds: IdentifiedBounds { delta1_max, delta2_min: d2_min, delta2_max: d2_max, coverage: quantile.coverage() },
+        pareto: pareto(&res, c, extra, calibrating),
+        samples: res.len(),
+        warnings,
+        details: Details {
+            recording: path.to_path_buf(),
+            std_error: [fit.std_error[0], fit.std_error[1], fit.std_error[3], fit.std_error[2]],
+            fit,
+            quantile,
+            coverage_asked: c,
+            noise_term,
+            estimator_term,
+            max_bias,
+            fit_segments_covered,
+            half_width_ticks: m,
+            period_s: t,
+            delay_ticks: s.delay_ticks,
+            segments: (fit_segments, calibration_segments),
+            profile_source: info.profile_source.clone(),
+            profile_text: info.profile_text.clone(),
+            rig_name: info.rig_name.clone(),
+        },
+    })
+}
+
+impl Identification {
+    /// The report `cartlab identify` prints.
+    pub fn text(&self) -> String {
+        let (m, b, d) = (&self.model, &self.bounds, &self.details);
+        let se = d.std_error;
+        let mut s = format!(
+            "recording      {} ({}, {:.0} Hz, command delay {} tick(s))\n\
+             model          mass {:.4} ± {:.4} kg   damping {:.3} ± {:.3} N·s/m   Coulomb {:.3} ± {:.3} N   stiffness {:.2} ± {:.2} N/m\n\
+             fit            {} moving ticks, condition number {:.1}, force residual RMS {:.3} N\n\
+             bounds         Δ1max {:.3} m/s²   Δ2 ∈ [{:.3}, {:.3}]   coverage {:.4} (asked {}; rank {} of {} held-out segments)\n\
+             error terms    differentiator noise {:.4} m/s², estimator lag {:.4} m/s² (added); smoothing bias up to {:.4} m/s² (per tick)\n\
+             check          {:.1} % of the fit's own {} segments inside the bounds\n\
+             differentiator Savitzky–Golay quadratic, ±{} ticks; segments of {} ticks, {} fit / {} held out; {} samples\n\
+             pareto         Δ2max → Δ1max (m/s²):",
+            d.recording.display(),
+            d.rig_name,
+            1.0 / d.period_s,
+            d.delay_ticks,
+            m.mass_kg,
+            se[0],
+            m.damping_n_s_per_m,
+            se[1],
+            m.coulomb_n,
+            se[2],
+            m.stiffness_n_per_m,
+            se[3],
+            d.fit.rows,
+            d.fit.condition,
+            d.fit.residual_rms_n,
+            b.delta1_max,
+            b.delta2_min,
+            b.delta2_max,
+            b.coverage,
+            d.coverage_asked,
+            d.quantile.k,
+            d.quantile.n,
+            d.noise_term,
+            d.estimator_term,
+            d.max_bias,
+            d.fit_segments_covered * 100.0,
+            d.segments.0,
+            d.half_width_ticks,
+            (SEGMENT_S / d.period_s).round(),
+            d.segments.0,
+            d.segments.1,
+            self.samples,
+        );
+        for p in &self.pareto {
+            s += &format!(" {:.2}→{:.3}", p.delta2_max, p.delta1_max);
+        }
+        s.push('\n');
+        for w in &self.warnings {
+            s += &format!("warning        {w}\n");
+        }
+        s
+    }
+}

@@ -1,0 +1,117 @@
+//! `--write-profile`: the profile the recording was made with (its text, from the session's
+//! metadata), with the identified model and bounds put in and a comment block saying where
+//! they came from; validated as a profile before the file is created, and never over an
+//! existing file (spec §10.6).
+
+use std::io::Write;
+use std::path::Path;
+
+use toml_edit::{DocumentMut, Item, Table, value};
+
+use super::{Identification, IdentifyError};
+use crate::config::Profile;
+
+/// Significant digits of the model's values in the file.
+fn sig4(v: f64) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    let scale = 10f64.powi(3 - v.abs().log10().floor() as i32);
+    (v * scale).round() / scale
+}
+
+/// The profile text: the recorded one with `[model]` and `[robust]` replaced.
+pub fn profile_text(id: &Identification) -> Result<String, IdentifyError> {
+    let d = &id.details;
+    let bad = |cause: String| IdentifyError::BaseProfile { source_name: d.profile_source.clone(), cause };
+    let mut doc: DocumentMut = d.profile_text.parse().map_err(|e: toml_edit::TomlError| bad(e.to_string()))?;
+    let table = |doc: &mut DocumentMut, name: &str| -> Result<(), IdentifyError> {
+        if !doc.contains_table(name) {
+            doc.insert(name, Item::Table(Table::new()));
+        }
+        doc[name].as_table_mut().map(|_| ()).ok_or_else(|| bad(format!("`{name}` is not a table")))
+    };
+    table(&mut doc, "model")?;
+    table(&mut doc, "robust")?;
+    let (m, b) = (&id.model, &id.bounds);
+    doc["model"]["mass"] = value(sig4(m.mass_kg));
+    doc["model"]["damping"] = value(sig4(m.damping_n_s_per_m));
+    doc["model"]["stiffness"] = value(sig4(m.stiffness_n_per_m));
+    doc["robust"]["delta1_max"] = value(b.delta1_max);
+    doc["robust"]["delta2_max"] = value(b.delta2_max);
+    doc["robust"]["delta2_min"] = value(b.delta2_min);
+    // A constant override would replace the mapped bounds for its condition (spec §4): the
+    // identified bounds are what the controller must use.
+    let mut removed = Vec::new();
+    if let Some(robust) = doc["robust"].as_table_mut() {
+        for key in ["clf_override", "cbf_override", "constraint_override"] {
+            if robust.remove(key).is_some() {
+                removed.push(format!("robust.{key}"));
+            }
+        }
+    }
+    let se = d.std_error;
+    let mut header = format!(
+        "# Identified by `cartlab identify` (spec §10) from {}\n\
+         # (rig {}, {:.0} Hz, profile {}), {} samples:\n\
+         #   mass {:.4} ± {:.4} kg, damping {:.3} ± {:.3} N·s/m, stiffness {:.2} ± {:.2} N/m (± one standard error)\n\
+         #   Coulomb friction {:.3} ± {:.3} N: not in the model, counted in delta1_max\n\
+         #   delta1_max {:.3} m/s², delta2 in [{:.3}, {:.3}]: split conformal over {} held-out segments,\n\
+         #   coverage {:.4} (asked {}), differentiator noise {:.4} and estimator lag {:.4} m/s² included;\n\
+         #   delta2 is the mass's ±{} standard errors (m̃/m − 1).\n",
+        d.recording.display(),
+        d.rig_name,
+        1.0 / d.period_s,
+        d.profile_source,
+        id.samples,
+        m.mass_kg,
+        se[0],
+        m.damping_n_s_per_m,
+        se[1],
+        m.stiffness_n_per_m,
+        se[3],
+        m.coulomb_n,
+        se[2],
+        b.delta1_max,
+        b.delta2_min,
+        b.delta2_max,
+        d.quantile.n,
+        b.coverage,
+        d.coverage_asked,
+        d.noise_term,
+        d.estimator_term,
+        super::MASS_SIGMAS,
+    );
+    if !removed.is_empty() {
+        header += &format!("#   removed (they would replace the identified bounds): {}\n", removed.join(", "));
+    }
+    Ok(format!("{header}\n{doc}"))
+}
+
+/// Writes the profile to `out` (never over an existing file) after checking it loads.
+pub fn write_profile(id: &Identification, out: &Path) -> Result<Profile, IdentifyError> {
+    let text = profile_text(id)?;
+    let profile = Profile::parse(out, &text)?;
+    let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(out).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            IdentifyError::ProfileExists { path: out.to_path_buf() }
+        } else {
+            IdentifyError::Write { path: out.to_path_buf(), cause: e }
+        }
+    })?;
+    f.write_all(text.as_bytes()).and_then(|()| f.sync_all()).map_err(|e| IdentifyError::Write { path: out.to_path_buf(), cause: e })?;
+    Ok(profile)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sig4;
+
+    #[test]
+    fn four_significant_digits() {
+        assert_eq!(sig4(2.771234), 2.771);
+        assert_eq!(sig4(-152.349), -152.3);
+        assert_eq!(sig4(0.0012345), 0.001235);
+        assert_eq!(sig4(0.0), 0.0);
+    }
+}
