@@ -97,7 +97,10 @@ impl Excitation {
             ));
         }
         if !(self.f_min_hz > 0.0 && self.f_max_hz > self.f_min_hz) {
-            return Some(format!("the band must be 0 < f_min_hz < f_max_hz, got {}–{} Hz", self.f_min_hz, self.f_max_hz));
+            return Some(format!(
+                "the band must be 0 < f_min_hz < f_max_hz, got {}–{} Hz",
+                self.f_min_hz, self.f_max_hz
+            ));
         }
         // Ten ticks per period of the fastest tone: slower than that the hold distorts it.
         if self.f_max_hz > rate_hz / 10.0 {

@@ -42,8 +42,8 @@ use crate::vocab::{
     Command, EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, Sample, Tap,
     TickRecord,
 };
-pub use handle::{EngineHandle, SendError};
 pub use excite::{Excitation, ExcitationSignal, SignalKind};
+pub use handle::{EngineHandle, SendError};
 pub use intent::{Edits, Intent, IntentMsg, Param, Refusal, UnknownParam};
 use live::{LiveControllers, SafeSetGuard};
 pub use monitor::RunSummary;

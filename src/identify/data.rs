@@ -55,12 +55,11 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
     let period_s = if settings.sampling.period_s > 0.0 { settings.sampling.period_s } else { 1.0 / session.rate_hz };
     // The rig file as recorded gives the encoder; the settings' half count stands in for it.
     let rig = Rig::parse(Path::new(&session.rig_source), &session.rig_text).ok();
-    let count_m = rig
-        .as_ref()
-        .map(|r| 1.0 / r.conv.counts_per_m[0])
-        .unwrap_or(2.0 * settings.sampling.position_error_m);
+    let count_m =
+        rig.as_ref().map(|r| 1.0 / r.conv.counts_per_m[0]).unwrap_or(2.0 * settings.sampling.position_error_m);
     let noise_counts_rms = rig.as_ref().and_then(|r| r.sim.as_ref()).map_or(0.0, |s| s.encoder_noise_counts_rms);
-    let (u_min, u_max) = (settings.u_min.first().copied().unwrap_or(f64::MIN), settings.u_max.first().copied().unwrap_or(f64::MAX));
+    let (u_min, u_max) =
+        (settings.u_min.first().copied().unwrap_or(f64::MIN), settings.u_max.first().copied().unwrap_or(f64::MAX));
     let first = rec.ticks.first().map_or(0, |t| t.tick);
     let last = rec.ticks.last().map_or(0, |t| t.tick);
     let n = if rec.ticks.is_empty() { 0 } else { (last - first + 1) as usize };
@@ -87,7 +86,8 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
         s.present[i] = t.u_sent_n.is_finite();
     }
     for st in &rec.states {
-        if let (Some(i), Some(&x)) = (st.tick.checked_sub(first).map(|i| i as usize).filter(|&i| i < n), st.x_m.first()) {
+        if let (Some(i), Some(&x)) = (st.tick.checked_sub(first).map(|i| i as usize).filter(|&i| i < n), st.x_m.first())
+        {
             s.x_m[i] = x;
         }
     }

@@ -22,9 +22,9 @@ pub struct SavitzkyGolay {
 }
 
 impl SavitzkyGolay {
-    /// The quadratic fit over `2M + 1` samples `period_s` apart (`M ≥ 1`). For the derivatives
-    /// a cubic over a symmetric window has the same weights, so the estimates are exact on
-    /// cubics.
+    /// The quadratic fit over `2M + 1` samples `period_s` apart (`M ≥ 1`). For the position
+    /// and the acceleration a cubic over a symmetric window has the same weights, so those are
+    /// exact on cubics; the velocity on quadratics.
     pub fn new(half_width: usize, period_s: f64) -> Self {
         let m = half_width.max(1) as i64;
         // Gram matrix of the basis [1, j, j²] over the window; its inverse maps each sample to
@@ -131,12 +131,15 @@ mod tests {
                 0.01 + 0.2 * s - 3.0 * s * s + 40.0 * s * s * s
             })
             .collect();
+        // The velocity is a quadratic's slope: exact on quadratics (odd terms do not cancel).
+        let quad: Vec<f64> = (0..200).map(|k| 0.01 + 0.2 * (k as f64 * t) - 3.0 * (k as f64 * t).powi(2)).collect();
         for k in [12, 50, 187] {
             let s = k as f64 * t;
-            let (p, v, a) = sg.estimate(&x, k).unwrap();
+            let (p, _, a) = sg.estimate(&x, k).unwrap();
             assert!((p - x[k]).abs() < 1e-13);
-            assert!((v - (0.2 - 6.0 * s + 120.0 * s * s)).abs() < 1e-10, "{v}");
             assert!((a - (-6.0 + 240.0 * s)).abs() < 1e-7, "{a}");
+            let (_, v, _) = sg.estimate(&quad, k).unwrap();
+            assert!((v - (0.2 - 6.0 * s)).abs() < 1e-10, "{v}");
         }
         assert_eq!(sg.estimate(&x, 11), None);
         assert_eq!(sg.estimate(&x, 188), None);
@@ -148,9 +151,8 @@ mod tests {
         // the true acceleration times a known gain, whose leading error is β ω⁴.
         let (t, amp, w) = (1e-3, 0.004, std::f64::consts::TAU * 6.0);
         let sg = SavitzkyGolay::new(15, t);
-        let gain: f64 = (0..sg.acceleration.len())
-            .map(|i| sg.acceleration[i] * (w * (i as f64 - 15.0) * t).cos())
-            .sum::<f64>();
+        let gain: f64 =
+            (0..sg.acceleration.len()).map(|i| sg.acceleration[i] * (w * (i as f64 - 15.0) * t).cos()).sum::<f64>();
         let x: Vec<f64> = (0..400).map(|k| amp * (w * k as f64 * t).sin()).collect();
         for k in [40, 123, 300] {
             let (_, _, a) = sg.estimate(&x, k).unwrap();
@@ -193,7 +195,8 @@ mod tests {
         for half in [1, 3, 20] {
             let sg = SavitzkyGolay::new(half, t);
             assert!((sg.hold.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-            let u: Vec<f64> = (0..500).map(|k| (k as f64 * 0.37).sin() * 5.0 + if k % 7 == 0 { 3.0 } else { 0.0 }).collect();
+            let u: Vec<f64> =
+                (0..500).map(|k| (k as f64 * 0.37).sin() * 5.0 + if k % 7 == 0 { 3.0 } else { 0.0 }).collect();
             let (mut x, mut v) = (vec![0.0; 501], 0.0);
             for k in 0..500 {
                 x[k + 1] = x[k] + v * t + u[k] * t * t / (2.0 * m);

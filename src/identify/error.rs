@@ -11,7 +11,9 @@ pub enum IdentifyError {
     Record(#[from] crate::record::RecordError),
     #[error("{path}: the recording has no session metadata (not made by cartlab, or cut before it)")]
     NoSession { path: PathBuf },
-    #[error("{path}: the session's settings do not read ({cause}): recorded by a cartlab older than the identification")]
+    #[error(
+        "{path}: the session's settings do not read ({cause}): recorded by a cartlab older than the identification"
+    )]
     Settings { path: PathBuf, cause: String },
     #[error("--coverage must be a number in (0, 1), got {0}")]
     Coverage(f64),

@@ -138,8 +138,11 @@ mod tests {
                 let pos = 0.004 * (w1 * t).sin() + 0.001 * (w2 * t).cos();
                 let vel = 0.004 * w1 * (w1 * t).cos() - 0.001 * w2 * (w2 * t).sin();
                 let acc = -0.004 * w1 * w1 * (w1 * t).sin() - 0.001 * w2 * w2 * (w2 * t).cos();
-                let force =
-                    theta[0] * acc + theta[1] * vel + theta[2] * pos + theta[3] * vel.signum() + sigma * rng.standard_normal();
+                let force = theta[0] * acc
+                    + theta[1] * vel
+                    + theta[2] * pos
+                    + theta[3] * vel.signum()
+                    + sigma * rng.standard_normal();
                 Row { acc_m_s2: acc, vel_m_s: vel, pos_m: pos, sgn: vel.signum(), force_n: force }
             })
             .collect()

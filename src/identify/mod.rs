@@ -194,7 +194,8 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let m = sg.half_width;
     let sg_half = SavitzkyGolay::new((m / 2).max(1), t);
     // The force acting over period j was sent at tick j − d (spec §9).
-    let u_acting: Vec<f64> = (0..s.len()).map(|j| j.checked_sub(s.delay_ticks).map_or(0.0, |i| s.u_sent_n[i])).collect();
+    let u_acting: Vec<f64> =
+        (0..s.len()).map(|j| j.checked_sub(s.delay_ticks).map_or(0.0, |i| s.u_sent_n[i])).collect();
 
     // Segments of `segment_s`; a segment counts when at least half its ticks are usable.
     // Even segments fit the model, odd ones calibrate the bound (spec §10.4).
@@ -284,8 +285,9 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     // one; the part beyond both windows' noise bound, scaled by M²/(M² − M_h²) (a bias growing
     // as the width squared), is added to that tick's score.
     let mh = sg_half.half_width;
-    let diff_weights: Vec<f64> =
-        (0..2 * m + 1).map(|i| sg.acceleration[i] - if i + mh >= m && i <= m + mh { sg_half.acceleration[i + mh - m] } else { 0.0 }).collect();
+    let diff_weights: Vec<f64> = (0..2 * m + 1)
+        .map(|i| sg.acceleration[i] - if i + mh >= m && i <= m + mh { sg_half.acceleration[i + mh - m] } else { 0.0 })
+        .collect();
     let diff_noise = half_count * l1(&diff_weights) + 4.0 * sigma_x * l2(&diff_weights);
     let richardson = (m * m) as f64 / (m * m - mh * mh).max(1) as f64;
     let residual = |e: &Terms| {
@@ -348,10 +350,8 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
         ));
     }
     if stiffness.abs() < 2.0 * fit.std_error[2] {
-        warnings.push(format!(
-            "stiffness {stiffness:.2} ± {:.2} N/m is within two standard errors of 0",
-            fit.std_error[2]
-        ));
+        warnings
+            .push(format!("stiffness {stiffness:.2} ± {:.2} N/m is within two standard errors of 0", fit.std_error[2]));
     }
     warnings.push(format!(
         "Coulomb friction {coulomb:.3} ± {:.3} N is not in the controller's model: it is part of Δ1",
@@ -360,7 +360,12 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
 
     let info = &s.session;
     Ok(Identification {
-        model: IdentifiedModel { mass_kg: mass, damping_n_s_per_m: damping, coulomb_n: coulomb, stiffness_n_per_m: stiffness },
+        model: IdentifiedModel {
+            mass_kg: mass,
+            damping_n_s_per_m: damping,
+            coulomb_n: coulomb,
+            stiffness_n_per_m: stiffness,
+        },
         bounds: IdentifiedBounds { delta1_max, delta2_min: d2_min, delta2_max: d2_max, coverage: quantile.coverage() },
         pareto: pareto(&res, c, extra, calibrating),
         samples: res.len(),

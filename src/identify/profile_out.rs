@@ -99,7 +99,9 @@ pub fn write_profile(id: &Identification, out: &Path) -> Result<Profile, Identif
             IdentifyError::Write { path: out.to_path_buf(), cause: e }
         }
     })?;
-    f.write_all(text.as_bytes()).and_then(|()| f.sync_all()).map_err(|e| IdentifyError::Write { path: out.to_path_buf(), cause: e })?;
+    f.write_all(text.as_bytes())
+        .and_then(|()| f.sync_all())
+        .map_err(|e| IdentifyError::Write { path: out.to_path_buf(), cause: e })?;
     Ok(profile)
 }
 

@@ -1,0 +1,215 @@
+//! `cartlab identify` and `cartlab experiment identify` (spec §10): every refusal on a
+//! recording that earns it, the written profile loading back, the JSON's exact shape, the
+//! excitation's own checks, and the experiment's claims on the six simulated cases.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use cartlab::config::Profile;
+use cartlab::engine::{LoopMode, Script};
+use cartlab::experiment::identify::{EXCITE_SCRIPT_TOML, run_cases};
+use cartlab::identify::{IdentifyError, IdentifyOptions, identify, profile_out};
+use cartlab::rig::Rig;
+use cartlab::session::{SessionConfig, run_headless};
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cartlab-test-identify-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// Records a lock-step simulated session of `case` under `profile` with `script`.
+fn record(dir: &Path, name: &str, case: usize, profile: Profile, script: &str, duration_s: f64) -> PathBuf {
+    let path = dir.join(format!("{name}.mcap"));
+    let script = Script::parse(Path::new(name), script).expect("script");
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(duration_s),
+        script,
+        record: Some(path.clone()),
+        recorder_queue: (duration_s * 1000.0) as usize + 4096,
+        ..SessionConfig::new(Rig::sim_case(case).expect("rig"), profile, 1000.0)
+    };
+    let (summary, rec) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    assert_eq!(rec.expect("recording").dropped, 0);
+    assert_eq!(summary.violations, 0, "{name}: the excitation crossed x_max");
+    path
+}
+
+fn excite(duration_s: f64) -> String {
+    EXCITE_SCRIPT_TOML.replace("duration_s = 60.0", &format!("duration_s = {duration_s}"))
+}
+
+fn shipped() -> Profile {
+    Profile::embedded_default().expect("profile")
+}
+
+#[test]
+fn a_recording_that_lacks_excitation_is_refused_with_its_reason() {
+    let dir = scratch_dir("refusals");
+    let opts = IdentifyOptions::default();
+
+    // Never armed.
+    let p = record(&dir, "disarmed", 2, shipped(), "", 20.0);
+    let e = identify(&p, &opts).unwrap_err();
+    assert!(matches!(e, IdentifyError::MostlyDisarmed { armed_fraction, .. } if armed_fraction == 0.0), "{e}");
+    assert!(e.to_string().contains("armed in only 0 %"), "{e}");
+
+    // Armed, resting against x_max: the cart does not move.
+    let p = record(&dir, "rest", 2, shipped(), "[[step]]\nat = 0.0\narm = true\n", 62.0);
+    let e = identify(&p, &opts).unwrap_err();
+    assert!(matches!(e, IdentifyError::Unexcited { .. }), "{e}");
+    assert!(e.to_string().contains("moved faster than"), "{e}");
+
+    // A 10 s excitation: too few held-out segments for coverage 0.99 (it would do for 0.9).
+    let p = record(&dir, "short", 2, shipped(), &excite(10.0), 11.0);
+    let e = identify(&p, &opts).unwrap_err();
+    match &e {
+        IdentifyError::TooShort { needed, segments, .. } => assert!(*needed == 99 && *segments < 99, "{e}"),
+        other => panic!("{other}"),
+    }
+    assert!(identify(&p, &IdentifyOptions { coverage: 0.9, ..opts }).is_ok());
+
+    // Input bounds of ±1 N: the excitation asks for more than the motor may give.
+    let weak_text = cartlab::config::profile::DEFAULT_PROFILE_TOML
+        .replace("u_min = -50.0", "u_min = -1.0")
+        .replace("u_max = 50.0", "u_max = 1.0");
+    let weak = Profile::parse(Path::new("weak.toml"), &weak_text).expect("profile");
+    let p = record(&dir, "saturated", 2, weak, &excite(60.0), 62.0);
+    let e = identify(&p, &opts).unwrap_err();
+    assert!(matches!(e, IdentifyError::Saturated { fraction, .. } if fraction > 0.05), "{e}");
+
+    assert!(matches!(identify(&p, &IdentifyOptions { coverage: 1.0, ..opts }), Err(IdentifyError::Coverage(_))));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn collinear_motion_is_refused_as_ill_conditioned() {
+    // A cart on a pure sine of one frequency: acceleration = −ω² position, so mass and
+    // stiffness cannot be told apart. Built as a series (no controller moves a cart so).
+    let dir = scratch_dir("collinear");
+    let p = record(&dir, "template", 1, shipped(), &excite(60.0), 62.0);
+    let mut s = cartlab::identify::data::read(&p).expect("series");
+    let w = std::f64::consts::TAU * 3.0;
+    let t = s.period_s;
+    for k in 0..s.len() {
+        let x = 0.004 * (w * k as f64 * t).sin();
+        s.x_m[k] = x;
+        // The exact force of a 0.77 kg mass on that path, held per period: its mean over
+        // [t_k, t_k+1] is m (v_k+1 − v_k)/T.
+        let v = |k: usize| 0.004 * w * (w * k as f64 * t).cos();
+        s.u_sent_n[k] = 0.77 * (v(k + 1) - v(k)) / t;
+        s.armed[k] = true;
+        s.present[k] = true;
+        s.saturated[k] = false;
+    }
+    let e = cartlab::identify::identify_series(&p, &s, &IdentifyOptions::default()).unwrap_err();
+    assert!(matches!(e, IdentifyError::IllConditioned { condition, .. } if condition > 1e3), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_written_profile_loads_validates_and_is_never_overwritten() {
+    let dir = scratch_dir("profile");
+    let p = record(&dir, "excite", 2, shipped(), EXCITE_SCRIPT_TOML, 62.0);
+    let id = identify(&p, &IdentifyOptions::default()).expect("identifies");
+    let out = dir.join("identified.toml");
+    let written = profile_out::write_profile(&id, &out).expect("writes");
+    let loaded = Profile::load(&out).expect("loads");
+    assert_eq!(loaded.model, written.model);
+    assert!((loaded.model.mass_kg - id.model.mass_kg).abs() < 1e-3 * id.model.mass_kg);
+    let u = &loaded.settings.uncertainty;
+    assert_eq!(
+        (u.delta1_max, u.delta2_min, u.delta2_max),
+        (id.bounds.delta1_max, id.bounds.delta2_min, id.bounds.delta2_max)
+    );
+    // Everything else is the recorded profile's.
+    let base = shipped();
+    assert_eq!(loaded.settings.barrier, base.settings.barrier);
+    assert_eq!((loaded.x_max, loaded.loop_rate_hz), (base.x_max, base.loop_rate_hz));
+    let text = std::fs::read_to_string(&out).expect("text");
+    assert!(text.starts_with("# Identified by `cartlab identify`"), "{text}");
+    assert!(text.contains(&p.display().to_string()));
+    assert!(text.contains("delta2_min = "));
+    let e = profile_out::write_profile(&id, &out).unwrap_err();
+    assert!(matches!(e, IdentifyError::ProfileExists { .. }), "{e}");
+    assert_eq!(std::fs::read_to_string(&out).expect("text"), text);
+
+    // The CLI: exactly the JSON shape.
+    let out = common::cartlab().arg("identify").arg(&p).arg("--json").output().expect("runs");
+    let v = common::json(&out);
+    let keys = |v: &serde_json::Value| {
+        let mut k: Vec<String> = v.as_object().expect("object").keys().cloned().collect();
+        k.sort();
+        k
+    };
+    assert_eq!(keys(&v), ["bounds", "model", "pareto", "samples", "warnings"]);
+    assert_eq!(keys(&v["model"]), ["coulomb_n", "damping_n_s_per_m", "mass_kg", "stiffness_n_per_m"]);
+    assert_eq!(keys(&v["bounds"]), ["coverage", "delta1_max", "delta2_max", "delta2_min"]);
+    let front = v["pareto"].as_array().expect("array");
+    assert!(front.len() >= 10);
+    assert_eq!(keys(&front[0]), ["delta1_max", "delta2_max"]);
+    assert!(v["bounds"]["coverage"].as_f64().expect("coverage") >= 0.99);
+    assert_eq!(v["samples"].as_u64(), Some(id.samples as u64));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn an_excitation_needs_the_robust_controller_and_holds_x_d_and_x_max() {
+    let dir = scratch_dir("excite-checks");
+    let nominal = common::profile("cbf-clf-qp.toml");
+    let path = dir.join("nominal.mcap");
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(3.0),
+        script: Script::parse(Path::new("s"), &excite(20.0)).expect("script"),
+        record: Some(path.clone()),
+        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), nominal, 1000.0)
+    };
+    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    assert_eq!(summary.intents_refused, 1);
+    assert!(summary.events.iter().any(|e| e.message.contains("needs a robust controller")), "{:?}", summary.events);
+
+    // Under the robust controller: x_d and x_max edits are refused while it runs, and x_d
+    // returns to its value before when it ends.
+    let script = format!(
+        "{}\n[[step]]\nat = 2.0\nset = {{ x_max = 0.012 }}\n[[step]]\nat = 2.5\ncontroller = \"cbf-clf-qp\"\n",
+        excite(20.0)
+    );
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(22.0),
+        script: Script::parse(Path::new("s"), &script).expect("script"),
+        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), shipped(), 1000.0)
+    };
+    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    assert_eq!(summary.intents_refused, 2, "{:?}", summary.events);
+    assert!(summary.events.iter().any(|e| e.message.contains("excitation finished: x_d back to -0.006")));
+    assert_eq!(summary.violations, 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The claims, case by case (spec §10.7): cases 1–3 the mass within 10 % of cart 1's;
+/// the bounds explain ≥ 99 % of the true Δ along the validation run; the identified profile
+/// never crosses x_max and rests closer to it than the shipped one.
+#[test]
+fn experiment_identify_meets_its_claims_on_the_six_cases() {
+    let report = run_cases(&[1, 2, 3, 4, 5, 6], None).expect("experiment");
+    assert_eq!(report.rows.len(), 6);
+    for r in &report.rows {
+        let ctx = format!("case {}: {r:?}", r.case);
+        if r.case <= 3 {
+            assert!(r.mass_error().abs() <= 0.10, "{ctx}");
+        }
+        assert!(r.true_delta.explained >= 0.99, "{ctx}");
+        assert!(r.true_delta.holds >= 9_999, "{ctx}");
+        let (v, s) = (&r.validation, &r.shipped);
+        assert!(!v.violated && v.max_x1_m <= v.x_max_m, "{ctx}");
+        assert_eq!(v.infeasible_ticks, 0, "{ctx}");
+        assert!(v.x_max_m - v.mean_x1_last2s_m < s.x_max_m - s.mean_x1_last2s_m, "{ctx}");
+    }
+}
