@@ -139,7 +139,7 @@ mod tests {
         let mut rng = Rng::seed_from_u64(11);
         for coverage in [0.9, 0.99] {
             let (draws, mut covered) = (4000, 0usize);
-            let mut seg_max = |rng: &mut Rng| {
+            let seg_max = |rng: &mut Rng| {
                 (0..25).map(|_| (rng.standard_normal() * (1.0 + rng.exponential(1.0))).abs()).fold(0.0, f64::max)
             };
             for _ in 0..draws {

@@ -212,7 +212,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
         .filter_map(|&k| Some((k, estimates(&sg, &s.x_m, &u_acting, k)?, estimates(&sg_half, &s.x_m, &u_acting, k)?)))
         .collect();
     let calibration_segments = (0..per_segment.len()).filter(|&g| g % 2 == 1 && kept(g)).count();
-    let fit_segments = (0..per_segment.len()).filter(|&g| g % 2 == 0 && kept(g)).count();
+    let fit_segments = (0..per_segment.len()).filter(|&g| g.is_multiple_of(2) && kept(g)).count();
     let needed = calibration_needed(c);
     if calibration_segments < needed {
         return Err(IdentifyError::TooShort {
@@ -227,7 +227,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     }
 
     // The fit: moving ticks of the even segments.
-    let fit_ticks: Vec<&(usize, _, _)> = ticks.iter().filter(|(k, _, _)| (k / seg_ticks) % 2 == 0).collect();
+    let fit_ticks: Vec<&(usize, _, _)> = ticks.iter().filter(|(k, _, _)| (k / seg_ticks).is_multiple_of(2)).collect();
     let rows: Vec<Row> = fit_ticks
         .iter()
         .filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S)
@@ -251,7 +251,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let Some(fit) = fit::fit(&rows, &batch, BATCHES) else {
         return Err(IdentifyError::IllConditioned { path: path_buf, condition: f64::INFINITY, limit: MAX_CONDITION });
     };
-    if !(fit.condition <= MAX_CONDITION) {
+    if fit.condition.is_nan() || fit.condition > MAX_CONDITION {
         return Err(IdentifyError::IllConditioned { path: path_buf, condition: fit.condition, limit: MAX_CONDITION });
     }
     let [mass, damping, stiffness, coulomb] = fit.theta;
@@ -340,7 +340,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     })?;
     let delta1_max = up(quantile.value + extra);
     let (d2_min, d2_max) = (down(d2_min), up(d2_max));
-    let fit_scores = segment_scores(&res, d2_min, d2_max, |g| g % 2 == 0);
+    let fit_scores = segment_scores(&res, d2_min, d2_max, |g: usize| g.is_multiple_of(2));
     let fit_segments_covered =
         fit_scores.iter().filter(|&&v| v + extra <= delta1_max).count() as f64 / fit_scores.len().max(1) as f64;
     if fit_segments_covered < c {
