@@ -102,3 +102,32 @@ fn the_plant_advances_without_allocating() {
     assert_eq!(allocations() - before, 0);
     assert!(plant.hold_watch().peak_x0_m.is_finite());
 }
+
+/// An excitation's set point per tick (spec §10.1): the chirp and the multisine evaluated and
+/// handed to the controller as its target, without allocating.
+#[test]
+fn an_excitation_moves_x_d_without_allocating() {
+    use cartlab::engine::{Excitation, ExcitationSignal, SignalKind};
+    let mut ctl = Profile::embedded_default().expect("embedded profile").controller().expect("builds");
+    for signal in [SignalKind::Chirp, SignalKind::Multisine] {
+        let spec = Excitation {
+            signal,
+            center_m: -0.006,
+            amplitude_m: 0.012,
+            f_min_hz: 0.5,
+            f_max_hz: 8.0,
+            duration_s: 60.0,
+            tones: 8,
+        };
+        let excitation = ExcitationSignal::new(spec);
+        let before = allocations();
+        let mut moved = 0.0_f64;
+        for k in 0..60_000 {
+            let x_d = excitation.x_d(k as f64 * 1e-3);
+            ctl.set_target(0, x_d);
+            moved = moved.max((x_d - spec.center_m).abs());
+        }
+        assert_eq!(allocations() - before, 0, "{signal:?}");
+        assert!(moved > 0.5 * spec.amplitude_m && moved <= spec.amplitude_m + 1e-12, "{signal:?}: {moved}");
+    }
+}

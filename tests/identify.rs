@@ -193,6 +193,35 @@ fn an_excitation_needs_the_robust_controller_and_holds_x_d_and_x_max() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// An excitation runs only while the controller drives the cart: refused before arming, and
+/// ended (x_d restored) when the travel limit stops the drive — here a hard push on cart 1.
+#[test]
+fn an_excitation_starts_armed_and_ends_when_the_drive_stops() {
+    let unarmed = EXCITE_SCRIPT_TOML.replace("arm = true", "arm = false");
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(2.0),
+        script: Script::parse(Path::new("s"), &unarmed).expect("script"),
+        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), shipped(), 1000.0)
+    };
+    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    assert!(summary.events.iter().any(|e| e.message.contains("an excitation runs armed")), "{:?}", summary.events);
+
+    let pushed =
+        format!("{}\n[[step]]\nat = 3.0\npush = {{ cart = 1, force_n = 60.0, duration_s = 0.5 }}\n", excite(20.0));
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(5.0),
+        script: Script::parse(Path::new("s"), &pushed).expect("script"),
+        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), shipped(), 1000.0)
+    };
+    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    let ended =
+        summary.events.iter().position(|e| e.message.contains("excitation stopped: the cart is no longer driven"));
+    let tripped = summary.events.iter().position(|e| e.message.contains("travel"));
+    assert!(ended.is_some() && tripped.is_some() && tripped < ended, "{:?}", summary.events);
+}
+
 /// The claims, case by case (spec §10.7): cases 1–3 the mass within 10 % of cart 1's;
 /// the bounds explain ≥ 99 % of the true Δ along the validation run; the identified profile
 /// never crosses x_max and rests closer to it than the shipped one.

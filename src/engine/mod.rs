@@ -473,6 +473,9 @@ impl Engine {
         if self.excitation.is_some() {
             return Err(Refusal::Excitation("an excitation is already running".into()));
         }
+        if self.safety.state() != SafetyState::Armed {
+            return Err(Refusal::Excitation(format!("an excitation runs armed, not {:?}", self.safety.state())));
+        }
         if let Some(why) = e.check(self.opts.rate_hz, self.live.x_max(), self.rig.x_hard_m) {
             return Err(Refusal::Excitation(why));
         }
@@ -514,6 +517,11 @@ impl Engine {
         let verdict = self.safety.judge(est.x_m[0], est.v_m_s[0], report.u[0], self.rig.x_hard_m);
         if let Some((kind, message)) = verdict.event {
             self.event(kind, message);
+        }
+        // An excitation moves x_d only while the controller drives the cart: the travel limit,
+        // a watchdog or an alarm that stops the drive ends it, as a disarm does (spec §10.1).
+        if !verdict.drive && self.excitation.is_some() {
+            self.end_excitation("stopped: the cart is no longer driven");
         }
         let dac =
             if verdict.drive { self.rig.conv.force_to_dac_toward(report.u[0], report.round_toward[0]) } else { 0 };

@@ -2,7 +2,8 @@
 //! the pipeline — the ticks taken from the recording ([`data`]), the smoothing differentiator
 //! ([`differentiator`]), the least-squares fit ([`fit`]), the bounds, the Pareto front and the
 //! conformal quantile ([`bounds`]), the refusals ([`error`]) and the profile written from the
-//! result ([`profile_out`]).
+//! result ([`profile_out`]); and the residuals of a session under its own model, for review's
+//! scatter ([`residual`]).
 
 pub mod bounds;
 pub mod data;
@@ -10,6 +11,7 @@ pub mod differentiator;
 pub mod error;
 pub mod fit;
 pub mod profile_out;
+pub mod residual;
 
 use std::path::{Path, PathBuf};
 
@@ -130,7 +132,7 @@ fn down(v: f64) -> f64 {
 
 /// Ticks `k` whose whole window — positions `k − M..=k + M` and the forces acting over it,
 /// sent `d` ticks earlier — was recorded, armed and unsaturated.
-fn usable_ticks(s: &Series, m: usize) -> Vec<usize> {
+pub(super) fn usable_ticks(s: &Series, m: usize) -> Vec<usize> {
     let ok: Vec<bool> = (0..s.len()).map(|i| s.present[i] && s.armed[i] && !s.saturated[i]).collect();
     let mut prefix = vec![0usize; ok.len() + 1];
     for (i, &b) in ok.iter().enumerate() {
@@ -144,17 +146,17 @@ fn usable_ticks(s: &Series, m: usize) -> Vec<usize> {
 /// (spec §10.2): position, velocity, acceleration, force, and the Coulomb regressor
 /// `sgn(ẋ)`, the velocity and its sign taken per tick from the window's velocity estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
-struct Terms {
-    pos: f64,
-    vel: f64,
-    acc: f64,
-    force: f64,
-    sgn: f64,
+pub(super) struct Terms {
+    pub(super) pos: f64,
+    pub(super) vel: f64,
+    pub(super) acc: f64,
+    pub(super) force: f64,
+    pub(super) sgn: f64,
     /// The velocity at the tick itself (for leaving out a cart at rest).
-    vel_here: f64,
+    pub(super) vel_here: f64,
 }
 
-fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usize) -> Option<Terms> {
+pub(super) fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usize) -> Option<Terms> {
     let m = sg.half_width;
     let (_, vel_here, acc) = sg.estimate(x, k)?;
     let (mut pos, mut vel, mut sgn) = (0.0, 0.0, 0.0);
@@ -347,6 +349,16 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
         warnings.push(format!(
             "the fit's own segments are inside the bounds in {:.1} % of cases, below the coverage {c}: the session may not be stationary",
             fit_segments_covered * 100.0
+        ));
+    }
+    // A negative damping is no cart's: an unmeasured force that follows the motion (a shaken
+    // table, a second cart on a spring) has leaked into the fit. The bounds still cover the
+    // data — they are computed against this model — but the number is not the cart's damping.
+    if damping < -2.0 * fit.std_error[1] {
+        warnings.push(format!(
+            "damping {damping:.2} ± {:.2} N·s/m is negative: a disturbance correlated with the motion biases the fit \
+             (the bounds cover the data against this model; do not read it as the cart's damping)",
+            fit.std_error[1]
         ));
     }
     if stiffness.abs() < 2.0 * fit.std_error[2] {

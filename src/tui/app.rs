@@ -28,17 +28,8 @@ pub const COALESCE_GAP_S: f64 = 10.0;
 pub const PUSH_N: f64 = 20.0;
 pub const PUSH_S: f64 = 0.2;
 
-/// Per tick of a recording: the residual r = ÿ − μ of the acceleration the encoder shows
-/// against the virtual input in force under the session's nominal model (spec §10), for
-/// review's scatter.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Residuals {
-    pub t_s: Vec<f64>,
-    /// μ \[m/s²\].
-    pub mu: Vec<f64>,
-    /// r \[m/s²\].
-    pub r: Vec<f64>,
-}
+/// Review's residual scatter data (spec §10), per tick of the recording.
+pub use crate::identify::residual::Residuals;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {

@@ -11,6 +11,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType};
 
 use super::{theme, time_window};
+use crate::identify::bounds::score;
 use crate::tui::app::{App, Residuals};
 
 /// Points drawn at most (a stride over the window beyond it; every outside point is kept).
@@ -27,19 +28,6 @@ pub struct ScatterStats {
     pub median_margin: f64,
 }
 
-/// Distance from `r` to the segment between `d2_min·μ` and `d2_max·μ` (spec §10's score).
-pub fn score(r: f64, mu: f64, d2_min: f64, d2_max: f64) -> f64 {
-    let (a, b) = (d2_min * mu, d2_max * mu);
-    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-    if r < lo {
-        lo - r
-    } else if r > hi {
-        r - hi
-    } else {
-        0.0
-    }
-}
-
 /// The indices of `res` inside `[t0, t1]`.
 fn window(res: &Residuals, t0: f64, t1: f64) -> std::ops::Range<usize> {
     let lo = res.t_s.partition_point(|&t| t < t0);
@@ -50,8 +38,10 @@ fn window(res: &Residuals, t0: f64, t1: f64) -> std::ops::Range<usize> {
 /// The margins of the window's points under the bounds `(Δ1max, Δ2min, Δ2max)`.
 pub fn stats(res: &Residuals, t0: f64, t1: f64, bounds: (f64, f64, f64)) -> Option<ScatterStats> {
     let (d1, d2_min, d2_max) = bounds;
-    let mut margins: Vec<f64> =
-        window(res, t0, t1).map(|i| d1 - score(res.r[i], res.mu[i], d2_min, d2_max)).filter(|m| m.is_finite()).collect();
+    let mut margins: Vec<f64> = window(res, t0, t1)
+        .map(|i| d1 - score(res.r[i], res.mu[i], d2_min, d2_max))
+        .filter(|m| m.is_finite())
+        .collect();
     if margins.is_empty() {
         return None;
     }
@@ -107,24 +97,24 @@ pub(super) fn draw(f: &mut Frame, app: &App, res: &Residuals, area: Rect) {
         (r_lo, r_hi) = (-1.0, 1.0);
     }
     let pad = 0.05 * (r_hi - r_lo);
-    let mut title = vec![Span::raw(format!(
-        " residual r = ÿ − μ [m/s²] vs μ, t ∈ [{t0:.1}, {t1:.1}] s; bounds at the cursor: Δ1max {:.3}, Δ2 ∈ [{:.2}, {:.2}] ",
+    let title = Line::from(format!(
+        " residual r = ÿ − μ vs μ [m/s²], {t0:.1}–{t1:.1} s · bounds at the cursor: Δ1max {:.3}, Δ2 ∈ [{:.2}, {:.2}] ",
         bounds.0, bounds.1, bounds.2
-    ))];
-    match stats(res, t0, t1, bounds) {
+    ));
+    let summary = match stats(res, t0, t1, bounds) {
         Some(s) => {
             let share = 100.0 * (s.points - s.outside) as f64 / s.points as f64;
             let style = if s.outside > 0 { theme::ALARM } else { theme::EMPHASIS };
-            title.push(Span::styled(
+            Span::styled(
                 format!(
                     " {share:.1} % inside ({} outside) · least margin {:.3} · median {:.3} ",
                     s.outside, s.least_margin, s.median_margin
                 ),
                 style,
-            ));
+            )
         }
-        None => title.push(Span::styled(" no residuals in this window ", theme::WARNING)),
-    }
+        None => Span::styled(" no residuals in this window ", theme::WARNING),
+    };
     let sets = vec![
         Dataset::default()
             .name("bounds")
@@ -147,9 +137,9 @@ pub(super) fn draw(f: &mut Frame, app: &App, res: &Residuals, area: Rect) {
             .data(&outside),
     ];
     let block = Block::bordered()
-        .title(Line::from(title))
+        .title(title)
         .title_bottom(Line::from(format!(" {mu_lo:.2} ")).left_aligned())
-        .title_bottom(Line::from(" μ [m/s²] — s: back to the time plots ").centered())
+        .title_bottom(Line::from(summary).centered())
         .title_bottom(Line::from(format!(" {mu_hi:.2} ")).right_aligned());
     let y = [r_lo - pad, r_hi + pad];
     let chart = Chart::new(sets)
@@ -171,7 +161,8 @@ mod tests {
         // μ < 0 flips the segment: [−0.7, 0.5].
         assert!((score(-1.0, -1.0, -0.5, 0.7) - 0.3).abs() < 1e-12);
         assert!((score(0.75, -1.0, -0.5, 0.7) - 0.25).abs() < 1e-12);
-        let res = Residuals { t_s: vec![0.0, 1.0, 2.0, 3.0], mu: vec![1.0, 1.0, 1.0, 1.0], r: vec![0.0, 0.5, 1.0, 2.0] };
+        let res =
+            Residuals { t_s: vec![0.0, 1.0, 2.0, 3.0], mu: vec![1.0, 1.0, 1.0, 1.0], r: vec![0.0, 0.5, 1.0, 2.0] };
         // Δ1 = 0.5 around [0, 0.5]·μ: margins 0.5, 0.5, 0.0, −1.0.
         let s = stats(&res, 0.0, 3.0, (0.5, 0.0, 0.5)).unwrap();
         assert_eq!((s.points, s.outside), (4, 1));

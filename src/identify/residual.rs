@@ -1,0 +1,55 @@
+//! The residuals of a recording against the nominal model its own session ran (spec §10):
+//! per armed, unsaturated tick, r = ÿ − μ with ÿ from the smoothing differentiator and μ the
+//! virtual input the force sent gives under the recorded model, averaged alike (spec §10.2).
+//! What review's scatter draws against the Δ bounds in force (`tui::view::scatter`): how
+//! much margin the session's bounds left, without identifying anything.
+
+use std::path::Path;
+
+use super::data::from_recording;
+use super::differentiator::SavitzkyGolay;
+use super::error::IdentifyError;
+use super::{HALF_WIDTH_S, estimates, usable_ticks};
+use crate::record::Recording;
+
+/// Per tick, in time order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Residuals {
+    pub t_s: Vec<f64>,
+    /// μ \[m/s²\].
+    pub mu: Vec<f64>,
+    /// r = ÿ − μ \[m/s²\].
+    pub r: Vec<f64>,
+}
+
+/// The residuals of `rec` (its ticks and states decoded) under the model its session
+/// recorded.
+pub fn session_residuals(path: &Path, rec: &Recording) -> Result<Residuals, IdentifyError> {
+    let s = from_recording(path, rec)?;
+    let bad = |cause: &str| IdentifyError::Settings { path: path.to_path_buf(), cause: cause.to_string() };
+    let model: serde_json::Value = serde_json::from_str(&s.session.model).map_err(|e| bad(&e.to_string()))?;
+    let get =
+        |key: &str| model.get(key).and_then(serde_json::Value::as_f64).ok_or_else(|| bad(&format!("no model.{key}")));
+    let (mass, damping, stiffness) = (get("mass_kg")?, get("damping_n_s_per_m")?, get("stiffness_n_per_m")?);
+    let sg = SavitzkyGolay::for_half_width_s(HALF_WIDTH_S, s.period_s);
+    // The force acting over period j was sent at tick j − d (spec §9).
+    let u_acting: Vec<f64> =
+        (0..s.len()).map(|j| j.checked_sub(s.delay_ticks).map_or(0.0, |i| s.u_sent_n[i])).collect();
+    // Each tick's own time, on the series' grid (from the first recorded tick).
+    let first = rec.ticks.iter().map(|t| t.tick).min().unwrap_or(0);
+    let mut t_s = vec![f64::NAN; s.len()];
+    for t in &rec.ticks {
+        if let Some(slot) = usize::try_from(t.tick - first).ok().and_then(|i| t_s.get_mut(i)) {
+            *slot = t.t_s;
+        }
+    }
+    let mut out = Residuals::default();
+    for k in usable_ticks(&s, sg.half_width) {
+        let Some(e) = estimates(&sg, &s.x_m, &u_acting, k) else { continue };
+        let mu = (e.force - damping * e.vel - stiffness * e.pos) / mass;
+        out.t_s.push(t_s[k]);
+        out.mu.push(mu);
+        out.r.push(e.acc - mu);
+    }
+    Ok(out)
+}
