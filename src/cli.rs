@@ -392,13 +392,17 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Identify(args) => {
             let opts = cartlab::identify::IdentifyOptions { coverage: args.coverage, ..Default::default() };
             let id = cartlab::identify::identify(&args.file, &opts)?;
+            // The profile first: a refusal to write it (the file exists) comes before a report
+            // that would otherwise look like success.
+            if let Some(out) = &args.write_profile {
+                cartlab::identify::profile_out::write_profile(&id, out)?;
+            }
             if args.json {
                 println!("{}", serde_json::to_string_pretty(&id)?);
             } else {
                 print!("{}", id.text());
             }
             if let Some(out) = &args.write_profile {
-                cartlab::identify::profile_out::write_profile(&id, out)?;
                 eprintln!("profile written to {}", out.display());
             }
         }

@@ -32,6 +32,18 @@ pub fn cpu_time_s() -> f64 {
     }
 }
 
+/// A closed pipe ends the process quietly, as for any Unix filter (`cartlab info … | head`),
+/// instead of a write error — which `println!` turns into a panic. Called first by the
+/// binary; an entry point that runs a loop then installs [`shutdown_flag`], which takes
+/// SIGPIPE back for the orderly shutdown.
+pub fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: resetting one signal's disposition to the default, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 /// The signals that end a session the one orderly way (zero command, summary, finished
 /// recording, terminal restored): Ctrl-C, a service manager's TERM, a terminal or ssh
 /// session that went away (HUP), Ctrl-\ (QUIT), the user signals, and a pipe whose reader
