@@ -157,7 +157,7 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
     assert_eq!(v["samples"].as_u64(), Some(id.samples as u64));
     // Asked to write over the profile: refused before any report, so nothing looks done.
     let out =
-        common::cartlab().arg("identify").arg(&p).arg("--write-profile").arg(&out_path(&dir)).output().expect("runs");
+        common::cartlab().arg("identify").arg(&p).arg("--write-profile").arg(out_path(&dir)).output().expect("runs");
     assert_eq!(out.status.code(), Some(1));
     assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
     assert!(String::from_utf8_lossy(&out.stderr).contains("already exists; refusing to overwrite it"));
