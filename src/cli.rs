@@ -214,6 +214,10 @@ pub struct RunArgs {
     /// Print the summary as one JSON object (headless).
     #[arg(long, requires = "headless")]
     pub json: bool,
+    /// Serve the session live, read-only, to Foxglove over its WebSocket protocol, on ADDR
+    /// (default: the rig's live.foxglove, else 127.0.0.1:8765; README, "Watching a session live").
+    #[arg(long, value_name = "ADDR", num_args = 0..=1)]
+    pub foxglove: Option<Option<std::net::SocketAddr>>,
 }
 
 /// A duration on the command line: finite and > 0 (a NaN or infinite one would never end).
@@ -445,7 +449,13 @@ fn run(args: RunArgs) -> Result<()> {
         (None, true) => None,
     };
     let rate_hz = session::loop_rate_hz(&rig, &profile, args.rate)?;
+    // The rig file's live view is on for every run of the rig; `--foxglove ADDR` moves it.
+    let live_addr = match args.foxglove {
+        Some(addr) => Some(addr.or(rig.foxglove).unwrap_or(cartlab::live::DEFAULT_ADDR)),
+        None => rig.foxglove,
+    };
     let cfg = SessionConfig {
+        live_view: live_addr.map(cartlab::live::LiveOptions::at),
         mode: if args.lock_step { LoopMode::LockStep } else { LoopMode::RealTime },
         duration_s: args.duration,
         script,
@@ -482,11 +492,18 @@ fn run(args: RunArgs) -> Result<()> {
         return recording_outcome(recording.as_ref());
     }
     anyhow::ensure!(args.duration.is_some(), "--headless needs --duration S");
-    let (summary, recording) = session::run_headless(&cfg, stop)?;
+    let session = cfg.build(Some(stop))?;
+    if let Some(live) = &session.live {
+        eprintln!("live view: ws://{} (Foxglove, read-only)", live.local_addr());
+    }
+    let (summary, recording, live) = session.run_to_end()?;
     if args.json {
         let mut v = serde_json::to_value(&summary)?;
         if let Some(r) = &recording {
             v["recording"] = serde_json::to_value(r)?;
+        }
+        if let Some(l) = &live {
+            v["live_view"] = serde_json::to_value(l)?;
         }
         writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&v)?).context("writing the summary")?;
     } else {
@@ -494,6 +511,12 @@ fn run(args: RunArgs) -> Result<()> {
         if let (Some(r), Some(path)) = (&recording, &args.record) {
             text +=
                 &format!("recording      {} ({} messages, {} dropped)\n", path.display(), r.messages_total, r.dropped);
+        }
+        if let Some(l) = &live {
+            text += &format!(
+                "live view      ws://{} ({} clients, {} stalled and disconnected; {} records dropped)\n",
+                l.addr, l.clients, l.clients_stalled, summary.live_dropped
+            );
         }
         write!(std::io::stdout(), "{text}").context("writing the summary")?;
     }

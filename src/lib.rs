@@ -18,6 +18,7 @@ pub mod estimator;
 pub mod experiment;
 pub mod figure;
 pub mod host;
+pub mod live;
 pub mod model;
 pub mod plant;
 pub mod record;

@@ -2,7 +2,7 @@
 //! headless run, the console, the headless experiments and sweeps — describes what it wants
 //! in a [`SessionConfig`] and gets back a [`Session`]: the backend the rig file names (the
 //! simulator or a bridge over its link), the engine with its controllers and estimator, the
-//! recorder tap, and the handle the console sends intents on. `Engine::new` is called here
+//! recorder tap, the live view (`--foxglove`), and the handle the console sends intents on. `Engine::new` is called here
 //! and nowhere else in the crate; the rules that tie a session's rate to its rig and the
 //! command line's link overrides live here too, so the CLI only parses and hands over.
 
@@ -19,6 +19,7 @@ use crate::bridge::transport::{DatagramTransport, SerialLink, Transport, Transpo
 use crate::clock::{Clock, RealClock};
 use crate::config::Profile;
 use crate::engine::{Engine, EngineError, EngineHandle, EngineOptions, LoopMode, RunSummary, Script};
+use crate::live::{LiveError, LiveOptions, LiveServer, LiveSummary};
 use crate::record::{RecordError, Recorder, RecordingSummary, SessionInfo};
 use crate::rig::{BackendKind, LinkSpec, Rig};
 use crate::sim::SimBackend;
@@ -34,6 +35,8 @@ pub enum SessionError {
     Backend { rig: String, reason: String },
     #[error(transparent)]
     Link(#[from] TransportError),
+    #[error(transparent)]
+    Live(#[from] LiveError),
     /// A command-line option that does not fit the rig file (named with both).
     #[error("{flag}: {reason}")]
     Option { flag: &'static str, reason: String },
@@ -56,6 +59,8 @@ pub struct SessionConfig {
     pub record: Option<PathBuf>,
     /// Records the recorder's queue holds before its tap drops and counts.
     pub recorder_queue: usize,
+    /// Serve the session live to Foxglove (`--foxglove`, the rig's `live.foxglove`).
+    pub live_view: Option<LiveOptions>,
 }
 
 /// The recorder queue of a live session: about 16 s of ticks at 1 kHz.
@@ -68,6 +73,8 @@ pub struct Session {
     pub recorder: Option<Recorder>,
     /// Recording on (true) or paused: the console's `r` key.
     pub recording_gate: Arc<AtomicBool>,
+    /// The live view, serving from the build on; dropping it stops it.
+    pub live: Option<LiveServer>,
 }
 
 /// A recorder tap that can be paused without touching the engine.
@@ -212,6 +219,7 @@ impl SessionConfig {
             script: Script::default(),
             record: None,
             recorder_queue: DEFAULT_RECORDER_QUEUE,
+            live_view: None,
         }
     }
 
@@ -345,15 +353,25 @@ impl SessionConfig {
             engine.share_stop_flag(&mut handle, stop);
         }
         let recording_gate = Arc::new(AtomicBool::new(true));
-        let recorder = match &self.record {
-            Some(path) => {
-                let r = Recorder::create(path, &self.session_info(), self.recorder_queue)?;
+        // One start time for the recording and the live view, so their log times agree.
+        let info = (self.record.is_some() || self.live_view.is_some()).then(|| self.session_info());
+        let recorder = match (&self.record, &info) {
+            (Some(path), Some(info)) => {
+                let r = Recorder::create(path, info, self.recorder_queue)?;
                 engine.add_tap(Box::new(GatedTap { inner: r.tap(), on: recording_gate.clone() }));
                 Some(r)
             }
-            None => None,
+            _ => None,
         };
-        Ok(Session { engine, handle, recorder, recording_gate })
+        let live = match (self.live_view, &info) {
+            (Some(opts), Some(info)) => {
+                let (server, tap) = LiveServer::start(opts, &format!("cartlab {}", self.rig.name), info.start_unix_ns)?;
+                engine.add_tap(Box::new(tap));
+                Some(server)
+            }
+            _ => None,
+        };
+        Ok(Session { engine, handle, recorder, recording_gate, live })
     }
 }
 
@@ -363,8 +381,19 @@ pub fn run_headless(
     cfg: &SessionConfig,
     stop: Arc<AtomicBool>,
 ) -> Result<(RunSummary, Option<RecordingSummary>), SessionError> {
-    let Session { engine, recorder, .. } = cfg.build(Some(stop))?;
-    let outcome = engine.run();
-    let recording = recorder.map(Recorder::finish).transpose()?;
-    Ok((outcome?, recording))
+    cfg.build(Some(stop))?.run_to_end().map(|(summary, recording, _)| (summary, recording))
+}
+
+impl Session {
+    /// Runs the engine until its duration or stop flag, then finishes the recording and the
+    /// live view (which serves until the engine's last records are out), whatever happened in
+    /// the loop.
+    pub fn run_to_end(self) -> Result<(RunSummary, Option<RecordingSummary>, Option<LiveSummary>), SessionError> {
+        let Session { engine, recorder, live, .. } = self;
+        let outcome = engine.run();
+        let recording = recorder.map(Recorder::finish).transpose();
+        let live = live.map(LiveServer::finish);
+        let recording = recording?;
+        Ok((outcome?, recording, live))
+    }
 }

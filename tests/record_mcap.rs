@@ -219,6 +219,7 @@ fn stats(t_s: f64, ticks: u64) -> StatsRecord {
         step_p50_us: 15.0,
         step_p99_us: 25.5,
         recorder_dropped: 0,
+        live_dropped: 3,
         infeasible_ticks: ticks / 500,
         // A bridge session's link health (the simulator sessions of other tests have none).
         link: Some(cartlab::vocab::LinkHealth {

@@ -195,6 +195,7 @@ fn bridge_stats(link: LinkHealth) -> StatsRecord {
         step_p50_us: 60.0,
         step_p99_us: 110.0,
         recorder_dropped: 0,
+        live_dropped: 0,
         infeasible_ticks: 0,
         link: Some(link),
     }

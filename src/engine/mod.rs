@@ -49,7 +49,7 @@ use monitor::SessionMonitor;
 use pacer::Pacer;
 use safety::Safety;
 pub use script::Script;
-use stats::LoopStats;
+use stats::{LoopStats, TapDrops};
 
 /// How a host-paced backend is paced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -204,7 +204,7 @@ impl Engine {
         self.event(kind, if matches!(sent, Ok(Ok(()))) { message } else { format!("{message} (the send failed)") });
         self.drain_backend_events();
         let link = self.link_health();
-        let snapshot = self.stats.snapshot(self.t_s, self.tap_dropped(), link);
+        let snapshot = self.stats.snapshot(self.t_s, self.tap_drops(), link);
         self.emit(RecordMsg::Stats(snapshot));
         if let Err(p) = outcome {
             return Err(EngineError::Panicked(panic_text(&p)));
@@ -239,7 +239,8 @@ impl Engine {
             intents_refused: self.monitor.refused,
             script_steps_not_run: self.opts.script.steps.len().saturating_sub(self.script_pos),
             events: self.monitor.events.clone(),
-            tap_dropped: self.tap_dropped(),
+            tap_dropped: self.tap_drops().recorder,
+            live_dropped: self.tap_drops().live_view,
             realtime_scheduling: self.realtime,
             cpu_percent: if wall > 0.0 { 100.0 * (cpu_time_s() - cpu0) / wall } else { 0.0 },
             link,
@@ -267,7 +268,7 @@ impl Engine {
         if self.t_s >= *next_stats_s {
             *next_stats_s = (self.t_s.floor() + 1.0).max(*next_stats_s + 1.0);
             let link = self.link_health();
-            let snap = self.stats.snapshot(self.t_s, self.tap_dropped(), link);
+            let snap = self.stats.snapshot(self.t_s, self.tap_drops(), link);
             self.emit(RecordMsg::Stats(snap));
         }
     }
@@ -291,8 +292,16 @@ impl Engine {
         );
     }
 
-    fn tap_dropped(&self) -> u64 {
-        self.taps.iter().map(|t| t.dropped()).sum()
+    fn tap_drops(&self) -> TapDrops {
+        let mut d = TapDrops::default();
+        for t in &self.taps {
+            if t.is_live_view() {
+                d.live_view += t.dropped();
+            } else {
+                d.recorder += t.dropped();
+            }
+        }
+        d
     }
 
     /// The zero command answering the last sample (watchdog, shutdown), with the brake flag

@@ -41,6 +41,8 @@ pub struct RunSummary {
     pub script_steps_not_run: usize,
     pub events: Vec<EventRecord>,
     pub tap_dropped: u64,
+    /// Records the live view (`--foxglove`) dropped: its queue was full while watched.
+    pub live_dropped: u64,
     pub realtime_scheduling: bool,
     /// Process CPU time over wall time [% of one core].
     pub cpu_percent: f64,

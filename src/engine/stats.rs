@@ -9,6 +9,13 @@ use hdrhistogram::Histogram;
 
 use crate::vocab::{LinkHealth, StatsRecord};
 
+/// What the taps dropped so far: the recording's (and the console's) and the live view's.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TapDrops {
+    pub recorder: u64,
+    pub live_view: u64,
+}
+
 pub struct LoopStats {
     period_error_ns: Histogram<u64>,
     latency_ns: Histogram<u64>,
@@ -58,7 +65,7 @@ impl LoopStats {
         rec(&mut self.step_ns, step_us);
     }
 
-    pub fn snapshot(&self, t_s: f64, recorder_dropped: u64, link: Option<LinkHealth>) -> StatsRecord {
+    pub fn snapshot(&self, t_s: f64, dropped: TapDrops, link: Option<LinkHealth>) -> StatsRecord {
         StatsRecord {
             t_s,
             ticks: self.ticks,
@@ -75,7 +82,8 @@ impl LoopStats {
             solve_p99_us: us(&self.solve_ns, 0.99),
             step_p50_us: us(&self.step_ns, 0.5),
             step_p99_us: us(&self.step_ns, 0.99),
-            recorder_dropped,
+            recorder_dropped: dropped.recorder,
+            live_dropped: dropped.live_view,
             infeasible_ticks: self.infeasible_ticks,
             link,
         }

@@ -38,6 +38,14 @@ struct RigToml {
     serial: Option<SerialToml>,
     udp: Option<UdpToml>,
     failsafe: Option<FailsafeToml>,
+    live: Option<LiveToml>,
+}
+
+/// `[live]`: watching the rig's sessions from elsewhere (rigs/README.md, "`[live]`").
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LiveToml {
+    foxglove: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -226,6 +234,8 @@ pub struct Rig {
     /// Bridge rigs: ticks between a sample and the instant its command acts
     /// (`serial.command_delay_ticks` / `udp.command_delay_ticks`, default 1).
     pub link_delay_ticks: u32,
+    /// `live.foxglove`: every `cartlab run` of this rig serves its live view here.
+    pub foxglove: Option<SocketAddr>,
 }
 
 impl Rig {
@@ -471,7 +481,9 @@ impl Rig {
             (_, _, Some(_)) => return Err(err("udp", "only a backend = \"udp\" rig has a [udp] table".into())),
             (BackendKind::Sim, None, None) => None,
         };
+        let foxglove = raw.live.and_then(|l| l.foxglove).map(|a| addr("live.foxglove", &a)).transpose()?;
         Ok(Rig {
+            foxglove,
             text: text.to_string(),
             link_delay_ticks,
             source: file.to_path_buf(),

@@ -105,6 +105,10 @@ pub struct StatsRecord {
     pub step_p99_us: f64,
     /// Ticks the recorder could not take (its queue was full) since the start.
     pub recorder_dropped: u64,
+    /// Records the live view (`--foxglove`) could not take since the start: its queue was
+    /// full while a client was subscribed. Absent (0) in recordings made before it existed.
+    #[serde(default)]
+    pub live_dropped: u64,
     pub infeasible_ticks: u64,
     /// The bridge link's health (serial and UDP backends; absent for the simulator).
     #[serde(default, skip_serializing_if = "Option::is_none")]

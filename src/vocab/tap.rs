@@ -18,6 +18,11 @@ pub trait Tap: Send {
     fn failure(&self) -> Option<&str> {
         None
     }
+    /// A live viewer's tap (the Foxglove server, `crate::live`): its drops are counted apart
+    /// from the recording's (`StatsRecord::live_dropped`), and it never fails the session.
+    fn is_live_view(&self) -> bool {
+        false
+    }
 }
 
 /// A bounded channel as a tap (the console's UI, tests).
