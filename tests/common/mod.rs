@@ -38,8 +38,13 @@ pub fn profile(name: &str) -> Profile {
     Profile::load(&repo_path("profiles").join(name)).expect("shipped profile loads")
 }
 
-/// A Python with `mcap` and `jsonschema`: `CARTLAB_PYTHON`, else `target/pyvenv` (created
-/// here, once, under a file lock, if missing). Fails — never skips — without python3.
+/// What the Python helpers import: the independent MCAP reader (`mcap`, `jsonschema`) and the
+/// Foxglove client (`websockets`). `.ci/run` installs the same list.
+const PY_PACKAGES: [&str; 3] = ["mcap", "jsonschema", "websockets"];
+
+/// A Python with [`PY_PACKAGES`]: `CARTLAB_PYTHON`, else `target/pyvenv` (created here, once,
+/// under a file lock, if missing; a venv made before a package joined the list gets it).
+/// Fails — never skips — without python3.
 pub fn python() -> &'static Path {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| {
@@ -49,7 +54,9 @@ pub fn python() -> &'static Path {
         let venv = repo_path("").join("target").join("pyvenv");
         let py = venv.join("bin").join("python");
         let ready = venv.join(".cartlab-ready");
-        if ready.exists() && py.exists() {
+        let packages = PY_PACKAGES.join(" ") + "\n";
+        let is_ready = || py.exists() && std::fs::read_to_string(&ready).is_ok_and(|r| r == packages);
+        if is_ready() {
             return py;
         }
         std::fs::create_dir_all(repo_path("").join("target")).unwrap();
@@ -61,31 +68,35 @@ pub fn python() -> &'static Path {
             .open(repo_path("").join("target").join("pyvenv.lock"))
             .unwrap();
         let _guard = FileLock::exclusive(&lock);
-        if ready.exists() && py.exists() {
+        if is_ready() {
             return py;
         }
-        let _ = std::fs::remove_dir_all(&venv);
-        let out = Command::new("python3").args(["-m", "venv"]).arg(&venv).output().unwrap_or_else(|e| {
-            panic!("the independent MCAP reader needs python3 (or CARTLAB_PYTHON); running python3 failed: {e}")
-        });
-        assert!(
-            out.status.success(),
-            "python3 -m venv {} failed: {}",
-            venv.display(),
-            String::from_utf8_lossy(&out.stderr)
-        );
+        if !py.exists() {
+            let _ = std::fs::remove_dir_all(&venv);
+            let out = Command::new("python3").args(["-m", "venv"]).arg(&venv).output().unwrap_or_else(|e| {
+                panic!("the Python test helpers need python3 (or CARTLAB_PYTHON); running python3 failed: {e}")
+            });
+            assert!(
+                out.status.success(),
+                "python3 -m venv {} failed: {}",
+                venv.display(),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
         let out = Command::new(&py)
-            .args(["-m", "pip", "install", "-q", "mcap", "jsonschema"])
+            .args(["-m", "pip", "install", "-q"])
+            .args(PY_PACKAGES)
             .output()
             .unwrap_or_else(|e| panic!("running {} -m pip failed: {e}", py.display()));
         assert!(
             out.status.success(),
-            "pip install mcap jsonschema into {} failed:\n{}{}",
+            "pip install {} into {} failed:\n{}{}",
+            PY_PACKAGES.join(" "),
             venv.display(),
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );
-        std::fs::write(&ready, "mcap jsonschema\n").unwrap();
+        std::fs::write(&ready, packages).unwrap();
         py
     })
 }

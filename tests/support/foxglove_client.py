@@ -12,6 +12,8 @@ variant is not: its advertisements leave the schema out).
 Modes (one JSON report on stdout at the end):
   watch URL SECONDS TOPIC...   read for SECONDS, validating a sample of every topic's messages
   stall URL SECONDS TOPIC...   subscribe, read nothing for SECONDS, then read what is left
+  compare REPORT REC.mcap      a watch report against the session's recording: the same
+                               schemas, and the same bytes at the same log time
 """
 
 import json
@@ -22,6 +24,7 @@ import time
 from urllib.parse import urlparse
 
 import jsonschema
+from mcap.reader import make_reader
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
@@ -31,6 +34,8 @@ OP_MESSAGE_DATA = 0x01
 # Python would make this client the slow one at 1 kHz).
 VALIDATE_FIRST = 200
 VALIDATE_EVERY = 25
+# Messages of each topic kept verbatim (log time, payload) for `compare`.
+RAW_KEPT = 20
 
 
 def handshake(ws, topics):
@@ -75,7 +80,7 @@ def decode(frame):
 class Report:
     def __init__(self, info, channels, subs):
         self.info = info
-        self.advertised = {t: {k: c.get(k) for k in ("encoding", "schemaName", "schemaEncoding")} for t, c in channels.items()}
+        self.advertised = {t: {k: c.get(k) for k in ("encoding", "schemaName", "schemaEncoding", "schema")} for t, c in channels.items()}
         self.subs = subs
         self.topics = {}
         self.errors = []
@@ -90,8 +95,10 @@ class Report:
             self.errors.append(f"a message on unknown subscription {sub_id}")
             return
         topic = c["topic"]
-        t = self.topics.setdefault(topic, {"count": 0, "validated": 0, "ticks": [], "log_time_minus_t_ns": set(), "samples": []})
+        t = self.topics.setdefault(topic, {"count": 0, "validated": 0, "ticks": [], "offsets_ns": [], "samples": [], "raw": []})
         t["count"] += 1
+        if len(t["raw"]) < RAW_KEPT:
+            t["raw"].append([log_time, payload.decode()])
         try:
             msg = json.loads(payload)
         except ValueError as e:
@@ -107,7 +114,7 @@ class Report:
             t["ticks"].append(msg["tick"])
         if "t_s" in msg:
             # The log time is the session's start plus t_s: the same offset on every message.
-            t["log_time_minus_t_ns"].add(round((log_time - msg["t_s"] * 1e9) / 1e3))
+            t["offsets_ns"].append(log_time - round(msg["t_s"] * 1e9))
         if len(t["samples"]) < 50 and topic != "/control/tick":
             t["samples"].append(msg)
         t["last_log_time"] = log_time
@@ -128,9 +135,10 @@ class Report:
                 "last_tick": ticks[-1] if ticks else None,
                 "increasing": all(a < b for a, b in zip(ticks, ticks[1:])),
                 "max_gap_ticks": max((b - a for a, b in zip(ticks, ticks[1:])), default=0),
-                "log_time_offsets_us": len(t["log_time_minus_t_ns"]),
+                "offset_spread_ns": (max(t["offsets_ns"]) - min(t["offsets_ns"])) if t["offsets_ns"] else None,
                 "last_log_time": t.get("last_log_time"),
                 "samples": t["samples"],
+                "raw": t["raw"],
             }
         out.update(extra)
         print(json.dumps(out))
@@ -183,6 +191,33 @@ def stall(url, seconds, topics):
         report.dump(subscribed_at_ns=subscribed_at, resumed_at_ns=resumed_at, closed=closed)
 
 
+def compare(report_path, mcap_path):
+    report = json.load(open(report_path))
+    schemas, messages = {}, {}
+    with open(mcap_path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            schemas[channel.topic] = (schema.name, schema.encoding, schema.data.decode(), channel.message_encoding)
+            messages.setdefault((channel.topic, message.log_time), []).append(message.data.decode())
+    mismatches, compared = [], 0
+    for topic, a in report["advertised"].items():
+        if topic not in schemas:
+            continue
+        if (a["schemaName"], a["schemaEncoding"], a["schema"], a["encoding"]) != schemas[topic]:
+            mismatches.append(f"{topic}: advertised {a['schemaName']} differs from the recording's {schemas[topic][0]}")
+    for topic, t in report["topics"].items():
+        for log_time, payload in t["raw"]:
+            recorded = messages.get((topic, log_time), [])
+            if topic in schemas:
+                compared += 1
+                if payload not in recorded:
+                    mismatches.append(f"{topic} at {log_time}: live {payload[:80]!r}, recorded {str(recorded)[:80]!r}")
+    print(json.dumps({"recorded_topics": sorted(schemas), "compared": compared, "mismatches": mismatches}))
+
+
 if __name__ == "__main__":
-    mode, url, seconds, *topics = sys.argv[1:]
-    {"watch": watch, "stall": stall}[mode](url, float(seconds), topics)
+    mode, *args = sys.argv[1:]
+    if mode == "compare":
+        compare(*args)
+    else:
+        url, seconds, *topics = args
+        {"watch": watch, "stall": stall}[mode](url, float(seconds), topics)

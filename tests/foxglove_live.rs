@@ -1,0 +1,376 @@
+//! The live view (`cartlab run --foxglove`), through the binary and real sockets, watched by a
+//! Foxglove client written in Python from the protocol's public description
+//! (`tests/support/foxglove_client.py`): what it advertises and sends validates against the
+//! schemas it advertised and is byte for byte the recording's; a client that stops reading is
+//! disconnected while another keeps receiving; with no client a session runs exactly as one
+//! without; and (`#[ignore]`d) what two watching clients cost the loop's period error.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use serde_json::Value;
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cartlab-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+/// The recorded topics, and the live view's log topic.
+const RECORDED: [&str; 7] =
+    ["/cart/sample", "/cart/state", "/sim/truth", "/control/tick", "/control/params", "/events", "/loop/stats"];
+const LOG_TOPIC: &str = "/events/log";
+
+/// A `cartlab run` serving its live view, killed if the test fails before it ends.
+struct Serving {
+    child: Option<Child>,
+    url: String,
+    stderr: mpsc::Receiver<String>,
+}
+
+impl Serving {
+    /// Starts `cartlab run ARGS --foxglove 127.0.0.1:0` and waits for the address it serves.
+    fn start(args: &[&str]) -> Serving {
+        let mut child = common::cartlab()
+            .args(["run"])
+            .args(args)
+            .args(["--foxglove", "127.0.0.1:0"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn cartlab");
+        let stderr = child.stderr.take().expect("stderr");
+        let (url_tx, url_rx) = mpsc::channel();
+        let (rest_tx, rest_rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut rest = String::new();
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if let Some(url) = line.split_whitespace().find(|w| w.starts_with("ws://")) {
+                    let _ = url_tx.send(url.to_string());
+                }
+                rest += &line;
+                rest += "\n";
+            }
+            let _ = rest_tx.send(rest);
+        });
+        let mut serving = Serving { child: Some(child), url: String::new(), stderr: rest_rx };
+        match url_rx.recv_timeout(Duration::from_secs(60)) {
+            Ok(url) => serving.url = url,
+            Err(_) => {
+                let out = serving.finish();
+                panic!("no live view address on stderr: {}", String::from_utf8_lossy(&out.stderr));
+            }
+        }
+        serving
+    }
+
+    /// Waits for the session to end: its output, stderr included.
+    fn finish(&mut self) -> Output {
+        let child = self.child.take().expect("running");
+        let mut out = child.wait_with_output().expect("wait");
+        out.stderr = self.stderr.recv_timeout(Duration::from_secs(10)).unwrap_or_default().into_bytes();
+        out
+    }
+}
+
+impl Drop for Serving {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn client(args: &[&str]) -> Child {
+    Command::new(common::python())
+        .arg(common::repo_path("tests/support/foxglove_client.py"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("python client")
+}
+
+/// The client's report (its last stdout line), or a panic with what it printed.
+fn report(child: Child) -> Value {
+    let out = child.wait_with_output().expect("client");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "client failed: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_str(text.lines().last().unwrap_or("")).unwrap_or_else(|e| panic!("client report: {e}: {text}"))
+}
+
+fn u64_of(v: &Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not an integer: {v}"))
+}
+
+/// Arms at 3 s, edits x_max at 4 s, disarms at 5 s: three events while the clients watch.
+fn events_script(dir: &Path) -> PathBuf {
+    let script = dir.join("events.toml");
+    std::fs::write(
+        &script,
+        "[[step]]\nat = 3.0\narm = true\n[[step]]\nat = 4.0\nset = { x_max = 0.012 }\n[[step]]\nat = 5.0\narm = false\n",
+    )
+    .expect("script");
+    script
+}
+
+#[test]
+fn a_client_gets_the_recordings_messages_live_and_a_client_that_stops_reading_is_dropped() {
+    let dir = scratch("foxglove-live");
+    let script = events_script(&dir);
+    let rec = dir.join("live.mcap");
+    let mut serving = Serving::start(&[
+        "--sim",
+        "--headless",
+        "--duration",
+        "10",
+        "--json",
+        "--script",
+        script.to_str().expect("utf-8"),
+        "--record",
+        rec.to_str().expect("utf-8"),
+    ]);
+    let watcher = client(&["watch", &serving.url, "7", "/control/tick", "/events", LOG_TOPIC]);
+    let staller = client(&["stall", &serving.url, "4", "/control/tick"]);
+    let a = report(watcher);
+    let b = report(staller);
+    let out = serving.finish();
+    let summary = common::json(&out);
+
+    // The handshake: the subprotocol, no capability (read-only), the recording's channels.
+    assert_eq!(a["subprotocol"], "foxglove.sdk.v1", "{}", a["subprotocol"]);
+    assert_eq!(a["server"]["capabilities"], serde_json::json!([]), "read-only: nothing a client could send in");
+    for topic in RECORDED.iter().chain([&LOG_TOPIC]) {
+        let c = &a["advertised"][topic];
+        assert_eq!(
+            (c["encoding"].as_str(), c["schemaEncoding"].as_str()),
+            (Some("json"), Some("jsonschema")),
+            "{topic}"
+        );
+    }
+    assert_eq!(a["advertised"]["/control/tick"]["schemaName"], "cartlab.TickMsg");
+    assert_eq!(a["advertised"][LOG_TOPIC]["schemaName"], "foxglove.Log");
+    assert_eq!(a["errors"], serde_json::json!([]), "every validated message matches its advertised schema");
+
+    // Every tick, in order, timed like the recording (log time = start + t_s).
+    let ticks = &a["topics"]["/control/tick"];
+    let (first, last, count) = (u64_of(&ticks["first_tick"]), u64_of(&ticks["last_tick"]), u64_of(&ticks["count"]));
+    assert!(count >= 2000 && u64_of(&ticks["validated"]) >= 200, "{ticks}");
+    assert_eq!(ticks["increasing"], true);
+    assert!(u64_of(&ticks["offset_spread_ns"]) <= 1, "one session start for every message: {ticks}");
+    // The watcher kept receiving through the other client's stall: at most a second missing
+    // anywhere, most ticks received, and messages after the staller came back.
+    assert!(u64_of(&ticks["max_gap_ticks"]) < 1000, "{ticks}");
+    assert!(count * 10 >= (last - first + 1) * 8, "{count} of ticks {first}..={last}");
+    assert!(u64_of(&ticks["last_log_time"]) > u64_of(&b["resumed_at_ns"]), "the watcher outlived the stall");
+
+    // The three scripted events, on /events and again as foxglove.Log at the same log times.
+    let events = &a["topics"]["/events"];
+    let kinds: Vec<&str> =
+        events["samples"].as_array().expect("samples").iter().filter_map(|e| e["kind"].as_str()).collect();
+    for kind in ["armed", "edited", "disarmed"] {
+        assert!(kinds.contains(&kind), "{kind} in {kinds:?}");
+    }
+    assert_eq!(events["validated"], events["count"]);
+    let logs = &a["topics"][LOG_TOPIC];
+    assert_eq!(logs["count"], events["count"], "one log message per event");
+    let times = |t: &Value| -> Vec<u64> { t["raw"].as_array().expect("raw").iter().map(|m| u64_of(&m[0])).collect() };
+    assert_eq!(times(logs), times(events));
+    for (raw, sample) in logs["raw"].as_array().expect("raw").iter().zip(logs["samples"].as_array().expect("s")) {
+        let ts = &sample["timestamp"];
+        assert_eq!(u64_of(&ts["sec"]) * 1_000_000_000 + u64_of(&ts["nsec"]), u64_of(&raw[0]), "{sample}");
+        assert_eq!(sample["level"], 2, "arming, edits and disarming are info: {sample}");
+        assert!(sample["name"].as_str().is_some_and(|n| n.starts_with("cartlab/")), "{sample}");
+    }
+
+    // The client that never read was cut off: its connection ended without a close, nothing
+    // reached it in the last second of its stall, and the server counted it.
+    assert!(b["closed"].is_string(), "the stalled client's connection ended: {}", b["closed"]);
+    let b_ticks = &b["topics"]["/control/tick"];
+    assert!(u64_of(&b_ticks["count"]) < count, "{b_ticks}");
+    assert!(u64_of(&b_ticks["last_log_time"]) + 1_000_000_000 < u64_of(&b["resumed_at_ns"]), "{b}");
+    assert_eq!(summary["live_view"]["clients"], 2, "{}", summary["live_view"]);
+    assert_eq!(summary["live_view"]["clients_stalled"], 1, "{}", summary["live_view"]);
+    assert_eq!(summary["ticks"], 10_000);
+    assert_eq!(summary["intents_applied"], 3);
+    assert!(summary["live_dropped"].is_u64(), "{summary}");
+
+    // Live and recorded are the same schemas and the same bytes at the same log times.
+    let report_file = dir.join("watch.json");
+    std::fs::write(&report_file, a.to_string()).expect("report");
+    let cmp = Command::new(common::python())
+        .arg(common::repo_path("tests/support/foxglove_client.py"))
+        .arg("compare")
+        .arg(&report_file)
+        .arg(&rec)
+        .output()
+        .expect("compare");
+    assert!(cmp.status.success(), "compare: {}", String::from_utf8_lossy(&cmp.stderr));
+    let cmp: Value = serde_json::from_slice(&cmp.stdout).expect("compare report");
+    assert_eq!(cmp["mismatches"], serde_json::json!([]), "{cmp}");
+    assert!(u64_of(&cmp["compared"]) >= 20 + 3, "ticks and events compared: {cmp}");
+    assert_eq!(cmp["recorded_topics"].as_array().map(Vec::len), Some(7), "{cmp}");
+}
+
+/// Keys of a run summary that measure time, not behaviour.
+const TIMING: [&str; 10] = [
+    "period_error_p50_us",
+    "period_error_p99_us",
+    "period_error_max_us",
+    "missed_deadlines",
+    "step_p50_us",
+    "step_p99_us",
+    "solve_p99_us",
+    "latency_p99_us",
+    "cpu_percent",
+    "live_view",
+];
+
+#[test]
+fn a_session_with_the_live_view_and_no_client_runs_as_one_without() {
+    let dir = scratch("foxglove-idle");
+    let script = events_script(&dir);
+    let args = ["run", "--sim", "--case", "2", "--headless", "--duration", "6", "--lock-step", "--json", "--script"];
+    let run = |extra: &[&str]| {
+        let out = common::cartlab().args(args).arg(&script).args(extra).output().expect("runs");
+        common::json(&out)
+    };
+    let without = run(&[]);
+    let with = run(&["--foxglove", "127.0.0.1:0"]);
+    assert_eq!(with["live_view"]["clients"], 0, "{}", with["live_view"]);
+    assert_eq!(with["live_dropped"], 0, "nothing is queued, so nothing dropped, while nobody watches");
+    let strip = |mut v: Value| {
+        for k in TIMING {
+            v.as_object_mut().expect("object").remove(k);
+        }
+        v
+    };
+    let (with, without) = (strip(with), strip(without));
+    assert_eq!(with, without, "the same session, live view or not");
+    assert_eq!(with["ticks"], 6000);
+    assert_eq!(with["intents_applied"], 3, "{with}");
+}
+
+#[test]
+fn a_taken_address_is_refused_before_the_session_starts() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = taken.local_addr().expect("addr").to_string();
+    let out = common::cartlab()
+        .args(["run", "--sim", "--headless", "--duration", "1", "--lock-step", "--foxglove", &addr])
+        .output()
+        .expect("runs");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("live view: cannot listen on {addr}")), "{err}");
+    assert!(out.stdout.is_empty(), "no session ran: {}", String::from_utf8_lossy(&out.stdout));
+}
+
+#[test]
+fn the_rig_file_turns_the_live_view_on_and_its_address_is_checked() {
+    let case1 = std::fs::read_to_string(common::repo_path("rigs/sim-case1.toml")).expect("case 1");
+    let file = Path::new("rigs/watched.toml");
+    let rig =
+        cartlab::rig::Rig::parse(file, &format!("{case1}\n[live]\nfoxglove = \"0.0.0.0:9000\"\n")).expect("valid");
+    assert_eq!(rig.foxglove, Some("0.0.0.0:9000".parse().expect("addr")));
+    assert_eq!(cartlab::rig::Rig::parse(file, &case1).expect("valid").foxglove, None);
+    let err = cartlab::rig::Rig::parse(file, &format!("{case1}\n[live]\nfoxglove = \"lab-pc:8765\"\n"))
+        .expect_err("a host name is not an address")
+        .to_string();
+    assert!(err.starts_with("rigs/watched.toml: `live.foxglove`: `lab-pc:8765` is not an IP address"), "{err}");
+    let err = cartlab::rig::Rig::parse(file, &format!("{case1}\n[live]\nport = 8765\n")).expect_err("unknown key");
+    assert!(err.to_string().contains("live.port") || err.to_string().contains("unknown field `port`"), "{err}");
+}
+
+/// Lateness of a bare `clock_nanosleep(TIMER_ABSTIME)` loop at 1 kHz for `seconds`, at the
+/// loop thread's priority (SCHED_FIFO if the host grants it): the host's own wake-up
+/// lateness, sorted [µs].
+fn host_lateness_us(seconds: f64) -> Vec<f64> {
+    std::thread::spawn(move || {
+        cartlab::host::try_realtime_priority();
+        let period_ns: i64 = 1_000_000;
+        let mut next = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: `next` is a valid timespec for the call to fill.
+        unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut next) };
+        let n = (seconds * 1e3) as usize;
+        let mut late = Vec::with_capacity(n);
+        for _ in 0..n {
+            next.tv_nsec += period_ns;
+            if next.tv_nsec >= 1_000_000_000 {
+                next.tv_nsec -= 1_000_000_000;
+                next.tv_sec += 1;
+            }
+            let mut now = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+            // SAFETY: both timespecs are valid; a null remainder is allowed with TIMER_ABSTIME.
+            unsafe {
+                libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &next, std::ptr::null_mut());
+                libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut now);
+            }
+            let ns = (now.tv_sec - next.tv_sec) as f64 * 1e9 + (now.tv_nsec - next.tv_nsec) as f64;
+            late.push(ns.max(0.0) / 1e3);
+        }
+        late.sort_by(f64::total_cmp);
+        late
+    })
+    .join()
+    .expect("baseline thread")
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+/// A measurement, not a check: `cargo test --release --test foxglove_live period_error --
+/// --ignored --nocapture` runs three real-time 1 kHz sessions of 20 s on the simulator (no live
+/// view; the live view and no client; the live view and two clients subscribed to every
+/// topic), each after 10 s of the bare `clock_nanosleep` baseline, and prints the loop's period
+/// error p50/p99 beside the baseline's and their ratio.
+#[test]
+#[ignore = "measurement: run in release with --ignored --nocapture"]
+fn period_error_with_and_without_two_watching_clients() {
+    let all: Vec<&str> = RECORDED.iter().copied().chain([LOG_TOPIC]).collect();
+    let mut lines = Vec::new();
+    for (label, live, clients) in
+        [("no live view", false, 0), ("live view, no client", true, 0), ("live view, 2 clients", true, 2)]
+    {
+        let base = host_lateness_us(10.0);
+        let (b50, b99) = (quantile(&base, 0.5), quantile(&base, 0.99));
+        let args = ["--sim", "--case", "2", "--headless", "--duration", "20", "--json"];
+        let summary = if live {
+            let mut serving = Serving::start(&args);
+            let mut watching = Vec::new();
+            for _ in 0..clients {
+                let mut topics = vec!["watch", &serving.url, "18"];
+                topics.extend(&all);
+                watching.push(client(&topics));
+            }
+            let reports: Vec<Value> = watching.into_iter().map(report).collect();
+            for r in &reports {
+                assert_eq!(r["errors"], serde_json::json!([]), "{}", r["errors"]);
+                let n = u64_of(&r["topics"]["/control/tick"]["count"]);
+                assert!(n > 10_000, "a watching client received {n} ticks");
+            }
+            common::json(&serving.finish())
+        } else {
+            common::json(&common::cartlab().arg("run").args(args).output().expect("runs"))
+        };
+        let (p50, p99) = (
+            summary["period_error_p50_us"].as_f64().unwrap_or(f64::NAN),
+            summary["period_error_p99_us"].as_f64().unwrap_or(f64::NAN),
+        );
+        lines.push(format!(
+            "{label:<22} loop period error p50 {p50:7.1} µs p99 {p99:7.1} µs | host nanosleep p50 {b50:7.1} µs p99 {b99:7.1} µs | ratio p50 {:.2} p99 {:.2} | live_dropped {} realtime {}",
+            p50 / b50,
+            p99 / b99,
+            summary["live_dropped"],
+            summary["realtime_scheduling"]
+        ));
+    }
+    eprintln!("{}", lines.join("\n"));
+}
