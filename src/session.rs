@@ -2,9 +2,10 @@
 //! headless run, the console, the headless experiments and sweeps — describes what it wants
 //! in a [`SessionConfig`] and gets back a [`Session`]: the backend the rig file names (the
 //! simulator or a bridge over its link), the engine with its controllers and estimator, the
-//! recorder tap, the live view (`--foxglove`), and the handle the console sends intents on. `Engine::new` is called here
-//! and nowhere else in the crate; the rules that tie a session's rate to its rig and the
-//! command line's link overrides live here too, so the CLI only parses and hands over.
+//! recorder tap, the live view (`--foxglove`), and the handle the console sends intents on.
+//! `Engine::new` is called here and nowhere else in the crate; the rules that tie a session's
+//! rate to its rig and the command line's link overrides live here too, so the CLI only parses
+//! and hands over.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -355,19 +356,20 @@ impl SessionConfig {
         let recording_gate = Arc::new(AtomicBool::new(true));
         // One start time for the recording and the live view, so their log times agree.
         let info = (self.record.is_some() || self.live_view.is_some()).then(|| self.session_info());
-        let recorder = match (&self.record, &info) {
-            (Some(path), Some(info)) => {
-                let r = Recorder::create(path, info, self.recorder_queue)?;
-                engine.add_tap(Box::new(GatedTap { inner: r.tap(), on: recording_gate.clone() }));
-                Some(r)
-            }
-            _ => None,
-        };
+        // The live view first: a taken port then fails before a recording file exists.
         let live = match (self.live_view, &info) {
             (Some(opts), Some(info)) => {
                 let (server, tap) = LiveServer::start(opts, &format!("cartlab {}", self.rig.name), info.start_unix_ns)?;
                 engine.add_tap(Box::new(tap));
                 Some(server)
+            }
+            _ => None,
+        };
+        let recorder = match (&self.record, &info) {
+            (Some(path), Some(info)) => {
+                let r = Recorder::create(path, info, self.recorder_queue)?;
+                engine.add_tap(Box::new(GatedTap { inner: r.tap(), on: recording_gate.clone() }));
+                Some(r)
             }
             _ => None,
         };

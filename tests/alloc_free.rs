@@ -102,3 +102,47 @@ fn the_plant_advances_without_allocating() {
     assert_eq!(allocations() - before, 0);
     assert!(plant.hold_watch().peak_x0_m.is_finite());
 }
+
+#[test]
+fn the_live_views_tap_offers_a_tick_without_allocating() {
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicUsize;
+
+    use cartlab::live::LiveTap;
+    use cartlab::vocab::{RecordMsg, SafetyState, Tap, TickRecord};
+
+    let mut ctl = Profile::embedded_default().expect("embedded profile").controller().expect("builds");
+    let report = ctl.step(&[0.001, 0.0], 1e-3);
+    let tick = |k: u64| TickRecord {
+        tick: k,
+        t_s: k as f64 * 1e-3,
+        sample_seq: k as u32,
+        sample_t_us: k * 1000,
+        counts: [k as i32, 0, 0],
+        channels: 1,
+        status: 0,
+        x_m: [0.001, 0.0, 0.0],
+        v_m_s: [0.0; 3],
+        truth: None,
+        x_d_m: 0.005,
+        x_max_m: 0.01,
+        report,
+        dac: 0,
+        u_sent_n: report.u[0],
+        safety: SafetyState::Armed,
+        latency_us: 30.0,
+        period_error_us: 1.0,
+    };
+    // Watched (one subscription), and with nobody watching: both paths of the loop's side.
+    for watching in [1, 0] {
+        let (tap, rx, _) = LiveTap::new(64, Arc::new(AtomicUsize::new(watching)));
+        tap.offer(&RecordMsg::Tick(tick(0)));
+        let before = allocations();
+        for k in 1..200 {
+            tap.offer(&RecordMsg::Tick(tick(k)));
+        }
+        assert_eq!(allocations() - before, 0, "watching {watching}");
+        let expected = if watching == 1 { (64, 200 - 64) } else { (0, 0) };
+        assert_eq!((rx.try_iter().count(), tap.dropped()), expected, "a queue of 64 keeps 64 and counts the rest");
+    }
+}

@@ -260,16 +260,20 @@ fn a_session_with_the_live_view_and_no_client_runs_as_one_without() {
 
 #[test]
 fn a_taken_address_is_refused_before_the_session_starts() {
+    let dir = scratch("foxglove-taken");
+    let rec = dir.join("never.mcap");
     let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     let addr = taken.local_addr().expect("addr").to_string();
     let out = common::cartlab()
-        .args(["run", "--sim", "--headless", "--duration", "1", "--lock-step", "--foxglove", &addr])
+        .args(["run", "--sim", "--headless", "--duration", "1", "--lock-step", "--foxglove", &addr, "--record"])
+        .arg(&rec)
         .output()
         .expect("runs");
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains(&format!("live view: cannot listen on {addr}")), "{err}");
     assert!(out.stdout.is_empty(), "no session ran: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(!rec.exists(), "no recording is begun for a session that cannot start");
 }
 
 #[test]
@@ -288,12 +292,53 @@ fn the_rig_file_turns_the_live_view_on_and_its_address_is_checked() {
     assert!(err.to_string().contains("live.port") || err.to_string().contains("unknown field `port`"), "{err}");
 }
 
+/// The shipped layout (rigs/foxglove-layout.json) plots fields the live view serves: every
+/// plotted path's topic is served and its field is in the topic's schema; the log panel reads
+/// the log topic; every panel is placed.
+#[test]
+fn the_shipped_layout_plots_what_the_live_view_serves() {
+    let text = std::fs::read_to_string(common::repo_path("rigs/foxglove-layout.json")).expect("layout");
+    let layout: Value = serde_json::from_str(&text).expect("the layout is JSON");
+    let schema_of = |topic: &str| -> Value {
+        let json = match cartlab::record::Topic::from_name(topic) {
+            Some(t) => t.schema_json().expect("schema"),
+            None if topic == LOG_TOPIC => cartlab::live::LogMsg::schema_json().expect("schema"),
+            None => panic!("the layout reads {topic}, which the live view does not serve"),
+        };
+        serde_json::from_slice(&json).expect("schema JSON")
+    };
+    let panels = layout["configById"].as_object().expect("configById");
+    let mut plotted = Vec::new();
+    for (id, config) in panels {
+        for path in config["paths"].as_array().into_iter().flatten() {
+            let value = path["value"].as_str().expect("path");
+            let (topic, field) = value.split_once('.').expect("topic.field");
+            let field = field.split('[').next().expect("field");
+            assert!(schema_of(topic)["properties"].get(field).is_some(), "{id}: {value}: no field {field} in {topic}");
+            plotted.push(value);
+        }
+        for key in ["topicToRender", "topicPath"] {
+            if let Some(topic) = config[key].as_str() {
+                schema_of(topic);
+            }
+        }
+        assert!(text.matches(&format!("\"{id}\"")).count() == 2, "{id} is configured once and placed once");
+    }
+    for want in ["/control/tick.x_max_m", "/control/tick.delta_slack", "/control/tick.u_n", "/sim/truth.x_m[0]"] {
+        assert!(plotted.contains(&want), "{want} in {plotted:?}");
+    }
+    assert_eq!(
+        panels.iter().find(|(id, _)| id.starts_with("RosOut!")).map(|(_, c)| &c["topicToRender"]),
+        Some(&Value::from(LOG_TOPIC))
+    );
+}
+
 /// Lateness of a bare `clock_nanosleep(TIMER_ABSTIME)` loop at 1 kHz for `seconds`, at the
-/// loop thread's priority (SCHED_FIFO if the host grants it): the host's own wake-up
-/// lateness, sorted [µs].
-fn host_lateness_us(seconds: f64) -> Vec<f64> {
+/// loop thread's priority (SCHED_FIFO if the host grants it, as it does the loop's): the
+/// host's own wake-up lateness, sorted [µs], and whether it ran SCHED_FIFO.
+fn host_lateness_us(seconds: f64) -> (Vec<f64>, bool) {
     std::thread::spawn(move || {
-        cartlab::host::try_realtime_priority();
+        let realtime = cartlab::host::try_realtime_priority();
         let period_ns: i64 = 1_000_000;
         let mut next = libc::timespec { tv_sec: 0, tv_nsec: 0 };
         // SAFETY: `next` is a valid timespec for the call to fill.
@@ -316,7 +361,7 @@ fn host_lateness_us(seconds: f64) -> Vec<f64> {
             late.push(ns.max(0.0) / 1e3);
         }
         late.sort_by(f64::total_cmp);
-        late
+        (late, realtime)
     })
     .join()
     .expect("baseline thread")
@@ -326,51 +371,61 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    quantile(&v, 0.5)
+}
+
 /// A measurement, not a check: `cargo test --release --test foxglove_live period_error --
-/// --ignored --nocapture` runs three real-time 1 kHz sessions of 20 s on the simulator (no live
-/// view; the live view and no client; the live view and two clients subscribed to every
-/// topic), each after 10 s of the bare `clock_nanosleep` baseline, and prints the loop's period
-/// error p50/p99 beside the baseline's and their ratio.
+/// --ignored --nocapture` runs, three rounds over, three real-time 1 kHz sessions of 10 s on
+/// the simulator (no live view; the live view and no client; the live view and two clients
+/// subscribed to every topic), each right after 5 s of the bare `clock_nanosleep` baseline, and
+/// prints each session's period error p50/p99 beside its baseline's, their ratios, and per
+/// configuration the median ratio over the rounds.
 #[test]
 #[ignore = "measurement: run in release with --ignored --nocapture"]
 fn period_error_with_and_without_two_watching_clients() {
+    const ROUNDS: usize = 3;
+    let configs = [("no live view", false, 0), ("live view, no client", true, 0), ("live view, 2 clients", true, 2)];
     let all: Vec<&str> = RECORDED.iter().copied().chain([LOG_TOPIC]).collect();
-    let mut lines = Vec::new();
-    for (label, live, clients) in
-        [("no live view", false, 0), ("live view, no client", true, 0), ("live view, 2 clients", true, 2)]
-    {
-        let base = host_lateness_us(10.0);
-        let (b50, b99) = (quantile(&base, 0.5), quantile(&base, 0.99));
-        let args = ["--sim", "--case", "2", "--headless", "--duration", "20", "--json"];
-        let summary = if live {
-            let mut serving = Serving::start(&args);
-            let mut watching = Vec::new();
-            for _ in 0..clients {
-                let mut topics = vec!["watch", &serving.url, "18"];
-                topics.extend(&all);
-                watching.push(client(&topics));
-            }
-            let reports: Vec<Value> = watching.into_iter().map(report).collect();
-            for r in &reports {
-                assert_eq!(r["errors"], serde_json::json!([]), "{}", r["errors"]);
-                let n = u64_of(&r["topics"]["/control/tick"]["count"]);
-                assert!(n > 10_000, "a watching client received {n} ticks");
-            }
-            common::json(&serving.finish())
-        } else {
-            common::json(&common::cartlab().arg("run").args(args).output().expect("runs"))
-        };
-        let (p50, p99) = (
-            summary["period_error_p50_us"].as_f64().unwrap_or(f64::NAN),
-            summary["period_error_p99_us"].as_f64().unwrap_or(f64::NAN),
-        );
-        lines.push(format!(
-            "{label:<22} loop period error p50 {p50:7.1} µs p99 {p99:7.1} µs | host nanosleep p50 {b50:7.1} µs p99 {b99:7.1} µs | ratio p50 {:.2} p99 {:.2} | live_dropped {} realtime {}",
-            p50 / b50,
-            p99 / b99,
-            summary["live_dropped"],
-            summary["realtime_scheduling"]
-        ));
+    let mut ratios: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); configs.len()];
+    for round in 1..=ROUNDS {
+        for (i, &(label, live, clients)) in configs.iter().enumerate() {
+            let (base, base_rt) = host_lateness_us(5.0);
+            let (b50, b99) = (quantile(&base, 0.5), quantile(&base, 0.99));
+            let args = ["--sim", "--case", "2", "--headless", "--duration", "10", "--json"];
+            let summary = if live {
+                let mut serving = Serving::start(&args);
+                let mut watching = Vec::new();
+                for _ in 0..clients {
+                    let mut topics = vec!["watch", &serving.url, "9"];
+                    topics.extend(&all);
+                    watching.push(client(&topics));
+                }
+                for r in watching.into_iter().map(report) {
+                    assert_eq!(r["errors"], serde_json::json!([]), "{}", r["errors"]);
+                    let n = u64_of(&r["topics"]["/control/tick"]["count"]);
+                    assert!(n > 5_000, "a watching client received {n} ticks");
+                }
+                common::json(&serving.finish())
+            } else {
+                common::json(&common::cartlab().arg("run").args(args).output().expect("runs"))
+            };
+            let p50 = summary["period_error_p50_us"].as_f64().unwrap_or(f64::NAN);
+            let p99 = summary["period_error_p99_us"].as_f64().unwrap_or(f64::NAN);
+            ratios[i].0.push(p50 / b50);
+            ratios[i].1.push(p99 / b99);
+            eprintln!(
+                "round {round} {label:<22} loop p50 {p50:6.1} µs p99 {p99:6.1} µs (SCHED_FIFO {}) | host nanosleep p50 \
+                 {b50:6.1} µs p99 {b99:6.1} µs (SCHED_FIFO {base_rt}) | ratio p50 {:.3} p99 {:.2} | live_dropped {}",
+                summary["realtime_scheduling"],
+                p50 / b50,
+                p99 / b99,
+                summary["live_dropped"],
+            );
+        }
     }
-    eprintln!("{}", lines.join("\n"));
+    for ((label, ..), (r50, r99)) in configs.iter().zip(ratios) {
+        eprintln!("{label:<22} median over {ROUNDS} rounds: ratio p50 {:.3} p99 {:.2}", median(r50), median(r99));
+    }
 }

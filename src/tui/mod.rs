@@ -94,7 +94,7 @@ pub fn run_live(
             }
             Some(LinkSpec::Udp { peer, .. }) => format!("UDP DAQ {peer}"),
             None => format!("SIM {}", cfg.rig.name),
-        },
+        } + &session.live.as_ref().map(|l| format!(" · live ws://{}", l.local_addr())).unwrap_or_default(),
         rate_hz: cfg.rate_hz,
         recording: cfg.record.as_ref().map(|p| p.display().to_string()),
         recording_bytes: 0,
