@@ -514,7 +514,7 @@ fn run(args: RunArgs) -> Result<()> {
         }
         if let Some(l) = &live {
             text += &format!(
-                "live view      ws://{} ({} clients, {} stalled and disconnected; {} records dropped)\n",
+                "live view      ws://{}: clients {} (stalled and disconnected {}), records dropped {}\n",
                 l.addr, l.clients, l.clients_stalled, summary.live_dropped
             );
         }
