@@ -19,6 +19,7 @@ pub mod experiment;
 pub mod figure;
 pub mod host;
 pub mod identify;
+pub mod live;
 pub mod model;
 pub mod plant;
 pub mod record;
