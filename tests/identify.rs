@@ -235,6 +235,11 @@ fn experiment_identify_meets_its_claims_on_the_six_cases() {
             assert!(r.mass_error().abs() <= 0.10, "{ctx}");
         }
         assert!(r.true_delta.explained >= 0.99, "{ctx}");
+        // The plant's own pair inside the box (spec §10.4's friction allowance puts case 1's
+        // true Δ2 in the interval); case 6's pushes on cart 2 exceed Δ1max in ~5 % of holds.
+        if r.case <= 5 {
+            assert!(r.true_delta.in_box >= 0.99, "{ctx}");
+        }
         assert!(r.true_delta.holds >= 9_999, "{ctx}");
         let (v, s) = (&r.validation, &r.shipped);
         assert!(!v.violated && v.max_x1_m <= v.x_max_m, "{ctx}");

@@ -19,6 +19,9 @@ pub struct SavitzkyGolay {
     pub acceleration: Vec<f64>,
     /// Weights of the force held over each period (they sum to 1), index `i + M`.
     pub hold: Vec<f64>,
+    /// Weights on the positions `−M..=M` of the velocity averaged by the acceleration's kernel,
+    /// `∫ K(τ) ẋ(t + τ) dτ` \[1/s\] (spec §10.2).
+    pub held_velocity: Vec<f64>,
 }
 
 impl SavitzkyGolay {
@@ -46,6 +49,7 @@ impl SavitzkyGolay {
             velocity: Vec::with_capacity(2 * m as usize + 1),
             acceleration: Vec::with_capacity(2 * m as usize + 1),
             hold: Vec::with_capacity(2 * m as usize),
+            held_velocity: Vec::with_capacity(2 * m as usize + 1),
         };
         for j in -m..=m {
             let j = j as f64;
@@ -66,6 +70,24 @@ impl SavitzkyGolay {
                 (-m..=i).map(|j| c(j) * (i - j) as f64 + 0.5 * c(j)).sum::<f64>()
             };
             sg.hold.push(w * t * t);
+        }
+        // The kernel at the ticks, K(iT) (zero at ±MT). K is linear over each period, so by
+        // parts ∫ K ẋ = −Σ_i (K_{i+1} − K_i)/T ∫_period x, and the trapezoid's ∫ x ≈ T (x_i +
+        // x_{i+1})/2 errs by T³ ẍ/12 per period, which cancels with Σ (K_{i+1} − K_i) = 0 for a
+        // constant ẍ: what is left follows the changes of ẍ, O(T²) m/s. Smoothing the velocity first (the
+        // window's own velocity estimate per period) would average it twice, and bias the
+        // damping by the double window's curvature.
+        let kernel_at = |i: i64| -> f64 {
+            if i.abs() >= m {
+                0.0
+            } else if i >= 0 {
+                ((i + 1)..=m).map(|j| c(j) * (j - i) as f64).sum::<f64>() * t
+            } else {
+                (-m..i).map(|j| c(j) * (i - j) as f64).sum::<f64>() * t
+            }
+        };
+        for l in -m..=m {
+            sg.held_velocity.push(-0.5 * (kernel_at(l + 1) - kernel_at(l - 1)));
         }
         sg
     }
@@ -104,6 +126,16 @@ impl SavitzkyGolay {
         let w = &x[k - m..=k + m];
         let dot = |c: &[f64]| c.iter().zip(w).map(|(c, x)| c * x).sum::<f64>();
         Some((dot(&self.position), dot(&self.velocity), dot(&self.acceleration)))
+    }
+
+    /// The velocity averaged by the acceleration's own kernel at sample `k`, from the
+    /// positions alone (`None` if the window leaves the data).
+    pub fn held_velocity(&self, x: &[f64], k: usize) -> Option<f64> {
+        let m = self.half_width;
+        if k < m || k + m >= x.len() {
+            return None;
+        }
+        Some(self.held_velocity.iter().zip(&x[k - m..=k + m]).map(|(w, x)| w * x).sum())
     }
 
     /// The force averaged by the acceleration's own kernel at sample `k`, where `u[j]` is held
@@ -206,6 +238,48 @@ mod tests {
                 let (_, _, a) = sg.estimate(&x, k).unwrap();
                 let f = sg.held_force(&u, k).unwrap();
                 assert!((a - f / m).abs() < 1e-8 * (1.0 + a.abs()), "M = {half}, k = {k}: {a} vs {}", f / m);
+            }
+        }
+    }
+
+    #[test]
+    fn held_velocity_closes_the_damped_law_between_the_averages() {
+        // m ẍ + c ẋ = u holds at every instant, so between kernel averages too: with the exact
+        // ZOH step of a damped cart, m·acc + c·held_velocity = held_force up to the trapezoid's
+        // error — where the window's own velocity estimate, averaged again, is off by far more.
+        let (t, m, c): (f64, f64, f64) = (1e-3, 0.77, 2.0);
+        let a = c / m;
+        let phi = (-a * t).exp();
+        let gamma = (1.0 - phi) / a;
+        let u: Vec<f64> =
+            (0..600).map(|k| 8.0 * (k as f64 * 0.05).sin() + if k % 5 == 0 { 2.0 } else { -0.5 }).collect();
+        let (mut x, mut v) = (vec![0.0; 601], 0.1);
+        for k in 0..600 {
+            let w = u[k] / m;
+            x[k + 1] = x[k] + gamma * v + (t - gamma) / a * w;
+            v = phi * v + gamma * w;
+        }
+        for half in [2, 15] {
+            let sg = SavitzkyGolay::new(half, t);
+            assert!(sg.held_velocity.iter().sum::<f64>().abs() < 1e-9);
+            for k in [2 * half + 1, 300, 598 - 2 * half] {
+                let (_, _, acc) = sg.estimate(&x, k).unwrap();
+                let vel = sg.held_velocity(&x, k).unwrap();
+                let f = sg.held_force(&u, k).unwrap();
+                let err = m * acc + c * vel - f;
+                // The trapezoid errs by T² ẍ/12 per period, and ẍ jumps with the force every period
+                // here: a few 1e-4 N against forces of ~10 N.
+                assert!(err.abs() < 2.5e-4, "M = {half}, k = {k}: residual {err} N");
+                // The double-smoothed alternative the fit used before.
+                let twice: f64 = (0..2 * half)
+                    .map(|i| {
+                        let j = k + i - half;
+                        sg.hold[i] * 0.5 * (sg.estimate(&x, j).unwrap().1 + sg.estimate(&x, j + 1).unwrap().1)
+                    })
+                    .sum();
+                if half == 15 {
+                    assert!((c * (twice - vel)).abs() > 10.0 * err.abs(), "M = {half}, k = {k}");
+                }
             }
         }
     }

@@ -159,7 +159,7 @@ pub(super) struct Terms {
 pub(super) fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usize) -> Option<Terms> {
     let m = sg.half_width;
     let (_, vel_here, acc) = sg.estimate(x, k)?;
-    let (mut pos, mut vel, mut sgn) = (0.0, 0.0, 0.0);
+    let (mut pos, mut sgn) = (0.0, 0.0);
     for (i, w) in sg.hold.iter().enumerate() {
         // Period k − M + i, from tick j to j + 1: its mean position and velocity.
         let j = (k + i).checked_sub(m)?;
@@ -167,10 +167,21 @@ pub(super) fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usiz
         let (_, v1, _) = sg.estimate(x, j + 1)?;
         let v = 0.5 * (v0 + v1);
         pos += w * 0.5 * (x[j] + x[j + 1]);
-        vel += w * v;
         sgn += w * v.signum();
     }
+    let vel = sg.held_velocity(x, k)?;
     Some(Terms { pos, vel, acc, force: sg.held_force(u_acting, k)?, sgn, vel_here })
+}
+
+/// Whether the smoothed velocity `v_hat` keeps one sign, faster than [`STICK_SPEED_M_S`], at
+/// both ends of every period of tick `k`'s window (`k − M − 1 ..= k + M + 1`, the velocities
+/// the Coulomb regressor's signs come from): there the cart neither reverses nor sticks, so
+/// `sgn(ẋ)` averaged by the kernel is `±1` exactly (spec §10.3).
+pub(super) fn slides_one_way(v_hat: &[f64], k: usize, m: usize) -> bool {
+    let (Some(lo), hi) = (k.checked_sub(m + 1), k + m + 1) else { return false };
+    let Some(w) = v_hat.get(lo..=hi) else { return false };
+    let sign = w[0].signum();
+    w.iter().all(|v| v.abs() > STICK_SPEED_M_S && v.signum() == sign)
 }
 
 pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
@@ -230,11 +241,15 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
 
     // The fit: moving ticks of the even segments.
     let fit_ticks: Vec<&(usize, _, _)> = ticks.iter().filter(|(k, _, _)| (k / seg_ticks).is_multiple_of(2)).collect();
-    let rows: Vec<Row> = fit_ticks
-        .iter()
-        .filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S)
-        .map(|(_, e, _)| Row { acc_m_s2: e.acc, vel_m_s: e.vel, pos_m: e.pos, sgn: e.sgn, force_n: e.force })
-        .collect();
+    // The Coulomb regressor is exact only on a window where the cart slides one way
+    // throughout (spec §10.3): the second fit, on those ticks alone, measures how much the
+    // friction near reversals (stick–slip) moves the mass.
+    let v_hat: Vec<f64> = (0..s.len()).map(|j| sg.estimate(&s.x_m, j).map_or(f64::NAN, |e| e.1)).collect();
+    let row = |e: &Terms| Row { acc_m_s2: e.acc, vel_m_s: e.vel, pos_m: e.pos, sgn: e.sgn, force_n: e.force };
+    let rows: Vec<Row> =
+        fit_ticks.iter().filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S).map(|(_, e, _)| row(e)).collect();
+    let sliding_rows: Vec<Row> =
+        fit_ticks.iter().filter(|(k, _, _)| slides_one_way(&v_hat, *k, m)).map(|(_, e, _)| row(e)).collect();
     let moving = rows.len() as f64 / fit_ticks.len().max(1) as f64;
     if moving < MIN_MOVING_FRACTION {
         return Err(IdentifyError::Unexcited {
@@ -320,6 +335,24 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
         if let Some(f) = fit::fit(&part, &vec![0; part.len()], 1) {
             m_lo = m_lo.min(f.theta[0] - MASS_SIGMAS * f.classical_std_error[0]);
             m_hi = m_hi.max(f.theta[0] + MASS_SIGMAS * f.classical_std_error[0]);
+        }
+    }
+    // The systematic allowance (spec §10.4): the fit on the ticks sliding one way over their
+    // whole window, where the friction law is exact, ± MASS_SIGMAS of its own error. On a
+    // plain cart the two fits differ by the Coulomb model's error near reversals (+3 % on
+    // case 1, ~100 standard errors); under an unmeasured force (a shaken table) the selection
+    // itself shifts the fit, and the interval spans both.
+    let sliding_mass =
+        fit::fit(&sliding_rows, &vec![0; sliding_rows.len()], 1).map(|f| (f.theta[0], f.classical_std_error[0]));
+    if let Some((ms, se)) = sliding_mass.filter(|(ms, se)| ms.is_finite() && se.is_finite() && *ms > 0.0) {
+        m_lo = m_lo.min(ms - MASS_SIGMAS * se);
+        m_hi = m_hi.max(ms + MASS_SIGMAS * se);
+        if (ms - mass).abs() > MASS_SIGMAS * (se + mass_se) {
+            warnings.push(format!(
+                "on the {} ticks where the cart slides one way over the whole window the mass is {ms:.4} ± {se:.4} kg \
+                 (the fit: {mass:.4}): friction near reversals or an unmeasured force biases the fit; Δ2's interval spans both",
+                sliding_rows.len()
+            ));
         }
     }
     let mut d2_min = mass / m_hi - 1.0;
@@ -458,5 +491,25 @@ impl Identification {
             s += &format!("warning        {w}\n");
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_window_slides_one_way_only_without_a_reversal_or_a_stop() {
+        // The velocity falls 1 mm/s per tick through zero at tick 100, holds −50 mm/s from
+        // tick 150, and dips to −1 mm/s (below the stick speed) at tick 300.
+        let m = 5;
+        let mut v: Vec<f64> = (0..400).map(|j| if j < 150 { (100.0 - j as f64) * 1e-3 } else { -0.05 }).collect();
+        v[300] = -1e-3;
+        // Slow (|v| ≤ 2 mm/s) from tick 98 to 102, a sign change at 100: every window touching them fails.
+        for k in 0..400 {
+            let touches = (k + m + 1 >= 98 && k <= 102 + m + 1) || (k + m + 1 >= 300 && k <= 300 + m + 1);
+            let edge = k < m + 1 || k + m + 1 >= 400;
+            assert_eq!(slides_one_way(&v, k, m), !(touches || edge), "k = {k}");
+        }
     }
 }
