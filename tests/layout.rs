@@ -61,9 +61,18 @@ fn the_control_path_never_imports_the_recorder_or_the_console() {
             offences.push(format!("{rel} imports crate::engine"));
         }
         if ["control", "model", "plant", "engine", "vocab", "backend", "sim", "estimator", "clock"].contains(&m) {
-            for banned in ["crate::record", "crate::tui"] {
+            for banned in ["crate::record", "crate::tui", "crate::live", "crate::identify"] {
                 if code.contains(banned) {
                     offences.push(format!("{rel} imports {banned}"));
+                }
+            }
+        }
+        // The live view is read-only (README, "Watching a session live"): it holds no way to
+        // the engine's intents, nor to the session that owns the engine's handle.
+        if m == "live" {
+            for banned in ["crate::engine", "crate::session", "crate::tui"] {
+                if code.contains(banned) {
+                    offences.push(format!("{rel} (the read-only live view) imports {banned}"));
                 }
             }
         }
