@@ -117,6 +117,21 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
     let dir = scratch_dir("profile");
     let p = record(&dir, "excite", 2, shipped(), EXCITE_SCRIPT_TOML, 62.0);
     let id = identify(&p, &IdentifyOptions::default()).expect("identifies");
+    // A gap in the recording (a paused recorder, dropped ticks) costs the windows that reach
+    // it, nothing more: the same model from what is left.
+    let mut gappy = cartlab::identify::data::read(&p).expect("series");
+    for i in 30_000..30_050 {
+        gappy.present[i] = false;
+        gappy.x_m[i] = f64::NAN;
+    }
+    let g = cartlab::identify::identify_series(&p, &gappy, &IdentifyOptions::default()).expect("a gap is no refusal");
+    assert!(
+        (g.model.mass_kg - id.model.mass_kg).abs() < 3e-3 * id.model.mass_kg,
+        "{} vs {}",
+        g.model.mass_kg,
+        id.model.mass_kg
+    );
+    assert!(g.samples < id.samples);
     let out = dir.join("identified.toml");
     let written = profile_out::write_profile(&id, &out).expect("writes");
     let loaded = Profile::load(&out).expect("loads");

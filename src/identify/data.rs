@@ -44,7 +44,7 @@ impl Series {
 
 /// Reads `path`'s ticks and states.
 pub fn read(path: &Path) -> Result<Series, IdentifyError> {
-    let rec = read_recording(path, &TopicFilter::only(&[Topic::Tick, Topic::State]))?;
+    let rec = read_recording(path, &TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params]))?;
     from_recording(path, &rec)
 }
 
@@ -76,9 +76,29 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
         velocity_lag_s: settings.sampling.velocity_lag_s,
         session,
     };
-    // Half a DAC step inside the bound still counts as at it.
-    let tol = 1e-3 * (u_max - u_min).abs().max(1.0);
-    for t in &rec.ticks {
+    // The input bounds in force at each tick: the session's, then every applied edit's (each
+    // parameter record carries the settings after it).
+    let mut edits: Vec<(u64, f64, f64)> = rec
+        .params
+        .iter()
+        .filter(|p| p.applied)
+        .filter_map(|p| {
+            let st = p.settings.as_ref()?;
+            Some((p.tick, *st.u_min.first()?, *st.u_max.first()?))
+        })
+        .collect();
+    edits.sort_by_key(|e| e.0);
+    let mut edits = edits.into_iter().peekable();
+    let (mut u_min, mut u_max) = (u_min, u_max);
+    let mut ticks: Vec<_> = rec.ticks.iter().collect();
+    ticks.sort_by_key(|t| t.tick);
+    for t in ticks {
+        while let Some((_, lo, hi)) = edits.next_if(|e| e.0 <= t.tick) {
+            (u_min, u_max) = (lo, hi);
+        }
+        // Within 0.1 % of the range of a bound counts as at it (the DAC rounds toward the
+        // bound, and a clipped command sits a fraction of a step inside).
+        let tol = 1e-3 * (u_max - u_min).abs().max(1.0);
         let Some(i) = t.tick.checked_sub(first).map(|i| i as usize).filter(|&i| i < n) else { continue };
         s.u_sent_n[i] = t.u_sent_n;
         s.armed[i] = t.safety == SafetyState::Armed;

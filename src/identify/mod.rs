@@ -170,7 +170,25 @@ pub(super) fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usiz
         sgn += w * v.signum();
     }
     let vel = sg.held_velocity(x, k)?;
-    Some(Terms { pos, vel, acc, force: sg.held_force(u_acting, k)?, sgn, vel_here })
+    let t = Terms { pos, vel, acc, force: sg.held_force(u_acting, k)?, sgn, vel_here };
+    // A tick missing from the recording is a NaN position: any window that reaches one (the
+    // sign term reads the velocities up to 2M + 1 ticks away) gives no estimate.
+    [t.pos, t.vel, t.acc, t.force, t.sgn, t.vel_here].iter().all(|v| v.is_finite()).then_some(t)
+}
+
+/// The weights on the positions `k − span ..= k + span` of the residual's position-dependent
+/// part `ẍ̂ + (c̃ v̄ + k̃ x̄)/m̃` at `k` (spec §10.2), read off [`estimates`] by unit impulses (`span
+/// ≥ 2M + 1`, so every window fits).
+fn residual_weights(sg: &SavitzkyGolay, mass: f64, damping: f64, stiffness: f64, span: usize) -> Vec<f64> {
+    let n = 2 * span + 1;
+    let u = vec![0.0; n];
+    (0..n)
+        .map(|i| {
+            let mut x = vec![0.0; n];
+            x[i] = 1.0;
+            estimates(sg, &x, &u, span).map_or(0.0, |e| e.acc + (damping * e.vel + stiffness * e.pos) / mass)
+        })
+        .collect()
 }
 
 /// Whether the smoothed velocity `v_hat` keeps one sign, faster than [`STICK_SPEED_M_S`], at
@@ -283,16 +301,18 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
         });
     }
 
-    // Error terms (spec §10.2). The quantisation's hard bound on the acceleration (and, through
-    // the model, on μ), plus four standard deviations of a simulated encoder's noise; the
-    // console's velocity lag τ times the largest acceleration, through c̃ / m̃.
+    // Error terms (spec §10.2). The residual's dependence on the positions is linear —
+    // r = ẍ̂ − (ū − c̃ v̄ − k̃ x̄)/m̃ with every term a kernel average of them — so its weights
+    // `w` on the positions, read off by feeding `estimates` unit impulses, give the
+    // quantisation's hard bound (q/2)·Σ|w| and, for a simulated encoder's noise, 4σ·‖w‖₂;
+    // the console's velocity lag τ times the largest acceleration, through c̃ / m̃.
     let half_count = s.count_m / 2.0;
     let sigma_x = s.noise_counts_rms * s.count_m;
     let l1 = |w: &[f64]| w.iter().map(|c| c.abs()).sum::<f64>();
     let l2 = |w: &[f64]| w.iter().map(|c| c * c).sum::<f64>().sqrt();
-    let noise_term = (half_count * l1(&sg.acceleration) + 4.0 * sigma_x * l2(&sg.acceleration))
-        + (damping.abs() / mass) * (half_count * l1(&sg.velocity) + 4.0 * sigma_x * l2(&sg.velocity))
-        + (stiffness.abs() / mass) * (half_count * l1(&sg.position) + 4.0 * sigma_x * l2(&sg.position));
+    let span = 2 * m + 2;
+    let w_full = residual_weights(&sg, mass, damping, stiffness, span);
+    let noise_term = half_count * l1(&w_full) + 4.0 * sigma_x * l2(&w_full);
     let max_acc = ticks.iter().map(|(_, e, _)| e.acc.abs()).fold(0.0, f64::max);
     let max_vel = ticks.iter().map(|(_, e, _)| e.vel.abs()).fold(0.0, f64::max);
     let estimator_term = s.velocity_lag_s * (damping.abs() * max_acc + stiffness.abs() * max_vel) / mass;
@@ -302,9 +322,8 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     // one; the part beyond both windows' noise bound, scaled by M²/(M² − M_h²) (a bias growing
     // as the width squared), is added to that tick's score.
     let mh = sg_half.half_width;
-    let diff_weights: Vec<f64> = (0..2 * m + 1)
-        .map(|i| sg.acceleration[i] - if i + mh >= m && i <= m + mh { sg_half.acceleration[i + mh - m] } else { 0.0 })
-        .collect();
+    let w_half = residual_weights(&sg_half, mass, damping, stiffness, span);
+    let diff_weights: Vec<f64> = w_full.iter().zip(&w_half).map(|(a, b)| a - b).collect();
     let diff_noise = half_count * l1(&diff_weights) + 4.0 * sigma_x * l2(&diff_weights);
     let richardson = (m * m) as f64 / (m * m - mh * mh).max(1) as f64;
     let residual = |e: &Terms| {
@@ -357,11 +376,20 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     }
     let mut d2_min = mass / m_hi - 1.0;
     let mut d2_max = if m_lo > 0.0 { mass / m_lo - 1.0 } else { 0.95 };
-    if d2_max >= 1.0 {
-        warnings.push(format!("Δ2max {d2_max:.3} capped at 0.95 (it must stay below 1, spec §4)"));
+    // spec §10.4: the interval is kept inside (−0.95, 0.95) (|Δ2| < 1, spec §4, with room
+    // for the rounding outwards below).
+    if m_lo <= 0.0 {
+        warnings.push(format!(
+            "the data support masses down to {m_lo:.3} kg (≤ 0): Δ2max set to 0.95, the largest allowed (spec §4)"
+        ));
+    } else if d2_max > 0.95 {
+        warnings.push(format!("Δ2max {d2_max:.3} capped at 0.95 (|Δ2| must stay below 1, spec §4)"));
         d2_max = 0.95;
     }
-    d2_min = d2_min.max(-0.95);
+    if d2_min < -0.95 {
+        warnings.push(format!("Δ2min {d2_min:.3} capped at −0.95 (|Δ2| must stay below 1, spec §4)"));
+        d2_min = -0.95;
+    }
     let calibrating = |g: usize| g % 2 == 1;
     let scores = segment_scores(&res, d2_min, d2_max, calibrating);
     let quantile = conformal_quantile(&scores, c).ok_or_else(|| IdentifyError::TooShort {

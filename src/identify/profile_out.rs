@@ -82,6 +82,9 @@ pub fn profile_text(id: &Identification) -> Result<String, IdentifyError> {
         d.estimator_term,
         super::MASS_SIGMAS,
     );
+    for w in &id.warnings {
+        header += &format!("#   warning: {w}\n");
+    }
     if !removed.is_empty() {
         header += &format!("#   removed (they would replace the identified bounds): {}\n", removed.join(", "));
     }
@@ -99,9 +102,12 @@ pub fn write_profile(id: &Identification, out: &Path) -> Result<Profile, Identif
             IdentifyError::Write { path: out.to_path_buf(), cause: e }
         }
     })?;
-    f.write_all(text.as_bytes())
-        .and_then(|()| f.sync_all())
-        .map_err(|e| IdentifyError::Write { path: out.to_path_buf(), cause: e })?;
+    // A write that fails leaves no half profile behind (it would refuse every retry as
+    // "already exists").
+    f.write_all(text.as_bytes()).and_then(|()| f.sync_all()).map_err(|e| {
+        let _ = std::fs::remove_file(out);
+        IdentifyError::Write { path: out.to_path_buf(), cause: e }
+    })?;
     Ok(profile)
 }
 
