@@ -109,6 +109,18 @@ fn collinear_motion_is_refused_as_ill_conditioned() {
     }
     let e = cartlab::identify::identify_series(&p, &s, &IdentifyOptions::default()).unwrap_err();
     assert!(matches!(e, IdentifyError::IllConditioned { condition, .. } if condition > 1e3), "{e}");
+
+    // The recorded motion with a force that has nothing to do with it (a seeded ±5 N noise):
+    // well conditioned and moving, but the mass is lost in the residual.
+    let mut s = cartlab::identify::data::read(&p).expect("series");
+    let mut seed: u64 = 0x2545_f491_4f6c_dd1d;
+    for u in s.u_sent_n.iter_mut() {
+        seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        *u = 5.0 * ((seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0);
+    }
+    let e = cartlab::identify::identify_series(&p, &s, &IdentifyOptions::default()).unwrap_err();
+    assert!(matches!(e, IdentifyError::Unexcited { .. }), "{e}");
+    assert!(e.to_string().contains("the mass comes out as"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
