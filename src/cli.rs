@@ -243,6 +243,9 @@ pub struct RunArgs {
     /// (default: the rig's live.foxglove, else 127.0.0.1:8765; README, "Watching a session live").
     #[arg(long, value_name = "ADDR", num_args = 0..=1)]
     pub foxglove: Option<Option<std::net::SocketAddr>>,
+    /// No live view for this run, whatever the rig file's live.foxglove says.
+    #[arg(long, conflicts_with = "foxglove")]
+    pub no_foxglove: bool,
 }
 
 /// A duration on the command line: finite and > 0 (a NaN or infinite one would never end).
@@ -519,6 +522,7 @@ fn run(args: RunArgs) -> Result<()> {
     // The rig file's live view is on for every run of the rig; `--foxglove ADDR` moves it.
     let live_addr = match args.foxglove {
         Some(addr) => Some(addr.or(rig.foxglove).unwrap_or(cartlab::live::DEFAULT_ADDR)),
+        None if args.no_foxglove => None,
         None => rig.foxglove,
     };
     let cfg = SessionConfig {

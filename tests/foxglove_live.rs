@@ -290,6 +290,17 @@ fn the_rig_file_turns_the_live_view_on_and_its_address_is_checked() {
     assert!(err.starts_with("rigs/watched.toml: `live.foxglove`: `lab-pc:8765` is not an IP address"), "{err}");
     let err = cartlab::rig::Rig::parse(file, &format!("{case1}\n[live]\nport = 8765\n")).expect_err("unknown key");
     assert!(err.to_string().contains("live.port") || err.to_string().contains("unknown field `port`"), "{err}");
+
+    // On the binary: the rig's live view runs; `--no-foxglove` turns it off for one run.
+    let dir = scratch("foxglove-rig");
+    let watched = dir.join("watched.toml");
+    std::fs::write(&watched, format!("{case1}\n[live]\nfoxglove = \"127.0.0.1:0\"\n")).expect("rig");
+    let run = |extra: &[&str]| {
+        let args = ["run", "--headless", "--duration", "0.5", "--lock-step", "--json", "--rig"];
+        common::json(&common::cartlab().args(args).arg(&watched).args(extra).output().expect("runs"))
+    };
+    assert_eq!(run(&[])["live_view"]["clients"], 0, "the rig's live view served");
+    assert!(run(&["--no-foxglove"])["live_view"].is_null(), "and --no-foxglove turns it off");
 }
 
 /// The shipped layout (rigs/foxglove-layout.json) plots fields the live view serves: every
