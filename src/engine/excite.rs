@@ -125,6 +125,23 @@ impl Excitation {
     }
 }
 
+/// An excitation in progress (the engine's): its signal, when it started, and the `x_d` it
+/// returns to.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RunningExcitation {
+    pub(super) signal: ExcitationSignal,
+    pub(super) t0_s: f64,
+    pub(super) x_d_before_m: f64,
+}
+
+impl RunningExcitation {
+    /// `x_d` at session time `t_s`, or `None` once the excitation is over.
+    pub(super) fn x_d_at(&self, t_s: f64) -> Option<f64> {
+        let t = t_s - self.t0_s;
+        (t <= self.signal.spec().duration_s).then(|| self.signal.x_d(t))
+    }
+}
+
 /// An excitation ready to evaluate: tone frequencies, amplitudes and phases precomputed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ExcitationSignal {

@@ -299,6 +299,20 @@ impl Edits {
     }
 }
 
+impl Intent {
+    /// Whether this intent would change what a running excitation was judged against (spec
+    /// §10.1): `x_max`, `x_d` or the controller.
+    pub fn would_move_what_an_excitation_holds(&self) -> bool {
+        let touches = |p: Param| p == Param::XD || p == Param::XMax;
+        match self {
+            Intent::SelectController { .. } => true,
+            Intent::Set(p, _) => touches(*p),
+            Intent::SetMany(edits) => edits.iter().any(|(p, _)| touches(p)),
+            _ => false,
+        }
+    }
+}
+
 impl fmt::Display for Intent {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {

@@ -42,6 +42,7 @@ use crate::vocab::{
     Command, EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, Sample, Tap,
     TickRecord,
 };
+use excite::RunningExcitation;
 pub use excite::{Excitation, ExcitationSignal, SignalKind};
 pub use handle::{EngineHandle, SendError};
 pub use intent::{Edits, Intent, IntentMsg, Param, Refusal, UnknownParam};
@@ -117,14 +118,6 @@ pub struct Engine {
     was_infeasible: bool,
     realtime: bool,
     excitation: Option<RunningExcitation>,
-}
-
-/// An excitation in progress: its signal, when it started, and the `x_d` it returns to.
-#[derive(Debug, Clone, Copy)]
-struct RunningExcitation {
-    signal: ExcitationSignal,
-    t0_s: f64,
-    x_d_before_m: f64,
 }
 
 impl Engine {
@@ -456,11 +449,9 @@ impl Engine {
     /// An excitation's set point for this tick (a sum of sines, no allocation), and its end.
     fn move_excitation(&mut self) {
         let Some(run) = self.excitation else { return };
-        let t = self.t_s - run.t0_s;
-        if t <= run.signal.spec().duration_s {
-            self.live.move_x_d(run.signal.x_d(t));
-        } else {
-            self.end_excitation("finished");
+        match run.x_d_at(self.t_s) {
+            Some(x_d) => self.live.move_x_d(x_d),
+            None => self.end_excitation("finished"),
         }
     }
 
@@ -496,14 +487,7 @@ impl Engine {
     /// While an excitation runs, `x_max`, `x_d` and the controller stay what it was judged
     /// against.
     fn guard_excitation(&self, intent: &Intent) -> Result<(), Refusal> {
-        let touches = |p: Param| p == Param::XD || p == Param::XMax;
-        let blocked = match intent {
-            Intent::SelectController { .. } => true,
-            Intent::Set(p, _) => touches(*p),
-            Intent::SetMany(edits) => edits.iter().any(|(p, _)| touches(p)),
-            _ => false,
-        };
-        if blocked && self.excitation.is_some() {
+        if self.excitation.is_some() && intent.would_move_what_an_excitation_holds() {
             return Err(Refusal::Excitation(format!(
                 "{intent}: an excitation is running (it ends by itself, or at a disarm or an e-stop)"
             )));

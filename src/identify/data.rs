@@ -40,6 +40,11 @@ impl Series {
     pub fn is_empty(&self) -> bool {
         self.x_m.is_empty()
     }
+    /// The force acting over each period: the one sent `delay_ticks` earlier (spec §9), zero
+    /// before the first.
+    pub fn acting_force(&self) -> Vec<f64> {
+        (0..self.len()).map(|j| j.checked_sub(self.delay_ticks).map_or(0.0, |i| self.u_sent_n[i])).collect()
+    }
 }
 
 /// Reads `path`'s ticks and states.

@@ -156,6 +156,15 @@ pub(super) struct Terms {
     pub(super) vel_here: f64,
 }
 
+impl Terms {
+    /// `(r, μ)` under the model `m̃ μ = ū − c̃ v̄ − k̃ x̄`: `μ` the virtual input the averaged
+    /// force gives and `r = ẍ̂ − μ` (spec §10).
+    pub(super) fn residual(&self, mass: f64, damping: f64, stiffness: f64) -> (f64, f64) {
+        let mu = (self.force - damping * self.vel - stiffness * self.pos) / mass;
+        (self.acc - mu, mu)
+    }
+}
+
 pub(super) fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usize) -> Option<Terms> {
     let m = sg.half_width;
     let (_, vel_here, acc) = sg.estimate(x, k)?;
@@ -186,7 +195,7 @@ fn residual_weights(sg: &SavitzkyGolay, mass: f64, damping: f64, stiffness: f64,
         .map(|i| {
             let mut x = vec![0.0; n];
             x[i] = 1.0;
-            estimates(sg, &x, &u, span).map_or(0.0, |e| e.acc + (damping * e.vel + stiffness * e.pos) / mass)
+            estimates(sg, &x, &u, span).map_or(0.0, |e| e.residual(mass, damping, stiffness).0)
         })
         .collect()
 }
@@ -224,9 +233,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let sg = SavitzkyGolay::for_half_width_s(opts.half_width_s, t);
     let m = sg.half_width;
     let sg_half = SavitzkyGolay::new((m / 2).max(1), t);
-    // The force acting over period j was sent at tick j − d (spec §9).
-    let u_acting: Vec<f64> =
-        (0..s.len()).map(|j| j.checked_sub(s.delay_ticks).map_or(0.0, |i| s.u_sent_n[i])).collect();
+    let u_acting = s.acting_force();
 
     // Segments of `segment_s`; a segment counts when at least half its ticks are usable.
     // Even segments fit the model, odd ones calibrate the bound (spec §10.4).
@@ -326,10 +333,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let diff_weights: Vec<f64> = w_full.iter().zip(&w_half).map(|(a, b)| a - b).collect();
     let diff_noise = half_count * l1(&diff_weights) + 4.0 * sigma_x * l2(&diff_weights);
     let richardson = (m * m) as f64 / (m * m - mh * mh).max(1) as f64;
-    let residual = |e: &Terms| {
-        let mu = (e.force - damping * e.vel - stiffness * e.pos) / mass;
-        (e.acc - mu, mu)
-    };
+    let residual = |e: &Terms| e.residual(mass, damping, stiffness);
     let res: Vec<Residual> = ticks
         .iter()
         .map(|(k, e, eh)| {

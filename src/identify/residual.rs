@@ -32,9 +32,7 @@ pub fn session_residuals(path: &Path, rec: &Recording) -> Result<Residuals, Iden
         |key: &str| model.get(key).and_then(serde_json::Value::as_f64).ok_or_else(|| bad(&format!("no model.{key}")));
     let (mass, damping, stiffness) = (get("mass_kg")?, get("damping_n_s_per_m")?, get("stiffness_n_per_m")?);
     let sg = SavitzkyGolay::for_half_width_s(HALF_WIDTH_S, s.period_s);
-    // The force acting over period j was sent at tick j − d (spec §9).
-    let u_acting: Vec<f64> =
-        (0..s.len()).map(|j| j.checked_sub(s.delay_ticks).map_or(0.0, |i| s.u_sent_n[i])).collect();
+    let u_acting = s.acting_force();
     // Each tick's own time, on the series' grid (from the first recorded tick).
     let first = rec.ticks.iter().map(|t| t.tick).min().unwrap_or(0);
     let mut t_s = vec![f64::NAN; s.len()];
@@ -46,10 +44,10 @@ pub fn session_residuals(path: &Path, rec: &Recording) -> Result<Residuals, Iden
     let mut out = Residuals::default();
     for k in usable_ticks(&s, sg.half_width) {
         let Some(e) = estimates(&sg, &s.x_m, &u_acting, k) else { continue };
-        let mu = (e.force - damping * e.vel - stiffness * e.pos) / mass;
+        let (r, mu) = e.residual(mass, damping, stiffness);
         out.t_s.push(t_s[k]);
         out.mu.push(mu);
-        out.r.push(e.acc - mu);
+        out.r.push(r);
     }
     Ok(out)
 }

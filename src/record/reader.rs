@@ -269,6 +269,12 @@ impl Unit {
     }
 }
 
+/// The name of a metadata record body (a u32 length, then the bytes), if it is whole.
+fn metadata_name(body: &[u8]) -> Option<&[u8]> {
+    let len = u32_at(body, 0)? as usize;
+    body.get(4..4usize.checked_add(len)?)
+}
+
 fn session_from_metadata(m: &BTreeMap<String, String>) -> SessionInfo {
     let s = |k: &str| m.get(k).cloned().unwrap_or_default();
     SessionInfo {
@@ -418,6 +424,12 @@ impl<'a> Index<'a> {
     }
 
     fn top_level_record(&mut self, opcode: u8, body: &[u8], pos: usize) {
+        // A preview is kept as a byte range unparsed: parsing copies its megabytes of JSON
+        // on every open, and only a figure reads it.
+        if opcode == op::METADATA && metadata_name(body) == Some(PREVIEW_METADATA.as_bytes()) {
+            self.previews.push((pos + RECORD_HEAD, pos + RECORD_HEAD + body.len()));
+            return;
+        }
         match parse_record(opcode, body) {
             Ok(Record::Channel(c)) => {
                 let known = Topic::from_name(&c.topic);
@@ -425,9 +437,6 @@ impl<'a> Index<'a> {
             }
             Ok(Record::Metadata(m)) if m.name == SESSION_METADATA => {
                 self.session = Some(session_from_metadata(&m.metadata));
-            }
-            Ok(Record::Metadata(m)) if m.name == PREVIEW_METADATA => {
-                self.previews.push((pos + RECORD_HEAD, pos + RECORD_HEAD + body.len()))
             }
             Ok(Record::Metadata(m)) if m.name == DIGEST_METADATA => match TickDigest::from_metadata(&m.metadata) {
                 Some(d) => self.digests.push(d),

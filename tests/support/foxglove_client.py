@@ -144,22 +144,27 @@ class Report:
         print(json.dumps(out))
 
 
+def drain(ws, report, validators, seconds):
+    """Takes binary frames into `report` for `seconds` or until the server goes quiet or
+    closes; returns the close reason, or None."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        try:
+            frame = ws.recv(timeout=max(0.01, end - time.monotonic()))
+        except TimeoutError:
+            return None
+        except ConnectionClosed as e:
+            return str(e)
+        if isinstance(frame, bytes):
+            report.take(frame, validators)
+    return None
+
+
 def watch(url, seconds, topics):
     with connect(url, subprotocols=SUBPROTOCOLS, open_timeout=10, max_size=None) as ws:
         info, channels, subs, validators = handshake(ws, topics)
         report = Report(info, channels, subs)
-        end = time.monotonic() + seconds
-        closed = None
-        while time.monotonic() < end:
-            try:
-                frame = ws.recv(timeout=max(0.01, end - time.monotonic()))
-            except TimeoutError:
-                break
-            except ConnectionClosed as e:
-                closed = str(e)
-                break
-            if isinstance(frame, bytes):
-                report.take(frame, validators)
+        closed = drain(ws, report, validators, seconds)
         report.dump(subprotocol=ws.subprotocol, closed=closed)
 
 
@@ -171,23 +176,12 @@ def stall(url, seconds, topics):
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 16 * 1024)
     sock.connect((u.hostname, u.port))
     with connect(url, sock=sock, subprotocols=SUBPROTOCOLS, open_timeout=10, max_size=None, max_queue=4) as ws:
-        info, channels, subs, validators = handshake(ws, topics)
+        info, channels, subs, _ = handshake(ws, topics)
         report = Report(info, channels, subs)
         subscribed_at = time.time_ns()
         time.sleep(seconds)
         resumed_at = time.time_ns()
-        closed = None
-        end = time.monotonic() + 5
-        while time.monotonic() < end:
-            try:
-                frame = ws.recv(timeout=max(0.01, end - time.monotonic()))
-            except TimeoutError:
-                break
-            except ConnectionClosed as e:
-                closed = str(e)
-                break
-            if isinstance(frame, bytes):
-                report.take(frame, {})
+        closed = drain(ws, report, {}, 5)
         report.dump(subscribed_at_ns=subscribed_at, resumed_at_ns=resumed_at, closed=closed)
 
 

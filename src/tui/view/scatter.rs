@@ -11,6 +11,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType};
 
 use super::{theme, time_window};
+use crate::figure::decimate::window;
 use crate::identify::bounds::score;
 use crate::tui::app::{App, Residuals};
 
@@ -28,17 +29,10 @@ pub struct ScatterStats {
     pub median_margin: f64,
 }
 
-/// The indices of `res` inside `[t0, t1]`.
-fn window(res: &Residuals, t0: f64, t1: f64) -> std::ops::Range<usize> {
-    let lo = res.t_s.partition_point(|&t| t < t0);
-    let hi = res.t_s.partition_point(|&t| t <= t1);
-    lo..hi.max(lo)
-}
-
 /// The margins of the window's points under the bounds `(Δ1max, Δ2min, Δ2max)`.
 pub fn stats(res: &Residuals, t0: f64, t1: f64, bounds: (f64, f64, f64)) -> Option<ScatterStats> {
     let (d1, d2_min, d2_max) = bounds;
-    let mut margins: Vec<f64> = window(res, t0, t1)
+    let mut margins: Vec<f64> = window(&res.t_s, t0, t1)
         .map(|i| d1 - score(res.r[i], res.mu[i], d2_min, d2_max))
         .filter(|m| m.is_finite())
         .collect();
@@ -59,7 +53,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, res: &Residuals, area: Rect) {
     let (settings, _) = app.settings_at(app.cursor_s);
     let u = &settings.uncertainty;
     let bounds = (u.delta1_max, u.delta2_min, u.delta2_max);
-    let range = window(res, t0, t1);
+    let range = window(&res.t_s, t0, t1);
     let stride = range.len().div_ceil(MAX_POINTS).max(1);
     let (mut inside, mut outside) = (Vec::new(), Vec::new());
     for i in range.clone() {
