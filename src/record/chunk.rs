@@ -22,6 +22,12 @@ pub(super) fn u64_at(b: &[u8], at: usize) -> Option<u64> {
     Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
 }
 
+/// The name of a metadata record body (a u32 length, then the bytes), if it is whole.
+pub(super) fn metadata_name(body: &[u8]) -> Option<&[u8]> {
+    let len = u32_at(body, 0)? as usize;
+    body.get(4..4usize.checked_add(len)?)
+}
+
 /// Feeds `record` (one whole top-level record, opcode and length included) through mcap's
 /// sans-io reader and hands every record it yields — a chunk's inner records, decompressed
 /// and CRC-checked — to `f`.
@@ -233,6 +239,16 @@ pub(super) fn check_summary(from_data_end: &[u8]) -> Result<(), SummaryError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_metadata_name_is_read_only_when_whole() {
+        let mut body = 15u32.to_le_bytes().to_vec();
+        body.extend_from_slice(b"cartlab.preview");
+        body.extend_from_slice(&[0, 0, 0, 0]);
+        assert_eq!(metadata_name(&body), Some(&b"cartlab.preview"[..]));
+        assert_eq!(metadata_name(&body[..10]), None, "a name cut short");
+        assert_eq!(metadata_name(&u32::MAX.to_le_bytes()), None, "a length past the end");
+    }
 
     #[test]
     fn a_record_whose_string_length_runs_past_its_end_is_refused_before_mcap_allocates_for_it() {

@@ -29,8 +29,8 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use super::chunk::{
-    ChunkFailure, VisitError, check_summary, failure_reason, for_each_inner_record, parse_record, split_message,
-    u16_at, u32_at, u64_at, verify_chunk,
+    ChunkFailure, VisitError, check_summary, failure_reason, for_each_inner_record, metadata_name, parse_record,
+    split_message, u16_at, u32_at, u64_at, verify_chunk,
 };
 use super::convert::Topic;
 use super::convert::log_time_ns;
@@ -267,12 +267,6 @@ impl Unit {
             span.last = last;
         }
     }
-}
-
-/// The name of a metadata record body (a u32 length, then the bytes), if it is whole.
-fn metadata_name(body: &[u8]) -> Option<&[u8]> {
-    let len = u32_at(body, 0)? as usize;
-    body.get(4..4usize.checked_add(len)?)
 }
 
 fn session_from_metadata(m: &BTreeMap<String, String>) -> SessionInfo {
