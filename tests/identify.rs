@@ -84,7 +84,30 @@ fn a_recording_that_lacks_excitation_is_refused_with_its_reason() {
     assert!(matches!(e, IdentifyError::Saturated { fraction, .. } if fraction > 0.05), "{e}");
 
     assert!(matches!(identify(&p, &IdentifyOptions { coverage: 1.0, ..opts }), Err(IdentifyError::Coverage(_))));
+
+    // Cut inside its first chunk of ticks: the session is there, no position is.
+    let bytes = std::fs::read(&p).expect("recording");
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..first_chunk_at(&bytes) + 100]).expect("write");
+    let e = identify(&cut, &opts).unwrap_err();
+    assert!(matches!(e, IdentifyError::NoPositions { ticks: 0, states: 0, .. }), "{e}");
+    assert!(e.to_string().contains("the file is incomplete"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Byte offset of the first chunk record (opcode 0x06) after the first metadata record (0x0c,
+/// the session's) among the file's top-level records.
+fn first_chunk_at(bytes: &[u8]) -> usize {
+    let (mut pos, mut seen_metadata) = (8, false); // after the magic
+    loop {
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().expect("record header"));
+        match bytes[pos] {
+            0x0c => seen_metadata = true,
+            0x06 if seen_metadata => return pos,
+            _ => {}
+        }
+        pos += 9 + len as usize;
+    }
 }
 
 #[test]
@@ -162,6 +185,15 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
     assert!(text.starts_with("# Identified by `cartlab identify`"), "{text}");
     assert!(text.contains(&p.display().to_string()));
     assert!(text.contains("delta2_min = "));
+    assert!(text.contains("identified at 1000 Hz"), "{text}");
+    // Identified from a session run at another rate than its profile's (`run --rate 100`): the
+    // profile is written at the rate the bounds were identified at, and says so.
+    let mut at_100 = id.clone();
+    at_100.details.period_s = 0.01;
+    let other = dir.join("at-100.toml");
+    assert_eq!(profile_out::write_profile(&at_100, &other).expect("writes").loop_rate_hz, 100.0);
+    let other_text = std::fs::read_to_string(&other).expect("text");
+    assert!(other_text.contains("set: loop_rate_hz 100 (the recording's; the profile said 1000)"), "{other_text}");
     let e = profile_out::write_profile(&id, &out).unwrap_err();
     assert!(matches!(e, IdentifyError::ProfileExists { .. }), "{e}");
     assert_eq!(std::fs::read_to_string(&out).expect("text"), text);

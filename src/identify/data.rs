@@ -119,5 +119,26 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
     for i in 0..n {
         s.present[i] &= s.x_m[i].is_finite();
     }
+    if !s.present.contains(&true) {
+        // Said plainly rather than as "armed in 0 % of 0 ticks": usually a file cut short, its
+        // positions in the chunk that was lost.
+        let r = &rec.recovery;
+        let why = if !r.complete {
+            format!(
+                ": the file is incomplete ({} bytes unreadable at its end); `cartlab info` shows what was recovered",
+                r.bytes_unread_tail
+            )
+        } else if r.damaged_chunks > 0 {
+            format!(": {} damaged chunks were skipped; `cartlab info` names them", r.damaged_chunks)
+        } else {
+            String::new()
+        };
+        return Err(IdentifyError::NoPositions {
+            path: path.into(),
+            ticks: rec.ticks.len(),
+            states: rec.states.len(),
+            why,
+        });
+    }
     Ok(s)
 }

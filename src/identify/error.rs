@@ -15,6 +15,9 @@ pub enum IdentifyError {
         "{path}: the session's settings do not read ({cause}): recorded by a cartlab older than the identification"
     )]
     Settings { path: PathBuf, cause: String },
+    /// No tick has a recorded cart position to differentiate.
+    #[error("{path}: no tick with a recorded cart position ({ticks} control ticks, {states} cart states read){why}")]
+    NoPositions { path: PathBuf, ticks: usize, states: usize, why: String },
     #[error("--coverage must be a number in (0, 1), got {0}")]
     Coverage(f64),
     /// Armed less than half of the recorded ticks.

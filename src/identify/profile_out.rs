@@ -50,6 +50,22 @@ pub fn profile_text(id: &Identification) -> Result<String, IdentifyError> {
             }
         }
     }
+    // The bounds hold at the rate they were identified at: the hold and the estimator's lag
+    // are in them (spec §9, §10.2). A profile that ran at another rate (`run --rate`) is
+    // written at the recording's; a slower loop would need its own identification.
+    let rate_hz = 1.0 / d.period_s;
+    let profile_rate_hz =
+        doc.get("loop_rate_hz").and_then(|i| i.as_float().or_else(|| i.as_integer().map(|v| v as f64)));
+    let rate_note = match profile_rate_hz {
+        Some(p) if (p - rate_hz).abs() <= 1e-9 * rate_hz => None,
+        other => {
+            doc["loop_rate_hz"] = value(sig4(rate_hz));
+            Some(match other {
+                Some(p) => format!("loop_rate_hz {} (the recording's; the profile said {p})", sig4(rate_hz)),
+                None => format!("loop_rate_hz {} (the recording's)", sig4(rate_hz)),
+            })
+        }
+    };
     let se = d.std_error;
     let mut header = format!(
         "# Identified by `cartlab identify` (spec §10) from {}\n\
@@ -82,6 +98,13 @@ pub fn profile_text(id: &Identification) -> Result<String, IdentifyError> {
         d.estimator_term,
         super::MASS_SIGMAS,
     );
+    header += &format!(
+        "#   identified at {} Hz: run it at that rate (the hold and the estimator lag are in the bounds); another rate needs its own session.\n",
+        sig4(rate_hz)
+    );
+    if let Some(note) = rate_note {
+        header += &format!("#   set: {note}\n");
+    }
     for w in &id.warnings {
         header += &format!("#   warning: {w}\n");
     }
