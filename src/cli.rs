@@ -176,10 +176,10 @@ pub struct PlotArgs {
     #[arg(short = 'o', long = "out")]
     pub out: PathBuf,
     /// Start of the window [s] (default: the first tick).
-    #[arg(long)]
+    #[arg(long, value_parser = session_time, allow_negative_numbers = true)]
     pub from: Option<f64>,
     /// End of the window [s] (default: the last tick).
-    #[arg(long)]
+    #[arg(long, value_parser = session_time, allow_negative_numbers = true)]
     pub to: Option<f64>,
     /// Panels, top to bottom, from x, delta, u, h, V, w (default: x,delta,u,V).
     #[arg(long, value_delimiter = ',')]
@@ -253,6 +253,15 @@ fn seconds(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
         Ok(s) => Err(format!("must be a finite number of seconds > 0, got {s}")),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A session time on the command line: finite (a NaN would select nothing, silently).
+fn session_time(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if s.is_finite() => Ok(s),
+        Ok(s) => Err(format!("must be a finite time in seconds, got {s}")),
         Err(e) => Err(e.to_string()),
     }
 }

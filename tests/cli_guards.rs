@@ -49,3 +49,12 @@ fn headless_only_flags_and_contradictions_are_refused() {
     let serial = serial.to_str().expect("utf-8 path");
     refused(&["run", "--sim", "--rig", serial, "--headless", "--duration", "1"], "cannot be used with");
 }
+
+#[test]
+fn a_plot_window_must_be_finite() {
+    for t in ["nan", "inf", "-inf", "1e999"] {
+        let (from, to) = (format!("--from={t}"), format!("--to={t}"));
+        refused(&["plot", "x.mcap", "-o", "x.png", &from], "must be a finite time in seconds");
+        refused(&["plot", "x.mcap", "-o", "x.png", &to], "must be a finite time in seconds");
+    }
+}

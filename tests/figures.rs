@@ -146,6 +146,11 @@ fn window_panels_and_errors() {
     let empty = PlotOptions { from_s: Some(10.0), to_s: Some(11.0), ..PlotOptions::default() };
     let err = figure::plot_recording(&rec, &svg, &empty).expect_err("empty window");
     assert!(matches!(err, FigureError::EmptyWindow { .. }) && err.to_string().contains("session.mcap"), "{err}");
+    for (from, to) in [(2.0, 1.0), (1.5, 1.5)] {
+        let backwards = PlotOptions { from_s: Some(from), to_s: Some(to), ..PlotOptions::default() };
+        let err = figure::plot_recording(&rec, &svg, &backwards).expect_err("backwards window");
+        assert!(matches!(err, FigureError::Window { .. }) && err.to_string().contains("is not before --to"), "{err}");
+    }
     let missing = dir.join("missing.mcap");
     let err = figure::plot_recording(&missing, &svg, &PlotOptions::default()).expect_err("missing");
     assert!(err.to_string().contains("missing.mcap"), "{err}");

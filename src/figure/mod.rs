@@ -35,6 +35,8 @@ pub enum FigureError {
     NoTicks { path: PathBuf },
     #[error("{path}: no ticks between {from_s} s and {to_s} s (the recording spans {first_s:.3} s to {last_s:.3} s)")]
     EmptyWindow { path: PathBuf, from_s: f64, to_s: f64, first_s: f64, last_s: f64 },
+    #[error("--from {from_s} s is not before --to {to_s} s")]
+    Window { from_s: f64, to_s: f64 },
     #[error("unknown panel `{0}` (panels: x, delta, u, h, V, w)")]
     Panel(String),
     #[error("the experiment produced no runs to plot")]

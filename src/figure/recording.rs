@@ -66,6 +66,18 @@ pub struct PlotOptions {
     pub exact: bool,
 }
 
+impl PlotOptions {
+    /// A window given at both ends must run forwards (the command line keeps each end finite).
+    pub fn check(&self) -> Result<(), FigureError> {
+        match (self.from_s, self.to_s) {
+            (Some(from_s), Some(to_s)) if from_s.partial_cmp(&to_s) != Some(std::cmp::Ordering::Less) => {
+                Err(FigureError::Window { from_s, to_s })
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
 /// The figure's width \[px\]; each panel is [`PANEL_PX`] high.
 pub const WIDTH_PX: u32 = 1400;
 pub const PANEL_PX: u32 = 230;
@@ -78,13 +90,15 @@ pub const PANEL_PX: u32 = 230;
 /// only. Either way the sparse topics (parameters, events) are decoded whole: the bounds in
 /// force at the window's start come from the last edit before it.
 pub fn plot_recording(recording: &Path, out: &Path, opts: &PlotOptions) -> Result<(), FigureError> {
-    // Fail on a bad extension before reading a possibly large recording.
+    // Fail on a bad extension or window before reading a possibly large recording.
     super::backend::Format::of(out)?;
+    opts.check()?;
     save(&read_figure(recording, opts)?, out)
 }
 
 /// The figure [`plot_recording`] draws of `recording`.
 pub fn read_figure(recording: &Path, opts: &PlotOptions) -> Result<GridFigure, FigureError> {
+    opts.check()?;
     let failed = |cause| FigureError::Recording { path: recording.to_path_buf(), cause };
     let file = RecordingFile::open(recording).map_err(failed)?;
     let index = file.index().map_err(failed)?;
