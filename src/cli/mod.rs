@@ -1,0 +1,365 @@
+//! The command line: one dispatch function per command (the clap definitions are in
+//! `args.rs`). Library calls only; errors become `anyhow` here, at the application edge.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use cartlab::bridge::emulator::{Emulator, EmulatorOptions, EmulatorPort, Faults, PtyPort, UdpPort};
+use cartlab::config::Profile;
+use cartlab::control::ControllerKind;
+use cartlab::engine::{LoopMode, Script};
+use cartlab::experiment::{bench, fig7, identify as identify_experiment, rates, sweep};
+use cartlab::figure;
+use cartlab::host::shutdown_flag;
+use cartlab::rig::Rig;
+use cartlab::session::{self, LinkOverrides, SessionConfig};
+
+mod args;
+pub use args::*;
+
+/// A command line that cannot run as given (exit code 2, as for clap's own usage errors).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+pub fn load_profile(path: Option<&PathBuf>) -> Result<Profile> {
+    Ok(match path {
+        Some(p) => Profile::load(p)?,
+        None => Profile::embedded_default()?,
+    })
+}
+
+pub fn dispatch(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Bench(args) => {
+            let profile = load_profile(args.profile.as_ref())?;
+            let kinds = if args.controller.is_empty() { ControllerKind::ALL.to_vec() } else { args.controller };
+            let report = bench::run(&profile, &kinds, args.states, args.warmup).context("building a controller")?;
+            print_report(args.json, &report, |r| r.table())?;
+        }
+        Command::Experiment(ExperimentCommand::Fig7(args)) => experiment_fig7(args)?,
+        Command::Experiment(ExperimentCommand::Identify(args)) => {
+            let cases: Vec<usize> = args.case.map_or((1..=6).collect(), |c| vec![usize::from(c)]);
+            let report = identify_experiment::run_cases(&cases, args.rate)?;
+            print_report(args.json, &report, |r| r.table())?;
+        }
+        Command::Identify(args) => {
+            let opts = cartlab::identify::IdentifyOptions { coverage: args.coverage, ..Default::default() };
+            let id = cartlab::identify::identify(&args.file, &opts)?;
+            // The profile first: a refusal to write it (the file exists) comes before a report
+            // that would otherwise look like success.
+            if let Some(out) = &args.write_profile {
+                cartlab::identify::profile_out::write_profile(&id, out)?;
+            }
+            print_report(args.json, &id, |r| r.text())?;
+            if let Some(out) = &args.write_profile {
+                eprintln!("profile written to {}", out.display());
+            }
+        }
+        Command::Experiment(ExperimentCommand::Rates(args)) => {
+            if let Some(out) = &args.plot {
+                figure::Format::of(out)?;
+            }
+            let report = rates::run_rates(args.duration)?;
+            if let Some(out) = &args.plot {
+                figure::plot_rates(&report, out)?;
+                eprintln!("figure written to {}", out.display());
+            }
+            print_report(args.json, &report, |r| r.table())?;
+        }
+        Command::Run(args) => run(args)?,
+        Command::Review(args) => cartlab::tui::run_review(&args.file)?,
+        Command::Info(args) => {
+            let report = cartlab::record::info::info(&args.file)?;
+            if args.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+                // The text says it in its first lines; a script reading JSON gets it on stderr.
+                if let Some(d) = report.recovery.damage_summary() {
+                    let _ = writeln!(std::io::stderr(), "warning: {}: {d}", args.file.display());
+                }
+            } else {
+                print!("{}", report.text());
+            }
+        }
+        Command::Emulate(args) => emulate(args)?,
+        Command::Plot(args) => {
+            let panels = args.panels.iter().map(|p| p.parse()).collect::<Result<Vec<figure::PanelKind>, _>>()?;
+            let opts = figure::PlotOptions { from_s: args.from, to_s: args.to, panels, exact: args.exact };
+            figure::plot_recording(&args.file, &args.out, &opts)?;
+            println!("{}", args.out.display());
+        }
+        Command::Export(args) => {
+            let summary = cartlab::record::export::export_csv(&args.file, &args.csv, &args.topics, args.merged)?;
+            // Everything readable is exported; what was lost is said on stderr (exit 0).
+            if let Some(w) = summary.warning() {
+                let _ = writeln!(std::io::stderr(), "warning: {}: {w}", args.file.display());
+            }
+            println!("{}", serde_json::to_string(&summary)?);
+        }
+        Command::Sweep(args) => {
+            let report = sweep::run_sweep(args.runs, args.seed, args.duration, !args.json)?;
+            print_report(args.json, &report, |r| r.summary())?;
+        }
+    }
+    Ok(())
+}
+
+/// Prints `report` as pretty JSON (`--json`) or as its text.
+fn print_report<T: serde::Serialize>(json: bool, report: &T, text: impl FnOnce(&T) -> String) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(report)?);
+    } else {
+        print!("{}", text(report));
+    }
+    Ok(())
+}
+
+fn experiment_fig7(args: Fig7Args) -> Result<()> {
+    if let Some(dir) = &args.record {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    if let Some(out) = &args.plot {
+        // A bad extension fails before twelve runs, not after.
+        figure::Format::of(out)?;
+    }
+    let (report, traces) =
+        fig7::run_fig7_traced(args.rate, args.delay_ticks, args.duration, args.record.as_deref(), args.plot.is_some())?;
+    if let Some(out) = &args.plot {
+        figure::plot_fig7(&report, &traces, out)?;
+        eprintln!("figure written to {}", out.display());
+    }
+    print_report(args.json, &report, |r| r.table())?;
+    Ok(())
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    let mut rig = match &args.rig {
+        Some(path) => Rig::load(path)?,
+        None => Rig::sim_case(args.case.unwrap_or(1))?,
+    };
+    LinkOverrides { port: args.port.clone(), bind: args.bind, peer: args.peer }.apply(&mut rig)?;
+    if let Some(n) = args.watchdog_periods {
+        rig.watchdog_periods = n;
+    }
+    let profile = load_profile(args.profile.as_ref())?;
+    let script = match &args.script {
+        Some(p) => Script::load(p)?,
+        None => Script::default(),
+    };
+    if !args.headless && !cartlab::host::on_a_terminal() {
+        // Before anything is created: no recording of a console that never drew.
+        return Err(UsageError(
+            "the console needs a terminal on stdin and stdout: run it in one, or add --headless --duration S".into(),
+        )
+        .into());
+    }
+    // The console records every session; headless runs record when asked.
+    let record = match (&args.record, args.headless) {
+        (Some(p), _) => Some(p.clone()),
+        (None, false) => Some(session::default_recording_path()?),
+        (None, true) => None,
+    };
+    let rate_hz = session::loop_rate_hz(&rig, &profile, args.rate)?;
+    // The rig file's live view is on for every run of the rig; `--foxglove ADDR` moves it.
+    let live_addr = match args.foxglove {
+        Some(addr) => Some(addr.or(rig.foxglove).unwrap_or(cartlab::live::DEFAULT_ADDR)),
+        None if args.no_foxglove => None,
+        None => rig.foxglove,
+    };
+    let cfg = SessionConfig {
+        live_view: live_addr.map(cartlab::live::LiveOptions::at),
+        mode: if args.lock_step { LoopMode::LockStep } else { LoopMode::RealTime },
+        duration_s: args.duration,
+        script,
+        record: record.clone(),
+        ..SessionConfig::new(rig, profile, rate_hz)
+    };
+    let stop = shutdown_flag().context("installing the signal handler")?;
+    if !args.headless {
+        let (summary, recording) = cartlab::tui::run_live(&cfg, stop)?;
+        // The terminal may be gone (the session ended because it went away): the closing
+        // lines are a courtesy, and a failure to print them is not the session's.
+        let mut out = std::io::stdout();
+        let _ = writeln!(out, "session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
+        // What the operator checks before leaving the rig: the worst x1 against x_max.
+        let _ = writeln!(
+            out,
+            "max x1 {:.3} cm ({}) against x_max {:.3} cm: {} violation ticks, {} infeasible",
+            summary.max_x1_m * 100.0,
+            summary.x1_source,
+            summary.x_max_m * 100.0,
+            summary.violations,
+            summary.infeasible_ticks
+        );
+        if let (Some(r), Some(p)) = (&recording, &record) {
+            let _ = writeln!(
+                out,
+                "recorded {} ({} messages, {:.1} MB); review with: cartlab review {}",
+                p.display(),
+                r.messages_total,
+                r.bytes as f64 / 1e6,
+                p.display()
+            );
+        }
+        return recording_outcome(recording.as_ref());
+    }
+    anyhow::ensure!(args.duration.is_some(), "--headless needs --duration S");
+    let session = cfg.build(Some(stop))?;
+    if let Some(live) = &session.live {
+        eprintln!("live view: ws://{} (Foxglove, read-only)", live.local_addr());
+    }
+    let (summary, recording, live) = session.run_to_end()?;
+    if args.json {
+        let mut v = serde_json::to_value(&summary)?;
+        if let Some(r) = &recording {
+            v["recording"] = serde_json::to_value(r)?;
+        }
+        if let Some(l) = &live {
+            v["live_view"] = serde_json::to_value(l)?;
+        }
+        writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&v)?).context("writing the summary")?;
+    } else {
+        let mut text = summary_text(&summary);
+        if let (Some(r), Some(path)) = (&recording, &args.record) {
+            text +=
+                &format!("recording      {} ({} messages, {} dropped)\n", path.display(), r.messages_total, r.dropped);
+        }
+        if let Some(l) = &live {
+            text += &format!(
+                "live view      ws://{}: clients {} (stalled and disconnected {}), records dropped {}\n",
+                l.addr, l.clients, l.clients_stalled, summary.live_dropped
+            );
+        }
+        write!(std::io::stdout(), "{text}").context("writing the summary")?;
+    }
+    recording_outcome(recording.as_ref())
+}
+
+/// A recording that stopped early fails the command (exit 1) after the summary has printed:
+/// the session ran, but its record is not whole.
+fn recording_outcome(recording: Option<&cartlab::record::RecordingSummary>) -> Result<()> {
+    match recording.and_then(|r| r.error.as_ref().map(|e| (r, e))) {
+        Some((r, e)) => Err(anyhow::anyhow!(
+            "the recording {} stopped early: {e}; {} messages ({} bytes) kept, readable with cartlab info",
+            r.path.display(),
+            r.messages_total,
+            r.bytes
+        )),
+        None => Ok(()),
+    }
+}
+
+fn emulate(args: EmulateArgs) -> Result<()> {
+    let rig = match &args.rig {
+        Some(path) => Rig::load(path)?,
+        None => Rig::sim_case(args.case.unwrap_or(2))?,
+    };
+    let opts = EmulatorOptions {
+        sample_rate_hz: args.rate,
+        watchdog_us: args.watchdog_us,
+        duration_s: args.duration,
+        seed: args.seed,
+        faults: Faults {
+            drop: args.drop,
+            corrupt: args.corrupt,
+            garbage: args.garbage,
+            delay_ms: args.delay_ms,
+            jitter_ms: args.jitter_ms,
+            disconnect_after_s: args.disconnect_after,
+            reconnect_after_s: args.reconnect_after,
+        },
+        ..EmulatorOptions::default()
+    };
+    let emulator = Emulator::new(&rig, opts, args.pty)?;
+    let mut port: Box<dyn EmulatorPort> = match (args.pty, args.udp, args.peer) {
+        (true, _, _) => Box::new(PtyPort::new(args.link.clone()).on_path(|p| {
+            println!("pty {}", p.display());
+            let _ = std::io::Write::flush(&mut std::io::stdout());
+        })),
+        (false, Some(bind), Some(peer)) => {
+            let port = UdpPort::bind(bind, peer)?;
+            println!("udp {} → console {peer}", port.local_addr()?);
+            Box::new(port)
+        }
+        _ => anyhow::bail!("give --pty, or --udp BIND --peer ADDR"),
+    };
+    if let Some(link) = &args.link {
+        println!("link {}", link.display());
+    }
+    println!("emulating {} at {} Hz (Ctrl-C to stop)", rig.name, args.rate);
+    let stop = shutdown_flag().context("installing the signal handler")?;
+    let report = emulator.run(port.as_mut(), &stop)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    Ok(())
+}
+
+fn summary_text(s: &cartlab::engine::RunSummary) -> String {
+    let mut out = format!(
+        "backend        {} ({}, {:.0} Hz, real-time scheduling: {})\n\
+         ticks          {} in {:.2} s\n\
+         period error   p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs  missed deadlines {}\n\
+         control step   p50 {:.1} µs  p99 {:.1} µs  (solve p99 {:.1} µs)\n\
+         controller     {}\n\
+         max x1         {:.4} cm ({}) vs x_max {:.4} cm  violations {} ticks\n\
+         infeasible     {} ticks   intents applied {} refused {}   cpu {:.1} %\n",
+        s.backend,
+        s.mode,
+        s.rate_hz,
+        s.realtime_scheduling,
+        s.ticks,
+        s.duration_s,
+        s.period_error_p50_us,
+        s.period_error_p99_us,
+        s.period_error_max_us,
+        s.missed_deadlines,
+        s.step_p50_us,
+        s.step_p99_us,
+        s.solve_p99_us,
+        s.controller,
+        s.max_x1_m * 100.0,
+        s.x1_source,
+        s.x_max_m * 100.0,
+        s.violations,
+        s.infeasible_ticks,
+        s.intents_applied,
+        s.intents_refused,
+        s.cpu_percent
+    );
+    if let Some(l) = &s.link {
+        out += &format!(
+            "link           {} samples, {} missed, {} stale, {} late; bad frames {} (crc {}, framing {}, decode {}, \
+             overlong {}); foreign {}; bridge errors {}; down {}× up {}×; ping rtt p50 {:.0} µs p99 {:.0} µs\n",
+            l.samples,
+            l.missed_samples,
+            l.stale_samples,
+            l.late_samples,
+            l.bad_frames(),
+            l.crc_errors,
+            l.framing_errors,
+            l.decode_errors,
+            l.overlong,
+            l.foreign_datagrams,
+            l.bridge_errors,
+            l.disconnects,
+            l.reconnects,
+            l.rtt_p50_us,
+            l.rtt_p99_us
+        );
+    }
+    if s.script_steps_not_run > 0 {
+        out += &format!(
+            "script         {} intent(s) timed after the session's end were not run\n",
+            s.script_steps_not_run
+        );
+    }
+    for e in &s.events {
+        out += &format!("event          {:>8.3} s  {:?}: {}\n", e.t_s, e.kind, e.message);
+    }
+    out
+}
