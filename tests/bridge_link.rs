@@ -319,13 +319,19 @@ fn closed_loop_agrees(
 
 const CLOSED_LOOP_ATTEMPTS: usize = 3;
 
+/// The operator arms at once, and again every 50 ms for half a second: on a loaded host the
+/// bridge's first Sample can come after the console's watchdog has already tripped (an arm
+/// then is refused, "no samples"), and the run would compare a cart that never moved. The
+/// comparison aligns on the first tick that sees the cart move, so a later arm costs nothing.
+static ARM_AT_START: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| keep_armed(0.0, 0.5));
+
 #[test]
 fn serial_pty_closed_loop_matches_the_simulator() {
     let _rt = one_at_a_time();
     let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
     let (c, report) = closed_loop_agrees(&rig, "serial", || {
         let (console_link, emu, master) = over_pty(emulator_with_watchdog(Faults::default(), 10.6, true, 30_000));
-        let run = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
+        let run = run_console(&rig, console_link, emu, 60.0, &ARM_AT_START);
         drop(master);
         run
     });
@@ -341,7 +347,7 @@ fn udp_closed_loop_matches_the_simulator() {
     let rig = tolerant(bridge_rig("rigs/ecp210-daq.toml"));
     let (c, _) = closed_loop_agrees(&rig, "udp", || {
         let (udp, emu, _) = over_udp(emulator_with_watchdog(Faults::default(), 10.6, false, 30_000));
-        run_console(&rig, udp, emu, 60.0, ARM_AT_0)
+        run_console(&rig, udp, emu, 60.0, &ARM_AT_START)
     });
     assert_eq!(link(&c.summary).foreign_datagrams, 0);
 }
@@ -389,7 +395,7 @@ fn serial_faults_are_counted_as_injected() {
     let _rt = one_at_a_time();
     let rig = bridge_rig("rigs/ecp210-serial.toml");
     let (console_link, emu, _master) = over_pty(emulator(FAULTS, 3.0, true));
-    let (c, r) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
+    let (c, r) = run_console(&rig, console_link, emu, 60.0, &ARM_AT_START);
     assert_faults_agree(&c, &r, "serial");
 }
 
@@ -415,7 +421,7 @@ fn udp_faults_are_counted_as_injected_and_strangers_ignored() {
             std::thread::sleep(Duration::from_millis(5));
         }
     });
-    let (c, r) = run_console(&rig, udp, emu, 60.0, ARM_AT_0);
+    let (c, r) = run_console(&rig, udp, emu, 60.0, &ARM_AT_START);
     stranger.join().expect("stranger");
     assert_eq!(link(&c.summary).foreign_datagrams, 200);
     assert!(c.ticks.iter().all(|t| t.sample_seq < 1_000_000), "a stranger's sample was used");
@@ -603,7 +609,7 @@ fn round_trip_over_a_pty_at_1khz() {
     let rig = bridge_rig("rigs/ecp210-serial.toml");
     let (console_link, emu, _master) = over_pty(emulator(Faults::default(), 30.0, true));
     let before = cpu_counters();
-    let (c, r) = run_console(&rig, console_link, emu, 60.0, ARM_AT_0);
+    let (c, r) = run_console(&rig, console_link, emu, 60.0, &ARM_AT_START);
     let steal = steal_percent(&before, &cpu_counters());
     let l = link(&c.summary);
     eprintln!(
