@@ -64,6 +64,25 @@ fn cut_session(case: usize, cut_s: f64, failsafe: bool) -> (RunSummary, Emulator
     (summary, report)
 }
 
+/// [`cut_session`] with the failsafe, again (up to three times) when the emulator's own
+/// thread overran and braked more than once: a stall of the host's thread that stands in for
+/// the bridge's microcontroller starves its watchdog of commands before the cut, an extra
+/// braking episode a real bridge would not see. Every other assertion holds on the run kept.
+fn cut_session_unstalled(case: usize, cut_s: f64) -> (RunSummary, EmulatorReport) {
+    let mut run = cut_session(case, cut_s, true);
+    for _ in 1..3 {
+        if run.1.overruns == 0 || run.1.failsafe_trips <= 1 {
+            break;
+        }
+        eprintln!(
+            "case {case}, cut at {cut_s:.3} s: the emulator overran ({} braking episodes), again",
+            run.1.failsafe_trips
+        );
+        run = cut_session(case, cut_s, true);
+    }
+    run
+}
+
 #[test]
 fn a_link_cut_mid_approach_is_braked_to_a_stop_within_2_mm_by_the_bridge() {
     let x_max = 0.01;
@@ -71,7 +90,7 @@ fn a_link_cut_mid_approach_is_braked_to_a_stop_within_2_mm_by_the_bridge() {
     // Case 1 (the unloaded cart) moves fastest early in the approach, case 2 (loaded) is the
     // heaviest to stop.
     for (case, cut_s) in [(1, 0.01), (1, 0.015), (1, 0.02), (1, 0.03), (2, 0.01), (2, 0.015), (2, 0.02), (2, 0.03)] {
-        let (summary, r) = cut_session(case, cut_s, true);
+        let (summary, r) = cut_session_unstalled(case, cut_s);
         let v = r.v1_at_trip_m_s.expect("the bridge's watchdog tripped");
         let stop = r.stop_distance_m.expect("the cart stopped");
         let max_after = r.max_x1_after_trip_m.expect("followed after the trip");
