@@ -40,6 +40,17 @@ fn record(dir: &Path, name: &str, case: usize, profile: Profile, script: &str, d
     path
 }
 
+/// A lock-step session of case 1 under the shipped profile with `script`, unrecorded.
+fn case1_session(script: &str, duration_s: f64) -> cartlab::engine::RunSummary {
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(duration_s),
+        script: Script::parse(Path::new("s"), script).expect("script"),
+        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), shipped(), 1000.0)
+    };
+    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session").0
+}
+
 fn excite(duration_s: f64) -> String {
     EXCITE_SCRIPT_TOML.replace("duration_s = 60.0", &format!("duration_s = {duration_s}"))
 }
@@ -250,13 +261,7 @@ fn an_excitation_needs_the_robust_controller_and_holds_x_d_and_x_max() {
         "{}\n[[step]]\nat = 2.0\nset = {{ x_max = 0.012 }}\n[[step]]\nat = 2.5\ncontroller = \"cbf-clf-qp\"\n",
         excite(20.0)
     );
-    let cfg = SessionConfig {
-        mode: LoopMode::LockStep,
-        duration_s: Some(22.0),
-        script: Script::parse(Path::new("s"), &script).expect("script"),
-        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), shipped(), 1000.0)
-    };
-    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    let summary = case1_session(&script, 22.0);
     assert_eq!(summary.intents_refused, 2, "{:?}", summary.events);
     assert!(summary.events.iter().any(|e| e.message.contains("excitation finished: x_d back to -0.006")));
     assert_eq!(summary.violations, 0);
@@ -268,24 +273,12 @@ fn an_excitation_needs_the_robust_controller_and_holds_x_d_and_x_max() {
 #[test]
 fn an_excitation_starts_armed_and_ends_when_the_drive_stops() {
     let unarmed = EXCITE_SCRIPT_TOML.replace("arm = true", "arm = false");
-    let cfg = SessionConfig {
-        mode: LoopMode::LockStep,
-        duration_s: Some(2.0),
-        script: Script::parse(Path::new("s"), &unarmed).expect("script"),
-        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), shipped(), 1000.0)
-    };
-    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    let summary = case1_session(&unarmed, 2.0);
     assert!(summary.events.iter().any(|e| e.message.contains("an excitation runs armed")), "{:?}", summary.events);
 
     let pushed =
         format!("{}\n[[step]]\nat = 3.0\npush = {{ cart = 1, force_n = 60.0, duration_s = 0.5 }}\n", excite(20.0));
-    let cfg = SessionConfig {
-        mode: LoopMode::LockStep,
-        duration_s: Some(5.0),
-        script: Script::parse(Path::new("s"), &pushed).expect("script"),
-        ..SessionConfig::new(Rig::sim_case(1).expect("rig"), shipped(), 1000.0)
-    };
-    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    let summary = case1_session(&pushed, 5.0);
     let ended =
         summary.events.iter().position(|e| e.message.contains("excitation stopped: the cart is no longer driven"));
     let tripped = summary.events.iter().position(|e| e.message.contains("travel"));
