@@ -186,6 +186,22 @@ pub fn default_recording_path() -> Result<PathBuf, SessionError> {
     Ok(dir.join(format!("cartlab-{secs}-{}.mcap", std::process::id())))
 }
 
+/// `profile` as a session on `rig` runs it at `rate_hz` (spec §9): the loop's period, the rig's
+/// command delay, and what its estimator knows — the velocity's lag (half a period of the
+/// backward difference plus the low-pass's `(1 − α)/α` periods), the position's error (half an
+/// encoder count, and four standard deviations of a simulated encoder's noise) — and the
+/// travel limit that bounds where the nominal spring can act against braking.
+pub fn profile_on_rig(rig: &Rig, profile: &Profile, rate_hz: f64) -> Profile {
+    let t = 1.0 / rate_hz;
+    let alpha = 1.0 - (-std::f64::consts::TAU * rig.velocity_cutoff_hz * t).exp();
+    let lag = t / 2.0 + if alpha > 1e-9 { t * (1.0 - alpha) / alpha } else { 0.0 };
+    let noise_counts = rig.sim.as_ref().map_or(0.0, |s| s.encoder_noise_counts_rms);
+    let position_error = (0.5 + 4.0 * noise_counts) / rig.conv.counts_per_m[0];
+    let mut p = profile.sampled_at(rate_hz, rig.command_delay_ticks(), lag, position_error);
+    p.settings.sampling.travel_m = rig.x_hard_m;
+    p
+}
+
 /// Builds an engine over any backend: the one call of `Engine::new` in the crate.
 pub fn assemble(
     backend: Box<dyn Backend>,
@@ -241,7 +257,7 @@ impl SessionConfig {
             profile_source: self.profile.source.display().to_string(),
             // The settings in force at the start as JSON, so a review reads what ran (input
             // bounds, gains) from the recording itself rather than from today's profile.
-            profile: serde_json::to_string_pretty(&self.profile.settings)
+            profile: serde_json::to_string_pretty(&self.session_profile(self.rate_hz).settings)
                 .unwrap_or_else(|_| format!("{:#?}", self.profile.settings)),
             cartlab_version: env!("CARGO_PKG_VERSION").to_string(),
             // What the controllers ran: the profile at this rate, the rig's delay filled in.
@@ -260,15 +276,9 @@ impl SessionConfig {
         }
     }
 
-    /// The profile as this session runs it at `rate_hz` (spec §9): the loop's period, the rig's
-    /// command delay, and what its estimator knows — the velocity's lag (half a period of the
-    /// backward difference plus the low-pass's `(1 − α)/α` periods) and half an encoder count.
+    /// The profile as this session runs it at `rate_hz` ([`profile_on_rig`]).
     pub fn session_profile(&self, rate_hz: f64) -> Profile {
-        let t = 1.0 / rate_hz;
-        let alpha = 1.0 - (-std::f64::consts::TAU * self.rig.velocity_cutoff_hz * t).exp();
-        let lag = t / 2.0 + if alpha > 1e-9 { t * (1.0 - alpha) / alpha } else { 0.0 };
-        let half_count = 0.5 / self.rig.conv.counts_per_m[0];
-        self.profile.sampled_at(rate_hz, self.rig.command_delay_ticks(), lag, half_count)
+        profile_on_rig(&self.rig, &self.profile, rate_hz)
     }
 
     /// The safe set and the target must lie inside the rig's travel limit: an `x_max` at or

@@ -688,6 +688,9 @@ fn the_sampled_barrier_reduces_to_the_continuous_rows_as_the_period_vanishes() {
         let t = 1e-12;
         let p = plain_sampled(t, 0);
         let mut c = p.controller().expect("builds");
+        // Two samples a period apart on the same motion: the enclosure of spec §9.2 is then a
+        // point (no quantisation here), as the reduction assumes.
+        c.step(&[x[0] - x[1] * t, x[1]], t);
         c.step(&x, t);
         let decay: Vec<(f64, f64)> = (0..c.row_labels().len())
             .filter(|&i| matches!(c.row_labels()[i], RowLabel::Barrier { vertex: 0 | 1 }))
@@ -699,7 +702,10 @@ fn the_sampled_barrier_reduces_to_the_continuous_rows_as_the_period_vanishes() {
         // Continuous rows: −(1+Δ2)·(−μ) form; compare normalised by the μ coefficient.
         for ((gd, rd), (gc, rc)) in decay.iter().zip(&cont) {
             let (nd, nc) = (rd / gd, rc / gc);
-            assert!((nd - nc).abs() <= 1e-9 * (1.0 + nc.abs()), "x = {x:?}: {nd} vs {nc}");
+            // The velocity from two positions 1e-12 s apart carries their round-off (an ulp
+            // of 9.5 mm over 2e-14 m: 1e-4 of the velocity), which the enclosure's centre
+            // passes on through k1 = 240 s⁻¹: agreement to 1e-4, not 1e-9.
+            assert!((nd - nc).abs() <= 1e-4 * (1.0 + nc.abs()), "x = {x:?}: {nd} vs {nc}");
         }
     }
 }

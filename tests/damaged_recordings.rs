@@ -183,8 +183,18 @@ fn a_flipped_byte_in_a_chunk_loses_that_chunk_only_and_is_reported_by_info_expor
     // the whole file ("a /cart/state message … does not decode") while `info` said "complete".
     let good = recording("flipped", 5.0);
     let original = std::fs::read(&good).expect("read");
-    let at = original.len() / 2;
-    let hit = chunks(&original).into_iter().find(|c| c.data.contains(&at)).expect("the middle is in a chunk's data");
+    // The byte at the middle of the file, or (when the middle falls on a flush's metadata
+    // between chunks) the middle of the chunk data nearest to it.
+    let mid = original.len() / 2;
+    let all = chunks(&original);
+    let hit = all
+        .iter()
+        .min_by_key(
+            |c| if c.data.contains(&mid) { 0 } else { c.data.start.abs_diff(mid).min(c.data.end.abs_diff(mid)) },
+        )
+        .cloned()
+        .expect("the recording has chunks");
+    let at = if hit.data.contains(&mid) { mid } else { (hit.data.start + hit.data.end) / 2 };
     assert!(hit.messages > 0);
     let bad = damaged(&good, "flipped-middle", |b| b[at] ^= 0x5A);
 

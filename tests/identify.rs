@@ -88,7 +88,9 @@ fn a_recording_that_lacks_excitation_is_refused_with_its_reason() {
     // Input bounds of ±1 N: the excitation asks for more than the motor may give.
     let weak_text = cartlab::config::profile::DEFAULT_PROFILE_TOML
         .replace("u_min = -50.0", "u_min = -1.0")
-        .replace("u_max = 50.0", "u_max = 1.0");
+        .replace("u_max = 50.0", "u_max = 1.0")
+        // Bounds ±1 N can brake against (spec §9.7: (1 + Δ2min)·|u_min|/m̃ must exceed Δ1max).
+        .replace("delta1_max = 4.0", "delta1_max = 0.05");
     let weak = Profile::parse(Path::new("weak.toml"), &weak_text).expect("profile");
     let p = record(&dir, "saturated", 2, weak, &excite(60.0), 62.0);
     let e = identify(&p, &opts).unwrap_err();

@@ -208,7 +208,7 @@ fn shipped_numbers_are_the_documented_ones() {
     // The sampled-data barrier (spec §9), with its braking pole and approach cap.
     let t = &s.sampling;
     assert!(t.aware);
-    assert_eq!((t.brake_pole, t.approach), (Some(1000.0), Some(35.0)));
+    assert_eq!((t.brake_pole, t.approach, t.pole_period_max), (Some(1000.0), None, Some(0.25)));
 }
 
 #[test]
@@ -292,4 +292,20 @@ fn optional_keys_documented_in_the_readme_are_accepted() {
     // Integers are accepted where a number is expected.
     let p = parse(&default_with("loop_rate_hz = 1000.0", "loop_rate_hz = 1000")).unwrap();
     assert_eq!(p.loop_rate_hz, 1000.0);
+}
+
+#[test]
+fn bounds_the_rigs_forces_cannot_hold_are_refused_naming_the_key_and_the_limit() {
+    // spec §9.7: the sampled barrier's guarantee needs full braking to outdo Δ1max on the
+    // slowest cart the bounds allow, and the push to hold that cart against a steady Δ1max pull.
+    let e = parse(&default_with("u_min = -50.0", "u_min = -10.0")).expect_err("braking too weak").to_string();
+    assert!(e.contains("inline.toml") && e.contains("robust.delta1_max") && e.contains("no state is safe"), "{e}");
+    assert!(e.contains("3.25 m/s²") && e.contains("Δ1max = 4"), "names the limit: {e}");
+    let e = parse(&default_with("u_max = 50.0", "u_max = 10.0")).expect_err("holding push too weak").to_string();
+    assert!(e.contains("limits.u_max") && e.contains("steady pull"), "{e}");
+    let e = parse(&default_with("damping = 2.1 ", "damping = -0.5 ")).expect_err("negative damping").to_string();
+    assert!(e.contains("model.damping") && e.contains("non-negative"), "{e}");
+    // The same bounds with the continuous rows (aware = false) make no such promise: accepted.
+    let text = default_with("u_min = -50.0", "u_min = -10.0").replace("aware = true", "aware = false");
+    assert!(parse(&text).is_ok());
 }

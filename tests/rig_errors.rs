@@ -315,8 +315,10 @@ fn the_ends_of_the_dac_bits_range_load_and_convert() {
         let (lo, hi) = std::panic::catch_unwind(|| (c.force_to_dac(-1e12), c.force_to_dac(1e12)))
             .unwrap_or_else(|_| panic!("dac.bits = {bits}: force_to_dac panicked"));
         let half = 1i64 << (bits - 1);
-        // force_limit_n (50 N) is below the DAC's full scale (55 N): the code is the limit's.
-        let at_limit = (50.0 / c.n_per_volt * c.dac_counts_per_volt()).round() as i64;
+        // force_limit_n (50 N) is below the DAC's full scale (55 N): the code is the largest
+        // within the limit, never one past it (at 2 bits the nearest code to 50 N is 55 N).
+        let at_limit = (50.0 / c.n_per_volt * c.dac_counts_per_volt()).floor() as i64;
+        assert!(c.dac_to_force(hi).abs() <= 50.0 && c.dac_to_force(lo).abs() <= 50.0, "dac.bits = {bits}");
         let expected = ((-at_limit).clamp(-half, half - 1), at_limit.clamp(-half, half - 1));
         assert_eq!((i64::from(lo), i64::from(hi)), expected, "dac.bits = {bits}");
     }

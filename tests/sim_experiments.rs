@@ -13,27 +13,36 @@ use cartlab::vocab::TickRecord;
 fn at_the_papers_100_hz_with_a_one_tick_delay_the_robust_controller_stays_safe_and_close() {
     // spec §9.6: the shipped robust profile, sampling-aware, at the rig's rate with the command
     // acting one tick late. Robust: safe on the substeps, no infeasible tick, resting within
-    // 5 mm of x_max in the unshaken cases 1, 2, 4 and 6. Nominal: still crossing in 2–6.
+    // 3.5 mm of x_max in the unshaken cases 1, 2, 4 and 6 and within 7 mm on the shaken table.
+    // Nominal, at its rate (spec §9.8): smooth — no infeasible tick, no saturated chatter —
+    // below x_max in case 1 and crossing it in cases 2–6, for the model's error alone.
     let report = run_fig7(Some(100.0), Some(1), 10.0, None).expect("fig7 runs");
     for row in &report.rows {
         let m = &row.metrics;
         assert_eq!((m.rate_hz, m.delay_ticks), (100.0, 1));
+        assert_eq!(m.infeasible_ticks, 0, "case {} {}", row.case, m.controller);
+        let gap = m.x_max_m - m.mean_x1_last2s_m;
         if m.controller == ControllerKind::RobustCbfClfQp {
             assert!(!m.violated && m.max_x1_m <= m.x_max_m, "case {}: max x1 {:.4} mm", row.case, m.max_x1_m * 1e3);
-            assert_eq!(m.infeasible_ticks, 0, "case {}", row.case);
-            if [1, 2, 4, 6].contains(&row.case) {
-                let gap = m.x_max_m - m.mean_x1_last2s_m;
-                assert!(gap <= 5e-3, "case {}: rests {:.2} mm below x_max", row.case, gap * 1e3);
-            }
-        } else if row.case >= 2 {
-            assert!(m.violated, "case {}: the nominal controller should cross at 100 Hz", row.case);
+            let within = if [3, 5].contains(&row.case) { 7e-3 } else { 3.5e-3 };
+            assert!(gap <= within, "case {}: rests {:.2} mm below x_max", row.case, gap * 1e3);
+        } else {
+            assert_eq!(
+                m.violated,
+                row.case >= 2,
+                "case {}: nominal at 100 Hz, max x1 {:.3} mm",
+                row.case,
+                m.max_x1_m * 1e3
+            );
+            assert!(m.max_abs_u_n < 45.0, "case {}: the nominal pushed {:.1} N (chatter)", row.case, m.max_abs_u_n);
+            assert!(gap.abs() < 5e-3, "case {}: the nominal settles near x_max, not at the travel limit", row.case);
         }
     }
 }
 
 #[test]
 fn at_1_khz_a_one_tick_delay_changes_no_verdict() {
-    // The same verdicts as without delay, and the robust rest within 3 mm of x_max.
+    // The same verdicts as without delay, and the robust rest within 1 mm of x_max.
     let report = run_fig7(None, Some(1), 10.0, None).expect("fig7 runs");
     for row in &report.rows {
         let m = &row.metrics;
@@ -41,7 +50,7 @@ fn at_1_khz_a_one_tick_delay_changes_no_verdict() {
         assert_eq!(m.violated, !robust && row.case >= 2, "case {} {}", row.case, m.controller);
         if robust {
             assert_eq!(m.infeasible_ticks, 0);
-            assert!(m.x_max_m - m.mean_x1_last2s_m <= 3e-3, "case {}", row.case);
+            assert!(m.x_max_m - m.mean_x1_last2s_m <= 1e-3, "case {}", row.case);
         }
     }
 }

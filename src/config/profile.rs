@@ -45,6 +45,7 @@ struct SamplingFile {
     aware: bool,
     brake_pole: Option<f64>,
     approach: Option<f64>,
+    pole_period_max: Option<f64>,
 }
 
 fn default_solver() -> String {
@@ -280,13 +281,24 @@ impl Profile {
                 aware: raw.sampling.aware,
                 brake_pole: raw.sampling.brake_pole,
                 approach: raw.sampling.approach,
+                pole_period_max: raw.sampling.pole_period_max,
                 period_s: 1.0 / loop_rate_hz,
                 ..SamplingSpec::default()
             },
             cross_check_every: 0,
         };
         settings.validate(1).map_err(|e| err(e.key, e.reason))?;
-        Ok(Profile { source: file.to_path_buf(), model, x_max, loop_rate_hz, settings, text: text.to_string() })
+        let profile =
+            Profile { source: file.to_path_buf(), model, x_max, loop_rate_hz, settings, text: text.to_string() };
+        // What only the model and the settings together decide (spec §9.7: whether full braking
+        // can stop the slowest cart the bounds allow) is checked here too, so a file that no
+        // controller can run is refused by name, key and reason when it is read.
+        match profile.controller() {
+            Ok(_) => {}
+            Err(ControlError::Settings(e)) => return Err(err(e.key, e.reason)),
+            Err(e) => return Err(err("controller", e.to_string())),
+        }
+        Ok(profile)
     }
 
     /// Builds the cart controller this profile describes.

@@ -15,10 +15,11 @@ use super::clf::ResClf;
 use super::qp::{
     ExactQp, QpBuildError, QpSolution, QpSolveError, QpSolver, QpStatus, ScaledQp, SolverKind, build_solver,
 };
+use super::reach::{StateBox, StopSet, UncertainLaw, brake_decel, stop_excess, stop_threshold};
 use super::report::{RowLabel, TickReport};
 use super::robust::Robustness;
 use super::rows::{RowInputs, Rows};
-use super::sampled::{Bounds, DiscreteRow, Hold, SentForces, barrier_rows, predict};
+use super::sampled::{Bounds, DiscreteRow, History, Hold, decay_rows};
 use super::settings::{BarrierSpec, QpSettings, SettingsError};
 use crate::model::{ControlAffineModel, MAX_OUTPUTS, OutputDynamics};
 
@@ -51,10 +52,11 @@ pub struct QpController<M: ControlAffineModel, B: OutputBarrier> {
     rows: Box<Rows>,
     qp: ScaledQp,
     w_monitor: f64,
-    /// The sampled-data barrier's hold, for the output it limits (spec §9).
+    /// The hold of the output the barrier limits (spec §9.1): the observer runs on it every
+    /// tick, and the sampled-data rows when the settings ask for them.
     hold: Option<(usize, Hold)>,
-    /// The forces sent most recently (spec §9.2).
-    sent: SentForces,
+    /// The forces sent most recently and the observer's enclosure (spec §9.2).
+    history: History,
     /// Answers a QP clarabel could not, or proves it infeasible (spec §5).
     exact: ExactQp,
     /// Clarabel beside the exact solver, every `cross_check_every`-th tick.
@@ -62,28 +64,127 @@ pub struct QpController<M: ControlAffineModel, B: OutputBarrier> {
     ticks: u64,
 }
 
-/// The hold of the sampled-data barrier for these settings (spec §9), or why it cannot be
-/// written for this model and barrier.
+/// The hold of the output the barrier limits (spec §9.1), when the model has a linear law
+/// under a held input; an error only when the sampled-data rows are asked for and cannot be
+/// written, or when the bounds leave no state from which the cart can be stopped (spec §9.7).
 fn sampled_hold<M: ControlAffineModel, B: OutputBarrier>(
     model: &M,
     barrier: &B,
     settings: &QpSettings,
 ) -> Result<Option<(usize, Hold)>, SettingsError> {
-    if !settings.sampled_barrier() {
-        return Ok(None);
+    let wanted = settings.sampled_barrier();
+    let refuse = |key: &'static str, reason: String| Err(SettingsError { key, reason });
+    let period = settings.sampling.period_s;
+    let law = match (model.n_outputs(), barrier.upper_limit()) {
+        (1, Some((output, _))) if period.is_finite() && period > 0.0 => {
+            model.held_output_law(output).map(|l| (output, l))
+        }
+        _ => None,
+    };
+    let Some((output, (a, omega2))) = law else {
+        if !wanted {
+            return Ok(None);
+        }
+        let why = if model.n_outputs() != 1 {
+            "the sampled-data rows are written for a model with one output"
+        } else if barrier.upper_limit().is_none() {
+            "the sampled-data rows are written for an upper limit on one output"
+        } else {
+            "the model has no linear output law under a held input (spec §9.1)"
+        };
+        return refuse("sampling.aware", why.into());
+    };
+    let hold = Hold::new(a, omega2, period);
+    if !wanted {
+        return Ok(Some((output, hold)));
     }
-    let refuse = |reason: &str| SettingsError { key: "sampling.aware", reason: reason.into() };
-    if model.n_outputs() != 1 {
-        // The rows are written for one output (spec §9): the hold ignores any coupling.
-        return Err(refuse("the sampled-data rows are written for a model with one output"));
+    // spec §9.7: the assumptions the stop row's induction rests on, checked where they can fail.
+    if a < 0.0 {
+        return refuse(
+            "model.damping",
+            format!(
+                "the sampled barrier needs a non-negative nominal damping (got c̃/m̃ = {a:.3} 1/s): negative damping would make braking weaker the faster the cart goes"
+            ),
+        );
     }
-    let (output, _) = barrier
-        .upper_limit()
-        .ok_or_else(|| refuse("the sampled-data rows are written for an upper limit on one output"))?;
-    let (a, omega2) = model
-        .held_output_law(output)
-        .ok_or_else(|| refuse("the model has no linear output law under a held input (spec §9.1)"))?;
-    Ok(Some((output, Hold::new(a, omega2, settings.sampling.period_s))))
+    let law = cart_law(&hold, settings, model_gain(model, output));
+    if 1.0 - period * law.k_hi * a - period * period * law.k_hi * omega2.abs() < 0.5 {
+        return refuse(
+            "loop_rate_hz",
+            "the loop is too slow for the nominal damping and stiffness (T·(1+Δ2max)·(c̃ + k̃T)/m̃ must stay below 1/2); run faster".to_string(),
+        );
+    }
+    let gain = model_gain(model, output);
+    let w_brake = brake_w(settings, gain);
+    let u = &settings.uncertainty;
+    let Some(_) = brake_decel(&law, w_brake, settings.sampling.travel_m) else {
+        let reach = (1.0 + u.delta2_min) * (-w_brake - omega2.abs() * settings.sampling.travel_m);
+        return refuse(
+            "robust.delta1_max",
+            format!(
+                "full braking (u_min = {} N) decelerates the slowest cart the bounds allow (1 + Δ2min = {:.3}) by only {reach:.2} m/s², \
+                 not more than Δ1max = {} m/s²: no state is safe for every plant inside the bounds (spec §9.7); \
+                 lower robust.delta1_max, raise robust.delta2_min or limits.u_min's magnitude",
+                settings.u_min[0],
+                1.0 + u.delta2_min,
+                u.delta1_max
+            ),
+        );
+    };
+    let hold_push = (1.0 + u.delta2_min) * gain * settings.u_max[0];
+    if hold_push <= u.delta1_max {
+        return refuse(
+            "limits.u_max",
+            format!(
+                "u_max = {} N gives the slowest cart the bounds allow only {hold_push:.2} m/s², not more than Δ1max = {} m/s²: \
+                 a steady pull inside the bounds would drag the armed cart away to the travel limit (spec §9.7)",
+                settings.u_max[0], u.delta1_max
+            ),
+        );
+    }
+    Ok(Some((output, hold)))
+}
+
+/// `A` of output `k` (the cart's `1/m̃`): how the held input reaches the output's acceleration.
+fn model_gain<M: ControlAffineModel>(model: &M, k: usize) -> f64 {
+    let mut od = OutputDynamics::zeros(model.n_outputs());
+    let x = vec![0.0; model.n_states()];
+    model.output_dynamics(&x, &mut od);
+    od.a[(k, k)]
+}
+
+/// The uncertain law of spec §9.2 for the hold's output: the barrier's bounds (the mapped Δ or
+/// the constant override), the input's reach for the a priori enclosure.
+fn cart_law(hold: &Hold, settings: &QpSettings, gain: f64) -> UncertainLaw {
+    let b = barrier_bounds(settings);
+    let w_reach = gain.abs() * settings.u_min[0].abs().max(settings.u_max[0].abs());
+    UncertainLaw {
+        a: hold.a,
+        omega2: hold.omega2,
+        k_lo: 1.0 + b.delta2_min,
+        k_hi: 1.0 + b.delta2_max,
+        d1: b.delta1_max,
+        w_reach,
+    }
+}
+
+/// How much of `u_min` the stop row counts on (spec §9.7): the DAC rounds a clamped command to a
+/// code up to one LSB inside the clamp (0.003 % of a 16-bit DAC's full scale).
+const BRAKE_SHARE: f64 = 1.0 - 1e-4;
+
+/// The held `w` of full braking.
+fn brake_w(settings: &QpSettings, gain: f64) -> f64 {
+    gain * settings.u_min[0] * BRAKE_SHARE
+}
+
+/// The bounds of the uncertainty the barrier is robust to (spec §4): the mapped Δ bounds, or
+/// the barrier's constant override.
+fn barrier_bounds(settings: &QpSettings) -> Bounds {
+    let u = &settings.uncertainty;
+    match Robustness::for_condition(u, u.cbf_override) {
+        Robustness::Constant(b) => Bounds { delta1_max: b.d1_max, delta2_min: b.d2_min, delta2_max: b.d2_max },
+        _ => Bounds { delta1_max: u.delta1_max, delta2_min: u.delta2_min, delta2_max: u.delta2_max },
+    }
 }
 
 fn cross_checker(settings: &QpSettings, n: usize) -> Result<Option<Box<dyn QpSolver>>, QpBuildError> {
@@ -106,11 +207,11 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         let checker = cross_checker(&settings, m + 1)?;
         Ok(Self {
             hold,
-            sent: SentForces::default(),
+            history: History::default(),
             exact: ExactQp::default(),
             checker,
             ticks: 0,
-            form: settings.barrier.form(),
+            form: settings.barrier.form_at(settings.sampling.period_s, settings.sampling.pole_period_max),
             model,
             barrier,
             settings,
@@ -180,7 +281,7 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         if let Some(solver) = solver {
             self.solver = solver;
         }
-        self.form = settings.barrier.form();
+        self.form = settings.barrier.form_at(settings.sampling.period_s, settings.sampling.pole_period_max);
         self.settings = settings;
         Ok(())
     }
@@ -202,16 +303,60 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
     /// The forces the last steps actually sent (spec §9.2): the engine reports each one after
     /// the safety layer and the DAC, so the prediction uses what acts, not what was asked.
     pub fn commanded(&mut self, u_sent: f64) {
-        self.sent.correct_last(u_sent);
+        self.history.sent.correct_last(u_sent);
     }
 
-    /// The history of sent forces (a controller switched in takes the one in force).
-    pub fn sent_forces(&self) -> SentForces {
-        self.sent
+    /// The forces sent and the observer's enclosure (a controller switched in takes the ones
+    /// in force, spec §9.2).
+    pub fn history(&self) -> History {
+        self.history
     }
 
-    pub fn adopt_sent_forces(&mut self, sent: SentForces) {
-        self.sent = sent;
+    pub fn adopt_history(&mut self, history: History) {
+        self.history = history;
+    }
+
+    /// Whether the cart, as the last sample left it, could still be stopped before `limit`
+    /// under `settings` (spec §9.7): the enclosure carried through every command already
+    /// sent, then one hold of full braking, must stay below the limit and end in the stop set.
+    /// `Err` says why not, in the operator's units. Only the sampled barrier makes this
+    /// promise; for any other controller, and before the first sample, it is `Ok`.
+    pub fn check_stoppable(&self, settings: &QpSettings, limit: f64) -> Result<(), String> {
+        let (Some((k, _)), Some(b)) = (self.hold, self.history.observer.state()) else { return Ok(()) };
+        if !settings.sampled_barrier() {
+            return Ok(());
+        }
+        let spec = settings.sampling;
+        let hold =
+            self.hold.map_or(Hold::new(0.0, 0.0, spec.period_s), |(_, h)| Hold::new(h.a, h.omega2, spec.period_s));
+        let gain = model_gain(&self.model, k);
+        let law = cart_law(&hold, settings, gain);
+        let w_brake = brake_w(settings, gain);
+        let Some(a_b) = brake_decel(&law, w_brake, spec.travel_m) else {
+            return Err("no state is safe under these bounds (spec §9.7)".into());
+        };
+        let set = StopSet { limit, brake_decel: a_b };
+        // From the last sample: the force acting now, then those the next sample will find in
+        // flight (the d + 1 newest).
+        let d = spec.delay_ticks as usize;
+        let mut acting = [0.0; super::sampled::MAX_DELAY_TICKS + 1];
+        let newest = self.history.sent.newest(d + 1);
+        for (a, u) in acting.iter_mut().zip(newest) {
+            *a = gain * u;
+        }
+        let worst = stop_excess(&law, &b, &acting[..newest.len()], &set, w_brake, spec.period_s).max(b.hi[0] - limit);
+        if worst <= 0.0 {
+            return Ok(());
+        }
+        let ms = (d + 1) as f64 * spec.period_s * 1e3;
+        Err(format!(
+            "the cart at {:.2} mm moving up to {:.3} m/s cannot stop before {:.2} mm: with {ms:.0} ms of commands already sent \
+             and braking guaranteed at {a_b:.1} m/s² it may reach {:.2} mm",
+            0.5 * (b.lo[0] + b.hi[0]) * 1e3,
+            b.hi[1],
+            limit * 1e3,
+            (limit + worst) * 1e3
+        ))
     }
 
     /// Why the solver last ended [`QpStatus::SolverFailed`] before it could run (clarabel
@@ -260,8 +405,11 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         };
         if x.len() != self.model.n_states() || x.iter().any(|v| !v.is_finite()) {
             report.status = QpStatus::InvalidState;
-            // Nothing is driven on such a tick: the history of sent forces says so.
-            self.sent.push(0.0);
+            // Nothing is driven on such a tick: the history of sent forces says so, and the
+            // enclosure starts again from the next good sample.
+            self.history.sent.push(0.0);
+            self.history.observer.reset();
+            self.history.residual.reset();
             return report;
         }
         self.model.output_dynamics(x, &mut self.od);
@@ -269,56 +417,33 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         let invertible = self.a_inv.try_inverse_mut();
         if !invertible || self.a_inv.iter().chain(self.od.b.iter()).any(|v| !v.is_finite()) {
             report.status = QpStatus::InvalidState;
-            // Nothing is driven on such a tick: the history of sent forces says so.
-            self.sent.push(0.0);
+            // Nothing is driven on such a tick: the history of sent forces says so, and the
+            // enclosure starts again from the next good sample.
+            self.history.sent.push(0.0);
+            self.history.observer.reset();
+            self.history.residual.reset();
             return report;
         }
 
-        // The sampled-data form (spec §9.2): carry the estimate to the instant this tick's
-        // command starts to act, and evaluate everything — CLF, barrier, the pre-control
-        // law — there.
-        let mut discrete: Option<(usize, [DiscreteRow; 4])> = None;
+        // The observer (spec §9.2) folds in every sample, whatever the controller, so that one
+        // switched in finds an enclosure that is up to date.
+        let mut discrete: Option<(usize, [DiscreteRow; 3])> = None;
         if let Some((k, hold)) = self.hold {
             let spec = self.settings.sampling;
             let d = spec.delay_ticks as usize;
-            let bounds = self.barrier_bounds();
-            let accel_bound = self.input_reach() + bounds.delta1_max;
             let gain = self.od.a[(k, k)];
+            let law = cart_law(&hold, &self.settings, gain);
             let (y, v_est) = (self.od.y[k], self.od.y_dot[k]);
-            // The estimated velocity lags the truth by `velocity_lag_s`; the nominal
-            // acceleration over the period just ended undoes most of that lag, the rest is
-            // in the error box.
-            let acc_before = gain * self.sent.acting_before(d) - hold.a * v_est - hold.omega2 * y;
-            let lag = spec.velocity_lag_s;
-            // What the correction cannot know: the deviation from the nominal acceleration
-            // over the lag; the low-pass's memory of older, different forces (beyond the
-            // backward difference's half period); and the quantised positions' difference,
-            // up to two half-counts over one period.
-            let lpf_lag = (lag - 0.5 * spec.period_s).max(0.0);
-            let before = self.sent.acting_before(d);
-            let spread = self.sent.older_than(d).iter().map(|u| (gain * (u - before)).abs()).fold(0.0, f64::max);
-            let err0 = [
-                spec.position_error_m,
-                lag * bounds.deviation(acc_before, &hold, accel_bound)
-                    + lpf_lag * spread
-                    + 2.0 * spec.position_error_m / spec.period_s,
-            ];
-            let s0 = [y, v_est + lag * acc_before];
-            let pred = predict(&hold, s0, err0, self.sent.in_flight(d), gain, &bounds, accel_bound);
-            self.od.y[k] = pred.s[0];
-            self.od.y_dot[k] = pred.s[1];
-            self.od.b[k] = -hold.a * pred.s[1] - hold.omega2 * pred.s[0];
-            let limit = self.barrier.upper_limit().map_or(f64::INFINITY, |(_, l)| l);
-            let (lambda, p2) = match self.settings.barrier {
-                BarrierSpec::Exponential { p1, p2 } => (p1, p2),
-                BarrierSpec::Reciprocal { lambda, gamma } => {
-                    let h1 = -pred.s[1] + lambda * (limit - pred.s[0]);
-                    (lambda, gamma * h1 * h1)
-                }
-            };
-            discrete = Some((k, barrier_rows(&hold, &pred, limit, (lambda, p2), &spec, &bounds, accel_bound)));
+            let before = self.history.sent.acting_before(d);
+            let at_sample =
+                self.history.observer.update(&law, [y, v_est], spec.position_error_m, dt, gain * before, spec.period_s);
+            let v_mean = if dt > 0.0 { (at_sample.lo[1] + at_sample.hi[1]) * 0.5 } else { v_est };
+            let residual_limit = law.d1 + (law.k_hi - 1.0).abs().max((law.k_lo - 1.0).abs()) * law.w_reach;
+            self.history.residual.update(y, dt, gain * before - hold.a * v_mean - hold.omega2 * y, residual_limit);
+            if self.settings.sampled_barrier() {
+                discrete = Some((k, self.sampled_rows(k, &hold, &law, at_sample, y, v_est, gain * before)));
+            }
         }
-
         // Transverse state η = [y − y_d; ẏ] and the RES-CLF (spec §2).
         for i in 0..m {
             self.eta[i] = self.od.y[i] - self.settings.y_d[i];
@@ -413,8 +538,9 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         }
         // With a barrier row active (or braking) round each input to the DAC towards the
         // side that raises ḧ, so the command sent still meets the condition.
-        let barrier_active = (0..self.rows.count)
-            .any(|r| report.row_active(r) && matches!(self.rows.labels[r], RowLabel::Barrier { .. }));
+        let barrier_active = (0..self.rows.count).any(|r| {
+            report.row_active(r) && matches!(self.rows.labels[r], RowLabel::Barrier { .. } | RowLabel::Stop { .. })
+        });
         if barrier_active || report.fallback {
             for i in 0..m {
                 let dhdd_du: f64 = (0..m).map(|j| grad[j] * self.od.a[(j, i)]).sum();
@@ -446,7 +572,7 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         report.barrier_condition = mu_b + hdd_bound;
 
         // What this step asks to send, until the engine says what it sent (spec §9.2).
-        self.sent.push(report.u[self.hold.map_or(0, |(k, _)| k)]);
+        self.history.sent.push(report.u[self.hold.map_or(0, |(k, _)| k)]);
 
         // Theorem 1 monitor (spec §6): w = ∫ max(δ, 0)/V dt.
         let d = report.delta_slack.max(0.0);
@@ -457,14 +583,73 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         report
     }
 
-    /// The bounds of the uncertainty the barrier is robust to (spec §4): the mapped Δ bounds,
-    /// or the barrier's constant override.
-    fn barrier_bounds(&self) -> Bounds {
-        let u = &self.settings.uncertainty;
-        match Robustness::for_condition(u, u.cbf_override) {
-            Robustness::Constant(b) => Bounds { delta1_max: b.d1_max, delta2_min: b.d2_min, delta2_max: b.d2_max },
-            _ => Bounds { delta1_max: u.delta1_max, delta2_min: u.delta2_min, delta2_max: u.delta2_max },
+    /// The sampled-data rows (spec §9.3, §9.7) from the enclosure at the sample: carried through
+    /// the commands in flight to the instant this tick's command acts, where everything — CLF,
+    /// barrier, the pre-control law — is evaluated. Writes the predicted centre into the output
+    /// dynamics; returns `[decay at Δ2min, decay at Δ2max, stop]`.
+    #[allow(clippy::too_many_arguments)]
+    fn sampled_rows(
+        &mut self,
+        k: usize,
+        hold: &Hold,
+        law: &UncertainLaw,
+        at_sample: StateBox,
+        y: f64,
+        v_est: f64,
+        w_before: f64,
+    ) -> [DiscreteRow; 3] {
+        let spec = self.settings.sampling;
+        let d = spec.delay_ticks as usize;
+        let gain = self.od.a[(k, k)];
+        // The centre: the estimate, its lag undone by the nominal acceleration of the period
+        // just ended (spec §9.2), carried through the pending commands by the nominal model,
+        // and kept inside the enclosure.
+        let r = self.history.residual.estimate;
+        let acc_before = w_before - hold.a * v_est - hold.omega2 * y + r;
+        let mut s = [y, v_est + spec.velocity_lag_s * acc_before];
+        let mut b = at_sample;
+        let mut pending = [0.0; super::sampled::MAX_DELAY_TICKS];
+        for (j, &u) in self.history.sent.in_flight(d).iter().enumerate() {
+            // The residual acts as a constant extra acceleration over each pending hold.
+            let t = spec.period_s;
+            let next = hold.step(s, gain * u);
+            s = [next[0] + 0.5 * r * t * t, next[1] + r * t];
+            b = law.reach(&b, gain * u, t).end;
+            pending[j] = gain * u;
         }
+        let pending = &pending[..d.min(super::sampled::MAX_DELAY_TICKS)];
+        let s = b.clip(s);
+        self.od.y[k] = s[0];
+        self.od.y_dot[k] = s[1];
+        self.od.b[k] = -hold.a * s[1] - hold.omega2 * s[0];
+        let mu_of = |w: f64| w - hold.a * s[1] - hold.omega2 * s[0];
+        let limit = self.barrier.upper_limit().map_or(f64::INFINITY, |(_, l)| l);
+        let w_brake = brake_w(&self.settings, gain);
+        let w_max = gain * self.settings.u_max[0];
+        // The stop row (spec §9.7): μ at most the largest held input whose hold, from anywhere
+        // in the enclosure and for every plant inside the bounds, stays below the limit and
+        // ends where full braking still stops in time. When even braking is not (the
+        // induction's premise failed), a row no input meets: the QP is infeasible and brakes.
+        let stop_rhs = match brake_decel(law, w_brake, spec.travel_m) {
+            Some(a_b) => {
+                let set = StopSet { limit, brake_decel: a_b };
+                match stop_threshold(law, &at_sample, pending, &set, (w_brake, w_max.max(w_brake)), spec.period_s) {
+                    Some(w) => mu_of(w),
+                    None => mu_of(gain * self.settings.u_min[0]) - 1.0,
+                }
+            }
+            None => mu_of(gain * self.settings.u_min[0]) - 1.0,
+        };
+        let (lambda, p2) = match self.settings.barrier {
+            BarrierSpec::Exponential { p1, p2 } => (p1, p2),
+            BarrierSpec::Reciprocal { lambda, gamma } => {
+                let h1 = -s[1] + lambda * (limit - s[0]);
+                (lambda, gamma * h1 * h1)
+            }
+        };
+        let bounds = barrier_bounds(&self.settings);
+        let [d_lo, d_hi] = decay_rows(hold, s, &b, limit, (lambda, p2), &spec, &bounds, mu_of(w_brake));
+        [d_lo, d_hi, DiscreteRow { coef: 1.0, rhs: stop_rhs }]
     }
 
     /// `s_μ`: the largest virtual acceleration the input bounds can produce.
@@ -584,10 +769,11 @@ mod tests {
             (0..c.row_labels().len()).any(|i| r.row_active(i) && matches!(c.row_labels()[i], RowLabel::Barrier { .. }));
         assert!(barrier_active, "the barrier binds at 0.5 mm from x_max");
         assert_eq!(r.round_toward[0], -1);
-        // At rest on a target well below the limit nothing binds: the nearest code.
+        // At rest on a target well below the limit nothing binds: the nearest code. (A fresh
+        // controller: 3 cm in one tick would contradict the enclosure and restart it wide.)
         let mut s = c.settings().clone();
         s.y_d[0] = -0.02;
-        c.reconfigure(s).expect("reconfigures");
+        let mut c = QpController::new(*c.model(), *c.barrier(), s).expect("builds");
         let r = c.step(&[-0.02, 0.0], 1e-3);
         assert_eq!(r.round_toward[0], 0, "far from the limit: nearest");
     }

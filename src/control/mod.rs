@@ -6,6 +6,7 @@ pub mod clf;
 mod controller;
 pub mod family;
 pub mod qp;
+pub mod reach;
 pub mod report;
 pub mod robust;
 mod rows;

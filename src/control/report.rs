@@ -11,12 +11,31 @@ use crate::model::MAX_OUTPUTS;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
 pub enum RowLabel {
-    Clf { vertex: u8 },
-    Barrier { vertex: u8 },
-    InputMax { input: u8 },
-    InputMin { input: u8 },
-    AccelMax { output: u8, vertex: u8 },
-    AccelMin { output: u8, vertex: u8 },
+    Clf {
+        vertex: u8,
+    },
+    Barrier {
+        vertex: u8,
+    },
+    /// The sampled barrier's stop row (spec §9.7): the hold ends where full braking still
+    /// stops before the limit, for every plant inside the bounds.
+    Stop {
+        output: u8,
+    },
+    InputMax {
+        input: u8,
+    },
+    InputMin {
+        input: u8,
+    },
+    AccelMax {
+        output: u8,
+        vertex: u8,
+    },
+    AccelMin {
+        output: u8,
+        vertex: u8,
+    },
 }
 
 /// One control step's outcome and every quantity the operator or a test may want to see.

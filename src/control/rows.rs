@@ -34,8 +34,9 @@ pub(super) struct RowInputs<'a> {
     pub curvature: f64,
     /// The barrier form's bound on `−μ_b`.
     pub hdd_bound: f64,
-    /// The sampled-data barrier's rows on output `k` in place of the continuous ones (spec §9.3).
-    pub discrete: Option<(usize, [DiscreteRow; 4])>,
+    /// The sampled-data barrier's rows on output `k` in place of the continuous ones: two decay
+    /// rows (spec §9.3) and the stop row (spec §9.7).
+    pub discrete: Option<(usize, [DiscreteRow; 3])>,
 }
 
 /// Unscaled rows `G z ≤ g` in `z = [μ, δ]`, with labels.
@@ -131,11 +132,13 @@ impl Rows {
         // Barrier: μ_b + bound ≥ 0 with μ_b = ∇h μ + ẏᵀ∇²hẏ, i.e. −μ_b ≤ bound (§3); robust
         // form (67)–(73).
         if let Some((k, rows)) = at.discrete {
-            // spec §9.3: decay rows (vertices 0, 1: Δ2min, Δ2max), then hold rows (2, 3).
-            for (vertex, row) in rows.iter().enumerate() {
+            // spec §9.3, §9.7: decay rows (vertices 0, 1: Δ2min, Δ2max), then the stop row.
+            for (i, row) in rows.iter().enumerate() {
                 let mut coef = zero;
                 coef[k] = row.coef;
-                self.push(&coef[..m], 0.0, row.rhs, RowLabel::Barrier { vertex: vertex as u8 });
+                let label =
+                    if i < 2 { RowLabel::Barrier { vertex: i as u8 } } else { RowLabel::Stop { output: k as u8 } };
+                self.push(&coef[..m], 0.0, row.rhs, label);
             }
         } else if kind.has_barrier() {
             let rob =

@@ -1,12 +1,12 @@
 //! The sampling- and delay-aware form of the robust barrier (spec §9): the command computed
 //! from sample k acts over `[t_k + dT, t_k + (d+1)T]`, held. This module owns the exact
-//! zero-order-hold discretisation of an output's nominal dynamics, the prediction of the
-//! output to the instant the command acts (through the commands still pending), the bound on
-//! that prediction's error, and the discrete robust barrier rows that replace the
-//! continuous ones.
+//! zero-order-hold discretisation of an output's nominal dynamics, the decay rows that shape
+//! the approach, the forces still in flight, and what a controller carries from tick to tick
+//! ([`History`]). The enclosure of what the bounds allow and the stop row that carries the
+//! guarantee are module `reach`'s (spec §9.2, §9.7).
 //!
 //! Everything here is numbers computed per tick in fixed-size arrays: the QP keeps its size
-//! (two barrier rows and two hold rows per output instead of two barrier rows), and nothing
+//! (two decay rows and one stop row in place of the continuous barrier's two), and nothing
 //! allocates.
 //!
 //! One output `y` of relative degree two whose nominal dynamics under a held input are
@@ -17,6 +17,8 @@
 
 use nalgebra::Matrix3;
 use serde::Serialize;
+
+use super::reach::{BoxObserver, StateBox};
 
 /// The most ticks a command may wait before it acts.
 pub const MAX_DELAY_TICKS: usize = 4;
@@ -34,6 +36,11 @@ pub struct SamplingSpec {
     /// The fastest `h1` may fall towards the limit [m/s²] (spec §9.5): far from the limit
     /// the decay `κ h1` per period is capped at `approach · T`; `None`: no cap.
     pub approach: Option<f64>,
+    /// The continuous barrier rows (spec §3, the controllers without the sampled form) run
+    /// each pole at most `pole_period_max / T` (spec §9.8): poles chosen for 1 kHz do not
+    /// chatter at 100 Hz. `None`: the profile's poles at every rate.
+    #[serde(default)]
+    pub pole_period_max: Option<f64>,
     /// Loop period T \[s\] (the session's).
     pub period_s: f64,
     /// Ticks between a sample and the instant its command acts (the rig's).
@@ -41,8 +48,17 @@ pub struct SamplingSpec {
     /// Lag of the velocity estimate behind the true velocity \[s\] (half a period of the
     /// backward difference plus the low-pass's time constant).
     pub velocity_lag_s: f64,
-    /// Half an encoder count \[m\]: the position's quantisation error.
+    /// The most the measured position may differ from the truth \[m\]: half an encoder
+    /// count (and, on a simulated rig with encoder noise, four of its standard deviations).
     pub position_error_m: f64,
+    /// The farthest `|y|` the cart reaches while driven \[m\] (the rig's travel limit,
+    /// `x_hard_m`): where the nominal spring `k̃` pushes hardest against braking (spec §9.7).
+    #[serde(default = "default_travel_m")]
+    pub travel_m: f64,
+}
+
+fn default_travel_m() -> f64 {
+    0.03
 }
 
 impl Default for SamplingSpec {
@@ -51,10 +67,12 @@ impl Default for SamplingSpec {
             aware: false,
             brake_pole: None,
             approach: None,
+            pole_period_max: None,
             period_s: 1e-3,
             delay_ticks: 0,
             velocity_lag_s: 0.0,
             position_error_m: 0.0,
+            travel_m: default_travel_m(),
         }
     }
 }
@@ -122,70 +140,6 @@ impl Hold {
         ];
         (m_m_i, g)
     }
-
-    /// Propagates an error box `|e| ≤ (e_y, e_v)` one period under a worst-case
-    /// acceleration deviation `|d| ≤ dev` held over it: `|Φ| e + Γ dev` (Γ ≥ 0 for a damped
-    /// output, spec §9).
-    pub fn grow(&self, e: [f64; 2], dev: f64) -> [f64; 2] {
-        let p = self.phi();
-        [
-            p[0][0].abs() * e[0] + p[0][1].abs() * e[1] + self.gamma[0].abs() * dev,
-            p[1][0].abs() * e[0] + p[1][1].abs() * e[1] + self.gamma[1].abs() * dev,
-        ]
-    }
-}
-
-/// The uncertainty of the output dynamics (spec §4): `ÿ = (1 + Δ2) μ(t) + Δ1(t)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Bounds {
-    pub delta1_max: f64,
-    pub delta2_min: f64,
-    pub delta2_max: f64,
-}
-
-impl Bounds {
-    /// Largest `|Δ2|`.
-    pub fn delta2_abs(&self) -> f64 {
-        self.delta2_min.abs().max(self.delta2_max.abs())
-    }
-
-    /// Largest deviation of the true from the nominal acceleration over a hold whose virtual
-    /// input is `mu`, with `a·|Δ2|·T·accel` for the damping's own drift over the hold.
-    pub fn deviation(&self, mu: f64, hold: &Hold, accel_bound: f64) -> f64 {
-        self.delta1_max + self.delta2_abs() * (mu.abs() + hold.a * hold.period_s * accel_bound)
-    }
-}
-
-/// The output at the instant the next command acts, and the bound on its error.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Prediction {
-    /// `[y, ẏ]` predicted with the nominal model through the pending commands.
-    pub s: [f64; 2],
-    /// `|s_true − s| ≤ err` componentwise.
-    pub err: [f64; 2],
-}
-
-/// Predicts `[y, ẏ]` from the estimate `s0` through the forces in flight (oldest first: the
-/// one acting now first), each acting as `w = gain · u`, and bounds the error: the
-/// estimate's own (`err0`), then each hold's worst-case acceleration deviation.
-pub fn predict(
-    hold: &Hold,
-    s0: [f64; 2],
-    err0: [f64; 2],
-    in_flight: &[f64],
-    gain: f64,
-    bounds: &Bounds,
-    accel_bound: f64,
-) -> Prediction {
-    let mut s = s0;
-    let mut err = err0;
-    for &u in in_flight {
-        let w = gain * u;
-        let mu = w - hold.a * s[1] - hold.omega2 * s[0];
-        err = hold.grow(err, bounds.deviation(mu, hold, accel_bound));
-        s = hold.step(s, w);
-    }
-    Prediction { s, err }
 }
 
 /// One row `coef · μ ≤ rhs` of the discrete barrier.
@@ -195,73 +149,72 @@ pub struct DiscreteRow {
     pub rhs: f64,
 }
 
-/// The discrete robust barrier rows of one upper limit `y ≤ limit` (spec §9):
+/// The uncertainty the decay rows are robust to (spec §4): the vertices `Δ2min`, `Δ2max` and
+/// the additive `Δ1max`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    pub delta1_max: f64,
+    pub delta2_min: f64,
+    pub delta2_max: f64,
+}
+
+/// The two **decay** rows of one upper limit `y ≤ limit` (spec §9.3): `h1 = ḣ + λh` at the
+/// end of the hold, `h1⁺ ≥ (1 − κ) h1`, for each vertex of Δ2 with `Δ1max` added and for every
+/// state of the enclosure `b` at the hold's start, with `κ = 1 − e^(−p2 T)` (capped by
+/// `approach`) on the `Δ2max` vertex and `κ_b = 1 − e^(−p_b T)` on the `Δ2min` (braking)
+/// vertex. They shape the approach; the stop row (module `reach`, spec §9.7) keeps the cart
+/// safe. So that they can never make the QP infeasible, each is relaxed to admit `mu_brake`,
+/// the virtual input of full braking (spec §9.7: braking is always admissible).
 ///
-/// - two **decay** rows on `h1 = ḣ + λh` (`h = limit − y`) at the end of the hold,
-///   `h1⁺ ≥ (1 − κ) h1` for every vertex of Δ and every state in the prediction's error box,
-///   with `κ = 1 − e^(−p2 T)` (capped by `approach`) on the `Δ2max` vertex and
-///   `κ_b = 1 − e^(−p_b T)` on the `Δ2min` (braking) vertex;
-/// - two **hold** rows, `h⁺ ≥ 0` over the same vertices and box, which with `λT ≤ 1` keep
-///   `y ≤ limit` at every instant of the hold, not only at its ends.
-///
-/// `accel_bound` bounds |ÿ| over the hold (for the damping's drift, [`Bounds::deviation`]).
-/// `(lambda, p2)` are the `λ` of `h1` and the decay rate (for an exponential barrier its two
+/// `s` is the centre the rows are written about (the predicted estimate, inside `b`);
+/// `(lambda, p2)` the `λ` of `h1` and the decay rate (for an exponential barrier its two
 /// poles, the first as `λ`; for the reciprocal form its `λ` and the continuous rate `γ h1²`).
-/// Returns `[decay at Δ2min, decay at Δ2max, hold at Δ2min, hold at Δ2max]` (the vertex
-/// order of the continuous rows).
-pub fn barrier_rows(
+/// Returns `[decay at Δ2min, decay at Δ2max]` (the vertex order of the continuous rows).
+#[allow(clippy::too_many_arguments)]
+pub fn decay_rows(
     hold: &Hold,
-    pred: &Prediction,
+    s: [f64; 2],
+    b: &StateBox,
     limit: f64,
     (lambda, p2): (f64, f64),
     spec: &SamplingSpec,
     bounds: &Bounds,
-    accel_bound: f64,
-) -> [DiscreteRow; 4] {
+    mu_brake: f64,
+) -> [DiscreteRow; 2] {
     let t = hold.period_s;
     let (mi, n) = hold.in_mu();
-    let s = pred.s;
     // The change over the hold free of μ: (M − I) s.
     let dy = mi[0][0] * s[0] + mi[0][1] * s[1];
     let dv = mi[1][0] * s[0] + mi[1][1] * s[1];
     let h_now = limit - s[0];
     let h1_now = -s[1] + lambda * h_now;
-    let mut kappa = -(-p2 * t).exp_m1();
+    let kappa = -(-p2 * t).exp_m1();
+    let kappa_b = -(-spec.brake_pole.unwrap_or(p2) * t).exp_m1();
+    // h1⁺ = −v⁺ + λ(limit − y⁺): its μ coefficient is −c, and h1⁺ − h1 free of μ is −Δv − λΔy.
+    let c = n[1] + lambda * n[0];
+    let dh1_free = -dv - lambda * dy;
+    let decay = |k: f64, d2: f64| {
+        // h1⁺ − (1 − k) h1 = k h1 + (h1⁺ − h1) is linear in the state's offset e from s: its
+        // least value over the box, e ∈ [b.lo − s, b.hi − s].
+        let ce = [-(mi[1][0] + lambda * mi[0][0]) - k * lambda, -(mi[1][1] + lambda * mi[0][1]) - k];
+        let margin: f64 = (0..2).map(|j| (-ce[j] * (b.hi[j] - s[j])).max(-ce[j] * (b.lo[j] - s[j]))).sum();
+        let coef = c * (1.0 + d2);
+        let rhs = k * h1_now + dh1_free - c * bounds.delta1_max - margin;
+        DiscreteRow { coef, rhs: rhs.max(coef * mu_brake) }
+    };
+    let mut pushing = decay(kappa, bounds.delta2_max);
     if let Some(a) = spec.approach
         && h1_now > 0.0
     {
-        // Any κ in (0, 1] keeps h1 ≥ 0; far from the limit a smaller one caps how fast the
-        // cart may be sent towards it (spec §9.5).
-        kappa = kappa.min(a * t / h1_now);
+        // Far from the limit the push towards it may be capped: h1 falls by at most
+        // `approach · T` per period (spec §9.5). The cap never reaches below the push that holds
+        // the slowest cart against the worst steady pull, `Δ1max/(1 + Δ2min)`, nor below braking.
+        let capped = decay((a * t / h1_now).min(kappa), bounds.delta2_max);
+        let hold = bounds.delta1_max / (1.0 + bounds.delta2_min);
+        pushing.rhs = pushing.rhs.min(capped.rhs.max(pushing.coef * hold));
     }
-    let kappa_b = -(-spec.brake_pole.unwrap_or(p2) * t).exp_m1();
-    // h1⁺ = −v⁺ + λ(limit − y⁺): its μ coefficient is −c, and h1⁺ − h1 free of μ is
-    // −Δv − λΔy.
-    let c = n[1] + lambda * n[0];
-    let dh1_free = -dv - lambda * dy;
-    // The acceleration deviation enters like μ (through Γ = N): worst case +Δ1max, plus the
-    // drift of the true damping (1 + Δ2)·a against the nominal one over the hold; the part
-    // proportional to |μ| is the vertex's own (1 + Δ2) factor.
-    let d1 = bounds.deviation(0.0, hold, accel_bound);
-    let decay = |k: f64, d2: f64| {
-        // h1⁺ − (1 − k) h1 = k h1 + (h1⁺ − h1) is linear in the state error e: its
-        // coefficients, bounded over the box.
-        let ce_y = -(mi[1][0] + lambda * mi[0][0]) - k * lambda;
-        let ce_v = -(mi[1][1] + lambda * mi[0][1]) - k;
-        let margin = ce_y.abs() * pred.err[0] + ce_v.abs() * pred.err[1];
-        DiscreteRow { coef: c * (1.0 + d2), rhs: k * h1_now + dh1_free - c * d1 - margin }
-    };
-    let hold_row = |d2: f64| {
-        let margin = (1.0 + mi[0][0]).abs() * pred.err[0] + mi[0][1].abs() * pred.err[1];
-        DiscreteRow { coef: n[0] * (1.0 + d2), rhs: h_now - dy - n[0] * d1 - margin }
-    };
     // The continuous rows' vertex order (spec §4): Δ2min first.
-    [
-        decay(kappa_b, bounds.delta2_min),
-        decay(kappa, bounds.delta2_max),
-        hold_row(bounds.delta2_min),
-        hold_row(bounds.delta2_max),
-    ]
+    [decay(kappa_b, bounds.delta2_min), pushing]
 }
 
 /// The forces sent most recently (newest last), zero before the first: the inputs still in
@@ -278,10 +231,10 @@ impl SentForces {
         &self.u[MAX_DELAY_TICKS + 1 - d..]
     }
 
-    /// The forces sent before [`SentForces::acting_before`] (oldest first): what the
-    /// velocity filter still remembers.
-    pub fn older_than(&self, delay: usize) -> &[f64] {
-        &self.u[..MAX_DELAY_TICKS - delay.min(MAX_DELAY_TICKS)]
+    /// The `n` newest forces (oldest first): after a step, what acts from its sample on
+    /// until the next sample's own command starts.
+    pub fn newest(&self, n: usize) -> &[f64] {
+        &self.u[MAX_DELAY_TICKS + 1 - n.min(MAX_DELAY_TICKS + 1)..]
     }
 
     /// The force that acted over the period just ended.
@@ -300,6 +253,58 @@ impl SentForces {
     pub fn correct_last(&mut self, u: f64) {
         self.u[MAX_DELAY_TICKS] = u;
     }
+}
+
+/// The acceleration the nominal model misses, estimated from the positions (spec §9.2): the
+/// second difference of the last three positions against the nominal acceleration of the two
+/// periods it spans, low-passed with a 20 ms time constant. It only moves the centre the rows
+/// are written about (so that a cart slower than the model is not predicted to answer a push
+/// still in flight in full, spec §9.2); the enclosure and the stop row do not use it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ResidualObserver {
+    /// The last two positions (older first) and the nominal acceleration of the period
+    /// between them.
+    y: [f64; 2],
+    acc_nominal: f64,
+    samples: u8,
+    /// The estimate [m/s²].
+    pub estimate: f64,
+}
+
+/// The residual observer's time constant [s].
+pub const RESIDUAL_TAU_S: f64 = 0.02;
+
+impl ResidualObserver {
+    /// Folds in the position `y` sampled `dt` after the previous one, with `acc_nominal` the
+    /// nominal acceleration over the period just ended; `limit` bounds the estimate (the
+    /// largest residual the bounds allow).
+    pub fn update(&mut self, y: f64, dt: f64, acc_nominal: f64, limit: f64) {
+        if dt.is_nan() || dt <= 0.0 {
+            *self = Self::default();
+        }
+        if self.samples >= 2 {
+            let measured = (y - 2.0 * self.y[1] + self.y[0]) / (dt * dt);
+            let r = measured - 0.5 * (acc_nominal + self.acc_nominal);
+            let beta = -(-dt / RESIDUAL_TAU_S).exp_m1();
+            self.estimate = (self.estimate + beta * (r - self.estimate)).clamp(-limit, limit);
+        }
+        self.y = [self.y[1], y];
+        self.acc_nominal = acc_nominal;
+        self.samples = self.samples.saturating_add(1);
+    }
+
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+}
+
+/// What a controller carries from tick to tick for the sampled barrier, and hands to the one
+/// switched in (spec §9.2): the forces sent, the observer's enclosure and the residual.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct History {
+    pub sent: SentForces,
+    pub observer: BoxObserver,
+    pub residual: ResidualObserver,
 }
 
 #[cfg(test)]

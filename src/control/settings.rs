@@ -58,6 +58,17 @@ impl BarrierSpec {
             BarrierSpec::Reciprocal { lambda, gamma } => BarrierForm::Reciprocal { lambda, gamma },
         }
     }
+
+    /// The continuous form at a loop of period `period_s` (spec §9.8): each pole (`λ` of the
+    /// reciprocal form) at most `pole_period_max / T`.
+    pub fn form_at(&self, period_s: f64, pole_period_max: Option<f64>) -> BarrierForm {
+        let Some(c) = pole_period_max.filter(|_| period_s > 0.0) else { return self.form() };
+        let cap = |p: f64| p.min(c / period_s);
+        match *self {
+            BarrierSpec::Exponential { p1, p2 } => BarrierForm::exponential_from_poles(cap(p1), cap(p2)),
+            BarrierSpec::Reciprocal { lambda, gamma } => BarrierForm::Reciprocal { lambda: cap(lambda), gamma },
+        }
+    }
 }
 
 /// A setting that cannot be used, named by its profile key.
@@ -209,10 +220,13 @@ impl QpSettings {
         if let Some(a) = s.approach {
             positive_upto("sampling.approach", a, ranges::ACCEL_M_S2, "m/s²")?;
         }
+        if let Some(c) = s.pole_period_max {
+            positive_upto("sampling.pole_period_max", c, 10.0, "")?;
+        }
         if !self.sampled_barrier() {
             return Ok(());
         }
-        let t = positive("loop_rate_hz", s.period_s)?;
+        positive("loop_rate_hz", s.period_s)?;
         if s.delay_ticks as usize > MAX_DELAY_TICKS {
             return Err(bad(
                 "sampling.delay_ticks",
@@ -225,22 +239,6 @@ impl QpSettings {
         }
         if finite("sampling.position_error_m", s.position_error_m)? < 0.0 {
             return Err(bad("sampling.position_error_m", "must be ≥ 0"));
-        }
-        // The hold rows keep y ≤ x_max at every instant of a hold only when λT ≤ 1 (spec §9.3).
-        let lambda = match self.barrier {
-            BarrierSpec::Exponential { p1, .. } => p1,
-            BarrierSpec::Reciprocal { lambda, .. } => lambda,
-        };
-        if lambda * t > 1.0 + 1e-12 {
-            return Err(bad(
-                "barrier.poles",
-                format!(
-                    "the sampled barrier needs its first pole λ ≤ 1/T: λ = {lambda} 1/s at a {:.0} Hz loop (λT = {:.2}); \
-                     slow that pole or speed up the loop",
-                    1.0 / t,
-                    lambda * t
-                ),
-            ));
         }
         Ok(())
     }
@@ -256,8 +254,8 @@ impl QpSettings {
         let robust = |ov: Option<ConstantBound>| Robustness::for_condition(u, ov);
         let mut rows = if self.kind.is_robust() { robust(u.clf_override).rows(m) } else { 1 };
         if self.sampled_barrier() {
-            // Two decay and two hold rows (spec §9.3).
-            rows += 4;
+            // Two decay rows and the stop row (spec §9.3, §9.7).
+            rows += 3;
         } else if self.kind.has_barrier() {
             rows += if self.kind.is_robust() { robust(u.cbf_override).rows(m) } else { 1 };
         }

@@ -133,8 +133,8 @@ impl LiveControllers {
         }
         let from = self.kind();
         // The controller switched in predicts from the forces actually sent (spec §9.2).
-        let sent = self.controllers[self.active].sent_forces();
-        self.controllers[i].adopt_sent_forces(sent);
+        let history = self.controllers[self.active].history();
+        self.controllers[i].adopt_history(history);
         self.active = i;
         self.settings.kind = kind;
         Ok(format!("{from} → {kind}"))
@@ -152,6 +152,9 @@ impl LiveControllers {
         }
         s.validate(1)?;
         guard.judge(edits, x_max, s.y_d[0])?;
+        // spec §9.7: an edit that leaves the cart, as the last sample and the commands already
+        // sent leave it, outside the new stop set would make the next QP infeasible at once.
+        self.controllers[self.active].check_stoppable(&s, x_max).map_err(Refusal::Unsafe)?;
         self.controllers[self.active].reconfigure(s.clone())?;
         self.controllers[self.active].barrier_mut().limit = x_max;
         for (i, stale) in self.stale.iter_mut().enumerate() {

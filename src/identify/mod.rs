@@ -296,7 +296,11 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     if fit.condition.is_nan() || fit.condition > MAX_CONDITION {
         return Err(IdentifyError::IllConditioned { path: path_buf, condition: fit.condition, limit: MAX_CONDITION });
     }
-    let [mass, damping, stiffness, coulomb] = fit.theta;
+    let [mass, fitted_damping, stiffness, coulomb] = fit.theta;
+    // The sampled barrier needs c̃ ≥ 0 (spec §9.7: braking must not weaken with speed). A
+    // negative fit (an apparent mass's phase, a friction the law lacks) is written as 0, and
+    // every bound below is computed against the model as written, so the difference lands in Δ1.
+    let damping = fitted_damping.max(0.0);
     let mass_se = fit.std_error[0];
     if !(mass > 0.0 && mass_se / mass <= MAX_MASS_RELATIVE_SE) {
         return Err(IdentifyError::Unexcited {
@@ -351,6 +355,11 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     // the conformal quantile of the held-out segments' scores against that interval, plus the
     // error terms.
     let mut warnings = Vec::new();
+    if fitted_damping < 0.0 {
+        warnings.push(format!(
+            "the damping fits as {fitted_damping:.3} N·s/m, below zero (an apparent mass's phase or friction the law lacks): written as 0 (the sampled barrier needs c̃ ≥ 0, spec §9.7), and Δ1 carries the difference"
+        ));
+    }
     let stretch: Vec<usize> = (0..rows.len()).map(|i| i * BATCHES / rows.len()).collect();
     let (mut m_lo, mut m_hi) = (mass - MASS_SIGMAS * mass_se, mass + MASS_SIGMAS * mass_se);
     for b in 0..BATCHES {

@@ -70,7 +70,10 @@ impl Conversions {
             d if d > 0 && exact > near + 1e-9 => near + 1.0,
             _ => near,
         };
-        code.clamp(self.dac_min() as f64, self.dac_max() as f64) as i32
+        let code = code.clamp(self.dac_min() as f64, self.dac_max() as f64) as i32;
+        // Rounding away from zero may step one code past the force limit (−50 N is code
+        // −29789.09: down is −29790, −50.0015 N); such a code steps back inside.
+        if self.dac_to_force(code).abs() > self.force_limit_n * (1.0 + 1e-12) { code - code.signum() } else { code }
     }
 
     /// DAC code → the force it asks of the motor \[N\].
@@ -110,6 +113,19 @@ mod tests {
         // A force already on a code stays on it whichever way.
         assert_eq!(c.force_to_dac_toward(c.dac_to_force(123), -1), 123);
         assert_eq!(c.force_to_dac_toward(c.dac_to_force(123), 1), 123);
+    }
+
+    #[test]
+    fn full_braking_rounds_to_the_last_code_inside_the_force_limit() {
+        // The finding: the fallback's −50 N rounded down to code −29790, −50.0015 N, one code
+        // past the clamp. Now the last code inside it, and the same at +50 N rounded up.
+        let c = ecp210();
+        let down = c.force_to_dac_toward(-c.force_limit_n, -1);
+        let up = c.force_to_dac_toward(c.force_limit_n, 1);
+        assert_eq!((down, up), (-29789, 29789));
+        assert!(c.dac_to_force(down) >= -c.force_limit_n && c.dac_to_force(down - 1) < -c.force_limit_n);
+        assert!(c.dac_to_force(up) <= c.force_limit_n);
+        assert_eq!(c.force_to_dac_toward(-1e9, -1), -29789);
     }
 
     #[test]
