@@ -297,6 +297,25 @@ impl SessionConfig {
         if p.settings.y_d.iter().any(|x| x.abs() >= r.x_hard_m) {
             return Err(refuse("targets.x_d", format!("{} is beyond", cm(p.settings.y_d[0]))));
         }
+        // spec §9.7: the hold gap at this session's rate and the rig's delay must leave the
+        // held cart inside the travel.
+        let session = self.session_profile(self.rate_hz);
+        if let Ok(c) = session.controller()
+            && let Some(gap) = c.hold_gap(&session.settings)
+            && p.x_max - gap <= -r.x_hard_m
+        {
+            return Err(SessionError::ProfileRig {
+                profile: p.source.clone(),
+                key: "targets.x_max",
+                reason: format!(
+                    "{} at {} Hz with a {}-tick delay ({})",
+                    crate::engine::hold_gap_reason(p.x_max, gap, r.x_hard_m),
+                    self.rate_hz,
+                    r.command_delay_ticks(),
+                    r.source.display()
+                ),
+            });
+        }
         Ok(())
     }
 

@@ -15,7 +15,7 @@ use super::clf::ResClf;
 use super::qp::{
     ExactQp, QpBuildError, QpSolution, QpSolveError, QpSolver, QpStatus, ScaledQp, SolverKind, build_solver,
 };
-use super::reach::{StateBox, StopSet, UncertainLaw, brake_decel, stop_excess, stop_threshold};
+use super::reach::{StateBox, StopSet, UncertainLaw, brake_decel, rest_gap, stop_excess, stop_threshold};
 use super::report::{RowLabel, TickReport};
 use super::robust::Robustness;
 use super::rows::{RowInputs, Rows};
@@ -314,6 +314,30 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
 
     pub fn adopt_history(&mut self, history: History) {
         self.history = history;
+    }
+
+    /// The hold gap under `settings` (spec §9.7): how far below `x_max` the slowest cart the
+    /// bounds allow, pulled away steadily at `Δ1max`, can at best be held at rest — the push
+    /// that holds it, `Δ1max/(1 + Δ2min)`, is admissible only that far out. `None` for
+    /// controllers without the sampled barrier (no such promise) or bounds no braking meets.
+    pub fn hold_gap(&self, settings: &QpSettings) -> Option<f64> {
+        let (k, h) = self.hold?;
+        if !settings.sampled_barrier() {
+            return None;
+        }
+        let spec = settings.sampling;
+        let hold = Hold::new(h.a, h.omega2, spec.period_s);
+        let gain = model_gain(&self.model, k);
+        let law = cart_law(&hold, settings, gain);
+        let w_hold = law.d1 / law.k_lo;
+        rest_gap(
+            &law,
+            spec.position_error_m,
+            spec.period_s,
+            spec.delay_ticks as usize,
+            w_hold,
+            (brake_w(settings, gain), spec.travel_m),
+        )
     }
 
     /// Whether the cart, as the last sample left it, could still be stopped before `limit`

@@ -57,9 +57,9 @@ pub struct UncertainLaw {
     pub k_lo: f64,
     /// `1 + Δ2max` (≥ `k_lo`).
     pub k_hi: f64,
-    /// `Δ1max` [m/s²].
+    /// `Δ1max` \[m/s²\].
     pub d1: f64,
-    /// The largest `|w|` the input bounds allow [m/s²]: the a priori enclosure uses it so that
+    /// The largest `|w|` the input bounds allow \[m/s²\]: the a priori enclosure uses it so that
     /// every bound here is monotone in `w` and in the box (spec §9.7's induction needs both).
     pub w_reach: f64,
 }
@@ -69,9 +69,9 @@ pub struct UncertainLaw {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reach {
     pub end: StateBox,
-    /// `max_t y⁺(t)` over the hold [m]: the true `y` never exceeds it.
+    /// `max_t y⁺(t)` over the hold \[m\]: the true `y` never exceeds it.
     pub peak_y: f64,
-    /// `[min, max]` of the true `ÿ` over the hold [m/s²].
+    /// `[min, max]` of the true `ÿ` over the hold \[m/s²\].
     pub accel: [f64; 2],
 }
 
@@ -245,7 +245,7 @@ impl UncertainLaw {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StopSet {
     pub limit: f64,
-    /// `a_b` [m/s²] (> 0 for a usable set).
+    /// `a_b` \[m/s²\] (> 0 for a usable set).
     pub brake_decel: f64,
 }
 
@@ -256,7 +256,7 @@ impl StopSet {
         self.excess(b) <= 0.0
     }
 
-    /// How far the upper corner's stopping point lies beyond the limit [m] (≤ 0 inside).
+    /// How far the upper corner's stopping point lies beyond the limit \[m\] (≤ 0 inside).
     pub fn excess(&self, b: &StateBox) -> f64 {
         let v = b.hi[1].max(0.0);
         b.hi[0] + v * v / (2.0 * self.brake_decel) - self.limit
@@ -277,7 +277,7 @@ pub fn brake_decel(law: &UncertainLaw, w_brake: f64, travel_m: f64) -> Option<f6
 /// `b` at the sample with the commands `pending` still to act (oldest first), each taken as
 /// `max(pending_j, w)`: as if the decision had been in flight already, so that a decision the
 /// row admits stays admissible when repeated next tick. The larger of the holds' peak above
-/// the limit and the last hold's stopping point beyond it [m]; ≤ 0 when admissible.
+/// the limit and the last hold's stopping point beyond it \[m\]; ≤ 0 when admissible.
 /// Non-decreasing in `w` (every upper flow is, and the a priori enclosure does not depend on
 /// `w`), and for `w` at or below every pending command it is the plain condition on the
 /// commands as sent.
@@ -344,28 +344,30 @@ pub fn stop_threshold(
     Some(lo)
 }
 
-/// The least gap at which a cart standing with no force is still safe for every plant inside
-/// the bounds (spec §9.7): from the box a sample at rest leaves (`y` within `e_pos`, `ẏ` within
-/// what the last period's mean and its acceleration range allow), `delay + 1` holds of `w = 0`,
-/// then the stop set. No controller with this information can rest closer. `None` when full
+/// The least gap at which a cart standing still under a held `w_hold` is safe for every plant
+/// inside the bounds (spec §9.7): from the box a sample at rest leaves (`y` within `e_pos`, `ẏ`
+/// within what the last period's mean and its acceleration range allow), `delay + 1` holds of
+/// `w_hold`, then the stop set. With `w_hold = 0` it is the least resting gap `g*`: no
+/// controller with this information rests closer. With the push that holds the slowest cart
+/// against the worst steady pull, `Δ1max/(1 + Δ2min)`, it is the hold gap. `None` when full
 /// braking cannot stop the slowest cart (`a_b ≤ 0`).
 pub fn rest_gap(
     law: &UncertainLaw,
     e_pos: f64,
     period_s: f64,
     delay: usize,
-    w_brake: f64,
-    travel_m: f64,
+    w_hold: f64,
+    (w_brake, travel_m): (f64, f64),
 ) -> Option<f64> {
     let a_b = brake_decel(law, w_brake, travel_m)?;
-    // The period before the sample: at rest, with no force.
+    // The period before the sample: at rest under the same command.
     let before = StateBox { lo: [-e_pos, 0.0], hi: [e_pos, 0.0] };
-    let accel = law.reach(&before, 0.0, period_s).accel;
+    let accel = law.reach(&before, w_hold, period_s).accel;
     let q = 2.0 * e_pos / period_s;
     let mut b = StateBox { lo: [-e_pos, -q + 0.5 * accel[0] * period_s], hi: [e_pos, q + 0.5 * accel[1] * period_s] };
     let mut peak = b.hi[0];
     for _ in 0..=delay {
-        let r = law.reach(&b, 0.0, period_s);
+        let r = law.reach(&b, w_hold, period_s);
         peak = peak.max(r.peak_y);
         b = r.end;
     }
@@ -417,7 +419,14 @@ impl BoxObserver {
         let b = match (self.state, self.last_y) {
             (Some(prev), Some(y_prev)) if dt > 0.0 => {
                 let r = law.reach(&prev, w_before, dt);
-                let meas = Self::difference_box(pos, y, y_prev, e_pos, dt, r.accel);
+                let mut meas = Self::difference_box(pos, y, y_prev, e_pos, dt, r.accel);
+                // Round-off of positions and of the closed forms is no contradiction: a few ulps
+                // of the position, 1e-12 m/s of velocity.
+                let tol = [4.0 * f64::EPSILON * y.abs() + 1e-18, 1e-12];
+                for j in 0..2 {
+                    meas.lo[j] -= tol[j];
+                    meas.hi[j] += tol[j];
+                }
                 match r.end.intersect(&meas) {
                     Some(b) => b,
                     None => {

@@ -30,10 +30,10 @@ pub const MAX_DELAY_TICKS: usize = 4;
 pub struct SamplingSpec {
     /// Use the discrete, delay-aware barrier rows (spec §9) instead of the continuous ones.
     pub aware: bool,
-    /// Pole of the barrier's decay on the braking vertex [1/s] (spec §9, "the braking
+    /// Pole of the barrier's decay on the braking vertex \[1/s\] (spec §9, "the braking
     /// side"); `None`: the same as the barrier's `p2`.
     pub brake_pole: Option<f64>,
-    /// The fastest `h1` may fall towards the limit [m/s²] (spec §9.5): far from the limit
+    /// The fastest `h1` may fall towards the limit \[m/s²\] (spec §9.5): far from the limit
     /// the decay `κ h1` per period is capped at `approach · T`; `None`: no cap.
     pub approach: Option<f64>,
     /// The continuous barrier rows (spec §3, the controllers without the sampled form) run
@@ -267,11 +267,11 @@ pub struct ResidualObserver {
     y: [f64; 2],
     acc_nominal: f64,
     samples: u8,
-    /// The estimate [m/s²].
+    /// The estimate \[m/s²\].
     pub estimate: f64,
 }
 
-/// The residual observer's time constant [s].
+/// The residual observer's time constant \[s\].
 pub const RESIDUAL_TAU_S: f64 = 0.02;
 
 impl ResidualObserver {

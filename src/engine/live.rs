@@ -53,6 +53,18 @@ impl SafeSetGuard {
     }
 }
 
+/// Why a hold gap does not fit the travel (spec §9.7), in the operator's units.
+pub fn hold_gap_reason(x_max: f64, gap: f64, x_hard: f64) -> String {
+    format!(
+        "x_max = {:.2} cm: the slowest cart the bounds allow, pulled away steadily at Δ1max, can be held only {:.1} mm below it, \
+         at {:.2} cm, at or beyond the travel limit −{:.2} cm (spec §9.7): raise x_max, narrow the bounds, or run faster",
+        x_max * 100.0,
+        gap * 1e3,
+        (x_max - gap) * 100.0,
+        x_hard * 100.0
+    )
+}
+
 pub(super) struct LiveControllers {
     controllers: Vec<CartController>,
     /// Built with settings older than those in force (re-configured on the next switch).
@@ -153,8 +165,16 @@ impl LiveControllers {
         s.validate(1)?;
         guard.judge(edits, x_max, s.y_d[0])?;
         // spec §9.7: an edit that leaves the cart, as the last sample and the commands already
-        // sent leave it, outside the new stop set would make the next QP infeasible at once.
-        self.controllers[self.active].check_stoppable(&s, x_max).map_err(Refusal::Unsafe)?;
+        // sent leave it, outside the new stop set would make the next QP infeasible at once;
+        // and one whose hold gap reaches past the travel limit would let a steady pull inside
+        // the bounds drag the armed cart there.
+        let active = &self.controllers[self.active];
+        active.check_stoppable(&s, x_max).map_err(Refusal::Unsafe)?;
+        if let Some(gap) = active.hold_gap(&s)
+            && x_max - gap <= -guard.x_hard_m
+        {
+            return Err(Refusal::Unsafe(hold_gap_reason(x_max, gap, guard.x_hard_m)));
+        }
         self.controllers[self.active].reconfigure(s.clone())?;
         self.controllers[self.active].barrier_mut().limit = x_max;
         for (i, stale) in self.stale.iter_mut().enumerate() {

@@ -46,6 +46,7 @@ use excite::RunningExcitation;
 pub use excite::{Excitation, ExcitationSignal, SignalKind};
 pub use handle::{EngineHandle, SendError};
 pub use intent::{Edits, Intent, IntentMsg, Param, Refusal, UnknownParam};
+pub use live::hold_gap_reason;
 use live::{LiveControllers, SafeSetGuard};
 pub use monitor::RunSummary;
 use monitor::SessionMonitor;

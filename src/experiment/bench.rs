@@ -29,10 +29,16 @@ pub struct BenchReport {
     pub rows: Vec<BenchRow>,
 }
 
-/// States of a closed loop on the nominal cart that keeps moving: the target `x_d` jumps
-/// between +2 cm (beyond `x_max`, so the CBF binds) and −2 cm every second, so the states
-/// cover tracking, braking onto the barrier and resting on it.
-pub fn trajectory(profile: &Profile, kind: ControllerKind, states: usize) -> Result<Vec<[f64; 2]>, ControlError> {
+/// States of a closed loop on the nominal cart that keeps moving, each with the force that then
+/// acted: the target `x_d` jumps between +2 cm (beyond `x_max`, so the CBF binds) and −2 cm
+/// every second, so the states cover tracking, braking onto the barrier and resting on it. The
+/// timed controller is told each force (`commanded`), as the engine tells it, so that its
+/// observer (spec §9.2) follows the motion it is timed on.
+pub fn trajectory(
+    profile: &Profile,
+    kind: ControllerKind,
+    states: usize,
+) -> Result<Vec<([f64; 2], f64)>, ControlError> {
     let mut ctl = profile.with_kind(kind).with_solver(SolverKind::Exact).controller()?;
     let mut settings = ctl.settings().clone();
     let mut rk4 = Rk4::new(&profile.model);
@@ -45,8 +51,8 @@ pub fn trajectory(profile: &Profile, kind: ControllerKind, states: usize) -> Res
             settings.y_d[0] = target;
             ctl.reconfigure(settings.clone())?;
         }
-        out.push(x);
         let r = ctl.step(&x, dt);
+        out.push((x, r.u[0]));
         rk4.step(&mut x, &r.u[..1], dt);
     }
     Ok(out)
@@ -73,17 +79,22 @@ pub fn run(
         let traj = trajectory(profile, kind, states)?;
         for solver in SolverKind::ALL {
             let mut ctl = profile.with_kind(kind).with_solver(solver).controller()?;
-            for x in traj.iter().cycle().take(warmup) {
+            for (x, u) in traj.iter().cycle().take(warmup) {
                 std::hint::black_box(ctl.step(x, dt));
+                ctl.commanded(*u);
             }
             ctl.reset_monitor();
+            // The warm-up ended mid-trajectory; the timed pass starts from its first state, so
+            // the observer starts afresh rather than read the jump as a contradiction.
+            ctl.adopt_history(Default::default());
             let mut times = Vec::with_capacity(traj.len());
             let (mut iterations, mut infeasible) = (0u64, 0usize);
-            for x in &traj {
+            for (x, u) in &traj {
                 let t0 = Instant::now();
                 let r = ctl.step(std::hint::black_box(x), dt);
                 let elapsed = t0.elapsed();
                 std::hint::black_box(&r);
+                ctl.commanded(*u);
                 times.push(elapsed.as_secs_f64() * 1e6);
                 iterations += u64::from(r.iterations);
                 infeasible += usize::from(r.fallback);
