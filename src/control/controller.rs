@@ -398,36 +398,15 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
 
     /// One control step at (estimated) state `x`, `dt` seconds after the previous one.
     /// Never fails: an infeasible or failed QP and a non-finite state are statuses in the
-    /// report. Allocation-free.
+    /// report. Allocation-free. The stages follow the spec: the output dynamics (§1); the
+    /// observer and, for the sampled barrier, the prediction and its rows (§9); the CLF and the
+    /// barrier at the (predicted) state (§2–§3); the rows (§4–§5, module `rows`); the solve with
+    /// its fallback (§5); the command, its braking direction and DAC rounding (§5); the report
+    /// and the Theorem-1 monitor (§6).
     pub fn step(&mut self, x: &[f64], dt: f64) -> TickReport {
         let m = self.m;
-        let mut report = TickReport {
-            controller: self.settings.kind,
-            solver: self.solver.kind(),
-            status: QpStatus::Solved,
-            fallback: false,
-            n_outputs: m,
-            v: f64::NAN,
-            h: f64::NAN,
-            h_dot: f64::NAN,
-            b_recip: None,
-            delta_slack: 0.0,
-            mu: [0.0; MAX_OUTPUTS],
-            u_qp: [0.0; MAX_OUTPUTS],
-            u: [0.0; MAX_OUTPUTS],
-            mu_v: 0.0,
-            mu_b: 0.0,
-            clf_condition: 0.0,
-            barrier_condition: 0.0,
-            active_rows: 0,
-            n_rows: 0,
-            iterations: 0,
-            solve_time_us: 0.0,
-            w_monitor: self.w_monitor,
-            round_toward: [0; MAX_OUTPUTS],
-            cross_check: f64::NAN,
-        };
-        if x.len() != self.model.n_states() || x.iter().any(|v| !v.is_finite()) {
+        let mut report = self.empty_report();
+        if !self.output_dynamics_at(x) {
             report.status = QpStatus::InvalidState;
             // Nothing is driven on such a tick: the history of sent forces says so, and the
             // enclosure starts again from the next good sample.
@@ -436,38 +415,8 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             self.history.residual.reset();
             return report;
         }
-        self.model.output_dynamics(x, &mut self.od);
-        self.a_inv.copy_from(&self.od.a);
-        let invertible = self.a_inv.try_inverse_mut();
-        if !invertible || self.a_inv.iter().chain(self.od.b.iter()).any(|v| !v.is_finite()) {
-            report.status = QpStatus::InvalidState;
-            // Nothing is driven on such a tick: the history of sent forces says so, and the
-            // enclosure starts again from the next good sample.
-            self.history.sent.push(0.0);
-            self.history.observer.reset();
-            self.history.residual.reset();
-            return report;
-        }
+        let discrete = self.observe(dt);
 
-        // The observer (spec §9.2) folds in every sample, whatever the controller, so that one
-        // switched in finds an enclosure that is up to date.
-        let mut discrete: Option<(usize, [DiscreteRow; 3])> = None;
-        if let Some((k, hold)) = self.hold {
-            let spec = self.settings.sampling;
-            let d = spec.delay_ticks as usize;
-            let gain = self.od.a[(k, k)];
-            let law = cart_law(&hold, &self.settings, gain);
-            let (y, v_est) = (self.od.y[k], self.od.y_dot[k]);
-            let before = self.history.sent.acting_before(d);
-            let at_sample =
-                self.history.observer.update(&law, [y, v_est], spec.position_error_m, dt, gain * before, spec.period_s);
-            let v_mean = if dt > 0.0 { (at_sample.lo[1] + at_sample.hi[1]) * 0.5 } else { v_est };
-            let residual_limit = law.d1 + (law.k_hi - 1.0).abs().max((law.k_lo - 1.0).abs()) * law.w_reach;
-            self.history.residual.update(y, dt, gain * before - hold.a * v_mean - hold.omega2 * y, residual_limit);
-            if self.settings.sampled_barrier() {
-                discrete = Some((k, self.sampled_rows(k, &hold, &law, at_sample, y, v_est, gain * before)));
-            }
-        }
         // Transverse state η = [y − y_d; ẏ] and the RES-CLF (spec §2).
         for i in 0..m {
             self.eta[i] = self.od.y[i] - self.settings.y_d[i];
@@ -476,7 +425,6 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         let mut lg_v = [0.0; MAX_OUTPUTS];
         let clf = self.clf.evaluate(&self.eta, &mut lg_v[..m]);
         let rate = self.clf.rate();
-
         let mut grad = [0.0; MAX_OUTPUTS];
         let bar = self.barrier.evaluate(self.od.y.as_slice(), self.od.y_dot.as_slice(), &mut grad[..m]);
         let (hdd_bound, b_recip) = self.form.hdd_bound(&bar);
@@ -494,89 +442,27 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             discrete,
         };
         self.rows.assemble(&self.settings, &at);
-
         let scale = self.scale_rows();
-        let t0 = Instant::now();
-        let mut sol = self.solver.solve(&self.qp);
-        if sol.status != QpStatus::Solved && self.solver.kind() != SolverKind::Exact {
-            // Never brake on a failure the exact solver can answer: it finds the optimum of
-            // any feasible QP or proves there is none, and only then does the tick brake
-            // (spec §5).
-            let exact = self.exact.solve(&self.qp);
-            report.solver = SolverKind::Exact;
-            sol = QpSolution { iterations: sol.iterations + exact.iterations, ..exact };
-        }
-        report.solve_time_us = t0.elapsed().as_secs_f64() * 1e6;
-        self.ticks += 1;
-        if let Some(checker) = &mut self.checker
-            && self.ticks.is_multiple_of(u64::from(self.settings.cross_check_every))
-        {
-            let other = checker.solve(&self.qp);
-            report.cross_check = match (sol.status, other.status) {
-                (QpStatus::Solved, QpStatus::Solved) => {
-                    (0..=m).map(|i| (sol.z[i] - other.z[i]).abs()).fold(0.0, f64::max)
-                }
-                // Clarabel giving up is not a disagreement (the live path answers it with
-                // the exact solver): nothing to compare.
-                (_, QpStatus::SolverFailed) => f64::NAN,
-                (a, b) if a == b => 0.0,
-                // One solves what the other proves infeasible.
-                _ => f64::INFINITY,
-            };
-        }
-        report.iterations = sol.iterations;
-        report.status = sol.status;
-        report.active_rows = sol.active;
-        report.n_rows = self.rows.count;
+        let sol = self.solve_with_fallback(&mut report);
 
-        let mut mu = [0.0; MAX_OUTPUTS];
-        let mut u = [0.0; MAX_OUTPUTS];
-        let delta;
-        if sol.status == QpStatus::Solved {
-            for i in 0..m {
-                mu[i] = sol.z[i] * scale.mu;
-            }
-            delta = if self.settings.kind.has_slack() { sol.z[m] * scale.delta } else { 0.0 };
-            // Pre-control law (42): u = A⁻¹ (μ − b).
-            for i in 0..m {
-                u[i] = (0..m).map(|j| self.a_inv[(i, j)] * (mu[j] - self.od.b[j])).sum();
-            }
+        // The command (spec §5): the QP's μ through (42), or full braking when no μ meets the
+        // rows; then, with a barrier row active or braking, rounded to the DAC towards the side
+        // that raises ḧ so that the command sent still meets the condition.
+        let raises_hdd = self.braking_direction(&grad);
+        let (mu, u, delta) = if sol.status == QpStatus::Solved {
+            self.command_from(&sol, scale)
         } else {
-            // spec §5: the safest admissible input maximises ḧ = ∇h (b + A u):
-            // each input at the bound that pushes ḧ up (full braking away from x_max).
             report.fallback = true;
-            for i in 0..m {
-                let dhdd_du: f64 = (0..m).map(|j| grad[j] * self.od.a[(j, i)]).sum();
-                u[i] = if dhdd_du < 0.0 {
-                    self.settings.u_min[i]
-                } else if dhdd_du > 0.0 {
-                    self.settings.u_max[i]
-                } else {
-                    0.0f64.clamp(self.settings.u_min[i], self.settings.u_max[i])
-                };
-            }
-            for j in 0..m {
-                mu[j] = self.od.b[j] + (0..m).map(|i| self.od.a[(j, i)] * u[i]).sum::<f64>();
-            }
-            delta = 0.0;
-        }
-        // With a barrier row active (or braking) round each input to the DAC towards the
-        // side that raises ḧ, so the command sent still meets the condition.
+            self.full_braking(&raises_hdd)
+        };
         let barrier_active = (0..self.rows.count).any(|r| {
             report.row_active(r) && matches!(self.rows.labels[r], RowLabel::Barrier { .. } | RowLabel::Stop { .. })
         });
         if barrier_active || report.fallback {
-            for i in 0..m {
-                let dhdd_du: f64 = (0..m).map(|j| grad[j] * self.od.a[(j, i)]).sum();
-                report.round_toward[i] = if dhdd_du < 0.0 {
-                    -1
-                } else if dhdd_du > 0.0 {
-                    1
-                } else {
-                    0
-                };
-            }
+            report.round_toward = raises_hdd;
         }
+
+        // The report (spec §6).
         let mu_v: f64 = (0..m).map(|i| lg_v[i] * mu[i]).sum();
         let mu_b: f64 = (0..m).map(|i| grad[i] * mu[i]).sum::<f64>() + bar.curvature;
         report.clf_condition = clf.lf_v + mu_v + rate * clf.v;
@@ -597,14 +483,166 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
 
         // What this step asks to send, until the engine says what it sent (spec §9.2).
         self.history.sent.push(report.u[self.hold.map_or(0, |(k, _)| k)]);
-
-        // Theorem 1 monitor (spec §6): w = ∫ max(δ, 0)/V dt.
-        let d = report.delta_slack.max(0.0);
-        if d > 0.0 && clf.v > 1e-300 && dt.is_finite() && dt > 0.0 {
-            self.w_monitor += dt * d / clf.v;
-        }
-        report.w_monitor = self.w_monitor;
+        report.w_monitor = self.advance_monitor(report.delta_slack, clf.v, dt);
         report
+    }
+
+    /// A report of nothing yet solved (the step fills it in).
+    fn empty_report(&self) -> TickReport {
+        TickReport {
+            controller: self.settings.kind,
+            solver: self.solver.kind(),
+            status: QpStatus::Solved,
+            fallback: false,
+            n_outputs: self.m,
+            v: f64::NAN,
+            h: f64::NAN,
+            h_dot: f64::NAN,
+            b_recip: None,
+            delta_slack: 0.0,
+            mu: [0.0; MAX_OUTPUTS],
+            u_qp: [0.0; MAX_OUTPUTS],
+            u: [0.0; MAX_OUTPUTS],
+            mu_v: 0.0,
+            mu_b: 0.0,
+            clf_condition: 0.0,
+            barrier_condition: 0.0,
+            active_rows: 0,
+            n_rows: 0,
+            iterations: 0,
+            solve_time_us: 0.0,
+            w_monitor: self.w_monitor,
+            round_toward: [0; MAX_OUTPUTS],
+            cross_check: f64::NAN,
+        }
+    }
+
+    /// The output dynamics `y, ẏ, A, b` at `x` and `A⁻¹` (spec §1); `false` for a state the
+    /// controller cannot use (wrong length, non-finite, singular `A`).
+    fn output_dynamics_at(&mut self, x: &[f64]) -> bool {
+        if x.len() != self.model.n_states() || x.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.model.output_dynamics(x, &mut self.od);
+        self.a_inv.copy_from(&self.od.a);
+        self.a_inv.try_inverse_mut() && self.a_inv.iter().chain(self.od.b.iter()).all(|v| v.is_finite())
+    }
+
+    /// The observer (spec §9.2) folds in every sample, whatever the controller, so that one
+    /// switched in finds an enclosure that is up to date; with the sampled barrier, the
+    /// prediction to the instant the command acts and its rows.
+    fn observe(&mut self, dt: f64) -> Option<(usize, [DiscreteRow; 3])> {
+        let (k, hold) = self.hold?;
+        let spec = self.settings.sampling;
+        let gain = self.od.a[(k, k)];
+        let law = cart_law(&hold, &self.settings, gain);
+        let (y, v_est) = (self.od.y[k], self.od.y_dot[k]);
+        let w_before = gain * self.history.sent.acting_before(spec.delay_ticks as usize);
+        let at_sample =
+            self.history.observer.update(&law, [y, v_est], spec.position_error_m, dt, w_before, spec.period_s);
+        let v_mean = if dt > 0.0 { (at_sample.lo[1] + at_sample.hi[1]) * 0.5 } else { v_est };
+        let residual_limit = law.d1 + (law.k_hi - 1.0).abs().max((law.k_lo - 1.0).abs()) * law.w_reach;
+        self.history.residual.update(y, dt, w_before - hold.a * v_mean - hold.omega2 * y, residual_limit);
+        self.settings.sampled_barrier().then(|| (k, self.sampled_rows(k, &hold, &law, at_sample, y, v_est, w_before)))
+    }
+
+    /// Solves the scaled QP (spec §5): the configured solver, and the exact one for any tick it
+    /// does not answer — it finds the optimum of any feasible QP or proves there is none, so a
+    /// tick only brakes on a QP proven infeasible. Every `cross_check_every`-th tick clarabel
+    /// solves it beside the exact solver. Fills the report's solver, status, rows and timing.
+    fn solve_with_fallback(&mut self, report: &mut TickReport) -> QpSolution {
+        let t0 = Instant::now();
+        let mut sol = self.solver.solve(&self.qp);
+        if sol.status != QpStatus::Solved && self.solver.kind() != SolverKind::Exact {
+            let exact = self.exact.solve(&self.qp);
+            report.solver = SolverKind::Exact;
+            sol = QpSolution { iterations: sol.iterations + exact.iterations, ..exact };
+        }
+        report.solve_time_us = t0.elapsed().as_secs_f64() * 1e6;
+        self.ticks += 1;
+        if let Some(checker) = &mut self.checker
+            && self.ticks.is_multiple_of(u64::from(self.settings.cross_check_every))
+        {
+            let other = checker.solve(&self.qp);
+            report.cross_check = match (sol.status, other.status) {
+                (QpStatus::Solved, QpStatus::Solved) => {
+                    (0..=self.m).map(|i| (sol.z[i] - other.z[i]).abs()).fold(0.0, f64::max)
+                }
+                // Clarabel giving up is not a disagreement (the live path answers it with
+                // the exact solver): nothing to compare.
+                (_, QpStatus::SolverFailed) => f64::NAN,
+                (a, b) if a == b => 0.0,
+                // One solves what the other proves infeasible.
+                _ => f64::INFINITY,
+            };
+        }
+        report.iterations = sol.iterations;
+        report.status = sol.status;
+        report.active_rows = sol.active;
+        report.n_rows = self.rows.count;
+        sol
+    }
+
+    /// For each input, the sign of `∂ḧ/∂u_i = Σ_j ∇h_j A_ji` (spec §5): the way that raises
+    /// `ḧ`, i.e. brakes (−1, +1, or 0 when the input does not reach the barrier).
+    fn braking_direction(&self, grad: &[f64; MAX_OUTPUTS]) -> [i8; MAX_OUTPUTS] {
+        let m = self.m;
+        let mut dir = [0i8; MAX_OUTPUTS];
+        for (i, d) in dir.iter_mut().enumerate().take(m) {
+            let dhdd_du: f64 = (0..m).map(|j| grad[j] * self.od.a[(j, i)]).sum();
+            *d = if dhdd_du < 0.0 {
+                -1
+            } else if dhdd_du > 0.0 {
+                1
+            } else {
+                0
+            };
+        }
+        dir
+    }
+
+    /// The QP's answer as `(μ, u, δ)`: unscaled, and `u` through the pre-control law (42),
+    /// `u = A⁻¹ (μ − b)`.
+    fn command_from(&self, sol: &QpSolution, scale: VarScale) -> ([f64; MAX_OUTPUTS], [f64; MAX_OUTPUTS], f64) {
+        let m = self.m;
+        let mut mu = [0.0; MAX_OUTPUTS];
+        let mut u = [0.0; MAX_OUTPUTS];
+        for i in 0..m {
+            mu[i] = sol.z[i] * scale.mu;
+        }
+        let delta = if self.settings.kind.has_slack() { sol.z[m] * scale.delta } else { 0.0 };
+        for i in 0..m {
+            u[i] = (0..m).map(|j| self.a_inv[(i, j)] * (mu[j] - self.od.b[j])).sum();
+        }
+        (mu, u, delta)
+    }
+
+    /// Full braking (spec §5): each input at the bound that raises `ḧ = ∇h (b + A u)` (for the
+    /// cart `u_min`, away from `x_max`), `μ = b + A u` recomputed, `δ = 0`.
+    fn full_braking(&self, raises_hdd: &[i8; MAX_OUTPUTS]) -> ([f64; MAX_OUTPUTS], [f64; MAX_OUTPUTS], f64) {
+        let m = self.m;
+        let mut mu = [0.0; MAX_OUTPUTS];
+        let mut u = [0.0; MAX_OUTPUTS];
+        for i in 0..m {
+            u[i] = match raises_hdd[i] {
+                -1 => self.settings.u_min[i],
+                1 => self.settings.u_max[i],
+                _ => 0.0f64.clamp(self.settings.u_min[i], self.settings.u_max[i]),
+            };
+        }
+        for j in 0..m {
+            mu[j] = self.od.b[j] + (0..m).map(|i| self.od.a[(j, i)] * u[i]).sum::<f64>();
+        }
+        (mu, u, 0.0)
+    }
+
+    /// The Theorem-1 monitor (spec §6): `w += dt · max(δ, 0)/V`; returns the new `w`.
+    fn advance_monitor(&mut self, delta: f64, v: f64, dt: f64) -> f64 {
+        let d = delta.max(0.0);
+        if d > 0.0 && v > 1e-300 && dt.is_finite() && dt > 0.0 {
+            self.w_monitor += dt * d / v;
+        }
+        self.w_monitor
     }
 
     /// The sampled-data rows (spec §9.3, §9.7) from the enclosure at the sample: carried through
