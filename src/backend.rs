@@ -57,6 +57,11 @@ pub trait Diagnostics {
     /// Something the operator should see in the event log, taken once (a bridge's Hello or
     /// Error message, a link going down or coming back). Polled by the engine each tick.
     fn take_event(&mut self) -> Option<(EventKind, String)>;
+    /// Why arming must wait, if it must (a bridge that has not confirmed the failsafe braking
+    /// its rig requires). The default: nothing.
+    fn arm_blocker(&self) -> Option<String> {
+        None
+    }
 }
 
 /// The true state of the plant, where the backend knows it (the simulator).

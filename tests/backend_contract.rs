@@ -57,6 +57,7 @@ const EXPECT: BridgeExpectations = BridgeExpectations {
     watchdog_periods: 3,
     m_per_count: 1e-5,
     failsafe: None,
+    failsafe_required: true,
 };
 
 /// The bridge's side: a Hello and `n` Samples, queued on the link before the console reads.

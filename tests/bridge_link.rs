@@ -364,6 +364,7 @@ const FAULTS: Faults = Faults {
     jitter_ms: 0.0,
     disconnect_after_s: None,
     reconnect_after_s: None,
+    restart_after_s: None,
 };
 
 /// The console's counters against what the emulator injected: every corrupted frame and every

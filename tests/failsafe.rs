@@ -145,3 +145,71 @@ fn a_braking_gain_too_high_for_the_bridge_rate_refuses_the_session() {
     let err = cfg.build(None).err().expect("refused").to_string();
     assert!(err.contains("failsafe.brake_gain_n_s_per_m = 500") && err.contains("use at most 77"), "{err}");
 }
+
+/// A session armed throughout (the operator keeps asking) against an emulator that restarts at
+/// `restart_s` with its link kept, then has its link cut at `cut_s`, at `rate_hz`.
+fn restart_then_cut_session(rate_hz: u32, restart_s: f64, cut_s: f64) -> (RunSummary, EmulatorReport) {
+    let _rt = REAL_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let mut rig = Rig::load(&common::repo_path("rigs/ecp210-daq.toml")).expect("shipped rig");
+    let emulator_sock = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let console = free_port();
+    rig.link =
+        Some(LinkSpec::Udp { bind: console, peer: emulator_sock.local_addr().expect("addr"), sample_rate_hz: rate_hz });
+    let duration_s = cut_s + 0.6;
+    let opts = EmulatorOptions {
+        sample_rate_hz: rate_hz,
+        duration_s: Some(duration_s),
+        faults: Faults { restart_after_s: Some(restart_s), disconnect_after_s: Some(cut_s), ..Faults::default() },
+        ..EmulatorOptions::default()
+    };
+    let emulator = Emulator::new(&Rig::sim_case(2).expect("case"), opts, false).expect("emulator");
+    let cfg = SessionConfig {
+        duration_s: Some(duration_s + 0.2),
+        script: Script::parse(Path::new("keep-armed.toml"), &keep_armed(cut_s)).expect("script"),
+        ..SessionConfig::new(rig, common::profile("robust-cbf-clf-qp.toml"), f64::from(rate_hz))
+    };
+    let bridge = spawn(emulator, Box::new(UdpPort::new(emulator_sock, console)), Arc::new(AtomicBool::new(false)));
+    let (summary, _) = run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("the session runs");
+    let report = bridge.join().expect("emulator thread").expect("emulator ran");
+    (summary, report)
+}
+
+#[test]
+fn a_bridge_restart_while_armed_is_followed_by_a_new_failsafe_before_the_next_arm() {
+    // The finding: after a short restart under armed commands the console kept
+    // `failsafe_ready`, never sent the Failsafe again and sent brake-flagged commands to a bridge
+    // with no configuration; a later cut let the cart coast. Now, at 200 Hz and 1 kHz: the
+    // restart clears the confirmation, the Failsafe goes again, arming waits for the new echo,
+    // no brake flag reaches the unconfigured bridge, and the cut after it is braked.
+    for rate in [1000, 200] {
+        let (summary, r) = restart_then_cut_session(rate, 0.6, 1.4);
+        let ev = &summary.events;
+        let tag = format!("{rate} Hz");
+        assert_eq!(r.restarts, 1, "{tag}: {r:?}");
+        assert_eq!(r.brake_flags_unconfigured, 0, "{tag}: brake flags to a bridge without a Failsafe: {r:?}");
+        let lost = ev
+            .iter()
+            .find(|e| e.kind == EventKind::Failsafe && e.message.contains("not confirmed, sent again"))
+            .unwrap_or_else(|| panic!("{tag}: the lost failsafe is said: {ev:?}"));
+        let reconfirmed = ev
+            .iter()
+            .find(|e| {
+                e.kind == EventKind::Failsafe && e.message.starts_with("failsafe braking confirmed") && e.t_s > lost.t_s
+            })
+            .unwrap_or_else(|| panic!("{tag}: confirmed again after the restart: {ev:?}"));
+        let rearmed = ev
+            .iter()
+            .find(|e| e.kind == EventKind::Armed && e.t_s > lost.t_s)
+            .unwrap_or_else(|| panic!("{tag}: re-armed after the restart: {ev:?}"));
+        assert!(
+            rearmed.t_s >= reconfirmed.t_s,
+            "{tag}: re-armed at {} s before the new echo at {} s",
+            rearmed.t_s,
+            reconfirmed.t_s
+        );
+        // The cut after the restart trips the bridge, which holds its new configuration then
+        // (the cart, resting against x_max, is stopped within the braking law's first step).
+        assert!(r.failsafe_configured && r.watchdog_trips >= 1, "{tag}: {r:?}");
+        assert!(r.stop_distance_m.is_some_and(|d| d <= 0.002), "{tag}: {r:?}");
+    }
+}

@@ -32,6 +32,9 @@ pub struct BridgeExpectations {
     pub m_per_count: f64,
     /// Protocol 1.1: the Failsafe to negotiate (`None`: none, a 1.0 link).
     pub failsafe: Option<FailsafeMsg>,
+    /// Arming waits until the bridge has confirmed that Failsafe since it (re)started
+    /// (`[failsafe] required`).
+    pub failsafe_required: bool,
 }
 
 impl BridgeExpectations {
@@ -44,9 +47,11 @@ impl BridgeExpectations {
             watchdog_periods: rig.watchdog_periods,
             m_per_count: rig.conv.counts_to_m(0, 1),
             failsafe: None,
+            failsafe_required: rig.failsafe.is_some_and(|f| f.required),
         }
     }
 
+    /// The Failsafe to negotiate (the rig's `[failsafe] required` stays as the rig says).
     pub fn with_failsafe(self, failsafe: Option<FailsafeMsg>) -> Self {
         Self { failsafe, ..self }
     }
@@ -90,6 +95,11 @@ struct FailsafeLink {
     reported_missing: bool,
     /// Braking began at this x1 \[m\] (status bit 5 rose).
     braking_from_m: Option<f64>,
+    /// The confirmation was lost and the Failsafe is still to be sent again.
+    lost_pending: bool,
+    /// A Sample with bit 4 has come since the confirmation: from then on a Sample without it
+    /// means the configuration is gone (Samples already in flight when the echo came may lack it).
+    ready_seen: bool,
 }
 
 /// A serial or UDP bridge as an engine backend.
@@ -220,6 +230,9 @@ impl BridgeBackend {
                 format!("bridge alarm: a Hello from bridge {:#010x} while driving (it restarted?)", h.bridge_id),
             );
             self.last_status = None;
+            // A restarted bridge has lost its failsafe configuration: it is not confirmed until
+            // the bridge echoes it again (the brake flag waits for that, `send`).
+            self.lose_failsafe("the bridge restarted");
         }
         // Bridges repeat their Hello once a second while unarmed: log each new one once.
         let new = self.seen_hello != Some(h);
@@ -288,7 +301,22 @@ impl BridgeBackend {
             );
         }
         self.failsafe.unanswered = self.failsafe.unanswered.saturating_add(1);
+        self.failsafe.lost_pending = false;
         self.link.send(&Message::Failsafe(f)).map_err(|e| self.link_failed(&e))
+    }
+
+    /// The failsafe is no longer confirmed (a restart, bit 4 gone): said once, and sent again
+    /// with the next Sample's handling.
+    fn lose_failsafe(&mut self, why: &str) {
+        if self.expect.failsafe.is_none() || !self.failsafe.confirmed {
+            return;
+        }
+        self.failsafe.confirmed = false;
+        self.failsafe.ready_seen = false;
+        self.failsafe.unanswered = 0;
+        self.failsafe.reported_missing = false;
+        self.failsafe.lost_pending = true;
+        self.push_event(EventKind::Failsafe, format!("{why}: failsafe braking not confirmed, sent again"));
     }
 
     fn on_failsafe_ack(&mut self, echo: FailsafeMsg) {
@@ -374,17 +402,24 @@ impl BridgeBackend {
                 ),
             );
         }
-        if fell & status::FAILSAFE_READY != 0 && self.failsafe.confirmed {
-            // The bridge restarted (or lost it): ask again at once; if it happened under our
-            // armed commands, the console must not drive on.
-            if self.driving {
+        // A confirmed failsafe lives in the bridge's status bit 4: any Sample without it — the
+        // bit falling, or the first Sample after a restart whose Hello reset the status we
+        // compare with — means the configuration is gone. Ask again at once; if it happened
+        // under our armed commands, the console must not drive on.
+        if self.failsafe.confirmed && s.status & status::FAILSAFE_READY != 0 {
+            self.failsafe.ready_seen = true;
+        }
+        if self.failsafe.confirmed && self.failsafe.ready_seen && s.status & status::FAILSAFE_READY == 0 {
+            if self.driving && fell & status::FAILSAFE_READY != 0 {
                 self.push_event(
                     EventKind::BridgeAlarm,
                     "bridge alarm: it lost its failsafe configuration while driving (it restarted?)".into(),
                 );
             }
-            self.failsafe.confirmed = false;
-            self.push_event(EventKind::Failsafe, "the bridge lost its failsafe configuration: sent again".into());
+            self.lose_failsafe("the bridge lost its failsafe configuration");
+        }
+        if self.failsafe.lost_pending {
+            self.failsafe.lost_pending = false;
             self.offer_failsafe()?;
         }
         Ok(())
@@ -529,6 +564,14 @@ impl Backend for BridgeBackend {
 }
 
 impl Diagnostics for BridgeBackend {
+    fn arm_blocker(&self) -> Option<String> {
+        (self.expect.failsafe.is_some() && self.expect.failsafe_required && !self.failsafe.confirmed).then(|| {
+            "the bridge has not confirmed its failsafe braking since it (re)started: waiting for its FailsafeAck \
+             (rig file: [failsafe] required)"
+                .into()
+        })
+    }
+
     fn link_health(&self) -> LinkHealth {
         let d = self.link.decoder_stats();
         let q = |p: f64| match &self.rtt_us {

@@ -56,6 +56,7 @@ const EXPECT: BridgeExpectations = BridgeExpectations {
     watchdog_periods: 3,
     m_per_count: 1e-5,
     failsafe: None,
+    failsafe_required: true,
 };
 
 fn hello(channels: u8) -> Result<Received, ()> {
@@ -400,4 +401,63 @@ fn a_flood_of_dropped_samples_does_not_hold_recv_past_its_deadline() {
     let mut b = backend_on((0..1000).map(sample).collect(), &clock);
     assert!(matches!(b.recv(clock.now()), Ok(None)), "returns at the deadline");
     assert_eq!(b.link_health().samples_before_hello, 1, "one Sample taken, not the thousand");
+}
+
+#[test]
+fn a_short_restart_while_armed_clears_the_failsafe_sends_it_again_and_holds_back_the_brake_flag() {
+    // The finding: after a restart under armed commands the console raised the alarm but kept
+    // `failsafe_ready`, never sent the Failsafe again, and sent brake-flagged commands to a
+    // bridge with no configuration.
+    let ack = Ok(Some(Ok(Message::FailsafeAck(FAILSAFE))));
+    let armed_status = status::FAILSAFE_READY | status::ARMED;
+    let (mut b, sent) = with_failsafe(vec![hello(1), ack, sample_with(1, status::FAILSAFE_READY, 1, 0)]);
+    assert_eq!(samples(&mut b), vec![1]);
+    assert!(b.link_health().failsafe_ready);
+    let offers = failsafes_sent(&sent);
+    b.send(&Command { seq: 1, dac: 100, armed: true, brake: false }).expect("send");
+    // Armed; then the bridge restarts with the same settings: its Hello, then Samples from 0
+    // without bit 4.
+    b.link = Box::new(Scripted {
+        items: vec![sample_with(2, armed_status, 1, 0), hello(1), sample_with(0, 0, 1, 0), sample_with(1, 0, 1, 0)]
+            .into(),
+        up: true,
+        sent: sent.clone(),
+    });
+    let got = samples(&mut b);
+    assert!(got.ends_with(&[0, 1]), "{got:?}");
+    assert!(!b.link_health().failsafe_ready, "not confirmed after the restart");
+    assert!(failsafes_sent(&sent) > offers, "sent again");
+    let ev = events(&mut b);
+    assert!(ev.iter().any(|(k, m)| *k == EventKind::BridgeAlarm && m.contains("restarted")), "{ev:?}");
+    assert!(ev.iter().any(|(k, m)| *k == EventKind::Failsafe && m.contains("not confirmed, sent again")), "{ev:?}");
+    // Re-arming waits for the new echo (the rig requires the failsafe), and the stop after the
+    // alarm goes without the brake flag: the bridge has nothing to brake with.
+    assert!(b.arm_blocker().is_some_and(|why| why.contains("FailsafeAck")));
+    b.send(&Command::stop(1)).expect("send");
+    assert_eq!(
+        sent.lock().expect("lock").last(),
+        Some(&Message::Command(CommandMsg { seq: 1, dac: 0, armed: false, brake: false }))
+    );
+    // Its echo confirms it again.
+    b.link = Box::new(Scripted {
+        items: vec![Ok(Some(Ok(Message::FailsafeAck(FAILSAFE)))), sample_with(2, status::FAILSAFE_READY, 1, 0)].into(),
+        up: true,
+        sent: sent.clone(),
+    });
+    samples(&mut b);
+    assert!(b.link_health().failsafe_ready);
+    assert_eq!(b.arm_blocker(), None);
+}
+
+#[test]
+fn a_repeated_hello_from_a_bridge_that_keeps_its_failsafe_changes_nothing() {
+    // Unarmed bridges repeat their Hello once a second; one that still sets bit 4 keeps the
+    // confirmation, and is not sent the Failsafe again.
+    let ack = Ok(Some(Ok(Message::FailsafeAck(FAILSAFE))));
+    let ready = status::FAILSAFE_READY;
+    let (mut b, sent) =
+        with_failsafe(vec![hello(1), ack, sample_with(1, ready, 1, 0), hello(1), sample_with(2, ready, 1, 0)]);
+    assert_eq!(samples(&mut b), vec![1, 2]);
+    assert!(b.link_health().failsafe_ready);
+    assert_eq!(failsafes_sent(&sent), 1);
 }

@@ -31,6 +31,7 @@ use serde::Serialize;
 use serialport::{SerialPort, TTYPort};
 use thiserror::Error;
 
+pub use super::emulator_report::EmulatorReport;
 use super::failsafe::Braking;
 use super::protocol::{
     CommandMsg, ErrorMsg, FailsafeMsg, HelloMsg, MAX_FRAME_LEN, Message, PongMsg, SampleMsg, command_is_current,
@@ -59,6 +60,9 @@ pub struct Faults {
     pub disconnect_after_s: Option<f64>,
     /// … and restored at this plant time \[s\] (a new pty, the same UDP socket).
     pub reconnect_after_s: Option<f64>,
+    /// The bridge restarts at this plant time \[s\], its link kept (a brown-out, a reset
+    /// button): unarmed, no Failsafe held, a Hello at once (rigs/README.md, "Failsafe braking").
+    pub restart_after_s: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -101,57 +105,6 @@ pub enum EmulatorError {
     Transport(#[from] TransportError),
     #[error("pseudo-terminal: {0}")]
     Pty(String),
-}
-
-/// What the emulator did and injected (printed by `cartlab emulate` when it stops).
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
-pub struct EmulatorReport {
-    pub duration_s: f64,
-    pub samples_latched: u64,
-    /// Sample frames written to the link (after drops).
-    pub samples_sent: u64,
-    pub samples_dropped: u64,
-    pub samples_corrupted: u64,
-    /// Hellos, Pongs and Errors dropped or corrupted.
-    pub other_dropped: u64,
-    pub other_corrupted: u64,
-    pub garbage_runs: u64,
-    /// Samples not sent because the link was cut.
-    pub samples_while_disconnected: u64,
-    pub hellos: u64,
-    pub pongs: u64,
-    pub commands_applied: u64,
-    /// Commands dropped as not current (rigs/README.md, "Sequence numbers").
-    pub commands_stale: u64,
-    /// Frames from the console that did not decode, or were not for a bridge.
-    pub bad_frames_received: u64,
-    pub watchdog_trips: u64,
-    /// Sampling instants the emulator was late for by more than a period (host preemption).
-    pub overruns: u64,
-    /// Sample written → its Command received \[µs\]: the loop's full round trip.
-    pub rtt_p50_us: f64,
-    pub rtt_p99_us: f64,
-    pub rtt_max_us: f64,
-    pub rtt_count: u64,
-    pub disconnects: u64,
-    pub reconnects: u64,
-    /// Frames the line could not take at once (nobody reading the console's end).
-    pub tx_dropped: u64,
-    /// Plant time of the last watchdog trip \[s\].
-    pub last_trip_s: Option<f64>,
-    /// Protocol 1.1: the console's Failsafe is held.
-    pub failsafe_configured: bool,
-    /// Braking episodes (a trip or a brake Command with a Failsafe held).
-    pub failsafe_trips: u64,
-    /// True x1 at the last trip or brake Command that began braking or coasting \[m\].
-    pub x1_at_trip_m: Option<f64>,
-    /// True ẋ1 then \[m/s\].
-    pub v1_at_trip_m_s: Option<f64>,
-    /// The highest true x1 from then to the end \[m\].
-    pub max_x1_after_trip_m: Option<f64>,
-    /// |x1 when the cart first stopped (|ẋ1| below the stop speed) − x1 at the trip| \[m\];
-    /// `None` if it was still moving at the end.
-    pub stop_distance_m: Option<f64>,
 }
 
 /// Speed below which a cart counts as stopped for [`EmulatorReport::stop_distance_m`] when no
@@ -416,6 +369,17 @@ impl Emulator {
                 self.opts.faults.disconnect_after_s = None;
             }
 
+            if self.opts.faults.restart_after_s.is_some_and(|t| plant_t >= t) {
+                self.opts.faults.restart_after_s = None;
+                self.report.restarts += 1;
+                state.failsafe = None;
+                state.braking = None;
+                state.armed = false;
+                state.tripped = false;
+                state.code = 0;
+                state.last_applied_seq = None;
+                next_hello = Instant::now();
+            }
             let now = Instant::now();
             if now > t_k + period {
                 // Preempted for more than a period (a busy host): the emulated world pauses
@@ -592,6 +556,9 @@ impl Emulator {
             s.tripped = false;
             s.braking = None;
         } else if c.brake {
+            if s.failsafe.is_none() {
+                self.report.brake_flags_unconfigured += 1;
+            }
             self.begin_braking(s, arrived);
         }
         s.armed = c.armed;

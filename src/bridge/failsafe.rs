@@ -124,7 +124,13 @@ mod tests {
     }
 
     fn spec(b: Option<f64>) -> FailsafeSpec {
-        FailsafeSpec { brake_gain_n_s_per_m: b, brake_force_n: 50.0, v_stop_m_per_s: 0.005, brake_max_s: 0.5 }
+        FailsafeSpec {
+            brake_gain_n_s_per_m: b,
+            brake_force_n: 50.0,
+            v_stop_m_per_s: 0.005,
+            brake_max_s: 0.5,
+            required: true,
+        }
     }
 
     #[test]

@@ -26,6 +26,7 @@
 
 pub mod console;
 pub mod emulator;
+mod emulator_report;
 pub mod failsafe;
 pub mod protocol;
 pub mod transport;

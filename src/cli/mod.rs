@@ -269,6 +269,7 @@ fn emulate(args: EmulateArgs) -> Result<()> {
             jitter_ms: args.jitter_ms,
             disconnect_after_s: args.disconnect_after,
             reconnect_after_s: args.reconnect_after,
+            restart_after_s: None,
         },
         ..EmulatorOptions::default()
     };

@@ -17,6 +17,9 @@ pub enum Refusal {
     EStopLatched,
     #[error("no samples from the rig (watchdog): cannot arm")]
     NoSamples,
+    /// The backend says arming must wait (a bridge without the failsafe its rig requires).
+    #[error("{0}")]
+    Link(String),
     #[error("{param} applies to the {form} barrier only")]
     WrongBarrier { param: Param, form: &'static str },
     #[error("{param} must be a finite number, got {value}")]

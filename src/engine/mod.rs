@@ -623,6 +623,12 @@ impl Engine {
         self.guard_excitation(&intent)?;
         match intent {
             Intent::Arm | Intent::Disarm | Intent::EStop | Intent::Reset => {
+                if intent == Intent::Arm
+                    && self.safety.state() == SafetyState::Disarmed
+                    && let Some(why) = self.backend.diagnostics().and_then(|d| d.arm_blocker())
+                {
+                    return Err(Refusal::Link(why));
+                }
                 let out = self.safety.request(intent)?;
                 if matches!(intent, Intent::Disarm | Intent::EStop) {
                     self.end_excitation("stopped");

@@ -59,6 +59,8 @@ struct FailsafeToml {
     v_stop_m_per_s: f64,
     #[serde(default = "default_brake_max")]
     brake_max_s: f64,
+    #[serde(default = "default_true")]
+    required: bool,
 }
 
 fn default_true() -> bool {
@@ -84,6 +86,9 @@ pub struct FailsafeSpec {
     pub v_stop_m_per_s: f64,
     /// Braking ends this long after it began \[s\].
     pub brake_max_s: f64,
+    /// Arming waits until the bridge has confirmed the failsafe since it (re)started
+    /// (`[failsafe] required`, default true): a trip must not leave the armed cart to coast.
+    pub required: bool,
 }
 
 /// The fastest bridge a rig may name \[Hz\] (the console's loop runs at most 20 kHz).
@@ -348,6 +353,7 @@ impl Rig {
                     brake_force_n: None,
                     v_stop_m_per_s: default_v_stop(),
                     brake_max_s: default_brake_max(),
+                    required: true,
                 });
                 let brake_gain_n_s_per_m =
                     f.brake_gain_n_s_per_m.map(|b| positive("failsafe.brake_gain_n_s_per_m", b)).transpose()?;
@@ -367,6 +373,7 @@ impl Rig {
                     brake_force_n,
                     v_stop_m_per_s: positive("failsafe.v_stop_m_per_s", f.v_stop_m_per_s)?,
                     brake_max_s,
+                    required: f.required,
                 })
             }
         };
