@@ -705,6 +705,9 @@ fn datagrams_carry_exactly_one_frame() {
     let mut long = vec![0x11; 40];
     long.push(0);
     assert_eq!(decode_datagram(&long), Err(Overlong { len: 40 }));
+    // Over-long is checked first: without a final 0x00 too (rigs/README.md, "Counters").
+    assert_eq!(decode_datagram(&[0x11; 40]), Err(Overlong { len: 40 }));
+    assert_eq!(decode_datagram(&[0x11; 34]), Err(NoDelimiter));
     assert_eq!(NoDelimiter.kind(), ErrorKind::Framing);
 }
 
@@ -810,4 +813,35 @@ fn encoding_and_stream_decoding_do_not_allocate() {
     let after = allocations();
     assert_eq!((got, failed), (600, 20));
     assert_eq!(after - before, 0, "allocations while encoding and decoding");
+}
+
+#[test]
+fn udp_datagrams_that_are_not_frames_are_counted_as_documented_on_loopback() {
+    // rigs/README.md, "Counters": longer than 34 bytes → overlong whatever the last byte;
+    // otherwise no final 0x00 → framing; bytes_discarded counts every byte of a dropped
+    // datagram but a final 0x00.
+    use cartlab::bridge::transport::{DatagramTransport, Transport};
+    use std::net::UdpSocket;
+    use std::time::{Duration, Instant};
+    let console = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let bridge = UdpSocket::bind("127.0.0.1:0").expect("bind");
+    let mut link =
+        DatagramTransport::new(console.try_clone().expect("clone"), bridge.local_addr().expect("addr")).expect("udp");
+    let to = console.local_addr().expect("addr");
+    let good = frame(&fixed_messages()[5]);
+    let mut long_delimited = vec![0x11; 40];
+    long_delimited.push(0);
+    for d in [vec![0x11; 40], long_delimited, vec![0x11; 10], good.clone()] {
+        bridge.send_to(&d, to).expect("send");
+    }
+    let deadline = Instant::now() + Duration::from_secs(2);
+    let mut got = 0;
+    while got < 4 && Instant::now() < deadline {
+        if link.recv(Instant::now() + Duration::from_millis(100)).expect("recv").is_some() {
+            got += 1;
+        }
+    }
+    let s = link.decoder_stats();
+    assert_eq!((s.overlong, s.framing_errors, s.frames_ok), (2, 1, 1), "{s:?}");
+    assert_eq!(s.bytes_discarded, 40 + 40 + 10, "{s:?}");
 }

@@ -97,6 +97,8 @@ struct FailsafeLink {
     braking_from_m: Option<f64>,
     /// The confirmation was lost and the Failsafe is still to be sent again.
     lost_pending: bool,
+    /// The bridge answered Error 0x0006: it cannot honour the field at this offset.
+    refused_at: Option<u32>,
     /// A Sample with bit 4 has come since the confirmation: from then on a Sample without it
     /// means the configuration is gone (Samples already in flight when the echo came may lack it).
     ready_seen: bool,
@@ -285,20 +287,29 @@ impl BridgeBackend {
         Ok(())
     }
 
-    /// Protocol 1.1: asks for the failsafe braking until the bridge confirms it; after
-    /// [`FAILSAFE_PATIENCE`] unanswered Hellos says once that the bridge seems to speak 1.0.
+    /// Protocol 1.1: asks for the failsafe braking until the bridge confirms it, at most
+    /// [`FAILSAFE_PATIENCE`] times per link-up (a 1.0 bridge is not asked at every Hello for
+    /// ever), and not again once the bridge has refused it; then says once why there is none.
+    /// A restart (`lose_failsafe`) or the link coming back starts the count again.
     fn offer_failsafe(&mut self) -> Result<(), LinkError> {
         let Some(f) = self.expect.failsafe else { return Ok(()) };
         if self.failsafe.confirmed {
             return Ok(());
         }
-        if self.failsafe.unanswered >= FAILSAFE_PATIENCE && !self.failsafe.reported_missing {
-            self.failsafe.reported_missing = true;
-            self.push_event(
-                EventKind::Failsafe,
-                "no failsafe braking: the bridge did not confirm (a 1.0 bridge?): a trip leaves the cart to coast"
-                    .into(),
-            );
+        let gave_up = self.failsafe.refused_at.is_some() || self.failsafe.unanswered >= FAILSAFE_PATIENCE;
+        if gave_up {
+            if !self.failsafe.reported_missing {
+                self.failsafe.reported_missing = true;
+                let why = match self.failsafe.refused_at {
+                    Some(at) => format!("the bridge refused the Failsafe (its field at offset {at})"),
+                    None => format!("the bridge did not confirm {FAILSAFE_PATIENCE} Failsafes (a 1.0 bridge?)"),
+                };
+                self.push_event(
+                    EventKind::Failsafe,
+                    format!("no failsafe braking: {why}: a trip leaves the cart to coast"),
+                );
+            }
+            return Ok(());
         }
         self.failsafe.unanswered = self.failsafe.unanswered.saturating_add(1);
         self.failsafe.lost_pending = false;
@@ -335,7 +346,16 @@ impl BridgeBackend {
             }
         } else {
             self.failsafe.confirmed = false;
-            self.push_event(EventKind::Failsafe, format!("the bridge echoed {echo:?} for {sent:?}: failsafe not used"));
+            let fields = |f: &FailsafeMsg| {
+                format!(
+                    "gain {} (Q16.16), limit {} codes, stop below {} counts/s or after {} µs",
+                    f.brake_gain_q16, f.brake_limit_dac, f.v_stop_counts_per_s, f.brake_max_us
+                )
+            };
+            self.push_event(
+                EventKind::Failsafe,
+                format!("the bridge echoed {} for the {} sent: failsafe not used", fields(&echo), fields(&sent)),
+            );
         }
     }
 
@@ -524,6 +544,7 @@ impl SampleSource for BridgeBackend {
                             format!("bridge watchdog tripped ({} µs without a command)", e.detail),
                         );
                     } else if e.code == error_code::FAILSAFE_REFUSED {
+                        self.failsafe.refused_at = Some(e.detail);
                         self.push_event(
                             EventKind::Failsafe,
                             format!("the bridge refused the Failsafe (field at offset {})", e.detail),

@@ -283,10 +283,32 @@ fn a_bridge_that_never_echoes_is_reported_once_as_without_failsafe() {
     }
     let (mut b, sent) = with_failsafe(script);
     assert_eq!(samples(&mut b).len(), 6);
-    assert_eq!(failsafes_sent(&sent), 6, "it goes on asking");
+    // Three offers per link-up, then no more: a 1.0 bridge is not asked at every Hello forever.
+    assert_eq!(failsafes_sent(&sent), 3, "asked three times");
     let missing: Vec<_> = events(&mut b).into_iter().filter(|(k, _)| *k == EventKind::Failsafe).collect();
     assert_eq!(missing.len(), 1, "{missing:?}");
     assert!(missing[0].1.contains("a 1.0 bridge?"), "{missing:?}");
+}
+
+#[test]
+fn a_bridge_that_refuses_the_failsafe_is_reported_as_refusing_and_not_asked_again() {
+    let refusal = Ok(Some(Ok(Message::Error(ErrorMsg { code: error_code::FAILSAFE_REFUSED, detail: 6 }))));
+    let (mut b, sent) = with_failsafe(vec![hello(1), refusal, sample(1), hello(1), sample(2), hello(1), sample(3)]);
+    assert_eq!(samples(&mut b).len(), 3);
+    assert_eq!(failsafes_sent(&sent), 1, "not asked again after a refusal");
+    let ev: Vec<_> = events(&mut b).into_iter().filter(|(k, _)| *k == EventKind::Failsafe).map(|(_, m)| m).collect();
+    assert!(ev.iter().any(|m| m.contains("refused the Failsafe (its field at offset 6)")), "{ev:?}");
+    assert!(ev.iter().all(|m| !m.contains("1.0 bridge")), "a refusal is not a 1.0 bridge: {ev:?}");
+}
+
+#[test]
+fn an_echo_that_differs_is_reported_field_by_field_not_as_a_debug_struct() {
+    let other = FailsafeMsg { brake_gain_q16: 1, ..FAILSAFE };
+    let (mut b, _) = with_failsafe(vec![hello(1), Ok(Some(Ok(Message::FailsafeAck(other)))), sample(1)]);
+    samples(&mut b);
+    let ev: Vec<_> = events(&mut b).into_iter().filter(|(k, _)| *k == EventKind::Failsafe).map(|(_, m)| m).collect();
+    let m = ev.iter().find(|m| m.contains("echoed")).expect("reported");
+    assert!(m.contains("gain 1 (Q16.16)") && m.contains("gain 224000") && !m.contains("FailsafeMsg"), "{m}");
 }
 
 #[test]

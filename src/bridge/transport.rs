@@ -420,8 +420,10 @@ impl Transport for DatagramTransport {
                         }
                         continue;
                     }
-                    let r = decode_datagram(&self.buf[..n]);
-                    self.stats.record(&r, n.saturating_sub(1));
+                    let datagram = &self.buf[..n];
+                    let r = decode_datagram(datagram);
+                    // Every byte but a final delimiter (rigs/README.md, "Counters").
+                    self.stats.record(&r, n - usize::from(datagram.last() == Some(&0)));
                     return Ok(Some(r));
                 }
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => {

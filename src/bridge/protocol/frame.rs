@@ -56,6 +56,11 @@ pub(super) fn decode_body(encoded: &[u8]) -> Result<Message, CodecError> {
 /// Decodes a UDP datagram, which must hold exactly one frame: the frame's bytes, then one
 /// 0x00, nothing before or after.
 pub fn decode_datagram(datagram: &[u8]) -> Result<Message, CodecError> {
+    // Longer than any frame is over-long first, whatever its last byte (rigs/README.md,
+    // "Counters").
+    if datagram.len() > MAX_FRAME_LEN {
+        return Err(CodecError::Overlong { len: datagram.len() - usize::from(datagram.last() == Some(&0)) });
+    }
     let Some((&0, body)) = datagram.split_last() else {
         return Err(CodecError::NoDelimiter);
     };
