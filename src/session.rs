@@ -291,6 +291,13 @@ impl SessionConfig {
             key,
             reason: format!("{what} the travel limit x_hard_m = {} of {}", cm(r.x_hard_m), r.source.display()),
         };
+        if p.x_max < crate::config::X_MAX_ABOVE_START_MIN_M {
+            return Err(SessionError::ProfileRig {
+                profile: p.source.clone(),
+                key: "targets.x_max",
+                reason: crate::config::x_max_below_start(p.x_max),
+            });
+        }
         if p.x_max >= r.x_hard_m {
             return Err(refuse("targets.x_max", format!("{} is at or beyond", cm(p.x_max))));
         }

@@ -502,7 +502,7 @@ fn push_and_rehome_drive_the_simulated_cart_and_edits_are_confirmed() {
     let script = r#"
         [[step]]
         at = 0.2
-        push = { cart = 1, force_n = 3.0, duration_s = 0.03 }
+        push = { cart = 1, force_n = 2.0, duration_s = 0.03 }
         [[step]]
         at = 0.5
         arm = true
@@ -536,6 +536,39 @@ fn push_and_rehome_drive_the_simulated_cart_and_edits_are_confirmed() {
     assert!(kinds.contains(&EventKind::Push) && kinds.contains(&EventKind::Rehomed), "{kinds:?}");
     let edited = summary.events.iter().find(|e| e.kind == EventKind::Edited).expect("edited event");
     assert_eq!(edited.message, "applied: x_max 0.01 → 0.012 m");
+}
+
+/// Issue 26: arming outside the safe set is refused with the reason and the way out, and the
+/// loop runs on. A 3 N push leaves the resting cart at 10.7 mm, beyond x_max = 10 mm: the arm at
+/// 0.5 s is refused (the cart stays undriven), re-homing is the way out, and the arm after it
+/// is applied and drives the cart.
+#[test]
+fn arming_with_the_cart_beyond_x_max_is_refused_until_it_is_re_homed() {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = "[[step]]\nat = 0.2\npush = { cart = 1, force_n = 3.0, duration_s = 0.03 }\n\
+                  [[step]]\nat = 0.5\narm = true\n[[step]]\nat = 0.6\nrehome = true\n[[step]]\nat = 0.7\narm = true\n";
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(0.9, script), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 14);
+    engine.add_tap(Box::new(tap));
+    engine.run().expect("runs");
+    let msgs = drain(&rx);
+    let (ticks, params) = (ticks(&msgs), params(&msgs));
+    let x1 = |tick: usize| ticks[tick].truth.expect("truth").x_m[0];
+    assert!(x1(499) > 0.0101 && x1(499) < 0.03, "the push left the cart beyond x_max: {}", x1(499));
+    let refused = params.iter().find(|p| p.tick == 500).expect("arm at 0.5 s");
+    let why = refused.reason.as_deref().unwrap_or_default();
+    assert!(!refused.applied && why.starts_with("x1 = 10.") && why.contains("> x_max = 10.00 mm"), "{refused:?}");
+    assert!(why.contains("re-home (h)"), "the way out: {why}");
+    assert!(ticks[500..600].iter().all(|t| t.safety == SafetyState::Disarmed && t.dac == 0), "not driven");
+    assert!(params.iter().find(|p| p.tick == 600).is_some_and(|p| p.applied), "re-homed");
+    assert!(params.iter().find(|p| p.tick == 700).is_some_and(|p| p.applied), "armed once back at 0");
+    assert!(ticks[701..].iter().all(|t| t.safety == SafetyState::Armed), "the loop ran on, armed");
+    assert!(
+        x1(899) > 0.002 && ticks[701..].iter().all(|t| t.truth.expect("truth").x1_peak_m <= 0.01),
+        "driven, safely"
+    );
 }
 
 #[test]

@@ -72,6 +72,22 @@ fn a_profile_x_max_beyond_the_rigs_travel_limit_refuses_the_session() {
     assert_names(&e, "p.toml", "targets.x_max", "5.00 cm is at or beyond the travel limit x_hard_m = 3.00 cm");
 }
 
+/// Issue 26: an x_max below the cart's start (x1 = 0), on its edge, or no plausible length is
+/// refused at load naming the key; one built in code is refused when its session starts; the
+/// least accepted value loads.
+#[test]
+fn a_profile_x_max_not_above_the_start_is_refused_at_load_and_at_the_start() {
+    for bad in ["-0.01", "0.0", "1e-320", "0.0004"] {
+        let e = profile_error("x_max = 0.01", &format!("x_max = {bad}"));
+        assert_names(&e, "p.toml", "targets.x_max", "does not lie at least 0.5 mm above the cart's start");
+    }
+    assert!(Profile::parse(Path::new("p.toml"), &with(DEFAULT_PROFILE_TOML, "x_max = 0.01", "x_max = 0.0005")).is_ok());
+    let mut profile = Profile::embedded_default().expect("profile");
+    profile.x_max = -0.01;
+    let e = SessionConfig::new(Rig::sim_case(1).expect("case"), profile, 1000.0).build(None).err().expect("refused");
+    assert!(e.to_string().contains("targets.x_max") && e.to_string().contains("above the cart's start"), "{e}");
+}
+
 #[test]
 fn rig_counts_per_m_of_1e_300_are_refused() {
     let e = rig_error(SERIAL_RIG, "counts_per_m = [226628.9]", "counts_per_m = [1e-300]");

@@ -446,30 +446,30 @@ fn a_recordings_profile_block_states_the_sessions_period_and_delay() {
 #[test]
 fn an_x_max_whose_hold_gap_reaches_past_the_travel_is_refused_at_the_start_and_live() {
     // spec §9.7: at 100 Hz with d = 1 the slowest cart pulled at Δ1max is held only 32.6 mm below
-    // x_max; with x_max = −1 cm that is past the −3 cm travel limit. Refused when the session
+    // x_max; with x_max = 2 mm that is past the −3 cm travel limit. Refused when the session
     // starts (naming the profile key and the rate), accepted at 1 kHz (0.4 mm), and refused as a
-    // live edit in a running 100 Hz session.
+    // live edit in a running 100 Hz session (made while the cart is still below 2 mm).
     use cartlab::engine::{Intent, LoopMode, Param, Script};
     use cartlab::experiment::closed_loop::run_scripted;
     use cartlab::session::SessionConfig;
     let mut rig = Rig::sim_case(1).expect("case 1");
     rig.sim.as_mut().expect("sim").compute_delay_ticks = 1;
     let mut p = Profile::embedded_default().expect("profile");
-    p.x_max = -0.01;
+    p.x_max = 0.002;
     let cfg = |rate: f64| SessionConfig {
         mode: LoopMode::LockStep,
         duration_s: Some(0.05),
         ..SessionConfig::new(rig.clone(), p.clone(), rate)
     };
     match cfg(100.0).build(None) {
-        Ok(_) => panic!("x_max = −1 cm at 100 Hz, d = 1 should be refused"),
+        Ok(_) => panic!("x_max = 2 mm at 100 Hz, d = 1 should be refused"),
         Err(e) => {
             let e = e.to_string();
             assert!(e.contains("targets.x_max") && e.contains("held only 32.6 mm") && e.contains("100 Hz"), "{e}");
         }
     }
     assert!(cfg(1000.0).build(None).is_ok(), "at 1 kHz the hold gap is 0.4 mm");
-    let script = Script { steps: vec![(0.0, Intent::Arm), (0.2, Intent::Set(Param::XMax, -0.01))] };
+    let script = Script { steps: vec![(0.0, Intent::Arm), (0.01, Intent::Set(Param::XMax, 0.002))] };
     let mut last = 0.0;
     run_scripted(&rig, &Profile::embedded_default().expect("profile"), 100.0, 0.5, script, None, |tk| {
         last = tk.x_max_m

@@ -94,10 +94,14 @@ fn stiction_holds_a_disarmed_cart_where_nothing_moves_it_and_none_drifts_on_the_
     }
 }
 
+/// Every case can be armed from 7 s: the operator presses arm every 0.1 s until it is taken.
+/// Where the shaken disarmed cart is outside the safe set at that moment (cases 3 and 5 swing
+/// past x_max) the arm is refused with the reason; it is taken within half a second.
 #[test]
 fn every_case_can_be_armed_at_seven_seconds() {
     let profile = Profile::embedded_default().expect("profile");
-    let script = "[[step]]\nat = 7.0\narm = true\n";
+    let script: String = (0..30).map(|k| format!("[[step]]\nat = {:.1}\narm = true\n", 7.0 + 0.1 * k as f64)).collect();
+    let script = script.as_str();
     std::thread::scope(|scope| {
         let runs: Vec<_> = (1..=6)
             .map(|case| {
@@ -124,18 +128,25 @@ fn every_case_can_be_armed_at_seven_seconds() {
             let (case, summary, msgs) = run.join().expect("no panic");
             let trips: Vec<_> = summary.events.iter().filter(|e| e.kind == EventKind::TravelLimit).collect();
             assert!(trips.is_empty(), "case {case}: {trips:?}");
-            let arm = msgs
+            let ticks: Vec<_> =
+                msgs.iter().filter_map(|m| if let RecordMsg::Tick(t) = m { Some(*t) } else { None }).collect();
+            let arms: Vec<_> = msgs
                 .iter()
-                .find_map(|m| match m {
+                .filter_map(|m| match m {
                     RecordMsg::Param(p) if p.intent == "arm" => Some(p.clone()),
                     _ => None,
                 })
-                .expect("the arm intent is recorded");
-            assert!(arm.applied && (arm.t_s - 7.0).abs() < 1e-9, "case {case}: {arm:?}");
-            let ticks: Vec<_> =
-                msgs.iter().filter_map(|m| if let RecordMsg::Tick(t) = m { Some(*t) } else { None }).collect();
-            assert!(ticks.iter().filter(|t| t.t_s < 7.0).all(|t| t.safety == SafetyState::Disarmed && t.dac == 0));
-            let after: Vec<_> = ticks.iter().filter(|t| t.t_s >= 7.0).collect();
+                .collect();
+            let arm = arms.iter().find(|p| p.applied).expect("an arm is taken");
+            assert!(arm.t_s < 7.5, "case {case}: taken only at {} s", arm.t_s);
+            for refused in arms.iter().take_while(|p| !p.applied) {
+                let x1 = ticks[refused.tick as usize - 1].x_m[0];
+                let why = refused.reason.as_deref().unwrap_or_default();
+                assert!(x1 > 0.01 && why.contains("> x_max = 10.00 mm"), "case {case}: x1 {x1}: {why}");
+            }
+            let armed_at = arm.t_s;
+            assert!(ticks.iter().filter(|t| t.t_s < armed_at).all(|t| t.safety == SafetyState::Disarmed && t.dac == 0));
+            let after: Vec<_> = ticks.iter().filter(|t| t.t_s >= armed_at).collect();
             assert!(after.iter().all(|t| t.safety == SafetyState::Armed), "case {case}: still armed at the end");
             assert!(after.iter().any(|t| t.dac != 0), "case {case}: driven once armed");
             // The truth's peak over each hold is never below its end point.

@@ -5,4 +5,4 @@ mod error;
 pub mod profile;
 
 pub use error::{ConfigError, MAX_CONFIG_BYTES, parse_toml, read_config};
-pub use profile::Profile;
+pub use profile::{Profile, X_MAX_ABOVE_START_MIN_M, x_max_below_start};

@@ -17,6 +17,10 @@ use crate::model::SpringCartModel;
 pub const DEFAULT_PROFILE_NAME: &str = "robust-cbf-clf-qp.toml";
 pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/robust-cbf-clf-qp.toml");
 /// The nominal CBF-CLF-QP profile with the same gains (the Fig. 7 comparison).
+/// How far above the rig's zero (the cart at rest where the encoder counts 0, where every
+/// session starts) `targets.x_max` must lie \[m\]: below it the cart starts outside the safe
+/// set or on its edge, and 1e-320 m is no length anyone means.
+pub const X_MAX_ABOVE_START_MIN_M: f64 = 0.5e-3;
 pub const NOMINAL_PROFILE_TOML: &str = include_str!("../../profiles/cbf-clf-qp.toml");
 
 #[derive(Debug, Deserialize)]
@@ -191,6 +195,9 @@ impl Profile {
             stiffness_n_per_m: within("model.stiffness", raw.model.stiffness, -1e6, 1e6, "N/m")?,
         };
         let x_max = within("targets.x_max", raw.targets.x_max, -1.0, 1.0, "m")?;
+        if x_max < X_MAX_ABOVE_START_MIN_M {
+            return Err(err("targets.x_max", x_max_below_start(x_max)));
+        }
 
         let q = match (&raw.clf.q_diag, &raw.clf.q) {
             (Some(d), None) => {
@@ -334,4 +341,14 @@ impl Profile {
         p.settings.solver = solver;
         p
     }
+}
+
+/// Why an `x_max` below [`X_MAX_ABOVE_START_MIN_M`] is refused (at load, and for a profile
+/// built in code when its session starts).
+pub fn x_max_below_start(x_max: f64) -> String {
+    format!(
+        "{x_max} m does not lie at least {} mm above the cart's start (x1 = 0, the rig's zero): \
+         the cart would start outside the safe set or on its edge",
+        X_MAX_ABOVE_START_MIN_M * 1e3
+    )
 }

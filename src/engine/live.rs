@@ -91,6 +91,39 @@ impl LiveControllers {
         })
     }
 
+    pub fn active(&self) -> &CartController {
+        &self.controllers[self.active]
+    }
+
+    /// Why arming now would start outside the safe set (spec §9.7, and spec §4 for the
+    /// continuous rows): the cart beyond `x_max` or outside the travel window, or — for the
+    /// sampled barrier — as the last sample and the commands already sent leave it, unable to
+    /// stop before `x_max`. Each reason says the way out.
+    pub fn arming_refusal(&self, x1_m: Option<f64>, x_hard_m: f64) -> Option<Refusal> {
+        let mm = |m: f64| format!("{:.2} mm", m * 1e3);
+        if let Some(x1) = x1_m {
+            if x1.abs() > x_hard_m {
+                return Some(Refusal::Unsafe(format!(
+                    "x1 = {} is outside the travel window ±{}: move the cart back (re-home with h on the simulator)",
+                    mm(x1),
+                    mm(x_hard_m)
+                )));
+            }
+            if x1 > self.x_max {
+                return Some(Refusal::Unsafe(format!(
+                    "x1 = {} > x_max = {}: arming would brake at full force at once; \
+                     re-home (h) on the simulator, move the cart back, or raise x_max",
+                    mm(x1),
+                    mm(self.x_max)
+                )));
+            }
+        }
+        self.active()
+            .check_stoppable(&self.settings, self.x_max)
+            .err()
+            .map(|why| Refusal::Unsafe(format!("{why}: wait for the cart to slow down, or raise x_max")))
+    }
+
     pub fn active_mut(&mut self) -> &mut CartController {
         &mut self.controllers[self.active]
     }

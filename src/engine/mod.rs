@@ -623,11 +623,13 @@ impl Engine {
         self.guard_excitation(&intent)?;
         match intent {
             Intent::Arm | Intent::Disarm | Intent::EStop | Intent::Reset => {
-                if intent == Intent::Arm
-                    && self.safety.state() == SafetyState::Disarmed
-                    && let Some(why) = self.backend.diagnostics().and_then(|d| d.arm_blocker())
-                {
-                    return Err(Refusal::Link(why));
+                if intent == Intent::Arm && self.safety.state() == SafetyState::Disarmed {
+                    if let Some(why) = self.backend.diagnostics().and_then(|d| d.arm_blocker()) {
+                        return Err(Refusal::Link(why));
+                    }
+                    if let Some(refusal) = self.live.arming_refusal(self.x1_est_m, self.rig.x_hard_m) {
+                        return Err(refusal);
+                    }
                 }
                 let out = self.safety.request(intent)?;
                 if matches!(intent, Intent::Disarm | Intent::EStop) {
