@@ -387,7 +387,7 @@ fn the_summary_measures_x1_over_the_holds_not_at_the_ticks() {
     let truths: Vec<_> = ticks.iter().map(|t| t.truth.expect("sim truth")).collect();
     let peak = truths.iter().map(|t| t.x1_peak_m).fold(f64::MIN, f64::max);
     let at_ticks = truths.iter().map(|t| t.x_m[0]).fold(f64::MIN, f64::max);
-    assert_eq!(summary.max_x1_m, peak);
+    assert_eq!(summary.max_x1_m, Some(peak), "armed from the first tick");
     assert!(peak > at_ticks, "peak {peak} vs tick ends {at_ticks}");
     let gain = truths.iter().map(|t| t.x1_peak_m - t.x_m[0]).fold(0.0, f64::max);
     assert!(gain > 1e-4, "the largest rise within a hold above its end is only {gain} m");

@@ -221,6 +221,7 @@ fn stats(t_s: f64, ticks: u64) -> StatsRecord {
         recorder_dropped: 0,
         live_dropped: 3,
         infeasible_ticks: ticks / 500,
+        disarmed_infeasible_ticks: 0,
         // A bridge session's link health (the simulator sessions of other tests have none).
         link: Some(cartlab::vocab::LinkHealth {
             up: true,

@@ -219,9 +219,9 @@ fn a_stopped_process_disarms_on_resuming_and_replays_no_ticks() {
     assert!(wall_s >= 5.3, "the session took {wall_s:.2} s of wall time: ticks were replayed");
 }
 
-/// A lock-step headless session of the nominal controller on simulated `case` for `duration`
-/// seconds, with `script` (TOML text), recorded; returns its JSON summary and the recording.
-fn nominal_run(name: &str, case: &str, duration: &str, script: &str) -> (serde_json::Value, PathBuf) {
+/// A lock-step headless session on simulated `case` for `duration` seconds with `profile`
+/// (a repo path), `script` (TOML text), recorded; returns its JSON summary and the recording.
+fn scripted_run(name: &str, case: &str, duration: &str, profile: &str, script: &str) -> (serde_json::Value, PathBuf) {
     let dir = scratch(name);
     let script_path = dir.join("script.toml");
     std::fs::write(&script_path, script).expect("script");
@@ -229,7 +229,7 @@ fn nominal_run(name: &str, case: &str, duration: &str, script: &str) -> (serde_j
     let out = common::cartlab()
         .args(["run", "--sim", "--case", case, "--headless", "--duration", duration, "--lock-step", "--json"])
         .arg("--profile")
-        .arg(common::repo_path("profiles/cbf-clf-qp.toml"))
+        .arg(common::repo_path(profile))
         .arg("--script")
         .arg(&script_path)
         .arg("--record")
@@ -237,6 +237,37 @@ fn nominal_run(name: &str, case: &str, duration: &str, script: &str) -> (serde_j
         .output()
         .expect("runs");
     (common::json(&out), rec)
+}
+
+/// The nominal controller's session ([`scripted_run`] with `profiles/cbf-clf-qp.toml`).
+fn nominal_run(name: &str, case: &str, duration: &str, script: &str) -> (serde_json::Value, PathBuf) {
+    scripted_run(name, case, duration, "profiles/cbf-clf-qp.toml", script)
+}
+
+/// Issue 26: on case 5 the disarmed cart slides past x_max for 8 s; the robust controller,
+/// armed from 8 s (the operator presses again every 0.1 s while the swinging cart is beyond
+/// x_max), never crosses. The summary and `info` count 0 violations and 0 infeasible ticks
+/// over the armed ticks, and report the disarmed figures apart, agreeing tick for tick.
+#[test]
+fn violations_are_counted_over_armed_ticks_and_the_disarmed_apart() {
+    let script: String = (0..10).map(|k| format!("[[step]]\nat = {:.1}\narm = true\n", 8.0 + 0.1 * k as f64)).collect();
+    let (summary, rec) = scripted_run("armed-only", "5", "15", "profiles/robust-cbf-clf-qp.toml", &script);
+    let u = |k: &str| summary[k].as_u64().unwrap_or_else(|| panic!("{k} in {summary}"));
+    let f = |k: &str| summary[k].as_f64().unwrap_or_else(|| panic!("{k} in {summary}"));
+    assert!(u("disarmed_violations") > 100, "the disarmed cart slides past x_max: {summary}");
+    assert!(f("disarmed_max_x1_m") > 0.012, "{summary}");
+    assert_eq!((u("violations"), u("infeasible_ticks")), (0, 0), "robust, armed: {summary}");
+    assert!(f("max_x1_m") <= 0.01 && u("armed_ticks") > 6000 && u("armed_ticks") < u("ticks"), "{summary}");
+    let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+    let (armed, disarmed) = (&info["travel"], &info["disarmed_travel"]);
+    assert_eq!(armed["violation_samples"].as_u64(), Some(0), "{armed}");
+    assert_eq!(armed["ticks"].as_u64(), Some(u("armed_ticks")), "{armed}");
+    assert_eq!(armed["max_x1_m"].as_f64(), Some(f("max_x1_m")), "{armed}");
+    assert_eq!(disarmed["violation_samples"].as_u64(), Some(u("disarmed_violations")), "{disarmed}");
+    assert_eq!(disarmed["max_x1_m"].as_f64(), Some(f("disarmed_max_x1_m")), "{disarmed}");
+    let text = common::cartlab().arg("info").arg(&rec).output().expect("info");
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.contains("travel over the armed ticks") && text.contains("travel while not armed"), "{text}");
 }
 
 /// Finding: the headless summary said 0 violations where `info` said 1 867. Both judge the

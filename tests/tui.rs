@@ -54,6 +54,7 @@ fn fill(app: &mut App, cross: bool) {
             w: t * 0.5,
             tick: k,
             controller: Some(ControllerKind::RobustCbfClfQp),
+            armed: true,
         });
     }
 }
@@ -197,6 +198,7 @@ fn bridge_stats(link: LinkHealth) -> StatsRecord {
         recorder_dropped: 0,
         live_dropped: 0,
         infeasible_ticks: 0,
+        disarmed_infeasible_ticks: 0,
         link: Some(link),
     }
 }
@@ -329,7 +331,7 @@ fn frame_time_of_a_full_window() {
     app.window_s = 60.0;
     let point = |k: u64| {
         let t = k as f64 * 1e-3;
-        Point { t_s: t, x1: 0.01 * (t * 3.0).sin(), x_max: 0.01, tick: k, ..Point::default() }
+        Point { t_s: t, x1: 0.01 * (t * 3.0).sin(), x_max: 0.01, tick: k, armed: true, ..Point::default() }
     };
     let mut k = 0;
     while k < 60_000 {
@@ -767,7 +769,13 @@ fn the_numbers_pane_shows_the_newest_tick_with_units() {
     app.ingest(&event(12.002, EventKind::Reset, "e-stop reset: disarmed"));
     assert!(app.worst.is_none());
     app.ingest(&RecordMsg::Tick(tick_record(12_003, 0.009, 0.01, 1.0)));
-    assert!(render(&app, 120, 40).contains("worst x1 +0.900 cm +1.00 mm"));
+    assert!(render(&app, 120, 40).contains("worst x1 +0.900 cm +1.00 mm")); // The worst is per arm: an arming starts it afresh, and ticks not armed never count.
+    app.ingest(&event(12.004, EventKind::Armed, "armed"));
+    assert!(app.worst.is_none());
+    let mut disarmed = tick_record(12_005, 0.012, 0.01, 0.0);
+    disarmed.safety = SafetyState::Disarmed;
+    app.ingest(&RecordMsg::Tick(disarmed));
+    assert!(app.worst.is_none(), "a disarmed cart past x_max is no worst of the controller's");
 }
 
 #[test]
@@ -884,8 +892,8 @@ fn assert_first_help_line_whole(app: &mut App, w: u16, h: u16) {
 #[test]
 fn small_terminals_keep_what_matters() {
     let mut app = live_app();
-    ingest_run(&mut app);
     app.ingest(&event(0.5, EventKind::Armed, "armed"));
+    ingest_run(&mut app);
     app.ingest(&RecordMsg::Param(applied(3.0, "set x_max = 0.01", 0.01, 0.75)));
     app.status = Some("arming refused: e-stop is latched: reset first".into());
     let small = render(&app, 80, 24);

@@ -183,16 +183,7 @@ fn run(args: RunArgs) -> Result<()> {
         // lines are a courtesy, and a failure to print them is not the session's.
         let mut out = std::io::stdout();
         let _ = writeln!(out, "session ended after {:.1} s ({} ticks)", summary.duration_s, summary.ticks);
-        // What the operator checks before leaving the rig: the worst x1 against x_max.
-        let _ = writeln!(
-            out,
-            "max x1 {:.3} cm ({}) against x_max {:.3} cm: {} violation ticks, {} infeasible",
-            summary.max_x1_m * 100.0,
-            summary.x1_source,
-            summary.x_max_m * 100.0,
-            summary.violations,
-            summary.infeasible_ticks
-        );
+        let _ = write!(out, "{}", summary.closing_lines());
         if let (Some(r), Some(p)) = (&recording, &record) {
             let _ = writeln!(
                 out,
@@ -221,7 +212,7 @@ fn run(args: RunArgs) -> Result<()> {
         }
         writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&v)?).context("writing the summary")?;
     } else {
-        let mut text = summary_text(&summary);
+        let mut text = summary.text();
         if let (Some(r), Some(path)) = (&recording, &args.record) {
             text +=
                 &format!("recording      {} ({} messages, {} dropped)\n", path.display(), r.messages_total, r.dropped);
@@ -298,69 +289,4 @@ fn emulate(args: EmulateArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     }
     Ok(())
-}
-
-fn summary_text(s: &cartlab::engine::RunSummary) -> String {
-    let mut out = format!(
-        "backend        {} ({}, {:.0} Hz, real-time scheduling: {})\n\
-         ticks          {} in {:.2} s\n\
-         period error   p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs  missed deadlines {}\n\
-         control step   p50 {:.1} µs  p99 {:.1} µs  (solve p99 {:.1} µs)\n\
-         controller     {}\n\
-         max x1         {:.4} cm ({}) vs x_max {:.4} cm  violations {} ticks\n\
-         infeasible     {} ticks   intents applied {} refused {}   cpu {:.1} %\n",
-        s.backend,
-        s.mode,
-        s.rate_hz,
-        s.realtime_scheduling,
-        s.ticks,
-        s.duration_s,
-        s.period_error_p50_us,
-        s.period_error_p99_us,
-        s.period_error_max_us,
-        s.missed_deadlines,
-        s.step_p50_us,
-        s.step_p99_us,
-        s.solve_p99_us,
-        s.controller,
-        s.max_x1_m * 100.0,
-        s.x1_source,
-        s.x_max_m * 100.0,
-        s.violations,
-        s.infeasible_ticks,
-        s.intents_applied,
-        s.intents_refused,
-        s.cpu_percent
-    );
-    if let Some(l) = &s.link {
-        out += &format!(
-            "link           {} samples, {} missed, {} stale, {} late; bad frames {} (crc {}, framing {}, decode {}, \
-             overlong {}); foreign {}; bridge errors {}; down {}× up {}×; ping rtt p50 {:.0} µs p99 {:.0} µs\n",
-            l.samples,
-            l.missed_samples,
-            l.stale_samples,
-            l.late_samples,
-            l.bad_frames(),
-            l.crc_errors,
-            l.framing_errors,
-            l.decode_errors,
-            l.overlong,
-            l.foreign_datagrams,
-            l.bridge_errors,
-            l.disconnects,
-            l.reconnects,
-            l.rtt_p50_us,
-            l.rtt_p99_us
-        );
-    }
-    if s.script_steps_not_run > 0 {
-        out += &format!(
-            "script         {} intent(s) timed after the session's end were not run\n",
-            s.script_steps_not_run
-        );
-    }
-    for e in &s.events {
-        out += &format!("event          {:>8.3} s  {:?}: {}\n", e.t_s, e.kind, e.message);
-    }
-    out
 }

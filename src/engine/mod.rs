@@ -236,11 +236,15 @@ impl Engine {
             solve_p99_us: s.solve_p99_us,
             latency_p99_us: s.latency_p99_us,
             controller: self.live.kind(),
-            max_x1_m: self.monitor.max_x1,
+            max_x1_m: self.monitor.armed.max_x1,
             x1_source: if self.backend.ground_truth().is_some() { "true" } else { "estimated" },
             x_max_m: self.live.x_max(),
-            violations: self.monitor.violations,
+            violations: self.monitor.armed.violations,
             infeasible_ticks: s.infeasible_ticks,
+            armed_ticks: self.monitor.armed.ticks,
+            disarmed_max_x1_m: self.monitor.disarmed.max_x1,
+            disarmed_violations: self.monitor.disarmed.violations,
+            disarmed_infeasible_ticks: s.disarmed_infeasible_ticks,
             intents_applied: self.monitor.applied,
             intents_refused: self.monitor.refused,
             script_steps_not_run: self.opts.script.steps.len().saturating_sub(self.script_pos),
@@ -538,18 +542,23 @@ impl Engine {
         let latency_us = sent.saturating_duration_since(received).as_secs_f64() * 1e6;
         let step_us = stepped.saturating_duration_since(received).as_secs_f64() * 1e6;
         self.stats.record_tick(period_error_us, latency_us, report.solve_time_us, step_us);
-        if report.fallback {
+        // Counted over armed ticks, where the braking is driven; the disarmed ones apart
+        // (issue 26: a disarmed cart sliding past x_max is no verdict on the controller).
+        let armed = self.safety.state() == SafetyState::Armed;
+        if report.fallback && armed {
             self.stats.infeasible_ticks += 1;
             if !self.was_infeasible {
                 self.event(EventKind::Infeasible, format!("QP {:?}: full braking", report.status));
             }
+        } else if report.fallback {
+            self.stats.disarmed_infeasible_ticks += 1;
         }
-        self.was_infeasible = report.fallback;
+        self.was_infeasible = report.fallback && armed;
 
         let truth = self.backend.ground_truth().map(|g| g.truth());
         // The true peak over the hold where the backend knows it, else the estimate.
         let x1 = truth.map(|t| t.x1_peak_m).unwrap_or(est.x_m[0]);
-        self.monitor.observe_x1(x1, x_max, 1.0 / self.rig.conv.counts_per_m[0]);
+        self.monitor.observe_x1(x1, x_max, 1.0 / self.rig.conv.counts_per_m[0], armed);
         let record = TickRecord {
             tick: self.tick,
             t_s: self.t_s,

@@ -26,15 +26,23 @@ pub struct RunSummary {
     /// Sample → just after the send (on the simulator, with its integration) \[µs\].
     pub latency_p99_us: f64,
     pub controller: ControllerKind,
-    /// Largest x1 \[m\]: where the backend knows the truth (the simulator), the true peak
-    /// over each hold, seen on the plant's RK4 substeps; else the estimate at each tick.
-    pub max_x1_m: f64,
+    /// Largest x1 over the armed ticks \[m\] (`None`: never armed): where the backend knows
+    /// the truth (the simulator), the true peak over each hold, seen on the plant's RK4
+    /// substeps; else the estimate at each tick.
+    pub max_x1_m: Option<f64>,
     pub x1_source: &'static str,
     pub x_max_m: f64,
-    /// Ticks whose x1 (the true peak over the hold, where known) exceeded the x_max then
-    /// in force by more than one encoder count.
+    /// Armed ticks whose x1 (the true peak over the hold, where known) exceeded the x_max
+    /// then in force by more than one encoder count.
     pub violations: u64,
+    /// Armed ticks whose QP had no solution (full braking).
     pub infeasible_ticks: u64,
+    pub armed_ticks: u64,
+    /// The same figures over the ticks not armed (disarmed, e-stopped, watchdog): the cart
+    /// on its own, reported apart.
+    pub disarmed_max_x1_m: Option<f64>,
+    pub disarmed_violations: u64,
+    pub disarmed_infeasible_ticks: u64,
     pub intents_applied: u64,
     pub intents_refused: u64,
     /// Script intents timed after the session's end, never run.
@@ -51,28 +59,34 @@ pub struct RunSummary {
     pub link: Option<LinkHealth>,
 }
 
-/// The running figures behind a [`RunSummary`].
-pub(super) struct SessionMonitor {
-    pub max_x1: f64,
+/// x1 against x_max over one kind of tick (armed, or not armed).
+#[derive(Debug, Default, Clone, Copy)]
+pub(super) struct TravelCount {
+    pub ticks: u64,
+    pub max_x1: Option<f64>,
     pub violations: u64,
+}
+
+/// The running figures behind a [`RunSummary`].
+#[derive(Default)]
+pub(super) struct SessionMonitor {
+    pub armed: TravelCount,
+    pub disarmed: TravelCount,
     pub applied: u64,
     pub refused: u64,
     pub events: Vec<EventRecord>,
 }
 
-impl Default for SessionMonitor {
-    fn default() -> Self {
-        Self { max_x1: f64::MIN, violations: 0, applied: 0, refused: 0, events: Vec::new() }
-    }
-}
-
 impl SessionMonitor {
     /// One tick's x1 (the true peak over its hold where known) against the `x_max` in
     /// force; a violation is more than one encoder count above it (spec §7's verdict).
-    pub fn observe_x1(&mut self, x1: f64, x_max: f64, one_count_m: f64) {
-        self.max_x1 = self.max_x1.max(x1);
+    /// Armed ticks judge the controller; the others are counted apart.
+    pub fn observe_x1(&mut self, x1: f64, x_max: f64, one_count_m: f64, armed: bool) {
+        let c = if armed { &mut self.armed } else { &mut self.disarmed };
+        c.ticks += 1;
+        c.max_x1 = Some(c.max_x1.map_or(x1, |m| m.max(x1)));
         if x1 > x_max + one_count_m {
-            self.violations += 1;
+            c.violations += 1;
         }
     }
 
@@ -82,5 +96,117 @@ impl SessionMonitor {
         } else {
             self.refused += 1;
         }
+    }
+}
+
+/// Metres as the operator reads them (mm), or "never armed".
+fn mm_or(x1_m: Option<f64>, none: &str) -> String {
+    x1_m.map_or_else(|| none.to_string(), |x| format!("{:.3} mm", x * 1e3))
+}
+
+impl RunSummary {
+    /// The travel verdict over the armed ticks, and the disarmed figures apart.
+    fn travel_lines(&self) -> String {
+        let mut out = format!(
+            "armed          {} of {} ticks: max x1 {} ({}) vs x_max {:.3} mm, violations {} ticks, infeasible {}\n",
+            self.armed_ticks,
+            self.ticks,
+            mm_or(self.max_x1_m, "— (never armed)"),
+            self.x1_source,
+            self.x_max_m * 1e3,
+            self.violations,
+            self.infeasible_ticks
+        );
+        if self.armed_ticks < self.ticks {
+            out += &format!(
+                "not armed      {} ticks (the cart on its own): max x1 {}, above x_max {} ticks, infeasible {}\n",
+                self.ticks - self.armed_ticks,
+                mm_or(self.disarmed_max_x1_m, "—"),
+                self.disarmed_violations,
+                self.disarmed_infeasible_ticks
+            );
+        }
+        out
+    }
+
+    /// The loop's health in one line: deadlines, period error against the period, and what
+    /// the taps dropped.
+    fn health_line(&self) -> String {
+        format!(
+            "health         missed deadlines {}, period error p99 {:.1} µs ({:.1} % of the period), \
+             recorder dropped {}, live view dropped {}\n",
+            self.missed_deadlines,
+            self.period_error_p99_us,
+            self.period_error_p99_us * self.rate_hz * 1e-4,
+            self.tap_dropped,
+            self.live_dropped
+        )
+    }
+
+    /// What the console prints when it closes: the verdict and the health the operator
+    /// checks before leaving the rig.
+    pub fn closing_lines(&self) -> String {
+        self.travel_lines() + &self.health_line()
+    }
+
+    /// The headless summary (`cartlab run --headless` without `--json`).
+    pub fn text(&self) -> String {
+        let mut out = format!(
+            "backend        {} ({}, {:.0} Hz, real-time scheduling: {})\n\
+             ticks          {} in {:.2} s\n\
+             period error   p50 {:.1} µs  p99 {:.1} µs  max {:.1} µs  missed deadlines {}\n\
+             control step   p50 {:.1} µs  p99 {:.1} µs  (solve p99 {:.1} µs)\n\
+             controller     {}\n",
+            self.backend,
+            self.mode,
+            self.rate_hz,
+            self.realtime_scheduling,
+            self.ticks,
+            self.duration_s,
+            self.period_error_p50_us,
+            self.period_error_p99_us,
+            self.period_error_max_us,
+            self.missed_deadlines,
+            self.step_p50_us,
+            self.step_p99_us,
+            self.solve_p99_us,
+            self.controller,
+        );
+        out += &self.travel_lines();
+        out += &format!(
+            "intents        applied {} refused {}   cpu {:.1} %   recorder dropped {}, live view dropped {}\n",
+            self.intents_applied, self.intents_refused, self.cpu_percent, self.tap_dropped, self.live_dropped
+        );
+        if let Some(l) = &self.link {
+            out += &format!(
+                "link           {} samples, {} missed, {} stale, {} late; bad frames {} (crc {}, framing {}, decode {}, \
+                 overlong {}); foreign {}; bridge errors {}; down {}× up {}×; ping rtt p50 {:.0} µs p99 {:.0} µs\n",
+                l.samples,
+                l.missed_samples,
+                l.stale_samples,
+                l.late_samples,
+                l.bad_frames(),
+                l.crc_errors,
+                l.framing_errors,
+                l.decode_errors,
+                l.overlong,
+                l.foreign_datagrams,
+                l.bridge_errors,
+                l.disconnects,
+                l.reconnects,
+                l.rtt_p50_us,
+                l.rtt_p99_us
+            );
+        }
+        if self.script_steps_not_run > 0 {
+            out += &format!(
+                "script         {} intent(s) timed after the session's end were not run\n",
+                self.script_steps_not_run
+            );
+        }
+        for e in &self.events {
+            out += &format!("event          {:>8.3} s  {:?}: {}\n", e.t_s, e.kind, e.message);
+        }
+        out
     }
 }

@@ -23,7 +23,10 @@ pub struct LoopStats {
     step_ns: Histogram<u64>,
     pub ticks: u64,
     pub missed_deadlines: u64,
+    /// Armed ticks whose QP had no solution (full braking).
     pub infeasible_ticks: u64,
+    /// The same while not armed: the controller runs but drives nothing.
+    pub disarmed_infeasible_ticks: u64,
 }
 
 fn histogram() -> Result<Histogram<u64>, hdrhistogram::CreationError> {
@@ -41,6 +44,7 @@ impl LoopStats {
             ticks: 0,
             missed_deadlines: 0,
             infeasible_ticks: 0,
+            disarmed_infeasible_ticks: 0,
         })
     }
 }
@@ -85,6 +89,7 @@ impl LoopStats {
             recorder_dropped: dropped.recorder,
             live_dropped: dropped.live_view,
             infeasible_ticks: self.infeasible_ticks,
+            disarmed_infeasible_ticks: self.disarmed_infeasible_ticks,
             link,
         }
     }

@@ -12,7 +12,7 @@ use crate::control::{ControllerKind, SolverKind};
 use crate::engine::{Intent, LoopMode, Script};
 use crate::rig::Rig;
 use crate::session::{Session, SessionConfig, SessionError};
-use crate::vocab::{ChannelTap, RecordMsg, TickRecord};
+use crate::vocab::{ChannelTap, RecordMsg, SafetyState, TickRecord};
 
 #[derive(Debug, Error)]
 pub enum RunError {
@@ -38,17 +38,23 @@ pub struct RunMetrics {
     pub delay_ticks: u32,
     pub duration_s: f64,
     pub x_max_m: f64,
-    /// Largest *true* x1 \[m\], over the plant's RK4 substeps (not only at the ticks).
+    /// Largest *true* x1 over the armed ticks \[m\], over the plant's RK4 substeps (not only
+    /// at the ticks); `f64::MIN` if never armed. This and the travel figures below are over
+    /// the armed ticks only (issue 26): a scripted run's disarmed time is the cart on its own.
     pub max_x1_m: f64,
-    /// Time the true x1 spent above x_max \[s\], over the substeps (crossings interpolated).
+    /// Time the true x1 spent above the x_max in force \[s\], over the substeps (crossings
+    /// interpolated), while armed.
     pub time_above_s: f64,
     /// Mean true x1 over the last 2 s \[m\].
     pub mean_x1_last2s_m: f64,
     pub max_abs_u_n: f64,
     pub mean_delta: f64,
+    /// Armed ticks whose QP had no solution.
     pub infeasible_ticks: usize,
+    pub armed_ticks: usize,
     pub step_p99_us: f64,
-    /// The true x1 exceeded x_max by more than one encoder count at some substep.
+    /// The true x1 exceeded the x_max in force by more than one encoder count at some
+    /// substep of an armed tick.
     pub violated: bool,
     /// Ticks clarabel solved beside the exact solver, and their largest disagreement (in
     /// the scaled variables: a fraction of the input's reach `s_μ`).
@@ -127,6 +133,7 @@ pub fn run_scripted(
         max_abs_u_n: 0.0,
         mean_delta: 0.0,
         infeasible_ticks: 0,
+        armed_ticks: 0,
         step_p99_us: summary.step_p99_us,
         violated: false,
         cross_checked_ticks: 0,
@@ -139,13 +146,18 @@ pub fn run_scripted(
         // at the end of the tick, and the peak and the time above x_max over the hold.
         let (x1, peak, above_s) = match t.truth {
             Some(tr) => (tr.x_m[0], tr.x1_peak_m, tr.above_s),
-            None => (t.x_m[0], t.x_m[0], if t.x_m[0] > profile.x_max { dt } else { 0.0 }),
+            None => (t.x_m[0], t.x_m[0], if t.x_m[0] > t.x_max_m { dt } else { 0.0 }),
         };
-        m.max_x1_m = m.max_x1_m.max(peak);
-        m.time_above_s += above_s;
-        // spec §7 verdict: the *true* x1 above x_max by more than one count.
-        if peak > profile.x_max + one_count_m {
-            m.violated = true;
+        let armed = t.safety == SafetyState::Armed;
+        if armed {
+            m.armed_ticks += 1;
+            m.max_x1_m = m.max_x1_m.max(peak);
+            m.time_above_s += above_s;
+            m.infeasible_ticks += usize::from(t.report.fallback);
+            // spec §7 verdict: the *true* x1 above x_max by more than one count.
+            if peak > t.x_max_m + one_count_m {
+                m.violated = true;
+            }
         }
         if t.tick as usize >= last2_from {
             sum_last2 += x1;
@@ -153,7 +165,6 @@ pub fn run_scripted(
         }
         m.max_abs_u_n = m.max_abs_u_n.max(t.report.u[0].abs());
         m.mean_delta += t.report.delta_slack;
-        m.infeasible_ticks += usize::from(t.report.fallback);
         let check = t.report.cross_check;
         if !check.is_nan() {
             m.cross_checked_ticks += 1;

@@ -1,5 +1,5 @@
 //! `cartlab plot`: a recording as a stack of panels on one time axis — x1 against x_max
-//! (each crossing marked), δ, u with its bounds, h, V, w — each trace coloured by the controller
+//! (each crossing while armed marked), δ, u with its bounds, h, V, w — each trace coloured by the controller
 //! in force at its tick, the spans where the loop was not armed shaded, events ticked at the
 //! panels' tops, and the controllers and Δ bounds in force (spec §4) in the notes, all read
 //! from the recording itself.
@@ -222,7 +222,15 @@ impl Series {
                 s.push(b.t1, b.controller, b.safety, value(b, 1));
             }
         }
-        s.crossings = Some(p.buckets.iter().filter_map(|b| b.crossing).map(|(t, x)| (t, f64::from(x))).collect());
+        // Crossings are marked over armed time only (issue 26): a bucket is of one safety state.
+        s.crossings = Some(
+            p.buckets
+                .iter()
+                .filter(|b| b.safety == SafetyState::Armed)
+                .filter_map(|b| b.crossing)
+                .map(|(t, x)| (t, f64::from(x)))
+                .collect(),
+        );
         s
     }
 }
@@ -342,7 +350,14 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
                 let marks = Columns { columns: grid.columns / 4, ..grid };
                 p.markers = match &s.crossings {
                     Some(c) => one_per_column(c.iter().copied().filter(|&(t, _)| t >= t0 && t <= t1), &marks),
-                    None => up_crossings(&s.t, &s.x1, |i| s.x_max[i], range.clone(), &marks),
+                    // Over armed time only: a disarmed cart past x_max is shaded, not marked.
+                    None => up_crossings(
+                        &s.t,
+                        &s.x1,
+                        |i| if s.safety[i] == SafetyState::Armed { s.x_max[i] } else { f64::INFINITY },
+                        range.clone(),
+                        &marks,
+                    ),
                 };
             }
             // Traces alone: the slack, the CLF and the monitor have no reference line.

@@ -6,6 +6,10 @@
 //! digests) with this same code, so both paths give the same numbers.
 //!
 //! Rules, per tick:
+//! - the travel figures are kept twice: over the armed ticks (the tick's safety state
+//!   `armed`: the controller drove that hold), which are what a controller is judged by, and
+//!   apart over every other tick (disarmed, e-stopped, watchdog), where the cart moves on its
+//!   own;
 //! - `x1` is `/sim/truth`'s `x1_peak_m` (the highest true x1 over the tick's hold, on the
 //!   simulator's substeps) when the tick has a truth that records it, else the truth's
 //!   `x_m[0]` (older recordings), else `/cart/state`'s;
@@ -22,6 +26,9 @@ use crate::control::ControllerKind;
 
 /// Name of the digest metadata record.
 pub const DIGEST_METADATA: &str = "cartlab.digest";
+/// Version 2 keeps the armed ticks' figures apart; a version-1 digest (every tick together)
+/// is not used, and `info` decodes the ticks it covered instead.
+const DIGEST_VERSION: &str = "2";
 /// One encoder count of the rig \[m\]: an excursion past `x_max` by less is quantisation.
 pub const ENCODER_COUNT_M: f64 = 1.0 / 226_628.9;
 
@@ -44,6 +51,21 @@ pub struct MaxX1 {
     pub x_max_m: f64,
 }
 
+/// The travel figures of one kind of tick (armed, or not armed).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TravelFigures {
+    pub ticks: u64,
+    /// Ticks whose `x1` came from the truth / from the estimate.
+    pub x1_from_truth: u64,
+    pub x1_from_state: u64,
+    pub max_x1: Option<MaxX1>,
+    pub violation_samples: u64,
+    pub violation_time_s: f64,
+    pub first_violation_t_s: Option<f64>,
+    /// Largest `x1 − x_max`.
+    pub worst_excess_m: Option<f64>,
+}
+
 /// Digest of a run of ticks. Merging digests of consecutive runs gives the digest of the
 /// whole.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -54,17 +76,12 @@ pub struct TickDigest {
     /// Time of the last tick, so the next run knows the interval to its first.
     pub last_t_s: Option<f64>,
     pub controllers: Vec<ControllerTicks>,
-    /// Ticks whose `x1` came from the truth / from the estimate.
-    pub x1_from_truth: u64,
-    pub x1_from_state: u64,
-    pub max_x1: Option<MaxX1>,
     pub x_max_min_m: Option<f64>,
     pub x_max_max_m: Option<f64>,
-    pub violation_samples: u64,
-    pub violation_time_s: f64,
-    pub first_violation_t_s: Option<f64>,
-    /// Largest `x1 − x_max`.
-    pub worst_excess_m: Option<f64>,
+    /// Over the armed ticks.
+    pub armed: TravelFigures,
+    /// Over every tick not armed (disarmed, e-stopped, watchdog).
+    pub disarmed: TravelFigures,
 }
 
 fn min_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
@@ -90,6 +107,8 @@ pub struct TickFacts {
     pub log_time_ns: u64,
     pub controller: ControllerKind,
     pub x_max_m: f64,
+    /// The safety state was `armed` (the controller drove the tick's hold).
+    pub armed: bool,
     /// `x1` and whether it is the truth.
     pub x1: Option<(f64, bool)>,
     /// From the truth where recorded: the highest x1 over the tick's hold \[m\] and the time
@@ -139,28 +158,8 @@ impl Accumulator {
         }
         let dt = self.prev_t_s.map_or(self.nominal_period_s, |p| (f.t_s - p).max(0.0));
         self.prev_t_s = Some(f.t_s);
-        let Some((x1, truth)) = f.x1.filter(|(x, _)| !x.is_nan()) else { return };
-        let (peak, above_s) = f.hold.filter(|_| truth).unwrap_or((f64::NAN, f64::NAN));
-        let (x1, interval_s) =
-            if peak.is_nan() { (x1, dt) } else { (peak, if above_s.is_nan() { dt } else { above_s }) };
-        if truth {
-            d.x1_from_truth += 1;
-        } else {
-            d.x1_from_state += 1;
-        }
-        if d.max_x1.is_none_or(|m| x1 > m.x1_m) {
-            d.max_x1 = Some(MaxX1 { x1_m: x1, tick: f.tick, t_s: f.t_s, x_max_m: f.x_max_m });
-        }
-        let excess = x1 - f.x_max_m;
-        if excess.is_nan() {
-            return;
-        }
-        d.worst_excess_m = max_opt(d.worst_excess_m, Some(excess));
-        if excess > ENCODER_COUNT_M {
-            d.violation_samples += 1;
-            d.violation_time_s += interval_s;
-            d.first_violation_t_s = min_opt(d.first_violation_t_s, Some(f.t_s));
-        }
+        let figures = if f.armed { &mut d.armed } else { &mut d.disarmed };
+        figures.add(f, dt);
     }
 
     /// The time of the tick before the next one added (its violation interval).
@@ -175,6 +174,51 @@ impl Accumulator {
     /// The digest so far; the next starts empty, continuing from the last tick's time.
     pub fn take(&mut self) -> TickDigest {
         std::mem::take(&mut self.digest)
+    }
+}
+
+impl TravelFigures {
+    /// One tick, `dt` after the previous one.
+    fn add(&mut self, f: &TickFacts, dt: f64) {
+        self.ticks += 1;
+        let Some((x1, truth)) = f.x1.filter(|(x, _)| !x.is_nan()) else { return };
+        let (peak, above_s) = f.hold.filter(|_| truth).unwrap_or((f64::NAN, f64::NAN));
+        let (x1, interval_s) =
+            if peak.is_nan() { (x1, dt) } else { (peak, if above_s.is_nan() { dt } else { above_s }) };
+        if truth {
+            self.x1_from_truth += 1;
+        } else {
+            self.x1_from_state += 1;
+        }
+        if self.max_x1.is_none_or(|m| x1 > m.x1_m) {
+            self.max_x1 = Some(MaxX1 { x1_m: x1, tick: f.tick, t_s: f.t_s, x_max_m: f.x_max_m });
+        }
+        let excess = x1 - f.x_max_m;
+        if excess.is_nan() {
+            return;
+        }
+        self.worst_excess_m = max_opt(self.worst_excess_m, Some(excess));
+        if excess > ENCODER_COUNT_M {
+            self.violation_samples += 1;
+            self.violation_time_s += interval_s;
+            self.first_violation_t_s = min_opt(self.first_violation_t_s, Some(f.t_s));
+        }
+    }
+
+    /// Adds `other` (a later run's) into these.
+    fn merge(&mut self, other: &TravelFigures) {
+        self.ticks += other.ticks;
+        self.x1_from_truth += other.x1_from_truth;
+        self.x1_from_state += other.x1_from_state;
+        if let Some(m) = other.max_x1
+            && self.max_x1.is_none_or(|s| m.x1_m > s.x1_m)
+        {
+            self.max_x1 = Some(m);
+        }
+        self.violation_samples += other.violation_samples;
+        self.violation_time_s += other.violation_time_s;
+        self.first_violation_t_s = min_opt(self.first_violation_t_s, other.first_violation_t_s);
+        self.worst_excess_m = max_opt(self.worst_excess_m, other.worst_excess_m);
     }
 }
 
@@ -205,31 +249,22 @@ impl TickDigest {
                 None => self.controllers.push(c.clone()),
             }
         }
-        self.x1_from_truth += other.x1_from_truth;
-        self.x1_from_state += other.x1_from_state;
-        if let Some(m) = other.max_x1
-            && self.max_x1.is_none_or(|s| m.x1_m > s.x1_m)
-        {
-            self.max_x1 = Some(m);
-        }
         self.x_max_min_m = min_opt(self.x_max_min_m, other.x_max_min_m);
         self.x_max_max_m = max_opt(self.x_max_max_m, other.x_max_max_m);
-        self.violation_samples += other.violation_samples;
-        self.violation_time_s += other.violation_time_s;
-        self.first_violation_t_s = min_opt(self.first_violation_t_s, other.first_violation_t_s);
-        self.worst_excess_m = max_opt(self.worst_excess_m, other.worst_excess_m);
+        self.armed.merge(&other.armed);
+        self.disarmed.merge(&other.disarmed);
     }
 
     /// The metadata record's map: the digest as JSON under `json`.
     pub fn to_metadata(&self) -> Result<BTreeMap<String, String>, serde_json::Error> {
         let mut m = BTreeMap::new();
-        m.insert("version".into(), "1".into());
+        m.insert("version".into(), DIGEST_VERSION.into());
         m.insert("json".into(), serde_json::to_string(self)?);
         Ok(m)
     }
 
     pub fn from_metadata(m: &BTreeMap<String, String>) -> Option<TickDigest> {
-        if m.get("version").map(String::as_str) != Some("1") {
+        if m.get("version").map(String::as_str) != Some(DIGEST_VERSION) {
             return None;
         }
         serde_json::from_str(m.get("json")?).ok()
@@ -247,6 +282,7 @@ mod tests {
             log_time_ns: tick * 1_000_000,
             controller: if tick < 5 { ControllerKind::CbfClfQp } else { ControllerKind::ClfQp },
             x_max_m: 0.01,
+            armed: true,
             x1: Some((x1, true)),
             hold: None,
         }
@@ -270,9 +306,9 @@ mod tests {
         merged.merge(&part.take());
         let w = whole.take();
         assert_eq!(merged.ticks, 10);
-        assert_eq!(merged.violation_samples, 2);
+        assert_eq!(merged.armed.violation_samples, 2);
         assert_eq!(merged.controllers.len(), 2);
-        assert_eq!(merged.max_x1.map(|m| m.tick), Some(3), "the first of two equal maxima");
+        assert_eq!(merged.armed.max_x1.map(|m| m.tick), Some(3), "the first of two equal maxima");
         assert_eq!(merged, w);
         let back = TickDigest::from_metadata(&w.to_metadata().unwrap()).unwrap();
         assert_eq!(back, w);
@@ -293,8 +329,24 @@ mod tests {
         g.hold = Some((0.02, 1e-3));
         acc.add(&g);
         let d = acc.take();
-        assert_eq!(d.violation_samples, 2);
-        assert!((d.violation_time_s - 1.25e-3).abs() < 1e-15, "{}", d.violation_time_s);
-        assert_eq!(d.max_x1.map(|m| (m.tick, m.x1_m)), Some((1, 0.01 + 3.0 * ENCODER_COUNT_M)));
+        assert_eq!(d.armed.violation_samples, 2);
+        assert!((d.armed.violation_time_s - 1.25e-3).abs() < 1e-15, "{}", d.armed.violation_time_s);
+        assert_eq!(d.armed.max_x1.map(|m| (m.tick, m.x1_m)), Some((1, 0.01 + 3.0 * ENCODER_COUNT_M)));
+    }
+
+    #[test]
+    fn disarmed_ticks_are_counted_apart() {
+        let mut acc = Accumulator::new(1000.0, None);
+        for (k, (x1, armed)) in
+            [(0.02, false), (0.0101, false), (0.009, true), (0.0102, true), (0.0095, true)].into_iter().enumerate()
+        {
+            acc.add(&TickFacts { armed, ..facts(k as u64, x1) });
+        }
+        let d = acc.take();
+        assert_eq!((d.ticks, d.armed.ticks, d.disarmed.ticks), (5, 3, 2));
+        assert_eq!((d.armed.violation_samples, d.disarmed.violation_samples), (1, 2));
+        assert_eq!(d.armed.max_x1.map(|m| (m.tick, m.x1_m)), Some((3, 0.0102)));
+        assert_eq!(d.disarmed.max_x1.map(|m| m.x1_m), Some(0.02));
+        assert_eq!(d.armed.first_violation_t_s, Some(3e-3));
     }
 }

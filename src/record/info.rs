@@ -1,7 +1,8 @@
 //! `cartlab info`: what a recording holds, without decompressing its millions of ticks.
 //!
 //! Counts and rates come from the message indexes; controllers, `max x1` against `x_max`
-//! and the violations from the writer's tick digests ([`super::digest`]), merged. Where
+//! and the violations — over the armed ticks, and apart over the others — from the writer's
+//! tick digests ([`super::digest`]), merged. Where
 //! `/sim/truth` records what x1 did during each hold (`x1_peak_m`, `above_s`, on the
 //! simulator's substeps) those are the figures; older recordings give the tick-end x1. Ticks no
 //! digest covers — the tail of a cut file, or a file written without digests — are decoded
@@ -15,14 +16,14 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::convert::Topic;
-use super::digest::{Accumulator, TickDigest, TickFacts};
+use super::digest::{Accumulator, TickDigest, TickFacts, TravelFigures};
 use super::error::{MessageError, RecordError};
 use super::mmap::FileBytes;
 use super::reader::{Index, Recovery, TopicFilter};
 use super::types::SessionInfo;
 use super::types::topics::{StateMsg, TickMsg, TruthMsg};
 use crate::control::ControllerKind;
-use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
+use crate::vocab::{EventRecord, ParamRecord, SafetyState, StatsRecord};
 
 pub use super::digest::ENCODER_COUNT_M;
 
@@ -84,7 +85,9 @@ pub struct TravelInfo {
     pub first_violation_t_s: Option<f64>,
     /// Largest `x1 − x_max`.
     pub worst_excess_m: Option<f64>,
-    /// Ticks with an `x1`.
+    /// The ticks these figures are over.
+    pub ticks: u64,
+    /// Of them, ticks with an `x1`.
     pub joined_ticks: u64,
 }
 
@@ -108,7 +111,11 @@ pub struct InfoReport {
     /// The last `/loop/stats`: the loop's health at the end, with the bridge link's counters
     /// for a bridge session.
     pub last_stats: Option<StatsRecord>,
+    /// Over the armed ticks: what the controllers are judged by (`None`: never armed, or no
+    /// position recorded while armed).
     pub travel: Option<TravelInfo>,
+    /// Over every other tick (disarmed, e-stopped, watchdog): the cart on its own.
+    pub disarmed_travel: Option<TravelInfo>,
     pub method: InfoMethod,
     pub recovery: Recovery,
 }
@@ -124,6 +131,7 @@ struct TickLite {
     log_time_ns: u64,
     x_max_m: f64,
     controller: ControllerKind,
+    armed: bool,
 }
 
 #[derive(Default)]
@@ -183,6 +191,7 @@ fn tick_lite(json: &[u8], log_time_ns: u64) -> Result<TickLite, MessageError> {
             log_time_ns,
             x_max_m: parse_f64(raw_field(json, b"x_max_m")?)?,
             controller: parse_controller(raw_field(json, b"controller")?)?,
+            armed: raw_field(json, b"safety")? == b"\"armed\"",
         })
     };
     match fast() {
@@ -190,7 +199,14 @@ fn tick_lite(json: &[u8], log_time_ns: u64) -> Result<TickLite, MessageError> {
         // Not laid out as our writer lays it out: decode it properly.
         None => {
             let m: TickMsg = serde_json::from_slice(json)?;
-            Ok(TickLite { tick: m.tick, t_s: m.t_s, log_time_ns, x_max_m: m.x_max_m, controller: m.controller })
+            Ok(TickLite {
+                tick: m.tick,
+                t_s: m.t_s,
+                log_time_ns,
+                x_max_m: m.x_max_m,
+                controller: m.controller,
+                armed: m.safety == SafetyState::Armed,
+            })
         }
     }
 }
@@ -357,7 +373,8 @@ pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoR
         controllers: controllers_used(&total, &all.params),
         events: all.events,
         last_stats,
-        travel: travel(&total),
+        travel: travel(&total, &total.armed),
+        disarmed_travel: travel(&total, &total.disarmed),
         method: InfoMethod { digests: digests.len() as u64, ticks_from_digests, ticks_decoded: decoded.ticks },
         recovery: index.recovery(&skips),
     })
@@ -401,6 +418,7 @@ fn digest_decoded(all: &mut Acc, digests: &[TickDigest], rate_hz: f64) -> TickDi
             log_time_ns: t.log_time_ns,
             controller: t.controller,
             x_max_m: t.x_max_m,
+            armed: t.armed,
             x1,
             hold: find(&all.hold, t.tick),
         });
@@ -437,9 +455,9 @@ fn controllers_used(total: &TickDigest, params: &[ParamRecord]) -> Vec<Controlle
     uses
 }
 
-fn travel(d: &TickDigest) -> Option<TravelInfo> {
-    let m = d.max_x1?;
-    let x1_source = match (d.x1_from_truth, d.x1_from_state) {
+fn travel(d: &TickDigest, f: &TravelFigures) -> Option<TravelInfo> {
+    let m = f.max_x1?;
+    let x1_source = match (f.x1_from_truth, f.x1_from_state) {
         (_, 0) => Topic::Truth.name().to_string(),
         (0, _) => Topic::State.name().to_string(),
         _ => format!("{} where a tick has one, else {}", Topic::Truth.name(), Topic::State.name()),
@@ -453,11 +471,12 @@ fn travel(d: &TickDigest) -> Option<TravelInfo> {
         x_max_min_m: d.x_max_min_m,
         x_max_max_m: d.x_max_max_m,
         tolerance_m: ENCODER_COUNT_M,
-        violation_samples: d.violation_samples,
-        violation_time_s: d.violation_time_s,
-        first_violation_t_s: d.first_violation_t_s,
-        worst_excess_m: d.worst_excess_m,
-        joined_ticks: d.x1_from_truth + d.x1_from_state,
+        violation_samples: f.violation_samples,
+        violation_time_s: f.violation_time_s,
+        first_violation_t_s: f.first_violation_t_s,
+        worst_excess_m: f.worst_excess_m,
+        ticks: f.ticks,
+        joined_ticks: f.x1_from_truth + f.x1_from_state,
     })
 }
 
@@ -520,28 +539,13 @@ impl InfoReport {
             let _ = writeln!(s, "  {:<38} {:>10} ticks  {}", c.controller.name(), c.ticks, span);
         }
         match &self.travel {
-            Some(t) => {
-                let _ = writeln!(s, "travel ({}):", t.x1_source);
-                let _ = writeln!(
-                    s,
-                    "  max x1 = {:.6} m at t = {:.3} s (tick {}), x_max there = {:.6} m",
-                    t.max_x1_m, t.max_x1_t_s, t.max_x1_tick, t.x_max_at_max_m
-                );
-                let _ = writeln!(
-                    s,
-                    "  violations (x1 > x_max + {:.2} µm): {} samples, {:.6} s{}",
-                    t.tolerance_m * 1e6,
-                    t.violation_samples,
-                    t.violation_time_s,
-                    t.first_violation_t_s.map_or_else(String::new, |f| format!(", first at t = {f:.3} s"))
-                );
-                if let Some(w) = t.worst_excess_m {
-                    let _ = writeln!(s, "  worst x1 − x_max = {:.3} µm", w * 1e6);
-                }
-            }
+            Some(t) => travel_text(&mut s, "travel over the armed ticks", t),
             None => {
-                let _ = writeln!(s, "travel: no position recorded");
+                let _ = writeln!(s, "travel over the armed ticks: never armed, or no position recorded while armed");
             }
+        }
+        if let Some(t) = &self.disarmed_travel {
+            travel_text(&mut s, "travel while not armed (the cart on its own)", t);
         }
         let m = &self.method;
         let _ =
@@ -583,6 +587,27 @@ impl InfoReport {
             let _ = writeln!(s, "  t = {:>10.3} s  {:<16} {}", e.t_s, kind, e.message);
         }
         s
+    }
+}
+
+/// One [`TravelInfo`] for a human, under `title`.
+fn travel_text(s: &mut String, title: &str, t: &TravelInfo) {
+    let _ = writeln!(s, "{title} ({} ticks, x1 from {}):", t.ticks, t.x1_source);
+    let _ = writeln!(
+        s,
+        "  max x1 = {:.6} m at t = {:.3} s (tick {}), x_max there = {:.6} m",
+        t.max_x1_m, t.max_x1_t_s, t.max_x1_tick, t.x_max_at_max_m
+    );
+    let _ = writeln!(
+        s,
+        "  violations (x1 > x_max + {:.2} µm): {} samples, {:.6} s{}",
+        t.tolerance_m * 1e6,
+        t.violation_samples,
+        t.violation_time_s,
+        t.first_violation_t_s.map_or_else(String::new, |f| format!(", first at t = {f:.3} s"))
+    );
+    if let Some(w) = t.worst_excess_m {
+        let _ = writeln!(s, "  worst x1 − x_max = {:.3} µm", w * 1e6);
     }
 }
 

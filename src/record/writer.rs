@@ -38,7 +38,7 @@ use super::digest::{Accumulator, DIGEST_METADATA, TickFacts};
 use super::error::{RecordError, Serialised};
 use super::preview::{PREVIEW_METADATA, PreviewAccumulator};
 use super::types::SessionInfo;
-use crate::vocab::{EventKind, EventRecord, RecordMsg};
+use crate::vocab::{EventKind, EventRecord, RecordMsg, SafetyState};
 
 /// Longest wall time between two flushes of the file (default of
 /// [`RecorderOptions::flush_interval`]).
@@ -375,6 +375,7 @@ impl Sink {
                     log_time_ns: log_time_ns(self.start_unix_ns, r.t_s),
                     controller: r.report.controller,
                     x_max_m: r.x_max_m,
+                    armed: r.safety == SafetyState::Armed,
                     x1: match (&r.truth, r.channels) {
                         (Some(t), _) if t.carts > 0 => Some((t.x_m[0], true)),
                         (_, c) if c > 0 => Some((r.x_m[0], false)),

@@ -202,7 +202,8 @@ impl App {
             RecordMsg::Event(e) => {
                 match e.kind {
                     EventKind::RecorderFailed => self.recording_failed = true,
-                    EventKind::Reset | EventKind::Rehomed => self.worst = None,
+                    // The worst x1 is per arm: it starts afresh at each arming.
+                    EventKind::Reset | EventKind::Rehomed | EventKind::Armed => self.worst = None,
                     EventKind::Refused => self.status = Some(refusal_text(&e.message)),
                     _ => {}
                 }
@@ -242,6 +243,7 @@ impl App {
             w: t.report.w_monitor,
             tick: t.tick,
             controller: Some(t.report.controller),
+            armed: t.safety == SafetyState::Armed,
         };
         self.latest = Some(p);
         self.track_worst(&p);
@@ -250,10 +252,11 @@ impl App {
         }
     }
 
-    /// Keeps the smallest margin to x_max (the worst x1 against the limit in force).
+    /// Keeps the smallest margin to x_max (the worst x1 against the limit in force) over the
+    /// armed ticks.
     fn track_worst(&mut self, p: &Point) {
         let margin = p.x_max - p.x1;
-        if !margin.is_finite() {
+        if !p.armed || !margin.is_finite() {
             return;
         }
         if self.worst.is_none_or(|w| margin < w.margin_m()) {

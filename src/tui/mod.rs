@@ -245,6 +245,7 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
             w: t.w_monitor,
             tick: t.tick,
             controller: Some(t.controller),
+            armed: t.safety == crate::vocab::SafetyState::Armed,
         });
         app.controller = t.controller;
     }

@@ -30,6 +30,9 @@ pub struct Point {
     pub w: f64,
     pub tick: u64,
     pub controller: Option<ControllerKind>,
+    /// The controller drove this tick (safety state armed): crossings and the worst x1
+    /// count only here (issue 26).
+    pub armed: bool,
 }
 
 /// Decimated `(t, value)` pairs, two per non-empty column, in time order; and the value range.
@@ -50,10 +53,10 @@ pub fn window(series: &VecDeque<Point>, t0: f64, t1: f64) -> (usize, usize) {
 /// The plotted quantities of a [`Point`], in the order [`Plot::channels`] holds them.
 pub const CHANNELS: usize = 12;
 
-/// x1, x2, x_max, x_d, δ, u, u_min, u_max, V, h, w, and x1 where it exceeds x_max (the
-/// crossing marks).
+/// x1, x2, x_max, x_d, δ, u, u_min, u_max, V, h, w, and x1 where it exceeds x_max while
+/// armed (the crossing marks: a disarmed cart past x_max is no verdict on the controller).
 fn values(p: &Point) -> [f64; CHANNELS] {
-    let crossing = if p.x1 > p.x_max { p.x1 } else { f64::NAN };
+    let crossing = if p.armed && p.x1 > p.x_max { p.x1 } else { f64::NAN };
     [p.x1, p.x2.unwrap_or(f64::NAN), p.x_max, p.x_d, p.delta, p.u, p.u_min, p.u_max, p.v, p.h, p.w, crossing]
 }
 
@@ -311,7 +314,14 @@ mod tests {
 
     fn series(n: usize, f: impl Fn(usize) -> f64) -> VecDeque<Point> {
         (0..n)
-            .map(|i| Point { t_s: i as f64 * 1e-3, x1: f(i), x_max: 0.01, tick: i as u64, ..Point::default() })
+            .map(|i| Point {
+                t_s: i as f64 * 1e-3,
+                x1: f(i),
+                x_max: 0.01,
+                tick: i as u64,
+                armed: true,
+                ..Point::default()
+            })
             .collect()
     }
 
@@ -326,6 +336,11 @@ mod tests {
         assert!((crossings[0].0 - 31.337).abs() < 60.0 / 150.0);
         assert!(d.channels[1].points.is_empty(), "no x2 in this series: its NaNs draw nothing");
         assert_eq!(d.points, 60_000);
+        // The same spike while disarmed is drawn, but not marked as a crossing.
+        let disarmed: VecDeque<Point> = s.iter().map(|p| Point { armed: false, ..*p }).collect();
+        let d = Decimation::default().decimate(&disarmed, &Grid::anchored(0.0, 60.0, 150), [1.0; CHANNELS]);
+        assert_eq!(d.channels[0].max, 0.02);
+        assert!(d.channels[CHANNELS - 1].points.is_empty());
     }
 
     #[test]

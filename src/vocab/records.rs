@@ -109,7 +109,13 @@ pub struct StatsRecord {
     /// full while a client was subscribed. Absent (0) in recordings made before it existed.
     #[serde(default)]
     pub live_dropped: u64,
+    /// Armed ticks whose QP had no solution (full braking) since the start. Recordings made
+    /// before issue 26 counted every tick here.
     pub infeasible_ticks: u64,
+    /// The same over the ticks not armed (the controller runs, nothing is driven). Absent (0)
+    /// in recordings made before it existed.
+    #[serde(default)]
+    pub disarmed_infeasible_ticks: u64,
     /// The bridge link's health (serial and UDP backends; absent for the simulator).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<LinkHealth>,
