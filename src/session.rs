@@ -155,6 +155,59 @@ impl LinkOverrides {
     }
 }
 
+/// The operator's choices for a run beyond the rig, profile and script files (what
+/// `cartlab run`'s flags say), and the policy that turns them into a [`SessionConfig`]: the
+/// console records every session to [`default_recording_path`] unless told where (a headless
+/// run records only when asked); the rig file's live view is on for every run of the rig
+/// unless refused, and `--foxglove` moves it (else to [`crate::live::DEFAULT_ADDR`]);
+/// `--watchdog-periods` overrides the rig's; the loop rate is [`loop_rate_hz`]'s.
+#[derive(Debug, Clone, Default)]
+pub struct RunChoices {
+    pub link: LinkOverrides,
+    pub watchdog_periods: Option<u32>,
+    /// `--rate` \[Hz\].
+    pub rate_hz: Option<f64>,
+    /// The console (`true`) or a headless run.
+    pub console: bool,
+    pub record: Option<PathBuf>,
+    /// `--foxglove [ADDR]`: `Some(None)` asks for the live view at the rig's or the default
+    /// address.
+    pub foxglove: Option<Option<std::net::SocketAddr>>,
+    pub no_foxglove: bool,
+    pub lock_step: bool,
+    pub duration_s: Option<f64>,
+    pub script: Script,
+}
+
+impl RunChoices {
+    /// The session these choices make of `rig` and `profile`.
+    pub fn session(self, mut rig: Rig, profile: Profile) -> Result<SessionConfig, SessionError> {
+        self.link.apply(&mut rig)?;
+        if let Some(n) = self.watchdog_periods {
+            rig.watchdog_periods = n;
+        }
+        let record = match (self.record, self.console) {
+            (Some(p), _) => Some(p),
+            (None, true) => Some(default_recording_path()?),
+            (None, false) => None,
+        };
+        let rate_hz = loop_rate_hz(&rig, &profile, self.rate_hz)?;
+        let live_addr = match self.foxglove {
+            Some(addr) => Some(addr.or(rig.foxglove).unwrap_or(crate::live::DEFAULT_ADDR)),
+            None if self.no_foxglove => None,
+            None => rig.foxglove,
+        };
+        Ok(SessionConfig {
+            live_view: live_addr.map(LiveOptions::at),
+            mode: if self.lock_step { LoopMode::LockStep } else { LoopMode::RealTime },
+            duration_s: self.duration_s,
+            script: self.script,
+            record,
+            ..SessionConfig::new(rig, profile, rate_hz)
+        })
+    }
+}
+
 /// The loop rate of a session on `rig`: a bridge samples at its own rate (the rig file's,
 /// which its Hello must confirm), so `--rate` may only repeat it; the simulator runs at
 /// `--rate`, else the profile's rate.

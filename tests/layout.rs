@@ -222,3 +222,49 @@ fn files_stay_small_enough_to_read() {
         .collect();
     assert!(big.is_empty(), "split these: {big:?}");
 }
+
+/// `(name, first line, lines)` of every function in `code` (comments and the test module
+/// already stripped): from its `fn` line to the first line after it that closes its
+/// indentation with `}`. Bodies are rustfmt-formatted, so the closing brace of a function
+/// indented `n` is the first later line that is exactly `n` spaces and `}`.
+fn functions(code: &str) -> Vec<(String, usize, usize)> {
+    let lines: Vec<&str> = code.lines().collect();
+    let mut out = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        let indent = l.len() - l.trim_start().len();
+        let head = l.trim_start();
+        let head = head.strip_prefix("pub(crate) ").or_else(|| head.strip_prefix("pub(super) ")).unwrap_or(head);
+        let head = head.strip_prefix("pub ").unwrap_or(head);
+        let head = head.strip_prefix("const ").unwrap_or(head);
+        let Some(rest) = head.strip_prefix("fn ") else { continue };
+        let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+        // A declaration without a body (a trait's) ends on its own line.
+        if l.trim_end().ends_with(';') {
+            continue;
+        }
+        let close = format!("{}}}", " ".repeat(indent));
+        if let Some(end) = lines[i + 1..].iter().position(|m| *m == close) {
+            out.push((name, i + 1, end + 2));
+        }
+    }
+    out
+}
+
+#[test]
+fn functions_read_as_outlines() {
+    // Issue 22: a function over 120 lines holds every stage inline; the house names its stages
+    // (as the spec's sections are named) and calls them.
+    let probe = functions("fn a() {\n    x;\n}\n    pub fn b(\n        y: u8,\n    ) {\n    }\n");
+    assert_eq!(probe, vec![("a".into(), 1, 3), ("b".into(), 4, 4)], "the scanner itself");
+    let all: Vec<(String, String, usize, usize)> = sources()
+        .into_iter()
+        .flat_map(|(rel, text)| functions(&code(&text)).into_iter().map(move |(f, l, n)| (rel.clone(), f, l, n)))
+        .collect();
+    assert!(all.len() > 500, "the scanner found only {} functions", all.len());
+    let long: Vec<String> = all
+        .iter()
+        .filter(|(_, _, _, n)| *n > 120)
+        .map(|(rel, name, line, n)| format!("src/{rel}:{line} fn {name}: {n} lines"))
+        .collect();
+    assert!(long.is_empty(), "split these into named stages:\n{}", long.join("\n"));
+}

@@ -21,24 +21,22 @@
 //! [`EmulatorReport`], so a test can check the console's counters against it.
 
 use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
-use serialport::{SerialPort, TTYPort};
-use thiserror::Error;
 
+pub use super::emulator_error::EmulatorError;
+pub use super::emulator_port::{EmulatorPort, PtyPort, UdpPort};
 pub use super::emulator_report::EmulatorReport;
 use super::failsafe::Braking;
 use super::protocol::{
     CommandMsg, ErrorMsg, FailsafeMsg, HelloMsg, MAX_FRAME_LEN, Message, PongMsg, SampleMsg, command_is_current,
     encode_frame, error_code, status,
 };
-use super::transport::{DatagramTransport, StreamTransport, Transport, TransportError};
-use crate::plant::PlantError;
+use super::transport::Transport;
 use crate::plant::rng::Rng;
 use crate::rig::Rig;
 use crate::sim::SimRig;
@@ -93,150 +91,9 @@ impl Default for EmulatorOptions {
     }
 }
 
-#[derive(Debug, Error)]
-pub enum EmulatorError {
-    #[error("the emulator needs a simulated rig (backend = \"sim\"): {0}")]
-    NotSimulated(String),
-    #[error("the simulated plant: {0}")]
-    Plant(#[from] PlantError),
-    #[error("{0}")]
-    Options(String),
-    #[error(transparent)]
-    Transport(#[from] TransportError),
-    #[error("pseudo-terminal: {0}")]
-    Pty(String),
-}
-
 /// Speed below which a cart counts as stopped for [`EmulatorReport::stop_distance_m`] when no
 /// Failsafe says otherwise \[m/s\].
 const STOPPED_M_S: f64 = 0.005;
-
-/// Where the emulator's link comes from; asked again after a cut when it reconnects.
-pub trait EmulatorPort: Send {
-    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError>;
-    /// The cut: whatever the other side holds stops working.
-    fn disconnect(&mut self) {}
-    /// What to tell the operator ("pty /dev/pts/4 (link /tmp/cart0)").
-    fn describe(&self) -> String;
-}
-
-/// A pseudo-terminal: the emulator holds the master, the console opens the slave's path.
-/// With `link`, a symlink at that path always points at the current slave, so the console can
-/// reopen the same path after a reconnect.
-pub struct PtyPort {
-    link: Option<PathBuf>,
-    /// The slave end is held open so that the pty lives until the console opens it.
-    slave: Option<TTYPort>,
-    slave_path: Option<PathBuf>,
-    /// Called with the slave's path each time a pty is made.
-    on_path: Option<PathCallback>,
-}
-
-/// Told the slave's path each time a pty is made.
-type PathCallback = Box<dyn FnMut(&Path) + Send>;
-
-impl PtyPort {
-    pub fn new(link: Option<PathBuf>) -> Self {
-        Self { link, slave: None, slave_path: None, on_path: None }
-    }
-    /// Calls `f` with the slave's path whenever a pty is made (first connect and reconnects).
-    pub fn on_path(mut self, f: impl FnMut(&Path) + Send + 'static) -> Self {
-        self.on_path = Some(Box::new(f));
-        self
-    }
-    pub fn slave_path(&self) -> Option<&Path> {
-        self.slave_path.as_deref()
-    }
-    fn remove_link(&self) {
-        if let Some(link) = &self.link
-            && link.symlink_metadata().is_ok_and(|m| m.file_type().is_symlink())
-        {
-            let _ = std::fs::remove_file(link);
-        }
-    }
-}
-
-impl EmulatorPort for PtyPort {
-    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
-        let (master, slave) = TTYPort::pair().map_err(|e| EmulatorError::Pty(e.to_string()))?;
-        let path = slave.name().map(PathBuf::from).ok_or_else(|| EmulatorError::Pty("the slave has no name".into()))?;
-        if let Some(link) = &self.link {
-            if link.exists() && !link.symlink_metadata().is_ok_and(|m| m.file_type().is_symlink()) {
-                return Err(EmulatorError::Pty(format!(
-                    "{} exists and is not a symlink: not replaced",
-                    link.display()
-                )));
-            }
-            self.remove_link();
-            std::os::unix::fs::symlink(&path, link)
-                .map_err(|e| EmulatorError::Pty(format!("symlink {}: {e}", link.display())))?;
-        }
-        if let Some(f) = &mut self.on_path {
-            f(&path);
-        }
-        self.slave = Some(slave);
-        self.slave_path = Some(path.clone());
-        Ok(Box::new(StreamTransport::new(master, format!("pty {}", path.display()))))
-    }
-
-    fn disconnect(&mut self) {
-        // The master goes with the transport; the slave here too, so the console's end
-        // hangs up.
-        self.slave = None;
-        self.remove_link();
-    }
-
-    fn describe(&self) -> String {
-        match (&self.slave_path, &self.link) {
-            (Some(p), Some(l)) => format!("pty {} (link {})", p.display(), l.display()),
-            (Some(p), None) => format!("pty {}", p.display()),
-            _ => "pty".into(),
-        }
-    }
-}
-
-impl Drop for PtyPort {
-    fn drop(&mut self) {
-        self.remove_link();
-    }
-}
-
-/// UDP: one bound socket, the console at `peer`.
-pub struct UdpPort {
-    socket: std::net::UdpSocket,
-    peer: std::net::SocketAddr,
-}
-
-impl UdpPort {
-    pub fn bind(bind: std::net::SocketAddr, peer: std::net::SocketAddr) -> Result<Self, EmulatorError> {
-        let socket = std::net::UdpSocket::bind(bind)
-            .map_err(|source| TransportError::Io { what: format!("udp bind {bind}"), cause: source })?;
-        Ok(Self::new(socket, peer))
-    }
-    /// A socket bound already (its port known before the emulator starts).
-    pub fn new(socket: std::net::UdpSocket, peer: std::net::SocketAddr) -> Self {
-        Self { socket, peer }
-    }
-    pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
-        self.socket.local_addr()
-    }
-}
-
-impl EmulatorPort for UdpPort {
-    fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError> {
-        let io = |source| TransportError::Io { what: "udp".into(), cause: source };
-        // Whatever arrived while cut was never received: drop it.
-        self.socket.set_nonblocking(true).map_err(io)?;
-        let mut buf = [0u8; 512];
-        while self.socket.recv_from(&mut buf).is_ok() {}
-        let s = self.socket.try_clone().map_err(io)?;
-        Ok(Box::new(DatagramTransport::new(s, self.peer)?))
-    }
-    fn describe(&self) -> String {
-        let local = self.socket.local_addr().map(|a| a.to_string()).unwrap_or_default();
-        format!("udp {local} → console {}", self.peer)
-    }
-}
 
 /// A frame waiting for its (delayed) send time.
 #[derive(Clone, Copy)]
@@ -320,68 +177,21 @@ impl Emulator {
     pub fn run(mut self, port: &mut dyn EmulatorPort, stop: &AtomicBool) -> Result<EmulatorReport, EmulatorError> {
         // Like the engine: sampling on time matters more than anything else on this thread.
         crate::host::try_realtime_priority();
-        let period = Duration::from_secs_f64(1.0 / f64::from(self.opts.sample_rate_hz));
-        let period_s = period.as_secs_f64();
-        let watchdog = Duration::from_micros(u64::from(self.opts.watchdog_us));
-        let mut link: Option<Box<dyn Transport>> = Some(port.connect()?);
-        let mut out: VecDeque<Outgoing> = VecDeque::with_capacity(256);
+        let timing = Timing::of(&self.opts);
         let t0 = Instant::now();
-        let mut state = BridgeState {
-            t0,
-            failsafe: None,
-            braking: None,
-            counts: 0,
-            prev_counts: 0,
-            after_trip: None,
-            code: 0,
-            armed: false,
-            tripped: false,
-            last_applied: t0,
-            last_applied_seq: None,
-            latest_seq: 0,
-            sent_at: [(u32::MAX, None); RTT_SLOTS],
-        };
-        let mut next_hello = t0;
+        let mut line = Line { link: Some(port.connect()?), out: VecDeque::with_capacity(256), next_hello: t0 };
+        let mut state = BridgeState::new(t0);
         let mut k: u64 = 0;
         // The current sampling instant (host clock).
         let mut t_k = t0;
         loop {
-            let plant_t = k as f64 * period_s;
+            let plant_t = k as f64 * timing.period_s;
             if stop.load(Ordering::Relaxed) || self.opts.duration_s.is_some_and(|d| plant_t >= d - 1e-9) {
                 break;
             }
-            // The link's cut and return, on the plant's clock.
-            if link.is_some() && self.opts.faults.disconnect_after_s.is_some_and(|t| plant_t >= t) {
-                self.report.tx_dropped += link.as_ref().map_or(0, |l| l.tx_dropped());
-                link = None;
-                out.clear();
-                port.disconnect();
-                self.report.disconnects += 1;
-            }
-            if link.is_none()
-                && self.report.disconnects > self.report.reconnects
-                && self.opts.faults.reconnect_after_s.is_some_and(|t| plant_t >= t)
-            {
-                link = Some(port.connect()?);
-                self.report.reconnects += 1;
-                next_hello = Instant::now();
-                // One disconnect, one reconnect: do not cut again.
-                self.opts.faults.disconnect_after_s = None;
-            }
-
-            if self.opts.faults.restart_after_s.is_some_and(|t| plant_t >= t) {
-                self.opts.faults.restart_after_s = None;
-                self.report.restarts += 1;
-                state.failsafe = None;
-                state.braking = None;
-                state.armed = false;
-                state.tripped = false;
-                state.code = 0;
-                state.last_applied_seq = None;
-                next_hello = Instant::now();
-            }
+            self.inject_faults(plant_t, &mut line, &mut state, port)?;
             let now = Instant::now();
-            if now > t_k + period {
+            if now > t_k + timing.period {
                 // Preempted for more than a period (a busy host): the emulated world pauses
                 // with the emulator — the plant has not moved either — and the schedule slips
                 // rather than bursting samples to catch up, which would hand the console a
@@ -390,118 +200,21 @@ impl Emulator {
                 t_k = now;
             }
             // The watchdog runs on the bridge's own clock, linked or not.
-            self.check_watchdog(&mut state, now, watchdog, plant_t, link.is_some(), &mut out);
-
-            // Latch and send sample k. Command arrivals are timed from this instant, not from
-            // the schedule: a wake-up that comes late moves the whole period with it, so a
-            // late wake-up does not look like a slow link to the plant.
+            self.check_watchdog(&mut state, now, timing.watchdog, plant_t, line.link.is_some(), &mut line.out);
+            // Command arrivals are timed from the latching instant, not from the schedule: a
+            // wake-up that comes late moves the whole period with it, so a late wake-up does
+            // not look like a slow link to the plant.
             let latched = Instant::now();
-            let mut sample = self.sim.sample(&self.sign);
-            sample.t_us = (plant_t * 1e6).round() as u64;
-            state.prev_counts = std::mem::replace(&mut state.counts, sample.counts[0]);
-            // rigs/README.md, "Failsafe braking": the law runs at every sampling instant.
-            if let Some(b) = &mut state.braking {
-                let now_us = latched.saturating_duration_since(t0).as_micros() as u64;
-                if !b.step(now_us, state.counts, state.prev_counts) {
-                    state.braking = None;
-                }
-            }
-            let armed = state.armed && !state.tripped && state.braking.is_none();
-            sample.status = (if state.tripped { status::WATCHDOG } else { 0 })
-                | (if armed { status::ARMED } else { 0 })
-                | (if state.failsafe.is_some() { status::FAILSAFE_READY } else { 0 })
-                | (if state.braking.is_some() { status::BRAKING } else { 0 });
-            self.report.samples_latched += 1;
-            state.latest_seq = sample.seq;
-            if link.is_some() {
-                if now >= next_hello && !state.armed {
-                    next_hello = now + Duration::from_secs(1);
-                    self.report.hellos += 1;
-                    self.queue(&mut out, &Message::Hello(self.hello()), now, None);
-                }
-                let sent = self.queue(&mut out, &Message::Sample(SampleMsg::from(sample)), now, Some(sample.seq));
-                state.sent_at[sample.seq as usize % RTT_SLOTS] = (sample.seq, sent);
-            } else {
-                self.report.samples_while_disconnected += 1;
-            }
-
-            // Until the next instant: send what is due, take Commands, split the integration
-            // wherever the output changes.
-            let t_next = t_k + period;
-            let mut seg_s = 0.0;
-            loop {
-                let now = Instant::now();
-                if let Some(l) = link.as_deref_mut() {
-                    self.flush_due(l, &mut out, &mut state);
-                }
-                if now >= t_next {
-                    break;
-                }
-                let wake = out.front().map_or(t_next, |o| o.at.min(t_next));
-                let got = match link.as_deref_mut() {
-                    Some(l) => match l.recv(wake) {
-                        Ok(g) => g,
-                        // The console went away (its end of a pty closed): carry on alone.
-                        Err(_) => {
-                            std::thread::sleep(wake.saturating_duration_since(Instant::now()));
-                            None
-                        }
-                    },
-                    None => {
-                        std::thread::sleep(wake.saturating_duration_since(Instant::now()));
-                        None
-                    }
-                };
-                let arrived = Instant::now();
-                match got {
-                    None => {}
-                    Some(Err(_)) => self.report.bad_frames_received += 1,
-                    Some(Ok(Message::Command(c))) => {
-                        let old = self.output(&state);
-                        self.on_command(&mut state, c, arrived);
-                        let new = self.output(&state);
-                        if new != old {
-                            let at = (arrived.saturating_duration_since(latched).as_secs_f64()).clamp(seg_s, period_s);
-                            self.hold(&state, old, at - seg_s);
-                            seg_s = at;
-                        }
-                    }
-                    Some(Ok(Message::Failsafe(f))) => self.on_failsafe(&mut state, f, arrived, &mut out),
-                    Some(Ok(Message::Ping(p))) => {
-                        let pong = PongMsg {
-                            nonce: p.nonce,
-                            console_t_us: p.console_t_us,
-                            bridge_t_us: arrived.saturating_duration_since(t0).as_micros() as u64,
-                        };
-                        self.report.pongs += 1;
-                        self.queue(&mut out, &Message::Pong(pong), arrived, None);
-                        // rigs/README.md: while not armed, a Ping is also answered with a Hello,
-                        // so a console that joins learns who the bridge is at once.
-                        if !state.armed {
-                            self.report.hellos += 1;
-                            self.queue(&mut out, &Message::Hello(self.hello()), arrived, None);
-                        }
-                    }
-                    Some(Ok(_)) => self.report.bad_frames_received += 1,
-                }
-                // A trip inside the period cuts the output at once.
-                let old = self.output(&state);
-                self.check_watchdog(&mut state, arrived, watchdog, plant_t, link.is_some(), &mut out);
-                let new = self.output(&state);
-                if new != old {
-                    let at = (arrived.saturating_duration_since(latched).as_secs_f64()).clamp(seg_s, period_s);
-                    self.hold(&state, old, at - seg_s);
-                    seg_s = at;
-                }
-            }
-            self.hold(&state, self.output(&state), period_s - seg_s);
+            self.latch_and_send(&mut state, &mut line, plant_t, latched, now);
+            let t_next = t_k + timing.period;
+            self.serve_period(&mut state, &mut line, timing, plant_t, latched, t_next);
             k += 1;
             t_k = t_next;
         }
-        self.report.tx_dropped += link.as_ref().map_or(0, |l| l.tx_dropped());
-        drop(link);
+        self.report.tx_dropped += line.link.as_ref().map_or(0, |l| l.tx_dropped());
+        drop(line);
         port.disconnect();
-        self.report.duration_s = k as f64 * period_s;
+        self.report.duration_s = k as f64 * timing.period_s;
         if let Some(h) = &self.rtt_us
             && !h.is_empty()
         {
@@ -511,6 +224,166 @@ impl Emulator {
             self.report.rtt_count = h.len();
         }
         Ok(self.report)
+    }
+
+    /// The faults due at plant time `plant_t`: the link's cut and return, and a restart (the
+    /// bridge forgets its Failsafe, its arming and its trip, and says Hello again).
+    fn inject_faults(
+        &mut self,
+        plant_t: f64,
+        line: &mut Line,
+        state: &mut BridgeState,
+        port: &mut dyn EmulatorPort,
+    ) -> Result<(), EmulatorError> {
+        if line.link.is_some() && self.opts.faults.disconnect_after_s.is_some_and(|t| plant_t >= t) {
+            self.report.tx_dropped += line.link.as_ref().map_or(0, |l| l.tx_dropped());
+            line.link = None;
+            line.out.clear();
+            port.disconnect();
+            self.report.disconnects += 1;
+        }
+        if line.link.is_none()
+            && self.report.disconnects > self.report.reconnects
+            && self.opts.faults.reconnect_after_s.is_some_and(|t| plant_t >= t)
+        {
+            line.link = Some(port.connect()?);
+            self.report.reconnects += 1;
+            line.next_hello = Instant::now();
+            // One disconnect, one reconnect: do not cut again.
+            self.opts.faults.disconnect_after_s = None;
+        }
+        if self.opts.faults.restart_after_s.is_some_and(|t| plant_t >= t) {
+            self.opts.faults.restart_after_s = None;
+            self.report.restarts += 1;
+            state.failsafe = None;
+            state.braking = None;
+            state.armed = false;
+            state.tripped = false;
+            state.code = 0;
+            state.last_applied_seq = None;
+            line.next_hello = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// Latches sample k at `latched`, runs the braking law on it (rigs/README.md, "Failsafe
+    /// braking": at every sampling instant), and sends it with its status (and a Hello when one
+    /// is due while unarmed).
+    fn latch_and_send(
+        &mut self,
+        state: &mut BridgeState,
+        line: &mut Line,
+        plant_t: f64,
+        latched: Instant,
+        now: Instant,
+    ) {
+        let mut sample = self.sim.sample(&self.sign);
+        sample.t_us = (plant_t * 1e6).round() as u64;
+        state.prev_counts = std::mem::replace(&mut state.counts, sample.counts[0]);
+        if let Some(b) = &mut state.braking {
+            let now_us = latched.saturating_duration_since(state.t0).as_micros() as u64;
+            if !b.step(now_us, state.counts, state.prev_counts) {
+                state.braking = None;
+            }
+        }
+        let armed = state.armed && !state.tripped && state.braking.is_none();
+        sample.status = (if state.tripped { status::WATCHDOG } else { 0 })
+            | (if armed { status::ARMED } else { 0 })
+            | (if state.failsafe.is_some() { status::FAILSAFE_READY } else { 0 })
+            | (if state.braking.is_some() { status::BRAKING } else { 0 });
+        self.report.samples_latched += 1;
+        state.latest_seq = sample.seq;
+        if line.link.is_none() {
+            self.report.samples_while_disconnected += 1;
+            return;
+        }
+        if now >= line.next_hello && !state.armed {
+            line.next_hello = now + Duration::from_secs(1);
+            self.report.hellos += 1;
+            self.queue(&mut line.out, &Message::Hello(self.hello()), now, None);
+        }
+        let sent = self.queue(&mut line.out, &Message::Sample(SampleMsg::from(sample)), now, Some(sample.seq));
+        state.sent_at[sample.seq as usize % RTT_SLOTS] = (sample.seq, sent);
+    }
+
+    /// Until the next sampling instant `t_next`: sends what is due, takes what the console
+    /// sends, and integrates the plant, split wherever the output changes (a Command applied,
+    /// a trip inside the period).
+    fn serve_period(
+        &mut self,
+        state: &mut BridgeState,
+        line: &mut Line,
+        timing: Timing,
+        plant_t: f64,
+        latched: Instant,
+        t_next: Instant,
+    ) {
+        let period_s = timing.period_s;
+        let mut seg_s = 0.0;
+        loop {
+            let now = Instant::now();
+            if let Some(l) = line.link.as_deref_mut() {
+                self.flush_due(l, &mut line.out, state);
+            }
+            if now >= t_next {
+                break;
+            }
+            let wake = line.out.front().map_or(t_next, |o| o.at.min(t_next));
+            let got = match line.link.as_deref_mut() {
+                Some(l) => match l.recv(wake) {
+                    Ok(g) => g,
+                    // The console went away (its end of a pty closed): carry on alone.
+                    Err(_) => {
+                        std::thread::sleep(wake.saturating_duration_since(Instant::now()));
+                        None
+                    }
+                },
+                None => {
+                    std::thread::sleep(wake.saturating_duration_since(Instant::now()));
+                    None
+                }
+            };
+            let arrived = Instant::now();
+            let old = self.output(state);
+            match got {
+                None => {}
+                Some(Err(_)) => self.report.bad_frames_received += 1,
+                Some(Ok(msg)) => self.on_message(state, &mut line.out, msg, arrived),
+            }
+            // A trip inside the period cuts the output at once.
+            self.check_watchdog(state, arrived, timing.watchdog, plant_t, line.link.is_some(), &mut line.out);
+            let new = self.output(state);
+            if new != old {
+                let at = (arrived.saturating_duration_since(latched).as_secs_f64()).clamp(seg_s, period_s);
+                self.hold(state, old, at - seg_s);
+                seg_s = at;
+            }
+        }
+        self.hold(state, self.output(state), period_s - seg_s);
+    }
+
+    /// One message from the console, as it arrived.
+    fn on_message(&mut self, state: &mut BridgeState, out: &mut VecDeque<Outgoing>, msg: Message, arrived: Instant) {
+        match msg {
+            Message::Command(c) => self.on_command(state, c, arrived),
+            Message::Failsafe(f) => self.on_failsafe(state, f, arrived, out),
+            Message::Ping(p) => {
+                let pong = PongMsg {
+                    nonce: p.nonce,
+                    console_t_us: p.console_t_us,
+                    bridge_t_us: arrived.saturating_duration_since(state.t0).as_micros() as u64,
+                };
+                self.report.pongs += 1;
+                self.queue(out, &Message::Pong(pong), arrived, None);
+                // rigs/README.md: while not armed, a Ping is also answered with a Hello, so a
+                // console that joins learns who the bridge is at once.
+                if !state.armed {
+                    self.report.hellos += 1;
+                    self.queue(out, &Message::Hello(self.hello()), arrived, None);
+                }
+            }
+            _ => self.report.bad_frames_received += 1,
+        }
     }
 
     /// The DAC code on the output now: the last applied Command's while armed, else 0 V.
@@ -732,6 +605,29 @@ impl Emulator {
     }
 }
 
+/// The bridge's clock: its sampling period and its watchdog.
+#[derive(Debug, Clone, Copy)]
+struct Timing {
+    period: Duration,
+    period_s: f64,
+    watchdog: Duration,
+}
+
+impl Timing {
+    fn of(opts: &EmulatorOptions) -> Self {
+        let period = Duration::from_secs_f64(1.0 / f64::from(opts.sample_rate_hz));
+        Timing { period, period_s: period.as_secs_f64(), watchdog: Duration::from_micros(u64::from(opts.watchdog_us)) }
+    }
+}
+
+/// The link to the console (none while cut) and what waits to go out on it.
+struct Line {
+    link: Option<Box<dyn Transport>>,
+    out: VecDeque<Outgoing>,
+    /// When the next Hello is due while unarmed.
+    next_hello: Instant,
+}
+
 struct BridgeState {
     /// The bridge clock's origin.
     t0: Instant,
@@ -751,6 +647,27 @@ struct BridgeState {
     latest_seq: u32,
     /// (seq, when its Sample frame was written).
     sent_at: [(u32, Option<Instant>); RTT_SLOTS],
+}
+
+impl BridgeState {
+    /// A bridge just started at `t0`: unarmed, no Failsafe, nothing applied.
+    fn new(t0: Instant) -> Self {
+        BridgeState {
+            t0,
+            failsafe: None,
+            braking: None,
+            counts: 0,
+            prev_counts: 0,
+            after_trip: None,
+            code: 0,
+            armed: false,
+            tripped: false,
+            last_applied: t0,
+            last_applied_seq: None,
+            latest_seq: 0,
+            sent_at: [(u32::MAX, None); RTT_SLOTS],
+        }
+    }
 }
 
 /// Runs an emulator on its own thread (tests, and `cartlab emulate` in-process helpers).

@@ -26,6 +26,8 @@
 
 pub mod console;
 pub mod emulator;
+mod emulator_error;
+mod emulator_port;
 mod emulator_report;
 pub mod failsafe;
 pub mod protocol;

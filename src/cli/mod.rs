@@ -9,12 +9,12 @@ use anyhow::{Context, Result};
 use cartlab::bridge::emulator::{Emulator, EmulatorOptions, EmulatorPort, Faults, PtyPort, UdpPort};
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
-use cartlab::engine::{LoopMode, Script};
+use cartlab::engine::Script;
 use cartlab::experiment::{bench, fig7, identify as identify_experiment, rates, sweep};
 use cartlab::figure;
 use cartlab::host::shutdown_flag;
 use cartlab::rig::Rig;
-use cartlab::session::{self, LinkOverrides, SessionConfig};
+use cartlab::session::{LinkOverrides, RunChoices};
 
 mod args;
 pub use args::*;
@@ -135,14 +135,10 @@ fn experiment_fig7(args: Fig7Args) -> Result<()> {
 }
 
 fn run(args: RunArgs) -> Result<()> {
-    let mut rig = match &args.rig {
+    let rig = match &args.rig {
         Some(path) => Rig::load(path)?,
         None => Rig::sim_case(args.case.unwrap_or(1))?,
     };
-    LinkOverrides { port: args.port.clone(), bind: args.bind, peer: args.peer }.apply(&mut rig)?;
-    if let Some(n) = args.watchdog_periods {
-        rig.watchdog_periods = n;
-    }
     let profile = load_profile(args.profile.as_ref())?;
     let script = match &args.script {
         Some(p) => Script::load(p)?,
@@ -155,27 +151,20 @@ fn run(args: RunArgs) -> Result<()> {
         )
         .into());
     }
-    // The console records every session; headless runs record when asked.
-    let record = match (&args.record, args.headless) {
-        (Some(p), _) => Some(p.clone()),
-        (None, false) => Some(session::default_recording_path()?),
-        (None, true) => None,
-    };
-    let rate_hz = session::loop_rate_hz(&rig, &profile, args.rate)?;
-    // The rig file's live view is on for every run of the rig; `--foxglove ADDR` moves it.
-    let live_addr = match args.foxglove {
-        Some(addr) => Some(addr.or(rig.foxglove).unwrap_or(cartlab::live::DEFAULT_ADDR)),
-        None if args.no_foxglove => None,
-        None => rig.foxglove,
-    };
-    let cfg = SessionConfig {
-        live_view: live_addr.map(cartlab::live::LiveOptions::at),
-        mode: if args.lock_step { LoopMode::LockStep } else { LoopMode::RealTime },
+    let choices = RunChoices {
+        link: LinkOverrides { port: args.port.clone(), bind: args.bind, peer: args.peer },
+        watchdog_periods: args.watchdog_periods,
+        rate_hz: args.rate,
+        console: !args.headless,
+        record: args.record.clone(),
+        foxglove: args.foxglove,
+        no_foxglove: args.no_foxglove,
+        lock_step: args.lock_step,
         duration_s: args.duration,
         script,
-        record: record.clone(),
-        ..SessionConfig::new(rig, profile, rate_hz)
     };
+    let cfg = choices.session(rig, profile)?;
+    let record = cfg.record.clone();
     let stop = shutdown_flag().context("installing the signal handler")?;
     if !args.headless {
         let (summary, recording) = cartlab::tui::run_live(&cfg, stop)?;

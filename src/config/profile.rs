@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use super::Checker;
 use super::error::{ConfigError, parse_toml};
 use crate::control::{
     BarrierSpec, CartController, ConstantBound, ControlError, ControllerKind, QpSettings, SamplingSpec, SolverKind,
@@ -162,7 +163,8 @@ impl Profile {
     /// Parses and validates profile text; `file` names it in errors.
     pub fn parse(file: &Path, text: &str) -> Result<Self, ConfigError> {
         let raw: ProfileFile = parse_toml(file, text)?;
-        let err = |key: &str, reason: String| ConfigError::invalid(file, key, reason);
+        let chk = Checker::new(file);
+        let err = |key: &str, reason: String| chk.err(key, reason);
 
         let kind: ControllerKind =
             raw.controller.parse().map_err(|e: crate::control::UnknownController| err("controller", e.to_string()))?;
@@ -171,95 +173,21 @@ impl Profile {
             "exact" => SolverKind::Exact,
             other => return Err(err("solver", format!("unknown solver `{other}` (expected clarabel or exact)"))),
         };
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(err(key, format!("must be a finite number > 0, got {v}")))
-            }
-        };
         // Plausibility ranges (profiles/README.md): a rate of 1e-9 Hz sat inside one tick for
         // ever, 1e9 Hz ran 10⁶ ticks in no time.
-        let within = |key: &str, v: f64, lo: f64, hi: f64, unit: &str| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(v)
-            } else {
-                Err(err(key, format!("must be a finite number from {lo} to {hi} {unit}, got {v}")))
-            }
-        };
-        let loop_rate_hz = within("loop_rate_hz", raw.loop_rate_hz, 1.0, 20_000.0, "Hz")?;
-        let mass_kg = positive("model.mass", raw.model.mass)?;
+        let loop_rate_hz = chk.within("loop_rate_hz", raw.loop_rate_hz, 1.0, 20_000.0, "Hz")?;
+        let mass_kg = chk.positive("model.mass", raw.model.mass)?;
         let model = SpringCartModel {
-            mass_kg: within("model.mass", mass_kg, 1e-3, 1e3, "kg")?,
-            damping_n_s_per_m: within("model.damping", raw.model.damping, -1e4, 1e4, "N·s/m")?,
-            stiffness_n_per_m: within("model.stiffness", raw.model.stiffness, -1e6, 1e6, "N/m")?,
+            mass_kg: chk.within("model.mass", mass_kg, 1e-3, 1e3, "kg")?,
+            damping_n_s_per_m: chk.within("model.damping", raw.model.damping, -1e4, 1e4, "N·s/m")?,
+            stiffness_n_per_m: chk.within("model.stiffness", raw.model.stiffness, -1e6, 1e6, "N/m")?,
         };
-        let x_max = within("targets.x_max", raw.targets.x_max, -1.0, 1.0, "m")?;
+        let x_max = chk.within("targets.x_max", raw.targets.x_max, -1.0, 1.0, "m")?;
         if x_max < X_MAX_ABOVE_START_MIN_M {
             return Err(err("targets.x_max", x_max_below_start(x_max)));
         }
-
-        let q = match (&raw.clf.q_diag, &raw.clf.q) {
-            (Some(d), None) => {
-                if d.len() != 2 {
-                    return Err(err("clf.q_diag", format!("needs 2 values (position, velocity), got {}", d.len())));
-                }
-                let most = crate::control::settings_ranges::Q;
-                if let Some(bad) = d.iter().find(|v| !(v.is_finite() && **v > 0.0 && **v <= most)) {
-                    return Err(err(
-                        "clf.q_diag",
-                        format!("entries must be > 0 (Q positive definite) and at most {most:e}, got {bad:e}"),
-                    ));
-                }
-                vec![d[0], 0.0, 0.0, d[1]]
-            }
-            (None, Some(rows)) => {
-                if rows.len() != 2 || rows.iter().any(|r| r.len() != 2) {
-                    return Err(err("clf.q", "must be a 2×2 matrix [[a, b], [b, c]]".into()));
-                }
-                rows.iter().flatten().copied().collect()
-            }
-            (Some(_), Some(_)) => return Err(err("clf.q", "give either q or q_diag, not both".into())),
-            (None, None) => {
-                return Err(err("clf.q_diag", "missing: give q_diag = [q1, q2] or q = [[..], [..]]".into()));
-            }
-        };
-
-        let barrier = match raw.barrier.form.as_str() {
-            "exponential" => {
-                let poles = raw.barrier.poles.as_ref().ok_or_else(|| {
-                    err("barrier.poles", "missing: the exponential CBF needs poles = [p1, p2]".into())
-                })?;
-                if poles.len() != 2 {
-                    return Err(err("barrier.poles", format!("needs 2 poles, got {}", poles.len())));
-                }
-                if raw.barrier.lambda.is_some() || raw.barrier.gamma.is_some() {
-                    return Err(err("barrier.lambda", "lambda and gamma belong to form = \"reciprocal\"".into()));
-                }
-                BarrierSpec::Exponential { p1: poles[0], p2: poles[1] }
-            }
-            "reciprocal" => {
-                if raw.barrier.poles.is_some() {
-                    return Err(err("barrier.poles", "poles belong to form = \"exponential\"".into()));
-                }
-                BarrierSpec::Reciprocal {
-                    lambda: raw
-                        .barrier
-                        .lambda
-                        .ok_or_else(|| err("barrier.lambda", "missing: the reciprocal CBF needs lambda".into()))?,
-                    gamma: raw
-                        .barrier
-                        .gamma
-                        .ok_or_else(|| err("barrier.gamma", "missing: the reciprocal CBF needs gamma".into()))?,
-                }
-            }
-            other => {
-                return Err(err(
-                    "barrier.form",
-                    format!("unknown form `{other}` (expected exponential or reciprocal)"),
-                ));
-            }
-        };
+        let q = clf_weight(&chk, &raw.clf)?;
+        let barrier = barrier_spec(&chk, &raw.barrier)?;
 
         let r = &raw.robust;
         let uncertainty = Uncertainty {
@@ -273,7 +201,7 @@ impl Profile {
         let settings = QpSettings {
             kind,
             solver,
-            y_d: vec![within("targets.x_d", raw.targets.x_d, -1.0, 1.0, "m")?],
+            y_d: vec![chk.within("targets.x_d", raw.targets.x_d, -1.0, 1.0, "m")?],
             q,
             epsilon: raw.clf.epsilon,
             barrier,
@@ -340,6 +268,66 @@ impl Profile {
         let mut p = self.clone();
         p.settings.solver = solver;
         p
+    }
+}
+
+/// `[clf]`'s weight Q as a row-major 2×2 (`q_diag` or `q`, one of them).
+fn clf_weight(chk: &Checker, clf: &ClfFile) -> Result<Vec<f64>, ConfigError> {
+    let err = |key: &str, reason: String| chk.err(key, reason);
+    match (&clf.q_diag, &clf.q) {
+        (Some(d), None) => {
+            if d.len() != 2 {
+                return Err(err("clf.q_diag", format!("needs 2 values (position, velocity), got {}", d.len())));
+            }
+            let most = crate::control::settings_ranges::Q;
+            if let Some(bad) = d.iter().find(|v| !(v.is_finite() && **v > 0.0 && **v <= most)) {
+                return Err(err(
+                    "clf.q_diag",
+                    format!("entries must be > 0 (Q positive definite) and at most {most:e}, got {bad:e}"),
+                ));
+            }
+            Ok(vec![d[0], 0.0, 0.0, d[1]])
+        }
+        (None, Some(rows)) => {
+            if rows.len() != 2 || rows.iter().any(|r| r.len() != 2) {
+                return Err(err("clf.q", "must be a 2×2 matrix [[a, b], [b, c]]".into()));
+            }
+            Ok(rows.iter().flatten().copied().collect())
+        }
+        (Some(_), Some(_)) => Err(err("clf.q", "give either q or q_diag, not both".into())),
+        (None, None) => Err(err("clf.q_diag", "missing: give q_diag = [q1, q2] or q = [[..], [..]]".into())),
+    }
+}
+
+/// `[barrier]`: the exponential CBF's poles or the reciprocal CBF's λ and γ, never a mix.
+fn barrier_spec(chk: &Checker, b: &BarrierFile) -> Result<BarrierSpec, ConfigError> {
+    let err = |key: &str, reason: String| chk.err(key, reason);
+    match b.form.as_str() {
+        "exponential" => {
+            let poles = b
+                .poles
+                .as_ref()
+                .ok_or_else(|| err("barrier.poles", "missing: the exponential CBF needs poles = [p1, p2]".into()))?;
+            if poles.len() != 2 {
+                return Err(err("barrier.poles", format!("needs 2 poles, got {}", poles.len())));
+            }
+            if b.lambda.is_some() || b.gamma.is_some() {
+                return Err(err("barrier.lambda", "lambda and gamma belong to form = \"reciprocal\"".into()));
+            }
+            Ok(BarrierSpec::Exponential { p1: poles[0], p2: poles[1] })
+        }
+        "reciprocal" => {
+            if b.poles.is_some() {
+                return Err(err("barrier.poles", "poles belong to form = \"exponential\"".into()));
+            }
+            Ok(BarrierSpec::Reciprocal {
+                lambda: b
+                    .lambda
+                    .ok_or_else(|| err("barrier.lambda", "missing: the reciprocal CBF needs lambda".into()))?,
+                gamma: b.gamma.ok_or_else(|| err("barrier.gamma", "missing: the reciprocal CBF needs gamma".into()))?,
+            })
+        }
+        other => Err(err("barrier.form", format!("unknown form `{other}` (expected exponential or reciprocal)"))),
     }
 }
 

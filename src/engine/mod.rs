@@ -12,6 +12,7 @@
 //! - [`stats`]: loop statistics; [`script`]: timed intents; [`excite`]: the excitation
 //!   session's moving set point; `monitor`: the figures of the [`RunSummary`]. Time comes from a [`crate::clock::Clock`].
 
+mod apply;
 pub mod excite;
 mod handle;
 pub mod intent;
@@ -19,6 +20,7 @@ mod live;
 mod monitor;
 mod pacer;
 pub mod safety;
+mod sample_watch;
 pub mod script;
 pub mod stats;
 
@@ -38,20 +40,18 @@ use crate::control::ControlError;
 use crate::estimator::Estimator;
 use crate::host::{cpu_time_s, try_realtime_priority};
 use crate::rig::Rig;
-use crate::vocab::{
-    Command, EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, Sample, Tap,
-    TickRecord,
-};
+use crate::vocab::{Command, EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, Sample, Tap, TickRecord};
 use excite::RunningExcitation;
 pub use excite::{Excitation, ExcitationSignal, SignalKind};
 pub use handle::{EngineHandle, SendError};
 pub use intent::{Edits, Intent, IntentMsg, Param, Refusal, UnknownParam};
+use live::LiveControllers;
 pub use live::hold_gap_reason;
-use live::{LiveControllers, SafeSetGuard};
 pub use monitor::RunSummary;
 use monitor::SessionMonitor;
 use pacer::Pacer;
 use safety::Safety;
+use sample_watch::{SampleWatch, Silence};
 pub use script::Script;
 use stats::{LoopStats, TapDrops};
 
@@ -323,6 +323,8 @@ impl Engine {
         let _ = self.backend.send(&cmd);
     }
 
+    /// The tick loop: intents, the wait for the period's sample, then either a tick or the
+    /// watchdog's verdict on the silence, until the duration or a stop.
     fn run_loop(&mut self) {
         let rig_paced = self.backend.pacing() == BackendPacing::Rig;
         let mut pacer = Pacer::new(self.opts.rate_hz, self.clock.now(), rig_paced, self.opts.mode);
@@ -332,17 +334,7 @@ impl Engine {
         let period_s = pacer.period_s();
         let mut next_stats_s = 1.0;
         let mut last_sample: Option<Sample> = None;
-        let mut missing = 0u32;
-        // rigs/README.md, "Arming and the watchdogs": N missing samples are ridden through; a
-        // rig-paced loop trips once none has come for N + 1.5 periods (the N + 1-th sample
-        // late by more than half a period), a host-paced one at the N + 1-th empty period.
-        let tolerated = self.rig.watchdog_periods;
-        let silence_limit = pacer.period().mul_f64(f64::from(tolerated) + 1.5);
-        let mut last_arrival = self.clock.now();
-        // The watchdog has tripped and no sample has come since. Kept here, not read from the
-        // safety state: an e-stop stays latched through a trip, and the loop must still know it
-        // tripped (else it would trip again at once, every pass, with a zero deadline).
-        let mut tripped = false;
+        let mut watch = SampleWatch::new(rig_paced, pacer.period(), self.rig.watchdog_periods, self.clock.now());
         loop {
             if self.stop.load(Ordering::Relaxed) {
                 break;
@@ -359,23 +351,9 @@ impl Engine {
 
             let slot = pacer.wait(self.tick, self.clock.as_ref(), stall_after);
             if let Some(late) = slot.stalled {
-                let was_armed = self.safety.drop_arm();
-                self.estimator.reset();
-                self.event(
-                    EventKind::Stall,
-                    format!(
-                        "the loop was held up for {:.3} s (a stopped process or a host stall): {}no catch-up ticks",
-                        late.as_secs_f64(),
-                        if was_armed { "disarmed, re-arm to drive; " } else { "" }
-                    ),
-                );
+                self.on_stall(late);
             }
-            let watchdog_at = last_arrival + silence_limit;
-            let recv_deadline = if rig_paced && !tripped {
-                slot.recv_deadline.min(watchdog_at.max(self.clock.now()))
-            } else {
-                slot.recv_deadline
-            };
+            let recv_deadline = watch.recv_deadline(slot.recv_deadline, self.clock.now());
             let sample = self.backend.recv(recv_deadline);
             let received = self.clock.now();
             self.drain_backend_events();
@@ -385,54 +363,25 @@ impl Engine {
             if rig_paced {
                 self.t_s = pacer.since_start(received);
             }
-            let sample = match sample {
-                Ok(Some(s)) => s,
-                Ok(None) | Err(_) => {
-                    // No sample this period (rig-paced), or a link that is down (the backend
-                    // reports that as an event). The clock moves on to the deadline so a test
-                    // clock advances like the real one.
-                    self.clock.sleep_until(recv_deadline);
-                    let now = self.clock.now();
-                    if rig_paced {
-                        // A link that is down fails at once; the period it misses ends now.
-                        self.t_s = pacer.since_start(now);
-                    }
-                    missing += 1;
-                    let trips = if rig_paced { now >= watchdog_at } else { missing > tolerated };
-                    if trips && !tripped {
-                        tripped = true;
-                        self.safety.trip_watchdog();
-                        self.estimator.reset();
-                        self.send_zero();
-                        let silent_ms = now.saturating_duration_since(last_arrival).as_secs_f64() * 1e3;
-                        self.event(
-                            EventKind::WatchdogTrip,
-                            format!(
-                                "no sample for {silent_ms:.1} ms ({tolerated} missing tolerated at {:.0} Hz): zero command",
-                                1.0 / period_s
-                            ),
-                        );
-                    } else if tripped {
-                        self.send_zero();
-                    }
-                    // Loop health keeps coming while the link is dead: it is when the operator
-                    // most needs to see it (the console's header reads it from here).
-                    self.maybe_emit_stats(&mut next_stats_s);
-                    continue;
+            let Ok(Some(sample)) = sample else {
+                // No sample this period (rig-paced), or a link that is down (the backend
+                // reports that as an event). The clock moves on to the deadline so a test
+                // clock advances like the real one.
+                self.clock.sleep_until(recv_deadline);
+                let now = self.clock.now();
+                if rig_paced {
+                    // A link that is down fails at once; the period it misses ends now.
+                    self.t_s = pacer.since_start(now);
                 }
+                self.on_silence(&mut watch, now, period_s);
+                // Loop health keeps coming while the link is dead: it is when the operator
+                // most needs to see it (the console's header reads it from here).
+                self.maybe_emit_stats(&mut next_stats_s);
+                continue;
             };
-            if std::mem::take(&mut tripped) {
-                let latched = self.safety.state() == SafetyState::EStop;
-                self.safety.clear_watchdog();
-                let msg = if latched {
-                    "samples are back: the e-stop stays latched"
-                } else {
-                    "samples are back: disarmed, re-arm to drive"
-                };
-                self.event(EventKind::WatchdogClear, msg.into());
+            if watch.arrived(received) {
+                self.on_samples_back();
             }
-            missing = 0;
-            last_arrival = received;
             pacer.sample_arrived(received);
             let dt = match (&last_sample, rig_paced) {
                 // A bridge clock that did not advance (the backend flags it): the nominal period.
@@ -451,53 +400,55 @@ impl Engine {
         }
     }
 
-    /// An excitation's set point for this tick (a sum of sines, no allocation), and its end.
-    fn move_excitation(&mut self) {
-        let Some(run) = self.excitation else { return };
-        match run.x_d_at(self.t_s) {
-            Some(x_d) => self.live.move_x_d(x_d),
-            None => self.end_excitation("finished"),
+    /// The loop was held up for `late` (a stopped process, a host stall): disarmed, no
+    /// catch-up ticks.
+    fn on_stall(&mut self, late: Duration) {
+        let was_armed = self.safety.drop_arm();
+        self.estimator.reset();
+        self.event(
+            EventKind::Stall,
+            format!(
+                "the loop was held up for {:.3} s (a stopped process or a host stall): {}no catch-up ticks",
+                late.as_secs_f64(),
+                if was_armed { "disarmed, re-arm to drive; " } else { "" }
+            ),
+        );
+    }
+
+    /// A period with no sample, ended at `now`: ridden through, or the watchdog trips (zero
+    /// command, said once) and keeps the zero command going while the silence lasts.
+    fn on_silence(&mut self, watch: &mut SampleWatch, now: Instant, period_s: f64) {
+        match watch.missed(now) {
+            Silence::RiddenThrough => {}
+            Silence::Trips => {
+                self.safety.trip_watchdog();
+                self.estimator.reset();
+                self.send_zero();
+                let silent_ms = now.saturating_duration_since(watch.last_arrival).as_secs_f64() * 1e3;
+                self.event(
+                    EventKind::WatchdogTrip,
+                    format!(
+                        "no sample for {silent_ms:.1} ms ({} missing tolerated at {:.0} Hz): zero command",
+                        watch.tolerated,
+                        1.0 / period_s
+                    ),
+                );
+            }
+            Silence::StillTripped => self.send_zero(),
         }
     }
 
-    fn end_excitation(&mut self, why: &str) {
-        if let Some(run) = self.excitation.take() {
-            self.live.move_x_d(run.x_d_before_m);
-            self.event(EventKind::Edited, format!("excitation {why}: x_d back to {} m", run.x_d_before_m));
-        }
-    }
-
-    /// Starts an excitation (spec §10.1) after the checks that make it safe by construction.
-    fn start_excitation(&mut self, e: Excitation) -> Result<Option<(EventKind, String)>, Refusal> {
-        let kind = self.live.kind();
-        if !(kind.is_robust() && kind.has_barrier()) {
-            return Err(Refusal::Excitation(format!(
-                "an excitation needs a robust controller with a barrier in charge, not {kind}"
-            )));
-        }
-        if self.excitation.is_some() {
-            return Err(Refusal::Excitation("an excitation is already running".into()));
-        }
-        if self.safety.state() != SafetyState::Armed {
-            return Err(Refusal::Excitation(format!("an excitation runs armed, not {:?}", self.safety.state())));
-        }
-        if let Some(why) = e.check(self.opts.rate_hz, self.live.x_max(), self.rig.x_hard_m) {
-            return Err(Refusal::Excitation(why));
-        }
-        self.excitation =
-            Some(RunningExcitation { signal: ExcitationSignal::new(e), t0_s: self.t_s, x_d_before_m: self.live.x_d() });
-        Ok(Some((EventKind::Edited, format!("{e}: started"))))
-    }
-
-    /// While an excitation runs, `x_max`, `x_d` and the controller stay what it was judged
-    /// against.
-    fn guard_excitation(&self, intent: &Intent) -> Result<(), Refusal> {
-        if self.excitation.is_some() && intent.would_move_what_an_excitation_holds() {
-            return Err(Refusal::Excitation(format!(
-                "{intent}: an excitation is running (it ends by itself, or at a disarm or an e-stop)"
-            )));
-        }
-        Ok(())
+    /// The first sample after a trip: the watchdog clears to disarmed (an e-stop stays
+    /// latched); the console never re-arms by itself.
+    fn on_samples_back(&mut self) {
+        let latched = self.safety.state() == SafetyState::EStop;
+        self.safety.clear_watchdog();
+        let msg = if latched {
+            "samples are back: the e-stop stays latched"
+        } else {
+            "samples are back: disarmed, re-arm to drive"
+        };
+        self.event(EventKind::WatchdogClear, msg.into());
     }
 
     /// One tick: estimate, control, safety, send, record.
@@ -580,136 +531,6 @@ impl Engine {
             period_error_us: period_error_us.unwrap_or(0.0),
         };
         self.emit(RecordMsg::Tick(record));
-    }
-
-    fn apply_pending_intents(&mut self) {
-        while let Some(&(at, intent)) = self.opts.script.steps.get(self.script_pos) {
-            if at > self.t_s + 0.5 / self.opts.rate_hz {
-                break;
-            }
-            self.script_pos += 1;
-            self.apply(IntentMsg { intent, source: IntentSource::Script });
-        }
-        while let Ok(msg) = self.intents.try_recv() {
-            self.apply(msg);
-        }
-    }
-
-    /// Validates and applies one intent at the tick boundary; records it either way.
-    fn apply(&mut self, msg: IntentMsg) {
-        let (applied, reason) = match self.try_apply(msg.intent) {
-            Ok(Some((kind, message))) => {
-                self.event(kind, message);
-                (true, None)
-            }
-            Ok(None) => (true, None),
-            Err(refusal) => {
-                self.event(EventKind::Refused, format!("{}: {refusal}", msg.intent));
-                (false, Some(refusal.to_string()))
-            }
-        };
-        self.monitor.intent(applied);
-        let s = self.live.settings();
-        let record = ParamRecord {
-            tick: self.tick,
-            t_s: self.t_s,
-            source: msg.source,
-            intent: msg.intent.to_string(),
-            applied,
-            reason,
-            controller: self.live.kind(),
-            x_d_m: self.live.x_d(),
-            x_max_m: self.live.x_max(),
-            delta1_max: s.uncertainty.delta1_max,
-            delta2_max: s.uncertainty.delta2_max,
-            // An intent is rare: the copy is not a per-tick allocation.
-            settings: Some(s.clone()),
-        };
-        self.emit(RecordMsg::Param(record));
-    }
-
-    fn try_apply(&mut self, intent: Intent) -> Result<Option<(EventKind, String)>, Refusal> {
-        self.guard_excitation(&intent)?;
-        match intent {
-            Intent::Arm | Intent::Disarm | Intent::EStop | Intent::Reset => {
-                if intent == Intent::Arm && self.safety.state() == SafetyState::Disarmed {
-                    if let Some(why) = self.backend.diagnostics().and_then(|d| d.arm_blocker()) {
-                        return Err(Refusal::Link(why));
-                    }
-                    if let Some(refusal) = self.live.arming_refusal(self.x1_est_m, self.rig.x_hard_m) {
-                        return Err(refusal);
-                    }
-                }
-                let out = self.safety.request(intent)?;
-                if matches!(intent, Intent::Disarm | Intent::EStop) {
-                    self.end_excitation("stopped");
-                }
-                if intent == Intent::Reset {
-                    self.live.reset_monitors();
-                }
-                Ok(out)
-            }
-            Intent::SelectController { kind, force } => {
-                // Without a barrier nothing holds x_max: armed, that takes a confirmation.
-                if !kind.has_barrier() && !force && self.safety.state() == SafetyState::Armed {
-                    return Err(Refusal::NoBarrierWhileArmed { kind });
-                }
-                Ok(Some((EventKind::ControllerChanged, self.live.select(kind)?)))
-            }
-            Intent::Set(param, value) => self.set_many(&Edits::default().with(param, value)),
-            Intent::SetMany(edits) => self.set_many(&edits),
-            Intent::Rehome => {
-                self.safety.request(intent)?;
-                let sim = self.backend.sim_controls().ok_or(Refusal::NotSimulated("re-home"))?;
-                sim.rehome();
-                // The estimate and the controller's memory of forces sent start afresh.
-                self.estimator.reset();
-                self.x1_est_m = Some(0.0);
-                Ok(Some((EventKind::Rehomed, "re-homed: the simulated carts are at rest at 0, disarmed".into())))
-            }
-            Intent::Push { cart, force_n, duration_s } => {
-                let sim = self.backend.sim_controls().ok_or(Refusal::NotSimulated("a push"))?;
-                sim.push(usize::from(cart), force_n, duration_s).map_err(Refusal::Push)?;
-                Ok(Some((EventKind::Push, intent.to_string())))
-            }
-            Intent::Excite(e) => self.start_excitation(e),
-        }
-    }
-}
-
-impl Engine {
-    /// A live edit; an applied one is confirmed in the event log with each value it changed
-    /// ("x_max 0.01 → 0.012 m"), so the log alone tells what was in force when.
-    fn set_many(&mut self, edits: &Edits) -> Result<Option<(EventKind, String)>, Refusal> {
-        let guard = SafeSetGuard { x1_m: self.x1_est_m, x_hard_m: self.rig.x_hard_m };
-        let old_bounds = self.live.settings().uncertainty;
-        let before: Vec<(Param, Option<f64>)> =
-            edits.iter().map(|(p, _)| (p, p.get(self.live.settings(), self.live.x_max()))).collect();
-        self.live.set_many(edits, &guard)?;
-        let changes: Vec<String> = before
-            .into_iter()
-            .map(|(p, old)| {
-                let new = p.get(self.live.settings(), self.live.x_max());
-                let show = |v: Option<f64>| v.map_or("—".to_string(), |v| v.to_string());
-                let unit = if p.unit().is_empty() { String::new() } else { format!(" {}", p.unit()) };
-                format!("{p} {} → {}{unit}", show(old), show(new))
-            })
-            .collect();
-        // Narrower uncertainty bounds are allowed but said: the robust guarantee (spec §4)
-        // then covers fewer carts, and a loaded one may cross (Δ2max 0.1 on case 2 did).
-        let new_bounds = self.live.settings().uncertainty;
-        let narrower = new_bounds.delta1_max < old_bounds.delta1_max
-            || new_bounds.delta2_max < old_bounds.delta2_max
-            || new_bounds.delta2_min > old_bounds.delta2_min;
-        let warning = if narrower && self.live.kind().is_robust() {
-            format!(
-                "; narrower uncertainty: the robust rows now hold only for |Δ1| ≤ {} m/s² and Δ2 ∈ [{}, {}] (m̃/m1 − 1), a cart outside them may cross x_max",
-                new_bounds.delta1_max, new_bounds.delta2_min, new_bounds.delta2_max
-            )
-        } else {
-            String::new()
-        };
-        Ok(Some((EventKind::Edited, format!("applied: {}{warning}", changes.join(", ")))))
     }
 }
 

@@ -296,6 +296,39 @@ pub fn recording_figure(rec: &Recording, opts: &PlotOptions) -> Result<GridFigur
     figure_of(rec, &Series::of(rec), opts)
 }
 
+/// The spans where the loop was not armed, shaded in every panel (grey disarmed, red
+/// e-stopped or tripped), each to the end of its last tick's period `dt`.
+fn unarmed_spans(s: &Series, range: std::ops::Range<usize>, dt: f64, t1: f64) -> Vec<Span> {
+    let mut spans = Vec::new();
+    for (state, r) in runs(&s.safety[range.clone()]) {
+        let colour = match state {
+            SafetyState::Armed => continue,
+            SafetyState::Disarmed => style::DISARMED,
+            SafetyState::EStop | SafetyState::Watchdog => style::STOPPED,
+        };
+        let (a, b) = (range.start + r.start, range.start + r.end - 1);
+        spans.push(Span { t0: s.t[a], t1: (s.t[b] + dt).min(t1), colour });
+    }
+    spans
+}
+
+/// The x panel's crossing marks, at most one per four pixel columns: the preview's
+/// up-crossings where the figure is drawn from it, else those of the ticks — over armed time
+/// only (a disarmed cart past x_max is shaded, not marked).
+fn crossing_marks(s: &Series, range: std::ops::Range<usize>, grid: &Columns) -> Vec<(f64, f64)> {
+    let marks = Columns { columns: grid.columns / 4, ..*grid };
+    match &s.crossings {
+        Some(c) => one_per_column(c.iter().copied().filter(|&(t, _)| t >= grid.t0 && t <= grid.t1), &marks),
+        None => up_crossings(
+            &s.t,
+            &s.x1,
+            |i| if s.safety[i] == SafetyState::Armed { s.x_max[i] } else { f64::INFINITY },
+            range,
+            &marks,
+        ),
+    }
+}
+
 /// The figure of `s`, with the session, parameters and events of `rec`.
 fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigure, FigureError> {
     let path = rec.path.clone();
@@ -315,18 +348,8 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
     let grid = Columns { t0, t1, columns: WIDTH_PX as usize };
     let kinds = if opts.panels.is_empty() { PanelKind::DEFAULT.to_vec() } else { opts.panels.clone() };
 
-    // Not-armed spans, shaded in every panel.
-    let mut spans = Vec::new();
     let dt = rec.session.as_ref().map_or(0.0, |si| 1.0 / si.rate_hz.max(1e-9));
-    for (state, r) in runs(&s.safety[range.clone()]) {
-        let colour = match state {
-            SafetyState::Armed => continue,
-            SafetyState::Disarmed => style::DISARMED,
-            SafetyState::EStop | SafetyState::Watchdog => style::STOPPED,
-        };
-        let (a, b) = (range.start + r.start, range.start + r.end - 1);
-        spans.push(Span { t0: s.t[a], t1: (s.t[b] + dt).min(t1), colour });
-    }
+    let spans = unarmed_spans(s, range.clone(), dt, t1);
     let events: Vec<f64> = rec.events.iter().map(|e| e.t_s).filter(|t| *t >= t0 && *t <= t1).collect();
 
     let traces = |v: &[f64]| {
@@ -347,18 +370,7 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
                 p.lines = traces(&s.x1);
                 p.lines.push(reference(&s.x_d, style::BOUND, 1, "x_d"));
                 p.lines.push(reference(&s.x_max, style::X_MAX, 2, "x_max"));
-                let marks = Columns { columns: grid.columns / 4, ..grid };
-                p.markers = match &s.crossings {
-                    Some(c) => one_per_column(c.iter().copied().filter(|&(t, _)| t >= t0 && t <= t1), &marks),
-                    // Over armed time only: a disarmed cart past x_max is shaded, not marked.
-                    None => up_crossings(
-                        &s.t,
-                        &s.x1,
-                        |i| if s.safety[i] == SafetyState::Armed { s.x_max[i] } else { f64::INFINITY },
-                        range.clone(),
-                        &marks,
-                    ),
-                };
+                p.markers = crossing_marks(s, range.clone(), &grid);
             }
             // Traces alone: the slack, the CLF and the monitor have no reference line.
             PanelKind::Delta | PanelKind::V | PanelKind::W => {

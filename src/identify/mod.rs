@@ -211,34 +211,162 @@ pub(super) fn slides_one_way(v_hat: &[f64], k: usize, m: usize) -> bool {
     w.iter().all(|v| v.abs() > STICK_SPEED_M_S && v.signum() == sign)
 }
 
-pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
-    let c = opts.coverage;
-    if !(c.is_finite() && c > 0.0 && c < 1.0) {
-        return Err(IdentifyError::Coverage(c));
+/// The ticks the identification works on: the usable ticks of the kept segments, with their
+/// terms under the full and the half-width window (spec §10.2, §10.4).
+struct Segmented {
+    seg_ticks: usize,
+    usable: usize,
+    ticks: Vec<(usize, Terms, Terms)>,
+    fit_segments: usize,
+    calibration_segments: usize,
+    /// Calibration segments the coverage needs.
+    needed: usize,
+}
+
+impl Segmented {
+    /// `TooShort` for `segments` calibration segments where `needed` were wanted.
+    fn too_short(&self, path: &Path, s: &Series, opts: &IdentifyOptions, segments: usize) -> IdentifyError {
+        IdentifyError::TooShort {
+            path: path.to_path_buf(),
+            usable_s: self.usable as f64 * s.period_s,
+            segments,
+            segment_s: opts.segment_s,
+            coverage: opts.coverage,
+            needed: self.needed,
+            needed_s: 2.0 * self.needed as f64 * opts.segment_s,
+        }
     }
-    let path_buf = path.to_path_buf();
+}
+
+/// The model fitted on the moving ticks of the even segments (spec §10.3), with the second
+/// fit's rows (ticks sliding one way over their whole window).
+struct ModelFit {
+    fit: Fit,
+    rows: Vec<Row>,
+    sliding_rows: Vec<Row>,
+    mass: f64,
+    /// As fitted, and as written (never below 0, spec §9.7).
+    fitted_damping: f64,
+    damping: f64,
+    stiffness: f64,
+    coulomb: f64,
+    mass_se: f64,
+}
+
+/// The error terms of spec §10.2 and each scored tick's residual.
+struct ErrorTerms {
+    noise_term: f64,
+    estimator_term: f64,
+    residuals: Vec<Residual>,
+    max_bias: f64,
+}
+
+impl ErrorTerms {
+    /// What Δ1max carries beyond the residuals' quantile.
+    fn extra(&self) -> f64 {
+        self.noise_term + self.estimator_term
+    }
+}
+
+/// Identifies the cart and its Δ bounds from a recording's series (spec §10): the refusal
+/// gates, the segments, the model fit, the error terms, the Δ2 interval, the conformal Δ1max,
+/// and the warnings a reviewer should read.
+pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Result<Identification, IdentifyError> {
+    check_gates(path, s, opts.coverage)?;
+    let c = opts.coverage;
+    let t = s.period_s;
+    let sg = SavitzkyGolay::for_half_width_s(opts.half_width_s, t);
+    let sg_half = SavitzkyGolay::new((sg.half_width / 2).max(1), t);
+    let seg = segment(path, s, opts, &sg, &sg_half)?;
+    let model = fit_model(path, s, &seg, &sg)?;
+    let terms = error_terms(s, &seg, &model, &sg, &sg_half);
+
+    let mut warnings = Vec::new();
+    let (d2_min, d2_max) = mass_interval(&model, &mut warnings);
+    let calibrating = |g: usize| g % 2 == 1;
+    let scores = segment_scores(&terms.residuals, d2_min, d2_max, calibrating);
+    let quantile = conformal_quantile(&scores, c).ok_or_else(|| seg.too_short(path, s, opts, scores.len()))?;
+    let extra = terms.extra();
+    let delta1_max = up(quantile.value + extra);
+    let (d2_min, d2_max) = (down(d2_min), up(d2_max));
+    let fit_scores = segment_scores(&terms.residuals, d2_min, d2_max, |g: usize| g.is_multiple_of(2));
+    let fit_segments_covered =
+        fit_scores.iter().filter(|&&v| v + extra <= delta1_max).count() as f64 / fit_scores.len().max(1) as f64;
+    if fit_segments_covered < c {
+        warnings.push(format!(
+            "the fit's own segments are inside the bounds in {:.1} % of cases, below the coverage {c}: the session may not be stationary",
+            fit_segments_covered * 100.0
+        ));
+    }
+    model_warnings(&model, &mut warnings);
+
+    let info = &s.session;
+    let fit = model.fit;
+    Ok(Identification {
+        model: IdentifiedModel {
+            mass_kg: model.mass,
+            damping_n_s_per_m: model.damping,
+            coulomb_n: model.coulomb,
+            stiffness_n_per_m: model.stiffness,
+        },
+        bounds: IdentifiedBounds { delta1_max, delta2_min: d2_min, delta2_max: d2_max, coverage: quantile.coverage() },
+        pareto: pareto(&terms.residuals, c, extra, calibrating),
+        samples: terms.residuals.len(),
+        warnings,
+        details: Details {
+            recording: path.to_path_buf(),
+            std_error: [fit.std_error[0], fit.std_error[1], fit.std_error[3], fit.std_error[2]],
+            fit,
+            quantile,
+            coverage_asked: c,
+            noise_term: terms.noise_term,
+            estimator_term: terms.estimator_term,
+            max_bias: terms.max_bias,
+            fit_segments_covered,
+            half_width_ticks: sg.half_width,
+            period_s: t,
+            delay_ticks: s.delay_ticks,
+            segments: (seg.fit_segments, seg.calibration_segments),
+            profile_source: info.profile_source.clone(),
+            profile_text: info.profile_text.clone(),
+            rig_name: info.rig_name.clone(),
+        },
+    })
+}
+
+/// The refusals before any arithmetic (spec §10.5): a coverage outside (0, 1), a recording
+/// armed less than half the time, or saturated on too many of its armed ticks.
+fn check_gates(path: &Path, s: &Series, coverage: f64) -> Result<(), IdentifyError> {
+    if !(coverage.is_finite() && coverage > 0.0 && coverage < 1.0) {
+        return Err(IdentifyError::Coverage(coverage));
+    }
     let recorded = s.present.iter().filter(|p| **p).count();
     let armed = (0..s.len()).filter(|&i| s.present[i] && s.armed[i]).count();
     let armed_fraction = if recorded > 0 { armed as f64 / recorded as f64 } else { 0.0 };
     if armed_fraction < MIN_ARMED_FRACTION {
-        return Err(IdentifyError::MostlyDisarmed { path: path_buf, armed_fraction, ticks: recorded });
+        return Err(IdentifyError::MostlyDisarmed { path: path.to_path_buf(), armed_fraction, ticks: recorded });
     }
     let saturated = (0..s.len()).filter(|&i| s.present[i] && s.armed[i] && s.saturated[i]).count();
     let fraction = saturated as f64 / armed as f64;
     if fraction > MAX_SATURATED_FRACTION {
-        return Err(IdentifyError::Saturated { path: path_buf, fraction, limit: MAX_SATURATED_FRACTION });
+        return Err(IdentifyError::Saturated { path: path.to_path_buf(), fraction, limit: MAX_SATURATED_FRACTION });
     }
+    Ok(())
+}
 
-    let t = s.period_s;
-    let sg = SavitzkyGolay::for_half_width_s(opts.half_width_s, t);
-    let m = sg.half_width;
-    let sg_half = SavitzkyGolay::new((m / 2).max(1), t);
+/// Segments of `segment_s`; a segment counts when at least half its ticks are usable. Even
+/// segments fit the model, odd ones calibrate the bound (spec §10.4); too few calibration
+/// segments for the coverage is `TooShort`.
+fn segment(
+    path: &Path,
+    s: &Series,
+    opts: &IdentifyOptions,
+    sg: &SavitzkyGolay,
+    sg_half: &SavitzkyGolay,
+) -> Result<Segmented, IdentifyError> {
     let u_acting = s.acting_force();
-
-    // Segments of `segment_s`; a segment counts when at least half its ticks are usable.
-    // Even segments fit the model, odd ones calibrate the bound (spec §10.4).
-    let seg_ticks = ((opts.segment_s / t).round() as usize).max(1);
-    let usable = usable_ticks(s, m);
+    let seg_ticks = ((opts.segment_s / s.period_s).round() as usize).max(1);
+    let usable = usable_ticks(s, sg.half_width);
     let mut per_segment = vec![0usize; s.len() / seg_ticks + 1];
     for &k in &usable {
         per_segment[k / seg_ticks] += 1;
@@ -247,119 +375,134 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let ticks: Vec<(usize, Terms, Terms)> = usable
         .iter()
         .filter(|&&k| kept(k / seg_ticks))
-        .filter_map(|&k| Some((k, estimates(&sg, &s.x_m, &u_acting, k)?, estimates(&sg_half, &s.x_m, &u_acting, k)?)))
+        .filter_map(|&k| Some((k, estimates(sg, &s.x_m, &u_acting, k)?, estimates(sg_half, &s.x_m, &u_acting, k)?)))
         .collect();
-    let calibration_segments = (0..per_segment.len()).filter(|&g| g % 2 == 1 && kept(g)).count();
-    let fit_segments = (0..per_segment.len()).filter(|&g| g.is_multiple_of(2) && kept(g)).count();
-    let needed = calibration_needed(c);
-    if calibration_segments < needed {
-        return Err(IdentifyError::TooShort {
-            path: path_buf,
-            usable_s: usable.len() as f64 * t,
-            segments: calibration_segments,
-            segment_s: opts.segment_s,
-            coverage: c,
-            needed,
-            needed_s: 2.0 * needed as f64 * opts.segment_s,
-        });
+    let seg = Segmented {
+        seg_ticks,
+        usable: usable.len(),
+        ticks,
+        fit_segments: (0..per_segment.len()).filter(|&g| g.is_multiple_of(2) && kept(g)).count(),
+        calibration_segments: (0..per_segment.len()).filter(|&g| g % 2 == 1 && kept(g)).count(),
+        needed: calibration_needed(opts.coverage),
+    };
+    if seg.calibration_segments < seg.needed {
+        return Err(seg.too_short(path, s, opts, seg.calibration_segments));
     }
+    Ok(seg)
+}
 
-    // The fit: moving ticks of the even segments.
-    let fit_ticks: Vec<&(usize, _, _)> = ticks.iter().filter(|(k, _, _)| (k / seg_ticks).is_multiple_of(2)).collect();
-    // The Coulomb regressor is exact only on a window where the cart slides one way
-    // throughout (spec §10.3): the second fit, on those ticks alone, measures how much the
-    // friction near reversals (stick–slip) moves the mass.
+/// The fit (spec §10.3) on the moving ticks of the even segments, refused when the cart
+/// barely moved, the regressors are ill-conditioned, or the mass is lost in the noise. The
+/// Coulomb regressor is exact only on a window where the cart slides one way throughout: the
+/// second fit's rows, those ticks alone, measure how much stick–slip moves the mass.
+fn fit_model(path: &Path, s: &Series, seg: &Segmented, sg: &SavitzkyGolay) -> Result<ModelFit, IdentifyError> {
+    let path_buf = || path.to_path_buf();
+    let m = sg.half_width;
+    let fit_ticks: Vec<&(usize, _, _)> =
+        seg.ticks.iter().filter(|(k, _, _)| (k / seg.seg_ticks).is_multiple_of(2)).collect();
     let v_hat: Vec<f64> = (0..s.len()).map(|j| sg.estimate(&s.x_m, j).map_or(f64::NAN, |e| e.1)).collect();
     let row = |e: &Terms| Row { acc_m_s2: e.acc, vel_m_s: e.vel, pos_m: e.pos, sgn: e.sgn, force_n: e.force };
-    let rows: Vec<Row> =
-        fit_ticks.iter().filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S).map(|(_, e, _)| row(e)).collect();
+    let moving: Vec<&&(usize, Terms, Terms)> =
+        fit_ticks.iter().filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S).collect();
+    let rows: Vec<Row> = moving.iter().map(|(_, e, _)| row(e)).collect();
     let sliding_rows: Vec<Row> =
         fit_ticks.iter().filter(|(k, _, _)| slides_one_way(&v_hat, *k, m)).map(|(_, e, _)| row(e)).collect();
-    let moving = rows.len() as f64 / fit_ticks.len().max(1) as f64;
-    if moving < MIN_MOVING_FRACTION {
+    let moving_fraction = rows.len() as f64 / fit_ticks.len().max(1) as f64;
+    if moving_fraction < MIN_MOVING_FRACTION {
         return Err(IdentifyError::Unexcited {
-            path: path_buf,
+            path: path_buf(),
             reason: format!(
                 "the cart moved faster than {} mm/s in only {:.0} % of the usable ticks (at least {:.0} %)",
                 STICK_SPEED_M_S * 1e3,
-                moving * 100.0,
+                moving_fraction * 100.0,
                 MIN_MOVING_FRACTION * 100.0
             ),
         });
     }
-    let moving_ticks: Vec<usize> =
-        fit_ticks.iter().filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S).map(|(k, _, _)| *k).collect();
-    let batch: Vec<usize> = moving_ticks.iter().map(|k| (k / seg_ticks / 2) % BATCHES).collect();
+    let batch: Vec<usize> = moving.iter().map(|(k, _, _)| (k / seg.seg_ticks / 2) % BATCHES).collect();
     let Some(fit) = fit::fit(&rows, &batch, BATCHES) else {
-        return Err(IdentifyError::IllConditioned { path: path_buf, condition: f64::INFINITY, limit: MAX_CONDITION });
+        return Err(IdentifyError::IllConditioned { path: path_buf(), condition: f64::INFINITY, limit: MAX_CONDITION });
     };
     if fit.condition.is_nan() || fit.condition > MAX_CONDITION {
-        return Err(IdentifyError::IllConditioned { path: path_buf, condition: fit.condition, limit: MAX_CONDITION });
+        return Err(IdentifyError::IllConditioned { path: path_buf(), condition: fit.condition, limit: MAX_CONDITION });
     }
     let [mass, fitted_damping, stiffness, coulomb] = fit.theta;
-    // The sampled barrier needs c̃ ≥ 0 (spec §9.7: braking must not weaken with speed). A
-    // negative fit (an apparent mass's phase, a friction the law lacks) is written as 0, and
-    // every bound below is computed against the model as written, so the difference lands in Δ1.
-    let damping = fitted_damping.max(0.0);
     let mass_se = fit.std_error[0];
     if !(mass > 0.0 && mass_se / mass <= MAX_MASS_RELATIVE_SE) {
         return Err(IdentifyError::Unexcited {
-            path: path_buf,
+            path: path_buf(),
             reason: format!(
                 "the mass comes out as {mass:.4} ± {mass_se:.4} kg (a relative standard error above {:.0} %): the acceleration is lost in the differentiator's noise",
                 MAX_MASS_RELATIVE_SE * 100.0
             ),
         });
     }
+    // The sampled barrier needs c̃ ≥ 0 (spec §9.7: braking must not weaken with speed). A
+    // negative fit (an apparent mass's phase, a friction the law lacks) is written as 0, and
+    // every bound is computed against the model as written, so the difference lands in Δ1.
+    let damping = fitted_damping.max(0.0);
+    Ok(ModelFit { fit, rows, sliding_rows, mass, fitted_damping, damping, stiffness, coulomb, mass_se })
+}
 
-    // Error terms (spec §10.2). The residual's dependence on the positions is linear —
-    // r = ẍ̂ − (ū − c̃ v̄ − k̃ x̄)/m̃ with every term a kernel average of them — so its weights
-    // `w` on the positions, read off by feeding `estimates` unit impulses, give the
-    // quantisation's hard bound (q/2)·Σ|w| and, for a simulated encoder's noise, 4σ·‖w‖₂;
-    // the console's velocity lag τ times the largest acceleration, through c̃ / m̃.
+/// Error terms (spec §10.2). The residual's dependence on the positions is linear —
+/// r = ẍ̂ − (ū − c̃ v̄ − k̃ x̄)/m̃ with every term a kernel average of them — so its weights `w`
+/// on the positions, read off by feeding `estimates` unit impulses, give the quantisation's
+/// hard bound (q/2)·Σ|w| and, for a simulated encoder's noise, 4σ·‖w‖₂; the console's
+/// velocity lag τ times the largest acceleration, through c̃ / m̃. The smoothing bias: the
+/// residual with the half-width window against the full one; the part beyond both windows'
+/// noise bound, scaled by M²/(M² − M_h²) (a bias growing as the width squared), is added to
+/// that tick's score.
+fn error_terms(
+    s: &Series,
+    seg: &Segmented,
+    model: &ModelFit,
+    sg: &SavitzkyGolay,
+    sg_half: &SavitzkyGolay,
+) -> ErrorTerms {
+    let (mass, damping, stiffness) = (model.mass, model.damping, model.stiffness);
+    let m = sg.half_width;
     let half_count = s.count_m / 2.0;
     let sigma_x = s.noise_counts_rms * s.count_m;
     let l1 = |w: &[f64]| w.iter().map(|c| c.abs()).sum::<f64>();
     let l2 = |w: &[f64]| w.iter().map(|c| c * c).sum::<f64>().sqrt();
     let span = 2 * m + 2;
-    let w_full = residual_weights(&sg, mass, damping, stiffness, span);
+    let w_full = residual_weights(sg, mass, damping, stiffness, span);
     let noise_term = half_count * l1(&w_full) + 4.0 * sigma_x * l2(&w_full);
-    let max_acc = ticks.iter().map(|(_, e, _)| e.acc.abs()).fold(0.0, f64::max);
-    let max_vel = ticks.iter().map(|(_, e, _)| e.vel.abs()).fold(0.0, f64::max);
+    let max_acc = seg.ticks.iter().map(|(_, e, _)| e.acc.abs()).fold(0.0, f64::max);
+    let max_vel = seg.ticks.iter().map(|(_, e, _)| e.vel.abs()).fold(0.0, f64::max);
     let estimator_term = s.velocity_lag_s * (damping.abs() * max_acc + stiffness.abs() * max_vel) / mass;
-    let extra = noise_term + estimator_term;
 
-    // Smoothing bias (spec §10.2): the residual with the half-width window against the full
-    // one; the part beyond both windows' noise bound, scaled by M²/(M² − M_h²) (a bias growing
-    // as the width squared), is added to that tick's score.
     let mh = sg_half.half_width;
-    let w_half = residual_weights(&sg_half, mass, damping, stiffness, span);
+    let w_half = residual_weights(sg_half, mass, damping, stiffness, span);
     let diff_weights: Vec<f64> = w_full.iter().zip(&w_half).map(|(a, b)| a - b).collect();
     let diff_noise = half_count * l1(&diff_weights) + 4.0 * sigma_x * l2(&diff_weights);
     let richardson = (m * m) as f64 / (m * m - mh * mh).max(1) as f64;
     let residual = |e: &Terms| e.residual(mass, damping, stiffness);
-    let res: Vec<Residual> = ticks
+    let residuals: Vec<Residual> = seg
+        .ticks
         .iter()
         .map(|(k, e, eh)| {
             let (r, mu) = residual(e);
             let (rh, _) = residual(eh);
             let bias = richardson * ((r - rh).abs() - diff_noise).max(0.0);
-            Residual { r_m_s2: r, mu_m_s2: mu, bias_m_s2: bias, segment: k / seg_ticks }
+            Residual { r_m_s2: r, mu_m_s2: mu, bias_m_s2: bias, segment: k / seg.seg_ticks }
         })
         .collect();
-    let max_bias = res.iter().map(|r| r.bias_m_s2).fold(0.0, f64::max);
+    let max_bias = residuals.iter().map(|r| r.bias_m_s2).fold(0.0, f64::max);
+    ErrorTerms { noise_term, estimator_term, residuals, max_bias }
+}
 
-    // The rule (spec §10.4): Δ2 = m̃/m − 1 over every mass m the data support — the fit of
-    // each of BATCHES contiguous stretches of the session (for a chirp, each part of the
-    // band) ± MASS_SIGMAS of its standard error, and the whole fit's ± MASS_SIGMAS; Δ1max is
-    // the conformal quantile of the held-out segments' scores against that interval, plus the
-    // error terms.
-    let mut warnings = Vec::new();
-    if fitted_damping < 0.0 {
-        warnings.push(format!(
-            "the damping fits as {fitted_damping:.3} N·s/m, below zero (an apparent mass's phase or friction the law lacks): written as 0 (the sampled barrier needs c̃ ≥ 0, spec §9.7), and Δ1 carries the difference"
-        ));
-    }
+/// The Δ2 interval (spec §10.4): Δ2 = m̃/m − 1 over every mass m the data support — the fit
+/// of each of BATCHES contiguous stretches of the session (for a chirp, each part of the band)
+/// ± MASS_SIGMAS of its standard error, the whole fit's ± MASS_SIGMAS, and the systematic
+/// allowance: the fit on the ticks sliding one way over their whole window, where the
+/// friction law is exact, ± MASS_SIGMAS of its own error. On a plain cart the two fits differ
+/// by the Coulomb model's error near reversals (+3 % on case 1, ~100 standard errors); under
+/// an unmeasured force (a shaken table) the selection itself shifts the fit, and the interval
+/// spans both. Kept inside (−0.95, 0.95) (|Δ2| < 1, spec §4, with room for the rounding
+/// outwards); each cap is a warning.
+fn mass_interval(model: &ModelFit, warnings: &mut Vec<String>) -> (f64, f64) {
+    let (mass, mass_se, rows) = (model.mass, model.mass_se, &model.rows);
     let stretch: Vec<usize> = (0..rows.len()).map(|i| i * BATCHES / rows.len()).collect();
     let (mut m_lo, mut m_hi) = (mass - MASS_SIGMAS * mass_se, mass + MASS_SIGMAS * mass_se);
     for b in 0..BATCHES {
@@ -369,13 +512,8 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
             m_hi = m_hi.max(f.theta[0] + MASS_SIGMAS * f.classical_std_error[0]);
         }
     }
-    // The systematic allowance (spec §10.4): the fit on the ticks sliding one way over their
-    // whole window, where the friction law is exact, ± MASS_SIGMAS of its own error. On a
-    // plain cart the two fits differ by the Coulomb model's error near reversals (+3 % on
-    // case 1, ~100 standard errors); under an unmeasured force (a shaken table) the selection
-    // itself shifts the fit, and the interval spans both.
-    let sliding_mass =
-        fit::fit(&sliding_rows, &vec![0; sliding_rows.len()], 1).map(|f| (f.theta[0], f.classical_std_error[0]));
+    let sliding = &model.sliding_rows;
+    let sliding_mass = fit::fit(sliding, &vec![0; sliding.len()], 1).map(|f| (f.theta[0], f.classical_std_error[0]));
     if let Some((ms, se)) = sliding_mass.filter(|(ms, se)| ms.is_finite() && se.is_finite() && *ms > 0.0) {
         m_lo = m_lo.min(ms - MASS_SIGMAS * se);
         m_hi = m_hi.max(ms + MASS_SIGMAS * se);
@@ -383,14 +521,12 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
             warnings.push(format!(
                 "on the {} ticks where the cart slides one way over the whole window the mass is {ms:.4} ± {se:.4} kg \
                  (the fit: {mass:.4}): friction near reversals or an unmeasured force biases the fit; Δ2's interval spans both",
-                sliding_rows.len()
+                sliding.len()
             ));
         }
     }
     let mut d2_min = mass / m_hi - 1.0;
     let mut d2_max = if m_lo > 0.0 { mass / m_lo - 1.0 } else { 0.95 };
-    // spec §10.4: the interval is kept inside (−0.95, 0.95) (|Δ2| < 1, spec §4, with room
-    // for the rounding outwards below).
     if m_lo <= 0.0 {
         warnings.push(format!(
             "the data support masses down to {m_lo:.3} kg (≤ 0): Δ2max set to 0.95, the largest allowed (spec §4)"
@@ -403,37 +539,22 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
         warnings.push(format!("Δ2min {d2_min:.3} capped at −0.95 (|Δ2| must stay below 1, spec §4)"));
         d2_min = -0.95;
     }
-    let calibrating = |g: usize| g % 2 == 1;
-    let scores = segment_scores(&res, d2_min, d2_max, calibrating);
-    let quantile = conformal_quantile(&scores, c).ok_or_else(|| IdentifyError::TooShort {
-        path: path.to_path_buf(),
-        usable_s: usable.len() as f64 * t,
-        segments: scores.len(),
-        segment_s: opts.segment_s,
-        coverage: c,
-        needed,
-        needed_s: 2.0 * needed as f64 * opts.segment_s,
-    })?;
-    let delta1_max = up(quantile.value + extra);
-    let (d2_min, d2_max) = (down(d2_min), up(d2_max));
-    let fit_scores = segment_scores(&res, d2_min, d2_max, |g: usize| g.is_multiple_of(2));
-    let fit_segments_covered =
-        fit_scores.iter().filter(|&&v| v + extra <= delta1_max).count() as f64 / fit_scores.len().max(1) as f64;
-    if fit_segments_covered < c {
-        warnings.push(format!(
-            "the fit's own segments are inside the bounds in {:.1} % of cases, below the coverage {c}: the session may not be stationary",
-            fit_segments_covered * 100.0
-        ));
-    }
-    // A negative damping is no cart's: an unmeasured force that follows the motion (a shaken
-    // table, a second cart on a spring) has leaked into the fit. The bounds still cover the
-    // data — they are computed against this model — but the number is not the cart's damping.
-    if damping < -2.0 * fit.std_error[1] {
-        warnings.push(format!(
-            "damping {damping:.2} ± {:.2} N·s/m is negative: a disturbance correlated with the motion biases the fit \
-             (the bounds cover the data against this model; do not read it as the cart's damping)",
-            fit.std_error[1]
-        ));
+    (d2_min, d2_max)
+}
+
+/// What a reviewer should know about the fitted model itself: a negative damping written as
+/// 0 (first: it changes what the bounds mean), a stiffness indistinguishable from 0, and the
+/// Coulomb friction the controller's model lacks.
+fn model_warnings(model: &ModelFit, warnings: &mut Vec<String>) {
+    let (fit, stiffness, coulomb) = (&model.fit, model.stiffness, model.coulomb);
+    let fitted_damping = model.fitted_damping;
+    if fitted_damping < 0.0 {
+        warnings.insert(
+            0,
+            format!(
+                "the damping fits as {fitted_damping:.3} N·s/m, below zero (an apparent mass's phase or friction the law lacks): written as 0 (the sampled barrier needs c̃ ≥ 0, spec §9.7), and Δ1 carries the difference"
+            ),
+        );
     }
     if stiffness.abs() < 2.0 * fit.std_error[2] {
         warnings
@@ -443,38 +564,6 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
         "Coulomb friction {coulomb:.3} ± {:.3} N is not in the controller's model: it is part of Δ1",
         fit.std_error[3]
     ));
-
-    let info = &s.session;
-    Ok(Identification {
-        model: IdentifiedModel {
-            mass_kg: mass,
-            damping_n_s_per_m: damping,
-            coulomb_n: coulomb,
-            stiffness_n_per_m: stiffness,
-        },
-        bounds: IdentifiedBounds { delta1_max, delta2_min: d2_min, delta2_max: d2_max, coverage: quantile.coverage() },
-        pareto: pareto(&res, c, extra, calibrating),
-        samples: res.len(),
-        warnings,
-        details: Details {
-            recording: path.to_path_buf(),
-            std_error: [fit.std_error[0], fit.std_error[1], fit.std_error[3], fit.std_error[2]],
-            fit,
-            quantile,
-            coverage_asked: c,
-            noise_term,
-            estimator_term,
-            max_bias,
-            fit_segments_covered,
-            half_width_ticks: m,
-            period_s: t,
-            delay_ticks: s.delay_ticks,
-            segments: (fit_segments, calibration_segments),
-            profile_source: info.profile_source.clone(),
-            profile_text: info.profile_text.clone(),
-            rig_name: info.rig_name.clone(),
-        },
-    })
 }
 
 impl Identification {

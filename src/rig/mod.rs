@@ -9,8 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::config::ConfigError;
-use crate::config::parse_toml;
+use crate::config::{Checker, ConfigError, parse_toml};
 use crate::plant::{Disturbances, MAX_CARTS, PlantParams};
 use convert::{Conversions, MAX_CHANNELS};
 
@@ -266,229 +265,32 @@ impl Rig {
         Self::parse(Path::new(&format!("embedded:{name}")), text)
     }
 
+    /// Parses and validates rig text, one table at a time; `file` names it in errors.
     pub fn parse(file: &Path, text: &str) -> Result<Self, ConfigError> {
         let raw: RigToml = parse_toml(file, text)?;
-        let err = |key: &str, reason: String| ConfigError::invalid(file, key, reason);
-        let positive = |key: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(err(key, format!("must be a finite number > 0, got {v}")))
-            }
-        };
-        // Plausibility ranges (rigs/README.md): `counts_per_m = [1e-300]` made the encoder
-        // blind while the true cart ran 10 m.
-        let between = |key: &str, v: f64, lo: f64, hi: f64, unit: &str| {
-            let v = positive(key, v)?;
-            if (lo..=hi).contains(&v) {
-                Ok(v)
-            } else {
-                Err(err(key, format!("must be {lo:e} to {hi:e} {unit}, got {v:e}")))
-            }
-        };
+        let chk = Checker::new(file);
         let backend = match raw.backend.as_str() {
             "sim" => BackendKind::Sim,
             "serial" => BackendKind::Serial,
             "udp" => BackendKind::Udp,
-            other => return Err(err("backend", format!("unknown backend `{other}` (expected sim, serial or udp)"))),
-        };
-        let channels = raw.encoder.counts_per_m.len();
-        if channels == 0 || channels > MAX_CHANNELS {
-            return Err(err("encoder.counts_per_m", format!("needs 1 to {MAX_CHANNELS} channels, got {channels}")));
-        }
-        let mut counts_per_m = [1.0; MAX_CHANNELS];
-        for (i, &c) in raw.encoder.counts_per_m.iter().enumerate() {
-            counts_per_m[i] = between("encoder.counts_per_m", c, 1e2, 1e9, "counts/m")?;
-        }
-        let mut sign = [1.0; MAX_CHANNELS];
-        if let Some(signs) = &raw.encoder.sign {
-            if signs.len() != channels {
-                return Err(err(
-                    "encoder.sign",
-                    format!("needs one sign per channel ({channels}), got {}", signs.len()),
-                ));
+            other => {
+                return Err(chk.err("backend", format!("unknown backend `{other}` (expected sim, serial or udp)")));
             }
-            for (i, &s) in signs.iter().enumerate() {
-                sign[i] = match s {
-                    1 => 1.0,
-                    -1 => -1.0,
-                    other => return Err(err("encoder.sign", format!("must be 1 or -1, got {other}"))),
-                };
-            }
-        }
-        if !(2..=32).contains(&raw.dac.bits) {
-            return Err(err("dac.bits", format!("must be 2 to 32, got {}", raw.dac.bits)));
-        }
-        let conv = Conversions {
-            channels,
-            counts_per_m,
-            sign,
-            dac_bits: raw.dac.bits,
-            dac_full_scale_v: between("dac.full_scale_v", raw.dac.full_scale_v, 1e-3, 100.0, "V")?,
-            n_per_volt: between("dac.n_per_volt", raw.dac.n_per_volt, 1e-3, 1e3, "N/V")?,
-            force_limit_n: between("dac.force_limit_n", raw.dac.force_limit_n, 1e-3, 1e3, "N")?,
         };
+        let conv = conversions(&chk, &raw.encoder, &raw.dac)?;
         let velocity_cutoff_hz =
-            between("estimator.velocity_cutoff_hz", raw.estimator.velocity_cutoff_hz, 1e-2, 1e5, "Hz")?;
-        let x_hard_m = between("safety.x_hard_m", raw.safety.x_hard_m, 1e-4, 1.0, "m")?;
+            chk.between("estimator.velocity_cutoff_hz", raw.estimator.velocity_cutoff_hz, 1e-2, 1e5, "Hz")?;
+        let x_hard_m = chk.between("safety.x_hard_m", raw.safety.x_hard_m, 1e-4, 1.0, "m")?;
         if !(1..=MAX_WATCHDOG_PERIODS).contains(&raw.safety.watchdog_periods) {
-            return Err(err(
+            return Err(chk.err(
                 "safety.watchdog_periods",
                 format!("must be 1 to {MAX_WATCHDOG_PERIODS} periods, got {}", raw.safety.watchdog_periods),
             ));
         }
-        let failsafe = match (backend, raw.failsafe) {
-            (BackendKind::Sim, Some(_)) => {
-                return Err(err(
-                    "failsafe",
-                    "only a bridge rig (serial or udp) has a [failsafe] table: the simulator is not a bridge".into(),
-                ));
-            }
-            (BackendKind::Sim, None) => None,
-            (_, Some(f)) if !f.enabled => None,
-            (_, f) => {
-                let f = f.unwrap_or(FailsafeToml {
-                    enabled: true,
-                    brake_gain_n_s_per_m: None,
-                    brake_force_n: None,
-                    v_stop_m_per_s: default_v_stop(),
-                    brake_max_s: default_brake_max(),
-                    required: true,
-                });
-                let brake_gain_n_s_per_m =
-                    f.brake_gain_n_s_per_m.map(|b| positive("failsafe.brake_gain_n_s_per_m", b)).transpose()?;
-                let brake_force_n = positive("failsafe.brake_force_n", f.brake_force_n.unwrap_or(conv.force_limit_n))?;
-                if brake_force_n > conv.force_limit_n {
-                    return Err(err(
-                        "failsafe.brake_force_n",
-                        format!("must not exceed dac.force_limit_n = {} N, got {brake_force_n}", conv.force_limit_n),
-                    ));
-                }
-                let brake_max_s = f.brake_max_s;
-                if !(brake_max_s.is_finite() && (0.001..=60.0).contains(&brake_max_s)) {
-                    return Err(err("failsafe.brake_max_s", format!("must be 0.001 to 60 s, got {brake_max_s}")));
-                }
-                Some(FailsafeSpec {
-                    brake_gain_n_s_per_m,
-                    brake_force_n,
-                    v_stop_m_per_s: positive("failsafe.v_stop_m_per_s", f.v_stop_m_per_s)?,
-                    brake_max_s,
-                    required: f.required,
-                })
-            }
-        };
-        let sim = match (backend, raw.sim) {
-            (BackendKind::Sim, Some(s)) => {
-                let carts = s.plant.carts.len();
-                s.plant.validate().map_err(|e| err("sim.plant", e.to_string()))?;
-                s.disturbances.validate(carts).map_err(|e| err("sim.disturbances", e.to_string()))?;
-                if carts > MAX_CARTS || carts != channels {
-                    return Err(err(
-                        "encoder.counts_per_m",
-                        format!("a simulated rig needs one encoder channel per cart ({carts}), got {channels}"),
-                    ));
-                }
-                if s.plant.end_stop_m <= x_hard_m {
-                    return Err(err(
-                        "sim.plant.end_stop_m",
-                        format!(
-                            "the hard stops must lie beyond the software travel limit safety.x_hard_m = {x_hard_m}, got {}",
-                            s.plant.end_stop_m
-                        ),
-                    ));
-                }
-                if s.compute_delay_ticks > 1 {
-                    return Err(err(
-                        "sim.compute_delay_ticks",
-                        format!("must be 0 or 1, got {}", s.compute_delay_ticks),
-                    ));
-                }
-                if !(s.encoder_noise_counts_rms.is_finite() && s.encoder_noise_counts_rms >= 0.0) {
-                    return Err(err(
-                        "sim.encoder_noise_counts_rms",
-                        format!("must be a finite number ≥ 0, got {}", s.encoder_noise_counts_rms),
-                    ));
-                }
-                Some(SimSpec {
-                    plant: s.plant,
-                    disturbances: s.disturbances,
-                    compute_delay_ticks: s.compute_delay_ticks,
-                    encoder_noise_counts_rms: s.encoder_noise_counts_rms,
-                    encoder_seed: s.encoder_seed,
-                })
-            }
-            (BackendKind::Sim, None) => {
-                return Err(err("sim", "missing: a backend = \"sim\" rig needs a [sim] table".into()));
-            }
-            (_, Some(_)) => return Err(err("sim", "only a backend = \"sim\" rig has a [sim] table".into())),
-            (_, None) => None,
-        };
-        let rate = |key: &str, hz: u32| {
-            if (1..=MAX_SAMPLE_RATE_HZ).contains(&hz) {
-                Ok(hz)
-            } else {
-                Err(err(key, format!("must be 1 to {MAX_SAMPLE_RATE_HZ} Hz (the console's fastest loop), got {hz}")))
-            }
-        };
-        let addr = |key: &str, a: &str| {
-            a.parse::<SocketAddr>()
-                .map_err(|e| err(key, format!("`{a}` is not an IP address with a port (e.g. 192.168.1.20:50000): {e}")))
-        };
-        let delay = |key: &str, d: u32| {
-            if d as usize <= crate::control::MAX_DELAY_TICKS {
-                Ok(d)
-            } else {
-                Err(err(key, format!("must be 0 to {} ticks, got {d}", crate::control::MAX_DELAY_TICKS)))
-            }
-        };
-        let link_delay_ticks = match (&raw.serial, &raw.udp) {
-            (Some(s), _) => delay("serial.command_delay_ticks", s.command_delay_ticks)?,
-            (_, Some(u)) => delay("udp.command_delay_ticks", u.command_delay_ticks)?,
-            _ => 0,
-        };
-        let link = match (backend, raw.serial, raw.udp) {
-            (BackendKind::Serial, Some(s), None) => {
-                if !(1_200..=12_000_000).contains(&s.baud) {
-                    return Err(err("serial.baud", format!("must be 1200 to 12000000, got {}", s.baud)));
-                }
-                // rigs/README.md, "Carriage": a Sample every period at 8N1 (10 bit times a
-                // byte), within 80 % of the line for the Pongs, Hellos and Errors beside it.
-                // A Sample's frame: 16 + 4·N payload bytes + 6 of framing (rigs/README.md).
-                let frame = 16 + 4 * channels + 6;
-                let need = (u64::from(s.sample_rate_hz) * 10 * frame as u64 * 5).div_ceil(4);
-                if u64::from(s.baud) < need {
-                    return Err(err(
-                        "serial.baud",
-                        format!(
-                            "{} baud cannot carry {}-byte Samples at {} Hz: needs at least {need} (rigs/README.md, \"Carriage\")",
-                            s.baud, frame, s.sample_rate_hz
-                        ),
-                    ));
-                }
-                Some(LinkSpec::Serial {
-                    port: s.port,
-                    baud: s.baud,
-                    sample_rate_hz: rate("serial.sample_rate_hz", s.sample_rate_hz)?,
-                })
-            }
-            (BackendKind::Udp, None, Some(u)) => Some(LinkSpec::Udp {
-                bind: addr("udp.bind", &u.bind)?,
-                peer: addr("udp.peer", &u.peer)?,
-                sample_rate_hz: rate("udp.sample_rate_hz", u.sample_rate_hz)?,
-            }),
-            (BackendKind::Serial, None, _) => {
-                return Err(err("serial", "missing: a backend = \"serial\" rig needs a [serial] table".into()));
-            }
-            (BackendKind::Udp, _, None) => {
-                return Err(err("udp", "missing: a backend = \"udp\" rig needs a [udp] table".into()));
-            }
-            (_, Some(_), _) => {
-                return Err(err("serial", "only a backend = \"serial\" rig has a [serial] table".into()));
-            }
-            (_, _, Some(_)) => return Err(err("udp", "only a backend = \"udp\" rig has a [udp] table".into())),
-            (BackendKind::Sim, None, None) => None,
-        };
-        let foxglove = raw.live.and_then(|l| l.foxglove).map(|a| addr("live.foxglove", &a)).transpose()?;
+        let failsafe = failsafe_spec(&chk, backend, raw.failsafe, &conv)?;
+        let sim = sim_spec(&chk, backend, raw.sim, conv.channels, x_hard_m)?;
+        let (link, link_delay_ticks) = link_spec(&chk, backend, raw.serial, raw.udp, conv.channels)?;
+        let foxglove = raw.live.and_then(|l| l.foxglove).map(|a| socket_addr(&chk, "live.foxglove", &a)).transpose()?;
         Ok(Rig {
             foxglove,
             text: text.to_string(),
@@ -505,4 +307,224 @@ impl Rig {
             link,
         })
     }
+}
+
+/// `[encoder]` and `[dac]`: the conversions between SI and the rig's integers. Plausibility
+/// ranges (rigs/README.md): `counts_per_m = [1e-300]` made the encoder blind while the true
+/// cart ran 10 m.
+fn conversions(chk: &Checker, encoder: &EncoderToml, dac: &DacToml) -> Result<Conversions, ConfigError> {
+    let channels = encoder.counts_per_m.len();
+    if channels == 0 || channels > MAX_CHANNELS {
+        return Err(chk.err("encoder.counts_per_m", format!("needs 1 to {MAX_CHANNELS} channels, got {channels}")));
+    }
+    let mut counts_per_m = [1.0; MAX_CHANNELS];
+    for (i, &c) in encoder.counts_per_m.iter().enumerate() {
+        counts_per_m[i] = chk.between("encoder.counts_per_m", c, 1e2, 1e9, "counts/m")?;
+    }
+    let mut sign = [1.0; MAX_CHANNELS];
+    if let Some(signs) = &encoder.sign {
+        if signs.len() != channels {
+            return Err(
+                chk.err("encoder.sign", format!("needs one sign per channel ({channels}), got {}", signs.len()))
+            );
+        }
+        for (i, &s) in signs.iter().enumerate() {
+            sign[i] = match s {
+                1 => 1.0,
+                -1 => -1.0,
+                other => return Err(chk.err("encoder.sign", format!("must be 1 or -1, got {other}"))),
+            };
+        }
+    }
+    if !(2..=32).contains(&dac.bits) {
+        return Err(chk.err("dac.bits", format!("must be 2 to 32, got {}", dac.bits)));
+    }
+    Ok(Conversions {
+        channels,
+        counts_per_m,
+        sign,
+        dac_bits: dac.bits,
+        dac_full_scale_v: chk.between("dac.full_scale_v", dac.full_scale_v, 1e-3, 100.0, "V")?,
+        n_per_volt: chk.between("dac.n_per_volt", dac.n_per_volt, 1e-3, 1e3, "N/V")?,
+        force_limit_n: chk.between("dac.force_limit_n", dac.force_limit_n, 1e-3, 1e3, "N")?,
+    })
+}
+
+/// `[failsafe]`: a bridge rig's braking (the defaults when the table is absent); an error on a
+/// simulated rig, `None` when disabled.
+fn failsafe_spec(
+    chk: &Checker,
+    backend: BackendKind,
+    table: Option<FailsafeToml>,
+    conv: &Conversions,
+) -> Result<Option<FailsafeSpec>, ConfigError> {
+    let f = match (backend, table) {
+        (BackendKind::Sim, Some(_)) => {
+            return Err(chk.err(
+                "failsafe",
+                "only a bridge rig (serial or udp) has a [failsafe] table: the simulator is not a bridge".into(),
+            ));
+        }
+        (BackendKind::Sim, None) => return Ok(None),
+        (_, Some(f)) if !f.enabled => return Ok(None),
+        (_, f) => f.unwrap_or(FailsafeToml {
+            enabled: true,
+            brake_gain_n_s_per_m: None,
+            brake_force_n: None,
+            v_stop_m_per_s: default_v_stop(),
+            brake_max_s: default_brake_max(),
+            required: true,
+        }),
+    };
+    let brake_gain_n_s_per_m =
+        f.brake_gain_n_s_per_m.map(|b| chk.positive("failsafe.brake_gain_n_s_per_m", b)).transpose()?;
+    let brake_force_n = chk.positive("failsafe.brake_force_n", f.brake_force_n.unwrap_or(conv.force_limit_n))?;
+    if brake_force_n > conv.force_limit_n {
+        return Err(chk.err(
+            "failsafe.brake_force_n",
+            format!("must not exceed dac.force_limit_n = {} N, got {brake_force_n}", conv.force_limit_n),
+        ));
+    }
+    let brake_max_s = f.brake_max_s;
+    if !(brake_max_s.is_finite() && (0.001..=60.0).contains(&brake_max_s)) {
+        return Err(chk.err("failsafe.brake_max_s", format!("must be 0.001 to 60 s, got {brake_max_s}")));
+    }
+    Ok(Some(FailsafeSpec {
+        brake_gain_n_s_per_m,
+        brake_force_n,
+        v_stop_m_per_s: chk.positive("failsafe.v_stop_m_per_s", f.v_stop_m_per_s)?,
+        brake_max_s,
+        required: f.required,
+    }))
+}
+
+/// `[sim]`: the true plant of a simulated rig (required there, an error elsewhere), one
+/// encoder channel per cart, its hard stops beyond the software travel limit.
+fn sim_spec(
+    chk: &Checker,
+    backend: BackendKind,
+    table: Option<SimToml>,
+    channels: usize,
+    x_hard_m: f64,
+) -> Result<Option<SimSpec>, ConfigError> {
+    let s = match (backend, table) {
+        (BackendKind::Sim, Some(s)) => s,
+        (BackendKind::Sim, None) => {
+            return Err(chk.err("sim", "missing: a backend = \"sim\" rig needs a [sim] table".into()));
+        }
+        (_, Some(_)) => return Err(chk.err("sim", "only a backend = \"sim\" rig has a [sim] table".into())),
+        (_, None) => return Ok(None),
+    };
+    let carts = s.plant.carts.len();
+    s.plant.validate().map_err(|e| chk.err("sim.plant", e.to_string()))?;
+    s.disturbances.validate(carts).map_err(|e| chk.err("sim.disturbances", e.to_string()))?;
+    if carts > MAX_CARTS || carts != channels {
+        return Err(chk.err(
+            "encoder.counts_per_m",
+            format!("a simulated rig needs one encoder channel per cart ({carts}), got {channels}"),
+        ));
+    }
+    if s.plant.end_stop_m <= x_hard_m {
+        return Err(chk.err(
+            "sim.plant.end_stop_m",
+            format!(
+                "the hard stops must lie beyond the software travel limit safety.x_hard_m = {x_hard_m}, got {}",
+                s.plant.end_stop_m
+            ),
+        ));
+    }
+    if s.compute_delay_ticks > 1 {
+        return Err(chk.err("sim.compute_delay_ticks", format!("must be 0 or 1, got {}", s.compute_delay_ticks)));
+    }
+    if !(s.encoder_noise_counts_rms.is_finite() && s.encoder_noise_counts_rms >= 0.0) {
+        return Err(chk.err(
+            "sim.encoder_noise_counts_rms",
+            format!("must be a finite number ≥ 0, got {}", s.encoder_noise_counts_rms),
+        ));
+    }
+    Ok(Some(SimSpec {
+        plant: s.plant,
+        disturbances: s.disturbances,
+        compute_delay_ticks: s.compute_delay_ticks,
+        encoder_noise_counts_rms: s.encoder_noise_counts_rms,
+        encoder_seed: s.encoder_seed,
+    }))
+}
+
+fn socket_addr(chk: &Checker, key: &str, a: &str) -> Result<SocketAddr, ConfigError> {
+    a.parse::<SocketAddr>()
+        .map_err(|e| chk.err(key, format!("`{a}` is not an IP address with a port (e.g. 192.168.1.20:50000): {e}")))
+}
+
+/// `[serial]` or `[udp]`: the link to a bridge (the one the backend names, and only it) and
+/// the ticks until its command acts.
+fn link_spec(
+    chk: &Checker,
+    backend: BackendKind,
+    serial: Option<SerialToml>,
+    udp: Option<UdpToml>,
+    channels: usize,
+) -> Result<(Option<LinkSpec>, u32), ConfigError> {
+    let rate = |key: &str, hz: u32| {
+        if (1..=MAX_SAMPLE_RATE_HZ).contains(&hz) {
+            Ok(hz)
+        } else {
+            Err(chk.err(key, format!("must be 1 to {MAX_SAMPLE_RATE_HZ} Hz (the console's fastest loop), got {hz}")))
+        }
+    };
+    let delay = |key: &str, d: u32| {
+        if d as usize <= crate::control::MAX_DELAY_TICKS {
+            Ok(d)
+        } else {
+            Err(chk.err(key, format!("must be 0 to {} ticks, got {d}", crate::control::MAX_DELAY_TICKS)))
+        }
+    };
+    let link_delay_ticks = match (&serial, &udp) {
+        (Some(s), _) => delay("serial.command_delay_ticks", s.command_delay_ticks)?,
+        (_, Some(u)) => delay("udp.command_delay_ticks", u.command_delay_ticks)?,
+        _ => 0,
+    };
+    let link = match (backend, serial, udp) {
+        (BackendKind::Serial, Some(s), None) => {
+            if !(1_200..=12_000_000).contains(&s.baud) {
+                return Err(chk.err("serial.baud", format!("must be 1200 to 12000000, got {}", s.baud)));
+            }
+            // rigs/README.md, "Carriage": a Sample every period at 8N1 (10 bit times a byte),
+            // within 80 % of the line for the Pongs, Hellos and Errors beside it. A Sample's
+            // frame: 16 + 4·N payload bytes + 6 of framing (rigs/README.md).
+            let frame = 16 + 4 * channels + 6;
+            let need = (u64::from(s.sample_rate_hz) * 10 * frame as u64 * 5).div_ceil(4);
+            if u64::from(s.baud) < need {
+                return Err(chk.err(
+                    "serial.baud",
+                    format!(
+                        "{} baud cannot carry {}-byte Samples at {} Hz: needs at least {need} (rigs/README.md, \"Carriage\")",
+                        s.baud, frame, s.sample_rate_hz
+                    ),
+                ));
+            }
+            Some(LinkSpec::Serial {
+                port: s.port,
+                baud: s.baud,
+                sample_rate_hz: rate("serial.sample_rate_hz", s.sample_rate_hz)?,
+            })
+        }
+        (BackendKind::Udp, None, Some(u)) => Some(LinkSpec::Udp {
+            bind: socket_addr(chk, "udp.bind", &u.bind)?,
+            peer: socket_addr(chk, "udp.peer", &u.peer)?,
+            sample_rate_hz: rate("udp.sample_rate_hz", u.sample_rate_hz)?,
+        }),
+        (BackendKind::Serial, None, _) => {
+            return Err(chk.err("serial", "missing: a backend = \"serial\" rig needs a [serial] table".into()));
+        }
+        (BackendKind::Udp, _, None) => {
+            return Err(chk.err("udp", "missing: a backend = \"udp\" rig needs a [udp] table".into()));
+        }
+        (_, Some(_), _) => {
+            return Err(chk.err("serial", "only a backend = \"serial\" rig has a [serial] table".into()));
+        }
+        (_, _, Some(_)) => return Err(chk.err("udp", "only a backend = \"udp\" rig has a [udp] table".into())),
+        (BackendKind::Sim, None, None) => None,
+    };
+    Ok((link, link_delay_ticks))
 }
