@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use thiserror::Error;
 
 use crate::backend::Backend;
-use crate::bridge::console::{BridgeBackend, BridgeExpectations};
+use crate::bridge::backend::{BridgeBackend, BridgeExpectations};
 use crate::bridge::failsafe::failsafe_msg;
 use crate::bridge::transport::{DatagramTransport, SerialLink, Transport, TransportError};
 use crate::clock::{Clock, RealClock};

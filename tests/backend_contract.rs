@@ -7,7 +7,7 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use cartlab::backend::{Actuator, Backend, BackendPacing, Command, SampleSource};
-use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
+use cartlab::bridge::backend::{BridgeBackend, BridgeExpectations};
 use cartlab::bridge::protocol::{HelloMsg, Message, SampleMsg};
 use cartlab::bridge::transport::{DatagramTransport, StreamTransport, Transport};
 use cartlab::rig::Rig;

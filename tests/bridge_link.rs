@@ -21,14 +21,14 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 use std::time::Instant;
 
-use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
+use cartlab::bridge::backend::{BridgeBackend, BridgeExpectations};
 use cartlab::bridge::emulator::{
     Emulator, EmulatorError, EmulatorOptions, EmulatorPort, EmulatorReport, Faults, PtyPort, UdpPort, spawn,
 };
 use cartlab::bridge::protocol::{Message, SampleMsg, encode_frame};
 use cartlab::bridge::transport::{DatagramTransport, SerialLink, StreamTransport, Transport};
 use cartlab::clock::{ManualClock, RealClock};
-use cartlab::engine::{Engine, EngineOptions, LoopMode, RunSummary, Script};
+use cartlab::engine::{EngineOptions, LoopMode, RunSummary, Script};
 use cartlab::rig::Rig;
 use cartlab::session::sim_engine;
 use cartlab::vocab::ChannelTap;
@@ -124,9 +124,14 @@ fn run_console(
 ) -> (Console, EmulatorReport) {
     let backend = BridgeBackend::new(transport, BridgeExpectations::of(rig, 1000));
     let profile = link_profile();
-    let (mut engine, mut handle) =
-        Engine::new(Box::new(backend), Box::new(RealClock), rig, &profile, opts(max_s, script, LoopMode::RealTime))
-            .expect("engine");
+    let (mut engine, mut handle) = cartlab::session::assemble(
+        Box::new(backend),
+        Box::new(RealClock),
+        rig,
+        &profile,
+        opts(max_s, script, LoopMode::RealTime),
+    )
+    .expect("engine");
     let stop = Arc::new(AtomicBool::new(false));
     engine.share_stop_flag(&mut handle, stop.clone());
     // The bridge starts sampling once the console is ready to answer (as when an operator

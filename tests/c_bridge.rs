@@ -19,10 +19,10 @@ use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use cartlab::bridge::console::{BridgeBackend, BridgeExpectations};
+use cartlab::bridge::backend::{BridgeBackend, BridgeExpectations};
 use cartlab::bridge::transport::{DatagramTransport, SerialLink, Transport};
 use cartlab::clock::RealClock;
-use cartlab::engine::{Engine, EngineOptions, LoopMode, RunSummary, Script};
+use cartlab::engine::{EngineOptions, LoopMode, RunSummary, Script};
 use cartlab::rig::Rig;
 use cartlab::vocab::{ChannelTap, LinkHealth, RecordMsg, TickRecord};
 use common::bridge::{ARM_AT_0, keep_armed, link_profile, tolerant};
@@ -199,7 +199,8 @@ fn run_console(
     let backend = BridgeBackend::new(transport, BridgeExpectations::of(rig, 1000));
     let profile = link_profile();
     let (mut engine, mut handle) =
-        Engine::new(Box::new(backend), Box::new(RealClock), rig, &profile, opts(max_s, script)).expect("engine");
+        cartlab::session::assemble(Box::new(backend), Box::new(RealClock), rig, &profile, opts(max_s, script))
+            .expect("engine");
     let stop = Arc::new(AtomicBool::new(false));
     engine.share_stop_flag(&mut handle, stop.clone());
     let watcher = std::thread::spawn(move || {

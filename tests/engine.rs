@@ -272,8 +272,8 @@ fn flaky_engine_on(
     let log = Log::default();
     let backend =
         FlakyRig { log: log.clone(), answers, panic_at, clock: clock.clone(), n: 0, recvs: 0, send_cost, silent: 0..0 };
-    let (engine, _) =
-        Engine::new(Box::new(backend), Box::new(clock), &rig, &profile, opts(1.0, script)).expect("engine");
+    let (engine, _) = cartlab::session::assemble(Box::new(backend), Box::new(clock), &rig, &profile, opts(1.0, script))
+        .expect("engine");
     (engine, log)
 }
 
@@ -329,7 +329,8 @@ fn a_gap_of_n_is_ridden_through_and_a_longer_one_leaves_the_rig_disarmed_until_r
             silent,
         };
         let (engine, _) =
-            Engine::new(Box::new(backend), Box::new(clock.clone()), &rig, &profile, opts(0.9, script)).expect("engine");
+            cartlab::session::assemble(Box::new(backend), Box::new(clock.clone()), &rig, &profile, opts(0.9, script))
+                .expect("engine");
         let summary = engine.run().expect("runs");
         let log = log.0.lock().expect("log").clone();
         (summary, log)

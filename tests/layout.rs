@@ -89,10 +89,68 @@ fn the_control_path_never_imports_the_recorder_or_the_console() {
     assert!(offences.is_empty(), "layering broken:\n{}", offences.join("\n"));
 }
 
+/// The rooms in the README's order, bottom to top ("The rooms, bottom to top": the
+/// `    src/<room>` lines of its list).
+fn readme_rooms() -> Vec<String> {
+    let readme = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).expect("README");
+    let list = readme.split("The rooms, bottom to top").nth(1).expect("the README lists the rooms");
+    list.lines()
+        .skip(1)
+        .take_while(|l| !l.starts_with("    rigs/"))
+        .filter_map(|l| l.strip_prefix("    src/"))
+        .map(|l| l.split(['/', ' ', '.']).next().unwrap_or_default().to_string())
+        .filter(|r| !r.is_empty())
+        .collect()
+}
+
+/// The top-level modules `code` names through `crate::` (`crate::rig::…`, `crate::{a, b}`).
+fn crate_imports(code: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    let mut rest = code;
+    while let Some(i) = rest.find("crate::") {
+        rest = &rest[i + "crate::".len()..];
+        if let Some(group) = rest.strip_prefix('{') {
+            let inner = group.split('}').next().unwrap_or_default();
+            for item in inner.split(',') {
+                let name: String = item.trim().chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+                out.insert(name);
+            }
+        } else {
+            out.insert(rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect());
+        }
+    }
+    out
+}
+
+#[test]
+fn no_room_imports_one_above_it_in_the_readmes_order() {
+    let rooms = readme_rooms();
+    assert!(rooms.len() >= 18 && rooms[0] == "model" && rooms.last().map(String::as_str) == Some("tui"), "{rooms:?}");
+    let rank = |m: &str| rooms.iter().position(|r| r == m);
+    assert_eq!(
+        crate_imports("use crate::{rig::Rig, plant};\ncrate::tui::x"),
+        ["plant", "rig", "tui"].map(String::from).into()
+    );
+    let mut up = Vec::new();
+    for (rel, text) in sources() {
+        let m = module_of(&rel);
+        let Some(own) = rank(m) else { continue };
+        for other in crate_imports(&code(&text)) {
+            if rank(&other).is_some_and(|r| r > own) {
+                up.push(format!("src/{rel} ({m}) imports crate::{other}, which the README lists after it"));
+            }
+        }
+    }
+    assert!(up.is_empty(), "imports against the README's order:\n{}", up.join("\n"));
+}
+
 #[test]
 fn one_place_builds_an_engine() {
-    let sites: Vec<String> =
-        sources().into_iter().filter(|(_, text)| code(text).contains("Engine::new(")).map(|(rel, _)| rel).collect();
+    let sites: Vec<String> = sources()
+        .into_iter()
+        .filter(|(_, text)| code(text).contains("Engine::new("))
+        .map(|(rel, _)| rel)
+        .collect();
     assert_eq!(sites, vec!["session.rs".to_string()], "Engine::new is called outside the composition root");
 }
 

@@ -15,7 +15,7 @@
 //!   its number ([`protocol::SeqTracker`], [`protocol::command_is_current`]).
 //!
 //! On top of the protocol: [`transport`] carries frames over a serial line or UDP,
-//! [`console`] is the console's side as an engine backend, [`failsafe`] the braking a 1.1
+//! [`backend`] is the console's side as an engine backend, [`failsafe`] the braking a 1.1
 //! bridge applies after a trip (and the Failsafe that asks for it), and [`emulator`] plays a
 //! bridge in front of the simulated plant, with fault injection. `rigs/bridge/` holds a
 //! reference bridge in portable C, written from the document.
@@ -24,7 +24,7 @@
 //! stream decoder keeps one fixed buffer of [`protocol::MAX_FRAME_LEN`] bytes, and every
 //! message and error type is `Copy`.
 
-pub mod console;
+pub mod backend;
 pub mod emulator;
 mod emulator_error;
 mod emulator_port;

@@ -4,9 +4,9 @@
 //! excitation session's lifecycle (spec §10.1: started, moved every tick, ended).
 
 use super::Engine;
+use super::controllers::SafeSetGuard;
 use super::excite::{Excitation, ExcitationSignal, RunningExcitation};
 use super::intent::{Edits, Intent, IntentMsg, Param, Refusal};
-use super::live::SafeSetGuard;
 use crate::vocab::{EventKind, IntentSource, ParamRecord, RecordMsg, SafetyState};
 
 impl Engine {

@@ -5,7 +5,7 @@
 //! Three pacings (`pacer`): host-paced real time against absolute deadlines (the
 //! simulator), rig-paced (a bridge's samples drive the tick), and lock-step as fast as
 //! possible (headless experiments). Operator intents arrive on a bounded channel
-//! (`handle`) and are validated and applied between ticks (`live` for the controllers,
+//! (`handle`) and are validated and applied between ticks (`controllers` for the live controllers, `apply` for intents,
 //! [`safety`] for arming); a refused intent changes nothing and is recorded with its reason.
 //! The engine is built in one place, `crate::session`.
 //!
@@ -13,10 +13,10 @@
 //!   session's moving set point; `monitor`: the figures of the [`RunSummary`]. Time comes from a [`crate::clock::Clock`].
 
 mod apply;
+mod controllers;
 pub mod excite;
 mod handle;
 pub mod intent;
-mod live;
 mod monitor;
 mod pacer;
 pub mod safety;
@@ -41,12 +41,12 @@ use crate::estimator::Estimator;
 use crate::host::{cpu_time_s, try_realtime_priority};
 use crate::rig::Rig;
 use crate::vocab::{Command, EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, Sample, Tap, TickRecord};
+use controllers::LiveControllers;
+pub use controllers::hold_gap_reason;
 use excite::RunningExcitation;
 pub use excite::{Excitation, ExcitationSignal, SignalKind};
 pub use handle::{EngineHandle, SendError};
 pub use intent::{Edits, Intent, IntentMsg, Param, Refusal, UnknownParam};
-use live::LiveControllers;
-pub use live::hold_gap_reason;
 pub use monitor::RunSummary;
 use monitor::SessionMonitor;
 use pacer::Pacer;
@@ -124,7 +124,7 @@ pub struct Engine {
 impl Engine {
     /// Builds every controller of the family up front (so a switch costs nothing at the
     /// tick) and returns the engine with its handle.
-    pub fn new(
+    pub(crate) fn new(
         backend: Box<dyn Backend>,
         clock: Box<dyn Clock>,
         rig: &Rig,

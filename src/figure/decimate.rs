@@ -4,7 +4,7 @@
 //! x_max crossing of one tick included, and the backends draw ~2400 points instead of
 //! millions.
 //!
-//! Why not `tui::plot::Decimation`: that one is a cache kept between console frames over a
+//! Why not `tui::decimation::Decimation`: that one is a cache kept between console frames over a
 //! `VecDeque` of the console's `Point` (twelve fixed channels, a live grid that scrolls). A
 //! figure is drawn once from plain slices, one quantity at a time, and needs none of the
 //! cache's bookkeeping; the idea is the same, the code is this one stateless pass.

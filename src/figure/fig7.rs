@@ -6,9 +6,9 @@
 use std::path::Path;
 
 use super::FigureError;
-use super::backend::save;
 use super::decimate::{Columns, min_max, up_crossings};
 use super::layout::GridFigure;
+use super::output::save;
 use super::panel::{Line, Panel, y_range};
 use super::style::{self, TRACE_PX};
 use crate::experiment::fig7::{Fig7Report, Fig7Trace};

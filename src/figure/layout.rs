@@ -5,7 +5,7 @@
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::backend::{DrawResult, Figure};
+use super::output::{DrawResult, Figure};
 use super::panel::{self, Panel};
 use super::style::{FONT, TICK_PX, TITLE_PX};
 

@@ -5,12 +5,12 @@
 //! - `decimate`: per-pixel-column min/max, so a one-hour 1 kHz recording plots quickly;
 //! - `panel`: one panel (lines, markers, spans, event ticks); `layout`: title, notes, grid;
 //! - `recording`: a recording → its figure; `fig7`: the experiments → theirs;
-//! - `style`: colours (one per controller) and sizes; `backend`: font, SVG/PNG output.
+//! - `style`: colours (one per controller) and sizes; `output`: font, SVG/PNG output.
 
-pub mod backend;
 pub mod decimate;
 pub mod fig7;
 pub mod layout;
+pub mod output;
 pub mod panel;
 pub mod recording;
 pub mod style;
@@ -19,8 +19,8 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
-pub use backend::{Figure, Format, render, save};
 pub use fig7::{fig7_figure, plot_fig7, plot_rates, rates_figure};
+pub use output::{Figure, Format, render, save};
 pub use recording::{PanelKind, PlotOptions, plot_recording, read_figure, recording_figure};
 
 #[derive(Debug, Error)]

@@ -7,8 +7,8 @@ use std::ops::Range;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::backend::DrawResult;
 use super::decimate::{Columns, min_max, runs};
+use super::output::DrawResult;
 use super::style::{self, FONT, LABEL_PX, TICK_PX, TRACE_PX};
 
 /// A polyline in one colour; `label` puts it in the panel's legend.

@@ -8,9 +8,9 @@ use std::path::Path;
 use std::str::FromStr;
 
 use super::FigureError;
-use super::backend::save;
 use super::decimate::{Columns, min_max, one_per_column, runs, up_crossings, window};
 use super::layout::GridFigure;
+use super::output::save;
 use super::panel::{Line, Panel, Span, lines_by_key, y_range};
 use super::style;
 use crate::control::ControllerKind;
@@ -91,7 +91,7 @@ pub const PANEL_PX: u32 = 230;
 /// force at the window's start come from the last edit before it.
 pub fn plot_recording(recording: &Path, out: &Path, opts: &PlotOptions) -> Result<(), FigureError> {
     // Fail on a bad extension or window before reading a possibly large recording.
-    super::backend::Format::of(out)?;
+    super::output::Format::of(out)?;
     opts.check()?;
     save(&read_figure(recording, opts)?, out)
 }

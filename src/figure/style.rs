@@ -36,7 +36,7 @@ pub fn hex(c: RGBColor) -> String {
     format!("#{:02X}{:02X}{:02X}", c.0, c.1, c.2)
 }
 
-/// Font family the figures use (registered with the bundled font, see `backend`).
+/// Font family the figures use (registered with the bundled font, see `output`).
 pub const FONT: &str = "sans-serif";
 pub const TITLE_PX: u32 = 18;
 pub const LABEL_PX: u32 = 14;

@@ -14,7 +14,7 @@ use super::PlantError;
 /// `−2^(bits−1) ..= 2^(bits−1) − 1`, so −10 V is representable but +10 V saturates one LSB
 /// below.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Actuator {
+pub struct DriveChain {
     /// Force per volt of DAC output [N/V] (amplifier, motor, pinion: ≈ 5.3–5.8 N/V).
     pub n_per_volt: f64,
     /// DAC resolution \[bits\], 1..=32.
@@ -25,7 +25,7 @@ pub struct Actuator {
     pub force_limit_n: f64,
 }
 
-impl Actuator {
+impl DriveChain {
     /// The prototype's actuator (spec §8): 16-bit ±10 V DAC, 5.5 N/V, and an
     /// amplifier limit at the DAC's full scale (55 N), above the controllers' |u| ≤ 50 N.
     pub fn ecp210() -> Self {
@@ -103,8 +103,8 @@ mod tests {
     use super::*;
 
     /// A unit-gain actuator so that forces are volts.
-    fn volts() -> Actuator {
-        Actuator { n_per_volt: 1.0, dac_bits: 16, v_max: 10.0, force_limit_n: 1e9 }
+    fn volts() -> DriveChain {
+        DriveChain { n_per_volt: 1.0, dac_bits: 16, v_max: 10.0, force_limit_n: 1e9 }
     }
 
     #[test]
@@ -137,7 +137,7 @@ mod tests {
 
     #[test]
     fn counts_to_force_and_the_amplifier_limit() {
-        let a = Actuator::ecp210();
+        let a = DriveChain::ecp210();
         assert_eq!(a.validate(), Ok(()));
         assert_eq!(a.counts_to_force(0), 0.0);
         assert_eq!(a.counts_to_force(-32768), -55.0);
@@ -145,7 +145,7 @@ mod tests {
         // 50 N is 9.0909 V, 29789.09 counts → 29789.
         assert_eq!(a.force_to_counts(50.0), 29789);
         assert!((a.applied_force_n(50.0) - 50.0).abs() <= 0.5 * 5.5 / 3276.8);
-        let limited = Actuator { force_limit_n: 20.0, ..a };
+        let limited = DriveChain { force_limit_n: 20.0, ..a };
         assert_eq!(limited.counts_to_force(32767), 20.0);
         assert_eq!(limited.counts_to_force(-32768), -20.0);
         assert_eq!(limited.applied_force_n(10.0), a.applied_force_n(10.0));
@@ -153,16 +153,16 @@ mod tests {
 
     #[test]
     fn other_resolutions() {
-        let a = Actuator { dac_bits: 12, ..volts() };
+        let a = DriveChain { dac_bits: 12, ..volts() };
         assert_eq!(a.counts_per_volt(), 204.8);
         assert_eq!(a.force_to_counts(10.0), 2047);
         assert_eq!(a.force_to_counts(-10.0), -2048);
-        let a = Actuator { dac_bits: 32, ..volts() };
+        let a = DriveChain { dac_bits: 32, ..volts() };
         assert_eq!(a.force_to_counts(10.0), i32::MAX);
         assert_eq!(a.force_to_counts(-10.0), i32::MIN);
-        assert_eq!(Actuator { dac_bits: 0, ..volts() }.validate(), Err(PlantError::DacBits(0)));
-        assert_eq!(Actuator { dac_bits: 33, ..volts() }.validate(), Err(PlantError::DacBits(33)));
-        let bad = Actuator { v_max: 0.0, ..volts() }.validate();
+        assert_eq!(DriveChain { dac_bits: 0, ..volts() }.validate(), Err(PlantError::DacBits(0)));
+        assert_eq!(DriveChain { dac_bits: 33, ..volts() }.validate(), Err(PlantError::DacBits(33)));
+        let bad = DriveChain { v_max: 0.0, ..volts() }.validate();
         assert!(matches!(bad, Err(PlantError::Value { field, .. }) if field == "v_max"));
     }
 

@@ -10,7 +10,7 @@
 //! - the chain of 1–3 carts integrated by fixed-step RK4 under a zero-order-held motor force,
 //!   with stick–slip friction and hard end stops resolved between substeps, and the watch of
 //!   cart 0 over each hold (its peak and time above a level, [`HoldWatch`]) ([`TruePlant`]);
-//! - the actuator (DAC counts → volts → newtons, [`Actuator`]) and the encoder
+//! - the actuator (DAC counts → volts → newtons, [`DriveChain`]) and the encoder
 //!   (metres → counts, [`Encoder`]), through which alone the controller touches the plant;
 //! - a small seeded generator ([`rng::Rng`]) so that every run is bit-identical for a seed.
 //!
@@ -26,7 +26,7 @@ mod encoder;
 pub mod rng;
 mod true_plant;
 
-pub use actuator::{Actuator, OneTickDelay};
+pub use actuator::{DriveChain, OneTickDelay};
 pub use encoder::{ECP210_COUNTS_PER_M, Encoder};
 pub use true_plant::{HoldWatch, TruePlant};
 

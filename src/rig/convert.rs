@@ -3,8 +3,9 @@
 
 use serde::Serialize;
 
-/// Most encoder channels a rig carries (one per cart).
-pub const MAX_CHANNELS: usize = 3;
+/// Most encoder channels a rig carries (one per cart): the vocabulary's, where the sample
+/// that carries them is defined.
+pub use crate::vocab::MAX_CHANNELS;
 
 /// The console's view of the rig's scales, from the rig file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -4,7 +4,7 @@
 //! sample clock.
 
 use crate::backend::{self, Backend, BackendPacing, GroundTruth, LinkError, SampleSource, SimControls};
-use crate::plant::{Actuator, Encoder, OneTickDelay, PlantError, TruePlant};
+use crate::plant::{DriveChain, Encoder, OneTickDelay, PlantError, TruePlant};
 use crate::rig::{Rig, SimSpec};
 use crate::vocab::{Command, MAX_CHANNELS, Sample, Truth};
 
@@ -16,7 +16,7 @@ pub const MAX_PUSH_S: f64 = 2.0;
 /// A simulated rig stepping in lock-step with the caller.
 pub struct SimRig {
     plant: TruePlant,
-    actuator: Actuator,
+    actuator: DriveChain,
     encoders: [Encoder; MAX_CHANNELS],
     delay: Option<OneTickDelay>,
     channels: usize,
@@ -30,7 +30,7 @@ impl SimRig {
     pub fn new(rig: &Rig) -> Result<Self, PlantError> {
         let spec: &SimSpec = rig.sim.as_ref().ok_or(PlantError::CartCount(0))?;
         let conv = &rig.conv;
-        let actuator = Actuator {
+        let actuator = DriveChain {
             n_per_volt: conv.n_per_volt,
             dac_bits: conv.dac_bits,
             v_max: conv.dac_full_scale_v,

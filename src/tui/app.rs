@@ -6,10 +6,10 @@ use std::cell::{Cell, RefCell};
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use super::plot::Decimation;
-/// The series' element. It lives in `plot`, which reads it, so that `plot` needs nothing
+use super::decimation::Decimation;
+/// The series' element. It lives in `decimation`, which reads it, so that `decimation` needs nothing
 /// from here; re-exported so the state's own types are all found in one place.
-pub use super::plot::Point;
+pub use super::decimation::Point;
 
 use crate::control::{ControllerKind, QpSettings};
 use crate::engine::{Intent, Param};

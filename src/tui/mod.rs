@@ -3,8 +3,8 @@
 //! sends intents on the engine's bounded queue; it holds nothing the loop waits for.
 
 pub mod app;
+pub mod decimation;
 pub mod input;
-pub mod plot;
 pub mod view;
 
 use std::io::Write;
@@ -267,7 +267,7 @@ pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Er
     let out = recording.with_extension(format!("window-{t0:.3}-{t1:.3}.csv"));
     let mut w = std::io::BufWriter::new(std::fs::OpenOptions::new().write(true).create_new(true).open(&out)?);
     writeln!(w, "t_s,tick,controller,x1_m,x2_m,x_d_m,x_max_m,delta,u_n,v,h_m,w")?;
-    let (lo, hi) = plot::window(&app.series, t0, t1);
+    let (lo, hi) = decimation::window(&app.series, t0, t1);
     for p in app.series.range(lo..hi) {
         writeln!(
             w,

@@ -29,7 +29,7 @@ use ratatui::text::Line;
 use ratatui::widgets::{Paragraph, Wrap};
 
 use crate::tui::app::{App, Mode};
-use crate::tui::plot::Grid;
+use crate::tui::decimation::Grid;
 
 pub const MIN_WIDTH: u16 = 80;
 pub const MIN_HEIGHT: u16 = 24;

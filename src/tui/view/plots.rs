@@ -14,7 +14,7 @@ use ratatui::widgets::{Axis, Block, Chart, Dataset, GraphType};
 
 use super::{plot_grid, theme};
 use crate::tui::app::{App, Mode, STALE_AFTER};
-use crate::tui::plot::{CHANNELS, Decimated, Decimation};
+use crate::tui::decimation::{CHANNELS, Decimated, Decimation};
 
 /// Positions in cm on screen (x1, x2, x_max, x_d, h, the crossing marks), the rest in SI.
 const SCALE: [f64; CHANNELS] = [100.0, 100.0, 100.0, 100.0, 1.0, 1.0, 1.0, 1.0, 1.0, 100.0, 1.0, 100.0];

@@ -630,5 +630,5 @@ impl Diagnostics for BridgeBackend {
 }
 
 #[cfg(test)]
-#[path = "console_tests.rs"]
+#[path = "backend_tests.rs"]
 mod tests;

@@ -1,4 +1,4 @@
-//! Tests of the console's bridge backend (`console.rs`) on scripted links and a manual
+//! Tests of the console's bridge backend (`backend.rs`) on scripted links and a manual
 //! clock: Hello matching and revocation, sequence classes, late samples, the failsafe
 //! negotiation, status-bit alarms and braking, clock faults, the round trip.
 
