@@ -114,3 +114,26 @@ pub fn on_a_terminal() -> bool {
     // SAFETY: isatty on the process's own standard descriptors.
     unsafe { libc::isatty(0) == 1 && libc::isatty(1) == 1 }
 }
+
+/// The host's local date and time now, as a file name can hold it (`2026-12-21T18-26-52`:
+/// no colons), from the C library's view of the time zone; UTC where it has none.
+pub fn local_time_for_file_names() -> String {
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let t = libc::time_t::try_from(now).unwrap_or(0);
+    // SAFETY: localtime_r writes only into `tm`, which lives on this stack frame; a zeroed
+    // `tm` is a valid value of the plain C struct.
+    let mut tm: libc::tm = unsafe { std::mem::zeroed() };
+    let ok = unsafe { !libc::localtime_r(&t, &mut tm).is_null() };
+    if !ok {
+        return format!("t{now}");
+    }
+    format!(
+        "{:04}-{:02}-{:02}T{:02}-{:02}-{:02}",
+        tm.tm_year + 1900,
+        tm.tm_mon + 1,
+        tm.tm_mday,
+        tm.tm_hour,
+        tm.tm_min,
+        tm.tm_sec
+    )
+}

@@ -188,7 +188,7 @@ impl RunChoices {
         }
         let record = match (self.record, self.console) {
             (Some(p), _) => Some(p),
-            (None, true) => Some(default_recording_path()?),
+            (None, true) => Some(default_recording_path(&rig)?),
             (None, false) => None,
         };
         let rate_hz = loop_rate_hz(&rig, &profile, self.rate_hz)?;
@@ -230,13 +230,37 @@ pub fn loop_rate_hz(rig: &Rig, profile: &Profile, requested_hz: Option<f64>) -> 
     }
 }
 
-/// `recordings/cartlab-<unix time>-<pid>.mcap` in the current directory (created if need
-/// be): two consoles started in the same second get two files.
-pub fn default_recording_path() -> Result<PathBuf, SessionError> {
-    let dir = PathBuf::from("recordings");
+/// Where the console records a session on `rig` when not told: `recordings/` (created if
+/// need be), named by the local date and time and what ran
+/// (`cartlab-2026-12-21T18-26-52-case2.mcap`), with `-2`, `-3`, … added rather than
+/// overwriting a recording of the same second.
+pub fn default_recording_path(rig: &Rig) -> Result<PathBuf, SessionError> {
+    recording_path_in(&PathBuf::from("recordings"), rig)
+}
+
+/// [`default_recording_path`] under `dir`.
+fn recording_path_in(dir: &std::path::Path, rig: &Rig) -> Result<PathBuf, SessionError> {
+    let dir = dir.to_path_buf();
     std::fs::create_dir_all(&dir).map_err(|source| SessionError::RecordingDir { path: dir.clone(), source })?;
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
-    Ok(dir.join(format!("cartlab-{secs}-{}.mcap", std::process::id())))
+    let stem = format!("cartlab-{}-{}", crate::host::local_time_for_file_names(), recording_label(rig));
+    let mut path = dir.join(format!("{stem}.mcap"));
+    let mut n = 2;
+    while path.exists() {
+        path = dir.join(format!("{stem}-{n}.mcap"));
+        n += 1;
+    }
+    Ok(path)
+}
+
+/// What ran, for a file name: a shipped case as `caseN`, else the rig file's stem, kept to
+/// letters, digits, `-` and `_`.
+fn recording_label(rig: &Rig) -> String {
+    let stem = rig.source.file_stem().map_or_else(|| "rig".into(), |s| s.to_string_lossy().into_owned());
+    let stem = stem.strip_prefix("embedded:").unwrap_or(&stem);
+    let stem = stem.strip_prefix("sim-").unwrap_or(stem);
+    let label: String =
+        stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '-' }).collect();
+    if label.is_empty() { "rig".into() } else { label }
 }
 
 /// `profile` as a session on `rig` runs it at `rate_hz` (spec §9): the loop's period, the rig's
@@ -486,5 +510,39 @@ impl Session {
         let live = live.map(LiveServer::finish);
         let recording = recording?;
         Ok((outcome?, recording, live))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_default_recording_is_named_by_local_time_and_what_ran_and_never_overwrites() {
+        let dir = std::env::temp_dir().join(format!("cartlab-names-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let case2 = Rig::sim_case(2).expect("case 2");
+        let first = recording_path_in(&dir, &case2).expect("a path");
+        let name = first.file_name().and_then(|n| n.to_str()).expect("utf-8").to_string();
+        // cartlab-YYYY-MM-DDTHH-MM-SS-case2.mcap
+        let stamp = name.strip_prefix("cartlab-").and_then(|n| n.strip_suffix("-case2.mcap")).expect(&name);
+        assert_eq!(stamp.len(), 19, "{name}");
+        assert!(stamp.chars().enumerate().all(|(i, c)| match i {
+            4 | 7 | 13 | 16 => c == '-',
+            10 => c == 'T',
+            _ => c.is_ascii_digit(),
+        }));
+        std::fs::write(&first, b"taken").expect("write");
+        let second = recording_path_in(&dir, &case2).expect("a path");
+        // Unless the second turned between the two calls, the same stem gets `-2`.
+        let turned = !second.to_string_lossy().contains(stamp);
+        assert!(turned || second.to_string_lossy().ends_with("-case2-2.mcap"), "{}", second.display());
+        assert_ne!(first, second);
+        let mut rig = case2.clone();
+        rig.source = PathBuf::from("rigs/my rig (2).toml");
+        assert_eq!(recording_label(&rig), "my-rig--2-");
+        rig.source = PathBuf::from("rigs/ecp210-daq.toml");
+        assert_eq!(recording_label(&rig), "ecp210-daq");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -58,3 +58,12 @@ fn a_plot_window_must_be_finite() {
         refused(&["plot", "x.mcap", "-o", "x.png", &to], "must be a finite time in seconds");
     }
 }
+
+#[test]
+fn a_case_that_does_not_exist_is_a_usage_error() {
+    for case in ["0", "7"] {
+        let needle = format!("no simulated case {case}: the cases are 1 to 6");
+        refused(&["run", "--sim", "--case", case, "--headless", "--duration", "1"], &needle);
+        refused(&["emulate", "--case", case, "--duration", "1", "--pty"], &needle);
+    }
+}

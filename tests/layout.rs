@@ -146,11 +146,8 @@ fn no_room_imports_one_above_it_in_the_readmes_order() {
 
 #[test]
 fn one_place_builds_an_engine() {
-    let sites: Vec<String> = sources()
-        .into_iter()
-        .filter(|(_, text)| code(text).contains("Engine::new("))
-        .map(|(rel, _)| rel)
-        .collect();
+    let sites: Vec<String> =
+        sources().into_iter().filter(|(_, text)| code(text).contains("Engine::new(")).map(|(rel, _)| rel).collect();
     assert_eq!(sites, vec!["session.rs".to_string()], "Engine::new is called outside the composition root");
 }
 

@@ -106,6 +106,11 @@ pub fn dispatch(cli: Cli) -> Result<()> {
     Ok(())
 }
 
+/// `--case N`: a case that does not exist is a usage error (exit code 2), like any bad flag.
+fn sim_case(n: usize) -> Result<Rig> {
+    Rig::sim_case(n).map_err(|e| UsageError(e.to_string()).into())
+}
+
 /// Prints `report` as pretty JSON (`--json`) or as its text.
 fn print_report<T: serde::Serialize>(json: bool, report: &T, text: impl FnOnce(&T) -> String) -> Result<()> {
     if json {
@@ -137,7 +142,7 @@ fn experiment_fig7(args: Fig7Args) -> Result<()> {
 fn run(args: RunArgs) -> Result<()> {
     let rig = match &args.rig {
         Some(path) => Rig::load(path)?,
-        None => Rig::sim_case(args.case.unwrap_or(1))?,
+        None => sim_case(args.case.unwrap_or(1))?,
     };
     let profile = load_profile(args.profile.as_ref())?;
     let script = match &args.script {
@@ -234,7 +239,7 @@ fn recording_outcome(recording: Option<&cartlab::record::RecordingSummary>) -> R
 fn emulate(args: EmulateArgs) -> Result<()> {
     let rig = match &args.rig {
         Some(path) => Rig::load(path)?,
-        None => Rig::sim_case(args.case.unwrap_or(2))?,
+        None => sim_case(args.case.unwrap_or(2))?,
     };
     let opts = EmulatorOptions {
         sample_rate_hz: args.rate,

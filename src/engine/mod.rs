@@ -14,6 +14,7 @@
 
 mod apply;
 mod controllers;
+mod disturbances;
 pub mod excite;
 mod handle;
 pub mod intent;
@@ -43,6 +44,7 @@ use crate::rig::Rig;
 use crate::vocab::{Command, EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, Sample, Tap, TickRecord};
 use controllers::LiveControllers;
 pub use controllers::hold_gap_reason;
+use disturbances::DisturbanceLog;
 use excite::RunningExcitation;
 pub use excite::{Excitation, ExcitationSignal, SignalKind};
 pub use handle::{EngineHandle, SendError};
@@ -119,6 +121,8 @@ pub struct Engine {
     was_infeasible: bool,
     realtime: bool,
     excitation: Option<RunningExcitation>,
+    /// The simulator's scripted disturbances, announced as they begin.
+    disturbances: DisturbanceLog,
 }
 
 impl Engine {
@@ -159,6 +163,7 @@ impl Engine {
             was_infeasible: false,
             realtime: false,
             excitation: None,
+            disturbances: DisturbanceLog::of(rig.sim.as_ref()),
         };
         Ok((engine, EngineHandle { tx, stop }))
     }
@@ -348,6 +353,9 @@ impl Engine {
             self.t_s = t_next;
             self.watch_taps();
             self.apply_pending_intents();
+            while let Some(text) = self.disturbances.take_due(self.t_s, 0.5 / self.opts.rate_hz) {
+                self.event(EventKind::Push, text);
+            }
 
             let slot = pacer.wait(self.tick, self.clock.as_ref(), stall_after);
             if let Some(late) = slot.stalled {
