@@ -14,7 +14,7 @@ use std::time::Instant;
 use thiserror::Error;
 
 pub use crate::vocab::{Command, Sample};
-use crate::vocab::{EventKind, LinkHealth, Truth};
+use crate::vocab::{LinkHealth, Notice, Truth};
 
 /// A link that cannot carry a sample or a command right now. Transient errors (a corrupt
 /// frame, a timeout) are counted by the backend and reported as "no sample"; these are the
@@ -56,7 +56,7 @@ pub trait Diagnostics {
     fn link_health(&self) -> LinkHealth;
     /// Something the operator should see in the event log, taken once (a bridge's Hello or
     /// Error message, a link going down or coming back). Polled by the engine each tick.
-    fn take_event(&mut self) -> Option<(EventKind, String)>;
+    fn take_event(&mut self) -> Option<Notice>;
     /// Why arming must wait, if it must (a bridge that has not confirmed the failsafe braking
     /// its rig requires). The default: nothing.
     fn arm_blocker(&self) -> Option<String> {

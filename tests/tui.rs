@@ -203,6 +203,44 @@ fn bridge_stats(link: LinkHealth) -> StatsRecord {
     }
 }
 
+/// Issue 26: the loop's health is coloured where it needs the operator: a period error p99
+/// above half the period in the alarm colour (above a tenth, a warning), missed deadlines,
+/// armed infeasible ticks and what the taps dropped in the warning colour; a healthy loop in
+/// neither.
+#[test]
+fn the_loops_health_is_coloured_at_its_thresholds() {
+    let style_of = |app: &App, needle: &str| {
+        let mut term = Terminal::new(TestBackend::new(160, 40)).expect("terminal");
+        term.draw(|f| view::draw(f, app)).expect("draw");
+        let buf = term.backend().buffer().clone();
+        let screen = render(app, 160, 40);
+        let y = row_of(&screen, needle).unwrap_or_else(|| panic!("`{needle}` missing:\n{screen}"));
+        let x = screen.lines().nth(y).and_then(|l| l.find(needle)).expect("column");
+        let x = screen.lines().nth(y).map(|l| l[..x].chars().count()).expect("chars");
+        (buf[(x as u16, y as u16)].fg, buf[(x as u16, y as u16)].bg)
+    };
+    let mut app = live_app();
+    let healthy = StatsRecord { link: None, period_error_p99_us: 40.0, ..bridge_stats(LinkHealth::default()) };
+    app.stats = Some(healthy);
+    assert_eq!(style_of(&app, "period err p99 40 µs").0, ratatui::style::Color::Reset, "4 % of the period");
+    assert_eq!(style_of(&app, "missed 0").0, ratatui::style::Color::Reset);
+    assert!(!render(&app, 160, 40).contains("dropped"), "nothing dropped, nothing said");
+    let sick = StatsRecord {
+        period_error_p99_us: 600.0,
+        missed_deadlines: 3,
+        infeasible_ticks: 2,
+        recorder_dropped: 5,
+        ..healthy
+    };
+    app.stats = Some(sick);
+    assert_eq!(style_of(&app, "period err p99 600 µs").1, ratatui::style::Color::Red, "60 % of the period");
+    assert_eq!(style_of(&app, "missed 3").0, ratatui::style::Color::Yellow);
+    assert_eq!(style_of(&app, "infeasible 2").0, ratatui::style::Color::Yellow);
+    assert_eq!(style_of(&app, "dropped 5 rec / 0 live").0, ratatui::style::Color::Yellow);
+    app.stats = Some(StatsRecord { period_error_p99_us: 150.0, ..healthy });
+    assert_eq!(style_of(&app, "period err p99 150 µs").0, ratatui::style::Color::Yellow, "15 %: a warning");
+}
+
 #[test]
 fn render_bridge_link_up_and_down() {
     // The header shows a bridge's link at a glance: up (green) with its round trip and

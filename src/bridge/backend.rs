@@ -18,7 +18,7 @@ use super::transport::{Transport, TransportError};
 use crate::backend::{Actuator, Backend, BackendPacing, Diagnostics, LinkError, SampleSource};
 use crate::clock::{Clock, RealClock};
 use crate::rig::Rig;
-use crate::vocab::{Command, EventKind, LinkHealth, Sample};
+use crate::vocab::{Command, EventKind, LinkHealth, Notice, Sample};
 
 /// What the console expects of the bridge, from its rig file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,7 +138,7 @@ pub struct BridgeBackend {
     driving: bool,
     was_up: bool,
     health: LinkHealth,
-    events: VecDeque<(EventKind, String)>,
+    events: VecDeque<Notice>,
 }
 
 impl BridgeBackend {
@@ -185,7 +185,7 @@ impl BridgeBackend {
         // Bounded: a bridge flooding Errors must not grow memory between two engine polls. An
         // alarm is never dropped (the engine disarms on it), and alarms come only on edges.
         if self.events.len() < 64 || kind == EventKind::BridgeAlarm {
-            self.events.push_back((kind, message));
+            self.events.push_back(Notice { kind, message });
         }
     }
 
@@ -624,7 +624,7 @@ impl Diagnostics for BridgeBackend {
         }
     }
 
-    fn take_event(&mut self) -> Option<(EventKind, String)> {
+    fn take_event(&mut self) -> Option<Notice> {
         self.events.pop_front()
     }
 }

@@ -104,7 +104,7 @@ fn samples(b: &mut BridgeBackend) -> Vec<u32> {
 }
 
 fn events(b: &mut BridgeBackend) -> Vec<(EventKind, String)> {
-    std::iter::from_fn(|| b.take_event()).collect()
+    std::iter::from_fn(|| b.take_event()).map(|n| (n.kind, n.message)).collect()
 }
 
 #[test]

@@ -753,11 +753,6 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         scale
     }
 
-    /// The current QP in the scaled variables (tests and diagnostics).
-    pub fn scaled_qp(&self) -> &ScaledQp {
-        &self.qp
-    }
-
     /// The current rows in the unscaled variables `z = [μ, δ]`: (coefficients, rhs).
     pub fn unscaled_row(&self, i: usize) -> (&[f64], f64) {
         (&self.rows.g[i][..self.m + 1], self.rows.rhs[i])

@@ -7,7 +7,7 @@ use super::Engine;
 use super::controllers::SafeSetGuard;
 use super::excite::{Excitation, ExcitationSignal, RunningExcitation};
 use super::intent::{Edits, Intent, IntentMsg, Param, Refusal};
-use crate::vocab::{EventKind, IntentSource, ParamRecord, RecordMsg, SafetyState};
+use crate::vocab::{EventKind, IntentSource, Notice, ParamRecord, RecordMsg, SafetyState};
 
 impl Engine {
     /// An excitation's set point for this tick (a sum of sines, no allocation), and its end.
@@ -27,7 +27,7 @@ impl Engine {
     }
 
     /// Starts an excitation (spec §10.1) after the checks that make it safe by construction.
-    fn start_excitation(&mut self, e: Excitation) -> Result<Option<(EventKind, String)>, Refusal> {
+    fn start_excitation(&mut self, e: Excitation) -> Result<Option<Notice>, Refusal> {
         let kind = self.live.kind();
         if !(kind.is_robust() && kind.has_barrier()) {
             return Err(Refusal::Excitation(format!(
@@ -45,7 +45,7 @@ impl Engine {
         }
         self.excitation =
             Some(RunningExcitation { signal: ExcitationSignal::new(e), t0_s: self.t_s, x_d_before_m: self.live.x_d() });
-        Ok(Some((EventKind::Edited, format!("{e}: started"))))
+        Ok(Some(Notice::new(EventKind::Edited, format!("{e}: started"))))
     }
 
     /// While an excitation runs, `x_max`, `x_d` and the controller stay what it was judged
@@ -75,7 +75,7 @@ impl Engine {
     /// Validates and applies one intent at the tick boundary; records it either way.
     fn apply(&mut self, msg: IntentMsg) {
         let (applied, reason) = match self.try_apply(msg.intent) {
-            Ok(Some((kind, message))) => {
+            Ok(Some(Notice { kind, message })) => {
                 self.event(kind, message);
                 (true, None)
             }
@@ -105,7 +105,7 @@ impl Engine {
         self.emit(RecordMsg::Param(record));
     }
 
-    fn try_apply(&mut self, intent: Intent) -> Result<Option<(EventKind, String)>, Refusal> {
+    fn try_apply(&mut self, intent: Intent) -> Result<Option<Notice>, Refusal> {
         self.guard_excitation(&intent)?;
         match intent {
             Intent::Arm | Intent::Disarm | Intent::EStop | Intent::Reset => {
@@ -131,7 +131,7 @@ impl Engine {
                 if !kind.has_barrier() && !force && self.safety.state() == SafetyState::Armed {
                     return Err(Refusal::NoBarrierWhileArmed { kind });
                 }
-                Ok(Some((EventKind::ControllerChanged, self.live.select(kind)?)))
+                Ok(Some(Notice::new(EventKind::ControllerChanged, self.live.select(kind)?)))
             }
             Intent::Set(param, value) => self.set_many(&Edits::default().with(param, value)),
             Intent::SetMany(edits) => self.set_many(&edits),
@@ -142,19 +142,19 @@ impl Engine {
                 // The estimate and the controller's memory of forces sent start afresh.
                 self.estimator.reset();
                 self.x1_est_m = Some(0.0);
-                Ok(Some((EventKind::Rehomed, "re-homed: the simulated carts are at rest at 0, disarmed".into())))
+                Ok(Some(Notice::new(EventKind::Rehomed, "re-homed: the simulated carts are at rest at 0, disarmed")))
             }
             Intent::Push { cart, force_n, duration_s } => {
                 let sim = self.backend.sim_controls().ok_or(Refusal::NotSimulated("a push"))?;
                 sim.push(usize::from(cart), force_n, duration_s).map_err(Refusal::Push)?;
-                Ok(Some((EventKind::Push, intent.to_string())))
+                Ok(Some(Notice::new(EventKind::Push, intent.to_string())))
             }
             Intent::Excite(e) => self.start_excitation(e),
         }
     }
     /// A live edit; an applied one is confirmed in the event log with each value it changed
     /// ("x_max 0.01 → 0.012 m"), so the log alone tells what was in force when.
-    fn set_many(&mut self, edits: &Edits) -> Result<Option<(EventKind, String)>, Refusal> {
+    fn set_many(&mut self, edits: &Edits) -> Result<Option<Notice>, Refusal> {
         let guard = SafeSetGuard { x1_m: self.x1_est_m, x_hard_m: self.rig.x_hard_m };
         let old_bounds = self.live.settings().uncertainty;
         let before: Vec<(Param, Option<f64>)> =
@@ -183,6 +183,6 @@ impl Engine {
         } else {
             String::new()
         };
-        Ok(Some((EventKind::Edited, format!("applied: {}{warning}", changes.join(", ")))))
+        Ok(Some(Notice::new(EventKind::Edited, format!("applied: {}{warning}", changes.join(", ")))))
     }
 }

@@ -37,7 +37,4 @@ impl EngineHandle {
     pub fn stop(&self) {
         self.stop.store(true, Ordering::SeqCst);
     }
-    pub fn stop_flag(&self) -> Arc<AtomicBool> {
-        self.stop.clone()
-    }
 }

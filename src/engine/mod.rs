@@ -41,7 +41,9 @@ use crate::control::ControlError;
 use crate::estimator::Estimator;
 use crate::host::{cpu_time_s, try_realtime_priority};
 use crate::rig::Rig;
-use crate::vocab::{Command, EventKind, EventRecord, LinkHealth, RecordMsg, SafetyState, Sample, Tap, TickRecord};
+use crate::vocab::{
+    Command, EventKind, EventRecord, LinkHealth, Notice, RecordMsg, SafetyState, Sample, Tap, TickRecord,
+};
 use controllers::LiveControllers;
 pub use controllers::hold_gap_reason;
 use disturbances::DisturbanceLog;
@@ -265,7 +267,7 @@ impl Engine {
     /// Moves what the backend has to say (a bridge's Hello or Error, a link down or up) into
     /// the event log.
     fn drain_backend_events(&mut self) {
-        while let Some((kind, message)) = self.backend.diagnostics().and_then(|d| d.take_event()) {
+        while let Some(Notice { kind, message }) = self.backend.diagnostics().and_then(|d| d.take_event()) {
             // A bridge alarm means the drive is cut or faulty on the rig's side: the console
             // stops driving too, so that the armed Command that clears it is a new arm
             // (rigs/README.md, "Arming and the watchdogs").
@@ -472,7 +474,7 @@ impl Engine {
 
         // Safety layer, independent of the QP.
         let verdict = self.safety.judge(est.x_m[0], est.v_m_s[0], report.u[0], self.rig.x_hard_m);
-        if let Some((kind, message)) = verdict.event {
+        if let Some(Notice { kind, message }) = verdict.event {
             self.event(kind, message);
         }
         // An excitation moves x_d only while the controller drives the cart: the travel limit,
@@ -507,7 +509,13 @@ impl Engine {
         if report.fallback && armed {
             self.stats.infeasible_ticks += 1;
             if !self.was_infeasible {
-                self.event(EventKind::Infeasible, format!("QP {:?}: full braking", report.status));
+                // A solver that failed says why (clarabel refusing the tick's data, a QP of
+                // the wrong shape): the operator sees the cause, not only the status.
+                let cause = match self.live.active().solver_error() {
+                    Some(e) if report.status == crate::control::QpStatus::SolverFailed => format!(" ({e})"),
+                    _ => String::new(),
+                };
+                self.event(EventKind::Infeasible, format!("QP {:?}{cause}: full braking", report.status));
             }
         } else if report.fallback {
             self.stats.disarmed_infeasible_ticks += 1;

@@ -3,7 +3,7 @@
 //! sent or a zero command is.
 
 use super::intent::{Intent, Refusal};
-use crate::vocab::{EventKind, SafetyState};
+use crate::vocab::{EventKind, Notice, SafetyState};
 
 #[derive(Debug, Clone)]
 pub struct Safety {
@@ -23,7 +23,7 @@ impl Default for Safety {
 pub struct Verdict {
     /// Send the controller's force (else a zero command).
     pub drive: bool,
-    pub event: Option<(EventKind, String)>,
+    pub event: Option<Notice>,
 }
 
 impl Safety {
@@ -32,30 +32,30 @@ impl Safety {
     }
 
     /// Arm / disarm / e-stop / reset. A refusal says why and changes nothing.
-    pub fn request(&mut self, intent: Intent) -> Result<Option<(EventKind, String)>, Refusal> {
+    pub fn request(&mut self, intent: Intent) -> Result<Option<Notice>, Refusal> {
         use SafetyState::*;
         match (intent, self.state) {
             (Intent::EStop, _) => {
                 self.state = EStop;
-                Ok(Some((EventKind::EStop, "E-STOP: zero command, latched until reset".into())))
+                Ok(Some(Notice::new(EventKind::EStop, "E-STOP: zero command, latched until reset")))
             }
             (Intent::Arm, EStop) => Err(Refusal::EStopLatched),
             (Intent::Arm, Watchdog) => Err(Refusal::NoSamples),
             (Intent::Arm, Armed) => Ok(None),
             (Intent::Arm, Disarmed) => {
                 self.state = Armed;
-                Ok(Some((EventKind::Armed, "armed".into())))
+                Ok(Some(Notice::new(EventKind::Armed, "armed")))
             }
             (Intent::Disarm, Armed) => {
                 self.state = Disarmed;
-                Ok(Some((EventKind::Disarmed, "disarmed".into())))
+                Ok(Some(Notice::new(EventKind::Disarmed, "disarmed")))
             }
             (Intent::Disarm, _) => Ok(None),
             (Intent::Reset, EStop) => {
                 self.state = Disarmed;
-                Ok(Some((EventKind::Reset, "e-stop reset: disarmed".into())))
+                Ok(Some(Notice::new(EventKind::Reset, "e-stop reset: disarmed")))
             }
-            (Intent::Reset, _) => Ok(Some((EventKind::Reset, "reset".into()))),
+            (Intent::Reset, _) => Ok(Some(Notice::new(EventKind::Reset, "reset"))),
             (Intent::Rehome, Armed) => Err(Refusal::RehomeArmed),
             (
                 Intent::SelectController { .. }
@@ -98,7 +98,10 @@ impl Safety {
     pub fn judge(&mut self, x_m: f64, v_m_s: f64, u_n: f64, x_hard_m: f64) -> Verdict {
         if !(x_m.is_finite() && v_m_s.is_finite() && u_n.is_finite()) {
             let event = (!self.nonfinite).then(|| {
-                (EventKind::NonFinite, format!("non-finite number (x = {x_m}, ẋ = {v_m_s}, u = {u_n}): zero command"))
+                Notice::new(
+                    EventKind::NonFinite,
+                    format!("non-finite number (x = {x_m}, ẋ = {v_m_s}, u = {u_n}): zero command"),
+                )
             });
             self.nonfinite = true;
             return Verdict { drive: false, event };
@@ -107,7 +110,7 @@ impl Safety {
         if x_m.abs() > x_hard_m {
             let event = (self.state == SafetyState::Armed).then(|| {
                 self.state = SafetyState::Disarmed;
-                (
+                Notice::new(
                     EventKind::TravelLimit,
                     format!("travel limit: x1 = {:.2} cm beyond ±{:.2} cm: disarmed", x_m * 100.0, x_hard_m * 100.0),
                 )

@@ -3,6 +3,20 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+/// Something for the event log, before it has a tick and a time: its kind and its text (an
+/// applied intent's confirmation, a bridge's news, the safety layer's verdict).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Notice {
+    pub kind: EventKind,
+    pub message: String,
+}
+
+impl Notice {
+    pub fn new(kind: EventKind, message: impl Into<String>) -> Self {
+        Notice { kind, message: message.into() }
+    }
+}
+
 /// The safety layer's state (engine `safety`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "kebab-case")]

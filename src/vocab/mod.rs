@@ -17,7 +17,7 @@ pub mod link;
 pub mod records;
 pub mod tap;
 
-pub use events::{EventKind, EventRecord, SafetyState};
+pub use events::{EventKind, EventRecord, Notice, SafetyState};
 pub use io::{Command, MAX_CHANNELS, Sample};
 pub use link::LinkHealth;
 pub use records::{IntentSource, ParamRecord, RecordMsg, StatsRecord, TickRecord, Truth};

@@ -30,18 +30,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         first.push(Span::raw("   "));
         first.extend(link_spans(&l));
     }
-    let stats = match &app.stats {
-        // A bridge owns the period: what the console owes it is a quick answer to each sample.
-        Some(s) if s.link.is_some() => format!(
-            "{:.0} Hz (bridge)   turnaround p99 {:.0} µs   solve p99 {:.0} µs   infeasible {}",
-            app.header.rate_hz, s.latency_p99_us, s.solve_p99_us, s.infeasible_ticks
-        ),
-        Some(s) => format!(
-            "{:.0} Hz   period err p99 {:.0} µs   solve p99 {:.0} µs   missed {}   infeasible {}",
-            app.header.rate_hz, s.period_error_p99_us, s.solve_p99_us, s.missed_deadlines, s.infeasible_ticks
-        ),
-        None => format!("{:.0} Hz", app.header.rate_hz),
-    };
+    let stats = health_spans(app);
     let rec = match (&app.header.recording, app.recording_on) {
         // Review reads a recording; nothing is being recorded.
         (Some(p), _) if app.mode == Mode::Review => {
@@ -53,8 +42,57 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         (None, _) => "   not recording".into(),
     };
     let rec_style = if app.recording_failed { theme::ALARM } else { theme::RECORDING };
-    let lines = vec![Line::from(first), Line::from(vec![Span::raw(stats), Span::styled(rec, rec_style)])];
+    let mut second = stats;
+    second.push(Span::styled(rec, rec_style));
+    let lines = vec![Line::from(first), Line::from(second)];
     f.render_widget(Paragraph::new(lines).block(Block::new().borders(Borders::BOTTOM)), area);
+}
+
+/// Period error p99 above this share of the period is a warning, above [`PERIOD_ALARM`] an
+/// alarm: the loop's timing is what the sampled barrier's guarantee is computed for.
+const PERIOD_WARNING: f64 = 0.10;
+const PERIOD_ALARM: f64 = 0.50;
+
+/// The loop's health on the header's second line, coloured where it needs the operator:
+/// the period error p99 against the period, missed deadlines, infeasible ticks (armed) and
+/// what the recorder and the live view dropped (shown only once something was).
+fn health_spans(app: &App) -> Vec<Span<'static>> {
+    let Some(s) = &app.stats else { return vec![Span::raw(format!("{:.0} Hz", app.header.rate_hz))] };
+    let count = |label: &str, n: u64| {
+        let style = if n > 0 { theme::WARNING } else { Style::new() };
+        Span::styled(format!("   {label} {n}"), style)
+    };
+    let mut spans = if s.link.is_some() {
+        // A bridge owns the period: what the console owes it is a quick answer to each sample.
+        vec![Span::raw(format!(
+            "{:.0} Hz (bridge)   turnaround p99 {:.0} µs   solve p99 {:.0} µs",
+            app.header.rate_hz, s.latency_p99_us, s.solve_p99_us
+        ))]
+    } else {
+        let share = s.period_error_p99_us * app.header.rate_hz * 1e-6;
+        let style = if share > PERIOD_ALARM {
+            theme::ALARM
+        } else if share > PERIOD_WARNING {
+            theme::WARNING
+        } else {
+            Style::new()
+        };
+        vec![
+            Span::raw(format!("{:.0} Hz   ", app.header.rate_hz)),
+            Span::styled(format!("period err p99 {:.0} µs", s.period_error_p99_us), style),
+            Span::raw(format!("   solve p99 {:.0} µs", s.solve_p99_us)),
+            count("missed", s.missed_deadlines),
+        ]
+    };
+    spans.push(count("infeasible", s.infeasible_ticks));
+    let dropped = s.recorder_dropped + s.live_dropped;
+    if dropped > 0 {
+        spans.push(Span::styled(
+            format!("   dropped {} rec / {} live", s.recorder_dropped, s.live_dropped),
+            theme::WARNING,
+        ));
+    }
+    spans
 }
 
 fn safety_span(s: SafetyState) -> Span<'static> {
