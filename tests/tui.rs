@@ -55,6 +55,7 @@ fn fill(app: &mut App, cross: bool) {
             tick: k,
             controller: Some(ControllerKind::RobustCbfClfQp),
             armed: true,
+            x1_true: false,
         });
     }
 }
@@ -779,10 +780,10 @@ fn the_numbers_pane_shows_the_newest_tick_with_units() {
         "v1 +0.0123 m/s",
         "x_max +1.0000 cm",
         "x_d +0.500 cm",
-        "margin +0.500 mm to x_max",
+        "margin +0.500 mm to x_max (true)",
         "u     +12.50 N  25 % of +50 N",
         "δ     0.500 V/s",
-        "h +0.050 cm",
+        "ĥ +0.050 cm",
         "V     0.0123  w 0.2500",
         "QP solved  solve 12 µs  step 60 µs",
         "worst x1 +0.950 cm +0.50 mm",
@@ -1061,4 +1062,21 @@ fn review_shows_the_values_in_force_at_the_cursor() {
     assert!(screen.contains("in force at cursor") && screen.contains("delta2_max    0.5000"), "{screen}");
     assert!(screen.contains("at cursor 4.000 s"), "{screen}");
     insta::assert_snapshot!("review_after_edit", screen);
+}
+
+/// Issue 26: `r` never leaves a gap in the record of a driven cart: a pause while armed is
+/// refused with the reason, a pause while disarmed is allowed, and an arming resumes it.
+#[test]
+fn the_recording_is_not_paused_while_armed_and_an_arming_resumes_it() {
+    let mut app = live_app();
+    app.safety = SafetyState::Armed;
+    let why = app.toggle_recording().expect("refused while armed");
+    assert!(why.contains("disarm first") && app.recording_on, "{why}");
+    app.safety = SafetyState::Disarmed;
+    assert_eq!(app.toggle_recording(), None);
+    assert!(!app.recording_on, "paused while disarmed");
+    assert!(render(&app, 120, 40).contains("‖ paused"));
+    app.ingest(&event(1.0, EventKind::Armed, "armed"));
+    assert!(app.recording_on && app.status.as_deref().is_some_and(|s| s.contains("recording resumed")));
+    assert!(render(&app, 120, 40).contains("● REC"));
 }

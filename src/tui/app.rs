@@ -194,6 +194,17 @@ impl App {
         }
     }
 
+    /// The `r` key: pauses or resumes the recording. A pause while armed is refused (the
+    /// reason returned for the status line): the record of a driven cart has no gaps, so
+    /// `info` never has to report one; resuming is always allowed.
+    pub fn toggle_recording(&mut self) -> Option<String> {
+        if self.recording_on && self.safety == SafetyState::Armed {
+            return Some("the recording stays on while armed: disarm first to pause it".into());
+        }
+        self.recording_on = !self.recording_on;
+        None
+    }
+
     /// Folds one engine record into the state.
     pub fn ingest(&mut self, msg: &RecordMsg) {
         match msg {
@@ -202,8 +213,16 @@ impl App {
             RecordMsg::Event(e) => {
                 match e.kind {
                     EventKind::RecorderFailed => self.recording_failed = true,
-                    // The worst x1 is per arm: it starts afresh at each arming.
-                    EventKind::Reset | EventKind::Rehomed | EventKind::Armed => self.worst = None,
+                    // The worst x1 is per arm: it starts afresh at each arming, and an armed
+                    // cart is always recorded (a pause ends at the arming).
+                    EventKind::Armed => {
+                        self.worst = None;
+                        if !self.recording_on {
+                            self.recording_on = true;
+                            self.status = Some("recording resumed: an armed cart is always recorded".into());
+                        }
+                    }
+                    EventKind::Reset | EventKind::Rehomed => self.worst = None,
                     EventKind::Refused => self.status = Some(refusal_text(&e.message)),
                     _ => {}
                 }
@@ -244,6 +263,7 @@ impl App {
             tick: t.tick,
             controller: Some(t.report.controller),
             armed: t.safety == SafetyState::Armed,
+            x1_true: t.truth.is_some(),
         };
         self.latest = Some(p);
         self.track_worst(&p);

@@ -33,6 +33,8 @@ pub struct Point {
     /// The controller drove this tick (safety state armed): crossings and the worst x1
     /// count only here (issue 26).
     pub armed: bool,
+    /// `x1` is the true position (the simulator's), not the estimate.
+    pub x1_true: bool,
 }
 
 /// Decimated `(t, value)` pairs, two per non-empty column, in time order; and the value range.

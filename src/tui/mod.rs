@@ -141,7 +141,9 @@ pub fn run_live(
                             }
                             Action::Quit => break 'ui,
                             Action::ToggleRecording => {
-                                app.recording_on = !app.recording_on;
+                                if let Some(why) = app.toggle_recording() {
+                                    app.status = Some(why);
+                                }
                                 gate.store(app.recording_on, Ordering::SeqCst);
                             }
                             Action::ExportWindow => app.status = Some("export is a review-mode key".into()),
@@ -151,6 +153,7 @@ pub fn run_live(
                 for msg in rx.try_iter() {
                     app.ingest(&msg);
                 }
+                gate.store(app.recording_on, Ordering::SeqCst);
                 if let Some(p) = &cfg.record {
                     app.header.recording_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
                 }
@@ -228,8 +231,8 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
             }
         }
         let tr = truth.get(&t.tick);
-        let x1 =
-            tr.and_then(|m| m.x_m.first().copied()).or_else(|| state.get(&t.tick).and_then(|s| s.x_m.first().copied()));
+        let x1_truth = tr.and_then(|m| m.x_m.first().copied());
+        let x1 = x1_truth.or_else(|| state.get(&t.tick).and_then(|s| s.x_m.first().copied()));
         app.push(Point {
             t_s: t.t_s,
             x1: x1.unwrap_or(f64::NAN),
@@ -246,6 +249,7 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
             tick: t.tick,
             controller: Some(t.controller),
             armed: t.safety == crate::vocab::SafetyState::Armed,
+            x1_true: x1_truth.is_some(),
         });
         app.controller = t.controller;
     }

@@ -25,10 +25,12 @@ pub(super) fn text(mode: Mode) -> &'static [&'static str] {
             "p / P          push cart 1 by +20 N / −20 N for 0.2 s (simulator)",
             "l              event log filter: all, alarms, link, edits",
             "PgUp PgDn      scroll the event log; Home oldest, End newest",
-            "r              pause / resume recording",
+            "r              pause / resume recording (not while armed)",
             "f              freeze the plots    + / -  window 2–60 s (wheel)",
             "click          select a parameter",
             "",
+            "margin: x_max − x1 of the plotted x1, true on the simulator (true) or",
+            "the estimate (est.); ĥ: the controller's barrier, on the estimate.",
             "A refused intent changes nothing: its reason stays until a key.",
         ],
         Mode::Review => &[

@@ -43,6 +43,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let tick = if app.mode == Mode::Live { app.last_tick } else { None };
     let v1 = tick.map(|t| t.truth.map(|tr| tr.v_m_s[0]).unwrap_or(t.v_m_s[0])).unwrap_or(f64::NAN);
     let margin_mm = (p.x_max - p.x1) * 1000.0;
+    let x1_true = p.x1_true;
     let margin_style = if margin_mm < 0.0 { theme::ALARM } else { theme::EMPHASIS };
     // The limit the command is measured against: the profile's bounds live, the recording's
     // in review.
@@ -93,10 +94,13 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
             label("  x_d "),
             Span::raw(format!("{} cm", num(p.x_d * 100.0, 3))),
         ]),
+        // Two margins, never unlabelled: this one is of the plotted x1 — the true x1 where
+        // the backend knows it (the simulator), else the estimate — and `h` below is the
+        // controller's, always of the estimate.
         Line::from(vec![
             label("margin "),
             Span::styled(format!("{} mm", num(margin_mm, 3)), margin_style),
-            label(" to x_max"),
+            label(if x1_true { " to x_max (true)" } else { " to x_max (est.)" }),
         ]),
         Line::from(vec![
             label("u     "),
@@ -106,7 +110,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         Line::from(vec![
             label("δ     "),
             Span::raw(format!("{} V/s", unum(p.delta, 3))),
-            label("  h "),
+            label("  ĥ "),
             Span::raw(format!("{} cm", num(p.h * 100.0, 3))),
         ]),
         Line::from(vec![label("V     "), Span::raw(unum(p.v, 4)), label("  w "), Span::raw(unum(p.w, 4))]),
