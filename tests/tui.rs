@@ -1080,3 +1080,60 @@ fn the_recording_is_not_paused_while_armed_and_an_arming_resumes_it() {
     assert!(app.recording_on && app.status.as_deref().is_some_and(|s| s.contains("recording resumed")));
     assert!(render(&app, 120, 40).contains("● REC"));
 }
+
+/// Issue 26: in the console a script's arming step asks the operator: it opens a question at
+/// its time, `y` arms, any other key (Esc included, which never e-stops a dialog) leaves the
+/// rig disarmed with the way on; an arming step due while armed asks nothing.
+#[test]
+fn a_scripts_arming_step_asks_the_operator() {
+    let mut app = live_app();
+    app.script_arms = [0.1, 0.4].into();
+    app.ingest(&RecordMsg::Tick(tick_record(50, 0.0, 0.01, 0.0)));
+    app.ask_due_script_arm();
+    assert_eq!(app.script_arm_ask, None, "not yet at 0.05 s");
+    app.ingest(&RecordMsg::Tick(tick_record(100, 0.0, 0.01, 0.0)));
+    app.safety = SafetyState::Disarmed;
+    app.ask_due_script_arm();
+    assert_eq!(app.script_arm_ask, Some(0.1));
+    let screen = render(&app, 120, 40);
+    assert!(screen.contains("The script arms the rig at 0.10 s") && screen.contains("y: arm"), "{screen}");
+    let actions = input::handle_key(&mut app, key(KeyCode::Esc));
+    assert!(actions.is_empty() && app.script_arm_ask.is_none(), "Esc closes, no e-stop: {actions:?}");
+    assert!(app.status.as_deref().is_some_and(|s| s.contains("was not taken: Space arms")));
+    app.ingest(&RecordMsg::Tick(tick_record(400, 0.0, 0.01, 0.0)));
+    app.safety = SafetyState::Disarmed;
+    app.ask_due_script_arm();
+    assert_eq!(app.script_arm_ask, Some(0.4));
+    let actions = input::handle_key(&mut app, key(KeyCode::Char('y')));
+    assert!(matches!(actions.as_slice(), [Action::Intent(Intent::Arm)]), "{actions:?}");
+    // Already armed when a step comes due: nothing to ask.
+    app.script_arms = [0.5].into();
+    app.ingest(&RecordMsg::Tick(tick_record(500, 0.0, 0.01, 0.0)));
+    app.safety = SafetyState::Armed;
+    app.ask_due_script_arm();
+    assert_eq!(app.script_arm_ask, None);
+}
+
+/// The same in a real terminal: `run --sim --script` with an arm at 0.5 s asks, stays
+/// disarmed until `y`, and arms on it.
+#[test]
+fn a_scripts_arm_asks_in_tmux() {
+    let dir = std::env::temp_dir().join(format!("cartlab-tmux-script-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let script = dir.join("arm.toml");
+    std::fs::write(&script, "[[step]]\nat = 0.5\narm = true\n").expect("script");
+    let (_rec, socket, _server) =
+        console_in_tmux_with("scriptarm", "160", "48", &format!("--script {}", script.display()));
+    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "scriptarm", "-p"]);
+    let header = || pane().lines().next().unwrap_or_default().to_string();
+    assert!(wait_for_pane(&pane, "The script arms the rig at 0.50 s"), "no question:\n{}", pane());
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(header().contains("DISARMED"), "armed without the operator:\n{}", pane());
+    tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
+    assert!(wait_for_pane(&|| header(), " ARMED "), "y did not arm:\n{}", pane());
+    // Armed, `q` asks first and `y` quits.
+    tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "q"]);
+    std::thread::sleep(Duration::from_millis(400));
+    tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
+    assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+}

@@ -87,6 +87,13 @@ pub struct Script {
 }
 
 impl Script {
+    /// The script without its arming steps, and their times: the console asks the operator
+    /// at each instead of arming by itself (a headless run keeps them all).
+    pub fn without_arms(&self) -> (Script, Vec<f64>) {
+        let (arms, rest): (Vec<_>, Vec<_>) = self.steps.iter().partition(|(_, i)| *i == Intent::Arm);
+        (Script { steps: rest }, arms.into_iter().map(|(t, _)| t).collect())
+    }
+
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = crate::config::read_config(path)?;
         Self::parse(path, &text)

@@ -93,6 +93,11 @@ pub struct App {
     pub ticks_seen: u64,
     /// `q` while armed: waits for the operator's `y`.
     pub quit_confirm: bool,
+    /// The session times of the script's arming steps still to come: in the console a script
+    /// does not arm by itself, it asks (issue 26).
+    pub script_arms: VecDeque<f64>,
+    /// The script's arming step due at this time waits for the operator's `y`.
+    pub script_arm_ask: Option<f64>,
     /// The newest tick (live), for the numbers pane; kept while the plots are frozen.
     pub last_tick: Option<TickRecord>,
     /// The newest tick as a plotted point, frozen or not.
@@ -151,6 +156,8 @@ impl App {
             cursor_s: 0.0,
             ticks_seen: 0,
             quit_confirm: false,
+            script_arms: VecDeque::new(),
+            script_arm_ask: None,
             last_tick: None,
             latest: None,
             last_tick_wall: None,
@@ -191,6 +198,22 @@ impl App {
             Some(a) if a > STALE_AFTER => Some(a),
             _ if self.safety == SafetyState::Watchdog => Some(age.unwrap_or_default()),
             _ => None,
+        }
+    }
+
+    /// Opens the question for the script's arming step once its time has come (the latest
+    /// one due, if several are: each asks the same). Already armed, a step asks nothing.
+    pub fn ask_due_script_arm(&mut self) {
+        let now = self.latest.map_or(0.0, |p| p.t_s);
+        let mut due = None;
+        while self.script_arms.front().is_some_and(|&at| at <= now) {
+            due = self.script_arms.pop_front();
+        }
+        if let Some(at) = due
+            && self.safety != SafetyState::Armed
+            && self.script_arm_ask.is_none()
+        {
+            self.script_arm_ask = Some(at);
         }
     }
 

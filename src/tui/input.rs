@@ -18,7 +18,12 @@ const LOG_PAGE: usize = 5;
 
 /// Whether a dialog is open: then Esc closes it and never e-stops.
 pub fn dialog_open(app: &App) -> bool {
-    app.edit.is_some() || app.picker.is_some() || app.help || app.confirm.is_some() || app.quit_confirm
+    app.edit.is_some()
+        || app.picker.is_some()
+        || app.help
+        || app.confirm.is_some()
+        || app.quit_confirm
+        || app.script_arm_ask.is_some()
 }
 
 pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
@@ -31,6 +36,7 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             app.help = false;
             app.confirm = None;
             app.quit_confirm = false;
+            app.script_arm_ask = None;
             return vec![Action::Intent(Intent::EStop)];
         }
         if key.code == KeyCode::Esc {
@@ -52,6 +58,14 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             return vec![Action::Quit];
         }
         app.status = Some("still running: quit cancelled".into());
+        return vec![];
+    }
+    if let Some(at) = app.script_arm_ask.take() {
+        // `y` arms as the script asked; any other key (Esc included) leaves the rig disarmed.
+        if key.code == KeyCode::Char('y') {
+            return vec![Action::Intent(Intent::Arm)];
+        }
+        app.status = Some(format!("the script's arm at {at:.2} s was not taken: Space arms when you are ready"));
         return vec![];
     }
     if let Some(kind) = app.confirm.take() {

@@ -81,6 +81,9 @@ pub fn run_live(
     cfg: &SessionConfig,
     stop: Arc<AtomicBool>,
 ) -> Result<(RunSummary, Option<RecordingSummary>), TuiError> {
+    // In the console a script does not arm by itself: each arming step asks the operator.
+    let (script, script_arms) = cfg.script.without_arms();
+    let cfg = &SessionConfig { script, ..cfg.clone() };
     let mut session = cfg.build(Some(stop.clone()))?;
     let capacity = (cfg.rate_hz * 60.0) as usize + 16;
     let (tap, rx, _) = ChannelTap::new(capacity);
@@ -100,6 +103,7 @@ pub fn run_live(
         recording_bytes: 0,
     };
     let mut app = App::new(Mode::Live, header, cfg.profile.settings.clone(), cfg.profile.x_max, capacity);
+    app.script_arms = script_arms.into();
     let engine = session.engine;
     let thread = std::thread::Builder::new().name("cartlab-engine".into()).spawn(move || engine.run())?;
 
@@ -154,6 +158,7 @@ pub fn run_live(
                     app.ingest(&msg);
                 }
                 gate.store(app.recording_on, Ordering::SeqCst);
+                app.ask_due_script_arm();
                 if let Some(p) = &cfg.record {
                     app.header.recording_bytes = std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
                 }

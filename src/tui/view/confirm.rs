@@ -10,6 +10,19 @@ use super::{centered, theme};
 use crate::control::ControllerKind;
 use crate::tui::app::App;
 
+/// The script's arming step, asked: in the console only the operator arms.
+pub(super) fn draw_script_arm(f: &mut Frame, at_s: f64, area: Rect) {
+    let r = centered(area, 58, 6);
+    f.render_widget(Clear, r);
+    let text = vec![
+        Line::styled(format!("The script arms the rig at {at_s:.2} s."), theme::WARNING),
+        Line::from("Arm now? The cart will be driven."),
+        Line::from("y: arm    any other key: stay disarmed"),
+    ];
+    let block = Block::bordered().title(" the script asks ");
+    f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }).block(block), r);
+}
+
 pub(super) fn draw(f: &mut Frame, app: &App, kind: ControllerKind, area: Rect) {
     let r = centered(area, 58, 6);
     f.render_widget(Clear, r);

@@ -107,6 +107,9 @@ pub fn draw(f: &mut Frame, app: &App) {
     if let Some(kind) = app.confirm {
         confirm::draw(f, app, kind, area);
     }
+    if let Some(at) = app.script_arm_ask {
+        confirm::draw_script_arm(f, at, area);
+    }
     if app.quit_confirm {
         quit::draw(f, area);
     }
