@@ -9,8 +9,8 @@ use std::time::Duration;
 
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
-use cartlab::engine::{Intent, Param};
-use cartlab::tui::app::{Action, App, Header, Mode, Point};
+use cartlab::engine::{Edits, Intent, Param};
+use cartlab::tui::app::{Action, App, Header, Mode, Point, TABLE};
 use cartlab::tui::{input, view};
 use cartlab::vocab::{
     EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, StatsRecord,
@@ -1136,4 +1136,65 @@ fn a_scripts_arm_asks_in_tmux() {
     std::thread::sleep(Duration::from_millis(400));
     tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
     assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+}
+
+/// Issue 26: the table does not wrap; the edit prompt names the key and its unit, shows what
+/// it would set in SI and judges it as it is typed; `u` undoes the operator's last applied
+/// edit (and a refused undo stays on the stack), `U` reverts every value to the profile.
+#[test]
+fn edits_name_their_unit_do_not_wrap_and_can_be_undone_or_reverted() {
+    let mut app = live_app();
+    app.selected = 0;
+    input::handle_key(&mut app, key(KeyCode::Up));
+    assert_eq!(app.selected, 0, "Up on the first row stays");
+    app.selected = TABLE.len() - 1;
+    input::handle_key(&mut app, key(KeyCode::Down));
+    assert_eq!(app.selected, TABLE.len() - 1, "Down on the last row stays");
+
+    app.selected = 1; // x_max
+    input::handle_key(&mut app, key(KeyCode::Enter));
+    input::handle_key(&mut app, key(KeyCode::Char('-')));
+    let (prompt, ok) = app.edit_prompt().expect("editing");
+    assert!(!ok && prompt.starts_with("x_max [cm] = -▏") && prompt.contains("not a number yet"), "{prompt}");
+    input::handle_key(&mut app, key(KeyCode::Backspace));
+    for c in "1.2".chars() {
+        input::handle_key(&mut app, key(KeyCode::Char(c)));
+    }
+    let (prompt, ok) = app.edit_prompt().expect("editing");
+    assert!(ok && prompt.contains("x_max [cm] = 1.2▏") && prompt.contains("→ 0.012 m"), "{prompt}");
+    assert!(render(&app, 120, 40).contains("x_max [cm] = 1.2▏"), "the prompt is on screen");
+    let sent = input::handle_key(&mut app, key(KeyCode::Enter));
+    assert_eq!(sent, vec![Action::Intent(Intent::Set(Param::XMax, 0.012))]);
+    // A value the settings refuse is judged before it is sent.
+    app.selected = TABLE.iter().position(|p| *p == Param::Epsilon).expect("epsilon");
+    input::handle_key(&mut app, key(KeyCode::Enter));
+    input::handle_key(&mut app, key(KeyCode::Char('0')));
+    let (prompt, ok) = app.edit_prompt().expect("editing");
+    assert!(!ok && prompt.contains('✗'), "{prompt}");
+    input::handle_key(&mut app, key(KeyCode::Esc));
+
+    // The edit comes back applied: `u` puts x_max back to 1 cm.
+    let back = |app: &mut App, intent: &str, x_max: f64, taken: bool| {
+        let mut p = applied(0.5, intent, x_max, 0.75);
+        p.applied = taken;
+        app.ingest(&RecordMsg::Param(p));
+    };
+    back(&mut app, "set x_max = 0.012", 0.012, true);
+    let undo = input::handle_key(&mut app, key(KeyCode::Char('u')));
+    assert_eq!(undo, vec![Action::Intent(Intent::SetMany(Edits::default().with(Param::XMax, 0.01)))]);
+    back(&mut app, "set {x_max = 0.01}", 0.012, false);
+    assert_eq!(app.undo.len(), 1, "a refused undo stays on the stack");
+    let again = input::handle_key(&mut app, key(KeyCode::Char('u')));
+    assert_eq!(again, undo);
+    back(&mut app, "set {x_max = 0.01}", 0.01, true);
+    assert!(app.undo.is_empty() && app.pending_undo.is_none());
+    input::handle_key(&mut app, key(KeyCode::Char('u')));
+    assert_eq!(app.status.as_deref(), Some("nothing to undo"));
+
+    // `U`: every value back to the profile's, in one edit.
+    back(&mut app, "set {x_max = 0.015, delta1_max = 5}", 0.015, true);
+    let revert = input::handle_key(&mut app, key(KeyCode::Char('U')));
+    let Some(Action::Intent(Intent::SetMany(edits))) = revert.first().cloned() else { panic!("{revert:?}") };
+    let set: Vec<(Param, f64)> = edits.iter().collect();
+    assert!(set.contains(&(Param::XMax, 0.01)) && set.contains(&(Param::Delta1Max, 4.0)), "{set:?}");
 }

@@ -12,8 +12,10 @@ use super::decimation::Decimation;
 pub use super::decimation::Point;
 
 use crate::control::{ControllerKind, QpSettings};
-use crate::engine::{Intent, Param};
-use crate::vocab::{EventKind, EventRecord, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord};
+use crate::engine::{Edits, Intent, Param};
+use crate::vocab::{
+    EventKind, EventRecord, IntentSource, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord,
+};
 
 /// Wall time without a tick after which the plots say STALE.
 pub const STALE_AFTER: Duration = Duration::from_millis(500);
@@ -98,6 +100,11 @@ pub struct App {
     pub script_arms: VecDeque<f64>,
     /// The script's arming step due at this time waits for the operator's `y`.
     pub script_arm_ask: Option<f64>,
+    /// The values before each of the operator's applied edits, newest last (`u` undoes the
+    /// newest; a revert to the profile is one entry too).
+    pub undo: Vec<Vec<(Param, f64)>>,
+    /// An undo sent and not yet answered: dropped when applied, put back when refused.
+    pub pending_undo: Option<Vec<(Param, f64)>>,
     /// The newest tick (live), for the numbers pane; kept while the plots are frozen.
     pub last_tick: Option<TickRecord>,
     /// The newest tick as a plotted point, frozen or not.
@@ -158,6 +165,8 @@ impl App {
             quit_confirm: false,
             script_arms: VecDeque::new(),
             script_arm_ask: None,
+            undo: Vec::new(),
+            pending_undo: None,
             last_tick: None,
             latest: None,
             last_tick_wall: None,
@@ -320,12 +329,16 @@ impl App {
             self.params.pop_front();
         }
         self.params.push_back(p.clone());
+        let sets = parse_sets(&p.intent);
+        if p.source == IntentSource::Operator && !sets.is_empty() {
+            self.remember_for_undo(p.applied, &sets);
+        }
         if p.applied {
             self.controller = p.controller;
             self.settings.kind = p.controller;
             self.x_max = p.x_max_m;
             let mut x_max = self.x_max;
-            for (param, v) in parse_sets(&p.intent) {
+            for (param, v) in sets {
                 let _ = param.set(&mut self.settings, &mut x_max, v);
             }
             self.x_max = x_max;
@@ -333,6 +346,70 @@ impl App {
             self.status =
                 Some(refusal_text(&format!("{}: {}", p.intent, p.reason.as_deref().unwrap_or("no reason given"))));
         }
+    }
+
+    /// An operator's edit came back: an applied one's old values go on the undo stack, unless
+    /// it was the undo itself (then it is done, or back on the stack if refused).
+    fn remember_for_undo(&mut self, applied: bool, sets: &[(Param, f64)]) {
+        if let Some(entry) = self.pending_undo.take() {
+            if !applied {
+                self.undo.push(entry);
+            }
+            return;
+        }
+        if applied {
+            let old: Vec<(Param, f64)> =
+                sets.iter().filter_map(|(p, _)| p.get(&self.settings, self.x_max).map(|v| (*p, v))).collect();
+            self.undo.push(old);
+        }
+    }
+
+    /// `u`: the intent that puts back the values before the newest applied edit.
+    pub fn undo_intent(&mut self) -> Result<Intent, String> {
+        let entry = self.undo.pop().ok_or_else(|| "nothing to undo".to_string())?;
+        let edits = entry.iter().fold(Edits::default(), |e, (p, v)| e.with(*p, *v));
+        self.pending_undo = Some(entry);
+        Ok(Intent::SetMany(edits))
+    }
+
+    /// `U`: the intent that puts every table value back to the profile's (one edit, so `u`
+    /// undoes it).
+    pub fn revert_intent(&self) -> Result<Intent, String> {
+        let back: Vec<(Param, f64)> = TABLE
+            .iter()
+            .filter_map(|p| {
+                let profile = p.get(&self.initial_settings, self.initial_x_max)?;
+                (p.get(&self.settings, self.x_max) != Some(profile)).then_some((*p, profile))
+            })
+            .collect();
+        if back.is_empty() {
+            return Err("every value is the profile's already".into());
+        }
+        Ok(Intent::SetMany(back.iter().fold(Edits::default(), |e, (p, v)| e.with(*p, *v))))
+    }
+
+    /// The edit prompt while typing: the key, its display unit, the buffer and what it would
+    /// set — in SI, and whether the settings' own ranges take it (the engine checks the safe
+    /// set and the travel on top when it is sent).
+    pub fn edit_prompt(&self) -> Option<(String, bool)> {
+        let buf = self.edit.as_ref()?;
+        let p = TABLE[self.selected];
+        let unit = display_unit(p);
+        let head = if unit.is_empty() { format!("{p} = {buf}▏") } else { format!("{p} [{unit}] = {buf}▏") };
+        let Ok(v) = buf.trim().parse::<f64>() else {
+            return Some((format!("{head}   not a number yet (Enter sets, Esc cancels)"), false));
+        };
+        let si = v / display_scale(p);
+        let (mut s, mut x_max) = (self.settings.clone(), self.x_max);
+        let verdict = match p
+            .set(&mut s, &mut x_max, si)
+            .map_err(|e| e.to_string())
+            .and_then(|()| s.validate(1).map_err(|e| format!("{}: {}", e.key, e.reason)))
+        {
+            Ok(()) => (format!("{head}   → {si} {}   Enter sets, Esc cancels", p.unit()), true),
+            Err(why) => (format!("{head}   ✗ {why}"), false),
+        };
+        Some(verdict)
     }
 
     /// The selected parameter's value in display units (cm for positions).

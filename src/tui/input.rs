@@ -136,14 +136,30 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             app.picker = Some(ControllerKind::ALL.iter().position(|k| *k == app.controller).unwrap_or(0));
             vec![]
         }
+        // No wrap-around: Up on the first row stays there (a wrap once landed on a_max and
+        // the next digit typed set it while armed).
         KeyCode::Up => {
-            app.selected = (app.selected + TABLE.len() - 1) % TABLE.len();
+            app.selected = app.selected.saturating_sub(1);
             vec![]
         }
         KeyCode::Down => {
-            app.selected = (app.selected + 1) % TABLE.len();
+            app.selected = (app.selected + 1).min(TABLE.len() - 1);
             vec![]
         }
+        KeyCode::Char('u') => match app.undo_intent() {
+            Ok(i) => vec![Action::Intent(i)],
+            Err(why) => {
+                app.status = Some(why);
+                vec![]
+            }
+        },
+        KeyCode::Char('U') => match app.revert_intent() {
+            Ok(i) => vec![Action::Intent(i)],
+            Err(why) => {
+                app.status = Some(why);
+                vec![]
+            }
+        },
         KeyCode::Left | KeyCode::Right => {
             let p = TABLE[app.selected];
             let Some(v) = p.get(&app.settings, app.x_max) else {

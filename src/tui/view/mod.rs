@@ -96,7 +96,12 @@ pub fn draw(f: &mut Frame, app: &App) {
     if events.height > 0 {
         events::draw(f, app, events);
     }
-    if let Some(s) = &app.status {
+    // While a value is typed, the status line is its prompt: the key, its unit, what it
+    // would set in SI, and whether the settings take it.
+    if let Some((prompt, ok)) = app.edit_prompt() {
+        let style = if ok { theme::EMPHASIS } else { theme::WARNING };
+        f.render_widget(Paragraph::new(Line::styled(prompt, style)).wrap(Wrap { trim: true }), status);
+    } else if let Some(s) = &app.status {
         let text = Paragraph::new(Line::styled(s.clone(), theme::STATUS)).wrap(Wrap { trim: true });
         f.render_widget(text, status);
     }
