@@ -56,6 +56,9 @@ fn fill(app: &mut App, cross: bool) {
             controller: Some(ControllerKind::RobustCbfClfQp),
             armed: true,
             x1_true: false,
+            v1: f64::NAN,
+            status: None,
+            solve_us: f64::NAN,
         });
     }
 }
@@ -1197,4 +1200,48 @@ fn edits_name_their_unit_do_not_wrap_and_can_be_undone_or_reverted() {
     let Some(Action::Intent(Intent::SetMany(edits))) = revert.first().cloned() else { panic!("{revert:?}") };
     let set: Vec<(Param, f64)> = edits.iter().collect();
     assert!(set.contains(&(Param::XMax, 0.01)) && set.contains(&(Param::Delta1Max, 4.0)), "{set:?}");
+}
+
+/// Issue 26: review says what was so at the cursor — the controller in charge there (the
+/// header), the QP's status, its solve time and v1 — steps one recorded tick with `,` `.`,
+/// and `f` writes the visible window as a PNG and an SVG beside the recording.
+#[test]
+fn review_at_the_cursor_shows_that_ticks_controller_and_qp_and_f_writes_a_figure() {
+    let dir = std::env::temp_dir().join(format!("cartlab-review-cursor-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let script = dir.join("s.toml");
+    std::fs::write(&script, "[[step]]\nat = 0.0\narm = true\n[[step]]\nat = 1.0\ncontroller = \"cbf-clf-qp\"\n")
+        .expect("script");
+    let rec = dir.join("run.mcap");
+    let out = Command::new(env!("CARGO_BIN_EXE_cartlab"))
+        .args(["run", "--sim", "--case", "2", "--headless", "--lock-step", "--duration", "2", "--script"])
+        .arg(&script)
+        .arg("--record")
+        .arg(&rec)
+        .output()
+        .expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut app = cartlab::tui::review_app(&rec).expect("review");
+    app.cursor_s = 0.5;
+    let screen = render(&app, 160, 48);
+    let header = screen.lines().next().unwrap_or_default();
+    assert!(header.contains("robust-cbf-clf-qp"), "the controller at 0.5 s: {header}");
+    assert!(screen.contains("QP solved") && !screen.contains("solve —"), "{screen}");
+    assert!(!screen.contains("v1 —"), "v1 at the cursor: {screen}");
+    app.cursor_s = 1.5;
+    let header = render(&app, 160, 48).lines().next().unwrap_or_default().to_string();
+    assert!(header.contains(" cbf-clf-qp") && !header.contains("robust"), "the controller at 1.5 s: {header}");
+    input::handle_key(&mut app, key(KeyCode::Char('.')));
+    assert!((app.cursor_s - 1.501).abs() < 1e-9, "one tick on: {}", app.cursor_s);
+    input::handle_key(&mut app, key(KeyCode::Char(',')));
+    input::handle_key(&mut app, key(KeyCode::Char(',')));
+    assert!((app.cursor_s - 1.499).abs() < 1e-9, "two ticks back: {}", app.cursor_s);
+    assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('f'))), vec![Action::FigureWindow]);
+    let (png, svg) = cartlab::tui::figure_window(&app, &rec).expect("figure");
+    let png_bytes = std::fs::read(&png).expect("png written");
+    assert_eq!(&png_bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", png.display());
+    let svg_text = std::fs::read_to_string(&svg).expect("svg written");
+    assert!(svg_text.contains("<svg") && svg_text.contains("x_max"), "{}", svg.display());
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -296,6 +296,9 @@ impl App {
             controller: Some(t.report.controller),
             armed: t.safety == SafetyState::Armed,
             x1_true: t.truth.is_some(),
+            v1: t.truth.map(|tr| tr.v_m_s[0]).unwrap_or(t.v_m_s[0]),
+            status: Some(t.report.status),
+            solve_us: t.report.solve_time_us,
         };
         self.latest = Some(p);
         self.track_worst(&p);
@@ -472,6 +475,25 @@ impl App {
     pub fn point_at(&self, t_s: f64) -> Option<&Point> {
         let i = self.series.partition_point(|p| p.t_s < t_s - 1e-9);
         self.series.get(i.min(self.series.len().saturating_sub(1)))
+    }
+
+    /// The controller the header names: the one in charge now (live), the one in charge at
+    /// the cursor (review).
+    pub fn shown_controller(&self) -> ControllerKind {
+        match self.mode {
+            Mode::Live => self.controller,
+            Mode::Review => self.point_at(self.cursor_s).and_then(|p| p.controller).unwrap_or(self.controller),
+        }
+    }
+
+    /// Review: the cursor moved by `ticks` recorded ticks (−1 the previous one, +1 the next).
+    pub fn step_cursor_ticks(&mut self, ticks: isize) {
+        if self.series.is_empty() {
+            return;
+        }
+        let i = self.series.partition_point(|p| p.t_s < self.cursor_s - 1e-9);
+        let j = i.saturating_add_signed(ticks).min(self.series.len() - 1);
+        self.cursor_s = self.series[j].t_s;
     }
 
     /// What the numbers pane shows: the newest tick live, the cursor's sample in review.
@@ -755,4 +777,6 @@ pub enum Action {
     Quit,
     ToggleRecording,
     ExportWindow,
+    /// Review: the visible window as a figure (PNG and SVG).
+    FigureWindow,
 }

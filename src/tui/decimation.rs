@@ -35,6 +35,11 @@ pub struct Point {
     pub armed: bool,
     /// `x1` is the true position (the simulator's), not the estimate.
     pub x1_true: bool,
+    /// v1 \[m/s\]: the true velocity where known, else the estimate (NaN: not recorded).
+    pub v1: f64,
+    /// The QP's status and solve time at this tick (numbers pane, live and at the cursor).
+    pub status: Option<crate::control::QpStatus>,
+    pub solve_us: f64,
 }
 
 /// Decimated `(t, value)` pairs, two per non-empty column, in time order; and the value range.

@@ -267,6 +267,11 @@ fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             Ok(_) => app.scatter = !app.scatter,
             Err(why) => app.status = Some(format!("no residual scatter: {why}")),
         },
+        // One recorded tick back / on.
+        KeyCode::Char(',') => app.step_cursor_ticks(-1),
+        KeyCode::Char('.') => app.step_cursor_ticks(1),
+        // Review has nothing to freeze: `f` draws the visible window as a figure.
+        KeyCode::Char('f') => return vec![Action::FigureWindow],
         KeyCode::Char(c) => return common_key(app, c),
         _ => {}
     }

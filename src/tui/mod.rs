@@ -150,7 +150,9 @@ pub fn run_live(
                                 }
                                 gate.store(app.recording_on, Ordering::SeqCst);
                             }
-                            Action::ExportWindow => app.status = Some("export is a review-mode key".into()),
+                            Action::ExportWindow | Action::FigureWindow => {
+                                app.status = Some("export and figures are review-mode keys".into())
+                            }
                         }
                     }
                 }
@@ -255,6 +257,12 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
             controller: Some(t.controller),
             armed: t.safety == crate::vocab::SafetyState::Armed,
             x1_true: x1_truth.is_some(),
+            v1: tr
+                .and_then(|m| m.v_m_s.first().copied())
+                .or_else(|| state.get(&t.tick).and_then(|s| s.v_m_s.first().copied()))
+                .unwrap_or(f64::NAN),
+            status: Some(t.status),
+            solve_us: t.solve_time_us,
         });
         app.controller = t.controller;
     }
@@ -299,6 +307,24 @@ pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Er
     Ok(out)
 }
 
+/// Review's `f`: the visible window of `recording` drawn by the figure module (the same
+/// figure as `cartlab plot --from --to`), as PNG and SVG beside the recording.
+pub fn figure_window(app: &App, recording: &Path) -> Result<(PathBuf, PathBuf), crate::figure::FigureError> {
+    let (t0, t1) = view::time_window(app);
+    let first = app.series.front().map_or(t0, |p| p.t_s);
+    let last = app.t_end();
+    let opts = crate::figure::PlotOptions {
+        from_s: Some(t0.max(first)),
+        to_s: Some(t1.min(last)),
+        ..crate::figure::PlotOptions::default()
+    };
+    let stem = format!("window-{:.3}-{:.3}", t0.max(first), t1.min(last));
+    let (png, svg) = (recording.with_extension(format!("{stem}.png")), recording.with_extension(format!("{stem}.svg")));
+    crate::figure::plot_recording(recording, &png, &opts)?;
+    crate::figure::plot_recording(recording, &svg, &opts)?;
+    Ok((png, svg))
+}
+
 /// Runs review mode on a recording until `q`.
 pub fn run_review(path: &Path) -> Result<(), TuiError> {
     let mut app = review_app(path)?;
@@ -326,6 +352,12 @@ pub fn run_review(path: &Path) -> Result<(), TuiError> {
                         app.status = Some(match export_window(&app, path) {
                             Ok(p) => format!("exported {}", p.display()),
                             Err(e) => format!("export failed: {e}"),
+                        })
+                    }
+                    Action::FigureWindow => {
+                        app.status = Some(match figure_window(&app, path) {
+                            Ok((png, svg)) => format!("figure written to {} and {}", png.display(), svg.display()),
+                            Err(e) => format!("figure failed: {e}"),
                         })
                     }
                     Action::Intent(_) | Action::ToggleRecording => {}

@@ -23,7 +23,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let mut first = vec![
         badge,
         Span::raw("  "),
-        Span::styled(app.controller.name(), theme::EMPHASIS),
+        Span::styled(app.shown_controller().name(), theme::EMPHASIS),
         Span::raw(format!("   {}", app.header.backend)),
     ];
     if let Some(l) = app.stats.as_ref().and_then(|s| s.link) {

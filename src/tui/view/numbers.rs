@@ -41,7 +41,8 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         return;
     };
     let tick = if app.mode == Mode::Live { app.last_tick } else { None };
-    let v1 = tick.map(|t| t.truth.map(|tr| tr.v_m_s[0]).unwrap_or(t.v_m_s[0])).unwrap_or(f64::NAN);
+    // What the tick (live) or the recording at the cursor (review) says.
+    let v1 = p.v1;
     let margin_mm = (p.x_max - p.x1) * 1000.0;
     let x1_true = p.x1_true;
     let margin_style = if margin_mm < 0.0 { theme::ALARM } else { theme::EMPHASIS };
@@ -54,7 +55,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let limit = if p.u >= 0.0 { u_max } else { u_min };
     let share = if limit != 0.0 { 100.0 * p.u / limit } else { f64::NAN };
     let share_style = if share.abs() >= 99.5 { theme::WARNING } else { Style::new() };
-    let status = match tick.map(|t| t.report.status) {
+    let status = match p.status {
         Some(QpStatus::Solved) => Span::raw("solved"),
         Some(QpStatus::Infeasible) => Span::styled("INFEASIBLE", theme::WARNING),
         Some(QpStatus::SolverFailed) => Span::styled("FAILED", theme::WARNING),
@@ -118,7 +119,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
             label("QP "),
             status,
             label("  solve "),
-            Span::raw(us(tick.map(|t| t.report.solve_time_us))),
+            Span::raw(us(p.status.map(|_| p.solve_us))),
             label("  step "),
             Span::raw(us(tick.map(|t| t.latency_us))),
         ]),
