@@ -770,7 +770,9 @@ fn a_refused_intent_shows_its_reason_until_the_next_key() {
     assert!(app.status.is_some());
     input::handle_key(&mut app, key(KeyCode::Down));
     assert!(app.status.is_none());
-    assert!(!render(&app, 80, 24).contains("refused"));
+    // The status line is gone (the event log, inside its border, still lists the refusals).
+    let screen = render(&app, 80, 24);
+    assert!(!screen.lines().any(|l| l.contains("refused") && !l.starts_with('│')), "{screen}");
 }
 
 #[test]
@@ -949,9 +951,19 @@ fn small_terminals_keep_what_matters() {
         "margin +0.500 mm",
         "u     +12.50 N",
         "arming refused: e-stop is latched",
+        "● REC recordings/test.mcap",
+        "┌ events",
+        "! E-STOP  Space arm/disarm",
     ] {
         assert!(small.contains(needle), "`{needle}` missing at 80×24:\n{small}");
     }
+    // Three event lines inside the log's border, and a long one ellipsised, never cut silently.
+    let top = row_of(&small, "┌ events").expect("the event log");
+    assert!(small.lines().nth(top + 4).is_some_and(|l| l.starts_with('└')), "three lines:\n{small}");
+    let mut long = app.clone();
+    long.ingest(&event(5.0, EventKind::Edited, &"applied: a very long confirmation ".repeat(4)));
+    let shown = render(&long, 80, 24);
+    assert!(shown.lines().any(|l| l.starts_with('│') && l.contains("…│")), "{shown}");
     insta::assert_snapshot!("live_80x24", small);
     let mid = render(&app, 120, 40);
     // δ and u: at least 4 rows of plot inside their borders.

@@ -14,6 +14,7 @@ use crate::vocab::EventKind;
 
 pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let n = area.height.saturating_sub(2) as usize;
+    let width = area.width.saturating_sub(2) as usize;
     let lines = app.log_lines();
     let near = if app.mode == Mode::Review {
         lines
@@ -56,7 +57,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
                 _ => Style::new(),
             };
             let style = if Some(i) == near { style.add_modifier(theme::AT_CURSOR) } else { style };
-            ListItem::new(format!("{:>8.3} s  {}", l.t_s, l.text())).style(style)
+            ListItem::new(ellipsised(format!("{:>8.3} s  {}", l.t_s, l.text()), width)).style(style)
         })
         .collect();
     let filter = match app.log_filter {
@@ -70,4 +71,15 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     };
     let title = format!(" events{filter}{position} (l filter, PgUp/PgDn) ");
     f.render_widget(List::new(items).block(Block::bordered().title(title)), area);
+}
+
+/// `text` cut to `width` columns with a `…` where it was cut, never silently (the full line
+/// is in `cartlab info` and the recording's `/events`).
+fn ellipsised(text: String, width: usize) -> String {
+    if text.chars().count() <= width || width == 0 {
+        return text;
+    }
+    let mut cut: String = text.chars().take(width - 1).collect();
+    cut.push('…');
+    cut
 }

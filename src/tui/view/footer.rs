@@ -40,9 +40,10 @@ fn keys(mode: Mode) -> &'static [(&'static str, &'static str)] {
             ("PgUp/PgDn", "jump"),
             ("Home/End", "ends"),
             ("e", "export"),
+            ("f", "figure"),
+            (", .", "tick"),
             ("s", "residuals"),
             ("l", "log filter"),
-            ("f", "freeze"),
             ("+/-", "window"),
         ],
     }

@@ -44,12 +44,11 @@ pub fn table_top(area: Rect) -> u16 {
     area.y + HEADER_HEIGHT + numbers::HEIGHT + 1
 }
 
-/// Rows of the event log for a screen `height` rows tall (none on short screens: the status
-/// line still shows the last refusal).
+/// Rows of the event log for a screen `height` rows tall: at least three lines inside its
+/// border even at the smallest screen (issue 26: at 80×24 the log had vanished).
 fn events_height(height: u16) -> u16 {
     match height {
-        0..34 => 0,
-        34..48 => 5,
+        0..48 => 5,
         _ => 8,
     }
 }
