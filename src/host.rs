@@ -120,9 +120,11 @@ pub fn on_a_terminal() -> bool {
 pub fn local_time_for_file_names() -> String {
     let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let t = libc::time_t::try_from(now).unwrap_or(0);
-    // SAFETY: localtime_r writes only into `tm`, which lives on this stack frame; a zeroed
-    // `tm` is a valid value of the plain C struct.
+    // SAFETY: a zeroed `tm` is a valid value of the plain C struct (integers and a null
+    // zone pointer).
     let mut tm: libc::tm = unsafe { std::mem::zeroed() };
+    // SAFETY: localtime_r reads `t` and writes only into `tm`, both on this stack frame, and
+    // keeps neither.
     let ok = unsafe { !libc::localtime_r(&t, &mut tm).is_null() };
     if !ok {
         return format!("t{now}");

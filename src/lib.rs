@@ -7,6 +7,11 @@
 // Index loops mirror the subscripts of the spec's equations (μ_i, A_ij); iterator chains
 // over several arrays at once would hide them.
 #![allow(clippy::needless_range_loop)]
+// Habits the compiler enforces (issue 22; `cargo clippy --all-targets -- -D warnings` in CI):
+// no `unwrap`/`expect` in the library outside its tests (real input gets a typed error), and
+// every `unsafe` says why it is sound.
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used))]
+#![warn(clippy::undocumented_unsafe_blocks)]
 
 pub mod backend;
 pub mod bridge;

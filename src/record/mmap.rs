@@ -23,6 +23,7 @@ enum Inner {
 // SAFETY: the mapping is read-only and private, owned by this value and unmapped only on
 // drop; sharing `&[u8]` views of it across threads is as safe as sharing a `Vec<u8>`.
 unsafe impl Send for FileBytes {}
+// SAFETY: as for Send: nothing writes through the mapping while it lives.
 unsafe impl Sync for FileBytes {}
 
 impl FileBytes {
