@@ -292,3 +292,28 @@ fn rates_figure_draws_both_controllers_per_case() {
         assert!(strokes.iter().filter(|s| **s == style::hex(c)).count() >= 6, "{} in every panel", style::hex(c));
     }
 }
+
+/// Issue 26: the notes name at most eight events and count the rest ("+N more"), never a
+/// silent cut; the bounds are named in plain words.
+#[test]
+fn a_figure_with_many_events_counts_the_ones_it_does_not_name() {
+    let dir = scratch("many-events");
+    let rec = dir.join("events.mcap");
+    // Twelve refused edits (x_max beyond the 3 cm travel limit), each an event.
+    let steps = (0..12).map(|k| (0.1 + 0.1 * k as f64, Intent::Set(Param::XMax, 0.05))).collect();
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(1.5),
+        script: Script { steps },
+        record: Some(rec.clone()),
+        ..SessionConfig::new(Rig::sim_case(1).expect("case"), Profile::embedded_default().expect("profile"), 1000.0)
+    };
+    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("runs");
+    let recording = cartlab::record::read_recording(&rec, &cartlab::record::TopicFilter::all()).expect("reads");
+    let events = recording.events.len();
+    assert!(events >= 12, "{events} events");
+    let fig = figure::recording_figure(&recording, &PlotOptions::default()).expect("figure");
+    let notes = fig.notes.join("\n");
+    assert!(notes.contains(&format!("+{} more (cartlab info lists them)", events - 8)), "{notes}");
+    assert!(!notes.contains("spec §"), "plain words: {notes}");
+}

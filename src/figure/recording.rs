@@ -16,7 +16,7 @@ use super::style;
 use crate::control::ControllerKind;
 use crate::record::preview::{BUCKET_S, Bucket, MIN_BUCKETS_PER_COLUMN, Preview, QUANTITIES, Quantity};
 use crate::record::{Recording, RecordingFile, Topic, TopicFilter};
-use crate::vocab::SafetyState;
+use crate::vocab::{EventRecord, SafetyState};
 
 /// The quantities `--panels` can ask for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -235,6 +235,9 @@ impl Series {
     }
 }
 
+/// Events named in the notes; more are counted ("+N more").
+const EVENTS_NOTED: usize = 8;
+
 /// The Δ bounds of the settings JSON a session recorded (spec §4).
 fn delta_bounds(profile_json: &str) -> Option<(f64, f64)> {
     let v: serde_json::Value = serde_json::from_str(profile_json).ok()?;
@@ -267,13 +270,12 @@ fn notes(rec: &Recording, s: &Series, range: std::ops::Range<usize>, t0: f64, t1
     }
     let mut out = vec![format!("controller: {}", controllers.join(", "))];
     if !bounds.is_empty() {
-        out.push(format!("Δ bounds (spec §4): {}", bounds.join(", ")));
+        out.push(format!("Δ bounds (the uncertainty the robust rows cover): {}", bounds.join(", ")));
     }
-    let events: Vec<String> = rec
-        .events
+    let in_window: Vec<&EventRecord> = rec.events.iter().filter(|e| e.t_s >= t0 && e.t_s <= t1).collect();
+    let mut events: Vec<String> = in_window
         .iter()
-        .filter(|e| e.t_s >= t0 && e.t_s <= t1)
-        .take(8)
+        .take(EVENTS_NOTED)
         .map(|e| {
             format!(
                 "{:.2} s {}",
@@ -282,6 +284,10 @@ fn notes(rec: &Recording, s: &Series, range: std::ops::Range<usize>, t0: f64, t1
             )
         })
         .collect();
+    // Never a silent cut: the rest are counted (all of them are in `cartlab info`).
+    if in_window.len() > EVENTS_NOTED {
+        events.push(format!("+{} more (cartlab info lists them)", in_window.len() - EVENTS_NOTED));
+    }
     if !events.is_empty() {
         out.push(format!(
             "events (ticks at the panels' tops; grey: disarmed, red: e-stop/watchdog): {}",
