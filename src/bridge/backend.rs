@@ -93,8 +93,11 @@ struct FailsafeLink {
     unanswered: u32,
     /// "no failsafe" has been logged for this link.
     reported_missing: bool,
-    /// Braking began at this x1 \[m\] (status bit 5 rose).
-    braking_from_m: Option<f64>,
+    /// Braking began between these two x1 \[m\]: the last Sample without bit 5 and the first
+    /// with it (the trip lies between two sampling instants).
+    braking_from_m: Option<(f64, f64)>,
+    /// x1 of the previous Sample \[m\].
+    prev_x1_m: Option<f64>,
     /// The confirmation was lost and the Failsafe is still to be sent again.
     lost_pending: bool,
     /// The bridge answered Error 0x0006: it cannot honour the field at this offset.
@@ -407,18 +410,30 @@ impl BridgeBackend {
             };
             self.push_event(EventKind::BridgeAlarm, format!("bridge alarm: its watchdog tripped ({why})"));
         }
+        // Braking began between the last Sample without bit 5 and the first with it: the stop
+        // distance is given as the range those two bound (rigs/README.md, the status bits),
+        // the larger first — the first braking Sample alone under-reports by up to a period.
+        let before = self.failsafe.prev_x1_m.replace(x1_m).unwrap_or(x1_m);
         if rose & status::BRAKING != 0 {
-            self.failsafe.braking_from_m = Some(x1_m);
-            self.push_event(EventKind::BridgeBraking, format!("bridge braking from x1 = {:.2} mm", x1_m * 1e3));
-        }
-        if fell & status::BRAKING != 0 {
-            let from = self.failsafe.braking_from_m.take().unwrap_or(x1_m);
+            self.failsafe.braking_from_m = Some((before, x1_m));
             self.push_event(
                 EventKind::BridgeBraking,
                 format!(
-                    "bridge stopped the cart at x1 = {:.2} mm: stop distance {:.2} mm",
+                    "bridge braking: x1 = {:.2} mm at its first braking Sample, {:.2} mm at the one before",
                     x1_m * 1e3,
-                    (x1_m - from) * 1e3
+                    before * 1e3
+                ),
+            );
+        }
+        if fell & status::BRAKING != 0 {
+            let (before, first) = self.failsafe.braking_from_m.take().unwrap_or((x1_m, x1_m));
+            self.push_event(
+                EventKind::BridgeBraking,
+                format!(
+                    "bridge stopped the cart at x1 = {:.2} mm: stop distance at most {:.2} mm (at least {:.2} mm)",
+                    x1_m * 1e3,
+                    (x1_m - before).abs() * 1e3,
+                    (x1_m - first).abs() * 1e3
                 ),
             );
         }

@@ -339,8 +339,8 @@ fn status_bits_rising_give_alarms_and_braking_gives_its_stop_distance() {
         vec![
             "bridge watchdog tripped (5123 µs without a command)",
             "bridge alarm: its watchdog tripped (5123 µs without a command)",
-            "bridge braking from x1 = 1.20 mm",
-            "bridge stopped the cart at x1 = 1.60 mm: stop distance 0.40 mm",
+            "bridge braking: x1 = 1.20 mm at its first braking Sample, 1.00 mm at the one before",
+            "bridge stopped the cart at x1 = 1.60 mm: stop distance at most 0.60 mm (at least 0.40 mm)",
             "bridge alarm: amplifier fault (status bit 0)",
             "bridge alarm: limit switch (status bit 1)",
         ],
