@@ -545,7 +545,7 @@ impl InfoReport {
             }
         }
         if let Some(t) = &self.disarmed_travel {
-            travel_text(&mut s, "travel while not armed (the cart on its own)", t);
+            travel_text(&mut s, "travel while not armed, the cart on its own", t);
         }
         let m = &self.method;
         let _ =
