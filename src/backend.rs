@@ -78,7 +78,19 @@ pub trait SimControls {
     /// Puts every cart back at rest at 0, the motor undriven (the delay line emptied).
     fn rehome(&mut self);
     /// A push starting now: `force_n` on cart `cart` (0-based) for `duration_s`.
-    fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), String>;
+    fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), PushError>;
+}
+
+/// Why a push on a simulated cart is refused (the console's `p` key, a script's `push`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PushError {
+    /// `cart` is 1-based, as the operator names carts.
+    #[error("there is no cart {cart} (this rig has {carts})")]
+    NoSuchCart { cart: usize, carts: usize },
+    #[error("a push of {force_n} N: at most ±{limit_n} N")]
+    Force { force_n: f64, limit_n: f64 },
+    #[error("a push of {duration_s} s: more than 0 and at most {limit_s} s")]
+    Duration { duration_s: f64, limit_s: f64 },
 }
 
 /// Anything the engine can drive: the simulator, a serial bridge, a UDP DAQ bridge.

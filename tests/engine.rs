@@ -572,6 +572,27 @@ fn arming_with_the_cart_beyond_x_max_is_refused_until_it_is_re_homed() {
     );
 }
 
+/// A push the simulator cannot give is refused with its typed reason, and nothing moves.
+#[test]
+fn a_push_on_no_cart_or_past_the_limits_is_refused_with_the_reason() {
+    let rig = Rig::sim_case(1).expect("case");
+    let profile = Profile::embedded_default().expect("profile");
+    let script = "[[step]]\nat = 0.1\npush = { cart = 3, force_n = 3.0, duration_s = 0.03 }\n\
+                  [[step]]\nat = 0.2\npush = { cart = 1, force_n = 5000.0, duration_s = 0.03 }\n\
+                  [[step]]\nat = 0.3\npush = { cart = 1, force_n = 3.0, duration_s = 100.0 }\n";
+    let (mut engine, _h) =
+        sim_engine(&rig, &profile, opts(0.5, script), Box::new(ManualClock::default())).expect("engine");
+    let (tap, rx, _) = ChannelTap::new(1 << 12);
+    engine.add_tap(Box::new(tap));
+    engine.run().expect("runs");
+    let msgs = drain(&rx);
+    let reasons: Vec<String> = params(&msgs).iter().map(|p| p.reason.clone().unwrap_or_default()).collect();
+    assert!(reasons[0] == "there is no cart 3 (this rig has 1)", "{reasons:?}");
+    assert!(reasons[1].starts_with("a push of 5000 N: at most ±"), "{reasons:?}");
+    assert!(reasons[2].starts_with("a push of 100 s: more than 0 and at most"), "{reasons:?}");
+    assert!(ticks(&msgs).iter().all(|t| t.truth.expect("truth").x_m[0] == 0.0), "nothing moved");
+}
+
 #[test]
 fn push_and_rehome_are_refused_on_a_real_rig() {
     let (engine, _log) = flaky_engine(

@@ -41,8 +41,8 @@ pub enum Refusal {
     NotSimulated(&'static str),
     #[error("re-home moves the cart: disarm first")]
     RehomeArmed,
-    #[error("{0}")]
-    Push(String),
+    #[error(transparent)]
+    Push(#[from] crate::backend::PushError),
     /// An excitation that cannot start, or an edit that would change what a running one was
     /// judged against (`super::excite`).
     #[error("{0}")]

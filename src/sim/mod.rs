@@ -3,7 +3,7 @@
 //! hardware. Owns the plant-side actuator and encoders, the optional compute delay and the
 //! sample clock.
 
-use crate::backend::{self, Backend, BackendPacing, GroundTruth, LinkError, SampleSource, SimControls};
+use crate::backend::{self, Backend, BackendPacing, GroundTruth, LinkError, PushError, SampleSource, SimControls};
 use crate::plant::{DriveChain, Encoder, OneTickDelay, PlantError, TruePlant};
 use crate::rig::{Rig, SimSpec};
 use crate::vocab::{Command, MAX_CHANNELS, Sample, Truth};
@@ -105,16 +105,16 @@ impl SimRig {
 
     /// A push starting now, checked: an existing cart, at most [`MAX_PUSH_N`], at most
     /// [`MAX_PUSH_S`].
-    pub fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), String> {
+    pub fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), PushError> {
         let n = self.plant.n_carts();
         if cart >= n {
-            return Err(format!("there is no cart {} (this rig has {n})", cart + 1));
+            return Err(PushError::NoSuchCart { cart: cart + 1, carts: n });
         }
         if !(force_n.is_finite() && force_n.abs() <= MAX_PUSH_N) {
-            return Err(format!("a push of {force_n} N: at most ±{MAX_PUSH_N} N"));
+            return Err(PushError::Force { force_n, limit_n: MAX_PUSH_N });
         }
         if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= MAX_PUSH_S) {
-            return Err(format!("a push of {duration_s} s: more than 0 and at most {MAX_PUSH_S} s"));
+            return Err(PushError::Duration { duration_s, limit_s: MAX_PUSH_S });
         }
         self.plant.push_now(cart, force_n, duration_s);
         Ok(())
@@ -223,7 +223,7 @@ impl SimControls for SimBackend {
     fn rehome(&mut self) {
         self.rig.rehome();
     }
-    fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), String> {
+    fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), PushError> {
         self.rig.push(cart, force_n, duration_s)
     }
 }
