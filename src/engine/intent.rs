@@ -278,6 +278,13 @@ pub struct Edits {
 
 const _: () = assert!(Param::ALL.len() <= 16, "one bit of Edits::set per parameter");
 
+/// Edits of these (parameter, value) pairs, a later value for a parameter replacing an earlier.
+impl FromIterator<(Param, f64)> for Edits {
+    fn from_iter<I: IntoIterator<Item = (Param, f64)>>(pairs: I) -> Self {
+        pairs.into_iter().fold(Edits::default(), |e, (p, v)| e.with(p, v))
+    }
+}
+
 impl Edits {
     /// Sets `param` (a later value for the same parameter replaces the earlier one).
     pub fn with(mut self, param: Param, value: f64) -> Self {

@@ -5,12 +5,14 @@
 //! Three pacings (`pacer`): host-paced real time against absolute deadlines (the
 //! simulator), rig-paced (a bridge's samples drive the tick), and lock-step as fast as
 //! possible (headless experiments). Operator intents arrive on a bounded channel
-//! (`handle`) and are validated and applied between ticks (`controllers` for the live controllers, `apply` for intents,
-//! [`safety`] for arming); a refused intent changes nothing and is recorded with its reason.
-//! The engine is built in one place, `crate::session`.
+//! (`handle`) and are validated and applied between ticks (`apply`; `controllers` for the
+//! live controllers, [`safety`] for arming); a refused intent changes nothing and is recorded
+//! with its reason. The engine is built in one place, `crate::session`.
 //!
 //! - [`stats`]: loop statistics; [`script`]: timed intents; [`excite`]: the excitation
-//!   session's moving set point; `monitor`: the figures of the [`RunSummary`]. Time comes from a [`crate::clock::Clock`].
+//!   session's moving set point; `sample_watch`: the console's watchdog over the samples;
+//!   `disturbances`: a simulated case's scripted disturbances as events; `monitor`: the
+//!   figures of the [`RunSummary`]. Time comes from a [`crate::clock::Clock`].
 
 mod apply;
 mod controllers;

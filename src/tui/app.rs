@@ -370,7 +370,7 @@ impl App {
     /// `u`: the intent that puts back the values before the newest applied edit.
     pub fn undo_intent(&mut self) -> Result<Intent, String> {
         let entry = self.undo.pop().ok_or_else(|| "nothing to undo".to_string())?;
-        let edits = entry.iter().fold(Edits::default(), |e, (p, v)| e.with(*p, *v));
+        let edits: Edits = entry.iter().copied().collect();
         self.pending_undo = Some(entry);
         Ok(Intent::SetMany(edits))
     }
@@ -388,7 +388,7 @@ impl App {
         if back.is_empty() {
             return Err("every value is the profile's already".into());
         }
-        Ok(Intent::SetMany(back.iter().fold(Edits::default(), |e, (p, v)| e.with(*p, *v))))
+        Ok(Intent::SetMany(back.into_iter().collect()))
     }
 
     /// The edit prompt while typing: the key, its display unit, the buffer and what it would
