@@ -660,6 +660,8 @@ fn plain_sampled(period_s: f64, delay: u32) -> Profile {
     let mut p = sampled_profile(period_s, delay);
     p.settings.sampling.brake_pole = None;
     p.settings.sampling.approach = None;
+    // λ as given: the reduction is of the rows with the profile's poles (spec §9.3).
+    p.settings.sampling.pole_period_min = None;
     p
 }
 

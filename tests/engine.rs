@@ -55,6 +55,7 @@ fn scripted_run_changes_x_max_and_controller_at_their_ticks() {
         [[step]]
         at = 5.0
         controller = "cbf-clf-qp"
+        set = { x_max = 0.015 }
     "#;
     let (mut engine, _h) =
         sim_engine(&rig, &profile, opts(7.0, script), Box::new(ManualClock::default())).expect("engine");
@@ -67,16 +68,16 @@ fn scripted_run_changes_x_max_and_controller_at_their_ticks() {
     assert_eq!(ticks.len(), 7000);
 
     let params = params(&msgs);
-    assert_eq!(params.len(), 4, "{params:?}");
+    assert_eq!(params.len(), 5, "{params:?}");
     assert!(params.iter().all(|p| p.source == IntentSource::Script));
-    // The cart rests at about 9.7 mm: an x_max of 8 mm would put it outside the safe set.
+    // The cart rests at about 9.9 mm: an x_max of 8 mm would put it outside the safe set.
     assert_eq!(params[1].intent, "set x_max = 0.008");
     assert!(
         !params[1].applied && params[1].reason.as_deref().is_some_and(|r| r.contains("below the cart")),
         "{:?}",
         params[1]
     );
-    assert!(params[2].applied && params[3].applied, "{params:#?}");
+    assert!(params[2].applied && params[3].applied && params[4].applied, "{params:#?}");
     assert_eq!(params[2].intent, "set x_max = 0.012");
     assert_eq!(params[2].tick, 3000);
     assert_eq!(params[3].tick, 5000);
@@ -95,8 +96,9 @@ fn scripted_run_changes_x_max_and_controller_at_their_ticks() {
     };
     assert!(truth_max(3000..5000) > 0.01, "the cart moves up to the new limit");
     assert!(truth_max(4000..5000) <= 0.012, "settled below the new x_max");
-    // …and the nominal controller on the loaded cart then crosses it (case 2, Fig. 7).
-    assert!(truth_max(5000..7000) > 0.012 + 1.0 / 226_628.9, "nominal crosses x_max on the loaded cart");
+    // …and the nominal controller, sent on to 15 mm, crosses that on the loaded cart (case 2,
+    // Fig. 7: the loaded cart turns its critically damped barrier loop into an underdamped one).
+    assert!(truth_max(5000..7000) > 0.015 + 1.0 / 226_628.9, "nominal crosses x_max on the loaded cart");
 }
 
 #[test]

@@ -209,6 +209,19 @@ fn shipped_numbers_are_the_documented_ones() {
     let t = &s.sampling;
     assert!(t.aware);
     assert_eq!((t.brake_pole, t.approach, t.pole_period_max), (Some(1000.0), None, Some(0.25)));
+    assert_eq!(t.pole_period_min, Some(3.0));
+}
+
+#[test]
+fn a_sampled_pole_rule_out_of_range_is_refused_by_its_key() {
+    for bad in ["0.0", "-1.0", "11.0"] {
+        let text = default_with("pole_period_min = 3.0", &format!("pole_period_min = {bad}"));
+        let e = parse(&text).expect_err(bad).to_string();
+        assert!(e.contains("sampling.pole_period_min"), "{bad}: {e}");
+    }
+    // Without it the sampled rows keep λ as given.
+    let p = parse(&default_with("pole_period_min = 3.0", "")).unwrap();
+    assert_eq!(p.settings.sampling.pole_period_min, None);
 }
 
 #[test]
@@ -260,7 +273,7 @@ fn optional_keys_documented_in_the_readme_are_accepted() {
     assert_eq!(p.settings.q, vec![1.0e4, 10.0, 10.0, 1.0e4]);
     // Reciprocal barrier.
     let p = parse(&default_with(
-        "form = \"exponential\"\npoles = [90.0, 150.0]   # 1/s: λ = 90 (λT ≤ 1 at 100 Hz), decay p2 = 150 (spec §9); k0 = 13500, k1 = 240",
+        "form = \"exponential\"\npoles = [90.0, 150.0]   # 1/s: λ = 90, decay p2 = 150; k0 = 13500, k1 = 240 (the continuous rows)",
         "form = \"reciprocal\"\nlambda = 10.0\ngamma = 1.0e5",
     ))
     .unwrap();

@@ -2,21 +2,32 @@
 
 mod common;
 
+use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::experiment::closed_loop::run;
 use cartlab::experiment::fig7::{profiles, run_fig7};
 use cartlab::experiment::sweep::run_sweep;
 use cartlab::rig::Rig;
+use cartlab::session::profile_on_rig;
 use cartlab::vocab::TickRecord;
 
 #[test]
 fn at_the_papers_100_hz_with_a_one_tick_delay_the_robust_controller_stays_safe_and_close() {
     // spec §9.6: the shipped robust profile, sampling-aware, at the rig's rate with the command
     // acting one tick late. Robust: safe on the substeps, no infeasible tick, resting within
-    // 3.5 mm of x_max in the unshaken cases 1, 2, 4 and 6 and within 7 mm on the shaken table.
+    // 0.5 mm of the least resting gap g* any safe controller can have (spec §9.7) in cases 1,
+    // 2, 4 and 6, within 4 mm in case 5; case 3 (the loaded cart on the table shaken at 3 Hz)
+    // rests 5 mm below, measured and explained in spec §9.6, and is held to that.
     // Nominal, at its rate (spec §9.8): smooth — no infeasible tick, no saturated chatter —
     // below x_max in case 1 and crossing it in cases 2–6, for the model's error alone.
     let report = run_fig7(Some(100.0), Some(1), 10.0, None).expect("fig7 runs");
+    let g_star = {
+        let mut rig = Rig::sim_case(1).expect("case 1");
+        rig.sim.as_mut().expect("sim").compute_delay_ticks = 1;
+        let p = profile_on_rig(&rig, &Profile::embedded_default().expect("profile"), 100.0);
+        p.controller().expect("builds").rest_gap(&p.settings).expect("the sampled barrier's g*")
+    };
+    assert!((g_star - 1.64e-3).abs() < 0.01e-3, "spec §9.7's table: g* = {:.3} mm", g_star * 1e3);
     for row in &report.rows {
         let m = &row.metrics;
         assert_eq!((m.rate_hz, m.delay_ticks), (100.0, 1));
@@ -24,7 +35,11 @@ fn at_the_papers_100_hz_with_a_one_tick_delay_the_robust_controller_stays_safe_a
         let gap = m.x_max_m - m.mean_x1_last2s_m;
         if m.controller == ControllerKind::RobustCbfClfQp {
             assert!(!m.violated && m.max_x1_m <= m.x_max_m, "case {}: max x1 {:.4} mm", row.case, m.max_x1_m * 1e3);
-            let within = if [3, 5].contains(&row.case) { 7e-3 } else { 3.5e-3 };
+            let within = match row.case {
+                3 => 5.5e-3,
+                5 => 4e-3,
+                _ => g_star + 0.5e-3,
+            };
             assert!(gap <= within, "case {}: rests {:.2} mm below x_max", row.case, gap * 1e3);
         } else {
             assert_eq!(
@@ -42,7 +57,8 @@ fn at_the_papers_100_hz_with_a_one_tick_delay_the_robust_controller_stays_safe_a
 
 #[test]
 fn at_1_khz_a_one_tick_delay_changes_no_verdict() {
-    // The same verdicts as without delay, and the robust rest within 1 mm of x_max.
+    // The same verdicts as without delay, and the robust rest within 0.3 mm of x_max (spec
+    // §9.6: 0.4–0.7 mm before the sampled rows ran λ at 3/T).
     let report = run_fig7(None, Some(1), 10.0, None).expect("fig7 runs");
     for row in &report.rows {
         let m = &row.metrics;
@@ -50,7 +66,7 @@ fn at_1_khz_a_one_tick_delay_changes_no_verdict() {
         assert_eq!(m.violated, !robust && row.case >= 2, "case {} {}", row.case, m.controller);
         if robust {
             assert_eq!(m.infeasible_ticks, 0);
-            assert!(m.x_max_m - m.mean_x1_last2s_m <= 1e-3, "case {}", row.case);
+            assert!(m.x_max_m - m.mean_x1_last2s_m <= 0.3e-3, "case {}", row.case);
         }
     }
 }

@@ -51,6 +51,7 @@ struct SamplingFile {
     brake_pole: Option<f64>,
     approach: Option<f64>,
     pole_period_max: Option<f64>,
+    pole_period_min: Option<f64>,
 }
 
 fn default_solver() -> String {
@@ -217,6 +218,7 @@ impl Profile {
                 brake_pole: raw.sampling.brake_pole,
                 approach: raw.sampling.approach,
                 pole_period_max: raw.sampling.pole_period_max,
+                pole_period_min: raw.sampling.pole_period_min,
                 period_s: 1.0 / loop_rate_hz,
                 ..SamplingSpec::default()
             },

@@ -41,6 +41,12 @@ pub struct SamplingSpec {
     /// chatter at 100 Hz. `None`: the profile's poles at every rate.
     #[serde(default)]
     pub pole_period_max: Option<f64>,
+    /// The sampled decay rows (spec §9.3) run the barrier's first pole `λ` at least
+    /// `pole_period_min / T`: their resting margin falls with `λT` and stops falling near
+    /// `λT ≈ 3`, so poles chosen for a 1 kHz approach do not hold the cart off at 100 Hz.
+    /// `None`: `λ` as given.
+    #[serde(default)]
+    pub pole_period_min: Option<f64>,
     /// Loop period T \[s\] (the session's).
     pub period_s: f64,
     /// Ticks between a sample and the instant its command acts (the rig's).
@@ -68,6 +74,7 @@ impl Default for SamplingSpec {
             brake_pole: None,
             approach: None,
             pole_period_max: None,
+            pole_period_min: None,
             period_s: 1e-3,
             delay_ticks: 0,
             velocity_lag_s: 0.0,

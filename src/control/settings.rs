@@ -223,6 +223,9 @@ impl QpSettings {
         if let Some(c) = s.pole_period_max {
             positive_upto("sampling.pole_period_max", c, 10.0, "")?;
         }
+        if let Some(c) = s.pole_period_min {
+            positive_upto("sampling.pole_period_min", c, 10.0, "")?;
+        }
         if !self.sampled_barrier() {
             return Ok(());
         }

@@ -514,9 +514,12 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
             }
             None => mu_of(gain * self.settings.u_min[0]) - 1.0,
         };
+        // λ at least `pole_period_min / T` (spec §9.3: the resting margin falls with λT).
+        let lambda_at = |l: f64| spec.pole_period_min.map_or(l, |c| l.max(c / spec.period_s));
         let (lambda, p2) = match self.settings.barrier {
-            BarrierSpec::Exponential { p1, p2 } => (p1, p2),
+            BarrierSpec::Exponential { p1, p2 } => (lambda_at(p1), p2),
             BarrierSpec::Reciprocal { lambda, gamma } => {
+                let lambda = lambda_at(lambda);
                 let h1 = -s[1] + lambda * (limit - s[0]);
                 (lambda, gamma * h1 * h1)
             }

@@ -141,6 +141,19 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
     /// that holds it, `Δ1max/(1 + Δ2min)`, is admissible only that far out. `None` for
     /// controllers without the sampled barrier (no such promise) or bounds no braking meets.
     pub fn hold_gap(&self, settings: &QpSettings) -> Option<f64> {
+        self.gap_under(settings, |law| law.d1 / law.k_lo)
+    }
+
+    /// The least resting gap `g*` under `settings` (spec §9.7): no controller safe for these
+    /// bounds, with this information, rests a standing cart closer to `x_max`. `None` as for
+    /// [`Self::hold_gap`].
+    pub fn rest_gap(&self, settings: &QpSettings) -> Option<f64> {
+        self.gap_under(settings, |_| 0.0)
+    }
+
+    /// `control::reach::rest_gap` for this controller's output under `settings`, with the held
+    /// push `w_hold(law)`.
+    fn gap_under(&self, settings: &QpSettings, w_hold: impl Fn(&UncertainLaw) -> f64) -> Option<f64> {
         let (k, h) = self.hold?;
         if !settings.sampled_barrier() {
             return None;
@@ -149,13 +162,12 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         let hold = Hold::new(h.a, h.omega2, spec.period_s);
         let gain = model_gain(&self.model, k);
         let law = cart_law(&hold, settings, gain);
-        let w_hold = law.d1 / law.k_lo;
         rest_gap(
             &law,
             spec.position_error_m,
             spec.period_s,
             spec.delay_ticks as usize,
-            w_hold,
+            w_hold(&law),
             (brake_w(settings, gain), spec.travel_m),
         )
     }
