@@ -197,7 +197,8 @@ fn the_preview_draws_what_every_tick_draws() {
     assert!(me.len() >= 20, "{} crossings", me.len());
     assert_eq!(mp.len(), me.len());
     for (a, b) in mp.iter().zip(me) {
-        assert!((a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-8, "{a:?} vs {b:?}");
+        // In mm; the preview keeps each value as an f32 (1e-7 mm at 10 mm).
+        assert!((a.0 - b.0).abs() < 1e-9 && (a.1 - b.1).abs() < 1e-5, "{a:?} vs {b:?}");
     }
     // The spikes of u survive in the preview at full height.
     let u_max = from_preview.panels[2].lines.iter().flat_map(|l| l.points.iter().map(|p| p.1)).fold(0.0, f64::max);

@@ -1,5 +1,5 @@
 //! Figures (`cartlab plot`, `experiment fig7 --plot`): a recorded lock-step session and a
-//! short Fig. 7 drawn to SVG and PNG; the SVG parsed as XML (panel labels with SI units, the
+//! short Fig. 7 drawn to SVG and PNG; the SVG parsed as XML (panel labels with their units, the
 //! x_max line and each controller's trace by colour), the PNG's header, size and pixels of
 //! the same colours; the errors name the file; and an ignored timing of a one-hour 1 kHz
 //! series decimated and drawn.
@@ -103,7 +103,7 @@ fn recording_plots_to_svg_and_png() {
 
     let (texts, strokes) = svg_texts_and_strokes(&svg);
     let all = texts.join("\n");
-    for label in ["t [s]", "x₁ (true) [m]", "u sent [N]", "δ, CLF slack [1/s]", "V(η), CLF [1]"] {
+    for label in ["t [s]", "x₁ (true) [mm]", "u sent [N]", "δ, CLF slack [1/s]", "V(η), CLF [1]"] {
         assert!(texts.iter().any(|t| t == label), "axis label {label:?} in {all}");
     }
     for legend in ["robust-cbf-clf-qp", "cbf-clf-qp", "x_max", "Δ bounds", "Δ2max = 0.6 from 1.50 s"] {
@@ -128,16 +128,103 @@ fn recording_plots_to_svg_and_png() {
     assert!(counts[1] > 200 && counts[2] > 200, "robust and nominal trace pixels: {counts:?}");
 }
 
+/// Every `<text>` of the SVG with its `x` attribute \[px\].
+fn svg_texts_at(path: &Path) -> Vec<(String, f64)> {
+    let text = std::fs::read_to_string(path).expect("svg");
+    let doc = roxmltree::Document::parse(&text).expect("the SVG is well-formed XML");
+    doc.descendants()
+        .filter(|n| n.has_tag_name("text"))
+        .filter_map(|n| {
+            let x = n.attribute("x")?.parse::<f64>().ok()?;
+            let t = n.descendants().filter(|d| d.is_text()).filter_map(|d| d.text()).collect::<String>();
+            Some((t.trim().to_string(), x))
+        })
+        .collect()
+}
+
+/// Issue 26, item 12: x in mm with ticks every 1–2 mm on a 10 mm-scale window, the excursion
+/// above x_max drawn in every pixel column it spans (checked against the recording's own
+/// ticks), legends beside the axes, events named at their ticks, the last second labelled,
+/// and `--ylim` choosing the x panel's range.
+#[test]
+fn figures_read_in_mm_with_every_column_above_x_max_legends_outside_and_named_events() {
+    let dir = scratch("mm");
+    // Case 2 under the nominal controller: the loaded cart rests above x_max (Fig. 7).
+    let rec = dir.join("nominal.mcap");
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(3.0),
+        script: Script {
+            steps: vec![(0.1, Intent::SelectController { kind: NOMINAL, force: false }), (0.2, Intent::Arm)],
+        },
+        record: Some(rec.clone()),
+        ..SessionConfig::new(Rig::sim_case(2).expect("case"), Profile::embedded_default().expect("profile"), 1000.0)
+    };
+    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("runs");
+    let recording = cartlab::record::read_recording(&rec, &cartlab::record::TopicFilter::all()).expect("reads");
+    let fig = figure::recording_figure(&recording, &PlotOptions::default()).expect("figure");
+    let x = &fig.panels[0];
+    assert_eq!(x.y_label, "x₁ (true) [mm]");
+    let (lo, hi) = x.y_range;
+    assert!(lo > -5.0 && hi < 25.0, "the x panel is in mm (x_d = 20 mm in it): {lo}..{hi}");
+    let step = (hi - lo) / (x.y_ticks as f64 - 1.0);
+    assert!((0.9..=2.2).contains(&step), "about a tick per 1–2 mm: {} ticks over {lo:.1}..{hi:.1}", x.y_ticks);
+
+    // The columns where the armed true x1 exceeds x_max, straight from the recorded ticks.
+    let t: Vec<f64> = recording.ticks.iter().map(|m| m.t_s).collect();
+    let (t0, t1) = (t[0], t[t.len() - 1]);
+    let width = (t1 - t0) / figure::recording::WIDTH_PX as f64;
+    let mut columns = std::collections::BTreeSet::new();
+    for m in &recording.ticks {
+        let truth = recording.truth.iter().find(|s| s.tick == m.tick).expect("truth per tick");
+        if m.safety == cartlab::vocab::SafetyState::Armed && truth.x_m[0] > m.x_max_m {
+            columns.insert((((m.t_s - t0) / width).floor() as usize).min(figure::recording::WIDTH_PX as usize - 1));
+        }
+    }
+    assert!(!columns.is_empty(), "the nominal controller crosses on the loaded cart");
+    assert_eq!(x.bands.len(), columns.len(), "one band stroke per column above x_max");
+    assert!(x.bands.iter().all(|&(_, from, to)| to > from), "each stroke runs from x_max up to the peak");
+    assert!(x.markers.len() < x.bands.len(), "the × marks only where each crossing began");
+
+    let svg = dir.join("mm.svg");
+    figure::plot_recording(&rec, &svg, &PlotOptions::default()).expect("svg");
+    let texts = svg_texts_at(&svg);
+    // The legend lies right of the axes, in its own strip.
+    let strip = (figure::recording::WIDTH_PX - figure::panel::LEGEND_PX) as f64;
+    let legend: Vec<&(String, f64)> = texts.iter().filter(|(t, _)| t == "x_max" || t == "cbf-clf-qp").collect();
+    assert!(!legend.is_empty() && legend.iter().all(|(_, x)| *x >= strip), "legend beside the axes: {legend:?}");
+    // The events' names at their ticks, and the session's last second on the time axis.
+    assert!(texts.iter().any(|(t, _)| t == "armed"), "the arm named at its tick");
+    assert!(texts.iter().any(|(t, _)| t == "3.0"), "the last second labelled on a 3 s session");
+
+    // `--ylim` picks the x panel's range, in mm.
+    let zoom = PlotOptions { x_ylim_mm: Some((8.0, 12.5)), ..PlotOptions::default() };
+    let zoomed = figure::recording_figure(&recording, &zoom).expect("figure");
+    assert_eq!(zoomed.panels[0].y_range, (8.0, 12.5));
+    assert!(zoomed.panels[0].y_ticks >= 5, "ticks every 1 mm or less when zoomed");
+    let plot_ylim = |ylim: &str| {
+        common::cartlab().arg("plot").arg(&rec).arg("-o").arg(dir.join("z.png")).args(["--ylim", ylim]).output()
+    };
+    let out = plot_ylim("8,12.5").expect("runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = plot_ylim("12,8").expect("runs");
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("LO must be below HI"));
+}
+
 #[test]
 fn window_panels_and_errors() {
     let dir = scratch("window");
     let rec = record_session(&dir);
     let svg = dir.join("late.svg");
-    let opts =
-        PlotOptions { from_s: Some(2.2), to_s: Some(2.9), panels: vec![PanelKind::H, PanelKind::W], exact: false };
+    let opts = PlotOptions {
+        from_s: Some(2.2),
+        to_s: Some(2.9),
+        panels: vec![PanelKind::H, PanelKind::W],
+        ..PlotOptions::default()
+    };
     figure::plot_recording(&rec, &svg, &opts).expect("plots");
     let (texts, strokes) = svg_texts_and_strokes(&svg);
-    assert!(texts.iter().any(|t| t == "h = x_max − x₁ [m]") && texts.iter().any(|t| t == "w, Theorem 1 monitor [1]"));
+    assert!(texts.iter().any(|t| t == "h = x_max − x₁ [mm]") && texts.iter().any(|t| t == "w, Theorem 1 monitor [1]"));
     assert!(!strokes.contains(&style::hex(style::controller(ROBUST))), "only the nominal controller after 2 s");
     assert!(strokes.contains(&style::hex(style::controller(NOMINAL))));
 

@@ -179,6 +179,10 @@ pub struct PlotArgs {
     /// 100 ms min/max preview (which is what makes an hour plot in a second).
     #[arg(long)]
     pub exact: bool,
+    /// The x panel's vertical range [mm], `LO,HI` (default: the data's), e.g. `--ylim 8,10.5`
+    /// to zoom on the approach to x_max.
+    #[arg(long, value_parser = millimetre_range, allow_hyphen_values = true)]
+    pub ylim: Option<(f64, f64)>,
 }
 
 #[derive(Debug, Args)]
@@ -249,6 +253,20 @@ fn seconds(text: &str) -> Result<f64, String> {
 }
 
 /// A session time on the command line: finite (a NaN would select nothing, silently).
+/// `LO,HI` in millimetres: finite, `LO < HI`, within ±10 m of the rig's origin.
+fn millimetre_range(text: &str) -> Result<(f64, f64), String> {
+    let (lo, hi) = text.split_once(',').ok_or_else(|| format!("must be LO,HI in mm, got `{text}`"))?;
+    let parse = |v: &str| v.trim().parse::<f64>().map_err(|e| format!("`{}`: {e}", v.trim()));
+    let (lo, hi) = (parse(lo)?, parse(hi)?);
+    if !(lo.abs() <= 1e4 && hi.abs() <= 1e4) {
+        return Err(format!("must lie within ±10000 mm, got {lo},{hi}"));
+    }
+    if lo >= hi {
+        return Err(format!("LO must be below HI, got {lo},{hi}"));
+    }
+    Ok((lo, hi))
+}
+
 fn session_time(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(s) if s.is_finite() => Ok(s),

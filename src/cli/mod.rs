@@ -86,7 +86,13 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Emulate(args) => emulate(args)?,
         Command::Plot(args) => {
             let panels = args.panels.iter().map(|p| p.parse()).collect::<Result<Vec<figure::PanelKind>, _>>()?;
-            let opts = figure::PlotOptions { from_s: args.from, to_s: args.to, panels, exact: args.exact };
+            let opts = figure::PlotOptions {
+                from_s: args.from,
+                to_s: args.to,
+                panels,
+                exact: args.exact,
+                x_ylim_mm: args.ylim,
+            };
             figure::plot_recording(&args.file, &args.out, &opts)?;
             println!("{}", args.out.display());
         }

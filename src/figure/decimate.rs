@@ -115,6 +115,40 @@ pub fn up_crossings(
     out
 }
 
+/// Every column in which `v` lies above `level(i)` at some tick of `t[range]` (NaN levels
+/// never count): `(t, level, highest v)` at the column's first such tick, so a figure can draw
+/// the whole excursion, column by column, not only where it began.
+pub fn above_columns(
+    t: &[f64],
+    v: &[f64],
+    level: impl Fn(usize) -> f64,
+    range: Range<usize>,
+    grid: &Columns,
+) -> Vec<(f64, f64, f64)> {
+    let mut out: Vec<(f64, f64, f64)> = Vec::new();
+    if !grid.is_usable() {
+        return out;
+    }
+    let end = range.end.min(t.len()).min(v.len());
+    let mut last_col = usize::MAX;
+    for i in range.start..end {
+        let l = level(i);
+        // NaN on either side is not above.
+        if v[i].partial_cmp(&l) != Some(std::cmp::Ordering::Greater) {
+            continue;
+        }
+        let c = grid.of(t[i]);
+        match out.last_mut() {
+            Some(last) if c == last_col => last.2 = last.2.max(v[i]),
+            _ => {
+                out.push((t[i], l, v[i]));
+                last_col = c;
+            }
+        }
+    }
+    out
+}
+
 /// The time-ordered `points`, at most one per column (the first in each).
 pub fn one_per_column(points: impl Iterator<Item = (f64, f64)>, grid: &Columns) -> Vec<(f64, f64)> {
     let mut out = Vec::new();
@@ -157,6 +191,21 @@ mod tests {
         assert!(d.len() <= 300);
         assert!(d.iter().any(|&(tt, x)| x == 2.0 && (tt - 31.337).abs() < 1e-9));
         assert!(d.windows(2).all(|w| w[0].0 <= w[1].0), "time order");
+    }
+
+    #[test]
+    fn every_column_above_the_level_is_kept_with_its_peak() {
+        // 100 ticks over 10 columns; above the level from tick 25 to 64 (peak 3 at tick 40),
+        // and a NaN level that must not count.
+        let t: Vec<f64> = (0..100).map(|i| i as f64 * 0.1).collect();
+        let v: Vec<f64> =
+            (0..100).map(|i| if (25..65).contains(&i) { 1.0 + f64::from(i == 40) * 2.0 } else { 0.0 }).collect();
+        let grid = Columns { t0: 0.0, t1: 9.9, columns: 10 };
+        let cols = above_columns(&t, &v, |i| if i == 70 { f64::NAN } else { 0.5 }, 0..100, &grid);
+        let starts: Vec<f64> = cols.iter().map(|c| (c.0 * 10.0).round() / 10.0).collect();
+        assert_eq!(starts, vec![2.5, 3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(cols[2].2, 3.0);
+        assert!(cols.iter().all(|c| c.1 == 0.5 && c.2 >= 1.0));
     }
 
     #[test]

@@ -6,18 +6,21 @@
 use std::path::Path;
 
 use super::FigureError;
-use super::decimate::{Columns, min_max, up_crossings};
+use super::decimate::{Columns, above_columns, min_max, up_crossings};
 use super::layout::GridFigure;
 use super::output::save;
-use super::panel::{Line, Panel, y_range};
+use super::panel::{Line, Panel, ticks_every_nice_step, y_range};
 use super::style::{self, TRACE_PX};
 use crate::experiment::fig7::{Fig7Report, Fig7Trace};
 use crate::experiment::rates::RatesReport;
 
-/// Size of the six-panel figures \[px\] (two rows of three cases).
+/// Size of the six-panel figures \[px\] (two rows of three cases, each with its legend
+/// above the axes).
 pub const WIDTH_PX: u32 = 1500;
-pub const HEIGHT_PX: u32 = 760;
+pub const HEIGHT_PX: u32 = 860;
 const CASES: usize = 6;
+/// Fig. 7's axes show the traces from this time on \[s\]: the approach is over by then.
+const SETTLE_S: f64 = 1.0;
 
 /// The Fig. 7 figure of `report` and its `traces` (in the report's row order).
 pub fn fig7_figure(report: &Fig7Report, traces: &[Fig7Trace]) -> Result<GridFigure, FigureError> {
@@ -33,7 +36,8 @@ pub fn fig7_figure(report: &Fig7Report, traces: &[Fig7Trace]) -> Result<GridFigu
         .map(|case| Panel {
             caption: Some(format!("case {case}")),
             x_range: (0.0, duration),
-            y_label: "x₁ (true) [m]".to_string(),
+            y_label: "x₁ (true) [mm]".to_string(),
+            legend_above: true,
             x_label: (case > CASES / 2).then(|| "t [s]".to_string()),
             ..Panel::default()
         })
@@ -42,13 +46,18 @@ pub fn fig7_figure(report: &Fig7Report, traces: &[Fig7Trace]) -> Result<GridFigu
         let Some(p) = panels.get_mut(row.case.wrapping_sub(1)) else { continue };
         let kind = row.metrics.controller;
         let all = 0..trace.t_s.len();
+        // In mm: a 0.5 mm margin must read on the axis (issue 26).
+        let x1_mm: Vec<f64> = trace.x1_m.iter().map(|x| x * 1e3).collect();
+        let peak_mm: Vec<f64> = trace.x1_peak_m.iter().map(|x| x * 1e3).collect();
         // Ends of the holds and their peaks together: the line reaches every peak a crossing
         // between two ticks made.
-        let mut points = min_max(&trace.t_s, &trace.x1_m, all.clone(), &grid);
-        let peaks = min_max(&trace.t_s, &trace.x1_peak_m, all.clone(), &grid);
-        // Crossings on the peaks, coarser than the trace's columns so marks stay apart.
+        let mut points = min_max(&trace.t_s, &x1_mm, all.clone(), &grid);
+        let peaks = min_max(&trace.t_s, &peak_mm, all.clone(), &grid);
+        // Where each crossing began, coarser than the trace's columns so marks stay apart;
+        // and every column the peaks spent above x_max, stroked from x_max up.
         let marks = Columns { columns: grid.columns / 4, ..grid };
-        p.markers.extend(up_crossings(&trace.t_s, &trace.x1_peak_m, |_| x_max, all, &marks));
+        p.markers.extend(up_crossings(&trace.t_s, &peak_mm, |_| x_max * 1e3, all.clone(), &marks));
+        p.bands.extend(above_columns(&trace.t_s, &peak_mm, |_| x_max * 1e3, all, &grid));
         points.extend(peaks);
         points.sort_by(|a, b| a.0.total_cmp(&b.0));
         let verdict = if row.metrics.violated { "VIOLATED" } else { "safe" };
@@ -56,23 +65,35 @@ pub fn fig7_figure(report: &Fig7Report, traces: &[Fig7Trace]) -> Result<GridFigu
             points,
             colour: style::controller(kind),
             width: TRACE_PX,
-            label: Some(format!("{} (max {:.3} cm, {verdict})", kind.name(), row.metrics.max_x1_m * 100.0)),
+            label: Some(format!("{}: max {:.2} mm, {verdict}", kind.name(), row.metrics.max_x1_m * 1e3)),
         });
     }
     // One y range for all six panels: the same height means the same distance from x_max.
-    let range = y_range(panels.iter().flat_map(|p| &p.lines), &[x_max, 0.0]);
+    // Zoomed on how each controller holds x_max: what every trace does after the first second
+    // (the approach from 0 runs in from below), so a 0.1 mm rest reads at 1 kHz (issue 26).
+    let after_approach: Vec<Line> = panels
+        .iter()
+        .flat_map(|p| &p.lines)
+        .map(|l| Line {
+            points: l.points.iter().copied().filter(|q| q.0 >= SETTLE_S.min(duration / 2.0)).collect(),
+            ..l.clone()
+        })
+        .collect();
+    let range = y_range(&after_approach, &[x_max * 1e3]);
+    let y_ticks = ticks_every_nice_step(range, 12);
     for p in &mut panels {
         // Under the traces: a trace resting on the boundary stays visible.
         p.lines.insert(
             0,
             Line {
-                points: vec![(0.0, x_max), (duration, x_max)],
+                points: vec![(0.0, x_max * 1e3), (duration, x_max * 1e3)],
                 colour: style::X_MAX,
                 width: 2,
                 label: Some("x_max".to_string()),
             },
         );
         p.y_range = range;
+        p.y_ticks = y_ticks;
     }
     let delay = m.delay_ticks;
     Ok(GridFigure {
@@ -81,9 +102,9 @@ pub fn fig7_figure(report: &Fig7Report, traces: &[Fig7Trace]) -> Result<GridFigu
             m.rate_hz
         ),
         notes: vec![format!(
-            "x_d = 2 cm outside the safe set x₁ ≤ x_max = {:.1} cm; case-1 nominal model on the six true plants of spec §7; \
-             crosses: x₁ going above x_max (on the plant's substeps)",
-            x_max * 100.0
+            "x_d = 20 mm, outside the safe set x₁ ≤ x_max = {:.1} mm; the case-1 nominal model on each case's true plant; \
+             shaded red: x₁ above x_max on the plant's substeps (× where each crossing began)",
+            x_max * 1e3
         )],
         panels,
         rows: 2,
@@ -109,7 +130,7 @@ pub fn rates_figure(report: &RatesReport) -> Result<GridFigure, FigureError> {
         .map(|case| Panel {
             caption: Some(format!("case {case}")),
             x_range: (lo * 0.9, hi * 1.02),
-            y_label: "peak x₁ (true) [m]".to_string(),
+            y_label: "peak x₁ (true) [mm]".to_string(),
             x_label: (case > CASES / 2).then(|| "loop rate [Hz]".to_string()),
             ..Panel::default()
         })
@@ -118,9 +139,9 @@ pub fn rates_figure(report: &RatesReport) -> Result<GridFigure, FigureError> {
         let Some(p) = panels.get_mut(row.case.wrapping_sub(1)) else { continue };
         let label = format!("{} d={}", row.controller.name(), row.delay_ticks);
         match p.lines.iter_mut().find(|l| l.label.as_deref() == Some(label.as_str())) {
-            Some(l) => l.points.push((row.rate_hz, row.max_x1_m)),
+            Some(l) => l.points.push((row.rate_hz, row.max_x1_m * 1e3)),
             None => p.lines.push(Line {
-                points: vec![(row.rate_hz, row.max_x1_m)],
+                points: vec![(row.rate_hz, row.max_x1_m * 1e3)],
                 colour: style::controller(row.controller),
                 // A late command (d = 1) in a thinner line of the same colour.
                 width: if row.delay_ticks == 0 { 3 } else { 1 },
@@ -128,21 +149,24 @@ pub fn rates_figure(report: &RatesReport) -> Result<GridFigure, FigureError> {
             }),
         }
         if row.violated {
-            p.markers.push((row.rate_hz, row.max_x1_m));
+            p.markers.push((row.rate_hz, row.max_x1_m * 1e3));
         }
     }
-    let range = y_range(panels.iter().flat_map(|p| &p.lines), &[report.x_max_m]);
+    let x_max_mm = report.x_max_m * 1e3;
+    let range = y_range(panels.iter().flat_map(|p| &p.lines), &[x_max_mm]);
+    let y_ticks = ticks_every_nice_step(range, 12);
     for p in &mut panels {
         for l in &mut p.lines {
             l.points.sort_by(|a, b| a.0.total_cmp(&b.0));
         }
         p.lines.push(Line {
-            points: vec![(lo * 0.9, report.x_max_m), (hi * 1.02, report.x_max_m)],
+            points: vec![(lo * 0.9, x_max_mm), (hi * 1.02, x_max_mm)],
             colour: style::X_MAX,
             width: 2,
             label: Some("x_max".to_string()),
         });
         p.y_range = range;
+        p.y_ticks = y_ticks;
     }
     Ok(GridFigure {
         title: format!("Loop rate and command delay (spec §9): peak true x₁ over {} s runs", report.duration_s),

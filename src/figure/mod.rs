@@ -3,7 +3,8 @@
 //! SVG or PNG, drawn with plotters and the bundled DejaVu Sans.
 //!
 //! - `decimate`: per-pixel-column min/max, so a one-hour 1 kHz recording plots quickly;
-//! - `panel`: one panel (lines, markers, spans, event ticks); `layout`: title, notes, grid;
+//! - `panel`: one panel (lines clipped to its axes, markers, bands, spans, named event ticks, a
+//!   legend strip beside or above the axes); `layout`: title, notes, grid;
 //! - `recording`: a recording → its figure; `fig7`: the experiments → theirs;
 //! - `style`: colours (one per controller) and sizes; `output`: font, SVG/PNG output.
 

@@ -38,9 +38,41 @@ pub struct Panel {
     pub lines: Vec<Line>,
     /// Crosses (e.g. x1 going above x_max), in [`style::CROSSING`].
     pub markers: Vec<(f64, f64)>,
+    /// Excursions drawn column by column: `(t, from, to)` a vertical stroke in
+    /// [`style::CROSSING`] (x1 above x_max in every pixel column it was, not only where it began).
+    pub bands: Vec<(f64, f64, f64)>,
     pub spans: Vec<Span>,
-    /// Times of events: a short tick at the panel's top.
-    pub events: Vec<f64>,
+    /// Events: a short tick at the panel's top at each time, labelled with its short name
+    /// when `event_labels` (one panel of a stack carries the names).
+    pub events: Vec<(f64, String)>,
+    pub event_labels: bool,
+    /// How many y labels the axis aims at (plotters picks round values, at most this many);
+    /// 0: five.
+    pub y_ticks: usize,
+    /// Width of the legend strip right of the axes \[px\]: the legend never covers data.
+    pub legend_px: u32,
+    /// The legend in a strip above the axes instead (narrow panels side by side).
+    pub legend_above: bool,
+}
+
+/// Default width of the legend strip \[px\].
+pub const LEGEND_PX: u32 = 210;
+
+/// How many y labels give a tick every 1, 2 or 5 units (the smallest of those steps that
+/// keeps at most `most` labels) over `(lo, hi)`: the x panels ask for ticks every 1–2 mm.
+pub fn ticks_every_nice_step((lo, hi): (f64, f64), most: usize) -> usize {
+    let span = hi - lo;
+    if span.is_nan() || span <= 0.0 || !span.is_finite() {
+        return 5;
+    }
+    let mut step = 10f64.powf((span / most as f64).log10().floor());
+    for m in [1.0, 2.0, 5.0, 10.0] {
+        if span / (step * m) <= most as f64 {
+            step *= m;
+            break;
+        }
+    }
+    ((span / step).floor() as usize + 1).clamp(2, most + 1)
 }
 
 /// Decimated lines of `v` over `t[range]`, one per run of equal `keys` (a controller in
@@ -92,8 +124,69 @@ pub fn y_range<'a>(lines: impl IntoIterator<Item = &'a Line>, extra: &[f64]) -> 
     (lo - pad, hi + pad)
 }
 
-/// Draws `p` on `area`.
+/// The pieces of the polyline `points` inside `lo ≤ y ≤ hi`, each segment cut where it
+/// leaves or enters the band: a zoomed axis (`--ylim`, Fig. 7's rest) shows where a trace
+/// left it rather than a false line along its edge (plotters would clamp it there).
+pub fn clip_to_band(points: &[(f64, f64)], (lo, hi): (f64, f64)) -> Vec<Vec<(f64, f64)>> {
+    let inside = |y: f64| (lo..=hi).contains(&y);
+    let mut pieces: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut current: Vec<(f64, f64)> = Vec::new();
+    let at = |a: (f64, f64), b: (f64, f64), y: f64| (a.0 + (b.0 - a.0) * (y - a.1) / (b.1 - a.1), y);
+    for (i, &p) in points.iter().enumerate() {
+        if i == 0 || p.1.is_nan() || points[i - 1].1.is_nan() {
+            if !current.is_empty() {
+                pieces.push(std::mem::take(&mut current));
+            }
+            if inside(p.1) {
+                current.push(p);
+            }
+            continue;
+        }
+        let q = points[i - 1];
+        match (inside(q.1), inside(p.1)) {
+            (true, true) => current.push(p),
+            (true, false) => {
+                current.push(at(q, p, if p.1 > hi { hi } else { lo }));
+                pieces.push(std::mem::take(&mut current));
+            }
+            (false, true) => {
+                current.push(at(q, p, if q.1 > hi { hi } else { lo }));
+                current.push(p);
+            }
+            // Both outside: through the band only when they lie on opposite sides.
+            (false, false) if (q.1 < lo) != (p.1 < lo) => {
+                let (a, b) = if q.1 < lo { (lo, hi) } else { (hi, lo) };
+                pieces.push(vec![at(q, p, a), at(q, p, b)]);
+            }
+            (false, false) => {}
+        }
+    }
+    if !current.is_empty() {
+        pieces.push(current);
+    }
+    pieces
+}
+
+/// Draws `p` on `area`: the axes, and right of them the legend strip when a line is labelled.
 pub fn draw<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
+    let labelled: Vec<&Line> = p.lines.iter().filter(|l| l.label.is_some()).collect();
+    if labelled.is_empty() {
+        return draw_axes(area, p);
+    }
+    let (width, height) = area.dim_in_pixel();
+    if p.legend_above {
+        let strip = (LEGEND_ROW_PX * labelled.len() as u32 + 10).min(height / 3);
+        let (legend, plot) = area.split_vertically(strip);
+        draw_legend(&legend, &labelled, 78)?;
+        return draw_axes(&plot, p);
+    }
+    let strip = if p.legend_px == 0 { LEGEND_PX } else { p.legend_px }.min(width / 2);
+    let (plot, legend) = area.split_horizontally(width - strip);
+    draw_axes(&plot, p)?;
+    draw_legend(&legend, &labelled, 4)
+}
+
+fn draw_axes<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
     let (x0, x1) = p.x_range;
     let (y0, y1) = p.y_range;
     let mut builder = ChartBuilder::on(area);
@@ -113,7 +206,7 @@ pub fn draw<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Res
         .light_line_style(WHITE.mix(0.0))
         .bold_line_style(BLACK.mix(0.08))
         .x_labels(10)
-        .y_labels(5);
+        .y_labels(if p.y_ticks == 0 { 5 } else { p.y_ticks });
     if let Some(x) = &p.x_label {
         mesh.x_desc(x.as_str());
     }
@@ -125,31 +218,92 @@ pub fn draw<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Res
     let tick = (y1 - y0) * 0.06;
     chart
         .draw_series(
-            p.events.iter().map(|&t| PathElement::new(vec![(t, y1), (t, y1 - tick)], style::EVENT.stroke_width(2))),
+            p.events
+                .iter()
+                .map(|(t, _)| PathElement::new(vec![(*t, y1), (*t, y1 - tick)], style::EVENT.stroke_width(2))),
         )
         .drawn()?;
-    let mut any_label = false;
+    if p.event_labels {
+        draw_event_labels(&mut chart, p, y1 - tick)?;
+    }
+    // Under the traces, light: the excursion reads as a band and the trace stays on top.
+    chart
+        .draw_series(
+            p.bands
+                .iter()
+                .map(|&(t, a, b)| PathElement::new(vec![(t, a), (t, b)], style::CROSSING.mix(0.3).stroke_width(2))),
+        )
+        .drawn()?;
     for l in &p.lines {
-        let series =
-            chart.draw_series(LineSeries::new(l.points.iter().copied(), l.colour.stroke_width(l.width))).drawn()?;
-        if let Some(label) = &l.label {
-            let (c, w) = (l.colour, l.width);
-            series
-                .label(label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(w)));
-            any_label = true;
+        for piece in clip_to_band(&l.points, (y0, y1)) {
+            chart.draw_series(LineSeries::new(piece, l.colour.stroke_width(l.width))).drawn()?;
         }
     }
     chart.draw_series(p.markers.iter().map(|&m| Cross::new(m, 4, style::CROSSING.stroke_width(2)))).drawn()?;
-    if any_label {
-        chart
-            .configure_series_labels()
-            .label_font((FONT, TICK_PX))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.3))
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .drawn()?;
+    Ok(())
+}
+
+/// The events' short names under their ticks, left to right, in two rows so that close
+/// events both read; a name is skipped only when both rows are taken there (the notes name
+/// the events and count the rest).
+fn draw_event_labels<DB: DrawingBackend>(
+    chart: &mut ChartContext<
+        '_,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    p: &Panel,
+    y: f64,
+) -> Result<(), String> {
+    let style = TextStyle::from((FONT, EVENT_LABEL_PX)).color(&style::EVENT);
+    let area = chart.plotting_area().strip_coord_spec();
+    let (base_x, base_y) = area.get_base_pixel();
+    let mut next_free = [i32::MIN; 2];
+    for (t, name) in &p.events {
+        let (px, py) = chart.backend_coord(&(*t, y));
+        let Some(row) = (0..2).find(|&r| px >= next_free[r]) else { continue };
+        let text: String = name.chars().take(EVENT_LABEL_CHARS).collect();
+        let at = (px - base_x + 3, py - base_y + 2 + row as i32 * (EVENT_LABEL_PX as i32 + 2));
+        area.draw_text(&text, &style, at).drawn()?;
+        next_free[row] = px + (text.chars().count() as i32 + 1) * EVENT_LABEL_PX as i32 * 6 / 10;
     }
     Ok(())
+}
+
+/// Font size and the longest name of an event label.
+const EVENT_LABEL_PX: u32 = 10;
+const EVENT_LABEL_CHARS: usize = 14;
+
+/// The legend in its own strip: a stroke of each labelled line's colour and width, and its label.
+fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, lines: &[&Line], left: i32) -> Result<(), String> {
+    let text = TextStyle::from((FONT, TICK_PX)).color(&BLACK);
+    for (i, l) in lines.iter().enumerate() {
+        let y = 12 + i as i32 * LEGEND_ROW_PX as i32;
+        area.draw(&PathElement::new(vec![(left, y), (left + 22, y)], l.colour.stroke_width(l.width))).drawn()?;
+        if let Some(label) = &l.label {
+            area.draw_text(label, &text, (left + 28, y - TICK_PX as i32 / 2)).drawn()?;
+        }
+    }
+    Ok(())
+}
+
+/// Height of one legend entry \[px\].
+const LEGEND_ROW_PX: u32 = TICK_PX + 6;
+
+#[cfg(test)]
+mod tests {
+    use super::clip_to_band;
+
+    #[test]
+    fn a_polyline_is_cut_where_it_leaves_the_band_and_resumes_where_it_enters() {
+        // In, up through the top, back in, straight through from below to above, out below.
+        let pts = [(0.0, 1.0), (1.0, 3.0), (2.0, 1.0), (3.0, -1.0), (4.0, 5.0), (5.0, -3.0)];
+        let pieces = clip_to_band(&pts, (0.0, 2.0));
+        assert_eq!(pieces.len(), 4, "{pieces:?}");
+        assert_eq!(pieces[0], vec![(0.0, 1.0), (0.5, 2.0)]);
+        assert_eq!(pieces[1], vec![(1.5, 2.0), (2.0, 1.0), (2.5, 0.0)]);
+        assert_eq!(pieces[2], vec![(3.0 + 1.0 / 6.0, 0.0), (3.5, 2.0)]);
+        assert_eq!(pieces[3], vec![(4.375, 2.0), (4.625, 0.0)]);
+        assert!(clip_to_band(&[(0.0, 5.0), (1.0, 6.0)], (0.0, 2.0)).is_empty());
+    }
 }

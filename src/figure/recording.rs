@@ -1,17 +1,18 @@
-//! `cartlab plot`: a recording as a stack of panels on one time axis — x1 against x_max
-//! (each crossing while armed marked), δ, u with its bounds, h, V, w — each trace coloured by the controller
-//! in force at its tick, the spans where the loop was not armed shaded, events ticked at the
-//! panels' tops, and the controllers and Δ bounds in force (spec §4) in the notes, all read
-//! from the recording itself.
+//! `cartlab plot`: a recording as a stack of panels on one time axis — x1 against x_max in mm
+//! (every pixel column above x_max while armed shaded, a × where each crossing began), δ, u
+//! with its bounds, h in mm, V, w — each trace coloured by the controller in force at its tick,
+//! the legend beside the axes, the spans where the loop was not armed shaded, events ticked at
+//! the panels' tops and named in the top one, and the controllers and Δ bounds in force in the
+//! notes, all read from the recording itself.
 
 use std::path::Path;
 use std::str::FromStr;
 
 use super::FigureError;
-use super::decimate::{Columns, min_max, one_per_column, runs, up_crossings, window};
+use super::decimate::{Columns, above_columns, min_max, one_per_column, runs, up_crossings, window};
 use super::layout::GridFigure;
 use super::output::save;
-use super::panel::{Line, Panel, Span, lines_by_key, y_range};
+use super::panel::{Line, Panel, Span, lines_by_key, ticks_every_nice_step, y_range};
 use super::style;
 use crate::control::ControllerKind;
 use crate::record::preview::{BUCKET_S, Bucket, MIN_BUCKETS_PER_COLUMN, Preview, QUANTITIES, Quantity};
@@ -64,6 +65,8 @@ pub struct PlotOptions {
     pub panels: Vec<PanelKind>,
     /// Decode every tick even where the recording's preview would draw the same figure.
     pub exact: bool,
+    /// The x panel's vertical range \[mm\] (`None`: the data's).
+    pub x_ylim_mm: Option<(f64, f64)>,
 }
 
 impl PlotOptions {
@@ -273,17 +276,8 @@ fn notes(rec: &Recording, s: &Series, range: std::ops::Range<usize>, t0: f64, t1
         out.push(format!("Δ bounds (the uncertainty the robust rows cover): {}", bounds.join(", ")));
     }
     let in_window: Vec<&EventRecord> = rec.events.iter().filter(|e| e.t_s >= t0 && e.t_s <= t1).collect();
-    let mut events: Vec<String> = in_window
-        .iter()
-        .take(EVENTS_NOTED)
-        .map(|e| {
-            format!(
-                "{:.2} s {}",
-                e.t_s,
-                serde_json::to_value(e.kind).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
-            )
-        })
-        .collect();
+    let mut events: Vec<String> =
+        in_window.iter().take(EVENTS_NOTED).map(|e| format!("{:.2} s {}", e.t_s, event_name(e))).collect();
     // Never a silent cut: the rest are counted (all of them are in `cartlab info`).
     if in_window.len() > EVENTS_NOTED {
         events.push(format!("+{} more (cartlab info lists them)", in_window.len() - EVENTS_NOTED));
@@ -295,6 +289,11 @@ fn notes(rec: &Recording, s: &Series, range: std::ops::Range<usize>, t0: f64, t1
         ));
     }
     out
+}
+
+/// An event's short name on the figure: its kind as recorded (`armed`, `infeasible`, …).
+fn event_name(e: &EventRecord) -> String {
+    serde_json::to_value(e.kind).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
 }
 
 /// The figure of `rec` (its ticks in `opts`' window).
@@ -356,59 +355,29 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
 
     let dt = rec.session.as_ref().map_or(0.0, |si| 1.0 / si.rate_hz.max(1e-9));
     let spans = unarmed_spans(s, range.clone(), dt, t1);
-    let events: Vec<f64> = rec.events.iter().map(|e| e.t_s).filter(|t| *t >= t0 && *t <= t1).collect();
-
-    let traces = |v: &[f64]| {
-        lines_by_key(&s.t, v, &s.controller, range.clone(), &grid, style::controller, |k| k.name().to_string())
-    };
-    let reference = |v: &[f64], colour, width, label: &str| Line {
-        points: min_max(&s.t, v, range.clone(), &grid),
-        colour,
-        width,
-        label: Some(label.to_string()),
-    };
+    // The axis runs to the end of the last tick's period (and a hair past, so a whole second
+    // there gets its label: 10.0 on a 10 s session, not 9.0).
+    let t_axis = if opts.to_s.is_none() { t1 + dt + 1e-9 * t1.abs().max(1.0) } else { t1 };
+    let events: Vec<(f64, String)> =
+        rec.events.iter().filter(|e| e.t_s >= t0 && e.t_s <= t1).map(|e| (e.t_s, event_name(e))).collect();
+    let view = View { rec, s, range: range.clone(), grid, t0, t1 };
     let mut panels = Vec::new();
     for kind in &kinds {
-        let mut p = Panel { x_range: (t0, t1), spans: spans.clone(), events: events.clone(), ..Panel::default() };
-        match kind {
-            PanelKind::X => {
-                p.y_label = if s.x1_true { "x₁ (true) [m]" } else { "x₁ (estimate) [m]" }.to_string();
-                p.lines = traces(&s.x1);
-                p.lines.push(reference(&s.x_d, style::BOUND, 1, "x_d"));
-                p.lines.push(reference(&s.x_max, style::X_MAX, 2, "x_max"));
-                p.markers = crossing_marks(s, range.clone(), &grid);
-            }
-            // Traces alone: the slack, the CLF and the monitor have no reference line.
-            PanelKind::Delta | PanelKind::V | PanelKind::W => {
-                let (label, v) = match kind {
-                    PanelKind::Delta => ("δ, CLF slack [1/s]", &s.delta),
-                    PanelKind::V => ("V(η), CLF [1]", &s.v),
-                    _ => ("w, Theorem 1 monitor [1]", &s.w),
-                };
-                p.y_label = label.to_string();
-                p.lines = traces(v);
-            }
-            PanelKind::U => {
-                p.y_label = "u sent [N]".to_string();
-                p.lines = traces(&s.u);
-                if let Some((lo, hi)) = rec.session.as_ref().and_then(|si| si.input_bounds_n()) {
-                    for (b, name) in [(lo, "u_min"), (hi, "u_max")] {
-                        p.lines.push(Line {
-                            points: vec![(t0, b), (t1, b)],
-                            colour: style::BOUND,
-                            width: 1,
-                            label: (name == "u_max").then(|| "u_min, u_max".to_string()),
-                        });
-                    }
-                }
-            }
-            PanelKind::H => {
-                p.y_label = "h = x_max − x₁ [m]".to_string();
-                p.lines = traces(&s.h);
-                p.lines.push(Line { points: vec![(t0, 0.0), (t1, 0.0)], colour: style::X_MAX, width: 1, label: None });
-            }
+        let mut p = Panel {
+            x_range: (t0, t_axis),
+            spans: spans.clone(),
+            events: events.clone(),
+            event_labels: panels.is_empty(),
+            ..Panel::default()
+        };
+        view.fill(&mut p, *kind);
+        p.y_range = match (kind, opts.x_ylim_mm) {
+            (PanelKind::X, Some(lim)) => lim,
+            _ => y_range(&p.lines, &[]),
+        };
+        if matches!(kind, PanelKind::X | PanelKind::H) {
+            p.y_ticks = ticks_every_nice_step(p.y_range, 12);
         }
-        p.y_range = y_range(&p.lines, &[]);
         panels.push(p);
     }
     if let Some(last) = panels.last_mut() {
@@ -438,4 +407,77 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
         cols: 1,
         width: WIDTH_PX,
     })
+}
+
+/// What every panel of one figure is drawn from: the recording, its series, the window's
+/// ticks and pixel columns.
+struct View<'a> {
+    rec: &'a Recording,
+    s: &'a Series,
+    range: std::ops::Range<usize>,
+    grid: Columns,
+    t0: f64,
+    t1: f64,
+}
+
+impl View<'_> {
+    /// Each controller's run of `v`, coloured and labelled by the controller.
+    fn traces(&self, v: &[f64]) -> Vec<Line> {
+        let s = self.s;
+        lines_by_key(&s.t, v, &s.controller, self.range.clone(), &self.grid, style::controller, |k| {
+            k.name().to_string()
+        })
+    }
+
+    fn reference(&self, v: &[f64], colour: plotters::style::RGBColor, width: u32, label: &str) -> Line {
+        Line { points: min_max(&self.s.t, v, self.range.clone(), &self.grid), colour, width, label: Some(label.into()) }
+    }
+
+    /// The label, lines and marks of a `kind` panel.
+    fn fill(&self, p: &mut Panel, kind: PanelKind) {
+        let (s, range, grid, t0, t1) = (self.s, self.range.clone(), &self.grid, self.t0, self.t1);
+        let mm = |v: &[f64]| v.iter().map(|x| x * 1e3).collect::<Vec<f64>>();
+        match kind {
+            // In mm, ticks every 1–2 mm where the data allow (issue 26): a 0.5 mm margin reads.
+            PanelKind::X => {
+                p.y_label = if s.x1_true { "x₁ (true) [mm]" } else { "x₁ (estimate) [mm]" }.to_string();
+                let (x1, x_d, x_max) = (mm(&s.x1), mm(&s.x_d), mm(&s.x_max));
+                p.lines = self.traces(&x1);
+                p.lines.push(self.reference(&x_d, style::BOUND, 1, "x_d"));
+                p.lines.push(self.reference(&x_max, style::X_MAX, 2, "x_max"));
+                p.markers = crossing_marks(s, range.clone(), grid).into_iter().map(|(t, x)| (t, x * 1e3)).collect();
+                let armed_level = |i: usize| if s.safety[i] == SafetyState::Armed { x_max[i] } else { f64::NAN };
+                p.bands = above_columns(&s.t, &x1, armed_level, range, grid);
+            }
+            // Traces alone: the slack, the CLF and the monitor have no reference line.
+            PanelKind::Delta | PanelKind::V | PanelKind::W => {
+                let (label, v) = match kind {
+                    PanelKind::Delta => ("δ, CLF slack [1/s]", &s.delta),
+                    PanelKind::V => ("V(η), CLF [1]", &s.v),
+                    _ => ("w, Theorem 1 monitor [1]", &s.w),
+                };
+                p.y_label = label.to_string();
+                p.lines = self.traces(v);
+            }
+            PanelKind::U => {
+                p.y_label = "u sent [N]".to_string();
+                p.lines = self.traces(&s.u);
+                if let Some((lo, hi)) = self.rec.session.as_ref().and_then(|si| si.input_bounds_n()) {
+                    for (b, name) in [(lo, "u_min"), (hi, "u_max")] {
+                        p.lines.push(Line {
+                            points: vec![(t0, b), (t1, b)],
+                            colour: style::BOUND,
+                            width: 1,
+                            label: (name == "u_max").then(|| "u_min, u_max".to_string()),
+                        });
+                    }
+                }
+            }
+            PanelKind::H => {
+                p.y_label = "h = x_max − x₁ [mm]".to_string();
+                p.lines = self.traces(&mm(&s.h));
+                p.lines.push(Line { points: vec![(t0, 0.0), (t1, 0.0)], colour: style::X_MAX, width: 1, label: None });
+            }
+        }
+    }
 }
