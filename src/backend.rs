@@ -79,6 +79,9 @@ pub trait SimControls {
     fn rehome(&mut self);
     /// A push starting now: `force_n` on cart `cart` (0-based) for `duration_s`.
     fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), PushError>;
+    /// The case's scripted pushes again from now, so a disturbance can be watched twice
+    /// without a new session; the table and random pushes run on.
+    fn restart_scenario(&mut self);
 }
 
 /// Why a push on a simulated cart is refused (the console's `p` key, a script's `push`).

@@ -574,6 +574,49 @@ fn arming_with_the_cart_beyond_x_max_is_refused_until_it_is_re_homed() {
     );
 }
 
+/// Issue 26: restarting the scenario clock (the console's `S`, a script's
+/// `restart_scenario`) starts the case's scripted pushes again from then: case 6 pushes cart 2
+/// at 3, 5 and 7 s; restarted at 4.5 s the pushes not yet begun are dropped and come at 7.5 and
+/// 9.5 s instead (11.5 s is past the run). The plant says so, not only the log: the run is identical to one without the
+/// restart until the dropped push at 5 s would have begun.
+#[test]
+fn a_scenario_restart_starts_the_cases_scripted_pushes_again_from_then() {
+    let rig = Rig::sim_case(6).expect("case 6");
+    let profile = Profile::embedded_default().expect("profile");
+    let run = |script: &str| {
+        let (mut engine, _h) =
+            sim_engine(&rig, &profile, opts(10.0, script), Box::new(ManualClock::default())).expect("engine");
+        let (tap, rx, _) = ChannelTap::new(1 << 15);
+        engine.add_tap(Box::new(tap));
+        let summary = engine.run().expect("runs");
+        let x2: Vec<f64> = ticks(&drain(&rx)).iter().map(|t| t.truth.expect("truth").x_m[1]).collect();
+        (summary, x2)
+    };
+    let (restarted, x2) = run("[[step]]\nat = 4.5\nrestart_scenario = true\n");
+    let (plain, x2_plain) = run("");
+    let pushes = |s: &cartlab::engine::RunSummary| -> Vec<f64> {
+        s.events
+            .iter()
+            .filter(|e| e.message.starts_with("scripted disturbance: cart 2 pushed"))
+            .map(|e| e.t_s)
+            .collect()
+    };
+    let near = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    // Case 6's schedule: each push at 3, 5 and 7 s and its return 0.1 s later.
+    let schedule = pushes(&plain);
+    assert!(near(&schedule, &[3.0, 3.1, 5.0, 5.1, 7.0, 7.1]), "{schedule:?}");
+    let expected: Vec<f64> = schedule
+        .iter()
+        .copied()
+        .filter(|&t| t <= 4.5)
+        .chain(schedule.iter().map(|t| t + 4.5).filter(|&t| t < 10.0))
+        .collect();
+    assert!(near(&pushes(&restarted), &expected), "{:?} vs {expected:?}", pushes(&restarted));
+    assert!(restarted.events.iter().any(|e| e.kind == EventKind::ScenarioRestarted && (e.t_s - 4.5).abs() < 1e-6));
+    assert_eq!(x2[..5000], x2_plain[..5000], "the same plant until the dropped push would begin");
+    assert!((5000..7500).any(|k| (x2[k] - x2_plain[k]).abs() > 1e-4), "the push at 5 s was dropped");
+}
+
 /// A push the simulator cannot give is refused with its typed reason, and nothing moves.
 #[test]
 fn a_push_on_no_cart_or_past_the_limits_is_refused_with_the_reason() {

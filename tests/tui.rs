@@ -735,10 +735,14 @@ fn rehome_and_push_keys() {
     let expected = vec![Action::Intent(Intent::Push { cart: 0, force_n: -20.0, duration_s: 0.2 })];
     assert_eq!(input::handle_key(&mut app, KeyEvent::new(KeyCode::Char('P'), KeyModifiers::SHIFT)), expected);
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('P'))), expected);
+    // Shift+s restarts the case's scripted pushes (issue 26).
+    let restart = vec![Action::Intent(Intent::RestartScenario)];
+    assert_eq!(input::handle_key(&mut app, KeyEvent::new(KeyCode::Char('S'), KeyModifiers::SHIFT)), restart);
     // In review they move nothing.
     app.mode = Mode::Review;
     assert!(input::handle_key(&mut app, key(KeyCode::Char('h'))).is_empty());
     assert!(input::handle_key(&mut app, key(KeyCode::Char('p'))).is_empty());
+    assert!(input::handle_key(&mut app, key(KeyCode::Char('S'))).is_empty());
     // Documented in the help and the footer.
     app.mode = Mode::Live;
     let screen = render(&app, 200, 50);
@@ -1151,6 +1155,91 @@ fn a_scripts_arm_asks_in_tmux() {
     std::thread::sleep(Duration::from_millis(400));
     tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
     assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+}
+
+/// Issue 26, in a real terminal: an arm with the cart outside the safe set is refused with the
+/// way out and the loop runs on (a push sends the cart past x_max; `h` re-homes; Space arms);
+/// the table does not wrap and the edit prompt names the key and its unit; `u` undoes the
+/// applied edit of x_d; a profile whose x_max lies below the start is refused naming the key before
+/// the console starts; review shows the controller at the cursor and `f` writes the window's
+/// figure beside the recording.
+#[test]
+fn the_operators_truth_in_tmux() {
+    let (rec, socket, server) = console_in_tmux("truth", "160", "48");
+    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "truth", "-p"]);
+    let keys = |k: &[&str]| {
+        let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "truth"];
+        a.extend_from_slice(k);
+        tmux(&a);
+        std::thread::sleep(Duration::from_millis(400));
+    };
+    let header = || pane().lines().next().unwrap_or_default().to_string();
+    assert!(wait_for_pane(&pane, "DISARMED"), "console did not start:\n{}", pane());
+    // +20 N for 0.2 s sends the resting cart far past x_max: the arm is refused, with the way out.
+    keys(&["p"]);
+    std::thread::sleep(Duration::from_millis(1200));
+    keys(&["Space"]);
+    assert!(wait_for_pane(&pane, "move the cart back"), "no refusal with the way out:\n{}", pane());
+    assert!(header().contains("DISARMED"), "armed outside the safe set:\n{}", pane());
+    keys(&["h"]);
+    assert!(wait_for_pane(&pane, "re-homed"), "no re-home:\n{}", pane());
+    let arm = || {
+        for _ in 0..3 {
+            keys(&["Space"]);
+            if wait_for_pane(&|| header(), " ARMED ") {
+                return true;
+            }
+        }
+        false
+    };
+    assert!(arm(), "not armed after the re-home:\n{}", pane());
+    // Up on the first row stays there (it used to wrap to a_max); Enter opens x_d's prompt in cm.
+    keys(&["Up", "Up", "Enter"]);
+    keys(&["1", ".", "5"]);
+    assert!(wait_for_pane(&pane, "x_d [cm] = 1.5"), "the prompt does not name key and unit:\n{}", pane());
+    assert!(pane().contains("0.015 m"), "the prompt shows the SI value:\n{}", pane());
+    keys(&["Enter"]);
+    assert!(wait_for_pane(&pane, "x_d 0.02 → 0.015 m"), "the edit was not applied:\n{}", pane());
+    keys(&["u"]);
+    assert!(wait_for_pane(&pane, "x_d 0.015 → 0.02 m"), "u did not undo it:\n{}", pane());
+    keys(&["q"]);
+    keys(&["y"]);
+    assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+    drop(server);
+
+    // A profile whose x_max is below the cart's start: refused at load, naming the key.
+    let dir = rec.parent().expect("dir").to_path_buf();
+    let bad = dir.join("below.toml");
+    std::fs::write(&bad, cartlab::config::profile::DEFAULT_PROFILE_TOML.replacen("x_max = 0.01 ", "x_max = -0.01 ", 1))
+        .expect("profile");
+    let (_r, socket, server) = console_in_tmux_with("badprofile", "160", "48", &format!("--profile {}", bad.display()));
+    let pane_bad = || tmux(&["-L", &socket, "capture-pane", "-t", "badprofile", "-p"]);
+    assert!(wait_for_pane(&pane_bad, "CARTLAB-EXITED-"), "no exit:\n{}", pane_bad());
+    let text = pane_bad();
+    assert!(text.contains("targets.x_max") && !text.contains("CARTLAB-EXITED-0"), "{text}");
+    drop(server);
+
+    // Review: the controller at the cursor, a tick step, and `f` writes the figure.
+    let socket = format!("cartlab-review-{}", std::process::id());
+    let cmd = format!("{} review {}; echo CARTLAB-EXITED-$?; sleep 120", env!("CARGO_BIN_EXE_cartlab"), rec.display());
+    let turn = ONE_CONSOLE.lock().unwrap_or_else(|p| p.into_inner());
+    tmux(&["-L", &socket, "new-session", "-d", "-s", "review", "-x", "160", "-y", "48", &cmd]);
+    let _server = TmuxServer(socket.clone(), turn);
+    let pane_review = || tmux(&["-L", &socket, "capture-pane", "-t", "review", "-p"]);
+    assert!(wait_for_pane(&pane_review, "robust-cbf-clf-qp"), "no controller at the cursor:\n{}", pane_review());
+    for k in ["Home", ".", "f"] {
+        tmux(&["-L", &socket, "send-keys", "-t", "review", k]);
+        std::thread::sleep(Duration::from_millis(400));
+    }
+    assert!(wait_for_pane(&pane_review, "figure written to"), "f wrote no figure:\n{}", pane_review());
+    let figures: Vec<_> = std::fs::read_dir(&dir)
+        .expect("dir")
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .filter(|n| n.contains("window-") && (n.ends_with(".png") || n.ends_with(".svg")))
+        .collect();
+    assert_eq!(figures.len(), 2, "a PNG and an SVG beside the recording: {figures:?}");
+    tmux(&["-L", &socket, "send-keys", "-t", "review", "q"]);
+    assert!(wait_for_pane(&pane_review, "CARTLAB-EXITED-0"), "review did not quit cleanly:\n{}", pane_review());
 }
 
 /// Issue 26: the table does not wrap; the edit prompt names the key and its unit, shows what

@@ -149,6 +149,15 @@ impl Engine {
                 sim.push(usize::from(cart), force_n, duration_s).map_err(Refusal::Push)?;
                 Ok(Some(Notice::new(EventKind::Push, intent.to_string())))
             }
+            Intent::RestartScenario => {
+                let sim = self.backend.sim_controls().ok_or(Refusal::NotSimulated("a scenario restart"))?;
+                sim.restart_scenario();
+                self.disturbances.restart(self.t_s);
+                Ok(Some(Notice::new(
+                    EventKind::ScenarioRestarted,
+                    format!("scenario restarted at {:.3} s: the case's scripted pushes again from now", self.t_s),
+                )))
+            }
             Intent::Excite(e) => self.start_excitation(e),
         }
     }

@@ -10,6 +10,8 @@ use crate::rig::SimSpec;
 pub(super) struct DisturbanceLog {
     due: Vec<(f64, String)>,
     next: usize,
+    /// The case's scripted pushes from t = 0, to announce again after a scenario restart.
+    pushes: Vec<(f64, String)>,
 }
 
 impl DisturbanceLog {
@@ -40,14 +42,30 @@ impl DisturbanceLog {
                 ),
             ));
         }
-        for p in &d.pushes {
-            due.push((
-                p.start_s,
-                format!("scripted disturbance: cart {} pushed {:+} N for {} s", p.cart + 1, p.force_n, p.duration_s),
-            ));
-        }
+        let mut pushes: Vec<(f64, String)> = d
+            .pushes
+            .iter()
+            .map(|p| {
+                let text = format!(
+                    "scripted disturbance: cart {} pushed {:+} N for {} s",
+                    p.cart + 1,
+                    p.force_n,
+                    p.duration_s
+                );
+                (p.start_s, text)
+            })
+            .collect();
+        pushes.sort_by(|a, b| a.0.total_cmp(&b.0));
+        due.extend(pushes.iter().cloned());
         due.sort_by(|a, b| a.0.total_cmp(&b.0));
-        DisturbanceLog { due, next: 0 }
+        DisturbanceLog { due, next: 0, pushes }
+    }
+
+    /// The scenario restarted at `now_s`: the pushes not yet announced are dropped (the plant
+    /// dropped them) and the case's pushes are announced again at their times after now.
+    pub fn restart(&mut self, now_s: f64) {
+        self.due.truncate(self.next);
+        self.due.extend(self.pushes.iter().map(|(t, text)| (now_s + t, text.clone())));
     }
 
     /// The next announcement due by session time `t_s` (half a period early, as script steps
@@ -83,5 +101,17 @@ mod tests {
         assert!(pushes.iter().any(|(t, s)| (t - 3.0).abs() < 1e-9 && s.contains("cart 2")), "{said:?}");
         assert!(said.windows(2).all(|w| w[0].0 <= w[1].0));
         assert!(DisturbanceLog::of(None).take_due(1e9, 0.0).is_none(), "a bridge rig announces nothing");
+
+        // Restarted at 8 s: the pushes come again 3 s, 5 s, … after it, each once.
+        log.restart(8.0);
+        let mut again = Vec::new();
+        for k in 8000..16000 {
+            let t = k as f64 * 1e-3;
+            while let Some(text) = log.take_due(t, 0.5e-3) {
+                again.push((t, text));
+            }
+        }
+        assert_eq!(again.len(), pushes.len(), "{again:?}");
+        assert!(again.iter().any(|(t, s)| (t - 11.0).abs() < 1e-9 && s.contains("cart 2")), "{again:?}");
     }
 }

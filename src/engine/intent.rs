@@ -262,6 +262,9 @@ pub enum Intent {
         force_n: f64,
         duration_s: f64,
     },
+    /// Simulator only: the case's scripted pushes again from now (the scenario clock
+    /// restarted), armed or not — a disturbance is what the controller is there to meet.
+    RestartScenario,
     /// Moves `x_d` along a multisine or a chirp below `x_max` for an identification session
     /// (spec §10.1); ends by itself, or at a disarm or an e-stop.
     Excite(super::excite::Excitation),
@@ -341,6 +344,7 @@ impl fmt::Display for Intent {
             Intent::Push { cart, force_n, duration_s } => {
                 write!(f, "push cart {} {force_n:+} N for {duration_s} s", u32::from(*cart) + 1)
             }
+            Intent::RestartScenario => f.write_str("restart the scenario"),
             Intent::Excite(e) => write!(f, "{e}"),
         }
     }

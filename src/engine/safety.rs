@@ -63,6 +63,7 @@ impl Safety {
                 | Intent::SetMany(_)
                 | Intent::Rehome
                 | Intent::Push { .. }
+                | Intent::RestartScenario
                 | Intent::Excite(_),
                 _,
             ) => Ok(None),

@@ -15,7 +15,8 @@
 //! ```
 //!
 //! Each step has a time `at` [s of session time] and one or more of: `arm` (true arms, false
-//! disarms), `estop = true`, `reset = true`, `rehome = true` (simulator), `push = { cart = 1,
+//! disarms), `estop = true`, `reset = true`, `rehome = true` (simulator),
+//! `restart_scenario = true` (simulator: the case's scripted pushes again from then), `push = { cart = 1,
 //! force_n = 20.0, duration_s = 0.2 }` (simulator, cart from 1), `controller = "name"` (with `force = true` to
 //! switch to a controller without a barrier while armed), `set = { param = value, … }` (every
 //! value of one step applied together or none of them), `excite = { signal = "multisine",
@@ -47,6 +48,7 @@ struct StepFile {
     estop: Option<bool>,
     reset: Option<bool>,
     rehome: Option<bool>,
+    restart_scenario: Option<bool>,
     push: Option<PushFile>,
     controller: Option<String>,
     /// With `controller`: switch even to one without a barrier while armed.
@@ -133,6 +135,9 @@ impl Script {
             if s.rehome == Some(true) {
                 steps.push((s.at, Intent::Rehome));
             }
+            if s.restart_scenario == Some(true) {
+                steps.push((s.at, Intent::RestartScenario));
+            }
             if let Some(p) = &s.push {
                 if p.cart == 0 {
                     return Err(ConfigError::invalid(file, key("push.cart"), "carts are counted from 1"));
@@ -203,7 +208,7 @@ impl Script {
                 return Err(ConfigError::invalid(
                     file,
                     format!("step[{i}]"),
-                    "has no intent (arm, estop, reset, rehome, push, controller, set or excite)",
+                    "has no intent (arm, estop, reset, rehome, restart_scenario, push, controller, set or excite)",
                 ));
             }
         }

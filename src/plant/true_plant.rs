@@ -66,6 +66,8 @@ pub struct TruePlant {
     time_s: f64,
     table: Option<TableState>,
     pushes: Vec<Push>,
+    /// The case's scripted pushes as configured (from t = 0), for a scenario restart.
+    scripted: Vec<Push>,
     random_pushes: Option<RandomPushState>,
     watch_level_m: f64,
     hold: HoldWatch,
@@ -122,6 +124,7 @@ impl TruePlant {
             friction: vec![Friction::Slide { dir: 0.0 }; n],
             time_s: 0.0,
             table: disturbances.table.map(TableState::new),
+            scripted: disturbances.pushes.clone(),
             pushes: disturbances.pushes,
             random_pushes: disturbances.random_pushes.as_ref().map(RandomPushState::new),
             watch_level_m: f64::INFINITY,
@@ -315,6 +318,15 @@ impl TruePlant {
 
     /// A push starting now (the experimenter's hand, from the console): `force_n` on cart
     /// `cart` for `duration_s`, on top of the scheduled disturbances.
+    /// Starts the scripted pushes again from now (the console's scenario restart): those not
+    /// yet begun are dropped, and every configured push is scheduled at its time after now.
+    /// Pushes under way finish; the table and the random pushes run on, on the plant's clock.
+    pub fn restart_scenario(&mut self) {
+        let now = self.time_s;
+        self.pushes.retain(|p| p.start_s <= now);
+        self.pushes.extend(self.scripted.iter().map(|p| Push { start_s: now + p.start_s, ..*p }));
+    }
+
     pub fn push_now(&mut self, cart: usize, force_n: f64, duration_s: f64) {
         self.pushes.push(Push { cart, start_s: self.time_s, duration_s, force_n });
     }

@@ -103,6 +103,11 @@ impl SimRig {
         self.plant.set_state(&zeros, &zeros);
     }
 
+    /// The case's scripted pushes again from now ([`TruePlant::restart_scenario`]).
+    pub fn restart_scenario(&mut self) {
+        self.plant.restart_scenario();
+    }
+
     /// A push starting now, checked: an existing cart, at most [`MAX_PUSH_N`], at most
     /// [`MAX_PUSH_S`].
     pub fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), PushError> {
@@ -225,5 +230,8 @@ impl SimControls for SimBackend {
     }
     fn push(&mut self, cart: usize, force_n: f64, duration_s: f64) -> Result<(), PushError> {
         self.rig.push(cart, force_n, duration_s)
+    }
+    fn restart_scenario(&mut self) {
+        self.rig.restart_scenario();
     }
 }

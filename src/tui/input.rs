@@ -180,6 +180,7 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             vec![]
         }
         KeyCode::Char('h') => vec![Action::Intent(Intent::Rehome)],
+        KeyCode::Char('S') => vec![Action::Intent(Intent::RestartScenario)],
         KeyCode::Char('p') => vec![Action::Intent(Intent::Push { cart: 0, force_n: PUSH_N, duration_s: PUSH_S })],
         KeyCode::Char('P') => vec![Action::Intent(Intent::Push { cart: 0, force_n: -PUSH_N, duration_s: PUSH_S })],
         KeyCode::Char('q') if app.safety == crate::vocab::SafetyState::Armed => {

@@ -52,6 +52,8 @@ pub enum EventKind {
     Rehomed,
     /// The operator pushed a simulated cart.
     Push,
+    /// The simulated case's scripted pushes were started again from now.
+    ScenarioRestarted,
     Panic,
     Shutdown,
     /// The link to a bridge failed (serial port gone, socket error): watchdog state.

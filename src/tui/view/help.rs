@@ -24,6 +24,7 @@ pub(super) fn text(mode: Mode) -> &'static [&'static str] {
             "u / U          undo the last edit / revert every value to the profile",
             "h              re-home: simulated carts back to 0 (disarmed only)",
             "p / P          push cart 1 by +20 N / −20 N for 0.2 s (simulator)",
+            "S              restart the case's scripted pushes from now (simulator)",
             "l              event log filter: all, alarms, link, edits",
             "PgUp PgDn      scroll the event log; Home oldest, End newest",
             "r              pause / resume recording (not while armed)",
