@@ -103,7 +103,7 @@ fn recording_plots_to_svg_and_png() {
 
     let (texts, strokes) = svg_texts_and_strokes(&svg);
     let all = texts.join("\n");
-    for label in ["t [s]", "x₁ (true) [mm]", "u sent [N]", "δ, CLF slack [1/s]", "V(η), CLF [1]"] {
+    for label in ["t [s]", "x₁ (true) [mm]", "u sent [N]", "δ, CLF slack [V/s]", "V(η), CLF [1]"] {
         assert!(texts.iter().any(|t| t == label), "axis label {label:?} in {all}");
     }
     for legend in ["robust-cbf-clf-qp", "cbf-clf-qp", "x_max", "Δ bounds", "Δ2max = 0.6 from 1.50 s"] {

@@ -452,7 +452,7 @@ impl View<'_> {
             // Traces alone: the slack, the CLF and the monitor have no reference line.
             PanelKind::Delta | PanelKind::V | PanelKind::W => {
                 let (label, v) = match kind {
-                    PanelKind::Delta => ("δ, CLF slack [1/s]", &s.delta),
+                    PanelKind::Delta => ("δ, CLF slack [V/s]", &s.delta),
                     PanelKind::V => ("V(η), CLF [1]", &s.v),
                     _ => ("w, Theorem 1 monitor [1]", &s.w),
                 };
