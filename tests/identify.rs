@@ -9,8 +9,10 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use cartlab::config::Profile;
+use cartlab::control::ControllerKind;
 use cartlab::engine::{LoopMode, Script};
 use cartlab::experiment::identify::{EXCITE_SCRIPT_TOML, run_cases};
+use cartlab::identify::profile_out::WriteChoice;
 use cartlab::identify::{IdentifyError, IdentifyOptions, identify, profile_out};
 use cartlab::rig::Rig;
 use cartlab::session::{SessionConfig, run_headless};
@@ -181,7 +183,7 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
     );
     assert!(g.samples < id.samples);
     let out = dir.join("identified.toml");
-    let written = profile_out::write_profile(&id, &out).expect("writes");
+    let written = profile_out::write_profile(&id, &out, WriteChoice::default()).expect("writes").0;
     let loaded = Profile::load(&out).expect("loads");
     assert_eq!(loaded.model, written.model);
     assert!((loaded.model.mass_kg - id.model.mass_kg).abs() < 1e-3 * id.model.mass_kg);
@@ -204,10 +206,61 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
     let mut at_100 = id.clone();
     at_100.details.period_s = 0.01;
     let other = dir.join("at-100.toml");
-    assert_eq!(profile_out::write_profile(&at_100, &other).expect("writes").loop_rate_hz, 100.0);
+    assert_eq!(
+        profile_out::write_profile(&at_100, &other, WriteChoice::default()).expect("writes").0.loop_rate_hz,
+        100.0
+    );
     let other_text = std::fs::read_to_string(&other).expect("text");
     assert!(other_text.contains("set: loop_rate_hz 100 (the recording's; the profile said 1000)"), "{other_text}");
-    let e = profile_out::write_profile(&id, &out).unwrap_err();
+    // Issue 23: the written controller is the one that uses the bounds. A recording whose
+    // profile named the nominal controller gets the robust one, and the header says why; an
+    // explicit nominal choice is written, with a warning in the file and to the caller.
+    let mut nominal = id.clone();
+    nominal.details.profile_text =
+        nominal.details.profile_text.replacen("controller = \"robust-cbf-clf-qp\"", "controller = \"cbf-clf-qp\"", 1);
+    assert!(nominal.details.profile_text.contains("controller = \"cbf-clf-qp\""));
+    let robust_out = dir.join("from-nominal.toml");
+    let (p_robust, warnings) =
+        profile_out::write_profile(&nominal, &robust_out, WriteChoice::default()).expect("writes");
+    assert_eq!(p_robust.settings.kind, ControllerKind::RobustCbfClfQp);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    let robust_text = std::fs::read_to_string(&robust_out).expect("text");
+    assert!(
+        robust_text.contains(
+            "set: controller robust-cbf-clf-qp (the bounds are for it; the recording's profile said cbf-clf-qp)"
+        ),
+        "{robust_text}"
+    );
+    let asked = WriteChoice { controller: Some(ControllerKind::CbfClfQp) };
+    let nominal_out = dir.join("nominal.toml");
+    let (p_nominal, warnings) = profile_out::write_profile(&id, &nominal_out, asked).expect("writes");
+    assert_eq!(p_nominal.settings.kind, ControllerKind::CbfClfQp);
+    assert!(warnings.len() == 1 && warnings[0].contains("ignores the identified Δ bounds"), "{warnings:?}");
+    assert!(
+        std::fs::read_to_string(&nominal_out).expect("text").contains("warning: controller cbf-clf-qp: it ignores")
+    );
+    let cli_out = dir.join("cli-nominal.toml");
+    let cli = common::cartlab()
+        .arg("identify")
+        .arg(&p)
+        .arg("--write-profile")
+        .arg(&cli_out)
+        .args(["--controller", "cbf-clf-qp"])
+        .output()
+        .expect("runs");
+    assert!(cli.status.success(), "{}", String::from_utf8_lossy(&cli.stderr));
+    assert!(String::from_utf8_lossy(&cli.stderr).contains("ignores the identified Δ bounds"));
+    let cli = common::cartlab()
+        .arg("identify")
+        .arg(&p)
+        .args(["--write-profile"])
+        .arg(dir.join("x.toml"))
+        .args(["--controller", "pid"])
+        .output()
+        .expect("runs");
+    assert!(!cli.status.success() && String::from_utf8_lossy(&cli.stderr).contains("unknown controller `pid`"));
+
+    let e = profile_out::write_profile(&id, &out, WriteChoice::default()).unwrap_err();
     assert!(matches!(e, IdentifyError::ProfileExists { .. }), "{e}");
     assert_eq!(std::fs::read_to_string(&out).expect("text"), text);
 

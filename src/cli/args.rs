@@ -57,6 +57,10 @@ pub struct IdentifyArgs {
     /// overwritten).
     #[arg(long)]
     pub write_profile: Option<PathBuf>,
+    /// With --write-profile: the written profile's controller (default robust-cbf-clf-qp, the
+    /// one that uses the bounds; another is written with a warning if it ignores them).
+    #[arg(long, requires = "write_profile", value_parser = controller_name)]
+    pub controller: Option<cartlab::control::ControllerKind>,
 }
 
 #[derive(Debug, Args)]
@@ -252,7 +256,11 @@ fn seconds(text: &str) -> Result<f64, String> {
     }
 }
 
-/// A session time on the command line: finite (a NaN would select nothing, silently).
+/// A controller by its stable name, refused with the names there are.
+fn controller_name(text: &str) -> Result<cartlab::control::ControllerKind, String> {
+    text.parse().map_err(|e: cartlab::control::UnknownController| e.to_string())
+}
+
 /// `LO,HI` in millimetres: finite, `LO < HI`, within ±10 m of the rig's origin.
 fn millimetre_range(text: &str) -> Result<(f64, f64), String> {
     let (lo, hi) = text.split_once(',').ok_or_else(|| format!("must be LO,HI in mm, got `{text}`"))?;

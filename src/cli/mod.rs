@@ -51,7 +51,11 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             // The profile first: a refusal to write it (the file exists) comes before a report
             // that would otherwise look like success.
             if let Some(out) = &args.write_profile {
-                cartlab::identify::profile_out::write_profile(&id, out)?;
+                let choice = cartlab::identify::profile_out::WriteChoice { controller: args.controller };
+                let (_, warnings) = cartlab::identify::profile_out::write_profile(&id, out, choice)?;
+                for w in warnings {
+                    eprintln!("warning: {}: {w}", out.display());
+                }
             }
             print_report(args.json, &id, |r| r.text())?;
             if let Some(out) = &args.write_profile {

@@ -10,6 +10,49 @@ use toml_edit::{DocumentMut, Item, Table, value};
 
 use super::{Identification, IdentifyError};
 use crate::config::Profile;
+use crate::control::ControllerKind;
+
+/// What `--write-profile` writes besides the identified values.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WriteChoice {
+    /// `--controller`: the written profile's controller. `None`: the robust CBF-CLF-QP, the
+    /// controller that holds x_max with the bounds just identified.
+    pub controller: Option<ControllerKind>,
+}
+
+/// The written profile's text and what the operator must be told about it (also in its header).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WrittenProfile {
+    pub text: String,
+    pub warnings: Vec<String>,
+}
+
+/// The controller to write and the notes it needs: the recording's own when it was the robust
+/// CBF-CLF-QP; else that one, saying what the recording ran; an explicit choice that ignores the
+/// bounds (or holds nothing) is written with a warning.
+fn controller_choice(recorded: Option<&str>, choice: WriteChoice) -> (ControllerKind, Option<String>, Option<String>) {
+    let robust = ControllerKind::RobustCbfClfQp;
+    let Some(kind) = choice.controller else {
+        let note = (recorded != Some(robust.name())).then(|| match recorded {
+            Some(r) => {
+                format!("controller {} (the bounds are for it; the recording's profile said {r})", robust.name())
+            }
+            None => format!("controller {} (the bounds are for it)", robust.name()),
+        });
+        return (robust, note, None);
+    };
+    let warning = if !kind.is_robust() {
+        Some(format!(
+            "controller {}: it ignores the identified Δ bounds (only the robust controllers use them)",
+            kind.name()
+        ))
+    } else if !kind.has_barrier() {
+        Some(format!("controller {}: it uses the bounds but has no barrier, so nothing holds x_max", kind.name()))
+    } else {
+        None
+    };
+    (kind, None, warning)
+}
 
 /// Significant digits of the model's values in the file.
 fn sig4(v: f64) -> f64 {
@@ -20,8 +63,9 @@ fn sig4(v: f64) -> f64 {
     (v * scale).round() / scale
 }
 
-/// The profile text: the recorded one with `[model]` and `[robust]` replaced.
-pub fn profile_text(id: &Identification) -> Result<String, IdentifyError> {
+/// The profile text: the recorded one with `[model]` and `[robust]` replaced, and the
+/// controller that uses the bounds (or the one `choice` names).
+pub fn profile_text(id: &Identification, choice: WriteChoice) -> Result<WrittenProfile, IdentifyError> {
     let d = &id.details;
     let bad = |cause: String| IdentifyError::BaseProfile { source_name: d.profile_source.clone(), cause };
     let mut doc: DocumentMut = d.profile_text.parse().map_err(|e: toml_edit::TomlError| bad(e.to_string()))?;
@@ -42,6 +86,9 @@ pub fn profile_text(id: &Identification) -> Result<String, IdentifyError> {
     doc["robust"]["delta2_min"] = value(b.delta2_min);
     // A constant override would replace the mapped bounds for its condition (spec §4): the
     // identified bounds are what the controller must use.
+    let recorded = doc.get("controller").and_then(|i| i.as_str()).map(str::to_string);
+    let (kind, controller_note, controller_warning) = controller_choice(recorded.as_deref(), choice);
+    doc["controller"] = value(kind.name());
     let mut removed = Vec::new();
     if let Some(robust) = doc["robust"].as_table_mut() {
         for key in ["clf_override", "cbf_override", "constraint_override"] {
@@ -102,21 +149,26 @@ pub fn profile_text(id: &Identification) -> Result<String, IdentifyError> {
         "#   identified at {} Hz: run it at that rate (the hold and the estimator lag are in the bounds); another rate needs its own session.\n",
         sig4(rate_hz)
     );
-    if let Some(note) = rate_note {
+    for note in rate_note.iter().chain(&controller_note) {
         header += &format!("#   set: {note}\n");
     }
-    for w in &id.warnings {
+    for w in id.warnings.iter().chain(&controller_warning) {
         header += &format!("#   warning: {w}\n");
     }
     if !removed.is_empty() {
         header += &format!("#   removed (they would replace the identified bounds): {}\n", removed.join(", "));
     }
-    Ok(format!("{header}\n{doc}"))
+    Ok(WrittenProfile { text: format!("{header}\n{doc}"), warnings: controller_warning.into_iter().collect() })
 }
 
-/// Writes the profile to `out` (never over an existing file) after checking it loads.
-pub fn write_profile(id: &Identification, out: &Path) -> Result<Profile, IdentifyError> {
-    let text = profile_text(id)?;
+/// Writes the profile to `out` (never over an existing file) after checking it loads; returns
+/// it with the warnings the operator must see (the header carries them too).
+pub fn write_profile(
+    id: &Identification,
+    out: &Path,
+    choice: WriteChoice,
+) -> Result<(Profile, Vec<String>), IdentifyError> {
+    let WrittenProfile { text, warnings } = profile_text(id, choice)?;
     let profile = Profile::parse(out, &text)?;
     let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(out).map_err(|e| {
         if e.kind() == std::io::ErrorKind::AlreadyExists {
@@ -131,7 +183,7 @@ pub fn write_profile(id: &Identification, out: &Path) -> Result<Profile, Identif
         let _ = std::fs::remove_file(out);
         IdentifyError::Write { path: out.to_path_buf(), cause: e }
     })?;
-    Ok(profile)
+    Ok((profile, warnings))
 }
 
 #[cfg(test)]
