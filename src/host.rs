@@ -2,8 +2,8 @@
 //! thread, the process's CPU time, and the shutdown flag that signals raise. The only
 //! `libc` calls of the loop's side live here.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
 
 /// SCHED_FIFO for the calling thread where permitted; `false` (and nothing changed) where not.
 pub fn try_realtime_priority() -> bool {
@@ -73,6 +73,48 @@ pub fn shutdown_flag() -> std::io::Result<Arc<AtomicBool>> {
         previous(info);
     }));
     Ok(stop)
+}
+
+/// Set by a shutdown signal once [`catch_interrupts`] is installed.
+static INTERRUPTED: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+
+/// For a command that writes output files (`crate::output`) or runs experiments: INT, TERM,
+/// HUP and QUIT stop killing the process and mark it [`interrupted`] instead, so a write
+/// under way is discarded, not left half done, and an experiment's session stops the orderly
+/// way (zero command, recording finished); a second signal of the same kind kills it as
+/// before (an operator is never stuck). SIGPIPE keeps its default (a closed pipe on stdout
+/// ends quietly). Installing it twice installs it once.
+pub fn catch_interrupts() -> std::io::Result<()> {
+    let mut result = Ok(());
+    INTERRUPTED.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        for sig in [
+            signal_hook::consts::SIGINT,
+            signal_hook::consts::SIGTERM,
+            signal_hook::consts::SIGHUP,
+            signal_hook::consts::SIGQUIT,
+        ] {
+            // The default action first: it runs only when the flag was already set (a second
+            // signal), so the first one only sets it.
+            if let Err(e) = signal_hook::flag::register_conditional_default(sig, flag.clone())
+                .and_then(|_| signal_hook::flag::register(sig, flag.clone()))
+            {
+                result = Err(e);
+            }
+        }
+        flag
+    });
+    result
+}
+
+/// Whether a shutdown signal arrived since [`catch_interrupts`].
+pub fn interrupted() -> bool {
+    INTERRUPTED.get().is_some_and(|f| f.load(Ordering::SeqCst))
+}
+
+/// The flag [`catch_interrupts`] raises, to stop a session with (`None` before it).
+pub fn interrupt_flag() -> Option<Arc<AtomicBool>> {
+    INTERRUPTED.get().cloned()
 }
 
 /// What the terminal on standard input did within a wait.

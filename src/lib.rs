@@ -26,6 +26,7 @@ pub mod host;
 pub mod identify;
 pub mod live;
 pub mod model;
+pub mod output;
 pub mod plant;
 pub mod record;
 pub mod rig;

@@ -245,12 +245,19 @@ fn an_hour_at_1khz_plots_in_under_two_seconds() {
     let mut times = Vec::new();
     for _ in 0..5 {
         let t = Instant::now();
-        cartlab::figure::plot_recording(&path, &png, &PlotOptions::default()).unwrap();
+        cartlab::figure::plot_recording(&path, &png, &PlotOptions::default(), cartlab::figure::Existing::ReplaceFigure)
+            .unwrap();
         times.push(t.elapsed().as_secs_f64());
     }
     times.sort_by(f64::total_cmp);
     let t = Instant::now();
-    cartlab::figure::plot_recording(&path, &png, &PlotOptions { exact: true, ..PlotOptions::default() }).unwrap();
+    cartlab::figure::plot_recording(
+        &path,
+        &png,
+        &PlotOptions { exact: true, ..PlotOptions::default() },
+        cartlab::figure::Existing::ReplaceFigure,
+    )
+    .unwrap();
     eprintln!(
         "plot from the preview: median {:.3} s, max {:.3} s (of {}); --exact: {:.2} s",
         times[times.len() / 2],

@@ -98,8 +98,8 @@ fn recording_plots_to_svg_and_png() {
     let svg = dir.join("session.svg");
     let png = dir.join("session.png");
     // No flags: the default panels.
-    figure::plot_recording(&rec, &svg, &PlotOptions::default()).expect("svg");
-    figure::plot_recording(&rec, &png, &PlotOptions::default()).expect("png");
+    figure::plot_recording(&rec, &svg, &PlotOptions::default(), cartlab::figure::Existing::ReplaceFigure).expect("svg");
+    figure::plot_recording(&rec, &png, &PlotOptions::default(), cartlab::figure::Existing::ReplaceFigure).expect("png");
 
     let (texts, strokes) = svg_texts_and_strokes(&svg);
     let all = texts.join("\n");
@@ -187,7 +187,7 @@ fn figures_read_in_mm_with_every_column_above_x_max_legends_outside_and_named_ev
     assert!(x.markers.len() < x.bands.len(), "the × marks only where each crossing began");
 
     let svg = dir.join("mm.svg");
-    figure::plot_recording(&rec, &svg, &PlotOptions::default()).expect("svg");
+    figure::plot_recording(&rec, &svg, &PlotOptions::default(), cartlab::figure::Existing::ReplaceFigure).expect("svg");
     let texts = svg_texts_at(&svg);
     // The legend lies right of the axes, in its own strip.
     let strip = (figure::recording::WIDTH_PX - figure::panel::LEGEND_PX) as f64;
@@ -222,24 +222,33 @@ fn window_panels_and_errors() {
         panels: vec![PanelKind::H, PanelKind::W],
         ..PlotOptions::default()
     };
-    figure::plot_recording(&rec, &svg, &opts).expect("plots");
+    figure::plot_recording(&rec, &svg, &opts, cartlab::figure::Existing::ReplaceFigure).expect("plots");
     let (texts, strokes) = svg_texts_and_strokes(&svg);
     assert!(texts.iter().any(|t| t == "h = x_max − x₁ [mm]") && texts.iter().any(|t| t == "w, Theorem 1 monitor [1]"));
     assert!(!strokes.contains(&style::hex(style::controller(ROBUST))), "only the nominal controller after 2 s");
     assert!(strokes.contains(&style::hex(style::controller(NOMINAL))));
 
-    let bad = figure::plot_recording(&rec, &dir.join("out.jpg"), &PlotOptions::default()).expect_err("jpg");
+    let bad = figure::plot_recording(
+        &rec,
+        &dir.join("out.jpg"),
+        &PlotOptions::default(),
+        cartlab::figure::Existing::ReplaceFigure,
+    )
+    .expect_err("jpg");
     assert!(matches!(bad, FigureError::Format { .. }) && bad.to_string().contains("out.jpg"), "{bad}");
     let empty = PlotOptions { from_s: Some(10.0), to_s: Some(11.0), ..PlotOptions::default() };
-    let err = figure::plot_recording(&rec, &svg, &empty).expect_err("empty window");
+    let err =
+        figure::plot_recording(&rec, &svg, &empty, cartlab::figure::Existing::ReplaceFigure).expect_err("empty window");
     assert!(matches!(err, FigureError::EmptyWindow { .. }) && err.to_string().contains("session.mcap"), "{err}");
     for (from, to) in [(2.0, 1.0), (1.5, 1.5)] {
         let backwards = PlotOptions { from_s: Some(from), to_s: Some(to), ..PlotOptions::default() };
-        let err = figure::plot_recording(&rec, &svg, &backwards).expect_err("backwards window");
+        let err = figure::plot_recording(&rec, &svg, &backwards, cartlab::figure::Existing::ReplaceFigure)
+            .expect_err("backwards window");
         assert!(matches!(err, FigureError::Window { .. }) && err.to_string().contains("is not before --to"), "{err}");
     }
     let missing = dir.join("missing.mcap");
-    let err = figure::plot_recording(&missing, &svg, &PlotOptions::default()).expect_err("missing");
+    let err = figure::plot_recording(&missing, &svg, &PlotOptions::default(), cartlab::figure::Existing::ReplaceFigure)
+        .expect_err("missing");
     assert!(err.to_string().contains("missing.mcap"), "{err}");
     assert!(matches!("q".parse::<PanelKind>(), Err(FigureError::Panel(_))));
 

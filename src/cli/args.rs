@@ -167,9 +167,13 @@ pub struct ExportArgs {
 #[derive(Debug, Args)]
 pub struct PlotArgs {
     pub file: PathBuf,
-    /// Output figure: .svg or .png.
+    /// Output figure: .svg or .png (never over an existing file, unless --force).
     #[arg(short = 'o', long = "out")]
     pub out: PathBuf,
+    /// Replace the output if it is an earlier figure of the same format (never a recording,
+    /// a profile or any other file, never through a symbolic link).
+    #[arg(long)]
+    pub force: bool,
     /// Start of the window [s] (default: the first tick).
     #[arg(long, value_parser = session_time, allow_negative_numbers = true)]
     pub from: Option<f64>,

@@ -32,6 +32,14 @@ pub fn load_profile(path: Option<&PathBuf>) -> Result<Profile> {
 }
 
 pub fn dispatch(cli: Cli) -> Result<()> {
+    // Commands that write files or run experiments: a signal discards an output under way
+    // (nothing half written under its name) and stops an experiment's session the orderly way.
+    if matches!(
+        cli.command,
+        Command::Plot(_) | Command::Export(_) | Command::Identify(_) | Command::Experiment(_) | Command::Sweep(_)
+    ) {
+        cartlab::host::catch_interrupts().context("installing the signal handler")?;
+    }
     match cli.command {
         Command::Bench(args) => {
             let profile = load_profile(args.profile.as_ref())?;
@@ -64,7 +72,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Experiment(ExperimentCommand::Rates(args)) => {
             if let Some(out) = &args.plot {
-                figure::Format::of(out)?;
+                figure::check_existing(out, figure::Format::of(out)?, figure::Existing::ReplaceFigure)?;
             }
             let report = rates::run_rates(args.duration)?;
             if let Some(out) = &args.plot {
@@ -97,7 +105,8 @@ pub fn dispatch(cli: Cli) -> Result<()> {
                 exact: args.exact,
                 x_ylim_mm: args.ylim,
             };
-            figure::plot_recording(&args.file, &args.out, &opts)?;
+            let existing = if args.force { figure::Existing::ReplaceFigure } else { figure::Existing::Refuse };
+            figure::plot_recording(&args.file, &args.out, &opts, existing)?;
             println!("{}", args.out.display());
         }
         Command::Export(args) => {
@@ -136,8 +145,8 @@ fn experiment_fig7(args: Fig7Args) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     if let Some(out) = &args.plot {
-        // A bad extension fails before twelve runs, not after.
-        figure::Format::of(out)?;
+        // A bad extension or an output that may not be replaced fails before twelve runs.
+        figure::check_existing(out, figure::Format::of(out)?, figure::Existing::ReplaceFigure)?;
     }
     let (report, traces) =
         fig7::run_fig7_traced(args.rate, args.delay_ticks, args.duration, args.record.as_deref(), args.plot.is_some())?;

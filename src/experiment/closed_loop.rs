@@ -24,6 +24,8 @@ pub enum RunError {
     Record(#[from] crate::record::RecordError),
     #[error("rig `{0}` is not a simulated rig")]
     NotSimulated(String),
+    #[error("interrupted by a signal during the run on `{rig}` (its recording, if any, was finished)")]
+    Interrupted { rig: String },
     #[error("rig `{rig}`, tick {tick}: the exact solver and clarabel disagree by {disagreement:e} of s_μ")]
     CrossCheck { rig: String, tick: u64, disagreement: f64 },
 }
@@ -108,12 +110,17 @@ pub fn run_scripted(
         recorder_queue: ticks + 1024,
         ..SessionConfig::new(rig.clone(), profile.clone(), rate_hz)
     };
-    let Session { mut engine, recorder, .. } = cfg.build(None)?;
+    // A caught shutdown signal (host::catch_interrupts) stops the session the orderly way,
+    // its recording finished like `run`'s, and ends the experiment.
+    let Session { mut engine, recorder, .. } = cfg.build(crate::host::interrupt_flag())?;
     let (tap, rx, dropped) = ChannelTap::new(ticks + 1024);
     engine.add_tap(Box::new(tap));
     let summary = engine.run()?;
     if let Some(r) = recorder {
         r.finish()?;
+    }
+    if crate::host::interrupted() {
+        return Err(RunError::Interrupted { rig: rig.name.clone() });
     }
     debug_assert_eq!(dropped.load(std::sync::atomic::Ordering::Relaxed), 0);
 

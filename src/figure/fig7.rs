@@ -8,7 +8,7 @@ use std::path::Path;
 use super::FigureError;
 use super::decimate::{Columns, above_columns, min_max, up_crossings};
 use super::layout::GridFigure;
-use super::output::save;
+use super::output::{Existing, save};
 use super::panel::{Line, Panel, ticks_every_nice_step, y_range};
 use super::style::{self, TRACE_PX};
 use crate::experiment::fig7::{Fig7Report, Fig7Trace};
@@ -114,9 +114,10 @@ pub fn fig7_figure(report: &Fig7Report, traces: &[Fig7Trace]) -> Result<GridFigu
     })
 }
 
-/// Runs nothing: draws `report` and `traces` to `out` (SVG or PNG).
+/// Runs nothing: draws `report` and `traces` to `out` (SVG or PNG), replacing an earlier
+/// figure there (regenerating the README's) but no other file.
 pub fn plot_fig7(report: &Fig7Report, traces: &[Fig7Trace], out: &Path) -> Result<(), FigureError> {
-    save(&fig7_figure(report, traces)?, out)
+    save(&fig7_figure(report, traces)?, out, Existing::ReplaceFigure)
 }
 
 /// The rates study as six panels: peak true x1 against the loop rate, per controller and
@@ -181,6 +182,7 @@ pub fn rates_figure(report: &RatesReport) -> Result<GridFigure, FigureError> {
     })
 }
 
+/// Draws the rate study to `out`, replacing an earlier figure there but no other file.
 pub fn plot_rates(report: &RatesReport, out: &Path) -> Result<(), FigureError> {
-    save(&rates_figure(report)?, out)
+    save(&rates_figure(report)?, out, Existing::ReplaceFigure)
 }

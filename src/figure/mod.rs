@@ -21,7 +21,7 @@ use std::path::PathBuf;
 use thiserror::Error;
 
 pub use fig7::{fig7_figure, plot_fig7, plot_rates, rates_figure};
-pub use output::{Figure, Format, render, save};
+pub use output::{Existing, Figure, Format, check_existing, render, save};
 pub use recording::{PanelKind, PlotOptions, plot_recording, read_figure, recording_figure};
 
 #[derive(Debug, Error)]
@@ -46,10 +46,8 @@ pub enum FigureError {
     Font,
     #[error("drawing {path}: {message}")]
     Draw { path: PathBuf, message: String },
-    #[error("{path}: {source}")]
-    Write {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path} not written: {reason}")]
+    NotReplaced { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Output(#[from] crate::output::OutputError),
 }

@@ -12,6 +12,7 @@ use plotters::style::FontStyle;
 
 use super::FigureError;
 use super::style::FONT;
+use crate::output::Overwrite;
 
 static FONT_TTF: &[u8] = include_bytes!("DejaVuSans.ttf");
 
@@ -59,13 +60,58 @@ fn register_font() -> Result<(), FigureError> {
     if ok { Ok(()) } else { Err(FigureError::Font) }
 }
 
-/// Draws `figure` and writes it to `path` (SVG or PNG by extension). Never overwrites a
-/// file only partly: the figure is rendered in memory first.
-pub fn save(figure: &impl Figure, path: &Path) -> Result<(), FigureError> {
+/// What may already be at a figure's path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Existing {
+    /// Nothing: an existing entry is refused.
+    Refuse,
+    /// An earlier figure of the same format (`plot --force`, the experiments' `--plot`); never
+    /// another file (a recording, a profile) nor a symbolic link.
+    ReplaceFigure,
+}
+
+/// Draws `figure` and writes it to `path` (SVG or PNG by extension), whole or not at all
+/// (`crate::output`): rendered in memory, written to a temporary, renamed into place.
+pub fn save(figure: &impl Figure, path: &Path, existing: Existing) -> Result<(), FigureError> {
     let format = Format::of(path)?;
+    let overwrite = check_existing(path, format, existing)?;
     register_font()?;
     let bytes = render(figure, format).map_err(|message| FigureError::Draw { path: path.to_path_buf(), message })?;
-    std::fs::write(path, bytes).map_err(|source| FigureError::Write { path: path.to_path_buf(), source })
+    crate::output::write_whole(path, &bytes, overwrite)?;
+    Ok(())
+}
+
+/// Refuses, before any drawing, an output that exists and may not be replaced.
+pub fn check_existing(path: &Path, format: Format, existing: Existing) -> Result<Overwrite, FigureError> {
+    let Ok(meta) = path.symlink_metadata() else { return Ok(Overwrite::Refuse) };
+    let refuse = |reason: &str| FigureError::NotReplaced { path: path.to_path_buf(), reason: reason.to_string() };
+    if existing == Existing::Refuse {
+        return Err(refuse("it already exists (--force replaces an earlier figure)"));
+    }
+    if meta.file_type().is_symlink() {
+        return Err(refuse("it is a symbolic link (a figure is never written through one)"));
+    }
+    if !meta.is_file() {
+        return Err(refuse("it is not a regular file"));
+    }
+    let mut head = [0u8; 512];
+    let n = std::fs::File::open(path).and_then(|mut f| std::io::Read::read(&mut f, &mut head)).unwrap_or(0);
+    let head = &head[..n];
+    let is_figure = match format {
+        Format::Png => head.starts_with(b"\x89PNG\r\n\x1a\n"),
+        Format::Svg => std::str::from_utf8(head).is_ok_and(|t| {
+            let t = t.trim_start();
+            (t.starts_with("<svg") || t.starts_with("<?xml")) && t.contains("<svg")
+        }),
+    };
+    if is_figure {
+        Ok(Overwrite::Replace)
+    } else {
+        Err(refuse(match format {
+            Format::Png => "it is not a PNG figure (a recording, a profile?): only an earlier figure is replaced",
+            Format::Svg => "it is not an SVG figure (a recording, a profile?): only an earlier figure is replaced",
+        }))
+    }
 }
 
 /// `figure` as the bytes of an SVG or PNG file.

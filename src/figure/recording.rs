@@ -11,7 +11,7 @@ use std::str::FromStr;
 use super::FigureError;
 use super::decimate::{Columns, above_columns, min_max, one_per_column, runs, up_crossings, window};
 use super::layout::GridFigure;
-use super::output::save;
+use super::output::{Existing, save};
 use super::panel::{Line, Panel, Span, lines_by_key, ticks_every_nice_step, y_range};
 use super::style;
 use crate::control::ControllerKind;
@@ -92,11 +92,12 @@ pub const PANEL_PX: u32 = 230;
 /// 1 kHz recording reads in a fraction of a second; a shorter window decodes its own chunks
 /// only. Either way the sparse topics (parameters, events) are decoded whole: the bounds in
 /// force at the window's start come from the last edit before it.
-pub fn plot_recording(recording: &Path, out: &Path, opts: &PlotOptions) -> Result<(), FigureError> {
-    // Fail on a bad extension or window before reading a possibly large recording.
-    super::output::Format::of(out)?;
+pub fn plot_recording(recording: &Path, out: &Path, opts: &PlotOptions, existing: Existing) -> Result<(), FigureError> {
+    // Fail on a bad extension, an output that may not be written or a bad window before
+    // reading a possibly large recording.
+    super::output::check_existing(out, super::output::Format::of(out)?, existing)?;
     opts.check()?;
-    save(&read_figure(recording, opts)?, out)
+    save(&read_figure(recording, opts)?, out, existing)
 }
 
 /// The figure [`plot_recording`] draws of `recording`.

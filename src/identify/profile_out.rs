@@ -3,7 +3,6 @@
 //! they came from; validated as a profile before the file is created, and never over an
 //! existing file (spec §10.6).
 
-use std::io::Write;
 use std::path::Path;
 
 use toml_edit::{DocumentMut, Item, Table, value};
@@ -170,18 +169,12 @@ pub fn write_profile(
 ) -> Result<(Profile, Vec<String>), IdentifyError> {
     let WrittenProfile { text, warnings } = profile_text(id, choice)?;
     let profile = Profile::parse(out, &text)?;
-    let mut f = std::fs::OpenOptions::new().write(true).create_new(true).open(out).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::AlreadyExists {
-            IdentifyError::ProfileExists { path: out.to_path_buf() }
-        } else {
-            IdentifyError::Write { path: out.to_path_buf(), cause: e }
-        }
-    })?;
-    // A write that fails leaves no half profile behind (it would refuse every retry as
-    // "already exists").
-    f.write_all(text.as_bytes()).and_then(|()| f.sync_all()).map_err(|e| {
-        let _ = std::fs::remove_file(out);
-        IdentifyError::Write { path: out.to_path_buf(), cause: e }
+    // Whole or not at all (crate::output): never over an existing file, no half profile left
+    // by a failed write or a signal (it would refuse every retry as "already exists").
+    crate::output::write_whole(out, text.as_bytes(), crate::output::Overwrite::Refuse).map_err(|e| match e {
+        crate::output::OutputError::Exists { path } => IdentifyError::ProfileExists { path },
+        crate::output::OutputError::Io { path, source } => IdentifyError::Write { path, cause: source },
+        other => IdentifyError::Write { path: out.to_path_buf(), cause: std::io::Error::other(other) },
     })?;
     Ok((profile, warnings))
 }

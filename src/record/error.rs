@@ -16,6 +16,8 @@ pub enum RecordError {
     #[error("{path} already exists; refusing to overwrite it")]
     Exists { path: PathBuf },
 
+    #[error(transparent)]
+    Output(crate::output::OutputError),
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -60,6 +62,15 @@ pub enum RecordError {
 }
 
 impl RecordError {
+    /// An output's error in this module's terms (an existing file is [`RecordError::Exists`]).
+    pub(crate) fn from_output(e: crate::output::OutputError) -> Self {
+        match e {
+            crate::output::OutputError::Exists { path } => RecordError::Exists { path },
+            crate::output::OutputError::Io { path, source } => RecordError::Io { path, source },
+            other => RecordError::Output(other),
+        }
+    }
+
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         RecordError::Io { path: path.into(), source }
     }

@@ -9,8 +9,7 @@
 
 use std::collections::{HashMap, VecDeque};
 use std::fmt::{self, Write as _};
-use std::fs::{File, OpenOptions};
-use std::io::{BufWriter, ErrorKind, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -20,6 +19,7 @@ use super::convert::Topic;
 use super::error::{FlattenError, MessageError, RecordError};
 use super::reader::{Index, Recovery, TopicFilter};
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
+use crate::output::{OutputError, Overwrite, WholeFile};
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 
 /// Files written and their data rows.
@@ -119,15 +119,19 @@ pub fn export_csv_bytes(
 /// How many units are decoded (in parallel) before their rows are written.
 const UNITS_PER_BATCH: usize = 16;
 
-fn create_new(path: &Path) -> Result<BufWriter<File>, RecordError> {
-    let f = OpenOptions::new().write(true).create_new(true).open(path).map_err(|e| {
-        if e.kind() == ErrorKind::AlreadyExists {
-            RecordError::Exists { path: path.to_path_buf() }
-        } else {
-            RecordError::io(path, e)
-        }
-    })?;
-    Ok(BufWriter::with_capacity(1 << 20, f))
+/// The CSV's temporary beside `path` (`crate::output`): nothing is under `path` until the
+/// export is complete.
+fn create_new(path: &Path) -> Result<WholeFile, RecordError> {
+    WholeFile::create(path, Overwrite::Refuse).map_err(RecordError::from_output)
+}
+
+/// Between batches: a shutdown signal ends the export with its files discarded.
+fn check_interrupted(path: &Path) -> Result<(), RecordError> {
+    if crate::host::interrupted() {
+        Err(RecordError::from_output(OutputError::Interrupted { path: path.to_path_buf() }))
+    } else {
+        Ok(())
+    }
 }
 
 fn refuse_existing(path: &Path) -> Result<(), RecordError> {
@@ -184,7 +188,7 @@ struct Batch {
 /// header cannot grow.
 struct CsvOut {
     path: PathBuf,
-    w: BufWriter<File>,
+    w: WholeFile,
     columns: Option<HashMap<String, usize>>,
     width: usize,
     rows: u64,
@@ -253,8 +257,9 @@ impl CsvOut {
         Ok(())
     }
 
-    fn finish(mut self) -> Result<(PathBuf, u64), RecordError> {
-        self.w.flush().map_err(|e| RecordError::io(&self.path, e))?;
+    /// Puts the CSV in place, whole.
+    fn finish(self) -> Result<(PathBuf, u64), RecordError> {
+        self.w.finish().map_err(RecordError::from_output)?;
         Ok((self.path, self.rows))
     }
 }
@@ -285,6 +290,7 @@ fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<E
     let mut notes = Vec::new();
     let mut fields = Vec::new();
     for batch in units.chunks(UNITS_PER_BATCH) {
+        check_interrupted(dir)?;
         let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, _t, json| {
             acc.msgs.push((topic, decode_msg(topic, json)?));
             Ok(())
@@ -408,6 +414,7 @@ fn export_merged(
     let units = index.units_with(&filter);
     let mut notes = Vec::new();
     for batch in units.chunks(UNITS_PER_BATCH) {
+        check_interrupted(out)?;
         let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, _t, json| {
             acc.msgs.push((topic, decode_msg(topic, json)?));
             Ok(())

@@ -282,7 +282,9 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
 pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Error> {
     let (t0, t1) = view::time_window(app);
     let out = recording.with_extension(format!("window-{t0:.3}-{t1:.3}.csv"));
-    let mut w = std::io::BufWriter::new(std::fs::OpenOptions::new().write(true).create_new(true).open(&out)?);
+    // Whole or not at all (crate::output): nothing under the name until the last row is in.
+    let mut w =
+        crate::output::WholeFile::create(&out, crate::output::Overwrite::Refuse).map_err(std::io::Error::other)?;
     writeln!(w, "t_s,tick,controller,x1_m,x2_m,x_d_m,x_max_m,delta,u_n,v,h_m,w")?;
     let (lo, hi) = decimation::window(&app.series, t0, t1);
     for p in app.series.range(lo..hi) {
@@ -303,7 +305,7 @@ pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Er
             p.w
         )?;
     }
-    w.flush()?;
+    w.finish().map_err(std::io::Error::other)?;
     Ok(out)
 }
 
@@ -320,8 +322,9 @@ pub fn figure_window(app: &App, recording: &Path) -> Result<(PathBuf, PathBuf), 
     };
     let stem = format!("window-{:.3}-{:.3}", t0.max(first), t1.min(last));
     let (png, svg) = (recording.with_extension(format!("{stem}.png")), recording.with_extension(format!("{stem}.svg")));
-    crate::figure::plot_recording(recording, &png, &opts)?;
-    crate::figure::plot_recording(recording, &svg, &opts)?;
+    let refuse = crate::figure::Existing::Refuse;
+    crate::figure::plot_recording(recording, &png, &opts, refuse)?;
+    crate::figure::plot_recording(recording, &svg, &opts, refuse)?;
     Ok((png, svg))
 }
 
