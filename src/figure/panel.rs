@@ -124,6 +124,28 @@ pub fn y_range<'a>(lines: impl IntoIterator<Item = &'a Line>, extra: &[f64]) -> 
     (lo - pad, hi + pad)
 }
 
+/// Clamps every drawn value of `p` beyond `±limit` (a crafted or corrupted recording: a value
+/// no rig produces) to `±limit` and returns how many were; a NaN stays a gap. Plotters' axis
+/// spins for minutes on a range of ±1e308, and such a range would hide every real value.
+pub fn clip_absurd(p: &mut Panel, limit: f64) -> usize {
+    let mut clipped = 0;
+    let mut clip = |y: &mut f64| {
+        if y.abs() > limit {
+            *y = limit.copysign(*y);
+            clipped += 1;
+        }
+    };
+    for line in &mut p.lines {
+        line.points.iter_mut().for_each(|(_, y)| clip(y));
+    }
+    p.markers.iter_mut().for_each(|(_, y)| clip(y));
+    for (_, from, to) in &mut p.bands {
+        clip(from);
+        clip(to);
+    }
+    clipped
+}
+
 /// The pieces of the polyline `points` inside `lo ≤ y ≤ hi`, each segment cut where it
 /// leaves or enters the band: a zoomed axis (`--ylim`, Fig. 7's rest) shows where a trace
 /// left it rather than a false line along its edge (plotters would clamp it there).

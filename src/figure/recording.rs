@@ -39,6 +39,33 @@ pub enum PanelKind {
 impl PanelKind {
     /// What a plain `cartlab plot` draws.
     pub const DEFAULT: [PanelKind; 4] = [PanelKind::X, PanelKind::Delta, PanelKind::U, PanelKind::V];
+    /// Every panel, in the order the help lists them.
+    pub const ALL: [PanelKind; 6] =
+        [PanelKind::X, PanelKind::Delta, PanelKind::U, PanelKind::H, PanelKind::V, PanelKind::W];
+
+    /// The largest magnitude drawn, in the panel's unit: far past anything a rig records
+    /// (10 m of travel, 10 kN; the CLF's quantities at 1e9–1e12), so only a corrupted or
+    /// crafted value is clipped to it ([`super::panel::clip_absurd`]).
+    pub fn plausible_limit(self) -> f64 {
+        match self {
+            PanelKind::X | PanelKind::H => 1e4,
+            PanelKind::U => 1e4,
+            PanelKind::Delta | PanelKind::W => 1e9,
+            PanelKind::V => 1e12,
+        }
+    }
+
+    /// The panel's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PanelKind::X => "x",
+            PanelKind::Delta => "delta",
+            PanelKind::U => "u",
+            PanelKind::H => "h",
+            PanelKind::V => "V",
+            PanelKind::W => "w",
+        }
+    }
 }
 
 impl FromStr for PanelKind {
@@ -110,6 +137,12 @@ pub fn read_figure(recording: &Path, opts: &PlotOptions) -> Result<GridFigure, F
     let Some((first, last)) = index.span_s(Topic::Tick) else {
         return Err(FigureError::NoTicks { path: recording.to_path_buf() });
     };
+    // A window that misses the recording is said with the recording's span (the decoded
+    // window alone would show only itself) before anything is decoded.
+    let (from_s, to_s) = (opts.from_s.unwrap_or(first), opts.to_s.unwrap_or(last));
+    if to_s < first || from_s > last {
+        return Err(FigureError::EmptyWindow { path: rec.path, from_s, to_s, first_s: first, last_s: last });
+    }
     let span_s = opts.to_s.unwrap_or(last).min(last) - opts.from_s.unwrap_or(first).max(first);
     let wide = span_s / f64::from(WIDTH_PX) >= MIN_BUCKETS_PER_COLUMN * BUCKET_S;
     if let Some(preview) = index.preview().filter(|_| wide && !opts.exact) {
@@ -352,7 +385,14 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
     // The axis spans what was recorded inside the window, not an asked-for range past the end.
     let (t0, t1) = (t0.max(first), t1.min(last).max(t0.max(first) + 1e-9));
     let grid = Columns { t0, t1, columns: WIDTH_PX as usize };
-    let kinds = if opts.panels.is_empty() { PanelKind::DEFAULT.to_vec() } else { opts.panels.clone() };
+    // Each panel once, in the order first asked (a list of 20 000 x's is one panel, not a
+    // 4.6-megapixel-tall figure).
+    let mut kinds: Vec<PanelKind> = Vec::new();
+    for k in if opts.panels.is_empty() { &PanelKind::DEFAULT[..] } else { &opts.panels[..] } {
+        if !kinds.contains(k) {
+            kinds.push(*k);
+        }
+    }
 
     let dt = rec.session.as_ref().map_or(0.0, |si| 1.0 / si.rate_hz.max(1e-9));
     let spans = unarmed_spans(s, range.clone(), dt, t1);
@@ -363,6 +403,7 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
         rec.events.iter().filter(|e| e.t_s >= t0 && e.t_s <= t1).map(|e| (e.t_s, event_name(e))).collect();
     let view = View { rec, s, range: range.clone(), grid, t0, t1 };
     let mut panels = Vec::new();
+    let mut clipped = Vec::new();
     for kind in &kinds {
         let mut p = Panel {
             x_range: (t0, t_axis),
@@ -372,6 +413,10 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
             ..Panel::default()
         };
         view.fill(&mut p, *kind);
+        let n = super::panel::clip_absurd(&mut p, kind.plausible_limit());
+        if n > 0 {
+            clipped.push(format!("{} ({n})", kind.name()));
+        }
         p.y_range = match (kind, opts.x_ylim_mm) {
             (PanelKind::X, Some(lim)) => lim,
             _ => y_range(&p.lines, &[]),
@@ -392,6 +437,12 @@ fn figure_of(rec: &Recording, s: &Series, opts: &PlotOptions) -> Result<GridFigu
         None => format!("{name} — t ∈ [{t0:.2}, {t1:.2}] s"),
     };
     let mut notes = notes(rec, s, range, t0, t1);
+    if !clipped.is_empty() {
+        notes.push(format!(
+            "values no rig records clipped for drawing in panel {} (a corrupted or crafted recording?)",
+            clipped.join(", ")
+        ));
+    }
     if s.crossings.is_some() {
         notes.push(format!(
             "drawn from the recording's preview: min/max per {} ms, exact to a pixel column (--exact decodes every tick)",
