@@ -466,10 +466,11 @@ fn a_live_x_max_below_the_cart_is_refused() {
 }
 
 /// Finding: a multi-key `set={x_max=0.005, delta2_max=1.5}` refused Δ2max but applied x_max.
+/// (The second step narrows Δ1max below the profile's while armed, so it says `force = true`.)
 #[test]
 fn a_multi_key_set_is_applied_all_or_nothing() {
     let (params, ticks) = edits_run(
-        "[[step]]\nat = 0.5\nset = { x_max = 0.005, delta2_max = 1.5 }\n[[step]]\nat = 0.6\nset = { x_max = 0.012, delta1_max = 3.0 }\n",
+        "[[step]]\nat = 0.5\nset = { x_max = 0.005, delta2_max = 1.5 }\n[[step]]\nat = 0.6\nset = { x_max = 0.012, delta1_max = 3.0 }\nforce = true\n",
         0.7,
     );
     assert_eq!(params[1].intent, "set {x_max = 0.005, delta2_max = 1.5}");

@@ -6,7 +6,7 @@
 use super::Engine;
 use super::controllers::SafeSetGuard;
 use super::excite::{Excitation, ExcitationSignal, RunningExcitation};
-use super::intent::{Edits, Intent, IntentMsg, Param, Refusal};
+use super::intent::{Edits, Intent, IntentMsg, Param, Refusal, narrowed_bounds};
 use crate::vocab::{EventKind, IntentSource, Notice, ParamRecord, RecordMsg, SafetyState};
 
 impl Engine {
@@ -133,8 +133,9 @@ impl Engine {
                 }
                 Ok(Some(Notice::new(EventKind::ControllerChanged, self.live.select(kind)?)))
             }
-            Intent::Set(param, value) => self.set_many(&Edits::default().with(param, value)),
-            Intent::SetMany(edits) => self.set_many(&edits),
+            Intent::Set(param, value) => self.set_many(&Edits::default().with(param, value), false),
+            Intent::SetMany(edits) => self.set_many(&edits, false),
+            Intent::SetForced(edits) => self.set_many(&edits, true),
             Intent::Rehome => {
                 self.safety.request(intent)?;
                 let sim = self.backend.sim_controls().ok_or(Refusal::NotSimulated("re-home"))?;
@@ -163,7 +164,14 @@ impl Engine {
     }
     /// A live edit; an applied one is confirmed in the event log with each value it changed
     /// ("x_max 0.01 → 0.012 m"), so the log alone tells what was in force when.
-    fn set_many(&mut self, edits: &Edits) -> Result<Option<Notice>, Refusal> {
+    fn set_many(&mut self, edits: &Edits, confirmed: bool) -> Result<Option<Notice>, Refusal> {
+        if !confirmed
+            && self.safety.state() == SafetyState::Armed
+            && let Some(why) =
+                narrowed_bounds(self.live.profile_bounds(), self.live.settings(), self.live.x_max(), edits)
+        {
+            return Err(Refusal::NarrowsBounds(why));
+        }
         let guard = SafeSetGuard { x1_m: self.x1_est_m, x_hard_m: self.rig.x_hard_m };
         let old_bounds = self.live.settings().uncertainty;
         let before: Vec<(Param, Option<f64>)> =

@@ -72,6 +72,8 @@ pub(super) struct LiveControllers {
     active: usize,
     settings: QpSettings,
     x_max: f64,
+    /// The profile's Δ bounds: narrowing below them while armed needs a confirmation.
+    profile_bounds: crate::control::Uncertainty,
 }
 
 fn kind_index(kind: ControllerKind) -> usize {
@@ -88,7 +90,13 @@ impl LiveControllers {
             active: kind_index(profile.settings.kind),
             settings: profile.settings.clone(),
             x_max: profile.x_max,
+            profile_bounds: profile.settings.uncertainty,
         })
+    }
+
+    /// The profile's Δ bounds (what an unconfirmed edit may not narrow while armed).
+    pub fn profile_bounds(&self) -> &crate::control::Uncertainty {
+        &self.profile_bounds
     }
 
     pub fn active(&self) -> &CartController {

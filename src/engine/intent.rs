@@ -43,6 +43,9 @@ pub enum Refusal {
     RehomeArmed,
     #[error(transparent)]
     Push(#[from] crate::backend::PushError),
+    /// An edit that narrows the Δ bounds below the profile's while armed, unconfirmed.
+    #[error("{0} (confirm in the console, or `force = true` in a script step)")]
+    NarrowsBounds(String),
     /// An excitation that cannot start, or an edit that would change what a running one was
     /// judged against (`super::excite`).
     #[error("{0}")]
@@ -55,6 +58,43 @@ impl From<ControlError> for Refusal {
         // keeps their text (it is recorded, never matched on).
         Refusal::Control(e.to_string())
     }
+}
+
+/// Why `edits`, applied to `settings`, narrow the Δ bounds below `profile`'s and further than
+/// they are now (the robust rows then hold for fewer carts: spec §4), or `None`. An edit
+/// that does not apply (refused later, with its own reason) narrows nothing.
+pub fn narrowed_bounds(
+    profile: &crate::control::Uncertainty,
+    settings: &QpSettings,
+    x_max: f64,
+    edits: &Edits,
+) -> Option<String> {
+    let (mut s, mut x) = (settings.clone(), x_max);
+    for (p, v) in edits.iter() {
+        p.set(&mut s, &mut x, v).ok()?;
+    }
+    let (now, new) = (&settings.uncertainty, &s.uncertainty);
+    let mut said = Vec::new();
+    // `-0` reads as a typo: printed as 0.
+    let n = |v: f64| v + 0.0;
+    if new.delta1_max < profile.delta1_max && new.delta1_max < now.delta1_max {
+        said.push(format!("Δ1max {} → {} m/s²", n(now.delta1_max), n(new.delta1_max)));
+    }
+    if new.delta2_max < profile.delta2_max && new.delta2_max < now.delta2_max {
+        said.push(format!("Δ2max {} → {}", n(now.delta2_max), n(new.delta2_max)));
+    }
+    if new.delta2_min > profile.delta2_min && new.delta2_min > now.delta2_min {
+        said.push(format!("Δ2min {} → {}", n(now.delta2_min), n(new.delta2_min)));
+    }
+    (!said.is_empty()).then(|| {
+        format!(
+            "{} narrows the bounds below the profile's (|Δ1| ≤ {} m/s², Δ2 ∈ [{}, {}]) while armed: the robust rows then hold for fewer carts, and one outside them may cross x_max",
+            said.join(", "),
+            profile.delta1_max,
+            profile.delta2_min,
+            profile.delta2_max
+        )
+    })
 }
 
 /// A parameter name that is not one of [`Param::ALL`].
@@ -252,6 +292,9 @@ pub enum Intent {
     Set(Param, f64),
     /// Several parameters at once, applied all or nothing (a script step's `set` table).
     SetMany(Edits),
+    /// [`Intent::SetMany`] confirmed: Δ bounds narrowed below the profile's while armed (the
+    /// operator said yes, or a script step says `force = true`).
+    SetForced(Edits),
     /// Simulator only, not while armed: every cart back at rest at 0 (after a drift past the
     /// travel limit, an e-stop).
     Rehome,
@@ -316,11 +359,14 @@ impl Intent {
     /// Whether this intent would change what a running excitation was judged against (spec
     /// §10.1): `x_max`, `x_d` or the controller.
     pub fn would_move_what_an_excitation_holds(&self) -> bool {
-        let touches = |p: Param| p == Param::XD || p == Param::XMax;
+        // The Δ bounds too: the excitation's amplitude was judged safe against them, and
+        // identify reads the session's bounds as the ones in force (spec §10.1).
+        let touches =
+            |p: Param| matches!(p, Param::XD | Param::XMax | Param::Delta1Max | Param::Delta2Max | Param::Delta2Min);
         match self {
             Intent::SelectController { .. } => true,
             Intent::Set(p, _) => touches(*p),
-            Intent::SetMany(edits) => edits.iter().any(|(p, _)| touches(p)),
+            Intent::SetMany(edits) | Intent::SetForced(edits) => edits.iter().any(|(p, _)| touches(p)),
             _ => false,
         }
     }
@@ -339,6 +385,10 @@ impl fmt::Display for Intent {
             Intent::SetMany(edits) => {
                 let list: Vec<String> = edits.iter().map(|(p, v)| format!("{p} = {v}")).collect();
                 write!(f, "set {{{}}}", list.join(", "))
+            }
+            Intent::SetForced(edits) => {
+                let list: Vec<String> = edits.iter().map(|(p, v)| format!("{p} = {v}")).collect();
+                write!(f, "set {{{}}} (forced)", list.join(", "))
             }
             Intent::Rehome => f.write_str("re-home"),
             Intent::Push { cart, force_n, duration_s } => {

@@ -61,6 +61,7 @@ impl Safety {
                 Intent::SelectController { .. }
                 | Intent::Set(..)
                 | Intent::SetMany(_)
+                | Intent::SetForced(_)
                 | Intent::Rehome
                 | Intent::Push { .. }
                 | Intent::RestartScenario

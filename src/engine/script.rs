@@ -19,7 +19,8 @@
 //! `restart_scenario = true` (simulator: the case's scripted pushes again from then), `push = { cart = 1,
 //! force_n = 20.0, duration_s = 0.2 }` (simulator, cart from 1), `controller = "name"` (with `force = true` to
 //! switch to a controller without a barrier while armed), `set = { param = value, … }` (every
-//! value of one step applied together or none of them), `excite = { signal = "multisine",
+//! value of one step applied together or none of them; with `force = true` it may narrow the Δ
+//! bounds below the profile's while armed, which otherwise is refused), `excite = { signal = "multisine",
 //! center_m = 0.0, amplitude_m = 0.006, f_min_hz = 0.5, f_max_hz = 8.0, duration_s = 120.0,
 //! tones = 8 }` (an identification session, `super::excite`; `signal` multisine or chirp,
 //! `tones` for a multisine only, default 8).
@@ -149,8 +150,12 @@ impl Script {
                     ConfigError::invalid(file, key("controller"), e.to_string())
                 })?;
                 steps.push((s.at, Intent::SelectController { kind, force: s.force == Some(true) }));
-            } else if s.force.is_some() {
-                return Err(ConfigError::invalid(file, key("force"), "applies to a `controller` switch only"));
+            } else if s.force.is_some() && s.set.is_none() {
+                return Err(ConfigError::invalid(
+                    file,
+                    key("force"),
+                    "applies to a `controller` switch or a `set` only",
+                ));
             }
             if let Some(set) = &s.set {
                 let mut edits = Edits::default();
@@ -162,8 +167,12 @@ impl Script {
                 }
                 // One key stays a plain edit (it reads so in the recording); several are one
                 // all-or-nothing intent.
+                // `force = true` (without a controller on the step): narrowing the Δ bounds
+                // below the profile's while armed is meant.
+                let forced = s.force == Some(true);
                 match edits.iter().collect::<Vec<_>>().as_slice() {
                     [] => {}
+                    _ if forced => steps.push((s.at, Intent::SetForced(edits))),
                     [(p, v)] => steps.push((s.at, Intent::Set(*p, *v))),
                     _ => steps.push((s.at, Intent::SetMany(edits))),
                 }

@@ -95,6 +95,9 @@ pub struct App {
     pub ticks_seen: u64,
     /// `q` while armed: waits for the operator's `y`.
     pub quit_confirm: bool,
+    /// An edit that narrows the Δ bounds below the profile's while armed, and why: waits for
+    /// the operator's `y` (then sent as `Intent::SetForced`).
+    pub narrow_confirm: Option<(crate::engine::intent::Edits, String)>,
     /// The session times of the script's arming steps still to come: in the console a script
     /// does not arm by itself, it asks (issue 26).
     pub script_arms: VecDeque<f64>,
@@ -163,6 +166,7 @@ impl App {
             cursor_s: 0.0,
             ticks_seen: 0,
             quit_confirm: false,
+            narrow_confirm: None,
             script_arms: VecDeque::new(),
             script_arm_ask: None,
             undo: Vec::new(),
@@ -760,6 +764,8 @@ pub fn parse_set(intent: &str) -> Option<(Param, f64)> {
 pub fn parse_sets(intent: &str) -> Vec<(Param, f64)> {
     let Some(rest) = intent.strip_prefix("set ") else { return vec![] };
     let rest = rest.trim();
+    // A confirmed edit reads `set {…} (forced)` (Intent::SetForced).
+    let rest = rest.strip_suffix(" (forced)").unwrap_or(rest);
     let inner = rest.strip_prefix('{').and_then(|r| r.strip_suffix('}')).unwrap_or(rest);
     inner
         .split(", ")

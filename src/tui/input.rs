@@ -10,6 +10,7 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers, MouseEvent, Mou
 use super::app::{Action, App, Mode, PUSH_N, PUSH_S, TABLE, display_scale};
 use crate::control::ControllerKind;
 use crate::engine::Intent;
+use crate::engine::intent::{Edits, narrowed_bounds};
 
 /// Relative nudge per ←/→ press (×10 with Shift).
 const NUDGE: f64 = 0.01;
@@ -24,6 +25,24 @@ pub fn dialog_open(app: &App) -> bool {
         || app.confirm.is_some()
         || app.quit_confirm
         || app.script_arm_ask.is_some()
+        || app.narrow_confirm.is_some()
+}
+
+/// An edit's action: sent, unless it narrows the Δ bounds below the profile's while armed
+/// (`engine::intent::narrowed_bounds`, the engine's own rule), which asks first.
+fn edit(app: &mut App, intent: Intent) -> Vec<Action> {
+    let edits = match &intent {
+        Intent::Set(p, v) => Edits::default().with(*p, *v),
+        Intent::SetMany(e) => *e,
+        _ => return vec![Action::Intent(intent)],
+    };
+    if app.safety == crate::vocab::SafetyState::Armed
+        && let Some(why) = narrowed_bounds(&app.initial_settings.uncertainty, &app.settings, app.x_max, &edits)
+    {
+        app.narrow_confirm = Some((edits, why));
+        return vec![];
+    }
+    vec![Action::Intent(intent)]
 }
 
 pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
@@ -35,6 +54,7 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             app.picker = None;
             app.help = false;
             app.confirm = None;
+            app.narrow_confirm = None;
             app.quit_confirm = false;
             app.script_arm_ask = None;
             return vec![Action::Intent(Intent::EStop)];
@@ -68,6 +88,14 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
         app.status = Some(format!("the script's arm at {at:.2} s was not taken: Space arms when you are ready"));
         return vec![];
     }
+    if let Some((edits, _)) = app.narrow_confirm.take() {
+        // `y` applies the narrower bounds; any other key (Esc included) keeps them.
+        if key.code == KeyCode::Char('y') {
+            return vec![Action::Intent(Intent::SetForced(edits))];
+        }
+        app.status = Some("kept the Δ bounds: the narrowing edit was cancelled".into());
+        return vec![];
+    }
     if let Some(kind) = app.confirm.take() {
         // `y` confirms; any other key (Esc included, see above) cancels.
         if key.code == KeyCode::Char('y') {
@@ -87,7 +115,7 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
                 let text = app.edit.take().unwrap_or_default();
                 let p = TABLE[app.selected];
                 return match text.trim().parse::<f64>() {
-                    Ok(v) => vec![Action::Intent(Intent::Set(p, v / display_scale(p)))],
+                    Ok(v) => edit(app, Intent::Set(p, v / display_scale(p))),
                     Err(_) => {
                         app.status = Some(format!("refused: `{text}` is not a number — {p} unchanged"));
                         vec![]
@@ -147,7 +175,7 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             vec![]
         }
         KeyCode::Char('u') => match app.undo_intent() {
-            Ok(i) => vec![Action::Intent(i)],
+            Ok(i) => edit(app, i),
             Err(why) => {
                 app.status = Some(why);
                 vec![]
@@ -168,7 +196,7 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             };
             let step = if v == 0.0 { 1e-3 } else { v.abs() * NUDGE } * if shift { 10.0 } else { 1.0 };
             let next = if key.code == KeyCode::Right { v + step } else { v - step };
-            vec![Action::Intent(Intent::Set(p, next))]
+            edit(app, Intent::Set(p, next))
         }
         KeyCode::Enter => {
             app.edit = Some(String::new());

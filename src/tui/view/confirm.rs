@@ -1,5 +1,7 @@
-//! The confirmation a switch to a controller without a barrier needs while armed: nothing
-//! would hold x_max, so the operator says so with `y`; any other key keeps the controller.
+//! The confirmations an armed rig needs: a switch to a controller without a barrier (nothing
+//! would hold x_max) and an edit that narrows the Δ bounds below the profile's (the robust
+//! rows would hold for fewer carts). The operator says so with `y`; any other key keeps
+//! things as they are.
 
 use ratatui::Frame;
 use ratatui::layout::Rect;
@@ -33,6 +35,19 @@ pub(super) fn draw(f: &mut Frame, app: &App, kind: ControllerKind, area: Rect) {
         ),
         Line::from(format!("Switch from {} while armed?", app.controller)),
         Line::from("y: switch    any other key: keep it"),
+    ];
+    let block = Block::bordered().title(" confirm ");
+    f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }).block(block), r);
+}
+
+/// An edit that narrows the Δ bounds below the profile's, with the engine's reason.
+pub(super) fn draw_narrow(f: &mut Frame, why: &str, area: Rect) {
+    let r = centered(area, 70, 9);
+    f.render_widget(Clear, r);
+    let text = vec![
+        Line::styled(why.to_string(), theme::WARNING),
+        Line::from("Apply it while armed?"),
+        Line::from("y: apply    any other key: keep the bounds"),
     ];
     let block = Block::bordered().title(" confirm ");
     f.render_widget(Paragraph::new(text).wrap(Wrap { trim: true }).block(block), r);

@@ -108,6 +108,9 @@ pub fn draw(f: &mut Frame, app: &App) {
     if let Some(i) = app.picker {
         picker::draw(f, app, i, area);
     }
+    if let Some((_, why)) = &app.narrow_confirm {
+        confirm::draw_narrow(f, why, area);
+    }
     if let Some(kind) = app.confirm {
         confirm::draw(f, app, kind, area);
     }
