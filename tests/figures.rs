@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
-use cartlab::engine::{Intent, LoopMode, Param, Script};
+use cartlab::engine::{Edits, Intent, LoopMode, Param, Script};
 use cartlab::figure::{self, FigureError, Format, PanelKind, PlotOptions, style};
 use cartlab::rig::Rig;
 use cartlab::session::{SessionConfig, run_headless};
@@ -37,7 +37,8 @@ fn record_session(dir: &Path) -> PathBuf {
             steps: vec![
                 (0.2, Intent::Arm),
                 (1.0, Intent::Set(Param::XMax, 0.012)),
-                (1.5, Intent::Set(Param::Delta2Max, 0.6)),
+                // Narrower than the profile's while armed: confirmed, as an operator would.
+                (1.5, Intent::SetForced(Edits::default().with(Param::Delta2Max, 0.6))),
                 (2.0, Intent::SelectController { kind: ControllerKind::CbfClfQp, force: false }),
             ],
         },

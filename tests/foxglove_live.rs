@@ -440,3 +440,48 @@ fn period_error_with_and_without_two_watching_clients() {
         eprintln!("{label:<22} median over {ROUNDS} rounds: ratio p50 {:.3} p99 {:.2}", median(r50), median(r99));
     }
 }
+
+/// The cartlab process's resident memory [kB] (`VmRSS` of /proc/PID/status).
+fn rss_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("status");
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .expect("VmRSS")
+}
+
+/// Finding (issue 27): connections that never complete the WebSocket handshake were never
+/// timed out; 400 of them made every later viewer fail, 3000 raised the RSS from 22 to 114 MB.
+/// Now the oldest waiting one is evicted by a newer one and each is closed after the handshake
+/// limit: a viewer connecting after 400 idle sockets (all still open on our side) gets the
+/// stream, and the server's memory does not grow with them.
+#[test]
+fn four_hundred_idle_connections_neither_keep_a_viewer_out_nor_grow_the_server() {
+    let mut serving = Serving::start(&["--sim", "--headless", "--duration", "12", "--json"]);
+    let pid = serving.child.as_ref().expect("running").id();
+    let addr = serving.url.trim_start_matches("ws://").trim_end_matches('/').to_string();
+    std::thread::sleep(Duration::from_millis(500));
+    let before_kb = rss_kb(pid);
+    let idle: Vec<std::net::TcpStream> = (0..400)
+        .map(|i| std::net::TcpStream::connect(&addr).unwrap_or_else(|e| panic!("connection {i}: {e}")))
+        .collect();
+    std::thread::sleep(Duration::from_millis(500));
+    let with_idle_kb = rss_kb(pid);
+    let a = report(client(&["watch", &serving.url, "3", "/control/tick"]));
+    let ticks = &a["topics"]["/control/tick"];
+    assert!(u64_of(&ticks["count"]) >= 1000, "the viewer after 400 idle sockets got the stream: {ticks}");
+    assert_eq!(a["errors"], serde_json::json!([]));
+    drop(idle);
+    let out = serving.finish();
+    let summary = common::json(&out);
+    let live = &summary["live_view"];
+    assert_eq!(u64_of(&live["clients"]), 401, "{live}");
+    assert!(u64_of(&live["handshakes_dropped"]) >= 400 - 16, "each idle one evicted or timed out: {live}");
+    assert!(
+        with_idle_kb < before_kb + 16 * 1024,
+        "RSS {before_kb} kB before, {with_idle_kb} kB with 400 idle connections"
+    );
+    eprintln!("RSS {before_kb} kB before, {with_idle_kb} kB with 400 idle connections; {live}");
+}

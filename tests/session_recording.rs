@@ -306,7 +306,7 @@ fn ten_live_edits_rebuild_exactly_from_the_recording_alone() {
          [[step]]\nat = 2.0\nset = { u_max = 30.0, u_min = -40.0 }\n\
          [[step]]\nat = 2.3\nset = { p1 = 70.0 }\n\
          [[step]]\nat = 2.6\nset = { slack_weight = 2.0 }\n\
-         [[step]]\nat = 2.9\nset = { delta1_max = 3.0, delta2_max = 0.5, delta2_min = -0.7 }\n\
+         [[step]]\nat = 2.9\nset = { delta1_max = 3.0, delta2_max = 0.5, delta2_min = -0.7 }\nforce = true\n\
          [[step]]\nat = 3.2\nset = { a_max = 40.0 }\n",
     );
     assert_eq!(summary["intents_applied"], 11, "every edit applied: {}", summary["events"]);

@@ -382,13 +382,12 @@ impl fmt::Display for Intent {
             Intent::SelectController { kind, force: false } => write!(f, "controller = {kind}"),
             Intent::SelectController { kind, force: true } => write!(f, "controller = {kind} (forced)"),
             Intent::Set(p, v) => write!(f, "set {p} = {v}"),
-            Intent::SetMany(edits) => {
+            // A confirmed edit reads as any other in the recording (`/control/params` intents
+            // are parsed back by the console and by readers of recordings): the confirmation
+            // is the absence of a refusal before it, and its event carries the warning.
+            Intent::SetMany(edits) | Intent::SetForced(edits) => {
                 let list: Vec<String> = edits.iter().map(|(p, v)| format!("{p} = {v}")).collect();
                 write!(f, "set {{{}}}", list.join(", "))
-            }
-            Intent::SetForced(edits) => {
-                let list: Vec<String> = edits.iter().map(|(p, v)| format!("{p} = {v}")).collect();
-                write!(f, "set {{{}}} (forced)", list.join(", "))
             }
             Intent::Rehome => f.write_str("re-home"),
             Intent::Push { cart, force_n, duration_s } => {

@@ -157,25 +157,10 @@ impl Script {
                     "applies to a `controller` switch or a `set` only",
                 ));
             }
-            if let Some(set) = &s.set {
-                let mut edits = Edits::default();
-                for (name, &value) in set {
-                    let p: Param = name.parse().map_err(|e: UnknownParam| {
-                        ConfigError::invalid(file, key(&format!("set.{name}")), e.to_string())
-                    })?;
-                    edits = edits.with(p, value);
-                }
-                // One key stays a plain edit (it reads so in the recording); several are one
-                // all-or-nothing intent.
-                // `force = true` (without a controller on the step): narrowing the Δ bounds
-                // below the profile's while armed is meant.
-                let forced = s.force == Some(true);
-                match edits.iter().collect::<Vec<_>>().as_slice() {
-                    [] => {}
-                    _ if forced => steps.push((s.at, Intent::SetForced(edits))),
-                    [(p, v)] => steps.push((s.at, Intent::Set(*p, *v))),
-                    _ => steps.push((s.at, Intent::SetMany(edits))),
-                }
+            if let Some(set) = &s.set
+                && let Some(intent) = set_intent(file, i, set, s.force == Some(true))?
+            {
+                steps.push((s.at, intent));
             }
             if let Some(x) = &s.excite {
                 let signal = match x.signal.as_str() {
@@ -223,4 +208,23 @@ impl Script {
         }
         Ok(Script { steps })
     }
+}
+
+/// A step's `set` table as one intent: a plain edit for one key (it reads so in the
+/// recording), one all-or-nothing intent for several, confirmed with `force = true` (which may
+/// then narrow the Δ bounds below the profile's while armed); `None` for an empty table.
+fn set_intent(file: &Path, i: usize, set: &BTreeMap<String, f64>, forced: bool) -> Result<Option<Intent>, ConfigError> {
+    let mut edits = Edits::default();
+    for (name, &value) in set {
+        let p: Param = name
+            .parse()
+            .map_err(|e: UnknownParam| ConfigError::invalid(file, format!("step[{i}].set.{name}"), e.to_string()))?;
+        edits = edits.with(p, value);
+    }
+    Ok(match edits.iter().collect::<Vec<_>>().as_slice() {
+        [] => None,
+        _ if forced => Some(Intent::SetForced(edits)),
+        [(p, v)] => Some(Intent::Set(*p, *v)),
+        _ => Some(Intent::SetMany(edits)),
+    })
 }

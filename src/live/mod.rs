@@ -13,7 +13,9 @@
 //!   thread, never the loop's);
 //! - [`log`]: `foxglove.Log` messages from events;
 //! - [`relay`]: the public socket: each client's bytes pass a guard that disconnects a client
-//!   that has taken nothing for [`LiveOptions::stall_limit`];
+//!   that has taken nothing for [`LiveOptions::stall_limit`], closes a connection whose
+//!   handshake has not completed in [`LiveOptions::handshake_limit`] and bounds how many wait
+//!   for one and how many are relayed;
 //! - [`server`]: [`LiveServer`], started and stopped with the session: the SDK's WebSocket
 //!   server and the relay on a tokio runtime of their own, and the thread that publishes.
 //!
@@ -77,6 +79,9 @@ pub struct LiveOptions {
     pub client_backlog: usize,
     /// A client that takes no bytes for this long is disconnected.
     pub stall_limit: Duration,
+    /// A connection whose WebSocket handshake has not completed in this long is closed
+    /// (`relay`: with at most `relay::MAX_PENDING` waiting and `relay::MAX_CLIENTS` relayed).
+    pub handshake_limit: Duration,
 }
 
 /// About 2 s of records at 1 kHz: the server thread turns a tick into JSON in a few µs, so a
@@ -87,6 +92,9 @@ pub const DEFAULT_CLIENT_BACKLOG: usize = 4096;
 /// Longer than a viewer's GC pause or a Wi-Fi hiccup, short enough that a hung viewer does
 /// not hold a connection (and its kernel buffers) for the session.
 pub const DEFAULT_STALL_LIMIT: Duration = Duration::from_secs(2);
+/// A viewer's handshake takes milliseconds, a slow link's a second: a connection still
+/// silent after this never meant to view.
+pub const DEFAULT_HANDSHAKE_LIMIT: Duration = Duration::from_secs(3);
 
 impl LiveOptions {
     pub fn at(addr: SocketAddr) -> Self {
@@ -95,6 +103,7 @@ impl LiveOptions {
             queue_capacity: DEFAULT_QUEUE,
             client_backlog: DEFAULT_CLIENT_BACKLOG,
             stall_limit: DEFAULT_STALL_LIMIT,
+            handshake_limit: DEFAULT_HANDSHAKE_LIMIT,
         }
     }
 }

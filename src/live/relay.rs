@@ -6,11 +6,21 @@
 //! loopback port of its own, and the relay closes a connection (with a reset, so the kernel
 //! lets go of what it buffered) once its client has taken no bytes for the stall limit. The
 //! SDK then sees the connection end and forgets the client, as for one that left.
+//!
+//! Two more guards keep idle sockets from starving real viewers (issue 27: 400 connections
+//! that never sent a handshake made every later viewer fail): a connection whose WebSocket
+//! handshake has not completed (the SDK's first bytes back) within the handshake limit is
+//! closed, and at most [`MAX_PENDING`] may wait for theirs at once — a new one evicts the
+//! oldest, since a real viewer completes its handshake in milliseconds; and at most
+//! [`MAX_CLIENTS`] viewers are relayed past their handshake, a further connection refused at
+//! once. Each is
+//! counted in the session's `live_view` summary.
 
+use std::collections::VecDeque;
 use std::io;
 use std::net::SocketAddr;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -25,6 +35,11 @@ const CHUNK_BYTES: usize = 64 * 1024;
 /// 5 MB/s over a 50 ms round trip.
 const CLIENT_SEND_BUFFER_BYTES: usize = 256 * 1024;
 
+/// Connections past their handshake at once (viewers); a further one is refused.
+pub const MAX_CLIENTS: u64 = 64;
+/// Connections waiting for their handshake at once; a further one evicts the oldest.
+pub const MAX_PENDING: usize = 16;
+
 /// What the relay saw, for the session's summary.
 #[derive(Debug, Default)]
 pub struct RelayCounts {
@@ -32,34 +47,123 @@ pub struct RelayCounts {
     pub clients: AtomicU64,
     /// Connections closed because their client took nothing for the stall limit.
     pub stalled: AtomicU64,
+    /// Connections closed because their handshake did not complete in time, or evicted
+    /// waiting for it by a newer one.
+    pub handshake_dropped: AtomicU64,
+    /// Connections refused because [`MAX_CLIENTS`] were being relayed.
+    pub refused: AtomicU64,
+    /// Connections past their handshake now.
+    open: AtomicU64,
 }
+
+/// The limits of [`serve`].
+#[derive(Debug, Clone, Copy)]
+pub struct RelayLimits {
+    /// A client that takes no bytes for this long is disconnected.
+    pub stall: Duration,
+    /// A connection whose handshake has not completed in this long is closed.
+    pub handshake: Duration,
+}
+
+/// Connections waiting for their handshake, oldest first, each with the handle that ends it.
+type Pending = Arc<Mutex<VecDeque<(u64, tokio::task::AbortHandle)>>>;
 
 /// Accepts clients on `listener` and relays each to the SDK's server at `upstream`, until the
 /// runtime is shut down (which drops every connection).
-pub async fn serve(listener: TcpListener, upstream: SocketAddr, stall_limit: Duration, counts: Arc<RelayCounts>) {
-    loop {
+pub async fn serve(listener: TcpListener, upstream: SocketAddr, limits: RelayLimits, counts: Arc<RelayCounts>) {
+    let pending: Pending = Arc::default();
+    for id in 0u64.. {
         let Ok((client, _)) = listener.accept().await else {
             // A full file table or the like: wait rather than spin, then accept again.
             tokio::time::sleep(Duration::from_millis(100)).await;
             continue;
         };
         counts.clients.fetch_add(1, Ordering::Relaxed);
-        let counts = counts.clone();
-        tokio::spawn(async move {
-            if let Err(Stalled) = relay(client, upstream, stall_limit).await {
-                counts.stalled.fetch_add(1, Ordering::Relaxed);
+        if counts.open.load(Ordering::Relaxed) >= MAX_CLIENTS {
+            counts.refused.fetch_add(1, Ordering::Relaxed);
+            let _ = client.set_zero_linger();
+            continue;
+        }
+        let task_counts = counts.clone();
+        let task_pending = pending.clone();
+        let task = tokio::spawn(async move {
+            let relayed = Relayed { counts: task_counts.clone(), on: AtomicBool::new(false) };
+            let handshaken = || {
+                forget(&task_pending, id);
+                relayed.begin();
+            };
+            match relay(client, upstream, limits, handshaken).await {
+                Ok(()) => {}
+                Err(Closed::Stalled) => {
+                    task_counts.stalled.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(Closed::NoHandshake) => {
+                    task_counts.handshake_dropped.fetch_add(1, Ordering::Relaxed);
+                }
             }
+            forget(&task_pending, id);
         });
+        let Ok(mut waiting) = pending.lock() else { continue };
+        waiting.push_back((id, task.abort_handle()));
+        while waiting.len() > MAX_PENDING {
+            if let Some((_, oldest)) = waiting.pop_front() {
+                // Aborting drops its sockets (and its `Open`): the SDK sees the end.
+                oldest.abort();
+                counts.handshake_dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
     }
 }
 
-/// The client took nothing for the stall limit.
+/// Takes connection `id` off the waiting list (its handshake completed, or it ended).
+fn forget(pending: &Pending, id: u64) {
+    if let Ok(mut waiting) = pending.lock() {
+        waiting.retain(|(i, _)| *i != id);
+    }
+}
+
+/// One connection past its handshake, counted in `open` from then until it ends (its task
+/// finished or aborted).
+struct Relayed {
+    counts: Arc<RelayCounts>,
+    on: AtomicBool,
+}
+
+impl Relayed {
+    fn begin(&self) {
+        if !self.on.swap(true, Ordering::Relaxed) {
+            self.counts.open.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+impl Drop for Relayed {
+    fn drop(&mut self) {
+        if self.on.load(Ordering::Relaxed) {
+            self.counts.open.fetch_sub(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// Why the relay closed a connection itself.
 #[derive(Debug)]
-struct Stalled;
+enum Closed {
+    /// The client took nothing for the stall limit.
+    Stalled,
+    /// The handshake did not complete in time.
+    NoHandshake,
+}
 
 /// One connection: client → server as it comes (subscriptions, the handshake), server →
-/// client under the stall limit. Ends when either side closes, or on a stall.
-async fn relay(client: TcpStream, upstream: SocketAddr, stall_limit: Duration) -> Result<(), Stalled> {
+/// client under the stall limit, the first server bytes (the handshake's answer) within the
+/// handshake limit (`handshaken` is called then). Ends when either side closes, or on a stall
+/// or a handshake that never completes.
+async fn relay(
+    client: TcpStream,
+    upstream: SocketAddr,
+    limits: RelayLimits,
+    handshaken: impl FnOnce(),
+) -> Result<(), Closed> {
     let Ok(server) = TcpStream::connect(upstream).await else { return Ok(()) };
     // Messages are small and live: Nagle's delay would only add latency.
     let _ = client.set_nodelay(true);
@@ -70,15 +174,29 @@ async fn relay(client: TcpStream, upstream: SocketAddr, stall_limit: Duration) -
     let inbound = tokio::io::copy(&mut client_rx, &mut server_tx);
     let outbound = async {
         let mut buf = vec![0u8; CHUNK_BYTES];
+        let mut handshaken = Some(handshaken);
         loop {
-            let n = match server_rx.read(&mut buf).await {
-                Ok(0) | Err(_) => return Ok::<(), Stalled>(()),
-                Ok(n) => n,
+            let read = server_rx.read(&mut buf);
+            let n = match handshaken.take() {
+                // The SDK answers a complete upgrade request at once: nothing back within the
+                // limit is a client that never sent one.
+                Some(done) => match tokio::time::timeout(limits.handshake, read).await {
+                    Ok(Ok(0) | Err(_)) => return Ok::<(), Closed>(()),
+                    Ok(Ok(n)) => {
+                        done();
+                        n
+                    }
+                    Err(_) => return Err(Closed::NoHandshake),
+                },
+                None => match read.await {
+                    Ok(0) | Err(_) => return Ok(()),
+                    Ok(n) => n,
+                },
             };
-            match tokio::time::timeout(stall_limit, client_tx.write_all(&buf[..n])).await {
+            match tokio::time::timeout(limits.stall, client_tx.write_all(&buf[..n])).await {
                 Ok(Ok(())) => {}
                 Ok(Err(_)) => return Ok(()),
-                Err(_) => return Err(Stalled),
+                Err(_) => return Err(Closed::Stalled),
             }
         }
     };

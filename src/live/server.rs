@@ -35,6 +35,11 @@ pub struct LiveSummary {
     pub clients: u64,
     /// Connections closed because their client took nothing for the stall limit.
     pub clients_stalled: u64,
+    /// Connections closed because their handshake did not complete in time, or evicted
+    /// waiting for it by newer ones (`relay::MAX_PENDING` wait at once).
+    pub handshakes_dropped: u64,
+    /// Connections refused because `relay::MAX_CLIENTS` were being relayed.
+    pub clients_refused: u64,
     /// Records that could not be turned into messages (none are expected: they are the
     /// recording's types).
     pub unserialisable: u64,
@@ -97,7 +102,8 @@ impl LiveServer {
             let _inside = runtime.enter();
             let listener = tokio::net::TcpListener::from_std(listener)
                 .map_err(|source| LiveError::Start { what: "the listener", source })?;
-            runtime.spawn(relay::serve(listener, upstream, opts.stall_limit, counts.clone()));
+            let limits = relay::RelayLimits { stall: opts.stall_limit, handshake: opts.handshake_limit };
+            runtime.spawn(relay::serve(listener, upstream, limits, counts.clone()));
         }
         let (tap, rx, _) = LiveTap::new(opts.queue_capacity, subscriptions);
         let stop = Arc::new(AtomicBool::new(false));
@@ -146,6 +152,8 @@ impl LiveServer {
             addr: self.addr,
             clients: self.counts.clients.load(Ordering::Relaxed),
             clients_stalled: self.counts.stalled.load(Ordering::Relaxed),
+            handshakes_dropped: self.counts.handshake_dropped.load(Ordering::Relaxed),
+            clients_refused: self.counts.refused.load(Ordering::Relaxed),
             unserialisable,
         }
     }

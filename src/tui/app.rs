@@ -764,8 +764,6 @@ pub fn parse_set(intent: &str) -> Option<(Param, f64)> {
 pub fn parse_sets(intent: &str) -> Vec<(Param, f64)> {
     let Some(rest) = intent.strip_prefix("set ") else { return vec![] };
     let rest = rest.trim();
-    // A confirmed edit reads `set {…} (forced)` (Intent::SetForced).
-    let rest = rest.strip_suffix(" (forced)").unwrap_or(rest);
     let inner = rest.strip_prefix('{').and_then(|r| r.strip_suffix('}')).unwrap_or(rest);
     inner
         .split(", ")
