@@ -308,21 +308,25 @@ fn check_closed_loop(c: &Console, r: &Value, rig: &Rig, label: &str) {
 #[test]
 fn pty_closed_loop_keeps_x1_below_x_max() {
     let _rt = one_at_a_time();
-    let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
-    let (console, bridge) = over_pty(&["--duration", "5", "--watchdog-us", "40000"]);
-    let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
-    check_closed_loop(&c, &r, &rig, "pty");
+    common::realtime::judged_against_host("pty_closed_loop_keeps_x1_below_x_max", || {
+        let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
+        let (console, bridge) = over_pty(&["--duration", "5", "--watchdog-us", "40000"]);
+        let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
+        check_closed_loop(&c, &r, &rig, "pty");
+    });
 }
 
 #[test]
 fn udp_closed_loop_keeps_x1_below_x_max() {
     let _rt = one_at_a_time();
-    let rig = tolerant(bridge_rig("rigs/ecp210-daq.toml"));
-    let (console, bridge) = over_udp(&["--duration", "5", "--watchdog-us", "40000"]);
-    let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
-    check_closed_loop(&c, &r, &rig, "udp");
-    assert_eq!(link(&c.summary).foreign_datagrams, 0);
-    assert_eq!(u(&r, "foreign_datagrams"), 0);
+    common::realtime::judged_against_host("udp_closed_loop_keeps_x1_below_x_max", || {
+        let rig = tolerant(bridge_rig("rigs/ecp210-daq.toml"));
+        let (console, bridge) = over_udp(&["--duration", "5", "--watchdog-us", "40000"]);
+        let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
+        check_closed_loop(&c, &r, &rig, "udp");
+        assert_eq!(link(&c.summary).foreign_datagrams, 0);
+        assert_eq!(u(&r, "foreign_datagrams"), 0);
+    });
 }
 
 const FAULTS: &[&str] = &["--drop", "0.05", "--corrupt", "0.05", "--garbage", "0.05", "--duplicate", "0.05"];
@@ -361,23 +365,27 @@ fn assert_faults_agree(c: &Console, r: &Value, label: &str) {
 #[test]
 fn pty_faults_are_counted_as_injected() {
     let _rt = one_at_a_time();
-    let rig = bridge_rig("rigs/ecp210-serial.toml");
-    let mut extra = vec!["--duration", "3", "--seed", "7"];
-    extra.extend_from_slice(FAULTS);
-    let (console, bridge) = over_pty(&extra);
-    let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
-    assert_faults_agree(&c, &r, "pty");
+    common::realtime::judged_against_host("pty_faults_are_counted_as_injected", || {
+        let rig = bridge_rig("rigs/ecp210-serial.toml");
+        let mut extra = vec!["--duration", "3", "--seed", "7"];
+        extra.extend_from_slice(FAULTS);
+        let (console, bridge) = over_pty(&extra);
+        let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
+        assert_faults_agree(&c, &r, "pty");
+    });
 }
 
 #[test]
 fn udp_faults_are_counted_as_injected() {
     let _rt = one_at_a_time();
-    let rig = bridge_rig("rigs/ecp210-daq.toml");
-    let mut extra = vec!["--duration", "3", "--seed", "11"];
-    extra.extend_from_slice(FAULTS);
-    let (console, bridge) = over_udp(&extra);
-    let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
-    assert_faults_agree(&c, &r, "udp");
+    common::realtime::judged_against_host("udp_faults_are_counted_as_injected", || {
+        let rig = bridge_rig("rigs/ecp210-daq.toml");
+        let mut extra = vec!["--duration", "3", "--seed", "11"];
+        extra.extend_from_slice(FAULTS);
+        let (console, bridge) = over_udp(&extra);
+        let (c, r) = run_console(&rig, console, bridge, 30.0, ARM_AT_0);
+        assert_faults_agree(&c, &r, "udp");
+    });
 }
 
 /// The bridge stops sending Samples for 200 ms (one way: it still receives). The console's
@@ -388,21 +396,23 @@ fn udp_faults_are_counted_as_injected() {
 #[test]
 fn the_consoles_stale_seq_zero_command_is_applied_at_once() {
     let _rt = one_at_a_time();
-    let rig = bridge_rig("rigs/ecp210-daq.toml");
-    let (console, bridge) =
-        over_udp(&["--duration", "2", "--watchdog-us", "50000", "--mute-after", "1.0", "--mute-for", "0.2"]);
-    let (c, r) = run_console(&rig, console, bridge, 30.0, &keep_armed(0.0, 0.96));
-    eprintln!("mute: console {:?}\nbridge {r}", link(&c.summary));
-    assert!(u(&r, "samples_muted") >= 190, "{r}");
-    let after_us =
-        r["mute_first_unarmed_after_us"].as_u64().unwrap_or_else(|| panic!("no unarmed Command applied: {r}"));
-    let behind = u(&r, "mute_first_unarmed_seq_behind");
-    // 4.5 periods and the host's latency; far below the bridge's 50 ms watchdog.
-    assert!((3000..=20_000).contains(&after_us), "zero Command applied {after_us} µs into the mute: {r}");
-    assert!(behind >= 3, "the zero Command was {behind} Samples behind: not a stale-seq test: {r}");
-    assert!(r["mute_first_trip_after_us"].is_null(), "the bridge's watchdog tripped during the mute: {r}");
-    // One a period while no Sample came, every one applied.
-    assert!(u(&r, "unarmed_stale_seq_applied") >= 100, "{r}");
+    common::realtime::judged_against_host("the_consoles_stale_seq_zero_command_is_applied_at_once", || {
+        let rig = bridge_rig("rigs/ecp210-daq.toml");
+        let (console, bridge) =
+            over_udp(&["--duration", "2", "--watchdog-us", "50000", "--mute-after", "1.0", "--mute-for", "0.2"]);
+        let (c, r) = run_console(&rig, console, bridge, 30.0, &keep_armed(0.0, 0.96));
+        eprintln!("mute: console {:?}\nbridge {r}", link(&c.summary));
+        assert!(u(&r, "samples_muted") >= 190, "{r}");
+        let after_us =
+            r["mute_first_unarmed_after_us"].as_u64().unwrap_or_else(|| panic!("no unarmed Command applied: {r}"));
+        let behind = u(&r, "mute_first_unarmed_seq_behind");
+        // 4.5 periods and the host's latency; far below the bridge's 50 ms watchdog.
+        assert!((3000..=20_000).contains(&after_us), "zero Command applied {after_us} µs into the mute: {r}");
+        assert!(behind >= 3, "the zero Command was {behind} Samples behind: not a stale-seq test: {r}");
+        assert!(r["mute_first_trip_after_us"].is_null(), "the bridge's watchdog tripped during the mute: {r}");
+        // One a period while no Sample came, every one applied.
+        assert!(u(&r, "unarmed_stale_seq_applied") >= 100, "{r}");
+    });
 }
 
 // ---- a raw console, from the document's tables -----------------------------------------------
@@ -729,112 +739,116 @@ fn braking_span(before: RawSample, ss: &[RawSample]) -> (RawSample, RawSample) {
 #[test]
 fn failsafe_brakes_the_cart_within_2_mm_after_a_trip() {
     let _rt = one_at_a_time();
-    let cpm = bridge_rig("rigs/ecp210-daq.toml").conv.counts_per_m[0];
-    let (gain, limit, v_stop, max_us) = ecp210_failsafe();
-    eprintln!("failsafe: gain_q16 {gain}, limit {limit} codes, v_stop {v_stop} counts/s, brake_max {max_us} µs");
-    // A 20 ms watchdog: a stall of this test's thread (a loaded host) must not trip it mid-push.
-    let mut c = RawConsole::start(&["--duration", "2.5", "--watchdog-us", "20000"]);
-    c.send(&ping(1));
-    let s = c.next_sample();
-    assert_eq!(s.status & (ST_FAILSAFE_READY | ST_BRAKING), 0, "bits 4 and 5 before any Failsafe");
-    // Fields it cannot honour: the offset of the first, and no FailsafeAck.
-    c.send(&failsafe(0, limit, v_stop, max_us));
-    c.send(&failsafe(gain, 40_000, v_stop, max_us));
-    c.send(&failsafe(gain, limit, v_stop, 0));
-    let refused = c.collect(Duration::from_millis(20));
-    for offset in [2, 6, 14] {
-        assert!(
-            refused.iter().any(|m| matches!(m, Raw::Error { code: 6, detail } if *detail == offset)),
-            "no Error 0x0006 at offset {offset}: {refused:?}"
-        );
-    }
-    assert!(!refused.iter().any(|m| matches!(m, Raw::FailsafeAck(_))), "{refused:?}");
-    assert!(samples(&refused).iter().all(|s| s.status & ST_FAILSAFE_READY == 0), "bit 4 after a refused Failsafe");
-    // The good one: echoed field for field, and bit 4 from then on.
-    let fs = failsafe(gain, limit, v_stop, max_us);
-    c.send(&fs);
-    let acked = c.collect(Duration::from_millis(20));
-    let ack = acked.iter().find_map(|m| match m {
-        Raw::FailsafeAck(a) => Some(*a),
-        _ => None,
-    });
-    assert_eq!(ack.map(|a| a.to_vec()), Some(fs[2..].to_vec()), "FailsafeAck echo: {acked:?}");
-    assert!(samples(&acked).last().is_some_and(|s| s.status & ST_FAILSAFE_READY != 0), "{acked:?}");
-
-    // 1. A trip: pushed to 0.1 m/s, then silence.
-    let last = push_to_speed(&mut c, cpm);
-    let after = samples(&c.collect(Duration::from_millis(700)));
-    let trip = after.iter().position(|s| s.status & ST_WATCHDOG != 0).expect("the watchdog tripped");
-    assert!(
-        after[trip..].iter().all(|s| s.status & (ST_WATCHDOG | ST_FAILSAFE_READY) == ST_WATCHDOG | ST_FAILSAFE_READY)
-    );
-    assert!(after.iter().all(|s| s.status & ST_ARMED == 0 || s.seq <= after[trip].seq));
-    // The trip 20 ms after the last Command (sampled: within a period or two of it, more on a
-    // loaded host).
-    let trip_after_us = after[trip].t_us - last.t_us;
-    assert!((20_000..=25_000).contains(&trip_after_us), "tripped {trip_after_us} µs after the last Command");
-    let (rise, fall) = braking_span(last, &after);
-    let stop_counts = after.last().expect("samples").count - rise.count;
-    eprintln!(
-        "trip: braking from {} counts to {} at the fall ({} Samples), {} at rest; stop {:.3} mm",
-        rise.count,
-        fall.count,
-        fall.seq - rise.seq,
-        after.last().expect("samples").count,
-        f64::from(stop_counts) / cpm * 1e3
-    );
-    assert!(stop_counts > 0 && f64::from(stop_counts) <= 0.002 * cpm, "stopped in {stop_counts} counts");
-    let tail = &after[after.len() - 50..];
-    assert!(tail.iter().all(|s| s.count == tail[0].count), "the cart is at rest after braking");
-
-    // 2. Re-armed (which clears the trip), pushed again, then a brake Command.
-    let s = c.next_sample();
-    c.send(&command(s.seq, 0, 0x01));
-    let s = c.next_sample();
-    let s = if s.status & ST_WATCHDOG != 0 { c.next_sample() } else { s };
-    assert_eq!(s.status & (ST_WATCHDOG | ST_ARMED), ST_ARMED, "an armed Command clears the trip: {s:?}");
-    let last = push_to_speed(&mut c, cpm);
-    c.send(&command(last.seq, 0, 0x02));
-    // Unarmed Commands keep the watchdog from tripping; they do not end braking.
-    let mut ss = Vec::new();
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_millis(400) {
+    common::realtime::judged_against_host("failsafe_brakes_the_cart_within_2_mm_after_a_trip", || {
+        let cpm = bridge_rig("rigs/ecp210-daq.toml").conv.counts_per_m[0];
+        let (gain, limit, v_stop, max_us) = ecp210_failsafe();
+        eprintln!("failsafe: gain_q16 {gain}, limit {limit} codes, v_stop {v_stop} counts/s, brake_max {max_us} µs");
+        // A 20 ms watchdog: a stall of this test's thread (a loaded host) must not trip it mid-push.
+        let mut c = RawConsole::start(&["--duration", "2.5", "--watchdog-us", "20000"]);
+        c.send(&ping(1));
         let s = c.next_sample();
-        ss.push(s);
-        c.send(&command(s.seq, 0, 0x00));
-    }
-    assert!(ss.iter().all(|s| s.status & ST_WATCHDOG == 0), "the watchdog tripped under unarmed Commands");
-    let (rise, _) = braking_span(last, &ss);
-    let stop_counts = ss.last().expect("samples").count - rise.count;
-    eprintln!("brake Command: stop {:.3} mm", f64::from(stop_counts) / cpm * 1e3);
-    assert!(stop_counts > 0 && f64::from(stop_counts) <= 0.002 * cpm, "stopped in {stop_counts} counts");
+        assert_eq!(s.status & (ST_FAILSAFE_READY | ST_BRAKING), 0, "bits 4 and 5 before any Failsafe");
+        // Fields it cannot honour: the offset of the first, and no FailsafeAck.
+        c.send(&failsafe(0, limit, v_stop, max_us));
+        c.send(&failsafe(gain, 40_000, v_stop, max_us));
+        c.send(&failsafe(gain, limit, v_stop, 0));
+        let refused = c.collect(Duration::from_millis(20));
+        for offset in [2, 6, 14] {
+            assert!(
+                refused.iter().any(|m| matches!(m, Raw::Error { code: 6, detail } if *detail == offset)),
+                "no Error 0x0006 at offset {offset}: {refused:?}"
+            );
+        }
+        assert!(!refused.iter().any(|m| matches!(m, Raw::FailsafeAck(_))), "{refused:?}");
+        assert!(samples(&refused).iter().all(|s| s.status & ST_FAILSAFE_READY == 0), "bit 4 after a refused Failsafe");
+        // The good one: echoed field for field, and bit 4 from then on.
+        let fs = failsafe(gain, limit, v_stop, max_us);
+        c.send(&fs);
+        let acked = c.collect(Duration::from_millis(20));
+        let ack = acked.iter().find_map(|m| match m {
+            Raw::FailsafeAck(a) => Some(*a),
+            _ => None,
+        });
+        assert_eq!(ack.map(|a| a.to_vec()), Some(fs[2..].to_vec()), "FailsafeAck echo: {acked:?}");
+        assert!(samples(&acked).last().is_some_and(|s| s.status & ST_FAILSAFE_READY != 0), "{acked:?}");
 
-    let r = c.report();
-    eprintln!("failsafe: bridge {r}");
-    assert_eq!(r["failsafe_configured"], true);
-    assert_eq!(u(&r, "failsafes_refused"), 3);
-    // The episodes: the trip, the brake Command, and (the raw console falling silent at the
-    // end) one more trip, with the cart at rest, which ends at its first sampling instant.
-    let eps = r["braking_episodes"].as_array().unwrap_or_else(|| panic!("no braking episodes: {r}"));
-    for start in ["watchdog", "brake-command"] {
-        let ep = eps
-            .iter()
-            .find(|e| e["start"] == start && f(e, "v1_m_per_s") >= 0.05)
-            .unwrap_or_else(|| panic!("no {start} braking from ≥ 0.05 m/s: {r}"));
-        assert_eq!(ep["end"], "v-stop", "{ep}");
-        let stop = f(ep, "stop_distance_m");
-        assert!(stop > 0.0 && stop <= 0.002, "stop distance {stop} m: {ep}");
-        assert!(f(ep, "duration_s") < 0.5, "{ep}");
-    }
-    // Any other episode (the trip when this console falls silent at the end, with the cart at
-    // rest; a host stall mid-push, ended by the next armed Command) stopped within 2 mm too.
-    for ep in eps {
-        assert!(f(ep, "stop_distance_m").abs() <= 0.002, "{ep}");
-    }
-    assert_eq!(u(&r, "failsafe_trips"), eps.len() as u64, "{r}");
-    // The trips: at start-up (no Command yet; nothing held, so 0 V), the push, the end.
-    assert!(u(&r, "watchdog_trips") >= 2, "{r}");
-    assert!(f(&r, "max_stop_distance_m") <= 0.002, "{r}");
+        // 1. A trip: pushed to 0.1 m/s, then silence.
+        let last = push_to_speed(&mut c, cpm);
+        let after = samples(&c.collect(Duration::from_millis(700)));
+        let trip = after.iter().position(|s| s.status & ST_WATCHDOG != 0).expect("the watchdog tripped");
+        assert!(
+            after[trip..]
+                .iter()
+                .all(|s| s.status & (ST_WATCHDOG | ST_FAILSAFE_READY) == ST_WATCHDOG | ST_FAILSAFE_READY)
+        );
+        assert!(after.iter().all(|s| s.status & ST_ARMED == 0 || s.seq <= after[trip].seq));
+        // The trip 20 ms after the last Command (sampled: within a period or two of it, more on a
+        // loaded host).
+        let trip_after_us = after[trip].t_us - last.t_us;
+        assert!((20_000..=25_000).contains(&trip_after_us), "tripped {trip_after_us} µs after the last Command");
+        let (rise, fall) = braking_span(last, &after);
+        let stop_counts = after.last().expect("samples").count - rise.count;
+        eprintln!(
+            "trip: braking from {} counts to {} at the fall ({} Samples), {} at rest; stop {:.3} mm",
+            rise.count,
+            fall.count,
+            fall.seq - rise.seq,
+            after.last().expect("samples").count,
+            f64::from(stop_counts) / cpm * 1e3
+        );
+        assert!(stop_counts > 0 && f64::from(stop_counts) <= 0.002 * cpm, "stopped in {stop_counts} counts");
+        let tail = &after[after.len() - 50..];
+        assert!(tail.iter().all(|s| s.count == tail[0].count), "the cart is at rest after braking");
+
+        // 2. Re-armed (which clears the trip), pushed again, then a brake Command.
+        let s = c.next_sample();
+        c.send(&command(s.seq, 0, 0x01));
+        let s = c.next_sample();
+        let s = if s.status & ST_WATCHDOG != 0 { c.next_sample() } else { s };
+        assert_eq!(s.status & (ST_WATCHDOG | ST_ARMED), ST_ARMED, "an armed Command clears the trip: {s:?}");
+        let last = push_to_speed(&mut c, cpm);
+        c.send(&command(last.seq, 0, 0x02));
+        // Unarmed Commands keep the watchdog from tripping; they do not end braking.
+        let mut ss = Vec::new();
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_millis(400) {
+            let s = c.next_sample();
+            ss.push(s);
+            c.send(&command(s.seq, 0, 0x00));
+        }
+        assert!(ss.iter().all(|s| s.status & ST_WATCHDOG == 0), "the watchdog tripped under unarmed Commands");
+        let (rise, _) = braking_span(last, &ss);
+        let stop_counts = ss.last().expect("samples").count - rise.count;
+        eprintln!("brake Command: stop {:.3} mm", f64::from(stop_counts) / cpm * 1e3);
+        assert!(stop_counts > 0 && f64::from(stop_counts) <= 0.002 * cpm, "stopped in {stop_counts} counts");
+
+        let r = c.report();
+        eprintln!("failsafe: bridge {r}");
+        assert_eq!(r["failsafe_configured"], true);
+        assert_eq!(u(&r, "failsafes_refused"), 3);
+        // The episodes: the trip, the brake Command, and (the raw console falling silent at the
+        // end) one more trip, with the cart at rest, which ends at its first sampling instant.
+        let eps = r["braking_episodes"].as_array().unwrap_or_else(|| panic!("no braking episodes: {r}"));
+        for start in ["watchdog", "brake-command"] {
+            let ep = eps
+                .iter()
+                .find(|e| e["start"] == start && f(e, "v1_m_per_s") >= 0.05)
+                .unwrap_or_else(|| panic!("no {start} braking from ≥ 0.05 m/s: {r}"));
+            assert_eq!(ep["end"], "v-stop", "{ep}");
+            let stop = f(ep, "stop_distance_m");
+            assert!(stop > 0.0 && stop <= 0.002, "stop distance {stop} m: {ep}");
+            assert!(f(ep, "duration_s") < 0.5, "{ep}");
+        }
+        // Any other episode (the trip when this console falls silent at the end, with the cart at
+        // rest; a host stall mid-push, ended by the next armed Command) stopped within 2 mm too.
+        for ep in eps {
+            assert!(f(ep, "stop_distance_m").abs() <= 0.002, "{ep}");
+        }
+        assert_eq!(u(&r, "failsafe_trips"), eps.len() as u64, "{r}");
+        // The trips: at start-up (no Command yet; nothing held, so 0 V), the push, the end.
+        assert!(u(&r, "watchdog_trips") >= 2, "{r}");
+        assert!(f(&r, "max_stop_distance_m") <= 0.002, "{r}");
+    });
 }
 
 // ---- the console as `cartlab run` assembles it, against the C bridge ------------------------
@@ -873,17 +887,22 @@ fn confirmed(summary: &RunSummary) -> bool {
 /// and it brakes the cart to a stop within 2 mm, on its own.
 #[test]
 fn the_console_negotiates_the_failsafe_and_the_c_bridge_brakes_a_cut_link() {
-    let (summary, r) = session_against_c_bridge(0.6, &["--duration", "0.5", "--disconnect-after", "0.03"]);
-    eprintln!("C bridge after a cut: {r}");
-    assert!(confirmed(&summary), "{:?}", summary.events);
-    assert_eq!(r["failsafe_configured"], Value::Bool(true), "{r}");
-    assert_eq!(r["failsafe"]["brake_gain_q16"].as_i64(), Some(66_330), "the shipped rig's gain: {r}");
-    let episodes = r["braking_episodes"].as_array().expect("episodes");
-    let trip = episodes.iter().find(|e| e["start"] == "watchdog").expect("braking at the watchdog trip");
-    let v = trip["v1_m_per_s"].as_f64().expect("v");
-    let stop = trip["stop_distance_m"].as_f64().expect("stop distance");
-    assert!(v >= 0.04, "the cut found the cart moving: {v} m/s");
-    assert!(stop <= 0.002, "stopped within {stop} m");
+    common::realtime::judged_against_host(
+        "the_console_negotiates_the_failsafe_and_the_c_bridge_brakes_a_cut_link",
+        || {
+            let (summary, r) = session_against_c_bridge(0.6, &["--duration", "0.5", "--disconnect-after", "0.03"]);
+            eprintln!("C bridge after a cut: {r}");
+            assert!(confirmed(&summary), "{:?}", summary.events);
+            assert_eq!(r["failsafe_configured"], Value::Bool(true), "{r}");
+            assert_eq!(r["failsafe"]["brake_gain_q16"].as_i64(), Some(66_330), "the shipped rig's gain: {r}");
+            let episodes = r["braking_episodes"].as_array().expect("episodes");
+            let trip = episodes.iter().find(|e| e["start"] == "watchdog").expect("braking at the watchdog trip");
+            let v = trip["v1_m_per_s"].as_f64().expect("v");
+            let stop = trip["stop_distance_m"].as_f64().expect("stop distance");
+            assert!(v >= 0.04, "the cut found the cart moving: {v} m/s");
+            assert!(stop <= 0.002, "stopped within {stop} m");
+        },
+    );
 }
 
 /// The session ends while the cart moves armed: the console's last command carries the brake
@@ -891,11 +910,16 @@ fn the_console_negotiates_the_failsafe_and_the_c_bridge_brakes_a_cut_link() {
 /// command after armed ones).
 #[test]
 fn the_console_ends_an_armed_session_with_a_brake_command_the_c_bridge_applies() {
-    let (summary, r) = session_against_c_bridge(0.035, &["--duration", "0.6"]);
-    assert!(confirmed(&summary), "{:?}", summary.events);
-    let episodes = r["braking_episodes"].as_array().expect("episodes");
-    let on_command = episodes.iter().find(|e| e["start"] == "brake-command");
-    assert!(on_command.is_some(), "no braking on the console's stop: {r}");
-    let stop = on_command.and_then(|e| e["stop_distance_m"].as_f64()).expect("stop distance");
-    assert!(stop <= 0.002, "stopped within {stop} m: {r}");
+    common::realtime::judged_against_host(
+        "the_console_ends_an_armed_session_with_a_brake_command_the_c_bridge_applies",
+        || {
+            let (summary, r) = session_against_c_bridge(0.035, &["--duration", "0.6"]);
+            assert!(confirmed(&summary), "{:?}", summary.events);
+            let episodes = r["braking_episodes"].as_array().expect("episodes");
+            let on_command = episodes.iter().find(|e| e["start"] == "brake-command");
+            assert!(on_command.is_some(), "no braking on the console's stop: {r}");
+            let stop = on_command.and_then(|e| e["stop_distance_m"].as_f64()).expect("stop distance");
+            assert!(stop <= 0.002, "stopped within {stop} m: {r}");
+        },
+    );
 }

@@ -174,3 +174,91 @@ pub mod bridge {
         Profile::load(&super::repo_path("tests/fixtures/continuous-poles-60.toml")).expect("fixture profile")
     }
 }
+
+/// Real-time tests judged against what the host delivers in the same run (issue 27): a shared
+/// VM preempts threads for milliseconds when its neighbours are busy, and a loop that misses
+/// samples then is the host's failure, not the code's. [`realtime::judged_against_host`] runs
+/// an attempt beside a bare sleep loop measuring the host's wake-up lateness; an attempt that
+/// fails while the host was late is run again (up to four times); one that fails while the
+/// host was on time fails the test at once, and so does the last attempt, whatever the host.
+#[allow(dead_code)]
+pub mod realtime {
+    use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::time::{Duration, Instant};
+
+    /// The host's wake-up lateness over an attempt: a 1 ms sleep's overshoot.
+    #[derive(Debug, Clone, Copy)]
+    pub struct Lateness {
+        pub p99_us: f64,
+        pub max_us: f64,
+        pub wakeups: usize,
+    }
+
+    impl Lateness {
+        /// Late enough to break a 1 kHz loop's figures: a p99 past half a period or a single
+        /// stall of four periods.
+        pub fn busy(&self) -> bool {
+            self.p99_us > 500.0 || self.max_us > 4000.0
+        }
+    }
+
+    /// A thread sleeping 1 ms at a time until stopped, recording how late each wake-up was.
+    struct Probe {
+        stop: Arc<AtomicBool>,
+        thread: std::thread::JoinHandle<Vec<f64>>,
+    }
+
+    impl Probe {
+        fn start() -> Probe {
+            let stop = Arc::new(AtomicBool::new(false));
+            let flag = stop.clone();
+            let thread = std::thread::spawn(move || {
+                let mut late = Vec::with_capacity(60_000);
+                while !flag.load(Ordering::Relaxed) {
+                    let t = Instant::now();
+                    std::thread::sleep(Duration::from_millis(1));
+                    late.push((t.elapsed().as_secs_f64() - 1e-3).max(0.0) * 1e6);
+                }
+                late
+            });
+            Probe { stop, thread }
+        }
+
+        fn finish(self) -> Lateness {
+            self.stop.store(true, Ordering::Relaxed);
+            let mut late = self.thread.join().unwrap_or_default();
+            late.sort_by(f64::total_cmp);
+            let at = |q: f64| late.get(((late.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
+            Lateness { p99_us: at(0.99), max_us: late.last().copied().unwrap_or(0.0), wakeups: late.len() }
+        }
+    }
+
+    /// Runs `attempt` (a scenario and its assertions) until it passes, again only while the
+    /// host was late during a failed attempt (see the module doc).
+    pub fn judged_against_host<T>(label: &str, attempt: impl Fn() -> T) -> T {
+        const ATTEMPTS: usize = 4;
+        for n in 1..=ATTEMPTS {
+            let probe = Probe::start();
+            let result = catch_unwind(AssertUnwindSafe(&attempt));
+            let lateness = probe.finish();
+            match result {
+                Ok(v) => {
+                    if n > 1 {
+                        eprintln!("{label}: passed on attempt {n} (host lateness {lateness:?})");
+                    }
+                    return v;
+                }
+                Err(_) if lateness.busy() && n < ATTEMPTS => {
+                    eprintln!("{label}: attempt {n} failed while the host was late ({lateness:?}): again");
+                }
+                Err(e) => {
+                    eprintln!("{label}: attempt {n} failed; host lateness {lateness:?}");
+                    resume_unwind(e)
+                }
+            }
+        }
+        unreachable!("the last attempt returns or panics")
+    }
+}
