@@ -333,28 +333,32 @@ static ARM_AT_START: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| k
 #[test]
 fn serial_pty_closed_loop_matches_the_simulator() {
     let _rt = one_at_a_time();
-    let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
-    let (c, report) = closed_loop_agrees(&rig, "serial", || {
-        let (console_link, emu, master) = over_pty(emulator_with_watchdog(Faults::default(), 10.6, true, 30_000));
-        let run = run_console(&rig, console_link, emu, 60.0, &ARM_AT_START);
-        drop(master);
-        run
+    common::realtime::judged_against_host("serial_pty_closed_loop_matches_the_simulator", || {
+        let rig = tolerant(bridge_rig("rigs/ecp210-serial.toml"));
+        let (c, report) = closed_loop_agrees(&rig, "serial", || {
+            let (console_link, emu, master) = over_pty(emulator_with_watchdog(Faults::default(), 10.6, true, 30_000));
+            let run = run_console(&rig, console_link, emu, 60.0, &ARM_AT_START);
+            drop(master);
+            run
+        });
+        // Every Sample answered once, and the bridge applied them.
+        assert_eq!(link(&c.summary).bad_frames(), 0);
+        assert!(report.commands_applied >= 10_000, "{report:?}");
+        assert!(report.rtt_count > 9000, "{report:?}");
     });
-    // Every Sample answered once, and the bridge applied them.
-    assert_eq!(link(&c.summary).bad_frames(), 0);
-    assert!(report.commands_applied >= 10_000, "{report:?}");
-    assert!(report.rtt_count > 9000, "{report:?}");
 }
 
 #[test]
 fn udp_closed_loop_matches_the_simulator() {
     let _rt = one_at_a_time();
-    let rig = tolerant(bridge_rig("rigs/ecp210-daq.toml"));
-    let (c, _) = closed_loop_agrees(&rig, "udp", || {
-        let (udp, emu, _) = over_udp(emulator_with_watchdog(Faults::default(), 10.6, false, 30_000));
-        run_console(&rig, udp, emu, 60.0, &ARM_AT_START)
+    common::realtime::judged_against_host("udp_closed_loop_matches_the_simulator", || {
+        let rig = tolerant(bridge_rig("rigs/ecp210-daq.toml"));
+        let (c, _) = closed_loop_agrees(&rig, "udp", || {
+            let (udp, emu, _) = over_udp(emulator_with_watchdog(Faults::default(), 10.6, false, 30_000));
+            run_console(&rig, udp, emu, 60.0, &ARM_AT_START)
+        });
+        assert_eq!(link(&c.summary).foreign_datagrams, 0);
     });
-    assert_eq!(link(&c.summary).foreign_datagrams, 0);
 }
 
 fn addr(s: &UdpSocket) -> SocketAddr {
@@ -399,39 +403,43 @@ fn assert_faults_agree(c: &Console, r: &EmulatorReport, label: &str) {
 #[test]
 fn serial_faults_are_counted_as_injected() {
     let _rt = one_at_a_time();
-    let rig = bridge_rig("rigs/ecp210-serial.toml");
-    let (console_link, emu, _master) = over_pty(emulator(FAULTS, 3.0, true));
-    let (c, r) = run_console(&rig, console_link, emu, 60.0, &ARM_AT_START);
-    assert_faults_agree(&c, &r, "serial");
+    common::realtime::judged_against_host("serial_faults_are_counted_as_injected", || {
+        let rig = bridge_rig("rigs/ecp210-serial.toml");
+        let (console_link, emu, _master) = over_pty(emulator(FAULTS, 3.0, true));
+        let (c, r) = run_console(&rig, console_link, emu, 60.0, &ARM_AT_START);
+        assert_faults_agree(&c, &r, "serial");
+    });
 }
 
 #[test]
 fn udp_faults_are_counted_as_injected_and_strangers_ignored() {
     let _rt = one_at_a_time();
-    let rig = bridge_rig("rigs/ecp210-daq.toml");
-    let (udp, emu, console_addr) = over_udp(emulator(FAULTS, 3.0, false));
-    // A third socket sends well-formed Samples with seqs of its own: all dropped, all counted.
-    let stranger = std::thread::spawn(move || {
-        let s = UdpSocket::bind("127.0.0.1:0").expect("bind");
-        let mut frame = [0u8; 64];
-        for i in 0..200u32 {
-            let msg = Message::Sample(SampleMsg {
-                seq: 1_000_000 + i,
-                t_us: 0,
-                status: 0,
-                channels: 1,
-                counts: [5000, 0, 0],
-            });
-            let n = encode_frame(&msg, &mut frame).expect("encode");
-            s.send_to(&frame[..n], console_addr).expect("send");
-            std::thread::sleep(Duration::from_millis(5));
-        }
+    common::realtime::judged_against_host("udp_faults_are_counted_as_injected_and_strangers_ignored", || {
+        let rig = bridge_rig("rigs/ecp210-daq.toml");
+        let (udp, emu, console_addr) = over_udp(emulator(FAULTS, 3.0, false));
+        // A third socket sends well-formed Samples with seqs of its own: all dropped, all counted.
+        let stranger = std::thread::spawn(move || {
+            let s = UdpSocket::bind("127.0.0.1:0").expect("bind");
+            let mut frame = [0u8; 64];
+            for i in 0..200u32 {
+                let msg = Message::Sample(SampleMsg {
+                    seq: 1_000_000 + i,
+                    t_us: 0,
+                    status: 0,
+                    channels: 1,
+                    counts: [5000, 0, 0],
+                });
+                let n = encode_frame(&msg, &mut frame).expect("encode");
+                s.send_to(&frame[..n], console_addr).expect("send");
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        });
+        let (c, r) = run_console(&rig, udp, emu, 60.0, &ARM_AT_START);
+        stranger.join().expect("stranger");
+        assert_eq!(link(&c.summary).foreign_datagrams, 200);
+        assert!(c.ticks.iter().all(|t| t.sample_seq < 1_000_000), "a stranger's sample was used");
+        assert_faults_agree(&c, &r, "udp");
     });
-    let (c, r) = run_console(&rig, udp, emu, 60.0, &ARM_AT_START);
-    stranger.join().expect("stranger");
-    assert_eq!(link(&c.summary).foreign_datagrams, 200);
-    assert!(c.ticks.iter().all(|t| t.sample_seq < 1_000_000), "a stranger's sample was used");
-    assert_faults_agree(&c, &r, "udp");
 }
 
 /// The console's watchdog trip after the cut at `cut_s` of plant (bridge) time, against the
@@ -458,137 +466,144 @@ fn assert_zero_within_3_periods(c: &Console, cut_s: f64, label: &str) {
 #[test]
 fn udp_cut_zeroes_the_command_and_trips_both_watchdogs() {
     let _rt = one_at_a_time();
-    let rig = bridge_rig("rigs/ecp210-daq.toml");
-    let faults = Faults { disconnect_after_s: Some(1.5), ..Faults::default() };
-    let (udp, emu, _) = over_udp(emulator(faults, 2.5, false));
-    let (c, r) = run_console(&rig, udp, emu, 60.0, &keep_armed(0.0, 3.0));
-    assert_zero_within_3_periods(&c, 1.5, "udp");
-    // Loop health keeps coming while the link is dead, with the samples that stopped.
-    let last_tick_s = c.ticks.last().map_or(0.0, |t| t.t_s);
-    let during = c.stats.iter().find(|s| s.t_s > last_tick_s + 0.1).expect("/loop/stats while the link is dead");
-    assert_eq!(during.link.map(|l| l.samples), Some(c.ticks.len() as u64), "{during:?}");
-    // The bridge's own watchdog: 3 ms without a Command after the cut at 1.5 s of plant time.
-    let trip = r.last_trip_s.expect("the emulator's watchdog tripped");
-    assert!((1.5..1.52).contains(&trip), "emulator watchdog at {trip} s: {r:?}");
-    assert_eq!(r.disconnects, 1);
-    assert!(c.summary.events.iter().any(|e| e.kind == EventKind::WatchdogTrip));
+    common::realtime::judged_against_host("udp_cut_zeroes_the_command_and_trips_both_watchdogs", || {
+        let rig = bridge_rig("rigs/ecp210-daq.toml");
+        let faults = Faults { disconnect_after_s: Some(1.5), ..Faults::default() };
+        let (udp, emu, _) = over_udp(emulator(faults, 2.5, false));
+        let (c, r) = run_console(&rig, udp, emu, 60.0, &keep_armed(0.0, 3.0));
+        assert_zero_within_3_periods(&c, 1.5, "udp");
+        // Loop health keeps coming while the link is dead, with the samples that stopped.
+        let last_tick_s = c.ticks.last().map_or(0.0, |t| t.t_s);
+        let during = c.stats.iter().find(|s| s.t_s > last_tick_s + 0.1).expect("/loop/stats while the link is dead");
+        assert_eq!(during.link.map(|l| l.samples), Some(c.ticks.len() as u64), "{during:?}");
+        // The bridge's own watchdog: 3 ms without a Command after the cut at 1.5 s of plant time.
+        let trip = r.last_trip_s.expect("the emulator's watchdog tripped");
+        assert!((1.5..1.52).contains(&trip), "emulator watchdog at {trip} s: {r:?}");
+        assert_eq!(r.disconnects, 1);
+        assert!(c.summary.events.iter().any(|e| e.kind == EventKind::WatchdogTrip));
+    });
 }
 
 #[test]
 fn a_serial_port_that_comes_back_is_reopened() {
     let _rt = one_at_a_time();
-    let rig = bridge_rig("rigs/ecp210-serial.toml");
-    let dir = std::env::temp_dir().join(format!("cartlab-reopen-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let link_path = dir.join("cart0");
-    let faults = Faults { disconnect_after_s: Some(1.0), reconnect_after_s: Some(1.6), ..Faults::default() };
-    let mut port = PtyPort::new(Some(link_path.clone()));
-    // The console opens the symlink once the emulator has made it.
-    let (tx, rx) = std::sync::mpsc::channel();
-    port = port.on_path(move |p| {
-        let _ = tx.send(p.to_path_buf());
+    common::realtime::judged_against_host("a_serial_port_that_comes_back_is_reopened", || {
+        let rig = bridge_rig("rigs/ecp210-serial.toml");
+        let dir = std::env::temp_dir().join(format!("cartlab-reopen-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let link_path = dir.join("cart0");
+        let faults = Faults { disconnect_after_s: Some(1.0), reconnect_after_s: Some(1.6), ..Faults::default() };
+        let mut port = PtyPort::new(Some(link_path.clone()));
+        // The console opens the symlink once the emulator has made it.
+        let (tx, rx) = std::sync::mpsc::channel();
+        port = port.on_path(move |p| {
+            let _ = tx.send(p.to_path_buf());
+        });
+        // This bridge is up before the console: the console opens the path the emulator made.
+        let running = spawn(emulator(faults, 3.5, true), Box::new(port), Arc::new(AtomicBool::new(false)));
+        let emu = move || running;
+        rx.recv_timeout(Duration::from_secs(5)).expect("the emulator made its pty");
+        let console_link = SerialLink::open(&link_path, 921_600).expect("open the symlink");
+        // Armed until the cut, and again once the port is back (whenever that is on a host that
+        // makes the emulator slip: the console runs until the emulator has finished).
+        let script = keep_armed(0.0, 0.9) + &keep_armed(2.3, 20.0);
+        let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, &script);
+        let kinds: Vec<EventKind> = c.events.iter().map(|e| e.kind).collect();
+        eprintln!("reopen: events {:?}\nlink {:?}\nemulator {r:?}", c.events, c.summary.link);
+        assert_zero_within_3_periods(&c, 1.0, "serial cut");
+        for k in [EventKind::LinkDown, EventKind::LinkUp] {
+            assert!(kinds.contains(&k), "{k:?} missing: {kinds:?}");
+        }
+        let l = link(&c.summary);
+        // Down at the cut and again when the emulator exits (the console outlives it by 0.5 s);
+        // back once, after the cut.
+        assert_eq!((l.disconnects, l.reconnects), (2, 1));
+        // Samples again after the reconnect, and driving again once re-armed.
+        let back = c.events.iter().find(|e| e.kind == EventKind::LinkUp).map(|e| e.t_s).expect("up");
+        assert!(c.ticks.iter().filter(|t| t.t_s > back).count() > 100, "no samples after the reconnect");
+        assert!(c.ticks.iter().any(|t| t.t_s > back && t.safety == SafetyState::Armed), "not re-armed");
+        // While the link was down, nothing was driven.
+        let down = c.events.iter().find(|e| e.kind == EventKind::LinkDown).map(|e| e.t_s).expect("down");
+        assert!(c.summary.events.iter().any(|e| e.kind == EventKind::BridgeHello && e.t_s > down), "no Hello after");
+        let up = c.events.iter().find(|e| e.kind == EventKind::LinkUp).map(|e| e.t_s).expect("up");
+        assert!(c.ticks.iter().filter(|t| t.t_s > down && t.t_s < up).all(|t| t.dac == 0));
+        let _ = std::fs::remove_dir_all(&dir);
     });
-    // This bridge is up before the console: the console opens the path the emulator made.
-    let running = spawn(emulator(faults, 3.5, true), Box::new(port), Arc::new(AtomicBool::new(false)));
-    let emu = move || running;
-    rx.recv_timeout(Duration::from_secs(5)).expect("the emulator made its pty");
-    let console_link = SerialLink::open(&link_path, 921_600).expect("open the symlink");
-    // Armed until the cut, and again once the port is back (whenever that is on a host that
-    // makes the emulator slip: the console runs until the emulator has finished).
-    let script = keep_armed(0.0, 0.9) + &keep_armed(2.3, 20.0);
-    let (c, r) = run_console(&rig, Box::new(console_link), emu, 60.0, &script);
-    let kinds: Vec<EventKind> = c.events.iter().map(|e| e.kind).collect();
-    eprintln!("reopen: events {:?}\nlink {:?}\nemulator {r:?}", c.events, c.summary.link);
-    assert_zero_within_3_periods(&c, 1.0, "serial cut");
-    for k in [EventKind::LinkDown, EventKind::LinkUp] {
-        assert!(kinds.contains(&k), "{k:?} missing: {kinds:?}");
-    }
-    let l = link(&c.summary);
-    // Down at the cut and again when the emulator exits (the console outlives it by 0.5 s);
-    // back once, after the cut.
-    assert_eq!((l.disconnects, l.reconnects), (2, 1));
-    // Samples again after the reconnect, and driving again once re-armed.
-    let back = c.events.iter().find(|e| e.kind == EventKind::LinkUp).map(|e| e.t_s).expect("up");
-    assert!(c.ticks.iter().filter(|t| t.t_s > back).count() > 100, "no samples after the reconnect");
-    assert!(c.ticks.iter().any(|t| t.t_s > back && t.safety == SafetyState::Armed), "not re-armed");
-    // While the link was down, nothing was driven.
-    let down = c.events.iter().find(|e| e.kind == EventKind::LinkDown).map(|e| e.t_s).expect("down");
-    assert!(c.summary.events.iter().any(|e| e.kind == EventKind::BridgeHello && e.t_s > down), "no Hello after");
-    let up = c.events.iter().find(|e| e.kind == EventKind::LinkUp).map(|e| e.t_s).expect("up");
-    assert!(c.ticks.iter().filter(|t| t.t_s > down && t.t_s < up).all(|t| t.dac == 0));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_bridge_session_through_the_binaries_records_its_link() {
-    // `cartlab emulate` plays the bridge on a pty; `cartlab run` drives it through the rig file,
-    // records, and the recording (with the link's health) reads back in Python.
     let _rt = one_at_a_time();
-    let dir = std::env::temp_dir().join(format!("cartlab-bridge-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let link = dir.join("cart0");
-    let emulator = common::cartlab()
-        .args(["emulate", "--pty", "--case", "2", "--duration", "4", "--json", "--link"])
-        .arg(&link)
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .expect("emulate starts");
-    let t0 = Instant::now();
-    while !link.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(10), "the emulator made no pty link");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let rec = dir.join("bridge.mcap");
-    let script = dir.join("arm.toml");
-    std::fs::write(&script, "[[step]]\nat = 0.1\narm = true\n").expect("script");
-    let out = common::cartlab()
-        .args(["run", "--rig"])
-        .arg(common::repo_path("rigs/ecp210-serial.toml"))
-        .arg("--port")
-        .arg(&link)
-        .args(["--headless", "--duration", "2", "--json", "--script"])
-        .arg(&script)
-        .arg("--record")
-        .arg(&rec)
-        .output()
-        .expect("run");
-    let summary = common::json(&out);
-    let emulated = emulator.wait_with_output().expect("emulator exits");
-    assert!(emulated.status.success(), "emulator: {}", String::from_utf8_lossy(&emulated.stdout));
-    assert_eq!(summary["mode"], "rig-paced");
-    assert!(summary["backend"].as_str().is_some_and(|b| b.contains("cart0")), "{summary}");
-    // 2 s at 1 kHz; a loaded host makes the emulator slip (its plant pauses with it), so the
-    // count says the loop ran for real, not that it kept time.
-    let samples = summary["link"]["samples"].as_u64().expect("link.samples");
-    assert!(samples > 500, "{summary}");
-    assert_eq!(summary["link"]["crc_errors"], 0);
-    assert!(summary["link"]["pongs"].as_u64().is_some_and(|p| p > 5), "pings answered: {summary}");
-    let report: serde_json::Value =
-        serde_json::from_str(String::from_utf8_lossy(&emulated.stdout).lines().last().unwrap_or("{}"))
-            .expect("the emulator's JSON report");
-    // Every Sample the console used was answered: the bridge applied the Command, or dropped it
-    // as not current when it came after the next Sample (a busy host).
-    let answered = report["commands_applied"].as_u64().unwrap_or(0) + report["commands_stale"].as_u64().unwrap_or(0);
-    assert!(answered >= samples, "{samples} samples, {answered} commands: {report}");
-    assert!(report["commands_applied"].as_u64().is_some_and(|n| n > samples / 2), "{report}");
+    common::realtime::judged_against_host("a_bridge_session_through_the_binaries_records_its_link", || {
+        // `cartlab emulate` plays the bridge on a pty; `cartlab run` drives it through the rig file,
+        // records, and the recording (with the link's health) reads back in Python.
+        let dir = std::env::temp_dir().join(format!("cartlab-bridge-cli-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let link = dir.join("cart0");
+        let emulator = common::cartlab()
+            .args(["emulate", "--pty", "--case", "2", "--duration", "4", "--json", "--link"])
+            .arg(&link)
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .expect("emulate starts");
+        let t0 = Instant::now();
+        while !link.exists() {
+            assert!(t0.elapsed() < Duration::from_secs(10), "the emulator made no pty link");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let rec = dir.join("bridge.mcap");
+        let script = dir.join("arm.toml");
+        std::fs::write(&script, "[[step]]\nat = 0.1\narm = true\n").expect("script");
+        let out = common::cartlab()
+            .args(["run", "--rig"])
+            .arg(common::repo_path("rigs/ecp210-serial.toml"))
+            .arg("--port")
+            .arg(&link)
+            .args(["--headless", "--duration", "2", "--json", "--script"])
+            .arg(&script)
+            .arg("--record")
+            .arg(&rec)
+            .output()
+            .expect("run");
+        let summary = common::json(&out);
+        let emulated = emulator.wait_with_output().expect("emulator exits");
+        assert!(emulated.status.success(), "emulator: {}", String::from_utf8_lossy(&emulated.stdout));
+        assert_eq!(summary["mode"], "rig-paced");
+        assert!(summary["backend"].as_str().is_some_and(|b| b.contains("cart0")), "{summary}");
+        // 2 s at 1 kHz; a loaded host makes the emulator slip (its plant pauses with it), so the
+        // count says the loop ran for real, not that it kept time.
+        let samples = summary["link"]["samples"].as_u64().expect("link.samples");
+        assert!(samples > 500, "{summary}");
+        assert_eq!(summary["link"]["crc_errors"], 0);
+        assert!(summary["link"]["pongs"].as_u64().is_some_and(|p| p > 5), "pings answered: {summary}");
+        let report: serde_json::Value =
+            serde_json::from_str(String::from_utf8_lossy(&emulated.stdout).lines().last().unwrap_or("{}"))
+                .expect("the emulator's JSON report");
+        // Every Sample the console used was answered: the bridge applied the Command, or dropped it
+        // as not current when it came after the next Sample (a busy host).
+        let answered =
+            report["commands_applied"].as_u64().unwrap_or(0) + report["commands_stale"].as_u64().unwrap_or(0);
+        assert!(answered >= samples, "{samples} samples, {answered} commands: {report}");
+        assert!(report["commands_applied"].as_u64().is_some_and(|n| n > samples / 2), "{report}");
 
-    let py = common::python();
-    let check =
-        Command::new(py).arg(common::repo_path("tests/support/read_mcap.py")).arg(&rec).output().expect("python");
-    assert!(check.status.success(), "python reader: {}", String::from_utf8_lossy(&check.stderr));
-    let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
-    assert!(info.to_string().contains("BridgeHello") || info.to_string().contains("bridge-hello"), "{info}");
-    // The link's health at the end is in the recording, and `info` says it.
-    let link = &info["last_stats"]["link"];
-    assert!(link["samples"].as_u64().is_some_and(|n| n > 500), "{info}");
-    assert_eq!(link["failsafe_ready"], true, "the emulator confirmed the shipped rig's failsafe: {link}");
-    let text = common::cartlab().arg("info").arg(&rec).output().expect("info");
-    let text = String::from_utf8_lossy(&text.stdout);
-    assert!(
-        text.contains("link: ") && text.contains("failsafe confirmed") && text.contains("backend serial "),
-        "{text}"
-    );
+        let py = common::python();
+        let check =
+            Command::new(py).arg(common::repo_path("tests/support/read_mcap.py")).arg(&rec).output().expect("python");
+        assert!(check.status.success(), "python reader: {}", String::from_utf8_lossy(&check.stderr));
+        let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+        assert!(info.to_string().contains("BridgeHello") || info.to_string().contains("bridge-hello"), "{info}");
+        // The link's health at the end is in the recording, and `info` says it.
+        let link = &info["last_stats"]["link"];
+        assert!(link["samples"].as_u64().is_some_and(|n| n > 500), "{info}");
+        assert_eq!(link["failsafe_ready"], true, "the emulator confirmed the shipped rig's failsafe: {link}");
+        let text = common::cartlab().arg("info").arg(&rec).output().expect("info");
+        let text = String::from_utf8_lossy(&text.stdout);
+        assert!(
+            text.contains("link: ") && text.contains("failsafe confirmed") && text.contains("backend serial "),
+            "{text}"
+        );
+    });
 }
 
 /// CPU time stolen by the hypervisor over a run, in percent of all CPU time (`/proc/stat`).

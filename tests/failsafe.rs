@@ -85,51 +85,65 @@ fn cut_session_unstalled(case: usize, cut_s: f64) -> (RunSummary, EmulatorReport
 
 #[test]
 fn a_link_cut_mid_approach_is_braked_to_a_stop_within_2_mm_by_the_bridge() {
-    let x_max = 0.01;
-    let mut moving = 0;
-    // Case 1 (the unloaded cart) moves fastest early in the approach, case 2 (loaded) is the
-    // heaviest to stop.
-    for (case, cut_s) in [(1, 0.01), (1, 0.015), (1, 0.02), (1, 0.03), (2, 0.01), (2, 0.015), (2, 0.02), (2, 0.03)] {
-        let (summary, r) = cut_session_unstalled(case, cut_s);
-        let v = r.v1_at_trip_m_s.expect("the bridge's watchdog tripped");
-        let stop = r.stop_distance_m.expect("the cart stopped");
-        let max_after = r.max_x1_after_trip_m.expect("followed after the trip");
-        eprintln!(
-            "case {case}, cut at {cut_s:.3} s: trip at x1 {:.2} mm, v1 {v:.3} m/s; stop distance {:.2} mm, max x1 after {:.2} mm; braking episodes {}",
-            r.x1_at_trip_m.unwrap_or(f64::NAN) * 1e3,
-            stop * 1e3,
-            max_after * 1e3,
-            r.failsafe_trips
-        );
-        // The console asked for the failsafe and the bridge confirmed it before the cut.
-        assert!(r.failsafe_configured, "{r:?}");
-        let confirmed = summary.events.iter().any(|e| e.kind == EventKind::Failsafe && e.message.contains("confirmed"));
-        assert!(confirmed, "{:?}", summary.events);
-        if v.abs() < 0.05 {
-            continue;
-        }
-        assert_eq!(r.failsafe_trips, 1, "one trip, one braking episode: {r:?}");
-        moving += 1;
-        assert!(stop <= 0.002, "cut at {cut_s} s, v1 {v:.3} m/s: stopped after {:.2} mm", stop * 1e3);
-        assert!(max_after <= x_max + 0.002, "cut at {cut_s} s: x1 reached {:.2} mm after the trip", max_after * 1e3);
-    }
-    assert!(moving >= 4, "only {moving} cuts found the cart moving at ≥ 0.05 m/s");
+    common::realtime::judged_against_host(
+        "a_link_cut_mid_approach_is_braked_to_a_stop_within_2_mm_by_the_bridge",
+        || {
+            let x_max = 0.01;
+            let mut moving = 0;
+            // Case 1 (the unloaded cart) moves fastest early in the approach, case 2 (loaded) is the
+            // heaviest to stop.
+            for (case, cut_s) in
+                [(1, 0.01), (1, 0.015), (1, 0.02), (1, 0.03), (2, 0.01), (2, 0.015), (2, 0.02), (2, 0.03)]
+            {
+                let (summary, r) = cut_session_unstalled(case, cut_s);
+                let v = r.v1_at_trip_m_s.expect("the bridge's watchdog tripped");
+                let stop = r.stop_distance_m.expect("the cart stopped");
+                let max_after = r.max_x1_after_trip_m.expect("followed after the trip");
+                eprintln!(
+                    "case {case}, cut at {cut_s:.3} s: trip at x1 {:.2} mm, v1 {v:.3} m/s; stop distance {:.2} mm, max x1 after {:.2} mm; braking episodes {}",
+                    r.x1_at_trip_m.unwrap_or(f64::NAN) * 1e3,
+                    stop * 1e3,
+                    max_after * 1e3,
+                    r.failsafe_trips
+                );
+                // The console asked for the failsafe and the bridge confirmed it before the cut.
+                assert!(r.failsafe_configured, "{r:?}");
+                let confirmed =
+                    summary.events.iter().any(|e| e.kind == EventKind::Failsafe && e.message.contains("confirmed"));
+                assert!(confirmed, "{:?}", summary.events);
+                if v.abs() < 0.05 {
+                    continue;
+                }
+                assert_eq!(r.failsafe_trips, 1, "one trip, one braking episode: {r:?}");
+                moving += 1;
+                assert!(stop <= 0.002, "cut at {cut_s} s, v1 {v:.3} m/s: stopped after {:.2} mm", stop * 1e3);
+                assert!(
+                    max_after <= x_max + 0.002,
+                    "cut at {cut_s} s: x1 reached {:.2} mm after the trip",
+                    max_after * 1e3
+                );
+            }
+            assert!(moving >= 4, "only {moving} cuts found the cart moving at ≥ 0.05 m/s");
+        },
+    );
 }
 
 #[test]
 fn without_the_failsafe_the_same_cut_lets_the_cart_coast() {
-    let (summary, r) = cut_session(2, 0.025, false);
-    let v = r.v1_at_trip_m_s.expect("tripped");
-    eprintln!(
-        "no failsafe, case 2, cut at 0.025 s: v1 {v:.3} m/s at the trip; stop distance {:?} mm; max x1 after {:.2} mm",
-        r.stop_distance_m.map(|d| d * 1e3),
-        r.max_x1_after_trip_m.unwrap_or(f64::NAN) * 1e3
-    );
-    assert!(!r.failsafe_configured && r.failsafe_trips == 0, "{r:?}");
-    assert!(summary.events.iter().all(|e| e.kind != EventKind::Failsafe), "no failsafe was offered");
-    assert!(v.abs() >= 0.05, "the cut found the cart moving ({v} m/s)");
-    // A zero command is not a brake: the loaded cart goes on well past 2 mm (or is still moving).
-    assert!(r.stop_distance_m.is_none_or(|d| d > 0.004), "{r:?}");
+    common::realtime::judged_against_host("without_the_failsafe_the_same_cut_lets_the_cart_coast", || {
+        let (summary, r) = cut_session(2, 0.025, false);
+        let v = r.v1_at_trip_m_s.expect("tripped");
+        eprintln!(
+            "no failsafe, case 2, cut at 0.025 s: v1 {v:.3} m/s at the trip; stop distance {:?} mm; max x1 after {:.2} mm",
+            r.stop_distance_m.map(|d| d * 1e3),
+            r.max_x1_after_trip_m.unwrap_or(f64::NAN) * 1e3
+        );
+        assert!(!r.failsafe_configured && r.failsafe_trips == 0, "{r:?}");
+        assert!(summary.events.iter().all(|e| e.kind != EventKind::Failsafe), "no failsafe was offered");
+        assert!(v.abs() >= 0.05, "the cut found the cart moving ({v} m/s)");
+        // A zero command is not a brake: the loaded cart goes on well past 2 mm (or is still moving).
+        assert!(r.stop_distance_m.is_none_or(|d| d > 0.004), "{r:?}");
+    });
 }
 
 /// A braking gain the one-period difference would make ring (b·T/m̃ ≥ 1, rigs/README.md
@@ -176,40 +190,47 @@ fn restart_then_cut_session(rate_hz: u32, restart_s: f64, cut_s: f64) -> (RunSum
 
 #[test]
 fn a_bridge_restart_while_armed_is_followed_by_a_new_failsafe_before_the_next_arm() {
-    // The finding: after a short restart under armed commands the console kept
-    // `failsafe_ready`, never sent the Failsafe again and sent brake-flagged commands to a bridge
-    // with no configuration; a later cut let the cart coast. Now, at 200 Hz and 1 kHz: the
-    // restart clears the confirmation, the Failsafe goes again, arming waits for the new echo,
-    // no brake flag reaches the unconfigured bridge, and the cut after it is braked.
-    for rate in [1000, 200] {
-        let (summary, r) = restart_then_cut_session(rate, 0.6, 1.4);
-        let ev = &summary.events;
-        let tag = format!("{rate} Hz");
-        assert_eq!(r.restarts, 1, "{tag}: {r:?}");
-        assert_eq!(r.brake_flags_unconfigured, 0, "{tag}: brake flags to a bridge without a Failsafe: {r:?}");
-        let lost = ev
-            .iter()
-            .find(|e| e.kind == EventKind::Failsafe && e.message.contains("not confirmed, sent again"))
-            .unwrap_or_else(|| panic!("{tag}: the lost failsafe is said: {ev:?}"));
-        let reconfirmed = ev
-            .iter()
-            .find(|e| {
-                e.kind == EventKind::Failsafe && e.message.starts_with("failsafe braking confirmed") && e.t_s > lost.t_s
-            })
-            .unwrap_or_else(|| panic!("{tag}: confirmed again after the restart: {ev:?}"));
-        let rearmed = ev
-            .iter()
-            .find(|e| e.kind == EventKind::Armed && e.t_s > lost.t_s)
-            .unwrap_or_else(|| panic!("{tag}: re-armed after the restart: {ev:?}"));
-        assert!(
-            rearmed.t_s >= reconfirmed.t_s,
-            "{tag}: re-armed at {} s before the new echo at {} s",
-            rearmed.t_s,
-            reconfirmed.t_s
-        );
-        // The cut after the restart trips the bridge, which holds its new configuration then
-        // (the cart, resting against x_max, is stopped within the braking law's first step).
-        assert!(r.failsafe_configured && r.watchdog_trips >= 1, "{tag}: {r:?}");
-        assert!(r.stop_distance_m.is_some_and(|d| d <= 0.002), "{tag}: {r:?}");
-    }
+    common::realtime::judged_against_host(
+        "a_bridge_restart_while_armed_is_followed_by_a_new_failsafe_before_the_next_arm",
+        || {
+            // The finding: after a short restart under armed commands the console kept
+            // `failsafe_ready`, never sent the Failsafe again and sent brake-flagged commands to a bridge
+            // with no configuration; a later cut let the cart coast. Now, at 200 Hz and 1 kHz: the
+            // restart clears the confirmation, the Failsafe goes again, arming waits for the new echo,
+            // no brake flag reaches the unconfigured bridge, and the cut after it is braked.
+            for rate in [1000, 200] {
+                let (summary, r) = restart_then_cut_session(rate, 0.6, 1.4);
+                let ev = &summary.events;
+                let tag = format!("{rate} Hz");
+                assert_eq!(r.restarts, 1, "{tag}: {r:?}");
+                assert_eq!(r.brake_flags_unconfigured, 0, "{tag}: brake flags to a bridge without a Failsafe: {r:?}");
+                let lost = ev
+                    .iter()
+                    .find(|e| e.kind == EventKind::Failsafe && e.message.contains("not confirmed, sent again"))
+                    .unwrap_or_else(|| panic!("{tag}: the lost failsafe is said: {ev:?}"));
+                let reconfirmed = ev
+                    .iter()
+                    .find(|e| {
+                        e.kind == EventKind::Failsafe
+                            && e.message.starts_with("failsafe braking confirmed")
+                            && e.t_s > lost.t_s
+                    })
+                    .unwrap_or_else(|| panic!("{tag}: confirmed again after the restart: {ev:?}"));
+                let rearmed = ev
+                    .iter()
+                    .find(|e| e.kind == EventKind::Armed && e.t_s > lost.t_s)
+                    .unwrap_or_else(|| panic!("{tag}: re-armed after the restart: {ev:?}"));
+                assert!(
+                    rearmed.t_s >= reconfirmed.t_s,
+                    "{tag}: re-armed at {} s before the new echo at {} s",
+                    rearmed.t_s,
+                    reconfirmed.t_s
+                );
+                // The cut after the restart trips the bridge, which holds its new configuration then
+                // (the cart, resting against x_max, is stopped within the braking law's first step).
+                assert!(r.failsafe_configured && r.watchdog_trips >= 1, "{tag}: {r:?}");
+                assert!(r.stop_distance_m.is_some_and(|d| d <= 0.002), "{tag}: {r:?}");
+            }
+        },
+    );
 }
