@@ -368,3 +368,31 @@ fn experiment_identify_meets_its_claims_on_the_six_cases() {
         assert!(v.x_max_m - v.mean_x1_last2s_m < s.x_max_m - s.mean_x1_last2s_m, "{ctx}");
     }
 }
+
+/// Issue 23, item 9: a rig name with a line break (and a TOML line after it) stays inside the
+/// written profile's comment block, escaped; the profile reads with nothing extra in it.
+#[test]
+fn a_rig_name_with_a_newline_stays_in_the_comment_block() {
+    let dir = scratch_dir("rig-name");
+    let path = dir.join("named.mcap");
+    let mut rig = Rig::sim_case(2).expect("rig");
+    rig.name = "case 2\nsolver = \"clarabel\"".into();
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(22.0),
+        script: Script::parse(Path::new("s"), &excite(20.0)).expect("script"),
+        record: Some(path.clone()),
+        recorder_queue: 30_000,
+        ..SessionConfig::new(rig, shipped(), 1000.0)
+    };
+    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    // A 20 s excitation holds out enough segments for a coverage of 0.9.
+    let id = identify(&path, &IdentifyOptions { coverage: 0.9, ..Default::default() }).expect("identifies");
+    let written = profile_out::profile_text(&id, WriteChoice::default()).expect("text").text;
+    let line = written.lines().find(|l| l.contains("case 2")).expect("the rig named");
+    assert!(line.starts_with('#') && line.contains("case 2\\nsolver"), "escaped in one comment line: {line}");
+    // The profile's own `solver` key only (the name's would be a duplicate key).
+    assert_eq!(written.lines().filter(|l| l.starts_with("solver")).count(), 1, "{written}");
+    Profile::parse(Path::new("w.toml"), &written).expect("the written profile reads");
+    let _ = std::fs::remove_dir_all(&dir);
+}

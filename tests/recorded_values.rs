@@ -43,7 +43,12 @@ fn session() -> SessionInfo {
 
 /// Two seconds at 1 kHz, armed, with `craft` applied to tick 1000.
 fn recording(path: &Path, craft: impl Fn(&mut TickRecord)) {
-    let rec = Recorder::create_with(path, &session(), RecorderOptions { queue_capacity: 4096, ..Default::default() })
+    recording_of(path, &session(), craft)
+}
+
+/// [`recording`] with `info` as its session.
+fn recording_of(path: &Path, info: &SessionInfo, craft: impl Fn(&mut TickRecord)) {
+    let rec = Recorder::create_with(path, info, RecorderOptions { queue_capacity: 4096, ..Default::default() })
         .expect("recorder");
     let tap = rec.tap();
     let base = Profile::embedded_default().unwrap().controller().unwrap().step(&[0.0, 0.0], 1e-3);
@@ -152,4 +157,55 @@ fn a_window_past_the_end_names_the_span_the_recording_has() {
     let out = common::cartlab().arg("plot").arg(&rec).arg("-o").arg(dir.join("w.png")).args(["--to", "-5"]).output();
     let err = String::from_utf8_lossy(&out.unwrap().stderr).into_owned();
     assert!(err.contains("spans 0.000 s to 1.999 s"), "{err}");
+}
+
+/// A session identify can read: the shipped profile's settings, a simulated rig's file.
+fn identifiable_session(rig_name: &str) -> SessionInfo {
+    let p = Profile::embedded_default().unwrap();
+    SessionInfo {
+        rig_name: rig_name.into(),
+        settings: serde_json::to_string(&p.settings).unwrap(),
+        rig_text: include_str!("../rigs/sim-case1.toml").into(),
+        rig_source: "rigs/sim-case1.toml".into(),
+        profile_text: cartlab::config::profile::DEFAULT_PROFILE_TOML.into(),
+        ..session()
+    }
+}
+
+/// Issue 23, item 8: tick numbers that would size the series past any session's are refused
+/// before anything is allocated (a last tick of 2^40 aborted on 8.8 TB; a first tick above
+/// the last panicked with a capacity overflow).
+#[test]
+fn identify_refuses_crafted_tick_numbers_instead_of_sizing_from_them() {
+    let dir = scratch("ticks");
+    for (what, tick) in [("a last tick of 2^40", 1u64 << 40), ("a tick of u64::MAX", u64::MAX)] {
+        let rec = dir.join(format!("t{}.mcap", tick.count_ones()));
+        recording_of(&rec, &identifiable_session("case 1"), |t| t.tick = tick);
+        let t0 = Instant::now();
+        let err = cartlab::identify::identify(&rec, &Default::default()).map(|_| ()).expect_err(what);
+        assert!(t0.elapsed() < Duration::from_secs(10), "{what}: refused at once");
+        let text = err.to_string();
+        assert!(text.contains("corrupt or crafted") && text.contains("2000 recorded"), "{what}: {text}");
+    }
+    // A tick numbered above the ones after it (out of order, or the first above the last):
+    // no overflow; the span is the numbers' least to greatest.
+    let rec = dir.join("order.mcap");
+    recording_of(&rec, &identifiable_session("case 1"), |t| t.tick = 1999);
+    let out = common::cartlab().arg("identify").arg(&rec).output().expect("runs");
+    assert_ne!(out.status.code(), Some(101), "no panic: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// Issue 23, item 9: `--coverage -1` gets its range, not clap's "unexpected argument" (the
+/// rig name with a line break is `tests/identify.rs`).
+#[test]
+fn coverage_out_of_range_says_its_range() {
+    let dir = scratch("coverage");
+    let rec = dir.join("r.mcap");
+    recording_of(&rec, &identifiable_session("case 1"), |_| {});
+    for bad in ["-1", "0", "1", "1.5", "x"] {
+        let out = common::cartlab().arg("identify").arg(&rec).args(["--coverage", bad]).output().expect("runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bad}: {err}");
+        assert!(err.contains("must be a number in (0, 1)"), "{bad}: {err}");
+    }
 }

@@ -51,7 +51,7 @@ pub struct IdentifyArgs {
     #[arg(long)]
     pub json: bool,
     /// Coverage of the bounds on a new segment, in (0, 1).
-    #[arg(long, default_value_t = cartlab::identify::DEFAULT_COVERAGE)]
+    #[arg(long, default_value_t = cartlab::identify::DEFAULT_COVERAGE, value_parser = coverage, allow_negative_numbers = true)]
     pub coverage: f64,
     /// Write the recorded profile with the identified model and bounds to this file (never
     /// overwritten).
@@ -257,6 +257,16 @@ fn seconds(text: &str) -> Result<f64, String> {
         Ok(s) if s.is_finite() && s > 0.0 => Ok(s),
         Ok(s) => Err(format!("must be a finite number of seconds > 0, got {s}")),
         Err(e) => Err(e.to_string()),
+    }
+}
+
+/// `--coverage`: a fraction strictly between 0 and 1, refused with its range (a negative one
+/// was clap's "unexpected argument").
+fn coverage(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(c) if c > 0.0 && c < 1.0 => Ok(c),
+        Ok(c) => Err(format!("must be a number in (0, 1), got {c}")),
+        Err(e) => Err(format!("must be a number in (0, 1): {e}")),
     }
 }
 

@@ -47,6 +47,11 @@ impl Series {
     }
 }
 
+/// How many tick numbers a recorded tick may stand for (gaps: a recorder that dropped, a
+/// damaged chunk), and a fixed allowance besides: past that the numbers are not a session's.
+const MAX_SPAN_PER_TICK: u64 = 4;
+const MAX_SPAN_SLACK: u64 = 100_000;
+
 /// Reads `path`'s ticks and states.
 pub fn read(path: &Path) -> Result<Series, IdentifyError> {
     let rec = read_recording(path, &TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params]))?;
@@ -65,9 +70,16 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
     let noise_counts_rms = rig.as_ref().and_then(|r| r.sim.as_ref()).map_or(0.0, |s| s.encoder_noise_counts_rms);
     let (u_min, u_max) =
         (settings.u_min.first().copied().unwrap_or(f64::MIN), settings.u_max.first().copied().unwrap_or(f64::MAX));
-    let first = rec.ticks.first().map_or(0, |t| t.tick);
-    let last = rec.ticks.last().map_or(0, |t| t.tick);
-    let n = if rec.ticks.is_empty() { 0 } else { (last - first + 1) as usize };
+    // The span is sized from the tick numbers: checked against the ticks there are before
+    // anything is allocated (a crafted last tick of 2^40 asked for 8.8 TB; a first tick above
+    // the last overflowed).
+    let first = rec.ticks.iter().map(|t| t.tick).min().unwrap_or(0);
+    let last = rec.ticks.iter().map(|t| t.tick).max().unwrap_or(0);
+    let n = if rec.ticks.is_empty() { 0 } else { (last - first).saturating_add(1) };
+    if n > MAX_SPAN_PER_TICK.saturating_mul(rec.ticks.len() as u64).saturating_add(MAX_SPAN_SLACK) {
+        return Err(IdentifyError::TickSpan { path: path.into(), first, last, ticks: rec.ticks.len() });
+    }
+    let n = n as usize;
     let mut s = Series {
         period_s,
         delay_ticks: settings.sampling.delay_ticks as usize,

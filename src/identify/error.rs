@@ -18,6 +18,11 @@ pub enum IdentifyError {
     /// No tick has a recorded cart position to differentiate.
     #[error("{path}: no tick with a recorded cart position ({ticks} control ticks, {states} cart states read){why}")]
     NoPositions { path: PathBuf, ticks: usize, states: usize, why: String },
+    #[error(
+        "{path}: tick numbers {first}..={last} span {} ticks for {ticks} recorded: a corrupt or crafted file (nothing was sized from it)",
+        .last.saturating_sub(*.first).saturating_add(1)
+    )]
+    TickSpan { path: PathBuf, first: u64, last: u64, ticks: usize },
     #[error("--coverage must be a number in (0, 1), got {0}")]
     Coverage(f64),
     /// Armed less than half of the recorded ticks.

@@ -53,6 +53,12 @@ fn controller_choice(recorded: Option<&str>, choice: WriteChoice) -> (Controller
     (kind, None, warning)
 }
 
+/// A recorded name as comment text: a line break (or any control character) in a rig name
+/// would end the comment and put the rest of the name into the profile as TOML.
+fn comment_safe(text: &str) -> String {
+    text.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
+}
+
 /// Significant digits of the model's values in the file.
 fn sig4(v: f64) -> f64 {
     if v == 0.0 || !v.is_finite() {
@@ -121,10 +127,10 @@ pub fn profile_text(id: &Identification, choice: WriteChoice) -> Result<WrittenP
          #   delta1_max {:.3} m/s², delta2 in [{:.3}, {:.3}]: split conformal over {} held-out segments,\n\
          #   coverage {:.4} (asked {}), differentiator noise {:.4} and estimator lag {:.4} m/s² included;\n\
          #   delta2 is the mass's ±{} standard errors (m̃/m − 1).\n",
-        d.recording.display(),
-        d.rig_name,
+        comment_safe(&d.recording.display().to_string()),
+        comment_safe(&d.rig_name),
         1.0 / d.period_s,
-        d.profile_source,
+        comment_safe(&d.profile_source),
         id.samples,
         m.mass_kg,
         se[0],
@@ -149,10 +155,10 @@ pub fn profile_text(id: &Identification, choice: WriteChoice) -> Result<WrittenP
         sig4(rate_hz)
     );
     for note in rate_note.iter().chain(&controller_note) {
-        header += &format!("#   set: {note}\n");
+        header += &format!("#   set: {}\n", comment_safe(note));
     }
     for w in id.warnings.iter().chain(&controller_warning) {
-        header += &format!("#   warning: {w}\n");
+        header += &format!("#   warning: {}\n", comment_safe(w));
     }
     if !removed.is_empty() {
         header += &format!("#   removed (they would replace the identified bounds): {}\n", removed.join(", "));
