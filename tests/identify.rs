@@ -370,9 +370,10 @@ fn experiment_identify_meets_its_claims_on_the_six_cases() {
 }
 
 /// Issue 23, item 9: a rig name with a line break (and a TOML line after it) stays inside the
-/// written profile's comment block, escaped; the profile reads with nothing extra in it.
+/// written profile's comment block, escaped; the profile reads with nothing extra in it. Item 6:
+/// the recording cut short says so in the warnings.
 #[test]
-fn a_rig_name_with_a_newline_stays_in_the_comment_block() {
+fn a_rig_name_with_a_newline_stays_in_the_comment_block_and_a_cut_recording_says_so() {
     let dir = scratch_dir("rig-name");
     let path = dir.join("named.mcap");
     let mut rig = Rig::sim_case(2).expect("rig");
@@ -394,5 +395,20 @@ fn a_rig_name_with_a_newline_stays_in_the_comment_block() {
     // The profile's own `solver` key only (the name's would be a duplicate key).
     assert_eq!(written.lines().filter(|l| l.starts_with("solver")).count(), 1, "{written}");
     Profile::parse(Path::new("w.toml"), &written).expect("the written profile reads");
+
+    // Issue 23, item 6: the same recording cut at 85 % of its bytes (a crash before the
+    // summary) still identifies, and says what it lost — as `info` says INCOMPLETE.
+    let bytes = std::fs::read(&path).expect("reads");
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 85 / 100]).expect("writes");
+    let opts = IdentifyOptions { coverage: 0.9, ..Default::default() };
+    match identify(&cut, &opts) {
+        Ok(id) => assert!(id.warnings.iter().any(|w| w.contains("incomplete")), "{:?}", id.warnings),
+        Err(e) => panic!("a cut recording identifies from what was read: {e}"),
+    }
+    assert!(
+        !identify(&path, &opts).expect("whole").warnings.iter().any(|w| w.contains("incomplete")),
+        "the whole file is not said to be cut"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

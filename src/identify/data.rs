@@ -31,6 +31,9 @@ pub struct Series {
     /// Lag of the console's velocity estimate \[s\] (spec §9.2).
     pub velocity_lag_s: f64,
     pub session: SessionInfo,
+    /// What the recording lost, for the report: cut short, damaged chunks, missing ticks
+    /// (issue 23: identify printed bounds from damaged files without saying so).
+    pub lost: Vec<String>,
 }
 
 impl Series {
@@ -51,6 +54,29 @@ impl Series {
 /// damaged chunk), and a fixed allowance besides: past that the numbers are not a session's.
 const MAX_SPAN_PER_TICK: u64 = 4;
 const MAX_SPAN_SLACK: u64 = 100_000;
+
+/// What `rec` lost, each said with its size: the file cut short, damaged chunks, ticks
+/// missing between the first and the last.
+fn data_lost(rec: &Recording, span_ticks: usize) -> Vec<String> {
+    let r = &rec.recovery;
+    let mut lost = Vec::new();
+    if !r.complete {
+        lost.push(format!(
+            "the recording is incomplete (cut short: {} bytes after its last complete record); identified from what was read",
+            r.bytes_unread_tail
+        ));
+    }
+    if let Some(d) = r.damage_summary() {
+        lost.push(format!("the recording is {d}; identified without them"));
+    }
+    let missing = span_ticks.saturating_sub(rec.ticks.len());
+    if missing > 0 {
+        lost.push(format!(
+            "{missing} of {span_ticks} ticks between the first and the last are missing (not recorded or lost): the windows across them are not used"
+        ));
+    }
+    lost
+}
 
 /// Reads `path`'s ticks and states.
 pub fn read(path: &Path) -> Result<Series, IdentifyError> {
@@ -92,6 +118,7 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
         noise_counts_rms,
         velocity_lag_s: settings.sampling.velocity_lag_s,
         session,
+        lost: data_lost(rec, n),
     };
     // The input bounds in force at each tick: the session's, then every applied edit's (each
     // parameter record carries the settings after it).

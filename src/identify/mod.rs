@@ -281,7 +281,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let model = fit_model(path, s, &seg, &sg)?;
     let terms = error_terms(s, &seg, &model, &sg, &sg_half);
 
-    let mut warnings = Vec::new();
+    let mut warnings = s.lost.clone();
     let (d2_min, d2_max) = mass_interval(&model, &mut warnings);
     let calibrating = |g: usize| g % 2 == 1;
     let scores = segment_scores(&terms.residuals, d2_min, d2_max, calibrating);
