@@ -395,18 +395,28 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// configuration the median ratio over the rounds.
 #[test]
 #[ignore = "measurement: run in release with --ignored --nocapture"]
-fn period_error_with_and_without_two_watching_clients() {
+fn period_error_with_and_without_two_watching_clients_and_400_idle_sockets() {
     const ROUNDS: usize = 3;
-    let configs = [("no live view", false, 0), ("live view, no client", true, 0), ("live view, 2 clients", true, 2)];
+    // (label, live view, watching clients, idle sockets that never send a handshake)
+    let configs = [
+        ("no live view", false, 0, 0),
+        ("live view, no client", true, 0, 0),
+        ("live view, 2 clients", true, 2, 0),
+        ("2 clients + 400 idle", true, 2, 400),
+    ];
     let all: Vec<&str> = RECORDED.iter().copied().chain([LOG_TOPIC]).collect();
     let mut ratios: Vec<(Vec<f64>, Vec<f64>)> = vec![(Vec::new(), Vec::new()); configs.len()];
     for round in 1..=ROUNDS {
-        for (i, &(label, live, clients)) in configs.iter().enumerate() {
+        for (i, &(label, live, clients, idle)) in configs.iter().enumerate() {
             let (base, base_rt) = host_lateness_us(5.0);
             let (b50, b99) = (quantile(&base, 0.5), quantile(&base, 0.99));
             let args = ["--sim", "--case", "2", "--headless", "--duration", "10", "--json"];
             let summary = if live {
                 let mut serving = Serving::start(&args);
+                let addr = serving.url.trim_start_matches("ws://").trim_end_matches('/').to_string();
+                // Held open for the whole run (issue 27: idle sockets must not cost the loop).
+                let _idle: Vec<std::net::TcpStream> =
+                    (0..idle).filter_map(|_| std::net::TcpStream::connect(&addr).ok()).collect();
                 let mut watching = Vec::new();
                 for _ in 0..clients {
                     let mut topics = vec!["watch", &serving.url, "9"];
