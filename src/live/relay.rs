@@ -50,7 +50,7 @@ pub struct RelayCounts {
     /// Connections closed because their handshake did not complete in time, or evicted
     /// waiting for it by a newer one.
     pub handshake_dropped: AtomicU64,
-    /// Connections refused because [`MAX_CLIENTS`] were being relayed.
+    /// Connections refused because [`MAX_CLIENTS`] were past their handshake.
     pub refused: AtomicU64,
     /// Connections past their handshake now.
     open: AtomicU64,
@@ -86,6 +86,10 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, limits: RelayLim
         }
         let task_counts = counts.clone();
         let task_pending = pending.clone();
+        // The list is held from before the task exists until it is on it: a task that ends or
+        // completes its handshake at once then takes itself off after, never before, it was put
+        // on (a stale entry would later evict a viewer that is watching).
+        let Ok(mut waiting) = pending.lock() else { continue };
         let task = tokio::spawn(async move {
             let relayed = Relayed { counts: task_counts.clone(), on: AtomicBool::new(false) };
             let handshaken = || {
@@ -103,11 +107,10 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, limits: RelayLim
             }
             forget(&task_pending, id);
         });
-        let Ok(mut waiting) = pending.lock() else { continue };
         waiting.push_back((id, task.abort_handle()));
         while waiting.len() > MAX_PENDING {
             if let Some((_, oldest)) = waiting.pop_front() {
-                // Aborting drops its sockets (and its `Open`): the SDK sees the end.
+                // Aborting drops its sockets (and its `Relayed`): the SDK sees the end.
                 oldest.abort();
                 counts.handshake_dropped.fetch_add(1, Ordering::Relaxed);
             }

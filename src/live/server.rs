@@ -38,7 +38,7 @@ pub struct LiveSummary {
     /// Connections closed because their handshake did not complete in time, or evicted
     /// waiting for it by newer ones (`relay::MAX_PENDING` wait at once).
     pub handshakes_dropped: u64,
-    /// Connections refused because `relay::MAX_CLIENTS` were being relayed.
+    /// Connections refused because `relay::MAX_CLIENTS` were past their handshake.
     pub clients_refused: u64,
     /// Records that could not be turned into messages (none are expected: they are the
     /// recording's types).
