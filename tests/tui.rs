@@ -503,7 +503,19 @@ fn case_3_arms_and_comes_back_from_an_e_stop_in_tmux() {
     assert!(wait_for("e-stop reset"), "no reset:\n{}", pane());
     keys(&["h"]);
     assert!(wait_for("re-homed"), "no re-home:\n{}", pane());
-    assert!(arm(), "not armed again:\n{}", pane());
+    // On a loaded host the disarmed cart on the shaken table can drift past x_max before the
+    // Space lands, and arming there is refused by rule (outside the safe set): re-home and
+    // arm again, as an operator would.
+    let rearm = || {
+        for _ in 0..3 {
+            if arm() {
+                return true;
+            }
+            keys(&["h"]);
+        }
+        false
+    };
+    assert!(rearm(), "not armed again:\n{}", pane());
     keys(&["?"]);
     keys(&["Escape"]);
     std::thread::sleep(Duration::from_millis(500));
