@@ -34,10 +34,13 @@ pub fn load_profile(path: Option<&PathBuf>) -> Result<Profile> {
 pub fn dispatch(cli: Cli) -> Result<()> {
     // Commands that write files or run experiments: a signal discards an output under way
     // (nothing half written under its name) and stops an experiment's session the orderly way.
-    if matches!(
-        cli.command,
-        Command::Plot(_) | Command::Export(_) | Command::Identify(_) | Command::Experiment(_) | Command::Sweep(_)
-    ) {
+    // (`identify` only when it writes: without a file to protect, Ctrl-C stops it at once.)
+    let writes = match &cli.command {
+        Command::Identify(a) => a.write_profile.is_some(),
+        Command::Plot(_) | Command::Export(_) | Command::Experiment(_) | Command::Sweep(_) => true,
+        _ => false,
+    };
+    if writes {
         cartlab::host::catch_interrupts().context("installing the signal handler")?;
     }
     match cli.command {
