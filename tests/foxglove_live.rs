@@ -489,8 +489,10 @@ fn four_hundred_idle_connections_neither_keep_a_viewer_out_nor_grow_the_server()
     let live = &summary["live_view"];
     assert_eq!(u64_of(&live["clients"]), 401, "{live}");
     assert!(u64_of(&live["handshakes_dropped"]) >= 400 - 16, "each idle one evicted or timed out: {live}");
+    // Measured +1.7 MB; before the handshake limit each idle connection held ~31 kB (3000:
+    // +92 MB), so 400 were +12 MB.
     assert!(
-        with_idle_kb < before_kb + 16 * 1024,
+        with_idle_kb < before_kb + 6 * 1024,
         "RSS {before_kb} kB before, {with_idle_kb} kB with 400 idle connections"
     );
     eprintln!("RSS {before_kb} kB before, {with_idle_kb} kB with 400 idle connections; {live}");

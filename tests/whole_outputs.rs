@@ -84,13 +84,12 @@ fn an_export_interrupted_by_a_signal_leaves_no_csv_under_its_name_and_a_rerun_wo
             let target = if merged { out_dir.join("merged.csv") } else { out_dir.join("per-topic") };
             let watch = if merged { out_dir.clone() } else { target.clone() };
             let mut child = export(&rec, &target, merged).spawn().expect("spawn");
-            if !wait_for(&watch, ".partial", &mut child, Duration::from_secs(60)) {
-                // Finished before the signal could land: then it must be whole (checked below).
-                let out = child.wait_with_output().expect("waits");
-                assert!(out.status.success(), "{tag}: {}", String::from_utf8_lossy(&out.stderr));
-                eprintln!("{tag}: the export finished before it was signalled");
-                continue;
-            }
+            // The temporaries appear before the first row is decoded: 40 000 rows take far
+            // longer than this poll, so the signal lands mid-export.
+            assert!(
+                wait_for(&watch, ".partial", &mut child, Duration::from_secs(60)),
+                "{tag}: the export was still writing when signalled"
+            );
             signal(&child, sig);
             let out = child.wait_with_output().expect("waits");
             assert!(!out.status.success(), "{tag}: an interrupted export does not report success");

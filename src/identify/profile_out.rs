@@ -56,7 +56,15 @@ fn controller_choice(recorded: Option<&str>, choice: WriteChoice) -> (Controller
 /// A recorded name as comment text: a line break (or any control character) in a rig name
 /// would end the comment and put the rest of the name into the profile as TOML.
 fn comment_safe(text: &str) -> String {
-    text.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// Significant digits of the model's values in the file.

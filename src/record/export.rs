@@ -134,11 +134,6 @@ fn check_interrupted(path: &Path) -> Result<(), RecordError> {
     }
 }
 
-fn refuse_existing(path: &Path) -> Result<(), RecordError> {
-    // symlink_metadata: a dangling link is still something we would write through.
-    if path.symlink_metadata().is_ok() { Err(RecordError::Exists { path: path.to_path_buf() }) } else { Ok(()) }
-}
-
 /// One decoded message of any topic.
 enum Msg {
     Sample(SampleMsg),
@@ -278,9 +273,8 @@ fn push_cell(line: &mut String, v: &str) {
 fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<ExportSummary, RecordError> {
     std::fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
     let paths: Vec<PathBuf> = topics.iter().map(|t| dir.join(t.csv_file_name())).collect();
-    for p in &paths {
-        refuse_existing(p)?;
-    }
+    // Each CSV's temporary refuses an existing target (a dangling link too) before any
+    // decoding; an earlier one's temporary is removed with it.
     let mut outs: Vec<Option<CsvOut>> = vec![None, None, None, None, None, None, None];
     for (t, p) in topics.iter().zip(paths) {
         outs[t.index()] = Some(CsvOut::new(p)?);
@@ -362,7 +356,6 @@ fn export_merged(
     with_state: bool,
     with_truth: bool,
 ) -> Result<ExportSummary, RecordError> {
-    refuse_existing(out)?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| RecordError::io(parent, e))?;
     }
