@@ -12,7 +12,7 @@ use cartlab::engine::{Intent, LoopMode, Param, RunSummary, Script};
 use cartlab::experiment::identify::EXCITE_SCRIPT_TOML;
 use cartlab::rig::Rig;
 use cartlab::session::{SessionConfig, run_headless};
-use cartlab::tui::app::{Action, App, Header, Mode, TABLE};
+use cartlab::tui::app::{Action, App, Dialog, Header, Mode, TABLE};
 use cartlab::tui::input;
 use cartlab::vocab::SafetyState;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -92,11 +92,11 @@ fn the_console_asks_before_narrowing_the_bounds_while_armed() {
     // Armed: the dialog, with the engine's reason; any key but y keeps the bounds.
     app.safety = SafetyState::Armed;
     assert!(type_value(&mut app, "1").is_empty());
-    let (_, why) = app.narrow_confirm.clone().expect("asks");
+    let Some(Dialog::ConfirmNarrow(_, why)) = app.dialog.clone() else { panic!("asks") };
     assert!(why.contains("Δ1max 4 → 1 m/s²"), "{why}");
     assert!(input::dialog_open(&app));
     assert!(input::handle_key(&mut app, key(KeyCode::Char('n'))).is_empty());
-    assert!(app.narrow_confirm.is_none() && app.status.as_deref().unwrap_or("").contains("kept the Δ bounds"));
+    assert!(app.dialog.is_none() && app.status.as_deref().unwrap_or("").contains("kept the Δ bounds"));
     // y sends it confirmed.
     type_value(&mut app, "1");
     match input::handle_key(&mut app, key(KeyCode::Char('y'))).as_slice() {
@@ -109,7 +109,7 @@ fn the_console_asks_before_narrowing_the_bounds_while_armed() {
     assert_eq!(type_value(&mut app, "6"), vec![Action::Intent(Intent::Set(Param::Delta1Max, 6.0))]);
     // The nudge that narrows asks too; Esc closes the dialog and never e-stops.
     assert!(input::handle_key(&mut app, key(KeyCode::Left)).is_empty());
-    assert!(app.narrow_confirm.is_some());
+    assert!(matches!(app.dialog, Some(Dialog::ConfirmNarrow(..))));
     assert!(input::handle_key(&mut app, key(KeyCode::Esc)).is_empty());
-    assert!(app.narrow_confirm.is_none());
+    assert!(app.dialog.is_none());
 }

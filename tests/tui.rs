@@ -10,7 +10,7 @@ use std::time::Duration;
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{Edits, Intent, Param};
-use cartlab::tui::app::{Action, App, Header, Mode, Point, TABLE};
+use cartlab::tui::app::{Action, App, Dialog, Header, Mode, Point, TABLE};
 use cartlab::tui::{input, view};
 use cartlab::vocab::{
     EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, StatsRecord,
@@ -80,13 +80,13 @@ fn a_switch_to_a_controller_without_a_barrier_while_armed_needs_a_confirmation()
     app.controller = ControllerKind::RobustCbfClfQp;
     let pick_clf_qp = |app: &mut App| {
         input::handle_key(app, key(KeyCode::Char('c')));
-        while ControllerKind::ALL[app.picker.expect("picker open")] != ControllerKind::ClfQp {
+        while ControllerKind::ALL[app.picker_entry().expect("picker open")] != ControllerKind::ClfQp {
             input::handle_key(app, key(KeyCode::Down));
         }
         input::handle_key(app, key(KeyCode::Enter))
     };
     assert!(pick_clf_qp(&mut app).is_empty(), "nothing sent before the confirmation");
-    assert_eq!(app.confirm, Some(ControllerKind::ClfQp));
+    assert_eq!(app.dialog, Some(Dialog::ConfirmSwitch(ControllerKind::ClfQp)));
     let screen = render(&app, 120, 40);
     assert!(screen.contains("clf-qp has no barrier: x_max = 1.00 cm is not held."), "{screen}");
     assert_eq!(
@@ -95,7 +95,7 @@ fn a_switch_to_a_controller_without_a_barrier_while_armed_needs_a_confirmation()
     );
     assert!(pick_clf_qp(&mut app).is_empty());
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![], "Esc cancels, no e-stop");
-    assert!(app.confirm.is_none() && app.status.as_deref().is_some_and(|s| s.contains("cancelled")));
+    assert!(app.dialog.is_none() && app.status.as_deref().is_some_and(|s| s.contains("cancelled")));
     // Disarmed, no question: the barrier matters only while driving.
     app.safety = SafetyState::Disarmed;
     assert_eq!(
@@ -130,10 +130,10 @@ fn keys_map_to_intents() {
     // ! inside an edit is still an e-stop; Esc inside an edit only cancels the edit.
     input::handle_key(&mut app, key(KeyCode::Enter));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![]);
-    assert!(app.edit.is_none());
+    assert!(app.edit_buffer().is_none());
     input::handle_key(&mut app, key(KeyCode::Enter));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('!'))), vec![Action::Intent(Intent::EStop)]);
-    app.edit = None;
+    app.dialog = None;
     // A typed value that is not a number is refused locally and keeps the old value.
     input::handle_key(&mut app, key(KeyCode::Enter));
     input::handle_key(&mut app, key(KeyCode::Char('.')));
@@ -155,7 +155,7 @@ fn keys_map_to_intents() {
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('r'))), vec![Action::ToggleRecording]);
     // Armed, `q` asks first (see `quitting_while_armed_asks_first`); disarmed it quits.
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('q'))), vec![]);
-    assert!(app.quit_confirm);
+    assert_eq!(app.dialog, Some(Dialog::ConfirmQuit));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('y'))), vec![Action::Quit]);
     app.safety = SafetyState::Disarmed;
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('q'))), vec![Action::Quit]);
@@ -167,16 +167,16 @@ fn closing_a_dialog_with_esc_never_latches_the_e_stop() {
     // from inside any dialog.
     let mut app = live_app();
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('c'))), vec![]);
-    assert!(app.picker.is_some());
+    assert!(app.picker_entry().is_some());
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![], "Esc closes the picker");
-    assert!(app.picker.is_none());
+    assert!(app.picker_entry().is_none());
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('?'))), vec![]);
-    assert!(app.help);
+    assert_eq!(app.dialog, Some(Dialog::Help));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![], "Esc closes the help");
-    assert!(!app.help);
+    assert!(app.dialog.is_none());
     input::handle_key(&mut app, key(KeyCode::Char('c')));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('!'))), vec![Action::Intent(Intent::EStop)]);
-    assert!(app.picker.is_none(), "the e-stop closes the dialog too");
+    assert!(app.picker_entry().is_none(), "the e-stop closes the dialog too");
 }
 
 #[test]
@@ -759,7 +759,7 @@ fn rehome_and_push_keys() {
     app.mode = Mode::Live;
     let screen = render(&app, 200, 50);
     assert!(screen.contains("h re-home") && screen.contains("p/P push ±20 N"), "{screen}");
-    app.help = true;
+    app.dialog = Some(Dialog::Help);
     let help = render(&app, 120, 40);
     assert!(help.contains("re-home: simulated carts back to 0"), "{help}");
     assert!(help.contains("push cart 1 by +20 N / −20 N for 0.2 s"), "{help}");
@@ -943,10 +943,10 @@ fn assert_first_help_line_whole(app: &mut App, w: u16, h: u16) {
     ];
     assert!(labels.iter().any(|l| footer.trim_end().ends_with(l)), "footer cut at {w}×{h}: `{footer}`");
     assert!(footer.contains("? help"), "{footer}");
-    app.help = true;
+    app.dialog = Some(Dialog::Help);
     let help = render(app, w, h);
     assert!(help.contains("!              E-STOP (zero command, latched) — works everywhere"), "{w}×{h}:\n{help}");
-    app.help = false;
+    app.dialog = None;
 }
 
 #[test]
@@ -1023,14 +1023,14 @@ fn quitting_while_armed_asks_first() {
     assert!(screen.contains("The rig is ARMED. Quit now?") && screen.contains("y: quit"), "{screen}");
     // Esc in the dialog keeps running and is no e-stop; so is any other key.
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Esc)), vec![]);
-    assert!(!app.quit_confirm && app.status.as_deref() == Some("still running: quit cancelled"));
+    assert!(app.dialog.is_none() && app.status.as_deref() == Some("still running: quit cancelled"));
     input::handle_key(&mut app, key(KeyCode::Char('q')));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('n'))), vec![]);
-    assert!(!app.quit_confirm);
+    assert!(app.dialog.is_none());
     // `!` in the dialog e-stops and closes it.
     input::handle_key(&mut app, key(KeyCode::Char('q')));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('!'))), vec![Action::Intent(Intent::EStop)]);
-    assert!(!app.quit_confirm);
+    assert!(app.dialog.is_none());
     input::handle_key(&mut app, key(KeyCode::Char('q')));
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('y'))), vec![Action::Quit]);
     // Esc with no dialog open is still the e-stop.
@@ -1121,20 +1121,20 @@ fn a_scripts_arming_step_asks_the_operator() {
     app.script_arms = [0.1, 0.4].into();
     app.ingest(&RecordMsg::Tick(tick_record(50, 0.0, 0.01, 0.0)));
     app.ask_due_script_arm();
-    assert_eq!(app.script_arm_ask, None, "not yet at 0.05 s");
+    assert_eq!(app.dialog, None, "not yet at 0.05 s");
     app.ingest(&RecordMsg::Tick(tick_record(100, 0.0, 0.01, 0.0)));
     app.safety = SafetyState::Disarmed;
     app.ask_due_script_arm();
-    assert_eq!(app.script_arm_ask, Some(0.1));
+    assert_eq!(app.dialog, Some(Dialog::ScriptArm(0.1)));
     let screen = render(&app, 120, 40);
     assert!(screen.contains("The script arms the rig at 0.10 s") && screen.contains("y: arm"), "{screen}");
     let actions = input::handle_key(&mut app, key(KeyCode::Esc));
-    assert!(actions.is_empty() && app.script_arm_ask.is_none(), "Esc closes, no e-stop: {actions:?}");
+    assert!(actions.is_empty() && app.dialog.is_none(), "Esc closes, no e-stop: {actions:?}");
     assert!(app.status.as_deref().is_some_and(|s| s.contains("was not taken: Space arms")));
     app.ingest(&RecordMsg::Tick(tick_record(400, 0.0, 0.01, 0.0)));
     app.safety = SafetyState::Disarmed;
     app.ask_due_script_arm();
-    assert_eq!(app.script_arm_ask, Some(0.4));
+    assert_eq!(app.dialog, Some(Dialog::ScriptArm(0.4)));
     let actions = input::handle_key(&mut app, key(KeyCode::Char('y')));
     assert!(matches!(actions.as_slice(), [Action::Intent(Intent::Arm)]), "{actions:?}");
     // Already armed when a step comes due: nothing to ask.
@@ -1142,7 +1142,7 @@ fn a_scripts_arming_step_asks_the_operator() {
     app.ingest(&RecordMsg::Tick(tick_record(500, 0.0, 0.01, 0.0)));
     app.safety = SafetyState::Armed;
     app.ask_due_script_arm();
-    assert_eq!(app.script_arm_ask, None);
+    assert_eq!(app.dialog, None);
 }
 
 /// The same in a real terminal: `run --sim --script` with an arm at 0.5 s asks, stays

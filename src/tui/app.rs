@@ -63,6 +63,29 @@ pub struct Header {
     pub recording_bytes: u64,
 }
 
+/// A dialog over the console (module `input` gives it the keys, module `view` draws it over
+/// the panes). One at a time, so a state with two questions open cannot be built.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Dialog {
+    /// The value being typed for the selected parameter, in its display unit.
+    Edit(String),
+    /// The controller picker, with the highlighted entry of `ControllerKind::ALL`.
+    Picker(usize),
+    /// The key help.
+    Help,
+    /// A switch to this controller (no barrier) waits for the operator's `y` while armed.
+    ConfirmSwitch(ControllerKind),
+    /// `q` while armed waits for the operator's `y`.
+    ConfirmQuit,
+    /// An edit that narrows the Δ bounds below the profile's while armed, and why: waits for
+    /// the operator's `y` (then sent as `Intent::SetForced`).
+    ConfirmNarrow(Edits, String),
+    /// The script's arming step due at this session time \[s\] waits for the operator's `y`:
+    /// in the console a script does not arm by itself, it asks.
+    ScriptArm(f64),
+}
+
+/// The console's whole state, live or in review.
 #[derive(Debug, Clone)]
 pub struct App {
     pub mode: Mode,
@@ -76,13 +99,8 @@ pub struct App {
     pub stats: Option<StatsRecord>,
     pub events: VecDeque<EventRecord>,
     pub selected: usize,
-    /// Text being typed for the selected parameter.
-    pub edit: Option<String>,
-    /// Controller picker open, with the highlighted entry.
-    pub picker: Option<usize>,
-    pub help: bool,
-    /// A switch to this controller (no barrier) waits for the operator's `y` while armed.
-    pub confirm: Option<ControllerKind>,
+    /// The one dialog open over the console, if any: it takes every key until it closes.
+    pub dialog: Option<Dialog>,
     /// The recording stopped (a write failed): the header says so in red.
     pub recording_failed: bool,
     pub frozen: bool,
@@ -93,16 +111,9 @@ pub struct App {
     /// Review: cursor time and the full recording's span.
     pub cursor_s: f64,
     pub ticks_seen: u64,
-    /// `q` while armed: waits for the operator's `y`.
-    pub quit_confirm: bool,
-    /// An edit that narrows the Δ bounds below the profile's while armed, and why: waits for
-    /// the operator's `y` (then sent as `Intent::SetForced`).
-    pub narrow_confirm: Option<(crate::engine::intent::Edits, String)>,
     /// The session times of the script's arming steps still to come: in the console a script
     /// does not arm by itself, it asks (issue 26).
     pub script_arms: VecDeque<f64>,
-    /// The script's arming step due at this time waits for the operator's `y`.
-    pub script_arm_ask: Option<f64>,
     /// The values before each of the operator's applied edits, newest last (`u` undoes the
     /// newest; a revert to the profile is one entry too).
     pub undo: Vec<Vec<(Param, f64)>>,
@@ -154,10 +165,7 @@ impl App {
             stats: None,
             events: VecDeque::new(),
             selected: 1,
-            edit: None,
-            picker: None,
-            help: false,
-            confirm: None,
+            dialog: None,
             recording_failed: false,
             frozen: false,
             window_s: 10.0,
@@ -165,10 +173,7 @@ impl App {
             status: None,
             cursor_s: 0.0,
             ticks_seen: 0,
-            quit_confirm: false,
-            narrow_confirm: None,
             script_arms: VecDeque::new(),
-            script_arm_ask: None,
             undo: Vec::new(),
             pending_undo: None,
             last_tick: None,
@@ -215,8 +220,13 @@ impl App {
     }
 
     /// Opens the question for the script's arming step once its time has come (the latest
-    /// one due, if several are: each asks the same). Already armed, a step asks nothing.
+    /// one due, if several are: each asks the same). Already armed, a step asks nothing. While
+    /// another dialog is open the question waits for it to close: the operator's typing or
+    /// choice is never cut off by it.
     pub fn ask_due_script_arm(&mut self) {
+        if self.dialog.as_ref().is_some_and(|d| !matches!(d, Dialog::ScriptArm(_))) {
+            return;
+        }
         let now = self.latest.map_or(0.0, |p| p.t_s);
         let mut due = None;
         while self.script_arms.front().is_some_and(|&at| at <= now) {
@@ -224,9 +234,9 @@ impl App {
         }
         if let Some(at) = due
             && self.safety != SafetyState::Armed
-            && self.script_arm_ask.is_none()
+            && self.dialog.is_none()
         {
-            self.script_arm_ask = Some(at);
+            self.dialog = Some(Dialog::ScriptArm(at));
         }
     }
 
@@ -395,11 +405,27 @@ impl App {
         Ok(Intent::SetMany(back.into_iter().collect()))
     }
 
+    /// The text being typed for the selected parameter, while the edit prompt is open.
+    pub fn edit_buffer(&self) -> Option<&str> {
+        match &self.dialog {
+            Some(Dialog::Edit(buf)) => Some(buf),
+            _ => None,
+        }
+    }
+
+    /// The picker's highlighted entry of `ControllerKind::ALL`, while the picker is open.
+    pub fn picker_entry(&self) -> Option<usize> {
+        match self.dialog {
+            Some(Dialog::Picker(i)) => Some(i),
+            _ => None,
+        }
+    }
+
     /// The edit prompt while typing: the key, its display unit, the buffer and what it would
     /// set — in SI, and whether the settings' own ranges take it (the engine checks the safe
     /// set and the travel on top when it is sent).
     pub fn edit_prompt(&self) -> Option<(String, bool)> {
-        let buf = self.edit.as_ref()?;
+        let buf = self.edit_buffer()?;
         let p = TABLE[self.selected];
         let unit = display_unit(p);
         let head = if unit.is_empty() { format!("{p} = {buf}▏") } else { format!("{p} [{unit}] = {buf}▏") };

@@ -7,7 +7,7 @@
 
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers, MouseEvent, MouseEventKind};
 
-use super::app::{Action, App, Mode, PUSH_N, PUSH_S, TABLE, display_scale};
+use super::app::{Action, App, Dialog, Mode, PUSH_N, PUSH_S, TABLE, display_scale};
 use crate::control::ControllerKind;
 use crate::engine::Intent;
 use crate::engine::intent::{Edits, narrowed_bounds};
@@ -19,13 +19,7 @@ const LOG_PAGE: usize = 5;
 
 /// Whether a dialog is open: then Esc closes it and never e-stops.
 pub fn dialog_open(app: &App) -> bool {
-    app.edit.is_some()
-        || app.picker.is_some()
-        || app.help
-        || app.confirm.is_some()
-        || app.quit_confirm
-        || app.script_arm_ask.is_some()
-        || app.narrow_confirm.is_some()
+    app.dialog.is_some()
 }
 
 /// An edit's action: sent, unless it narrows the Δ bounds below the profile's while armed
@@ -39,117 +33,111 @@ fn edit(app: &mut App, intent: Intent) -> Vec<Action> {
     if app.safety == crate::vocab::SafetyState::Armed
         && let Some(why) = narrowed_bounds(&app.initial_settings.uncertainty, &app.settings, app.x_max, &edits)
     {
-        app.narrow_confirm = Some((edits, why));
+        app.dialog = Some(Dialog::ConfirmNarrow(edits, why));
         return vec![];
     }
     vec![Action::Intent(intent)]
 }
 
+/// What one key does: the e-stop first, then the open dialog's answer, then the mode's keys.
 pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     // E-stop first, whatever else is open.
     let dialog_open = dialog_open(app);
     app.status = None;
     if key.code == KeyCode::Char('!') || (key.code == KeyCode::Esc && !dialog_open) {
         if app.mode == Mode::Live {
-            app.picker = None;
-            app.help = false;
-            app.confirm = None;
-            app.narrow_confirm = None;
-            app.quit_confirm = false;
-            app.script_arm_ask = None;
+            // Every question closes with the e-stop; a value being typed stays in its prompt.
+            if !matches!(app.dialog, Some(Dialog::Edit(_))) {
+                app.dialog = None;
+            }
             return vec![Action::Intent(Intent::EStop)];
         }
         if key.code == KeyCode::Esc {
-            app.help = false;
             return vec![];
         }
     }
     if key.modifiers.contains(KeyModifiers::CONTROL) && key.code == KeyCode::Char('c') {
         return vec![Action::Quit];
     }
-    if app.help {
-        app.help = false;
-        return vec![];
+    match app.dialog.take() {
+        Some(dialog) => dialog_key(app, dialog, key),
+        None => match app.mode {
+            Mode::Live => live_key(app, key),
+            Mode::Review => review_key(app, key),
+        },
     }
-    if app.quit_confirm {
-        // `y` quits; any other key (Esc included, see above) keeps the console running.
-        app.quit_confirm = false;
-        if key.code == KeyCode::Char('y') {
-            return vec![Action::Quit];
+}
+
+/// A key while `dialog` is open (taken out of the state: it is put back unless the key closes
+/// it). Each question is answered by `y`; any other key, Esc included, declines it.
+fn dialog_key(app: &mut App, dialog: Dialog, key: KeyEvent) -> Vec<Action> {
+    let yes = key.code == KeyCode::Char('y');
+    match dialog {
+        Dialog::Help => {}
+        Dialog::ConfirmQuit if yes => return vec![Action::Quit],
+        Dialog::ConfirmQuit => app.status = Some("still running: quit cancelled".into()),
+        Dialog::ScriptArm(_) if yes => return vec![Action::Intent(Intent::Arm)],
+        Dialog::ScriptArm(at) => {
+            app.status = Some(format!("the script's arm at {at:.2} s was not taken: Space arms when you are ready"));
         }
-        app.status = Some("still running: quit cancelled".into());
-        return vec![];
-    }
-    if let Some(at) = app.script_arm_ask.take() {
-        // `y` arms as the script asked; any other key (Esc included) leaves the rig disarmed.
-        if key.code == KeyCode::Char('y') {
-            return vec![Action::Intent(Intent::Arm)];
-        }
-        app.status = Some(format!("the script's arm at {at:.2} s was not taken: Space arms when you are ready"));
-        return vec![];
-    }
-    if let Some((edits, _)) = app.narrow_confirm.take() {
-        // `y` applies the narrower bounds; any other key (Esc included) keeps them.
-        if key.code == KeyCode::Char('y') {
-            return vec![Action::Intent(Intent::SetForced(edits))];
-        }
-        app.status = Some("kept the Δ bounds: the narrowing edit was cancelled".into());
-        return vec![];
-    }
-    if let Some(kind) = app.confirm.take() {
-        // `y` confirms; any other key (Esc included, see above) cancels.
-        if key.code == KeyCode::Char('y') {
+        Dialog::ConfirmNarrow(edits, _) if yes => return vec![Action::Intent(Intent::SetForced(edits))],
+        Dialog::ConfirmNarrow(..) => app.status = Some("kept the Δ bounds: the narrowing edit was cancelled".into()),
+        Dialog::ConfirmSwitch(kind) if yes => {
             return vec![Action::Intent(Intent::SelectController { kind, force: true })];
         }
-        app.status = Some(format!("kept {}: the switch to {kind} was cancelled", app.controller));
-        return vec![];
-    }
-    if let Some(buf) = app.edit.as_mut() {
-        match key.code {
-            KeyCode::Esc => app.edit = None,
-            KeyCode::Backspace => {
-                buf.pop();
-            }
-            KeyCode::Char(c) if c.is_ascii_digit() || matches!(c, '.' | '-' | '+' | 'e' | 'E') => buf.push(c),
-            KeyCode::Enter => {
-                let text = app.edit.take().unwrap_or_default();
-                let p = TABLE[app.selected];
-                return match text.trim().parse::<f64>() {
-                    Ok(v) => edit(app, Intent::Set(p, v / display_scale(p))),
-                    Err(_) => {
-                        app.status = Some(format!("refused: `{text}` is not a number — {p} unchanged"));
-                        vec![]
-                    }
-                };
-            }
-            _ => {}
+        Dialog::ConfirmSwitch(kind) => {
+            app.status = Some(format!("kept {}: the switch to {kind} was cancelled", app.controller));
         }
-        return vec![];
+        Dialog::Edit(buf) => return edit_key(app, buf, key),
+        Dialog::Picker(i) => return picker_key(app, i, key),
     }
-    if let Some(i) = app.picker {
-        let n = ControllerKind::ALL.len();
-        match key.code {
-            KeyCode::Up => app.picker = Some((i + n - 1) % n),
-            KeyCode::Down => app.picker = Some((i + 1) % n),
-            KeyCode::Enter => {
-                app.picker = None;
-                let kind = ControllerKind::ALL[i];
-                // Without a barrier nothing holds x_max: armed, the operator confirms first.
-                if !kind.has_barrier() && app.safety == crate::vocab::SafetyState::Armed {
-                    app.confirm = Some(kind);
-                    return vec![];
+    vec![]
+}
+
+/// A key in the edit prompt holding `buf`: digits and the number's signs type, Enter sends,
+/// Esc cancels.
+fn edit_key(app: &mut App, mut buf: String, key: KeyEvent) -> Vec<Action> {
+    match key.code {
+        KeyCode::Esc => return vec![],
+        KeyCode::Backspace => {
+            buf.pop();
+        }
+        KeyCode::Char(c) if c.is_ascii_digit() || matches!(c, '.' | '-' | '+' | 'e' | 'E') => buf.push(c),
+        KeyCode::Enter => {
+            let p = TABLE[app.selected];
+            return match buf.trim().parse::<f64>() {
+                Ok(v) => edit(app, Intent::Set(p, v / display_scale(p))),
+                Err(_) => {
+                    app.status = Some(format!("refused: `{buf}` is not a number — {p} unchanged"));
+                    vec![]
                 }
-                return vec![Action::Intent(Intent::SelectController { kind, force: false })];
-            }
-            KeyCode::Char('c') | KeyCode::Char('q') | KeyCode::Esc => app.picker = None,
-            _ => {}
+            };
         }
-        return vec![];
+        _ => {}
     }
-    match app.mode {
-        Mode::Live => live_key(app, key),
-        Mode::Review => review_key(app, key),
+    app.dialog = Some(Dialog::Edit(buf));
+    vec![]
+}
+
+/// A key in the controller picker at entry `i`: ↑/↓ move, Enter chooses, `c`, `q` or Esc close.
+fn picker_key(app: &mut App, i: usize, key: KeyEvent) -> Vec<Action> {
+    let n = ControllerKind::ALL.len();
+    match key.code {
+        KeyCode::Up => app.dialog = Some(Dialog::Picker((i + n - 1) % n)),
+        KeyCode::Down => app.dialog = Some(Dialog::Picker((i + 1) % n)),
+        KeyCode::Enter => {
+            let kind = ControllerKind::ALL[i];
+            // Without a barrier nothing holds x_max: armed, the operator confirms first.
+            if !kind.has_barrier() && app.safety == crate::vocab::SafetyState::Armed {
+                app.dialog = Some(Dialog::ConfirmSwitch(kind));
+                return vec![];
+            }
+            return vec![Action::Intent(Intent::SelectController { kind, force: false })];
+        }
+        KeyCode::Char('c') | KeyCode::Char('q') | KeyCode::Esc => {}
+        _ => app.dialog = Some(Dialog::Picker(i)),
     }
+    vec![]
 }
 
 fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
@@ -161,7 +149,8 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
         }
         KeyCode::Char('R') => vec![Action::Intent(Intent::Reset)],
         KeyCode::Char('c') => {
-            app.picker = Some(ControllerKind::ALL.iter().position(|k| *k == app.controller).unwrap_or(0));
+            let at = ControllerKind::ALL.iter().position(|k| *k == app.controller).unwrap_or(0);
+            app.dialog = Some(Dialog::Picker(at));
             vec![]
         }
         // No wrap-around: Up on the first row stays there (a wrap once landed on a_max and
@@ -199,12 +188,12 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
             edit(app, Intent::Set(p, next))
         }
         KeyCode::Enter => {
-            app.edit = Some(String::new());
+            app.dialog = Some(Dialog::Edit(String::new()));
             vec![]
         }
         KeyCode::Char('r') => vec![Action::ToggleRecording],
         KeyCode::Char('?') => {
-            app.help = true;
+            app.dialog = Some(Dialog::Help);
             vec![]
         }
         KeyCode::Char('h') => vec![Action::Intent(Intent::Rehome)],
@@ -212,7 +201,7 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
         KeyCode::Char('p') => vec![Action::Intent(Intent::Push { cart: 0, force_n: PUSH_N, duration_s: PUSH_S })],
         KeyCode::Char('P') => vec![Action::Intent(Intent::Push { cart: 0, force_n: -PUSH_N, duration_s: PUSH_S })],
         KeyCode::Char('q') if app.safety == crate::vocab::SafetyState::Armed => {
-            app.quit_confirm = true;
+            app.dialog = Some(Dialog::ConfirmQuit);
             vec![]
         }
         // The event log: older / newer by a page, the oldest, the newest (and follow).
@@ -242,7 +231,7 @@ fn common_key(app: &mut App, c: char) -> Vec<Action> {
         'f' => app.frozen = !app.frozen,
         '+' | '=' => app.window_s = (app.window_s / 1.5).clamp(2.0, 60.0),
         '-' => app.window_s = (app.window_s * 1.5).clamp(2.0, 60.0),
-        '?' => app.help = true,
+        '?' => app.dialog = Some(Dialog::Help),
         'q' => return vec![Action::Quit],
         'e' => return vec![Action::ExportWindow],
         'l' => {

@@ -28,7 +28,7 @@ use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::Line;
 use ratatui::widgets::{Paragraph, Wrap};
 
-use crate::tui::app::{App, Mode};
+use crate::tui::app::{App, Dialog, Mode};
 use crate::tui::decimation::Grid;
 
 pub const MIN_WIDTH: u16 = 80;
@@ -105,23 +105,14 @@ pub fn draw(f: &mut Frame, app: &App) {
         f.render_widget(text, status);
     }
     footer::draw(f, footer_lines, footer);
-    if let Some(i) = app.picker {
-        picker::draw(f, app, i, area);
-    }
-    if let Some((_, why)) = &app.narrow_confirm {
-        confirm::draw_narrow(f, why, area);
-    }
-    if let Some(kind) = app.confirm {
-        confirm::draw(f, app, kind, area);
-    }
-    if let Some(at) = app.script_arm_ask {
-        confirm::draw_script_arm(f, at, area);
-    }
-    if app.quit_confirm {
-        quit::draw(f, area);
-    }
-    if app.help {
-        help::draw(f, app, area);
+    match &app.dialog {
+        Some(Dialog::Picker(i)) => picker::draw(f, app, *i, area),
+        Some(Dialog::ConfirmNarrow(_, why)) => confirm::draw_narrow(f, why, area),
+        Some(Dialog::ConfirmSwitch(kind)) => confirm::draw(f, app, *kind, area),
+        Some(Dialog::ScriptArm(at)) => confirm::draw_script_arm(f, *at, area),
+        Some(Dialog::ConfirmQuit) => quit::draw(f, area),
+        Some(Dialog::Help) => help::draw(f, app, area),
+        Some(Dialog::Edit(_)) | None => {}
     }
 }
 

@@ -14,7 +14,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let offset = if shown == 0 { 0 } else { app.selected.saturating_sub(shown - 1) };
     app.table_view.set((area.y + 1, offset, shown));
     let rows = TABLE.iter().enumerate().skip(offset).take(shown).map(|(i, p)| {
-        let value = match (i == app.selected, &app.edit) {
+        let value = match (i == app.selected, app.edit_buffer()) {
             (true, Some(buf)) => format!("{buf}▏"),
             _ => app.table_value(*p).map(|v| format!("{v:.4}")).unwrap_or_else(|| "—".into()),
         };
