@@ -21,8 +21,10 @@ use crate::vocab::{LinkHealth, Notice, Truth};
 /// ones the engine must see.
 #[derive(Debug, Error)]
 pub enum LinkError {
+    /// The link is down (a serial port gone, a socket error), with the transport's reason.
     #[error("link down: {0}")]
     Down(String),
+    /// An I/O error from the operating system on the link's port or socket.
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),
 }
@@ -38,6 +40,7 @@ pub enum BackendPacing {
 
 /// Where the loop's samples come from.
 pub trait SampleSource {
+    /// Who owns the sampling period with this source: the console or the rig.
     fn pacing(&self) -> BackendPacing;
     /// The next sample. A host-paced source samples now; a rig-paced one waits for the
     /// rig's next sample until `deadline` and returns `Ok(None)` if none came.
@@ -66,6 +69,7 @@ pub trait Diagnostics {
 
 /// The true state of the plant, where the backend knows it (the simulator).
 pub trait GroundTruth {
+    /// The plant's true state now, and what cart 1 did during the hold just applied.
     fn truth(&self) -> Truth;
     /// The level \[m\] that [`Truth::above_s`] measures x1 against from the next command on
     /// (the engine sets the x_max in force before each send). The default ignores it.
@@ -89,11 +93,28 @@ pub trait SimControls {
 pub enum PushError {
     /// `cart` is 1-based, as the operator names carts.
     #[error("there is no cart {cart} (this rig has {carts})")]
-    NoSuchCart { cart: usize, carts: usize },
+    NoSuchCart {
+        /// The cart asked for (1-based).
+        cart: usize,
+        /// Carts the simulated rig has.
+        carts: usize,
+    },
+    /// The push's force is not finite or beyond the limit, either way.
     #[error("a push of {force_n} N: at most ±{limit_n} N")]
-    Force { force_n: f64, limit_n: f64 },
+    Force {
+        /// The force asked for \[N\].
+        force_n: f64,
+        /// The strongest push allowed, either way \[N\].
+        limit_n: f64,
+    },
+    /// The push's duration is not finite, not positive, or longer than the limit.
     #[error("a push of {duration_s} s: more than 0 and at most {limit_s} s")]
-    Duration { duration_s: f64, limit_s: f64 },
+    Duration {
+        /// The duration asked for \[s\].
+        duration_s: f64,
+        /// The longest push allowed \[s\].
+        limit_s: f64,
+    },
 }
 
 /// Anything the engine can drive: the simulator, a serial bridge, a UDP DAQ bridge.

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 /// Monotonic time and waiting until a deadline.
 pub trait Clock: Send {
+    /// The clock's current instant: the host's monotonic time, or a test clock's origin plus its advances.
     fn now(&self) -> Instant;
     /// Returns at or after `deadline`.
     fn sleep_until(&self, deadline: Instant);
@@ -55,6 +56,7 @@ impl Default for ManualClock {
 }
 
 impl ManualClock {
+    /// Moves this clock, and every clone sharing it, forward by `d` (a test's time passing).
     pub fn advance(&self, d: Duration) {
         self.offset_ns.fetch_add(d.as_nanos() as u64, Ordering::SeqCst);
     }

@@ -23,11 +23,15 @@ pub struct Estimator {
 /// Estimated state of every channel.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CartEstimate {
+    /// Position per channel: the signed count over `counts_per_m` \[m\] (0 for channels not in use).
     pub x_m: [f64; MAX_CHANNELS],
+    /// Low-passed backward-difference velocity per channel \[m/s\] (0 until a second sample).
     pub v_m_s: [f64; MAX_CHANNELS],
 }
 
 impl Estimator {
+    /// An estimator for the rig's scales `conv`, its velocity low-pass cut off at `f_c` \[Hz\]
+    /// (`estimator.velocity_cutoff_hz`).
     pub fn new(conv: Conversions, velocity_cutoff_hz: f64) -> Self {
         Self { conv, cutoff_hz: velocity_cutoff_hz, x: [0.0; MAX_CHANNELS], v: [0.0; MAX_CHANNELS], primed: false }
     }

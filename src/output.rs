@@ -23,16 +23,29 @@ use tempfile::NamedTempFile;
 /// What can go wrong writing an output.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
+    /// An entry under the target's name may not be replaced: any entry with `Overwrite::Refuse`,
+    /// a directory always.
     #[error("{path} already exists; refusing to overwrite it")]
-    Exists { path: PathBuf },
+    Exists {
+        /// The target, whose existing entry was left as it was.
+        path: PathBuf,
+    },
+    /// Creating, writing, syncing or renaming the temporary failed.
     #[error("{path}: {source}")]
     Io {
+        /// The target being written.
         path: PathBuf,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
+    /// A shutdown signal was caught before the rename: the temporary was discarded, the target
+    /// left untouched.
     #[error("{path} not written: interrupted by a signal (nothing was left under its name)")]
-    Interrupted { path: PathBuf },
+    Interrupted {
+        /// The target that was not written.
+        path: PathBuf,
+    },
 }
 
 /// Whether an existing target may be replaced.

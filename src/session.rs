@@ -26,37 +26,76 @@ use crate::rig::{BackendKind, LinkSpec, Rig};
 use crate::sim::SimBackend;
 use crate::vocab::{RecordMsg, Tap};
 
+/// Why a session could not be put together, or did not run to its end.
 #[derive(Debug, Error)]
 pub enum SessionError {
+    /// The engine could not be built (a controller, the loop rate, the simulated plant) or its
+    /// run failed (the backend's start, a panic in the loop).
     #[error(transparent)]
     Engine(#[from] EngineError),
+    /// The recording could not be created, written or finished.
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The rig's bridge backend could not be set up (no link table, no serial port, a failsafe
+    /// that cannot be put in the bridge's units).
     #[error("rig `{rig}`: {reason}")]
-    Backend { rig: String, reason: String },
+    Backend {
+        /// The rig's name.
+        rig: String,
+        /// What is missing or wrong, as the operator reads it.
+        reason: String,
+    },
+    /// The link to the bridge (its serial port or UDP socket) could not be opened.
     #[error(transparent)]
     Link(#[from] TransportError),
+    /// The live view (the Foxglove server) could not start: its address in use, or its runtime.
     #[error(transparent)]
     Live(#[from] LiveError),
     /// A command-line option that does not fit the rig file (named with both).
     #[error("{flag}: {reason}")]
-    Option { flag: &'static str, reason: String },
+    Option {
+        /// The option as typed (`--rate`, `--port`, `--bind`, `--peer`).
+        flag: &'static str,
+        /// Why it does not fit, naming the rig file.
+        reason: String,
+    },
+    /// The directory of the console's default recordings could not be created.
     #[error("creating {path}: {source}")]
-    RecordingDir { path: PathBuf, source: std::io::Error },
+    RecordingDir {
+        /// The directory (`recordings/`).
+        path: PathBuf,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
     /// A profile value the rig cannot hold (named by the profile's file and key).
     #[error("{profile}: `{key}`: {reason}")]
-    ProfileRig { profile: PathBuf, key: &'static str, reason: String },
+    ProfileRig {
+        /// The profile file the value comes from.
+        profile: PathBuf,
+        /// The value's profile key (`targets.x_max`, `targets.x_d`).
+        key: &'static str,
+        /// Why the rig cannot hold it (against its travel limit `x_hard_m`).
+        reason: String,
+    },
 }
 
 /// Everything a session needs.
 #[derive(Debug, Clone)]
 pub struct SessionConfig {
+    /// The rig file: its backend (the simulator or a bridge's link), conversions and travel limit.
     pub rig: Rig,
+    /// The profile as loaded (model, controller settings, x_max), before it is fitted to the rig
+    /// and the rate (`SessionConfig::session_profile`).
     pub profile: Profile,
+    /// Loop rate \[Hz\]; a bridge rig runs at its bridge's sample rate instead (`loop_rate_hz`).
     pub rate_hz: f64,
+    /// Pacing of a host-paced backend: real time, or lock-step as fast as possible.
     pub mode: LoopMode,
+    /// Session time after which the loop stops \[s\]; `None`: until stopped.
     pub duration_s: Option<f64>,
+    /// Timed intents applied as the session runs (`--script`).
     pub script: Script,
+    /// The MCAP file the session is recorded to; `None`: not recorded.
     pub record: Option<PathBuf>,
     /// Records the recorder's queue holds before its tap drops and counts.
     pub recorder_queue: usize,
@@ -69,8 +108,11 @@ pub const DEFAULT_RECORDER_QUEUE: usize = 1 << 14;
 
 /// A built session: the engine (not yet running), its handle and its recorder.
 pub struct Session {
+    /// The engine, built but not yet running (`Session::run_to_end` runs it).
     pub engine: Engine,
+    /// The handle the console sends intents on and stops the engine with.
     pub handle: EngineHandle,
+    /// The recording being written, if the session is recorded; finished by `Session::run_to_end`.
     pub recorder: Option<Recorder>,
     /// Recording on (true) or paused: the console's `r` key.
     pub recording_gate: Arc<AtomicBool>,
@@ -103,12 +145,17 @@ impl<T: Tap> Tap for GatedTap<T> {
 /// `--peer`); each must fit the rig's kind of link.
 #[derive(Debug, Clone, Default)]
 pub struct LinkOverrides {
+    /// `--port`: the serial device, in place of the rig's `serial.port`.
     pub port: Option<PathBuf>,
+    /// `--bind`: the console's own UDP address, in place of the rig's `udp.bind`.
     pub bind: Option<std::net::SocketAddr>,
+    /// `--peer`: the bridge's UDP address, in place of the rig's `udp.peer`.
     pub peer: Option<std::net::SocketAddr>,
 }
 
 impl LinkOverrides {
+    /// Writes the given overrides into `rig`'s link; refuses one its kind of link does not have
+    /// (any at all on a simulated rig), naming the option and the rig file.
     pub fn apply(&self, rig: &mut Rig) -> Result<(), SessionError> {
         let source = rig.source.display().to_string();
         let wrong = |flag: &'static str, kind: &str| SessionError::Option {
@@ -163,19 +210,28 @@ impl LinkOverrides {
 /// `--watchdog-periods` overrides the rig's; the loop rate is [`loop_rate_hz`]'s.
 #[derive(Debug, Clone, Default)]
 pub struct RunChoices {
+    /// `--port`, `--bind`, `--peer`: replacements for the rig file's link settings.
     pub link: LinkOverrides,
+    /// `--watchdog-periods`: consecutive missing samples ridden through before the watchdog
+    /// trips, in place of the rig's `safety.watchdog_periods`.
     pub watchdog_periods: Option<u32>,
     /// `--rate` \[Hz\].
     pub rate_hz: Option<f64>,
     /// The console (`true`) or a headless run.
     pub console: bool,
+    /// `--record FILE`: the MCAP file to record to; `None`: the console's default path, or no
+    /// recording for a headless run.
     pub record: Option<PathBuf>,
     /// `--foxglove [ADDR]`: `Some(None)` asks for the live view at the rig's or the default
     /// address.
     pub foxglove: Option<Option<std::net::SocketAddr>>,
+    /// `--no-foxglove`: no live view for this run, whatever the rig file's `live.foxglove` says.
     pub no_foxglove: bool,
+    /// `--lock-step`: a headless run as fast as possible instead of in real time.
     pub lock_step: bool,
+    /// `--duration` \[s\]: session time after which the run stops; `None`: until stopped.
     pub duration_s: Option<f64>,
+    /// `--script`: the timed intents to run.
     pub script: Script,
 }
 
@@ -317,6 +373,8 @@ impl SessionConfig {
         }
     }
 
+    /// How a recording and the live view describe this session: the rig and its backend, the
+    /// settings as run at `rate_hz`, the rig and profile texts, and the start time (now).
     pub fn session_info(&self) -> SessionInfo {
         SessionInfo {
             rig_name: self.rig.name.clone(),

@@ -9,6 +9,10 @@
 //!
 //! Allocations are counted on the measuring thread only, so the tests can run in parallel.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -32,16 +36,21 @@ fn allocations() -> usize {
     ALLOCATIONS.with(Cell::get)
 }
 
+// SAFETY: every method forwards the caller's arguments unchanged to the system allocator, whose
+// contract the caller upholds; the bookkeeping beside it never allocates.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         count();
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         count();
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }

@@ -3,6 +3,10 @@
 //! (with and without its one-tick compute delay) and the bridge backend over a real
 //! pseudo-terminal and over loopback UDP, read on the wire by the peer's own transport.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 

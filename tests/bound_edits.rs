@@ -3,6 +3,10 @@
 //! the operator confirms (`y` in the console) or the script says `force = true` — on the real
 //! engine in lock-step and on the console's key handling.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;

@@ -2,6 +2,10 @@
 //! datagram decoder, resynchronisation, detection of every single corrupted byte, counters,
 //! the sequence rules, and the exact bytes of the layouts documented in `rigs/README.md`.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -29,16 +33,21 @@ fn bump() {
     let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
 }
 
+// SAFETY: every method forwards the caller's arguments unchanged to the system allocator, whose
+// contract the caller upholds; the bookkeeping beside it never allocates.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         bump();
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         bump();
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }

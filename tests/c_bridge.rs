@@ -8,6 +8,10 @@
 //! These run in real time, one at a time (a lock), so that two loops do not share the two cores
 //! of the CI machine. A missing C compiler is a failure, not a skip.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::io::{BufRead, BufReader, Read};

@@ -1,6 +1,10 @@
 //! Command lines that cannot run as given are refused at once with one line and exit code 2,
 //! before anything is created (issue: hardening, "No hang" and "Command line").
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::process::Stdio;

@@ -1,6 +1,9 @@
 //! Closed loops on an *exact* model (the nominal model is the plant): the controllers settle
 //! where the spec says they should, and never cross x_max.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(clippy::needless_range_loop)]
 
 mod common;

@@ -1,6 +1,9 @@
 //! The controller core against closed forms, KKT conditions, the exact oracle and the robust
 //! guarantee of spec §4. Every check here fails if a sign, a bound or a scale is wrong.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 #![allow(clippy::needless_range_loop)]
 
 mod common;

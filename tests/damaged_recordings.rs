@@ -3,6 +3,10 @@
 //! nothing else, and `info`, `export` and `review` all say so (issue: hardening, "Readers that
 //! never trust a length", "one flipped byte refuses the whole file").
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -37,20 +41,26 @@ fn note(size: usize) {
     let _ = LARGEST.try_with(|c| c.set(c.get().max(size)));
 }
 
+// SAFETY: every method forwards the caller's arguments unchanged to the system allocator, whose
+// contract the caller upholds; the bookkeeping beside it never allocates.
 unsafe impl GlobalAlloc for Largest {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         note(layout.size());
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
         note(layout.size());
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         note(new_size);
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }

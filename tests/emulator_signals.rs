@@ -3,6 +3,10 @@
 //! report, and removes its link. (It once sat in a blocking read for ever: a signal made the
 //! wait report "readable" with nothing to read.)
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::io::{BufRead, BufReader, Read};

@@ -1,6 +1,10 @@
 //! The engine: scripted intents take effect at their ticks, refused intents change nothing,
 //! the safety layer zeroes the command whenever it must, including on a panic.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::Path;
 use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex};

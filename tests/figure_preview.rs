@@ -4,6 +4,10 @@
 //! pixel column; a recording cut before its last flush, a short window and `--exact` decode
 //! the ticks; an ignored measurement times an hour at 1 kHz.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -4,6 +4,10 @@
 //! the same colours; the errors name the file; and an ignored timing of a one-hour 1 kHz
 //! series decimated and drawn.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

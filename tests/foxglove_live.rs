@@ -5,6 +5,10 @@
 //! disconnected while another keeps receiving; with no client a session runs exactly as one
 //! without; and (`#[ignore]`d) what two watching clients cost the loop's period error.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::io::{BufRead, BufReader};

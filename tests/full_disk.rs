@@ -5,6 +5,10 @@
 //! file and the session time, the rig disarmed — the summary still prints, the command exits 1,
 //! and what was written before is kept and readable.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::os::unix::process::CommandExt;

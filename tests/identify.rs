@@ -2,6 +2,10 @@
 //! recording that earns it, the written profile loading back, the JSON's exact shape, the
 //! excitation's own checks, and the experiment's claims on the six simulated cases.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

@@ -2,6 +2,10 @@
 //! out"): the shared vocabulary at the bottom, one composition root, no import cycles
 //! between the files of a module, and a spec that every citation in the code can open.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 

@@ -2,6 +2,10 @@
 //! hung the console inside one tick, are refused with the file, the key and the range — one
 //! test per finding. And the files the console reads must be regular files.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::Path;

@@ -3,6 +3,10 @@
 //! `profiles/robust-cbf-clf-qp.toml` with exactly one defect), and the shipped profiles, the
 //! embedded default and every controller name load.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 

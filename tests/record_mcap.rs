@@ -3,6 +3,10 @@
 //! the CSV export, and an independent Python reader (official `mcap` package, CRCs checked,
 //! every message validated against its channel's JSON schema).
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -35,20 +39,25 @@ thread_local! {
     static ALLOCS: Cell<u64> = const { Cell::new(0) };
 }
 
+// SAFETY: every method forwards the caller's arguments unchanged to the system allocator, whose
+// contract the caller upholds; the bookkeeping beside it never allocates.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if COUNTING.with(|c| c.get()) {
             ALLOCS.with(|a| a.set(a.get() + 1));
         }
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         if COUNTING.with(|c| c.get()) {
             ALLOCS.with(|a| a.set(a.get() + 1));
         }
+        // SAFETY: forwarded unchanged; see the impl.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }

@@ -3,6 +3,10 @@
 //! hang nor crash a command that reads it; a figure clips what it cannot draw and says so. The
 //! command line's lists are bounded too.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

@@ -3,6 +3,10 @@
 //! carts — with exactly one defect), the six shipped rig files load and agree with the embedded
 //! cases, and an unknown case number is an error that names it.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 

@@ -8,6 +8,10 @@
 //! infeasible QP, never see its enclosure contradicted (the plant is inside the bounds, so
 //! an enclosure that is one is never wrong), and keep the cart inside the travel limit.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use cartlab::config::Profile;

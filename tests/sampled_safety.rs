@@ -4,6 +4,10 @@
 //! paper's 100 Hz with the command acting one tick late. The robust controller must never be
 //! above x_max on the simulator's substeps and must not fall into a braking limit cycle.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use cartlab::config::Profile;

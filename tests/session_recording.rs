@@ -2,6 +2,10 @@
 //! `cartlab info`, `cartlab export` and the independent Python `mcap` reader; a SIGKILL in
 //! the middle of a recording loses at most about a second.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

@@ -4,6 +4,10 @@
 //! under stiction where nothing moves it, not drifting off a shaken table — and can be
 //! armed at 7 s without a travel-limit trip.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::Path;
 use std::time::Instant;
 

@@ -1,5 +1,9 @@
 //! The simulated rig reproduces the paper's Fig. 7, deterministically.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use cartlab::config::Profile;

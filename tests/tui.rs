@@ -1,6 +1,10 @@
 //! The console: key → intent mapping, rendering through ratatui's TestBackend (insta
 //! snapshots), and an end-to-end session in a real terminal (tmux).
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::PathBuf;

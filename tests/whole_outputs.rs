@@ -3,6 +3,10 @@
 //! is always complete; an interrupted command leaves nothing under that name (and, where it
 //! caught the signal, no temporary either); `plot` never overwrites a recording.
 
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 mod common;
 
 use std::path::{Path, PathBuf};

@@ -23,8 +23,11 @@ use crate::vocab::{Command, EventKind, LinkHealth, Notice, Sample};
 /// What the console expects of the bridge, from its rig file.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BridgeExpectations {
+    /// Encoder channels the Hello must report: the rig's `[encoder]` channels, one per cart.
     pub channels: u8,
+    /// DAC resolution the Hello must report \[bits\] (`[dac] bits`).
     pub dac_bits: u8,
+    /// Sampling rate the Hello must report \[Hz\], the loop's rate (`sample_rate_hz` of `[serial]` or `[udp]`).
     pub sample_rate_hz: u32,
     /// The console's watchdog N (`[safety] watchdog_periods`), to check the bridge's against.
     pub watchdog_periods: u32,

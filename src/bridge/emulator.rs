@@ -63,9 +63,13 @@ pub struct Faults {
     pub restart_after_s: Option<f64>,
 }
 
+/// How an emulated bridge runs (`cartlab emulate`'s flags): what its Hello reports, its watchdog, how long it runs
+/// and the faults it injects.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct EmulatorOptions {
+    /// Sampling rate of the emulated bridge \[Hz\] (reported in the Hello): one Sample per period of its clock.
     pub sample_rate_hz: u32,
+    /// The identity the Hello reports (`bridge_id`).
     pub bridge_id: u32,
     /// Bridge-side watchdog \[µs\] (reported in the Hello).
     pub watchdog_us: u32,
@@ -73,6 +77,7 @@ pub struct EmulatorOptions {
     pub duration_s: Option<f64>,
     /// Seed of the fault injection.
     pub seed: u64,
+    /// Faults injected on what the bridge sends, and the link cut, its return and the restart at set plant times.
     pub faults: Faults,
 }
 

@@ -11,6 +11,7 @@ use super::transport::{DatagramTransport, StreamTransport, Transport, TransportE
 
 /// Where the emulator's link comes from; asked again after a cut when it reconnects.
 pub trait EmulatorPort: Send {
+    /// A new link to the console, as a transport: at start, and again after each cut.
     fn connect(&mut self) -> Result<Box<dyn Transport>, EmulatorError>;
     /// The cut: whatever the other side holds stops working.
     fn disconnect(&mut self) {}
@@ -34,6 +35,7 @@ pub struct PtyPort {
 type PathCallback = Box<dyn FnMut(&Path) + Send>;
 
 impl PtyPort {
+    /// A pty port that makes its first pty at `connect`; with `link`, that path is kept pointing at the slave.
     pub fn new(link: Option<PathBuf>) -> Self {
         Self { link, slave: None, slave_path: None, on_path: None }
     }
@@ -42,6 +44,7 @@ impl PtyPort {
         self.on_path = Some(Box::new(f));
         self
     }
+    /// The path of the latest pty's slave, the one the console opens (`None` before the first `connect`).
     pub fn slave_path(&self) -> Option<&Path> {
         self.slave_path.as_deref()
     }
@@ -106,6 +109,7 @@ pub struct UdpPort {
 }
 
 impl UdpPort {
+    /// Binds a socket at `bind`, to talk to the console at `peer`.
     pub fn bind(bind: std::net::SocketAddr, peer: std::net::SocketAddr) -> Result<Self, EmulatorError> {
         let socket = std::net::UdpSocket::bind(bind)
             .map_err(|source| TransportError::Io { what: format!("udp bind {bind}"), cause: source })?;
@@ -115,6 +119,7 @@ impl UdpPort {
     pub fn new(socket: std::net::UdpSocket, peer: std::net::SocketAddr) -> Self {
         Self { socket, peer }
     }
+    /// The address the socket is bound to (where the console sends its Commands and Pings).
     pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
         self.socket.local_addr()
     }

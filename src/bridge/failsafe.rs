@@ -18,7 +18,18 @@ pub enum FailsafeError {
     #[error(
         "failsafe.brake_gain_n_s_per_m = {b} N·s/m gives b·T/m̃ = {ratio:.2} at {rate_hz} Hz with the profile's nominal mass {mass_kg} kg: must be below 1 (the braking would ring or diverge); use at most {limit:.0}"
     )]
-    Unstable { b: f64, ratio: f64, rate_hz: u32, mass_kg: f64, limit: f64 },
+    Unstable {
+        /// The braking gain b, the rig's `brake_gain_n_s_per_m` or its default \[N·s/m\].
+        b: f64,
+        /// b·T/m̃, with T the bridge's sampling period and m̃ the nominal mass.
+        ratio: f64,
+        /// The bridge's sampling rate 1/T \[Hz\].
+        rate_hz: u32,
+        /// The profile's nominal mass m̃ \[kg\].
+        mass_kg: f64,
+        /// The gain at which b·T/m̃ reaches 1, m̃/T \[N·s/m\]: b must stay below it.
+        limit: f64,
+    },
     /// A field that does not fit the wire (a gain below one Q16.16 step or beyond i32).
     #[error("failsafe: {0}")]
     Range(String),

@@ -26,10 +26,16 @@ pub enum TransportError {
     // `cause`, not `source`: the reason is part of this message, so an error chain
     // printed with `{:#}` does not repeat it.
     #[error("{what}: {cause}")]
-    Io { what: String, cause: io::Error },
+    Io {
+        /// What failed, as the message names it: the link's label (`serial /dev/ttyACM0`, `udp 0.0.0.0:9000 ↔ …`).
+        what: String,
+        /// The operating system's error.
+        cause: io::Error,
+    },
     /// Down, waiting to reopen.
     #[error("{0}: link down, waiting for it to come back")]
     Down(String),
+    /// A message that could not be encoded into a frame (a field out of range).
     #[error(transparent)]
     Encode(#[from] CodecError),
 }
@@ -90,6 +96,7 @@ pub struct StreamTransport {
 }
 
 impl StreamTransport {
+    /// Frames over the open tty `port`, named `label` in errors and in `describe`, on the host's clock.
     pub fn new(port: TTYPort, label: impl Into<String>) -> Self {
         Self {
             port,
@@ -398,6 +405,7 @@ impl DatagramTransport {
         self
     }
 
+    /// The address the socket is bound to, its port resolved (the one the peer sends to).
     pub fn local_addr(&self) -> io::Result<SocketAddr> {
         self.socket.local_addr()
     }

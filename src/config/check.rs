@@ -9,10 +9,12 @@ use super::ConfigError;
 /// Checks values read from `file`.
 #[derive(Debug, Clone, Copy)]
 pub struct Checker<'a> {
+    /// The configuration file the values came from, named in every error.
     pub file: &'a Path,
 }
 
 impl<'a> Checker<'a> {
+    /// A checker whose errors name `file`.
     pub fn new(file: &'a Path) -> Self {
         Checker { file }
     }

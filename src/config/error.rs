@@ -8,12 +8,26 @@ use thiserror::Error;
 pub enum ConfigError {
     /// The OS's reason is in the message, not chained as a source: printed once.
     #[error("{file}: cannot read: {cause}")]
-    Io { file: PathBuf, cause: std::io::Error },
+    Io {
+        /// The file that could not be read.
+        file: PathBuf,
+        /// The OS's error (not found, permission denied…).
+        cause: std::io::Error,
+    },
+    /// The file was read but a value in it is refused: a bad key, type, range or syntax.
     #[error("{file}: `{key}`: {reason}")]
-    Invalid { file: PathBuf, key: String, reason: String },
+    Invalid {
+        /// The file the value is in.
+        file: PathBuf,
+        /// The offending key (dotted, e.g. `model.mass`), or `line N`, `(file)`, `(top level)`.
+        key: String,
+        /// What is wrong with it, and the range or form wanted.
+        reason: String,
+    },
 }
 
 impl ConfigError {
+    /// The `Invalid` error for `key` of `file`, with `reason`.
     pub fn invalid(file: impl Into<PathBuf>, key: impl Into<String>, reason: impl Into<String>) -> Self {
         ConfigError::Invalid { file: file.into(), key: key.into(), reason: reason.into() }
     }

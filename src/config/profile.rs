@@ -16,12 +16,14 @@ use crate::model::SpringCartModel;
 
 /// The profile the console falls back to when none is given (embedded in the binary).
 pub const DEFAULT_PROFILE_NAME: &str = "robust-cbf-clf-qp.toml";
+/// The text of the default profile, `profiles/robust-cbf-clf-qp.toml`, as compiled in.
 pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/robust-cbf-clf-qp.toml");
 /// The nominal CBF-CLF-QP profile with the same gains (the Fig. 7 comparison).
 /// How far above the rig's zero (the cart at rest where the encoder counts 0, where every
 /// session starts) `targets.x_max` must lie \[m\]: below it the cart starts outside the safe
 /// set or on its edge, and 1e-320 m is no length anyone means.
 pub const X_MAX_ABOVE_START_MIN_M: f64 = 0.5e-3;
+/// The text of the nominal CBF-CLF-QP profile, `profiles/cbf-clf-qp.toml`, as compiled in.
 pub const NOMINAL_PROFILE_TOML: &str = include_str!("../../profiles/cbf-clf-qp.toml");
 
 #[derive(Debug, Deserialize)]
@@ -140,10 +142,13 @@ impl OverrideFile {
 pub struct Profile {
     /// Where it came from (a path, or `embedded:NAME`).
     pub source: PathBuf,
+    /// The nominal model m̃, c̃, k̃ of `[model]` the controller is built on.
     pub model: SpringCartModel,
     /// `x_max` \[m\] of the barrier `h = x_max − x1`.
     pub x_max: f64,
+    /// The control loop's rate \[Hz\] (1 Hz to 20 kHz): a session's unless it asks for another.
     pub loop_rate_hz: f64,
+    /// The QP controller's settings: kind, solver, target, gains, slack weight, input limits, Δ bounds, sampling.
     pub settings: QpSettings,
     /// The file's text as read, for the recording (what ran, in the operator's own words).
     pub text: String,

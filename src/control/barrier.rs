@@ -30,6 +30,7 @@ pub trait OutputBarrier {
 /// The cart's barrier `h = x_max − y_k` (spec §3): keep output `k` below `limit`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UpperLimit {
+    /// Index of the limited output (0 for the cart's `x1`).
     pub output: usize,
     /// `x_max` \[m\].
     pub limit: f64,
@@ -50,9 +51,19 @@ impl OutputBarrier for UpperLimit {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BarrierForm {
     /// Exponential CBF: `ḧ + k1 ḣ + k0 h ≥ 0`, `k0 = p1 p2`, `k1 = p1 + p2`.
-    Exponential { k0: f64, k1: f64 },
+    Exponential {
+        /// `k0 = p1 p2`, the gain on `h` \[1/s²\].
+        k0: f64,
+        /// `k1 = p1 + p2`, the gain on `ḣ` \[1/s\].
+        k1: f64,
+    },
     /// Reciprocal CBF (30) on `h1 = ḣ + λ h`: `B = 1/h1`, `Ḃ ≤ γ / B` ⇔ `ḣ1 ≥ −γ h1³`.
-    Reciprocal { lambda: f64, gamma: f64 },
+    Reciprocal {
+        /// `λ` of the shifted barrier `h1 = ḣ + λ h` \[1/s\] (`barrier.lambda`).
+        lambda: f64,
+        /// `γ`, the gain on `h1³` in the allowed rate of approach \[s/m²\] (`barrier.gamma`).
+        gamma: f64,
+    },
 }
 
 impl BarrierForm {

@@ -9,12 +9,19 @@
 use nalgebra::DMatrix;
 use thiserror::Error;
 
+/// Why the CARE could not be solved for a CLF weight `Q`.
 #[derive(Debug, Error, PartialEq)]
 pub enum CareError {
+    /// `Q` is not square of the size the outputs need, or not symmetric.
     #[error("Q must be a symmetric {n}×{n} matrix")]
-    BadShape { n: usize },
+    BadShape {
+        /// The size `Q` must have: `2m` in `solve_care`, `Q`'s own row count in `check_positive_definite`.
+        n: usize,
+    },
+    /// `Q` has a non-finite entry or is not positive definite (no Cholesky factor).
     #[error("Q is not symmetric positive definite")]
     NotPositiveDefinite,
+    /// The sign-function iteration or the read-off of `P` failed, or `P` came out non-finite.
     #[error("the Riccati iteration did not converge (singular Hamiltonian)")]
     NoConvergence,
 }

@@ -41,15 +41,19 @@ impl ResClf {
         Ok(Self { m, epsilon, c3: lambda_min_q / lambda_max_p, p, p_eps, p_eta: DVector::zeros(2 * m) })
     }
 
+    /// The stabilising CARE solution `P` (`2m × 2m`), before the `ε` scaling.
     pub fn p(&self) -> &DMatrix<f64> {
         &self.p
     }
+    /// `P_ε = E P E` with `E = diag(I/ε, I)`: the matrix of `V(η) = ηᵀ P_ε η`.
     pub fn p_eps(&self) -> &DMatrix<f64> {
         &self.p_eps
     }
+    /// `c3 = λmin(Q) / λmax(P)` \[1/s\]: the decay rate of the unscaled CLF (spec §2).
     pub fn c3(&self) -> f64 {
         self.c3
     }
+    /// The RES-CLF scaling `ε` (`clf.epsilon`, dimensionless): the guaranteed rate is `c3/ε`.
     pub fn epsilon(&self) -> f64 {
         self.epsilon
     }

@@ -29,12 +29,16 @@ pub enum ControllerKind {
 /// How the model constraints (the acceleration limit) enter a controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ConstraintRows {
+    /// No acceleration-limit rows.
     None,
+    /// The nominal limit `±μ ≤ a_max`: two rows per output.
     Nominal,
+    /// The limit on the true `ÿ`, robustified over the uncertainty vertices (74)–(84): four rows for the cart.
     Robust,
 }
 
 impl ControllerKind {
+    /// Every controller of the family, from CLF-QP (17) to the robust one with constraints (85).
     pub const ALL: [ControllerKind; 7] = [
         ControllerKind::ClfQp,
         ControllerKind::ClfQpConstrained,
@@ -45,6 +49,7 @@ impl ControllerKind {
         ControllerKind::RobustCbfClfQpRobustConstraints,
     ];
 
+    /// The stable kebab-case name (`clf-qp`, …) that profiles, recordings and the console use.
     pub fn name(self) -> &'static str {
         match self {
             ControllerKind::ClfQp => "clf-qp",
@@ -72,6 +77,7 @@ impl ControllerKind {
         self != ControllerKind::ClfQp
     }
 
+    /// The QP carries barrier rows: the CBF condition, or the sampled decay and stop rows.
     pub fn has_barrier(self) -> bool {
         matches!(
             self,
@@ -82,10 +88,12 @@ impl ControllerKind {
         )
     }
 
+    /// The QP carries the `u_min`/`u_max` rows (all but CLF-QP (17)).
     pub fn has_input_bounds(self) -> bool {
         self != ControllerKind::ClfQp
     }
 
+    /// How the acceleration limit `|ÿ| ≤ a_max` enters: only the two constrained controllers carry it.
     pub fn constraint_rows(self) -> ConstraintRows {
         match self {
             ControllerKind::CbfClfQpConstrained => ConstraintRows::Nominal,

@@ -52,9 +52,11 @@ pub struct ScaledQp {
 }
 
 impl ScaledQp {
+    /// An empty QP (no rows) in `n` variables, with buffers for `MAX_ROWS` rows.
     pub fn new(n: usize) -> Self {
         Self { n, rows: 0, g: vec![0.0; MAX_ROWS * MAX_VARS], rhs: vec![0.0; MAX_ROWS] }
     }
+    /// The coefficients `G̃_i` of row `i` (`n` of them).
     pub fn row(&self, i: usize) -> &[f64] {
         &self.g[i * self.n..(i + 1) * self.n]
     }
@@ -81,10 +83,13 @@ pub enum QpStatus {
 /// A solver's answer in the scaled variables.
 #[derive(Debug, Clone, Copy)]
 pub struct QpSolution {
+    /// How the solve ended; `z` and `active` are the answer only when it is `Solved`.
     pub status: QpStatus,
+    /// The optimum `z̃ = D⁻¹ [μ, δ]` in the scaled variables (the first `n` entries).
     pub z: [f64; MAX_VARS],
     /// Rows with a positive multiplier.
     pub active: u128,
+    /// Solver effort: interior-point iterations (clarabel) or active sets tried (exact).
     pub iterations: u32,
 }
 
@@ -98,12 +103,16 @@ impl Default for QpSolution {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum SolverKind {
+    /// Clarabel's interior-point method, updated in place each tick and polished (`ClarabelQp`).
     Clarabel,
+    /// Active-set enumeration (`ExactQp`): exact for these QPs, the tests' reference.
     Exact,
 }
 
 impl SolverKind {
+    /// Every solver a profile may select.
     pub const ALL: [SolverKind; 2] = [SolverKind::Clarabel, SolverKind::Exact];
+    /// The solver's name in profiles (key `solver`) and reports: `clarabel` or `exact`.
     pub fn name(self) -> &'static str {
         match self {
             SolverKind::Clarabel => "clarabel",
@@ -112,14 +121,23 @@ impl SolverKind {
     }
 }
 
+/// Why a solver could not be built for a QP shape.
 #[derive(Debug, Error)]
 pub enum QpBuildError {
+    /// Clarabel refused the solver settings.
     #[error("clarabel setup failed: {0}")]
     ClarabelSettings(#[from] DefaultSettingsBuilderError),
+    /// Clarabel refused the problem at setup.
     #[error("clarabel setup failed: {0}")]
     Clarabel(#[from] SolverError),
+    /// The shape does not fit the fixed buffers (`MAX_VARS` variables, `MAX_ROWS` rows).
     #[error("a QP needs 1..={MAX_VARS} variables and at most {MAX_ROWS} rows, got {n} and {rows}")]
-    Size { n: usize, rows: usize },
+    Size {
+        /// Variables asked for.
+        n: usize,
+        /// Rows asked for.
+        rows: usize,
+    },
 }
 
 /// Why a solve ended [`QpStatus::SolverFailed`] before the solver could run: the status stays
@@ -131,11 +149,21 @@ pub enum QpSolveError {
     Update(#[from] DataUpdateError),
     /// The QP's shape is not the one the solver was built for.
     #[error("a {n}-variable, {rows}-row QP handed to a solver built for {solver_n} and {solver_rows}")]
-    Shape { n: usize, rows: usize, solver_n: usize, solver_rows: usize },
+    Shape {
+        /// Variables of the QP handed in.
+        n: usize,
+        /// Rows of the QP handed in.
+        rows: usize,
+        /// Variables the solver was built for.
+        solver_n: usize,
+        /// Rows the solver was built for.
+        solver_rows: usize,
+    },
 }
 
 /// One interface for both solvers; a solver is built once for a problem shape and reused.
 pub trait QpSolver: Send {
+    /// Which solver this is (what a tick's report names as its `solver`).
     fn kind(&self) -> SolverKind;
     /// Solves `qp` (whose shape must match the one the solver was built for).
     fn solve(&mut self, qp: &ScaledQp) -> QpSolution;
@@ -330,6 +358,8 @@ const FAST: usize = 0;
 const CAREFUL: usize = 1;
 
 impl ClarabelQp {
+    /// Sets up both clarabel instances for `n` variables and `rows` rows, with placeholder
+    /// data that every solve overwrites.
     pub fn new(n: usize, rows: usize) -> Result<Self, QpBuildError> {
         let build = |max_step_fraction: f64| -> Result<DefaultSolver<f64>, QpBuildError> {
             let p = CscMatrix::identity(n);

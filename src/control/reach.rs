@@ -16,7 +16,9 @@
 /// A guaranteed interval enclosure of `s = [y, ẏ]`: `lo ≤ s ≤ hi` componentwise.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StateBox {
+    /// Lower corner `[y, ẏ]` \[m, m/s\].
     pub lo: [f64; 2],
+    /// Upper corner `[y, ẏ]` \[m, m/s\].
     pub hi: [f64; 2],
 }
 
@@ -41,6 +43,7 @@ impl StateBox {
         [s[0].clamp(self.lo[0], self.hi[0]), s[1].clamp(self.lo[1], self.hi[1])]
     }
 
+    /// Whether all four bounds are finite numbers.
     pub fn is_finite(&self) -> bool {
         self.lo.iter().chain(&self.hi).all(|v| v.is_finite())
     }
@@ -68,6 +71,7 @@ pub struct UncertainLaw {
 /// position bound reaches inside it, and the range of the true acceleration over it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reach {
+    /// The enclosure of `[y, ẏ]` at the end of the hold.
     pub end: StateBox,
     /// `max_t y⁺(t)` over the hold \[m\]: the true `y` never exceeds it.
     pub peak_y: f64,
@@ -244,6 +248,7 @@ impl UncertainLaw {
 /// `a_b` the deceleration full braking guarantees for every plant inside the bounds.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StopSet {
+    /// The upper limit `y_max` the cart must stop below (for the cart `x_max`) \[m\].
     pub limit: f64,
     /// `a_b` \[m/s²\] (> 0 for a usable set).
     pub brake_decel: f64,

@@ -11,29 +11,46 @@ use crate::model::MAX_OUTPUTS;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
 pub enum RowLabel {
+    /// A CLF row: the CLF condition (17)/(23), or one vertex of its robust form.
     Clf {
+        /// The `Δ2` vertex: bit `i` set for the `Δ2max` end on output `i` (for the cart 0 is the
+        /// `Δ2min` end, 1 the `Δ2max` end); 0 for a nominal row.
         vertex: u8,
     },
+    /// A barrier row: the continuous CBF condition (or a vertex of its robust form), or with
+    /// the sampled barrier one of the two decay rows (spec §9.3).
     Barrier {
+        /// The `Δ2` vertex as for `Clf`; a decay row's 0 is the `Δ2min` (braking) row, 1 the `Δ2max` one.
         vertex: u8,
     },
     /// The sampled barrier's stop row (spec §9.7): the hold ends where full braking still
     /// stops before the limit, for every plant inside the bounds.
     Stop {
+        /// The output whose upper limit the row guards (0 for the cart).
         output: u8,
     },
+    /// The input's upper bound `u ≤ u_max`, written in `μ` through (42).
     InputMax {
+        /// Index of the input.
         input: u8,
     },
+    /// The input's lower bound `u ≥ u_min`, written in `μ` through (42).
     InputMin {
+        /// Index of the input.
         input: u8,
     },
+    /// The acceleration limit `ÿ ≤ a_max`: nominal, or one vertex of its robust form.
     AccelMax {
+        /// The output whose acceleration is limited.
         output: u8,
+        /// The `Δ2` vertex as for `Clf` (0 for the nominal row).
         vertex: u8,
     },
+    /// The acceleration limit `ÿ ≥ −a_max`: nominal, or one vertex of its robust form.
     AccelMin {
+        /// The output whose acceleration is limited.
         output: u8,
+        /// The `Δ2` vertex as for `Clf` (0 for the nominal row).
         vertex: u8,
     },
 }
@@ -41,11 +58,15 @@ pub enum RowLabel {
 /// One control step's outcome and every quantity the operator or a test may want to see.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct TickReport {
+    /// The controller whose QP this tick solved.
     pub controller: ControllerKind,
+    /// The solver whose answer stands (`exact` when it re-solved a tick clarabel did not answer).
     pub solver: SolverKind,
+    /// How the solve ended (`invalid-state`: nothing was solved and `u = 0`).
     pub status: QpStatus,
     /// The command fell back to the safest admissible input (infeasible or failed QP).
     pub fallback: bool,
+    /// Number of outputs `m`: the entries of `mu`, `u_qp`, `u` and `round_toward` in use.
     pub n_outputs: usize,
     /// CLF value `V(η)`.
     pub v: f64,
@@ -74,7 +95,10 @@ pub struct TickReport {
     pub barrier_condition: f64,
     /// Bit `i` set when row `i` is active (see [`crate::control::QpController::row_labels`]).
     pub active_rows: u128,
+    /// Number of rows of this tick's QP.
     pub n_rows: usize,
+    /// Solver effort: interior-point iterations, or active sets the exact solver tried (summed
+    /// when the exact solver re-solved a clarabel tick).
     pub iterations: u32,
     /// Wall time of the QP solve \[µs\].
     pub solve_time_us: f64,

@@ -72,7 +72,14 @@ pub enum Robustness {
     /// The nominal row only.
     Nominal,
     /// Exact mapping of `(Δ1max, [Δ2min, Δ2max])` onto the virtual input.
-    Mapped { delta1_max: f64, delta2_min: f64, delta2_max: f64 },
+    Mapped {
+        /// `Δ1max` \[m/s²\].
+        delta1_max: f64,
+        /// `Δ2min` (dimensionless, > −1).
+        delta2_min: f64,
+        /// `Δ2max` (dimensionless).
+        delta2_max: f64,
+    },
     /// Constant per-constraint bounds.
     Constant(ConstantBound),
 }

@@ -89,11 +89,15 @@ impl Default for SamplingSpec {
 /// subtract `h1` from `h1⁺`, which for a short period would cancel most digits of `Φ s`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Hold {
+    /// The period `T` the hold is discretised over \[s\].
     pub period_s: f64,
+    /// Nominal damping per unit mass `a = c̃/m̃` \[1/s\].
     pub a: f64,
+    /// Nominal stiffness per unit mass `ω² = k̃/m̃` \[1/s²\].
     pub omega2: f64,
     /// `Φ − I`.
     pub phi_m_i: [[f64; 2]; 2],
+    /// `Γ`: the change of `[y, ẏ]` over one period per unit of held `w` \[s², s\].
     pub gamma: [f64; 2],
 }
 
@@ -152,7 +156,9 @@ impl Hold {
 /// One row `coef · μ ≤ rhs` of the discrete barrier.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DiscreteRow {
+    /// Coefficient of `μ`: a decay row's `c (1 + Δ2)` \[s\], the stop row's 1.
     pub coef: f64,
+    /// Right-hand side: a decay row's bound on `h1` terms \[m/s\], the stop row's on `μ` \[m/s²\].
     pub rhs: f64,
 }
 
@@ -160,8 +166,11 @@ pub struct DiscreteRow {
 /// the additive `Δ1max`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds {
+    /// `Δ1max` \[m/s²\].
     pub delta1_max: f64,
+    /// `Δ2min` (dimensionless, > −1).
     pub delta2_min: f64,
+    /// `Δ2max` (dimensionless).
     pub delta2_max: f64,
 }
 
@@ -300,6 +309,7 @@ impl ResidualObserver {
         self.samples = self.samples.saturating_add(1);
     }
 
+    /// Forgets the positions and the estimate (a tick with no usable state).
     pub fn reset(&mut self) {
         *self = Self::default();
     }
@@ -309,8 +319,11 @@ impl ResidualObserver {
 /// switched in (spec §9.2): the forces sent, the observer's enclosure and the residual.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct History {
+    /// The forces sent most recently: those still in flight and the one that acted last.
     pub sent: SentForces,
+    /// The enclosure of `[y, ẏ]` at the last sample.
     pub observer: BoxObserver,
+    /// The acceleration the nominal model misses (it moves the centre only).
     pub residual: ResidualObserver,
 }
 

@@ -18,7 +18,9 @@ use super::sampled::{MAX_DELAY_TICKS, SamplingSpec};
 /// [`QpController::reconfigure`](super::QpController::reconfigure).
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 pub struct QpSettings {
+    /// Which controller of the family, i.e. which rows the QP carries (profile key `controller`).
     pub kind: ControllerKind,
+    /// Which QP solver answers each tick (profile key `solver`).
     pub solver: SolverKind,
     /// Output targets `y_d` (for the cart `x_d` \[m\]).
     pub y_d: Vec<f64>,
@@ -26,14 +28,17 @@ pub struct QpSettings {
     pub q: Vec<f64>,
     /// RES-CLF `ε` (spec §2).
     pub epsilon: f64,
+    /// The barrier form and its poles, or its `λ` and `γ` (profile table `[barrier]`).
     pub barrier: BarrierSpec,
     /// Slack weight `p` in `μᵀμ + p δ²`.
     pub slack_weight: f64,
     /// Input bounds \[N\].
     pub u_min: Vec<f64>,
+    /// Upper input bounds, one per input (`limits.u_max`) \[N\].
     pub u_max: Vec<f64>,
     /// Limit on each output's true acceleration `|ÿ_i| ≤ a_max` [m/s²] (constrained kinds).
     pub a_max: f64,
+    /// The bounds `Δ1max`, `Δ2min`, `Δ2max` and overrides the robust rows use (profile table `[robust]`).
     pub uncertainty: Uncertainty,
     /// The sampled-data form of the robust barrier and what it needs to know of the loop
     /// (spec §9).
@@ -47,11 +52,24 @@ pub struct QpSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "kebab-case", tag = "form")]
 pub enum BarrierSpec {
-    Exponential { p1: f64, p2: f64 },
-    Reciprocal { lambda: f64, gamma: f64 },
+    /// Exponential CBF from its two poles (`barrier.form = "exponential"`, `barrier.poles`).
+    Exponential {
+        /// First pole `p1` \[1/s\]; also the `λ` of the sampled decay rows.
+        p1: f64,
+        /// Second pole `p2` \[1/s\].
+        p2: f64,
+    },
+    /// Reciprocal CBF on `h1 = ḣ + λ h` (`barrier.lambda`, `barrier.gamma`).
+    Reciprocal {
+        /// `λ` of `h1` \[1/s\].
+        lambda: f64,
+        /// Gain `γ` on `h1³` \[s/m²\].
+        gamma: f64,
+    },
 }
 
 impl BarrierSpec {
+    /// The barrier condition with the poles as written (`k0 = p1 p2`, `k1 = p1 + p2`), whatever the rate.
     pub fn form(&self) -> BarrierForm {
         match *self {
             BarrierSpec::Exponential { p1, p2 } => BarrierForm::exponential_from_poles(p1, p2),
@@ -75,7 +93,9 @@ impl BarrierSpec {
 #[derive(Debug, Clone, PartialEq, Error)]
 #[error("{key}: {reason}")]
 pub struct SettingsError {
+    /// The profile key of the offending setting (e.g. `robust.delta2_max`).
     pub key: &'static str,
+    /// Why the value cannot be used, worded for the operator.
     pub reason: String,
 }
 
@@ -246,6 +266,7 @@ impl QpSettings {
         Ok(())
     }
 
+    /// The CLF weight `Q` as a `2m × 2m` matrix, from the row-major `q`.
     pub fn q_matrix(&self, m: usize) -> DMatrix<f64> {
         DMatrix::from_row_slice(2 * m, 2 * m, &self.q)
     }

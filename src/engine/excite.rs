@@ -26,6 +26,7 @@ pub enum SignalKind {
 }
 
 impl SignalKind {
+    /// The kind's name in scripts and messages: `multisine` or `chirp`.
     pub fn name(self) -> &'static str {
         match self {
             SignalKind::Multisine => "multisine",
@@ -37,6 +38,7 @@ impl SignalKind {
 /// What an excitation step asks for (SI; a small `Copy` value, as every intent).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Excitation {
+    /// The shape of the set point's motion: a multisine or a chirp.
     pub signal: SignalKind,
     /// The set point's centre \[m\].
     pub center_m: f64,
@@ -44,6 +46,7 @@ pub struct Excitation {
     pub amplitude_m: f64,
     /// The band \[Hz\]: the lowest tone (the multisine's period is `1/f_min`) and the highest.
     pub f_min_hz: f64,
+    /// The band's top \[Hz\]: a multisine's highest tone is at most this, a chirp ends at it.
     pub f_max_hz: f64,
     /// Length \[s\]; `x_d` returns to the value it had before when it ends.
     pub duration_s: f64,
@@ -155,6 +158,8 @@ pub struct ExcitationSignal {
 }
 
 impl ExcitationSignal {
+    /// `spec` ready to evaluate: its tones (harmonics of `f_min`, Schroeder phases) and its fade
+    /// computed; `spec` is taken as given (`Excitation::check` judges it).
     pub fn new(spec: Excitation) -> Self {
         let mut s = Self {
             spec,
@@ -190,6 +195,7 @@ impl ExcitationSignal {
         s
     }
 
+    /// The excitation this signal was built from.
     pub fn spec(&self) -> &Excitation {
         &self.spec
     }

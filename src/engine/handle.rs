@@ -13,8 +13,10 @@ use crate::vocab::IntentSource;
 /// Why an intent could not be queued (it was not refused by the engine: it never got there).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
 pub enum SendError {
+    /// The engine's intent queue (256 deep) is full: it has not taken the last ones yet.
     #[error("the engine is busy: intent not queued")]
     Busy,
+    /// The engine is gone: its loop has ended, and nothing takes intents any more.
     #[error("the engine has stopped")]
     Stopped,
 }
@@ -34,6 +36,7 @@ impl EngineHandle {
             TrySendError::Disconnected(_) => SendError::Stopped,
         })
     }
+    /// Asks the loop to stop at its next tick boundary; the backend then gets its zero command.
     pub fn stop(&self) {
         self.stop.store(true, Ordering::SeqCst);
     }

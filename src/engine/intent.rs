@@ -13,34 +13,59 @@ use crate::vocab::IntentSource;
 /// reads in the event log and what `/control/params` records as the reason.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum Refusal {
+    /// Arming while the e-stop is latched: a reset must come first.
     #[error("e-stop is latched: reset first")]
     EStopLatched,
+    /// Arming while the watchdog holds: the rig is sending no samples.
     #[error("no samples from the rig (watchdog): cannot arm")]
     NoSamples,
     /// The backend says arming must wait (a bridge without the failsafe its rig requires).
     #[error("{0}")]
     Link(String),
+    /// An edit of a barrier parameter the barrier in force does not have (`p1`, `p2` are the
+    /// exponential form's, `lambda`, `gamma` the reciprocal's).
     #[error("{param} applies to the {form} barrier only")]
-    WrongBarrier { param: Param, form: &'static str },
+    WrongBarrier {
+        /// The parameter edited.
+        param: Param,
+        /// The barrier form it belongs to: `exponential` or `reciprocal`.
+        form: &'static str,
+    },
+    /// A non-finite value for a parameter checked as it is set (`x_max`).
     #[error("{param} must be a finite number, got {value}")]
-    NotFinite { param: Param, value: f64 },
+    NotFinite {
+        /// The parameter edited.
+        param: Param,
+        /// The value given (NaN or infinite).
+        value: f64,
+    },
+    /// The edited settings fail the check a profile's would (named by the profile key).
     #[error(transparent)]
     Settings(#[from] SettingsError),
+    /// A controller could not be switched to or reconfigured with the settings (the
+    /// `ControlError`'s text).
     #[error("{0}")]
     Control(String),
     /// A switch to a controller without a barrier while armed, unconfirmed.
     #[error(
         "{kind} has no barrier: x_max would not be enforced while armed (confirm in the console, or `force = true` in a script step)"
     )]
-    NoBarrierWhileArmed { kind: ControllerKind },
+    NoBarrierWhileArmed {
+        /// The controller asked for.
+        kind: ControllerKind,
+    },
     /// An edit that would put the cart outside the safe set, or the safe set outside the travel
     /// limit.
     #[error("{0}")]
     Unsafe(String),
+    /// A simulator-only intent (named: "re-home", "a push", …) on a backend that is not the
+    /// simulator.
     #[error("{0} is for the simulator: a real cart is moved by hand")]
     NotSimulated(&'static str),
+    /// A re-home while armed.
     #[error("re-home moves the cart: disarm first")]
     RehomeArmed,
+    /// The simulator refused a push: no such cart, or a force or duration beyond its limits.
     #[error(transparent)]
     Push(#[from] crate::backend::PushError),
     /// An edit that narrows the Δ bounds below the profile's while armed, unconfirmed.
@@ -101,30 +126,48 @@ pub fn narrowed_bounds(
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 #[error("unknown parameter `{name}` (expected one of: {expected})")]
 pub struct UnknownParam {
+    /// The name given.
     pub name: String,
+    /// Every valid name, comma-separated, in `Param::ALL` order.
     pub expected: String,
 }
 
 /// A live-editable parameter (names as in scripts and on screen; values SI).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Param {
+    /// `x_d`, the cart's position target \[m\].
     XD,
+    /// `x_max`, the safe set's upper limit on x1 \[m\].
     XMax,
+    /// `delta1_max`, Δ1max: the bound on the additive uncertainty |Δ1| \[m/s²\].
     Delta1Max,
+    /// `delta2_max`, Δ2max: the upper end of the multiplicative uncertainty Δ2 (dimensionless); on a
+    /// symmetric interval it moves Δ2min to −Δ2max too, on an asymmetric one it leaves Δ2min.
     Delta2Max,
     /// Δ2min, the lower end of Δ2 (its own key; see [`Param::Delta2Max`] for the rule when
     /// only the upper end is set).
     Delta2Min,
+    /// `p1`, the exponential barrier's first pole \[1/s\].
     Pole1,
+    /// `p2`, the exponential barrier's second pole \[1/s\].
     Pole2,
+    /// `lambda`, λ of the reciprocal barrier, the shift in h1 = ḣ + λ h \[1/s\].
     Lambda,
+    /// `gamma`, γ of the reciprocal barrier, its gain on h1³ \[s/m²\].
     Gamma,
+    /// `epsilon`, the RES-CLF's ε: the CLF converges at the rate c3/ε.
     Epsilon,
+    /// `slack_weight`, p: the weight of the QP slack δ in the cost μᵀμ + p δ².
     SlackWeight,
+    /// `u_min`, the lower bound on the input force \[N\].
     UMin,
+    /// `u_max`, the upper bound on the input force \[N\].
     UMax,
+    /// `a_max`, the limit on the cart's true acceleration |ẍ1| \[m/s²\] (constrained controllers).
     AMax,
+    /// `q1`, the CLF weight on the position error: Q's (1,1) entry.
     Q1,
+    /// `q2`, the CLF weight on the velocity: Q's (2,2) entry.
     Q2,
 }
 
@@ -150,6 +193,7 @@ impl Param {
         Param::Q2,
     ];
 
+    /// The parameter's name in scripts, on screen and in recordings (`x_d`, `delta1_max`, `p1`, …).
     pub fn name(self) -> &'static str {
         match self {
             Param::XD => "x_d",
@@ -277,7 +321,11 @@ impl FromStr for Param {
 /// What an operator, a script or a test can ask of the engine.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Intent {
+    /// Drive the cart: the controller's force is sent from the next tick (refused while the
+    /// e-stop is latched, under the watchdog, or from outside the safe set).
     Arm,
+    /// Stop driving: zero commands from the next tick, the first with the brake flag; ends an
+    /// excitation.
     Disarm,
     /// Latches until `Reset`.
     EStop,
@@ -286,9 +334,12 @@ pub enum Intent {
     /// `force`: switch even to a controller without a barrier while armed (the operator
     /// confirmed it, or a script step says `force = true`).
     SelectController {
+        /// The controller to put in charge.
         kind: ControllerKind,
+        /// Switch even to a controller without a barrier while armed.
         force: bool,
     },
+    /// One parameter to a value (SI), validated as a profile would be.
     Set(Param, f64),
     /// Several parameters at once, applied all or nothing (a script step's `set` table).
     SetMany(Edits),
@@ -301,8 +352,11 @@ pub enum Intent {
     /// Simulator only: the experimenter's hand, `force_n` on cart `cart` (0-based) for
     /// `duration_s`, as the paper's experimenter pushed the real cart.
     Push {
+        /// The cart pushed, counted from 0.
         cart: u8,
+        /// The push's force \[N\].
         force_n: f64,
+        /// How long the push lasts \[s\].
         duration_s: f64,
     },
     /// Simulator only: the case's scripted pushes again from now (the scenario clock
@@ -346,10 +400,12 @@ impl Edits {
         (0..Param::ALL.len()).filter(|i| self.set & (1 << i) != 0).map(|i| (Param::ALL[i], self.values[i]))
     }
 
+    /// How many parameters are set.
     pub fn len(&self) -> usize {
         self.set.count_ones() as usize
     }
 
+    /// Whether no parameter is set.
     pub fn is_empty(&self) -> bool {
         self.set == 0
     }
@@ -402,6 +458,8 @@ impl fmt::Display for Intent {
 /// An intent in flight to the engine, with where it came from.
 #[derive(Debug, Clone, Copy)]
 pub struct IntentMsg {
+    /// What is asked.
     pub intent: Intent,
+    /// Who asked: a script, the operator, the command line, the engine or a test.
     pub source: IntentSource,
 }

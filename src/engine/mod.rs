@@ -71,29 +71,40 @@ pub enum LoopMode {
     LockStep,
 }
 
+/// How the engine runs: its rate, its pacing, how long, its script and its scheduling.
 #[derive(Debug, Clone)]
 pub struct EngineOptions {
+    /// Loop rate \[Hz\] (finite and > 0): one tick per period.
     pub rate_hz: f64,
+    /// Pacing of a host-paced backend (a rig-paced bridge's samples drive the tick instead).
     pub mode: LoopMode,
     /// Stop after this much session time.
     pub duration_s: Option<f64>,
+    /// Timed intents, each applied at the tick boundary nearest its time.
     pub script: Script,
     /// Try SCHED_FIFO for the loop thread (falls back quietly).
     pub realtime_priority: bool,
 }
 
+/// Why the engine could not be built, or its run ended in failure.
 #[derive(Debug, Error)]
 pub enum EngineError {
+    /// A controller of the family could not be built from the profile.
     #[error(transparent)]
     Control(#[from] ControlError),
+    /// The loop rate given \[Hz\], which is not a finite number > 0.
     #[error("the loop rate must be a finite number > 0 Hz, got {0}")]
     Rate(f64),
+    /// The loop panicked (the panic's text); the backend was still sent its zero command.
     #[error("the control loop panicked: {0} (a zero command was sent)")]
     Panicked(String),
+    /// The loop statistics' histograms could not be created.
     #[error("loop statistics: {0}")]
     Stats(#[from] hdrhistogram::CreationError),
+    /// The simulated rig's plant could not be built from the rig file.
     #[error("simulated rig: {0}")]
     Sim(#[from] crate::plant::PlantError),
+    /// The backend could not start (a bridge's link down, an I/O error).
     #[error("starting the backend: {0}")]
     Start(#[from] LinkError),
 }
@@ -179,6 +190,8 @@ impl Engine {
         handle.stop = stop;
     }
 
+    /// Adds a tap (recorder, live view, console UI): it is offered a copy of every record and
+    /// cannot delay the tick.
     pub fn add_tap(&mut self, tap: Box<dyn Tap>) {
         self.taps.push(tap);
     }

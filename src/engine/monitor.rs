@@ -10,47 +10,69 @@ use crate::vocab::{EventRecord, LinkHealth};
 /// What a run did (printed by `cartlab run --headless`).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSummary {
+    /// The backend as it describes itself ("SIM case 2", "serial /dev/ttyACM0").
     pub backend: String,
+    /// How the ticks were paced: `rig-paced`, `real-time` or `lock-step`.
     pub mode: String,
+    /// Loop rate \[Hz\].
     pub rate_hz: f64,
+    /// Ticks run: samples turned into commands.
     pub ticks: u64,
+    /// Session time at the end \[s\].
     pub duration_s: f64,
+    /// Median lateness of a wake-up against its deadline \[µs\] (host-paced real time; else 0).
     pub period_error_p50_us: f64,
+    /// 99th percentile of the wake-ups' lateness against their deadlines \[µs\].
     pub period_error_p99_us: f64,
+    /// Largest lateness of a wake-up against its deadline \[µs\].
     pub period_error_max_us: f64,
+    /// Host-paced real-time ticks whose command went out after the next tick's deadline.
     pub missed_deadlines: u64,
     /// The control step: sample arrival → just before the send \[µs\].
     pub step_p50_us: f64,
+    /// 99th percentile of the control step \[µs\].
     pub step_p99_us: f64,
+    /// 99th percentile of the QP's solve time \[µs\].
     pub solve_p99_us: f64,
     /// Sample → just after the send (on the simulator, with its integration) \[µs\].
     pub latency_p99_us: f64,
+    /// The controller in charge at the end.
     pub controller: ControllerKind,
     /// Largest x1 over the armed ticks \[m\] (`None`: never armed): where the backend knows
     /// the truth (the simulator), the true peak over each hold, seen on the plant's RK4
     /// substeps; else the estimate at each tick.
     pub max_x1_m: Option<f64>,
+    /// Where `max_x1_m` comes from: `true` (the simulator's truth) or `estimated`.
     pub x1_source: &'static str,
+    /// The x_max in force at the end \[m\].
     pub x_max_m: f64,
     /// Armed ticks whose x1 (the true peak over the hold, where known) exceeded the x_max
     /// then in force by more than one encoder count.
     pub violations: u64,
     /// Armed ticks whose QP had no solution (full braking).
     pub infeasible_ticks: u64,
+    /// Ticks run armed.
     pub armed_ticks: u64,
     /// The same figures over the ticks not armed (disarmed, e-stopped, watchdog): the cart
     /// on its own, reported apart.
     pub disarmed_max_x1_m: Option<f64>,
+    /// Ticks not armed whose x1 exceeded the x_max then in force by more than one encoder count.
     pub disarmed_violations: u64,
+    /// Ticks not armed whose QP had no solution (the controller ran but drove nothing).
     pub disarmed_infeasible_ticks: u64,
+    /// Intents applied, from every source (script, operator, command line).
     pub intents_applied: u64,
+    /// Intents refused, each with its reason in the event log.
     pub intents_refused: u64,
     /// Script intents timed after the session's end, never run.
     pub script_steps_not_run: usize,
+    /// The session's event log, in order.
     pub events: Vec<EventRecord>,
+    /// Records the recorder's tap (and every other tap but the live view) dropped: its queue was full.
     pub tap_dropped: u64,
     /// Records the live view (`--foxglove`) dropped: its queue was full while watched.
     pub live_dropped: u64,
+    /// The loop thread ran with real-time scheduling (SCHED_FIFO).
     pub realtime_scheduling: bool,
     /// Process CPU time over wall time [% of one core].
     pub cpu_percent: f64,

@@ -5,6 +5,8 @@
 use super::intent::{Intent, Refusal};
 use crate::vocab::{EventKind, Notice, SafetyState};
 
+/// The safety layer: the arming state (disarmed, armed, e-stop, watchdog) and the verdict on
+/// each tick that follows from it.
 #[derive(Debug, Clone)]
 pub struct Safety {
     state: SafetyState,
@@ -23,10 +25,12 @@ impl Default for Safety {
 pub struct Verdict {
     /// Send the controller's force (else a zero command).
     pub drive: bool,
+    /// What the log should say of this tick (a travel-limit disarm, a non-finite number), if anything.
     pub event: Option<Notice>,
 }
 
 impl Safety {
+    /// The arming state now.
     pub fn state(&self) -> SafetyState {
         self.state
     }
@@ -83,6 +87,7 @@ impl Safety {
         armed
     }
 
+    /// The samples stopped: the watchdog state (zero commands, no arming), unless an e-stop is latched.
     pub fn trip_watchdog(&mut self) {
         // An e-stop stays latched through a link outage.
         if self.state != SafetyState::EStop {
@@ -90,6 +95,7 @@ impl Safety {
         }
     }
 
+    /// The samples are back: from the watchdog state to disarmed (an e-stop stays latched).
     pub fn clear_watchdog(&mut self) {
         if self.state == SafetyState::Watchdog {
             self.state = SafetyState::Disarmed;

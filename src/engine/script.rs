@@ -86,6 +86,7 @@ struct PushFile {
 /// Timed intents, sorted by time.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Script {
+    /// Each step's session time \[s\] and intent, in time order.
     pub steps: Vec<(f64, Intent)>,
 }
 
@@ -97,11 +98,14 @@ impl Script {
         (Script { steps: rest }, arms.into_iter().map(|(t, _)| t).collect())
     }
 
+    /// Reads and parses the script file at `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = crate::config::read_config(path)?;
         Self::parse(path, &text)
     }
 
+    /// Parses a script's TOML `text` (`file` names it in errors); refuses a step out of time order,
+    /// without an intent, or with a value it cannot take.
     pub fn parse(file: &Path, text: &str) -> Result<Self, ConfigError> {
         let raw: ScriptFile = parse_toml(file, text)?;
         let mut steps = Vec::new();

@@ -12,16 +12,22 @@ use crate::vocab::{LinkHealth, StatsRecord};
 /// What the taps dropped so far: the recording's (and the console's) and the live view's.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TapDrops {
+    /// Records dropped by the recorder's tap and every other tap but the live view (the console's).
     pub recorder: u64,
+    /// Records dropped by the live view (`--foxglove`).
     pub live_view: u64,
 }
 
+/// The loop's running statistics: histograms of period error, latency, solve and step time, and
+/// the tick counts.
 pub struct LoopStats {
     period_error_ns: Histogram<u64>,
     latency_ns: Histogram<u64>,
     solve_ns: Histogram<u64>,
     step_ns: Histogram<u64>,
+    /// Ticks recorded.
     pub ticks: u64,
+    /// Host-paced real-time ticks whose command went out after the next tick's deadline.
     pub missed_deadlines: u64,
     /// Armed ticks whose QP had no solution (full braking).
     pub infeasible_ticks: u64,
@@ -35,6 +41,7 @@ fn histogram() -> Result<Histogram<u64>, hdrhistogram::CreationError> {
 }
 
 impl LoopStats {
+    /// Empty statistics, their histograms allocated once (1 ns to 60 s, 3 significant digits).
     pub fn new() -> Result<Self, hdrhistogram::CreationError> {
         Ok(Self {
             period_error_ns: histogram()?,
@@ -59,6 +66,8 @@ fn us(h: &Histogram<u64>, q: f64) -> f64 {
 }
 
 impl LoopStats {
+    /// Counts one tick and records its times \[µs\]: the period error (host-paced real time only),
+    /// the latency, the QP's solve and the control step.
     pub fn record_tick(&mut self, period_error_us: Option<f64>, latency_us: f64, solve_us: f64, step_us: f64) {
         self.ticks += 1;
         if let Some(e) = period_error_us {
@@ -69,6 +78,8 @@ impl LoopStats {
         rec(&mut self.step_ns, step_us);
     }
 
+    /// The `/loop/stats` record at session time `t_s` \[s\]: the percentiles so far, the counts, the
+    /// taps' drops and the link's health.
     pub fn snapshot(&self, t_s: f64, dropped: TapDrops, link: Option<LinkHealth>) -> StatsRecord {
         StatsRecord {
             t_s,

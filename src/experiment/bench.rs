@@ -13,19 +13,30 @@ use crate::model::Rk4;
 /// Figures for one controller × solver.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {
+    /// The QP of the controller family that was timed (spec §5).
     pub controller: ControllerKind,
+    /// The QP solver that answered each step (clarabel or the exact active-set solver).
     pub solver: SolverKind,
+    /// Trajectory states timed, one control step each.
     pub states: usize,
+    /// Median wall time of one control step (`QpController::step`) \[µs\].
     pub median_us: f64,
+    /// 99th-percentile wall time of one control step \[µs\] (the figure the CI bounds).
     pub p99_us: f64,
+    /// Slowest control step of the timed pass \[µs\].
     pub max_us: f64,
+    /// Solver iterations per step, averaged over the timed states.
     pub mean_iterations: f64,
+    /// Timed steps whose QP was proven infeasible and took the full-braking fallback.
     pub infeasible: usize,
 }
 
+/// What `cartlab bench` measured: one row per controller × solver, on one profile's gains.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// Where the benchmarked profile came from (its file path, or the embedded name).
     pub profile: String,
+    /// One row per controller × solver, each controller's solvers together.
     pub rows: Vec<BenchRow>,
 }
 

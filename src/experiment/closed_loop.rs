@@ -14,31 +14,54 @@ use crate::rig::Rig;
 use crate::session::{Session, SessionConfig, SessionError};
 use crate::vocab::{ChannelTap, RecordMsg, SafetyState, TickRecord};
 
+/// Why a headless closed-loop run produced no figures.
 #[derive(Debug, Error)]
 pub enum RunError {
+    /// The session could not be built (profile, rig or recorder set-up).
     #[error(transparent)]
     Session(#[from] SessionError),
+    /// The engine stopped the loop with an error.
     #[error(transparent)]
     Engine(#[from] crate::engine::EngineError),
+    /// The run's MCAP recording could not be finished.
     #[error(transparent)]
     Record(#[from] crate::record::RecordError),
+    /// The named rig has no `[sim]` section: these experiments need the simulator's truth.
     #[error("rig `{0}` is not a simulated rig")]
     NotSimulated(String),
+    /// A shutdown signal stopped the session before its end.
     #[error("interrupted by a signal during the run on `{rig}` (its recording, if any, was finished)")]
-    Interrupted { rig: String },
+    Interrupted {
+        /// Name of the rig the interrupted run was on.
+        rig: String,
+    },
+    /// Clarabel's answer to a checked tick's QP differed from the exact solver's by more than
+    /// `CROSS_CHECK_TOLERANCE`.
     #[error("rig `{rig}`, tick {tick}: the exact solver and clarabel disagree by {disagreement:e} of s_μ")]
-    CrossCheck { rig: String, tick: u64, disagreement: f64 },
+    CrossCheck {
+        /// Name of the rig the run was on.
+        rig: String,
+        /// The tick whose two solutions disagreed.
+        tick: u64,
+        /// Their difference in the scaled variables, as a fraction of `s_μ`.
+        disagreement: f64,
+    },
 }
 
 /// The figures of one run (a row of `cartlab experiment fig7`).
 #[derive(Debug, Clone, Serialize)]
 pub struct RunMetrics {
+    /// Name of the simulated rig (the Fig. 7 case or a sweep draw).
     pub rig: String,
+    /// The profile's controller, the QP run at every tick.
     pub controller: ControllerKind,
+    /// Loop rate of the run \[Hz\].
     pub rate_hz: f64,
     /// Ticks between a sample and the instant its command acts (`[sim] compute_delay_ticks`).
     pub delay_ticks: u32,
+    /// Length of the run \[s\].
     pub duration_s: f64,
+    /// The profile's barrier limit x_max \[m\].
     pub x_max_m: f64,
     /// Largest *true* x1 over the armed ticks \[m\], over the plant's RK4 substeps (not only
     /// at the ticks); `f64::MIN` if never armed. This and the travel figures below are over
@@ -49,11 +72,17 @@ pub struct RunMetrics {
     pub time_above_s: f64,
     /// Mean true x1 over the last 2 s \[m\].
     pub mean_x1_last2s_m: f64,
+    /// Largest |u| the controller commanded over the run's ticks \[N\].
     pub max_abs_u_n: f64,
+    /// The CLF slack δ averaged over the run's ticks (spec §2; on a fallback tick, the CLF
+    /// violation its braking command implies).
     pub mean_delta: f64,
     /// Armed ticks whose QP had no solution.
     pub infeasible_ticks: usize,
+    /// Ticks the loop was armed (all of them for `run`, which arms at 0).
     pub armed_ticks: usize,
+    /// 99th percentile of the engine's control step, sample arrival to just before the send
+    /// \[µs\] (estimate, QP, safety; not the simulator's integration).
     pub step_p99_us: f64,
     /// The true x1 exceeded the x_max in force by more than one encoder count at some
     /// substep of an armed tick.
@@ -61,6 +90,7 @@ pub struct RunMetrics {
     /// Ticks clarabel solved beside the exact solver, and their largest disagreement (in
     /// the scaled variables: a fraction of the input's reach `s_μ`).
     pub cross_checked_ticks: usize,
+    /// Largest disagreement over the cross-checked ticks, as a fraction of `s_μ` (0 if none).
     pub worst_cross_check: f64,
 }
 

@@ -12,21 +12,27 @@ use crate::config::Profile;
 use crate::config::profile::NOMINAL_PROFILE_TOML;
 use crate::rig::Rig;
 
+/// One run of the experiment: a shipped case under one of the two controllers.
 #[derive(Debug, Clone, Serialize)]
 pub struct Fig7Row {
+    /// The shipped simulated case, 1 to 6 (spec §7).
     pub case: usize,
+    /// The run's figures (peak and resting x1, time above x_max, verdict…).
     #[serde(flatten)]
     pub metrics: RunMetrics,
 }
 
+/// The Fig. 7 table: the twelve runs, case by case, nominal before robust.
 #[derive(Debug, Clone, Serialize)]
 pub struct Fig7Report {
+    /// One row per case × controller, cases in order.
     pub rows: Vec<Fig7Row>,
 }
 
 /// One run's true x1 at every tick, for the figure (`cartlab experiment fig7 --plot`).
 #[derive(Debug, Clone, Default)]
 pub struct Fig7Trace {
+    /// Session time of each tick's sample \[s\].
     pub t_s: Vec<f64>,
     /// True x1 at the end of each tick's hold \[m\].
     pub x1_m: Vec<f64>,
@@ -104,19 +110,26 @@ pub fn run_fig7_traced(
     Ok((Fig7Report { rows }, traces))
 }
 
+/// Why `experiment fig7` (or `experiment rates`) could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum Fig7Error {
+    /// A shipped profile or case rig file did not load.
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
+    /// One of the closed-loop runs failed.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// The asked run length \[s\] is not finite and positive.
     #[error("--duration must be a finite number of seconds > 0, got {0}")]
     Duration(f64),
+    /// The asked command delay \[ticks\] is more than the simulator's one tick.
     #[error("--delay-ticks: the simulator delays a command by 0 or 1 tick, got {0}")]
     Delay(u32),
 }
 
 impl Fig7Report {
+    /// The report as a text table, one line per run: peak x1 and resting x1 \[cm\], time above
+    /// x_max \[s\], max |u| \[N\], mean δ, infeasible ticks, step p99 \[µs\] and SAFE/VIOLATED.
     pub fn table(&self) -> String {
         let mut s = format!(
             "{:<4} {:<18} {:>10} {:>12} {:>14} {:>9} {:>10} {:>7} {:>9}  {}\n",

@@ -22,18 +22,34 @@ pub const EXCITE_SCRIPT_TOML: &str = include_str!("../../profiles/excite.toml");
 /// The validation runs' length \[s\] (as `experiment fig7`).
 pub const VALIDATION_S: f64 = 10.0;
 
+/// Why `experiment identify` could not finish a case.
 #[derive(Debug, thiserror::Error)]
 pub enum IdentifyExperimentError {
+    /// A shipped profile, the excitation script, a case rig or the written profile did not load.
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
+    /// The excitation or a validation run failed.
     #[error(transparent)]
     Run(#[from] RunError),
+    /// `identify` refused the case's excitation recording, or could not write its profile.
     #[error("case {case}: {source}")]
-    Identify { case: usize, source: IdentifyError },
+    Identify {
+        /// The shipped simulated case, 1 to 6.
+        case: usize,
+        /// The identification's own error.
+        source: IdentifyError,
+    },
+    /// The case's rig has no simulator, hence no truth to check against.
     #[error("case {0} is not a simulated rig")]
     NotSimulated(usize),
+    /// A scratch file (the recording or the written profile) could not be used.
     #[error("{path}: {cause}")]
-    Scratch { path: PathBuf, cause: std::io::Error },
+    Scratch {
+        /// The scratch file under the temporary directory.
+        path: PathBuf,
+        /// The I/O error on it.
+        cause: std::io::Error,
+    },
 }
 
 /// Cart 1 as the simulator has it, and the chain it drives.
@@ -41,8 +57,11 @@ pub enum IdentifyExperimentError {
 pub struct TrueCart {
     /// Cart 1's total mass, damping, Coulomb level and spring to the base.
     pub mass_kg: f64,
+    /// Cart 1's viscous damping c1 \[N·s/m\].
     pub damping_n_s_per_m: f64,
+    /// Cart 1's Coulomb friction level Fc1 \[N\].
     pub coulomb_n: f64,
+    /// Stiffness of cart 1's spring to the base \[N/m\] (0 if none).
     pub stiffness_n_per_m: f64,
     /// Every cart's mass together (what a cart dragged along rigidly would add).
     pub chain_mass_kg: f64,
@@ -55,6 +74,7 @@ pub struct TrueDelta {
     pub delta2: f64,
     /// The largest `|Δ1|` over the holds, `Δ1 = ẍ1 − (1 + Δ2) μ` (hold averages).
     pub max_abs_delta1: f64,
+    /// Holds of the validation run scored, one per tick carrying the simulator's truth.
     pub holds: usize,
     /// Holds whose true acceleration the bounds explain: some `Δ2 ∈ [Δ2min, Δ2max]` and
     /// `|Δ1| ≤ Δ1max` give it (what the robust rows rely on, spec §10.7).
@@ -63,17 +83,27 @@ pub struct TrueDelta {
     pub in_box: f64,
 }
 
+/// One case of the experiment: the identified model beside the true cart, the bounds beside
+/// the true Δ, and the validation run beside the shipped profile's.
 #[derive(Debug, Clone, Serialize)]
 pub struct CaseRow {
+    /// The shipped simulated case, 1 to 6 (spec §7).
     pub case: usize,
+    /// Cart 1 and the chain as the simulator has them.
     pub truth: TrueCart,
+    /// Mass, damping, Coulomb level and stiffness `identify` found in the excitation recording.
     pub identified: IdentifiedModel,
     /// Standard errors of mass, damping, Coulomb, stiffness.
     pub std_error: [f64; 4],
+    /// The Δ1max and \[Δ2min, Δ2max\] `identify` chose (spec §10.4).
     pub bounds: IdentifiedBounds,
+    /// The true Δ over the validation run's holds against those bounds.
     pub true_delta: TrueDelta,
+    /// The robust controller run for `VALIDATION_S` with the written (identified) profile.
     pub validation: RunMetrics,
+    /// The same run with the shipped robust profile, for comparison.
     pub shipped: RunMetrics,
+    /// The warnings `identify` gave for the recording.
     pub warnings: Vec<String>,
 }
 
@@ -84,10 +114,14 @@ impl CaseRow {
     }
 }
 
+/// What `experiment identify` found, case by case.
 #[derive(Debug, Clone, Serialize)]
 pub struct IdentifyReport {
+    /// Loop rate of the excitation and validation runs \[Hz\].
     pub rate_hz: f64,
+    /// Length of the recorded excitation session: the script's last excitation end plus 1 s \[s\].
     pub excitation_s: f64,
+    /// One row per case asked, in the order asked.
     pub rows: Vec<CaseRow>,
 }
 
@@ -198,6 +232,8 @@ fn one_case(
 }
 
 impl IdentifyReport {
+    /// The report as two text tables: per case the identified model ± standard error against the
+    /// truth, then the bounds against the true Δ and the two validation runs' peak and resting x1 \[mm\].
     pub fn table(&self) -> String {
         let mut s = format!(
             "excitation {:.0} s (profiles/excite.toml) under the shipped robust profile, validation {VALIDATION_S} s, {:.0} Hz\n\n",

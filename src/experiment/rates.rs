@@ -18,23 +18,36 @@ pub const DELAYS: [u32; 2] = [0, 1];
 /// One run of the study.
 #[derive(Debug, Clone, Serialize)]
 pub struct RateRow {
+    /// The shipped simulated case, 1 to 6 (spec §7).
     pub case: usize,
+    /// The nominal or the robust CBF-CLF-QP.
     pub controller: ControllerKind,
+    /// Loop rate of the run, one of `RATES_HZ` \[Hz\].
     pub rate_hz: f64,
+    /// Ticks between a sample and the instant its command acts, one of `DELAYS`.
     pub delay_ticks: u32,
+    /// Largest true x1 over the plant's substeps while armed \[m\].
     pub max_x1_m: f64,
+    /// Time the true x1 spent above x_max while armed, over the substeps \[s\].
     pub time_above_s: f64,
+    /// Mean true x1 over the last 2 s of the run \[m\].
     pub mean_x1_last2s_m: f64,
+    /// Armed ticks whose QP had no solution (the braking fallback acted).
     pub infeasible_ticks: usize,
+    /// The true x1 passed x_max by more than one encoder count at some substep.
     pub violated: bool,
     /// Control step p99 \[µs\] (estimate, QP, safety; not the simulator).
     pub step_p99_us: f64,
 }
 
+/// The rate study: every case × controller × rate × delay, and what they share.
 #[derive(Debug, Clone, Serialize)]
 pub struct RatesReport {
+    /// The barrier limit x_max of the robust profile (the nominal one has the same) \[m\].
     pub x_max_m: f64,
+    /// Length of every run \[s\].
     pub duration_s: f64,
+    /// One row per run, case by case, then controller, rate and delay.
     pub rows: Vec<RateRow>,
 }
 
@@ -77,6 +90,8 @@ pub fn run_rates(duration_s: f64) -> Result<RatesReport, Fig7Error> {
 }
 
 impl RatesReport {
+    /// The study as a text table, one line per run: peak and resting x1 \[cm\], time above x_max
+    /// \[s\], infeasible ticks and the SAFE/VIOLATED verdict.
     pub fn table(&self) -> String {
         let mut s = format!(
             "{:<4} {:<18} {:>7} {:>2} {:>10} {:>10} {:>14} {:>7}  {}\n",

@@ -24,38 +24,61 @@ use crate::rig::Rig;
 /// One drawn plant.
 #[derive(Debug, Clone, Serialize)]
 pub struct Draw {
+    /// Run number `i` within the seed's sweep (with the seed, all the draw depends on).
     pub index: usize,
+    /// Load added to cart 1 \[kg\].
     pub load1_kg: f64,
+    /// The second cart, when drawn: its load \[kg\] and the coupling spring's stiffness \[N/m\].
     pub cart2: Option<(f64, f64)>,
+    /// Amplitude of the table's sinusoidal shaking \[m/s²\].
     pub shake_m_s2: f64,
+    /// Frequency of the table's shaking \[Hz\].
     pub shake_hz: f64,
+    /// Largest magnitude of the random pushes on the outermost cart \[N\].
     pub push_max_n: f64,
 }
 
+/// One draw run under both controllers.
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepRun {
+    /// The plant both controllers ran on.
     pub draw: Draw,
+    /// Largest true x1 under the nominal CBF-CLF-QP while armed \[m\].
     pub nominal_max_x1_m: f64,
+    /// The nominal CBF-CLF-QP never let the true x1 pass x_max by more than one count.
     pub nominal_safe: bool,
+    /// Largest true x1 under the robust CBF-CLF-QP while armed \[m\].
     pub robust_max_x1_m: f64,
+    /// The robust CBF-CLF-QP never let the true x1 pass x_max by more than one count.
     pub robust_safe: bool,
 }
 
+/// What `cartlab sweep` found: the two controllers' success rates over the draws.
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepReport {
+    /// Draws run (each under both controllers).
     pub runs: usize,
+    /// The seed the draws derive from.
     pub seed: u64,
+    /// Length of every run \[s\].
     pub duration_s: f64,
+    /// Fraction of the draws on which the nominal CBF-CLF-QP stayed safe (0 to 1).
     pub nominal_success: f64,
+    /// Fraction of the draws on which the robust CBF-CLF-QP stayed safe (0 to 1).
     pub robust_success: f64,
+    /// Largest true x1 over every draw under the robust controller \[m\] (`f64::MIN` with no draws).
     pub robust_worst_max_x1_m: f64,
+    /// Every draw's run, in draw order.
     pub results: Vec<SweepRun>,
 }
 
+/// Why a sweep could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum SweepError {
+    /// A shipped profile or the case-1 rig did not load.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// One of the closed-loop runs failed.
     #[error(transparent)]
     Run(#[from] RunError),
 }
@@ -140,6 +163,8 @@ pub fn run_sweep(runs: usize, seed: u64, duration_s: f64, progress: bool) -> Res
 }
 
 impl SweepReport {
+    /// Three lines of text: the draws and seed, then each controller's success rate \[%\] and
+    /// the robust controller's worst peak x1 \[cm\].
     pub fn summary(&self) -> String {
         format!(
             "{} draws (seed {}, {} s each)\n  cbf-clf-qp          success {:>5.1} %\n  robust-cbf-clf-qp   success {:>5.1} %   (worst max x1 {:.4} cm)\n",

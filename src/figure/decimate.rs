@@ -14,8 +14,11 @@ use std::ops::Range;
 /// The columns of a figure's time axis: `columns` equal columns over `[t0, t1]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Columns {
+    /// Start of the time axis, the left edge of the first column \[s\].
     pub t0: f64,
+    /// End of the time axis, the right edge of the last column \[s\].
     pub t1: f64,
+    /// How many columns (usually one per pixel of the panel's width); 0 decimates to nothing.
     pub columns: usize,
 }
 

@@ -17,6 +17,7 @@ use crate::experiment::rates::RatesReport;
 /// Size of the six-panel figures \[px\] (two rows of three cases, each with its legend
 /// above the axes).
 pub const WIDTH_PX: u32 = 1500;
+/// Height of the six-panel figures, header included \[px\].
 pub const HEIGHT_PX: u32 = 860;
 const CASES: usize = 6;
 /// Fig. 7's axes show the traces from this time on \[s\]: the approach is over by then.

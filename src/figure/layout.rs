@@ -9,14 +9,22 @@ use super::output::{DrawResult, Figure};
 use super::panel::{self, Panel};
 use super::style::{FONT, TICK_PX, TITLE_PX};
 
+/// A whole figure: a header (title and notes) over `rows` × `cols` equal cells, one panel each.
 #[derive(Debug, Clone)]
 pub struct GridFigure {
+    /// The line at the top: what was run or recorded, on which rig, at what rate.
     pub title: String,
+    /// Grey lines under the title, one each (what was in force: controllers, Δ bounds, events).
     pub notes: Vec<String>,
+    /// The panels, filling the grid row by row; cells beyond them stay blank.
     pub panels: Vec<Panel>,
+    /// Rows of the grid (a recording: one per panel; Fig. 7: two).
     pub rows: usize,
+    /// Columns of the grid (a recording: one; Fig. 7: three).
     pub cols: usize,
+    /// Width of the whole figure \[px\].
     pub width: u32,
+    /// Height of the whole figure, header included \[px\].
     pub height: u32,
 }
 

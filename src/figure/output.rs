@@ -19,7 +19,9 @@ static FONT_TTF: &[u8] = include_bytes!("DejaVuSans.ttf");
 /// The output formats, by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    /// Scalable vector graphics text (`.svg`).
     Svg,
+    /// An 8-bit RGB raster drawn by plotters' bitmap backend (`.png`).
     Png,
 }
 
@@ -45,6 +47,7 @@ pub trait Figure {
 /// Maps a plotters drawing error to the text kept in [`FigureError::Draw`] (the error type
 /// is generic over the backend, so it cannot be held typed).
 pub trait DrawResult<T> {
+    /// The drawing's value, or its error as the backend's message.
     fn drawn(self) -> Result<T, String>;
 }
 

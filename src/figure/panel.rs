@@ -14,37 +14,53 @@ use super::style::{self, FONT, LABEL_PX, TICK_PX, TRACE_PX};
 /// A polyline in one colour; `label` puts it in the panel's legend.
 #[derive(Debug, Clone)]
 pub struct Line {
+    /// The vertices `(x, y)` in the panel's units, in drawing order; a NaN y breaks the line.
     pub points: Vec<(f64, f64)>,
+    /// Stroke colour (a controller's, or a reference line's from `style`).
     pub colour: RGBColor,
+    /// Stroke width \[px\].
     pub width: u32,
+    /// Its legend entry; `None` keeps it out of the legend.
     pub label: Option<String>,
 }
 
 /// A shaded time span (drawn behind the lines, over the panel's full height).
 #[derive(Debug, Clone, Copy)]
 pub struct Span {
+    /// Where the span begins on the panel's x axis \[s\].
     pub t0: f64,
+    /// Where the span ends on the panel's x axis \[s\].
     pub t1: f64,
+    /// Its shade (drawn half transparent), e.g. `style::DISARMED`.
     pub colour: RGBColor,
 }
 
+/// Everything one panel draws: its axes and labels, and what goes on them.
 #[derive(Debug, Clone, Default)]
 pub struct Panel {
+    /// Title above the panel (Fig. 7: the case); `None`: none.
     pub caption: Option<String>,
+    /// Description under the x axis (`t [s]`), usually on the bottom panels only.
     pub x_label: Option<String>,
+    /// Description of the y axis, with its unit (`x₁ (true) [mm]`).
     pub y_label: String,
+    /// The x axis from and to, in its unit (time \[s\], or the loop rate \[Hz\]).
     pub x_range: (f64, f64),
+    /// The y axis from and to, in its unit; lines are cut where they leave it.
     pub y_range: (f64, f64),
+    /// The traces and reference lines, drawn in order (later on top).
     pub lines: Vec<Line>,
     /// Crosses (e.g. x1 going above x_max), in [`style::CROSSING`].
     pub markers: Vec<(f64, f64)>,
     /// Excursions drawn column by column: `(t, from, to)` a vertical stroke in
     /// [`style::CROSSING`] (x1 above x_max in every pixel column it was, not only where it began).
     pub bands: Vec<(f64, f64, f64)>,
+    /// Shaded time spans behind everything else (where the loop was not armed).
     pub spans: Vec<Span>,
     /// Events: a short tick at the panel's top at each time, labelled with its short name
     /// when `event_labels` (one panel of a stack carries the names).
     pub events: Vec<(f64, String)>,
+    /// Write the events' short names under their ticks (the top panel of a stack only).
     pub event_labels: bool,
     /// How many y labels the axis aims at (plotters picks round values, at most this many);
     /// 0: five.

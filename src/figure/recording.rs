@@ -86,7 +86,9 @@ impl FromStr for PanelKind {
 /// What `cartlab plot` was asked for.
 #[derive(Debug, Clone, Default)]
 pub struct PlotOptions {
+    /// Start of the window, session time (`--from`) \[s\]; `None`: the first tick.
     pub from_s: Option<f64>,
+    /// End of the window, session time (`--to`) \[s\]; `None`: the last tick.
     pub to_s: Option<f64>,
     /// Empty: [`PanelKind::DEFAULT`].
     pub panels: Vec<PanelKind>,
@@ -110,6 +112,7 @@ impl PlotOptions {
 
 /// The figure's width \[px\]; each panel is [`PANEL_PX`] high.
 pub const WIDTH_PX: u32 = 1400;
+/// Height of each panel of a recording's figure \[px\] (the header comes on top).
 pub const PANEL_PX: u32 = 230;
 
 /// Reads `recording` and writes its figure to `out` (SVG or PNG by extension).

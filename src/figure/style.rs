@@ -15,6 +15,7 @@ pub const BOUND: RGBColor = RGBColor(0x7F, 0x7F, 0x7F);
 pub const EVENT: RGBColor = RGBColor(0x44, 0x44, 0x44);
 /// Spans where the loop was not armed (disarmed), and where it was stopped (e-stop, watchdog).
 pub const DISARMED: RGBColor = RGBColor(0xC8, 0xC8, 0xC8);
+/// Spans where the loop was stopped by the e-stop or the watchdog (light red).
 pub const STOPPED: RGBColor = RGBColor(0xF4, 0xB6, 0xB6);
 
 /// The colour of a controller's traces (the Tableau palette; the two of the paper's Fig. 7,
@@ -38,8 +39,11 @@ pub fn hex(c: RGBColor) -> String {
 
 /// Font family the figures use (registered with the bundled font, see `output`).
 pub const FONT: &str = "sans-serif";
+/// Font size of a figure's title \[px\].
 pub const TITLE_PX: u32 = 18;
+/// Font size of panel captions and axis descriptions \[px\].
 pub const LABEL_PX: u32 = 14;
+/// Font size of tick labels, legend entries and the notes under the title \[px\].
 pub const TICK_PX: u32 = 12;
 /// Trace width \[px\]: 2 keeps a trace visible in a PNG scaled down in a README.
 pub const TRACE_PX: u32 = 2;

@@ -17,9 +17,13 @@ pub fn score(r: f64, mu: f64, d2_min: f64, d2_max: f64) -> f64 {
 /// segment it belongs to.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Residual {
+    /// The residual `r = ẍ̂ − μ` \[m/s²\].
     pub r_m_s2: f64,
+    /// The virtual input `μ` the averaged force gives under the nominal model \[m/s²\].
     pub mu_m_s2: f64,
+    /// The smoothing bias added to this tick's score \[m/s²\] (spec §10.2).
     pub bias_m_s2: f64,
+    /// Index of the segment the tick falls in: even ones fit the model, odd ones calibrate.
     pub segment: usize,
 }
 
@@ -42,9 +46,11 @@ pub fn segment_scores(res: &[Residual], d2_min: f64, d2_max: f64, keep: impl Fn(
 /// `None` when `n` is too small for `C` (`k > n`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Quantile {
+    /// The `k`-th smallest calibration score: Δ1max before the error terms \[m/s²\].
     pub value: f64,
     /// The rank taken and the number of calibration scores.
     pub k: usize,
+    /// The number `n` of calibration scores.
     pub n: usize,
 }
 
@@ -55,6 +61,7 @@ impl Quantile {
     }
 }
 
+/// The split-conformal quantile of `scores` for coverage `C`; `None` when there are none, or too few for `C`.
 pub fn conformal_quantile(scores: &[f64], coverage: f64) -> Option<Quantile> {
     let n = scores.len();
     let k = ((n + 1) as f64 * coverage).ceil() as usize;
@@ -74,7 +81,9 @@ pub fn calibration_needed(coverage: f64) -> usize {
 /// A point of the Pareto front of the symmetric interval.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ParetoPoint {
+    /// Δ2max of the symmetric interval `[−Δ2max, Δ2max]` (dimensionless).
     pub delta2_max: f64,
+    /// The Δ1max that interval needs at the coverage asked, error terms included \[m/s²\].
     pub delta1_max: f64,
 }
 

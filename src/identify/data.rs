@@ -15,21 +15,28 @@ use crate::vocab::SafetyState;
 /// `present = false`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Series {
+    /// The loop period `T` the session ran at \[s\].
     pub period_s: f64,
     /// Ticks between a sample and the period its command acts in (`[sim]
     /// compute_delay_ticks`, a bridge's `command_delay_ticks`).
     pub delay_ticks: usize,
+    /// Cart position at each tick, from the recorded state \[m\]; NaN where none was recorded.
     pub x_m: Vec<f64>,
+    /// Force sent at each tick, after clipping and the DAC \[N\]; 0 where none was recorded.
     pub u_sent_n: Vec<f64>,
+    /// Whether the rig was armed at each tick.
     pub armed: Vec<bool>,
+    /// Whether each tick was recorded with a finite force and position.
     pub present: Vec<bool>,
     /// The force sent sat at an input bound.
     pub saturated: Vec<bool>,
     /// One encoder count \[m\] and the simulated encoder's noise (0 on a real rig: unknown).
     pub count_m: f64,
+    /// The simulated encoder's noise \[counts RMS\], from the recorded rig's `[sim]`; 0 on a real rig.
     pub noise_counts_rms: f64,
     /// Lag of the console's velocity estimate \[s\] (spec §9.2).
     pub velocity_lag_s: f64,
+    /// The recording's session metadata: rig, profile, settings and model as run.
     pub session: SessionInfo,
     /// What the recording lost, for the report: cut short, damaged chunks, missing ticks
     /// (issue 23: identify printed bounds from damaged files without saying so).
@@ -37,9 +44,11 @@ pub struct Series {
 }
 
 impl Series {
+    /// Number of ticks on the grid, recorded or not.
     pub fn len(&self) -> usize {
         self.x_m.len()
     }
+    /// Whether the grid has no tick at all.
     pub fn is_empty(&self) -> bool {
         self.x_m.is_empty()
     }
@@ -84,6 +93,8 @@ pub fn read(path: &Path) -> Result<Series, IdentifyError> {
     from_recording(path, &rec)
 }
 
+/// The series of a recording already read: its ticks on one grid, the input bounds in force at each, and the
+/// session's period, delay and encoder; refused when it has no session, no readable settings or no position.
 pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyError> {
     let session = rec.session.clone().ok_or_else(|| IdentifyError::NoSession { path: path.into() })?;
     let settings: QpSettings = serde_json::from_str(&session.settings)

@@ -9,7 +9,9 @@
 /// weights of the held force over the periods `[iT, (i+1)T]`, `i = −M..M−1`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SavitzkyGolay {
+    /// The half-width `M` \[ticks\] (at least 1): the window spans `2M + 1` samples.
     pub half_width: usize,
+    /// The sample period `T` the weights are scaled for \[s\].
     pub period_s: f64,
     /// Weights of the smoothed position (dimensionless).
     pub position: Vec<f64>,

@@ -5,24 +5,56 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
+/// Why `cartlab identify` refused a recording or did not write the profile (spec §10.5, §10.6).
 #[derive(Debug, Error)]
 pub enum IdentifyError {
+    /// The recording could not be read or decoded.
     #[error(transparent)]
     Record(#[from] crate::record::RecordError),
+    /// The recording has no session record (rate, rig, profile, settings) to interpret its ticks by.
     #[error("{path}: the recording has no session metadata (not made by cartlab, or cut before it)")]
-    NoSession { path: PathBuf },
+    NoSession {
+        /// The recording.
+        path: PathBuf,
+    },
+    /// The session's recorded settings (or model) do not parse as this cartlab's.
     #[error(
         "{path}: the session's settings do not read ({cause}): recorded by a cartlab older than the identification"
     )]
-    Settings { path: PathBuf, cause: String },
+    Settings {
+        /// The recording.
+        path: PathBuf,
+        /// The parser's message, or the key that is missing.
+        cause: String,
+    },
     /// No tick has a recorded cart position to differentiate.
     #[error("{path}: no tick with a recorded cart position ({ticks} control ticks, {states} cart states read){why}")]
-    NoPositions { path: PathBuf, ticks: usize, states: usize, why: String },
+    NoPositions {
+        /// The recording.
+        path: PathBuf,
+        /// Control ticks read.
+        ticks: usize,
+        /// Cart state records read.
+        states: usize,
+        /// The likely cause (a file cut short, damaged chunks), as a `: …` clause; empty when unknown.
+        why: String,
+    },
+    /// The tick numbers span far more ticks than were recorded: the series was not sized from them.
     #[error(
         "{path}: tick numbers {first}..={last} span {} ticks for {ticks} recorded: a corrupt or crafted file (nothing was sized from it)",
         .last.saturating_sub(*.first).saturating_add(1)
     )]
-    TickSpan { path: PathBuf, first: u64, last: u64, ticks: usize },
+    TickSpan {
+        /// The recording.
+        path: PathBuf,
+        /// The lowest tick number recorded.
+        first: u64,
+        /// The highest tick number recorded.
+        last: u64,
+        /// Ticks actually recorded.
+        ticks: usize,
+    },
+    /// The `--coverage` asked is not a number strictly between 0 and 1.
     #[error("--coverage must be a number in (0, 1), got {0}")]
     Coverage(f64),
     /// Armed less than half of the recorded ticks.
@@ -30,18 +62,32 @@ pub enum IdentifyError {
         "{path}: armed in only {:.0} % of the {ticks} ticks: an identification needs the controller driving the cart most of the session",
         armed_fraction * 100.0
     )]
-    MostlyDisarmed { path: PathBuf, armed_fraction: f64, ticks: usize },
+    MostlyDisarmed {
+        /// The recording.
+        path: PathBuf,
+        /// Fraction of the recorded ticks that were armed, in \[0, 1\].
+        armed_fraction: f64,
+        /// Ticks recorded with a position and a force.
+        ticks: usize,
+    },
     /// Too little usable data for the fit and the coverage asked.
     #[error(
         "{path}: too short: {usable_s:.1} s of armed, unsaturated ticks give {segments} held-out segments of {segment_s} s; coverage {coverage} needs {needed} (about {needed_s:.0} s of excitation; see the README, \"Identifying Δ bounds\")"
     )]
     TooShort {
+        /// The recording.
         path: PathBuf,
+        /// Time covered by the usable ticks (armed, unsaturated, their whole window recorded) \[s\].
         usable_s: f64,
+        /// Held-out (calibration) segments the recording gives.
         segments: usize,
+        /// Length of one segment \[s\].
         segment_s: f64,
+        /// The conformal coverage `C` asked.
         coverage: f64,
+        /// Held-out segments `C` needs, `⌈C / (1 − C)⌉`.
         needed: usize,
+        /// Excitation that would give them, fit and held-out segments alike \[s\].
         needed_s: f64,
     },
     /// The command sat at an input bound too often: the force acting is not the controller's.
@@ -50,21 +96,56 @@ pub enum IdentifyError {
         fraction * 100.0,
         limit * 100.0
     )]
-    Saturated { path: PathBuf, fraction: f64, limit: f64 },
+    Saturated {
+        /// The recording.
+        path: PathBuf,
+        /// Fraction of the armed ticks whose force sent sat at `u_min` or `u_max`.
+        fraction: f64,
+        /// The largest fraction accepted (`MAX_SATURATED_FRACTION`).
+        limit: f64,
+    },
     /// The regressors are nearly collinear: the law's terms cannot be told apart.
     #[error(
         "{path}: ill-conditioned: the regressors (acceleration, velocity, position, sgn velocity) have condition number {condition:.3e} (at most {limit:e}): the motion does not separate mass, damping, stiffness and friction; excite a wider band"
     )]
-    IllConditioned { path: PathBuf, condition: f64, limit: f64 },
+    IllConditioned {
+        /// The recording.
+        path: PathBuf,
+        /// Condition number of the unit-norm regressors (infinite when singular or too few rows).
+        condition: f64,
+        /// The largest condition number accepted (`MAX_CONDITION`).
+        limit: f64,
+    },
     /// The cart hardly moved, or its acceleration is lost in the differentiator's noise.
     #[error("{path}: no excitation: {reason}")]
-    Unexcited { path: PathBuf, reason: String },
+    Unexcited {
+        /// The recording.
+        path: PathBuf,
+        /// Which test failed, with the measured value and the threshold.
+        reason: String,
+    },
+    /// The `--write-profile` target exists already: a profile is never overwritten.
     #[error("{path} already exists; refusing to overwrite it")]
-    ProfileExists { path: PathBuf },
+    ProfileExists {
+        /// The profile that would have been written.
+        path: PathBuf,
+    },
+    /// Writing the profile failed.
     #[error("{path}: {cause}")]
-    Write { path: PathBuf, cause: std::io::Error },
+    Write {
+        /// The profile being written.
+        path: PathBuf,
+        /// The OS's error.
+        cause: std::io::Error,
+    },
+    /// The profile text the recording holds cannot be edited as TOML (or `[model]`/`[robust]` is no table).
     #[error("the recorded profile ({source_name}) does not edit as TOML: {cause}")]
-    BaseProfile { source_name: String, cause: String },
+    BaseProfile {
+        /// Where the recorded profile came from (its path, or `embedded:NAME`).
+        source_name: String,
+        /// The TOML editor's message, or the key that is not a table.
+        cause: String,
+    },
     /// The profile written would not load: a bug, caught before the file exists.
     #[error("the written profile does not validate: {0}")]
     Invalid(#[from] crate::config::ConfigError),

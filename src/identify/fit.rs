@@ -12,11 +12,15 @@ pub const COLUMNS: [&str; 4] = ["acceleration", "velocity", "position", "sgn(vel
 /// One row: the regressors and the force.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Row {
+    /// The acceleration `ẍ` (in `identify`, averaged by the differentiator's kernel) \[m/s²\].
     pub acc_m_s2: f64,
+    /// The velocity `ẋ`, averaged alike \[m/s\].
     pub vel_m_s: f64,
+    /// The position `x`, averaged alike \[m\].
     pub pos_m: f64,
     /// The Coulomb regressor: `sgn(ẋ)`, or its average over the differentiator's kernel.
     pub sgn: f64,
+    /// The force acting `ū`, averaged alike: the regressand \[N\].
     pub force_n: f64,
 }
 
@@ -39,6 +43,7 @@ pub struct Fit {
     pub condition: f64,
     /// RMS of the force residual \[N\].
     pub residual_rms_n: f64,
+    /// The number of rows (ticks) fitted.
     pub rows: usize,
 }
 

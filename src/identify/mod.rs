@@ -33,9 +33,13 @@ pub const SEGMENT_S: f64 = 0.25;
 pub const HALF_WIDTH_S: f64 = 0.015;
 /// Refusal thresholds (spec §10.5).
 pub const MIN_ARMED_FRACTION: f64 = 0.5;
+/// The largest fraction of the armed ticks whose force may sit at an input bound.
 pub const MAX_SATURATED_FRACTION: f64 = 0.05;
+/// The largest condition number of the fit's unit-norm regressors.
 pub const MAX_CONDITION: f64 = 1e3;
+/// The largest relative standard error of the fitted mass (above it: no excitation).
 pub const MAX_MASS_RELATIVE_SE: f64 = 0.05;
+/// The smallest fraction of the fit's usable ticks on which the cart moves faster than `STICK_SPEED_M_S`.
 pub const MIN_MOVING_FRACTION: f64 = 0.2;
 /// Below this speed \[m/s\] a tick is left out of the fit: a cart at rest is held by static
 /// friction, which `F_c sgn(ẋ)` does not model (its residual still enters the bounds).
@@ -45,11 +49,14 @@ pub const MASS_SIGMAS: f64 = 3.0;
 /// Interleaved batches of the batch standard error.
 pub const BATCHES: usize = 8;
 
+/// How `cartlab identify` cuts and smooths the recording, and the coverage it asks.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IdentifyOptions {
     /// Conformal coverage `C` in (0, 1).
     pub coverage: f64,
+    /// Length of a segment, even ones fitting the model and odd ones held out \[s\] (spec §10.4).
     pub segment_s: f64,
+    /// The differentiator's half-width `M T` \[s\], rounded to whole ticks (spec §10.2).
     pub half_width_s: f64,
 }
 
@@ -63,9 +70,13 @@ impl Default for IdentifyOptions {
 /// no friction term: it is part of Δ1.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct IdentifiedModel {
+    /// Nominal moving mass m̃ \[kg\].
     pub mass_kg: f64,
+    /// Nominal viscous damping c̃ \[N·s/m\], never below 0 (a negative fit is written as 0, spec §9.7).
     pub damping_n_s_per_m: f64,
+    /// Coulomb friction `F_c` \[N\]: reported, left in Δ1.
     pub coulomb_n: f64,
+    /// Nominal spring to the wall k̃ \[N/m\].
     pub stiffness_n_per_m: f64,
 }
 
@@ -73,46 +84,68 @@ pub struct IdentifiedModel {
 /// split conformal guarantees for them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct IdentifiedBounds {
+    /// Δ1max \[m/s²\]: the conformal quantile plus the noise and lag terms, rounded up.
     pub delta1_max: f64,
+    /// Δ2min (dimensionless), the low end of the mass interval, rounded down.
     pub delta2_min: f64,
+    /// Δ2max (dimensionless), the high end of the mass interval, rounded up.
     pub delta2_max: f64,
+    /// The coverage split conformal guarantees, `k / (n + 1)` (at least the one asked).
     pub coverage: f64,
 }
 
 /// What the identification measured beyond the JSON (the text report, the profile's comment).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Details {
+    /// The recording identified from.
     pub recording: PathBuf,
     /// Standard errors of `[m, c, F_c, k]` (the order of [`IdentifiedModel`]).
     pub std_error: [f64; 4],
+    /// The least-squares fit of the model (spec §10.3), its parameters in the fit's order `[m, c, k, F_c]`.
     pub fit: Fit,
+    /// The conformal quantile of the held-out segments' scores behind Δ1max.
     pub quantile: Quantile,
+    /// The coverage `C` asked (`--coverage`).
     pub coverage_asked: f64,
     /// Error terms added to Δ1max [m/s²]: the differentiator's noise bound and the
     /// estimator's lag; the largest smoothing bias added to a tick's score.
     pub noise_term: f64,
+    /// The estimator-lag term added to Δ1max \[m/s²\] (spec §10.2).
     pub estimator_term: f64,
+    /// The largest smoothing bias added to any tick's score \[m/s²\].
     pub max_bias: f64,
     /// Fraction of the fit's own segments (not used to calibrate) inside the bounds.
     pub fit_segments_covered: f64,
+    /// The differentiator's half-width `M` \[ticks\].
     pub half_width_ticks: usize,
+    /// The recording's loop period `T` \[s\].
     pub period_s: f64,
+    /// Ticks between a sample and the period its command acts in.
     pub delay_ticks: usize,
+    /// Segments kept: those fitting the model (even) and those held out to calibrate (odd).
     pub segments: (usize, usize),
+    /// Where the recorded profile came from (its path, or `embedded:NAME`).
     pub profile_source: String,
+    /// The recorded profile's text, the base of `--write-profile`.
     pub profile_text: String,
+    /// The name of the rig the session ran on.
     pub rig_name: String,
 }
 
 /// `cartlab identify --json` prints exactly this.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Identification {
+    /// The nominal model fitted.
     pub model: IdentifiedModel,
+    /// The Δ bounds chosen, and their coverage.
     pub bounds: IdentifiedBounds,
+    /// The Pareto front `Δ1max(Δ2max)` of the symmetric interval, `Δ2max = 0, 0.05, …, 0.95`.
     pub pareto: Vec<ParetoPoint>,
     /// Ticks whose residual entered the bounds.
     pub samples: usize,
+    /// What a reviewer should read: data the recording lost, a fit or an interval to distrust.
     pub warnings: Vec<String>,
+    /// What the text report and the written profile's comment say beyond the JSON.
     #[serde(skip)]
     pub details: Details,
 }

@@ -22,7 +22,10 @@ pub struct WriteChoice {
 /// The written profile's text and what the operator must be told about it (also in its header).
 #[derive(Debug, Clone, PartialEq)]
 pub struct WrittenProfile {
+    /// The profile's TOML, its comment header first.
     pub text: String,
+    /// Warnings about the controller written (an explicit choice that ignores the bounds or has no barrier);
+    /// the identification's own warnings are in the header only.
     pub warnings: Vec<String>,
 }
 

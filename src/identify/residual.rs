@@ -15,6 +15,7 @@ use crate::record::Recording;
 /// Per tick, in time order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Residuals {
+    /// Session time of each tick \[s\].
     pub t_s: Vec<f64>,
     /// μ \[m/s²\].
     pub mu: Vec<f64>,

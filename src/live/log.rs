@@ -15,9 +15,13 @@ pub const LOG_SCHEMA_NAME: &str = "foxglove.Log";
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
 pub enum LogLevel {
+    /// Routine events: arming, edits, controller changes, the session's end.
     Info = 2,
+    /// A refusal or a degraded loop: a refused intent, a watchdog trip, an infeasible QP, a stall, lost records.
     Warning = 3,
+    /// A fault that stops the drive or the record: an e-stop, the travel limit, a lost link or recorder.
     Error = 4,
+    /// The control loop panicked and the session ended.
     Fatal = 5,
 }
 
@@ -46,7 +50,9 @@ impl LogLevel {
 /// `foxglove.Log`'s time: seconds and nanoseconds since the Unix epoch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
 pub struct LogTime {
+    /// Whole seconds since the Unix epoch (`u32::MAX` past 2106).
     pub sec: u32,
+    /// Nanoseconds past `sec`, 0 to 999 999 999.
     #[schemars(range(max = 999_999_999))]
     pub nsec: u32,
 }
@@ -55,14 +61,18 @@ pub struct LogTime {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, JsonSchema)]
 #[schemars(title = "foxglove.Log")]
 pub struct LogMsg {
+    /// When the event was logged: its log time in the recording.
     pub timestamp: LogTime,
     /// 1 debug, 2 info, 3 warning, 4 error, 5 fatal.
     #[schemars(range(min = 1, max = 5))]
     pub level: u8,
+    /// The event's text, as the console's event log shows it.
     pub message: String,
     /// Who logged it: `cartlab/<event kind>`.
     pub name: String,
+    /// Source file of the log call: always empty (an event has none).
     pub file: String,
+    /// Source line of the log call: always 0.
     pub line: u32,
 }
 

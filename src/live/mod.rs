@@ -43,19 +43,24 @@ pub use tap::LiveTap;
 /// Where `--foxglove` serves without an address: Foxglove's own default, on this host only.
 pub const DEFAULT_ADDR: SocketAddr = SocketAddr::new(std::net::IpAddr::V4(std::net::Ipv4Addr::LOCALHOST), 8765);
 
+/// Why the live view could not start: the session asked for it does not start either.
 #[derive(Debug, Error)]
 pub enum LiveError {
     /// The public address cannot be listened on (in use, not this host's).
     #[error("live view: cannot listen on {addr}: {source}")]
     Bind {
+        /// The address asked for (`--foxglove ADDR`, the rig's `live.foxglove`).
         addr: SocketAddr,
+        /// The OS's error.
         #[source]
         source: std::io::Error,
     },
     /// The runtime or a thread of the live view could not be started.
     #[error("live view: starting {what}: {source}")]
     Start {
+        /// What was being started: the tokio runtime, the listener or the publishing thread.
         what: &'static str,
+        /// The OS's error.
         #[source]
         source: std::io::Error,
     },
@@ -64,7 +69,12 @@ pub enum LiveError {
     Foxglove(#[from] foxglove::FoxgloveError),
     /// A topic's schema did not serialise (it is the recording's: this would fail there too).
     #[error("live view: the schema of {topic} does not serialise: {cause}")]
-    Schema { topic: &'static str, cause: String },
+    Schema {
+        /// The topic whose schema failed (`/control/tick`, …).
+        topic: &'static str,
+        /// The serialiser's message.
+        cause: String,
+    },
 }
 
 /// Tuning of a [`LiveServer`]; [`LiveOptions::at`] takes the defaults.
@@ -97,6 +107,7 @@ pub const DEFAULT_STALL_LIMIT: Duration = Duration::from_secs(2);
 pub const DEFAULT_HANDSHAKE_LIMIT: Duration = Duration::from_secs(3);
 
 impl LiveOptions {
+    /// The options serving at `addr`, every limit at its default (`DEFAULT_QUEUE`, …).
     pub fn at(addr: SocketAddr) -> Self {
         Self {
             addr,

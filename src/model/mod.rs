@@ -74,6 +74,7 @@ pub struct Rk4<'m, M: ControlAffineModel> {
 }
 
 impl<'m, M: ControlAffineModel> Rk4<'m, M> {
+    /// An integrator for `model`, its stage buffers allocated once so that `Rk4::step` does not allocate.
     pub fn new(model: &'m M) -> Self {
         let n = model.n_states();
         let zeros = || vec![0.0; n];

@@ -88,6 +88,7 @@ pub struct OneTickDelay {
 }
 
 impl OneTickDelay {
+    /// A delay holding 0 counts (0 V), so the first tick's output is 0 V.
     pub fn new() -> Self {
         Self::default()
     }

@@ -116,8 +116,11 @@ pub struct PlantParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sine {
+    /// Amplitude a of the component \[m/s²\].
     pub amplitude_m_s2: f64,
+    /// Frequency f \[Hz\] (0 with φ = π/2 for a constant acceleration).
     pub freq_hz: f64,
+    /// Phase φ at t = 0 \[rad\]; π/2 (a cosine) gives the table zero mean velocity.
     pub phase_rad: f64,
 }
 
@@ -139,6 +142,7 @@ pub struct Sine {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TableShake {
+    /// The sinusoidal components of `a_b`, summed (may be empty).
     pub sines: Vec<Sine>,
     /// Steady-state RMS σ of the noise before the high-pass [m/s²] (0 for none).
     pub noise_rms_m_s2: f64,
@@ -147,6 +151,7 @@ pub struct TableShake {
     /// Corner frequency f_h of the noise's first-order high-pass \[Hz\] (0: none).
     #[serde(default)]
     pub noise_highpass_hz: f64,
+    /// Seed of the noise's generator: the same seed gives the same shaking, bit for bit.
     pub seed: u64,
 }
 
@@ -155,9 +160,13 @@ pub struct TableShake {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Push {
+    /// Index of the pushed cart, from 0: cart 0 is the driven one, `1` the paper's cart 2.
     pub cart: usize,
+    /// Plant time at which the pulse starts \[s\].
     pub start_s: f64,
+    /// Length of the pulse \[s\].
     pub duration_s: f64,
+    /// Force on the cart while the pulse is on \[N\], positive away from the motor (towards x_max).
     pub force_n: f64,
 }
 
@@ -171,10 +180,15 @@ pub struct Push {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RandomPushes {
+    /// Index of the pushed cart, from 0 (cart 0 is the driven one).
     pub cart: usize,
+    /// Mean time between pulse starts \[s\], at least [`MIN_PUSH_INTERVAL_S`].
     pub mean_interval_s: f64,
+    /// Largest force of a pulse \[N\]: each is uniform in `[−max_force_n, max_force_n)`.
     pub max_force_n: f64,
+    /// Length of each pulse \[s\], unless the next one starts first.
     pub duration_s: f64,
+    /// Seed of the schedule's generator: the same seed draws the same pushes.
     pub seed: u64,
 }
 
@@ -182,10 +196,13 @@ pub struct RandomPushes {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Disturbances {
+    /// Table shaking, the base acceleration `a_b(t)` (spec §7 cases 3 and 5); `None`: the table stays still.
     #[serde(default)]
     pub table: Option<TableShake>,
+    /// Scheduled force pulses on the carts ("pushing cart 2", spec §7 case 6); overlapping ones add.
     #[serde(default)]
     pub pushes: Vec<Push>,
+    /// A seeded random schedule of pushes on one cart; `None`: none.
     #[serde(default)]
     pub random_pushes: Option<RandomPushes>,
 }
@@ -194,21 +211,56 @@ pub struct Disturbances {
 /// offending field.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum PlantError {
+    /// No cart, or more than [`MAX_CARTS`]: the number of carts given.
     #[error("carts: the rig has 1..={MAX_CARTS} carts, got {0}")]
     CartCount(usize),
+    /// `coupling_n_per_m` does not hold one spring per pair of neighbouring carts.
     #[error("coupling_n_per_m: {carts} cart(s) need {expected} coupling spring(s), got {got}")]
-    CouplingCount { carts: usize, expected: usize, got: usize },
+    CouplingCount {
+        /// Carts in the plant.
+        carts: usize,
+        /// Springs needed, one fewer than the carts.
+        expected: usize,
+        /// Springs given.
+        got: usize,
+    },
+    /// The internal RK4 rate is below [`MIN_SUBSTEP_HZ`] or not finite: the rate given \[Hz\].
     #[error("substep_hz: the internal RK4 rate must be at least {MIN_SUBSTEP_HZ} Hz, got {0}")]
     SubstepTooSlow(f64),
+    /// A number outside its valid range (not finite, not positive, …).
     #[error("{field}: {reason}, got {value}")]
-    Value { field: String, reason: &'static str, value: f64 },
+    Value {
+        /// The field's path, counted from 0 (`carts[1].mass_kg`, `table.noise_bandwidth_hz`).
+        field: String,
+        /// What the value must be (`must be finite and > 0`).
+        reason: &'static str,
+        /// The value given, in the field's unit.
+        value: f64,
+    },
+    /// A disturbance names a cart index the plant does not have.
     #[error("{field}: no cart index {cart}: carts are numbered from 0, so this plant's are 0 to {last}", last = carts.saturating_sub(1))]
-    NoSuchCart { field: String, cart: usize, carts: usize },
+    NoSuchCart {
+        /// The field's path (`pushes[0].cart`, `random_pushes.cart`).
+        field: String,
+        /// The cart index given.
+        cart: usize,
+        /// Carts in the plant.
+        carts: usize,
+    },
+    /// A cart's dynamics are too fast for RK4 at `substep_hz`: its rough rate exceeds 2·`substep_hz`.
     #[error(
         "carts[{cart}]: dynamics of rate ≈ {rate_per_s:.0} s⁻¹ are too stiff for RK4 at \
          substep_hz = {substep_hz}; raise substep_hz"
     )]
-    TooStiff { cart: usize, rate_per_s: f64, substep_hz: f64 },
+    TooStiff {
+        /// Index of the cart, from 0.
+        cart: usize,
+        /// Its rough spectral radius `c_i/m_i + √((k_i + 2 (k_left + k_right)) / m_i)` \[1/s\].
+        rate_per_s: f64,
+        /// The internal RK4 rate it was checked against \[Hz\].
+        substep_hz: f64,
+    },
+    /// The actuator's DAC resolution is outside 1..=32: the number of bits given.
     #[error("dac_bits: must be in 1..=32, got {0}")]
     DacBits(u32),
 }

@@ -327,6 +327,8 @@ impl TruePlant {
         self.pushes.extend(self.scripted.iter().map(|p| Push { start_s: now + p.start_s, ..*p }));
     }
 
+    /// Adds a push from the current plant time: `force_n` \[N\] on cart index `cart` for `duration_s` \[s\].
+    /// `cart` is not checked here: an index past the last cart panics at the next `advance`.
     pub fn push_now(&mut self, cart: usize, force_n: f64, duration_s: f64) {
         self.pushes.push(Push { cart, start_s: self.time_s, duration_s, force_n });
     }

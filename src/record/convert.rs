@@ -13,12 +13,19 @@ use crate::vocab::{EventRecord, ParamRecord, StatsRecord, TickRecord};
 /// One of the seven recorded topics.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
+    /// `/cart/sample`: the raw encoder counts of every sample, as the rig sent them.
     Sample,
+    /// `/cart/state`: the estimator's position and velocity per channel.
     State,
+    /// `/sim/truth`: the simulator's true state and what cart 1 did over each hold (simulated rigs only).
     Truth,
+    /// `/control/tick`: the controller's tick report and the command sent.
     Tick,
+    /// `/control/params`: every intent, applied or refused, with the settings in force after it.
     Params,
+    /// `/events`: arming, e-stops, trips, refusals and the session's other events.
     Events,
+    /// `/loop/stats`: the loop's cumulative health, once a second.
     Stats,
 }
 
@@ -27,6 +34,7 @@ impl Topic {
     pub const ALL: [Topic; 7] =
         [Topic::Sample, Topic::State, Topic::Truth, Topic::Tick, Topic::Params, Topic::Events, Topic::Stats];
 
+    /// The topic's name on its MCAP channel, e.g. `/control/tick`.
     pub fn name(self) -> &'static str {
         match self {
             Topic::Sample => topics::SAMPLE,
@@ -39,6 +47,7 @@ impl Topic {
         }
     }
 
+    /// The topic of a channel name; `None` for a name that is not one of the seven.
     pub fn from_name(name: &str) -> Option<Topic> {
         Topic::ALL.into_iter().find(|t| t.name() == name)
     }
@@ -122,9 +131,13 @@ pub fn parse_active_rows(s: &str) -> Option<u128> {
 /// The four per-tick messages of one tick (`truth` only from a simulator).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TickMessages {
+    /// The `/cart/sample` message: the rig's counts for this tick.
     pub sample: SampleMsg,
+    /// The `/cart/state` message: the estimate for this tick.
     pub state: StateMsg,
+    /// The `/sim/truth` message; `None` unless the backend is a simulator.
     pub truth: Option<TruthMsg>,
+    /// The `/control/tick` message: the tick report and what was sent.
     pub tick: TickMsg,
 }
 

@@ -35,17 +35,24 @@ pub const ENCODER_COUNT_M: f64 = 1.0 / 226_628.9;
 /// Ticks run by one controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControllerTicks {
+    /// Which controller ran these ticks.
     pub controller: ControllerKind,
+    /// Ticks it ran in the run.
     pub ticks: u64,
+    /// Session time of its first tick in the run \[s\].
     pub first_t_s: f64,
+    /// Session time of its last tick in the run \[s\].
     pub last_t_s: f64,
 }
 
 /// The largest `x1` and where it was.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct MaxX1 {
+    /// The largest `x1` \[m\]: a hold's true peak where recorded, else the tick's x1 (module doc).
     pub x1_m: f64,
+    /// The tick it occurred at.
     pub tick: u64,
+    /// Session time of that tick \[s\].
     pub t_s: f64,
     /// `x_max` of that tick.
     pub x_max_m: f64,
@@ -54,13 +61,20 @@ pub struct MaxX1 {
 /// The travel figures of one kind of tick (armed, or not armed).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TravelFigures {
+    /// Ticks of this kind, with or without an `x1`.
     pub ticks: u64,
     /// Ticks whose `x1` came from the truth / from the estimate.
     pub x1_from_truth: u64,
+    /// Ticks whose `x1` came from `/cart/state` (no truth recorded for them).
     pub x1_from_state: u64,
+    /// The largest `x1` over these ticks; `None` when none had one.
     pub max_x1: Option<MaxX1>,
+    /// Ticks whose `x1 − x_max` exceeds `ENCODER_COUNT_M` (one encoder count).
     pub violation_samples: u64,
+    /// Total time of those violations \[s\]: per tick the truth's `above_s` where recorded, else the
+    /// interval since the previous tick.
     pub violation_time_s: f64,
+    /// Session time of the first violating tick \[s\]; `None` without a violation.
     pub first_violation_t_s: Option<f64>,
     /// Largest `x1 − x_max`.
     pub worst_excess_m: Option<f64>,
@@ -70,13 +84,19 @@ pub struct TravelFigures {
 /// whole.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TickDigest {
+    /// Ticks in the run, armed or not.
     pub ticks: u64,
+    /// MCAP log time of the run's first tick \[ns\]; `None` for an empty run.
     pub first_log_time_ns: Option<u64>,
+    /// MCAP log time of the run's last tick \[ns\]; `None` for an empty run.
     pub last_log_time_ns: Option<u64>,
     /// Time of the last tick, so the next run knows the interval to its first.
     pub last_t_s: Option<f64>,
+    /// Ticks per controller, in the order the controllers first ran.
     pub controllers: Vec<ControllerTicks>,
+    /// Lowest finite `x_max` in force over the run \[m\]; `None` when no tick recorded one.
     pub x_max_min_m: Option<f64>,
+    /// Highest finite `x_max` in force over the run \[m\]; `None` when no tick recorded one.
     pub x_max_max_m: Option<f64>,
     /// Over the armed ticks.
     pub armed: TravelFigures,
@@ -102,10 +122,15 @@ fn max_opt(a: Option<f64>, b: Option<f64>) -> Option<f64> {
 /// What the digest needs of one tick.
 #[derive(Debug, Clone, Copy)]
 pub struct TickFacts {
+    /// The tick's number, as `/control/tick` records it.
     pub tick: u64,
+    /// Session time of the tick \[s\].
     pub t_s: f64,
+    /// MCAP log time of its `/control/tick` message \[ns\].
     pub log_time_ns: u64,
+    /// The controller that ran the tick.
     pub controller: ControllerKind,
+    /// `x_max` in force at the tick \[m\] (NaN: not recorded).
     pub x_max_m: f64,
     /// The safety state was `armed` (the controller drove the tick's hold).
     pub armed: bool,
@@ -133,6 +158,7 @@ impl Accumulator {
         Accumulator { digest: TickDigest::default(), prev_t_s, nominal_period_s }
     }
 
+    /// Adds one tick: to its controller's count, the `x_max` range, and the armed or the not-armed figures.
     pub fn add(&mut self, f: &TickFacts) {
         let d = &mut self.digest;
         d.ticks += 1;
@@ -167,6 +193,7 @@ impl Accumulator {
         self.prev_t_s = prev_t_s;
     }
 
+    /// The digest of the ticks added since the last `Accumulator::take`, left in place.
     pub fn digest(&self) -> &TickDigest {
         &self.digest
     }
@@ -263,6 +290,7 @@ impl TickDigest {
         Ok(m)
     }
 
+    /// The digest back from its metadata record's map; `None` for another version (a version-1 digest) or bad JSON.
     pub fn from_metadata(m: &BTreeMap<String, String>) -> Option<TickDigest> {
         if m.get("version").map(String::as_str) != Some(DIGEST_VERSION) {
             return None;

@@ -10,17 +10,26 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
+/// An error of recording, reading, `info` or export, naming the file it concerns.
 #[derive(Debug, Error)]
 pub enum RecordError {
     /// A recording or export never overwrites a file.
     #[error("{path} already exists; refusing to overwrite it")]
-    Exists { path: PathBuf },
+    Exists {
+        /// The file that already exists, left as it was.
+        path: PathBuf,
+    },
 
+    /// Any other failure of an output file (`crate::output::OutputError`): an export interrupted
+    /// by a shutdown signal, its file discarded.
     #[error(transparent)]
     Output(crate::output::OutputError),
+    /// Opening, reading, mapping or writing a file failed.
     #[error("{path}: {source}")]
     Io {
+        /// The file concerned.
         path: PathBuf,
+        /// The operating system's error.
         #[source]
         source: std::io::Error,
     },
@@ -31,7 +40,12 @@ pub enum RecordError {
 
     /// Something written into the file (a message, a schema, a digest) is not JSON.
     #[error("mcap: {what}: {cause}")]
-    Serialise { what: Serialised, cause: serde_json::Error },
+    Serialise {
+        /// What was being serialised.
+        what: Serialised,
+        /// serde_json's error.
+        cause: serde_json::Error,
+    },
 
     /// The writer thread panicked or could not be started; the recording may lack its
     /// last second and its summary.
@@ -40,11 +54,23 @@ pub enum RecordError {
 
     /// Not an MCAP file at all (no leading magic).
     #[error("{path} is not an MCAP file (no MCAP magic at its start)")]
-    NotMcap { path: PathBuf },
+    NotMcap {
+        /// The file read.
+        path: PathBuf,
+    },
 
     /// A message that does not parse as its topic's JSON.
     #[error("{path}: a {topic} message at log time {log_time_ns} ns does not decode: {cause}")]
-    Decode { path: PathBuf, topic: &'static str, log_time_ns: u64, cause: MessageError },
+    Decode {
+        /// The recording read.
+        path: PathBuf,
+        /// The message's topic, e.g. `/control/tick`.
+        topic: &'static str,
+        /// The message's MCAP log time \[ns\].
+        log_time_ns: u64,
+        /// Why it does not decode.
+        cause: MessageError,
+    },
 
     /// A topic name that is not one of `types::topics`.
     #[error(
@@ -54,11 +80,21 @@ pub enum RecordError {
 
     /// A CSV export asked for something the recording cannot give.
     #[error("export to {path}: {reason}")]
-    Export { path: PathBuf, reason: String },
+    Export {
+        /// The export's output: the merged CSV, or the per-topic CSV being written.
+        path: PathBuf,
+        /// What the recording cannot give, for a human.
+        reason: String,
+    },
 
     /// A message that does not flatten into CSV cells.
     #[error("export to {path}: {cause}")]
-    Flatten { path: PathBuf, cause: FlattenError },
+    Flatten {
+        /// The CSV file being written (the recording's path when reading a topic's columns failed).
+        path: PathBuf,
+        /// The value that does not flatten, and why.
+        cause: FlattenError,
+    },
 }
 
 impl RecordError {
@@ -87,7 +123,9 @@ pub enum Serialised {
     Message(&'static str),
     /// The schema of this topic (its name).
     Schema(&'static str),
+    /// The tick digest of a flush (metadata record `cartlab.digest`).
     Digest,
+    /// The drawing preview of a flush (metadata record `cartlab.preview`).
     Preview,
 }
 
@@ -119,11 +157,15 @@ pub enum SummaryError {
     /// mcap's reader refused it: a bad CRC, a record cut short or unparseable.
     #[error(transparent)]
     Mcap(#[from] mcap::McapError),
+    /// The summary section ends without a footer record.
     #[error("no footer")]
     NoFooter,
     /// A record whose string or map lengths run past its end (refused before parsing).
     #[error("a record (opcode 0x{opcode:02x}) whose lengths run past its end")]
-    Lengths { opcode: u8 },
+    Lengths {
+        /// The record's MCAP opcode.
+        opcode: u8,
+    },
 }
 
 /// A value that does not flatten into CSV cells ("`x_m`: cannot flatten a map into CSV").

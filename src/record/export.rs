@@ -25,13 +25,16 @@ use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 /// Files written and their data rows.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ExportSummary {
+    /// Each file written, with its number of data rows.
     pub files: Vec<(PathBuf, u64)>,
     /// The recovery note of the recording read.
     pub recovery_note: String,
     /// Chunks of the exported topics skipped as damaged (their rows are missing; every other
     /// chunk's are written), the session time and the messages they held.
     pub damaged_chunks: u64,
+    /// Session time those damaged chunks covered \[s\].
     pub damaged_s: f64,
+    /// Messages those damaged chunks held (from their message indexes).
     pub damaged_messages: u64,
     /// Whether the recording has its summary and footer (else it was cut short).
     pub complete: bool,

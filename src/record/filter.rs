@@ -10,12 +10,15 @@ pub struct TopicFilter {
 }
 
 impl TopicFilter {
+    /// Every one of the seven topics.
     pub fn all() -> Self {
         TopicFilter { bits: 0x7f }
     }
+    /// No topic: a reader then decodes nothing and only counts messages.
     pub fn none() -> Self {
         TopicFilter { bits: 0 }
     }
+    /// Exactly the topics listed.
     pub fn only(topics: &[Topic]) -> Self {
         topics.iter().fold(Self::none(), |f, &t| f.with(t))
     }
@@ -27,15 +30,19 @@ impl TopicFilter {
         }
         Ok(f)
     }
+    /// This filter with `topic` added.
     pub fn with(self, topic: Topic) -> Self {
         TopicFilter { bits: self.bits | (1 << topic.index()) }
     }
+    /// Whether `topic` is decoded.
     pub fn contains(&self, topic: Topic) -> bool {
         self.bits & (1 << topic.index()) != 0
     }
+    /// Whether no topic is decoded.
     pub fn is_empty(&self) -> bool {
         self.bits == 0
     }
+    /// The topics decoded, in channel order (`Topic::ALL`).
     pub fn topics(&self) -> impl Iterator<Item = Topic> + '_ {
         Topic::ALL.into_iter().filter(|t| self.contains(*t))
     }

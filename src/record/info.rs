@@ -41,20 +41,27 @@ impl Default for InfoOptions {
     }
 }
 
+/// One topic's line in `info`: its message count and mean rate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TopicInfo {
+    /// The topic's name (`<channel N>` for a channel the file never described).
     pub topic: String,
+    /// Messages of the topic in the readable part of the file.
     pub messages: u64,
     /// Mean rate over the topic's own span; `None` with fewer than two messages.
     pub rate_hz: Option<f64>,
 }
 
+/// A controller the recording ran or named: how many ticks it ran, and when.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ControllerUse {
+    /// The controller, by its stable `ControllerKind` name.
     pub controller: ControllerKind,
     /// Ticks it ran (from `/control/tick`).
     pub ticks: u64,
+    /// Session time of its first tick \[s\]; `None` when it never ticked (only named in `/control/params`).
     pub first_t_s: Option<f64>,
+    /// Session time of its last tick \[s\]; `None` when it never ticked.
     pub last_t_s: Option<f64>,
     /// Named in force by an applied `/control/params` record.
     pub in_params: bool,
@@ -67,13 +74,17 @@ pub struct TravelInfo {
     /// one, else the estimate). From a truth that records it, a tick's `x1` is the highest
     /// true x1 over its hold (`x1_peak_m`).
     pub x1_source: String,
+    /// The largest `x1` over these ticks \[m\].
     pub max_x1_m: f64,
+    /// Session time of the tick it occurred at \[s\].
     pub max_x1_t_s: f64,
+    /// Number of that tick.
     pub max_x1_tick: u64,
     /// `x_max` in force at that tick.
     pub x_max_at_max_m: f64,
     /// Range of `x_max` over the recording.
     pub x_max_min_m: Option<f64>,
+    /// Highest `x_max` in force over the recording \[m\]; `None` when no tick recorded one.
     pub x_max_max_m: Option<f64>,
     /// An excursion counts when `x1 − x_max` exceeds this (one encoder count).
     pub tolerance_m: f64,
@@ -82,6 +93,7 @@ pub struct TravelInfo {
     /// Their total duration: per tick, the time x1 spent above x_max during its hold where
     /// `/sim/truth` records it (`above_s`), else the interval since the previous tick.
     pub violation_time_s: f64,
+    /// Session time of the first violating tick \[s\]; `None` without a violation.
     pub first_violation_t_s: Option<f64>,
     /// Largest `x1 − x_max`.
     pub worst_excess_m: Option<f64>,
@@ -94,19 +106,28 @@ pub struct TravelInfo {
 /// How the tick figures were obtained.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InfoMethod {
+    /// Tick digests merged (0 when the options turned them off or the file has none).
     pub digests: u64,
+    /// Ticks whose figures came from those digests.
     pub ticks_from_digests: u64,
+    /// Ticks no digest covered, decoded from `/control/tick` instead.
     pub ticks_decoded: u64,
 }
 
+/// What `cartlab info` reports of one recording (`InfoReport::text` puts it for a human).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct InfoReport {
+    /// The recording's path, as given.
     pub path: String,
+    /// The session metadata; `None` when the file lacks its `session` record.
     pub session: Option<SessionInfo>,
     /// From the first to the last message of any topic \[s\].
     pub duration_s: f64,
+    /// The seven known topics (zero counts included), then any other the file holds, with counts and rates.
     pub topics: Vec<TopicInfo>,
+    /// Controllers that ticked, by first tick, then those only named by an applied `/control/params` record.
     pub controllers: Vec<ControllerUse>,
+    /// Every `/events` record, in session-time order.
     pub events: Vec<EventRecord>,
     /// The last `/loop/stats`: the loop's health at the end, with the bridge link's counters
     /// for a bridge session.
@@ -116,7 +137,9 @@ pub struct InfoReport {
     pub travel: Option<TravelInfo>,
     /// Over every other tick (disarmed, e-stopped, watchdog): the cart on its own.
     pub disarmed_travel: Option<TravelInfo>,
+    /// How the tick figures were obtained: from digests, or decoded.
     pub method: InfoMethod,
+    /// What of the file could be read; every chunk is verified, also those the digests cover.
     pub recovery: Recovery,
 }
 

@@ -40,7 +40,9 @@ pub const MIN_BUCKETS_PER_COLUMN: f64 = 4.0;
 pub enum Quantity {
     /// x1 \[m\]: the truth where recorded, else the estimate.
     X1,
+    /// The set point x_d in force \[m\].
     XD,
+    /// The barrier's limit x_max in force \[m\].
     XMax,
     /// δ, the CLF slack (spec §2).
     Delta,
@@ -58,6 +60,7 @@ pub enum Quantity {
 pub const QUANTITIES: usize = 8;
 
 impl Quantity {
+    /// Every quantity, in `Bucket::q`'s order.
     pub const ALL: [Quantity; QUANTITIES] = [
         Quantity::X1,
         Quantity::XD,
@@ -68,6 +71,7 @@ impl Quantity {
         Quantity::V,
         Quantity::W,
     ];
+    /// Position of the quantity in `Quantity::ALL`, and so in `Bucket::q`.
     pub fn index(self) -> usize {
         self as usize
     }
@@ -78,10 +82,13 @@ impl Quantity {
 pub struct Bucket {
     /// Times of its first and last tick \[s\].
     pub t0: f64,
+    /// Session time of its last tick \[s\].
     pub t1: f64,
     /// Ticks in it.
     pub n: u32,
+    /// The controller that ran every tick of the bucket.
     pub controller: ControllerKind,
+    /// The safety state of every tick of the bucket (a change starts a new bucket).
     pub safety: SafetyState,
     /// Per [`Quantity`]: its minimum and maximum in the order they occurred (`[first,
     /// second]`); `None` when no tick of the bucket had a finite value.
@@ -97,6 +104,7 @@ pub struct Bucket {
 pub struct Preview {
     /// Whether x1 came from the simulator's truth (any tick).
     pub x1_truth: bool,
+    /// The buckets, in time order, each at most `BUCKET_S` wide.
     pub buckets: Vec<Bucket>,
 }
 

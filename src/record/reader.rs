@@ -48,30 +48,45 @@ use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 /// Messages of one topic (any topic on any channel of that name).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TopicCount {
+    /// The topic's name, or `<channel N>` for a channel the file never described.
     pub topic: String,
+    /// Messages in the readable part, counted from the message indexes (damaged chunks included).
     pub messages: u64,
+    /// MCAP log time of its first message \[ns\]; `None` without messages.
     pub first_log_time_ns: Option<u64>,
+    /// MCAP log time of its last message \[ns\]; `None` without messages.
     pub last_log_time_ns: Option<u64>,
 }
 
 /// A decoded recording: the topics the filter asked for (the others left empty).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recording {
+    /// The file read, as given.
     pub path: PathBuf,
+    /// The session metadata; `None` when the file lacks its `session` record.
     pub session: Option<SessionInfo>,
+    /// `/cart/sample` messages, in file order; empty unless the filter asks for the topic.
     pub samples: Vec<SampleMsg>,
+    /// `/cart/state` messages, in file order; empty unless the filter asks for the topic.
     pub states: Vec<StateMsg>,
+    /// `/sim/truth` messages (simulated sessions only), in file order; empty unless the filter asks for them.
     pub truth: Vec<TruthMsg>,
+    /// `/control/tick` messages, in file order; empty unless the filter asks for the topic.
     pub ticks: Vec<TickMsg>,
+    /// `/control/params` records, in file order; empty unless the filter asks for the topic.
     pub params: Vec<ParamRecord>,
+    /// `/events` records, in file order; empty unless the filter asks for the topic.
     pub events: Vec<EventRecord>,
+    /// `/loop/stats` records, in file order; empty unless the filter asks for the topic.
     pub stats: Vec<StatsRecord>,
     /// Every topic present, known or not, with its message count in the readable part.
     pub topics: Vec<TopicCount>,
+    /// How much of the file could be read, and which chunks were skipped as damaged.
     pub recovery: Recovery,
 }
 
 impl Recording {
+    /// Messages of the topic named `topic` in the readable part, decoded or not (0 when absent).
     pub fn count(&self, topic: &str) -> u64 {
         self.topics.iter().find(|t| t.topic == topic).map_or(0, |t| t.messages)
     }
@@ -98,6 +113,7 @@ pub struct RecordingFile {
 }
 
 impl RecordingFile {
+    /// Opens the recording at `path`, memory-mapped; nothing is parsed until `RecordingFile::index`.
     pub fn open(path: &Path) -> Result<RecordingFile, RecordError> {
         Ok(RecordingFile { path: path.to_path_buf(), bytes: FileBytes::open(path)? })
     }
@@ -114,6 +130,7 @@ pub struct RecordingIndex<'a> {
 }
 
 impl RecordingIndex<'_> {
+    /// The session metadata; `None` when the file lacks its `session` record.
     pub fn session(&self) -> Option<&SessionInfo> {
         self.index.session.as_ref()
     }
@@ -269,26 +286,6 @@ impl Unit {
     }
 }
 
-fn session_from_metadata(m: &BTreeMap<String, String>) -> SessionInfo {
-    let s = |k: &str| m.get(k).cloned().unwrap_or_default();
-    SessionInfo {
-        rig_name: s("rig_name"),
-        rig_source: s("rig_source"),
-        backend: s("backend"),
-        profile_source: s("profile_source"),
-        profile: s("profile"),
-        cartlab_version: s("cartlab_version"),
-        rate_hz: m.get("rate_hz").and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
-        start_unix_ns: m.get("start_unix_ns").and_then(|v| v.parse().ok()).unwrap_or(0),
-        settings: s("settings"),
-        settings_schema: s("settings_schema"),
-        x_max_m: m.get("x_max_m").and_then(|v| v.parse().ok()).unwrap_or(f64::NAN),
-        model: s("model"),
-        profile_text: s("profile_text"),
-        rig_text: s("rig_text"),
-    }
-}
-
 /// A unit skipped as damaged, with what its message indexes said of it.
 #[derive(Debug, Clone)]
 pub(crate) struct Skip {
@@ -430,7 +427,7 @@ impl<'a> Index<'a> {
                 self.channels.insert(c.id, (c.topic, known));
             }
             Ok(Record::Metadata(m)) if m.name == SESSION_METADATA => {
-                self.session = Some(session_from_metadata(&m.metadata));
+                self.session = Some(SessionInfo::from_metadata(&m.metadata));
             }
             Ok(Record::Metadata(m)) if m.name == DIGEST_METADATA => match TickDigest::from_metadata(&m.metadata) {
                 Some(d) => self.digests.push(d),

@@ -15,6 +15,7 @@ pub struct Recovery {
     pub messages_recovered: u64,
     /// Latest log time among them.
     pub last_log_time_ns: Option<u64>,
+    /// Size of the file read \[bytes\].
     pub bytes_total: u64,
     /// Bytes after the last complete record (0 for a complete file).
     pub bytes_unread_tail: u64,
@@ -58,6 +59,7 @@ pub struct DamagedChunk {
     /// Session time of its first and last message \[s\] (from its message indexes, else its
     /// header when that is plausible).
     pub first_t_s: Option<f64>,
+    /// Session time of its last message \[s\], from the same source as `first_t_s`.
     pub last_t_s: Option<f64>,
     /// Why it was skipped.
     pub reason: String,

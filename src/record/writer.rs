@@ -54,6 +54,7 @@ pub const COMPRESSION: Compression = Compression::Zstd;
 pub const SESSION_METADATA: &str = "session";
 /// Schema encoding and message encoding of every channel.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
+/// Message encoding of every channel: compact JSON, one object per message.
 pub const MESSAGE_ENCODING: &str = "json";
 
 /// Topic groups, one chunk each per flush.
@@ -66,27 +67,6 @@ fn group_of(topic: Topic) -> usize {
         Topic::Tick => 3,
         Topic::Params | Topic::Events | Topic::Stats => 4,
     }
-}
-
-/// The [`SessionInfo`] as the string map of the `session` metadata record.
-pub fn session_metadata(info: &SessionInfo) -> BTreeMap<String, String> {
-    let mut m = BTreeMap::new();
-    m.insert("rig_name".into(), info.rig_name.clone());
-    m.insert("rig_source".into(), info.rig_source.clone());
-    m.insert("backend".into(), info.backend.clone());
-    m.insert("profile_source".into(), info.profile_source.clone());
-    m.insert("profile".into(), info.profile.clone());
-    m.insert("cartlab_version".into(), info.cartlab_version.clone());
-    // `{}` of an f64 is the shortest text that parses back to the same value.
-    m.insert("rate_hz".into(), info.rate_hz.to_string());
-    m.insert("start_unix_ns".into(), info.start_unix_ns.to_string());
-    m.insert("settings".into(), info.settings.clone());
-    m.insert("settings_schema".into(), info.settings_schema.clone());
-    m.insert("x_max_m".into(), info.x_max_m.to_string());
-    m.insert("model".into(), info.model.clone());
-    m.insert("profile_text".into(), info.profile_text.clone());
-    m.insert("rig_text".into(), info.rig_text.clone());
-    m
 }
 
 /// Tuning of a [`Recorder`]; [`Recorder::create`] takes the defaults but the queue size.
@@ -109,14 +89,17 @@ impl Default for RecorderOptions {
 /// What [`Recorder::finish`] reports.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RecordingSummary {
+    /// The recording's file.
     pub path: PathBuf,
     /// Messages written per topic (every topic listed, zeros included).
     pub messages: BTreeMap<String, u64>,
+    /// Messages written, all topics together.
     pub messages_total: u64,
     /// Records the taps could not queue (queue full, or the writer gone).
     pub dropped: u64,
     /// File size.
     pub bytes: u64,
+    /// Chunks in the finished file's summary (0 when writing stopped on an error).
     pub chunks: u64,
     /// Why writing stopped before the end (a full disk, an I/O error), with the session time:
     /// what is in the file up to there is kept, unfinished (`cartlab info` recovers it).
@@ -228,6 +211,7 @@ impl Recorder {
         Ok(Recorder { path: path.to_path_buf(), tx, dropped, failure, thread: Some(thread) })
     }
 
+    /// The file this recorder writes.
     pub fn path(&self) -> &Path {
         &self.path
     }
@@ -237,6 +221,7 @@ impl Recorder {
         RecorderTap { tx: self.tx.clone(), dropped: self.dropped.clone(), failure: self.failure.clone() }
     }
 
+    /// Records dropped so far by every tap of this recorder (queue full, or the writer gone).
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
     }
@@ -332,7 +317,7 @@ impl Sink {
             channel_ids[topic.index()] =
                 mcap.add_channel(schema_id, topic.name(), MESSAGE_ENCODING, &no_metadata).map_err(RecordError::mcap)?;
         }
-        mcap.write_metadata(&Metadata { name: SESSION_METADATA.into(), metadata: session_metadata(info) })
+        mcap.write_metadata(&Metadata { name: SESSION_METADATA.into(), metadata: info.to_metadata() })
             .map_err(RecordError::mcap)?;
         mcap.flush().map_err(RecordError::mcap)?;
         Ok(Sink {

@@ -31,9 +31,11 @@ impl Conversions {
     pub fn dac_counts_per_volt(&self) -> f64 {
         (1u64 << (self.dac_bits - 1)) as f64 / self.dac_full_scale_v
     }
+    /// The lowest DAC code, `−2^(bits−1)` (full scale negative).
     pub fn dac_min(&self) -> i32 {
         (-(1i64 << (self.dac_bits - 1))) as i32
     }
+    /// The highest DAC code, `2^(bits−1) − 1` (full scale positive).
     pub fn dac_max(&self) -> i32 {
         ((1i64 << (self.dac_bits - 1)) - 1) as i32
     }

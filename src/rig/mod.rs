@@ -174,34 +174,48 @@ struct SimToml {
 /// Which backend a rig file describes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BackendKind {
+    /// `backend = "sim"`: the console runs the simulated plant of `[sim]` itself.
     Sim,
+    /// `backend = "serial"`: a bridge on a serial line (`[serial]`).
     Serial,
+    /// `backend = "udp"`: a bridge over UDP (`[udp]`).
     Udp,
 }
 
 /// The simulated plant behind a `backend = "sim"` rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimSpec {
+    /// The true plant (`[sim.plant]`): its carts, coupling springs, RK4 rate and hard stops.
     pub plant: PlantParams,
+    /// What acts on the plant besides the motor: a shaken table, pushes (`[sim.disturbances]`).
     pub disturbances: Disturbances,
     /// 0: the command computed from a sample acts at once; 1: one tick later.
     pub compute_delay_ticks: u32,
+    /// The simulated encoders' Gaussian noise \[counts RMS\]; 0 for an ideal quantising encoder.
     pub encoder_noise_counts_rms: f64,
+    /// Seed of that noise (channel `ch` draws from `encoder_seed + ch`).
     pub encoder_seed: u64,
 }
 
 /// How the console reaches a bridge (`[serial]` or `[udp]` of a rig file).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum LinkSpec {
+    /// A bridge on a serial line (`[serial]`).
     Serial {
         /// The device (or a symlink to it); `None` if only `--port` will say.
         port: Option<PathBuf>,
+        /// Line speed \[baud\], checked to carry a Sample every period.
         baud: u32,
+        /// The bridge's sampling rate, the loop's rate \[Hz\].
         sample_rate_hz: u32,
     },
+    /// A bridge over UDP (`[udp]`).
     Udp {
+        /// The console's own address and port.
         bind: SocketAddr,
+        /// The bridge's address and port.
         peer: SocketAddr,
+        /// The bridge's sampling rate, the loop's rate \[Hz\].
         sample_rate_hz: u32,
     },
 }
@@ -218,10 +232,15 @@ impl LinkSpec {
 /// A validated rig.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rig {
+    /// Where it came from (a path, or `embedded:NAME`).
     pub source: PathBuf,
+    /// The rig's name (`name`): in the backend's and the live view's names, and recorded with each session.
     pub name: String,
+    /// What drives it: the simulator, a serial bridge or a UDP bridge.
     pub backend: BackendKind,
+    /// The scales between the rig's integers and SI: encoder counts ↔ metres, force ↔ DAC codes.
     pub conv: Conversions,
+    /// Cutoff `f_c` of the estimator's velocity low-pass \[Hz\] (`estimator.velocity_cutoff_hz`).
     pub velocity_cutoff_hz: f64,
     /// Software travel limit \[m\]: beyond it the safety layer zeroes and disarms.
     pub x_hard_m: f64,
@@ -230,6 +249,7 @@ pub struct Rig {
     pub watchdog_periods: u32,
     /// Bridge rigs: the failsafe braking asked of the bridge (`None`: disabled, or a sim rig).
     pub failsafe: Option<FailsafeSpec>,
+    /// Simulated rigs: the true plant behind the encoder and the DAC (`[sim]`).
     pub sim: Option<SimSpec>,
     /// The bridge link (serial and UDP rigs).
     pub link: Option<LinkSpec>,
@@ -252,6 +272,7 @@ impl Rig {
         }
     }
 
+    /// Reads and validates a rig file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = crate::config::read_config(path)?;
         Self::parse(path, &text)

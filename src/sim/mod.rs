@@ -137,6 +137,7 @@ impl SimRig {
         self.plant.advance(self.actuator.counts_to_force(dac), dt_s);
     }
 
+    /// The true plant behind the rig: its state, time and hold watch.
     pub fn plant(&self) -> &TruePlant {
         &self.plant
     }
@@ -157,9 +158,12 @@ pub struct SimBackend {
 }
 
 impl SimBackend {
+    /// A simulated `rig` as a backend sampled at `rate_hz` \[Hz\], each command held for one period;
+    /// `label` is what `describe` returns.
     pub fn new(rig: &Rig, rate_hz: f64, label: impl Into<String>) -> Result<Self, PlantError> {
         Ok(Self { rig: SimRig::new(rig)?, sign: rig.conv.sign, period_s: 1.0 / rate_hz, label: label.into() })
     }
+    /// The simulated rig behind this backend.
     pub fn sim(&self) -> &SimRig {
         &self.rig
     }

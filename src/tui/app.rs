@@ -28,14 +28,18 @@ pub const PARAMS_KEPT: usize = 5000;
 pub const COALESCE_GAP_S: f64 = 10.0;
 /// The push keys: cart 1, ±this force, for [`PUSH_S`].
 pub const PUSH_N: f64 = 20.0;
+/// How long a push key's force is applied \[s\].
 pub const PUSH_S: f64 = 0.2;
 
 /// Review's residual scatter data (spec §10), per tick of the recording.
 pub use crate::identify::residual::Residuals;
 
+/// Which screen the console is: the live one over a running engine, or the review of a recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
+    /// Live: records come from the engine's tap and keys send intents to it.
     Live,
+    /// Review: a recording is loaded whole and a cursor moves through it; nothing is sent.
     Review,
 }
 
@@ -57,9 +61,15 @@ pub const TABLE: [Param; 11] = [
 /// Header facts that do not change per tick.
 #[derive(Debug, Clone, Default)]
 pub struct Header {
+    /// What drives the rig: `SIM <rig>`, `serial <port>` or `UDP DAQ <peer>` live (plus the live view's
+    /// address); in review, the recording's rig name.
     pub backend: String,
+    /// The control loop's tick rate \[Hz\] (review: the recording's, 0 when it does not say).
     pub rate_hz: f64,
+    /// The recording's path: the one being written (live), the one shown with any damage or truncation noted
+    /// (review); `None`: no recording.
     pub recording: Option<String>,
+    /// The recording's size \[bytes\]: the file's, polled each frame (live); the bytes read (review).
     pub recording_bytes: u64,
 }
 
@@ -88,28 +98,44 @@ pub enum Dialog {
 /// The console's whole state, live or in review.
 #[derive(Debug, Clone)]
 pub struct App {
+    /// Live console or review of a recording.
     pub mode: Mode,
+    /// The header's facts for the session (backend, tick rate, recording).
     pub header: Header,
+    /// The plotted points, oldest first: about the last minute live, the whole recording in review.
     pub series: VecDeque<Point>,
+    /// Most points `series` keeps; beyond it the oldest is dropped.
     pub capacity: usize,
+    /// The safety layer's state at the newest tick (disarmed until the first).
     pub safety: SafetyState,
+    /// The controller in charge: the newest tick's or applied switch's (live), the last tick's (review; the header
+    /// uses `App::shown_controller`).
     pub controller: ControllerKind,
+    /// The QP settings in force (live), kept up to date from the applied edits; the table and edit prompt read them.
     pub settings: QpSettings,
+    /// The barrier's limit x_max in force \[m\] (live; review keeps the session's start value here).
     pub x_max: f64,
+    /// The engine's newest loop statistics (rate, latency, solve time, link) for the header; `None` until the first.
     pub stats: Option<StatsRecord>,
+    /// The events for the log, oldest first (live: at most `EVENTS_KEPT`).
     pub events: VecDeque<EventRecord>,
+    /// The parameter table's selected row, an index into `TABLE`.
     pub selected: usize,
     /// The one dialog open over the console, if any: it takes every key until it closes.
     pub dialog: Option<Dialog>,
     /// The recording stopped (a write failed): the header says so in red.
     pub recording_failed: bool,
+    /// `f` (live): the plots hold still; new ticks still update the numbers pane but are not added to `series`.
     pub frozen: bool,
+    /// Length of the plots' time window \[s\] (`+`/`-` and the mouse wheel, 2 to 60 s).
     pub window_s: f64,
+    /// The recording is being written (live: `r` pauses it, arming resumes it); the engine's recording gate follows it.
     pub recording_on: bool,
     /// Last refusal or notice, shown under the table.
     pub status: Option<String>,
     /// Review: cursor time and the full recording's span.
     pub cursor_s: f64,
+    /// Ticks ingested from the engine since the console started (live; review pushes its points directly).
     pub ticks_seen: u64,
     /// The session times of the script's arming steps still to come: in the console a script
     /// does not arm by itself, it asks (issue 26).
@@ -134,9 +160,11 @@ pub struct App {
     /// The settings and x_max the session started with (review rebuilds the values at the
     /// cursor from these and the records up to it).
     pub initial_settings: QpSettings,
+    /// The x_max the session started with \[m\].
     pub initial_x_max: f64,
     /// The event log's filter and its scroll (lines up from the newest; 0 follows).
     pub log_filter: LogFilter,
+    /// The event log's scroll: lines up from the newest (0 follows the newest; `l` resets it).
     pub log_scroll: usize,
     /// Where the parameter table was last drawn: its header row, its first shown row and how
     /// many rows it shows (for mouse clicks). A memo of the last frame, like `decimation`.
@@ -153,6 +181,8 @@ pub struct App {
 }
 
 impl App {
+    /// A console state with no data yet: disarmed, `settings` and `x_max` in force, a 10 s window, the recording
+    /// on and the x_max row selected; `series` keeps at most `capacity` points.
     pub fn new(mode: Mode, header: Header, settings: QpSettings, x_max: f64, capacity: usize) -> Self {
         Self {
             mode,
@@ -333,6 +363,7 @@ impl App {
         }
     }
 
+    /// Appends a point to `series` (dropping the oldest once `capacity` is reached) and counts it for the worst x1.
     pub fn push(&mut self, p: Point) {
         self.track_worst(&p);
         if self.series.len() == self.capacity {
@@ -550,63 +581,35 @@ impl App {
         marks.sort_by(|a, b| a.0.total_cmp(&b.0));
         marks
     }
-
-    /// The event log as shown: events and applied edits merged in time order, filtered, and
-    /// runs of the same kind and message pattern coalesced. The lists themselves are kept
-    /// whole.
-    pub fn log_lines(&self) -> Vec<LogLine> {
-        let edits = self.params.iter().filter(|p| p.applied && p.intent.starts_with("set ")).map(|p| LogLine {
-            t_s: p.t_s,
-            t_last: p.t_s,
-            kind: None,
-            count: 1,
-            message: p.intent.clone(),
-        });
-        let events = self.events.iter().map(|e| LogLine {
-            t_s: e.t_s,
-            t_last: e.t_s,
-            kind: Some(e.kind),
-            count: 1,
-            message: e.message.clone(),
-        });
-        let mut all: Vec<LogLine> = events.chain(edits).filter(|l| self.log_filter.admits(l.kind)).collect();
-        // Stable: an edit and an event at the same instant keep their order (events first).
-        all.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
-        let mut out: Vec<LogLine> = Vec::with_capacity(all.len());
-        for l in all {
-            if let Some(prev) = out.last_mut()
-                && prev.kind == l.kind
-                && l.t_s - prev.t_last <= COALESCE_GAP_S
-                && pattern(&prev.message) == pattern(&l.message)
-            {
-                prev.count += 1;
-                prev.t_last = l.t_s;
-                prev.message = l.message;
-                continue;
-            }
-            out.push(l);
-        }
-        out
-    }
 }
 
 /// The worst x1 against x_max: where the margin x_max − x1 was smallest.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Worst {
+    /// Session time of the worst tick \[s\].
     pub t_s: f64,
+    /// Cart 1's position at that tick \[m\].
     pub x1: f64,
+    /// The limit x_max in force at that tick \[m\].
     pub x_max: f64,
 }
 
 impl Worst {
+    /// The smallest margin x_max − x1 \[m\] (negative: the cart was past the limit).
     pub fn margin_m(&self) -> f64 {
         self.x_max - self.x1
     }
 }
 
+/// Whether an intent's record is an edit (the review's `[` `]` stop there).
+fn is_edit(intent: &str) -> bool {
+    intent.starts_with("set ") || intent.starts_with("controller ")
+}
+
 /// Which events the log shows (`l` cycles).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LogFilter {
+    /// Every event and applied edit.
     All,
     /// Alarms and the safety layer: e-stops, limits, trips, refusals, arming.
     Alarms,
@@ -617,6 +620,7 @@ pub enum LogFilter {
 }
 
 impl LogFilter {
+    /// The filter `l` moves to: all → alarms/safety → link → edits → all.
     pub fn next(self) -> Self {
         match self {
             LogFilter::All => LogFilter::Alarms,
@@ -626,6 +630,7 @@ impl LogFilter {
         }
     }
 
+    /// The filter's name as the event log's title shows it.
     pub fn name(self) -> &'static str {
         match self {
             LogFilter::All => "all",
@@ -681,75 +686,6 @@ impl LogFilter {
     }
 }
 
-/// One line of the log as shown: one entry, or a run of `count` alike ones from `t_s` to
-/// `t_last` (the message is the last one's).
-#[derive(Debug, Clone, PartialEq)]
-pub struct LogLine {
-    pub t_s: f64,
-    pub t_last: f64,
-    /// `None`: an applied edit (from `/control/params`).
-    pub kind: Option<EventKind>,
-    pub count: usize,
-    pub message: String,
-}
-
-impl LogLine {
-    /// `watchdog-trip`, or `edit` for an applied edit.
-    pub fn kind_name(&self) -> String {
-        self.kind.map(kind_name).unwrap_or_else(|| "edit".into())
-    }
-
-    /// The line's text after its time: `kind: message`, or for a run
-    /// `kind ×37 in 10.2 s: last message`.
-    pub fn text(&self) -> String {
-        if self.count > 1 {
-            format!("{} ×{} in {:.1} s: {}", self.kind_name(), self.count, self.t_last - self.t_s, self.message)
-        } else {
-            format!("{}: {}", self.kind_name(), self.message)
-        }
-    }
-}
-
-/// An event kind as the log writes it: kebab-case (`WatchdogTrip` → `watchdog-trip`).
-pub fn kind_name(k: EventKind) -> String {
-    let mut out = String::new();
-    for (i, c) in format!("{k:?}").chars().enumerate() {
-        if c.is_ascii_uppercase() {
-            if i > 0 {
-                out.push('-');
-            }
-            out.push(c.to_ascii_lowercase());
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-/// A message with its numbers blanked: two messages alike but for their numbers are one
-/// pattern.
-fn pattern(msg: &str) -> String {
-    let mut out = String::with_capacity(msg.len());
-    let mut in_number = false;
-    for c in msg.chars() {
-        let numeric = c.is_ascii_digit() || (in_number && matches!(c, '.' | 'e'));
-        if numeric {
-            if !in_number {
-                out.push('#');
-            }
-        } else {
-            out.push(c);
-        }
-        in_number = numeric;
-    }
-    out
-}
-
-/// Whether an intent's record is an edit (the review's `[` `]` stop there).
-fn is_edit(intent: &str) -> bool {
-    intent.starts_with("set ") || intent.starts_with("controller ")
-}
-
 /// `INTENT: REASON` (a Refused event's message, a refused record) as the status line says
 /// it: `arming refused: e-stop is latched: reset first`.
 pub fn refusal_text(message: &str) -> String {
@@ -771,6 +707,7 @@ pub fn display_scale(p: Param) -> f64 {
     }
 }
 
+/// The unit a parameter is shown and typed in: cm for x_d and x_max, its own SI unit otherwise.
 pub fn display_unit(p: Param) -> &'static str {
     match p {
         Param::XD | Param::XMax => "cm",
@@ -803,9 +740,13 @@ pub fn parse_sets(intent: &str) -> Vec<(Param, f64)> {
 /// What a key asks the console to do.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
+    /// Send this intent to the engine (live; review ignores it).
     Intent(Intent),
+    /// End the console (live: the engine is then disarmed and stopped, and the recording finished).
     Quit,
+    /// `r` (live): pause or resume the recording, unless `App::toggle_recording` refuses.
     ToggleRecording,
+    /// `e` (review): the visible window's points as a CSV beside the recording.
     ExportWindow,
     /// Review: the visible window as a figure (PNG and SVG).
     FigureWindow,

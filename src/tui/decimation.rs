@@ -16,19 +16,33 @@ use crate::control::ControllerKind;
 /// nothing of the console's state; `app` re-exports it as the series it keeps.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Point {
+    /// Session time of the tick \[s\].
     pub t_s: f64,
+    /// Cart 1's position \[m\]: the true one where the simulator gives it, else the estimate (review: NaN if neither).
     pub x1: f64,
+    /// Cart 2's position \[m\] where there is a second cart (review: only where the simulator's truth was recorded).
     pub x2: Option<f64>,
+    /// The barrier's limit x_max in force at this tick \[m\].
     pub x_max: f64,
+    /// The set point x_d of cart 1 in force at this tick \[m\].
     pub x_d: f64,
+    /// The QP's CLF slack δ at this tick (δ > 0: the CLF condition was relaxed).
     pub delta: f64,
+    /// The force the sent DAC code stands for \[N\] (0 when the safety layer sent a zero command).
     pub u: f64,
+    /// The lower input bound u_min in force \[N\].
     pub u_min: f64,
+    /// The upper input bound u_max in force \[N\].
     pub u_max: f64,
+    /// The CLF value V(η).
     pub v: f64,
+    /// The barrier h = x_max − x1 \[m\].
     pub h: f64,
+    /// The Theorem 1 monitor w(t) = ∫ max(δ, 0)/V dt: while it stays bounded, V's exponential bound survives.
     pub w: f64,
+    /// The engine's tick number (from 0, one per sample answered).
     pub tick: u64,
+    /// The controller whose QP solved this tick (`None`: not known).
     pub controller: Option<ControllerKind>,
     /// The controller drove this tick (safety state armed): crossings and the worst x1
     /// count only here (issue 26).
@@ -39,14 +53,18 @@ pub struct Point {
     pub v1: f64,
     /// The QP's status and solve time at this tick (numbers pane, live and at the cursor).
     pub status: Option<crate::control::QpStatus>,
+    /// Wall time of the QP solve \[µs\].
     pub solve_us: f64,
 }
 
 /// Decimated `(t, value)` pairs, two per non-empty column, in time order; and the value range.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Decimated {
+    /// The `(t, value)` pairs: t \[s\] at the column's centre, the value scaled to its display unit (cm for positions).
     pub points: Vec<(f64, f64)>,
+    /// Smallest value drawn, scaled (+∞ when nothing is drawn).
     pub min: f64,
+    /// Largest value drawn, scaled (−∞ when nothing is drawn).
     pub max: f64,
 }
 
@@ -72,10 +90,15 @@ fn values(p: &Point) -> [f64; CHANNELS] {
 /// `first`, and its last column ends at `t1` inclusive.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Grid {
+    /// Where global column 0 starts \[s\]: t = 0 live, the window's start in review.
     pub origin: f64,
+    /// Width of one column \[s\].
     pub width: f64,
+    /// Global index of the window's first column.
     pub first: i64,
+    /// Number of columns in the window.
     pub columns: usize,
+    /// End of the window \[s\], inclusive (live: the edge after the column holding the newest tick).
     pub t1: f64,
 }
 
@@ -114,6 +137,7 @@ impl Grid {
         self.origin + k as f64 * self.width
     }
 
+    /// Start of the window \[s\]: where its first column starts.
     pub fn t0(&self) -> f64 {
         self.edge(self.first)
     }
@@ -136,9 +160,12 @@ impl Grid {
 /// The decimated window: every channel, and the δ > 0 share's counts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Plot {
+    /// One decimated series per plotted quantity, in this order: x1, x2, x_max, x_d, δ, u, u_min, u_max, V, h, w,
+    /// and the x_max crossings while armed.
     pub channels: [Decimated; CHANNELS],
     /// Points in the window, and how many of them have δ > 0.
     pub points: usize,
+    /// Of those points, how many have δ > 0 (the CLF condition relaxed).
     pub positive: usize,
 }
 

@@ -5,6 +5,7 @@
 pub mod app;
 pub mod decimation;
 pub mod input;
+pub mod log;
 pub mod view;
 
 use std::io::Write;
@@ -27,14 +28,19 @@ use crate::vocab::ChannelTap;
 use crate::vocab::IntentSource;
 use app::{Action, App, Header, Mode, Point};
 
+/// Why the console (live or review) could not start or ended in error.
 #[derive(Debug, Error)]
 pub enum TuiError {
+    /// The session could not be built from its configuration (live).
     #[error(transparent)]
     Session(#[from] SessionError),
+    /// The recording could not be read (review).
     #[error(transparent)]
     Record(#[from] RecordError),
+    /// The terminal failed (raw mode, drawing, input), or the engine thread could not be started.
     #[error("terminal: {0}")]
     Terminal(#[from] std::io::Error),
+    /// The engine thread or the console's screen panicked; in review, also the embedded profile failing to load.
     #[error("the engine thread died: {0}")]
     Engine(String),
 }

@@ -13,6 +13,7 @@ pub struct Sample {
     pub t_us: u64,
     /// Encoder counts per channel.
     pub counts: [i32; MAX_CHANNELS],
+    /// Encoder channels the rig carries: the first `channels` entries of `counts` are read.
     pub channels: u8,
     /// Status bits (see `rigs/README.md`).
     pub status: u8,
@@ -21,9 +22,11 @@ pub struct Sample {
 /// One command to the rig, answering the sample `seq`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Command {
+    /// The `seq` of the sample this command answers.
     pub seq: u32,
     /// DAC code for the motor amplifier.
     pub dac: i32,
+    /// The console is armed: the rig may drive with `dac` (an unarmed command drives nothing).
     pub armed: bool,
     /// Unarmed only: the rig should stop the cart (a protocol 1.1 bridge brakes; see
     /// rigs/README.md, "Failsafe braking"), not only cut the drive.

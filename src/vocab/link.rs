@@ -12,12 +12,15 @@ pub struct LinkHealth {
     pub up: bool,
     /// A Hello of this protocol version matching the rig file has been received.
     pub hello: bool,
+    /// Frames decoded into a message.
     pub frames_ok: u64,
+    /// Frames whose CRC did not match.
     pub crc_errors: u64,
     /// Runs that were not a COBS frame (garbage on the line, a datagram without its delimiter).
     pub framing_errors: u64,
     /// Intact frames that are not a valid message (type, version, length, fields).
     pub decode_errors: u64,
+    /// Runs longer than any frame, dropped.
     pub overlong: u64,
     /// UDP datagrams from an address other than the bridge's, dropped.
     pub foreign_datagrams: u64,
@@ -56,10 +59,13 @@ pub struct LinkHealth {
     pub tx_dropped: u64,
     /// Times the link went down, and came back.
     pub disconnects: u64,
+    /// Times the link came back after going down (a serial port reopened).
     pub reconnects: u64,
     /// Ping → Pong round trip of the link alone \[µs\] (0 before the first Pong).
     pub rtt_p50_us: f64,
+    /// 99th percentile of the same round trip \[µs\] (0 before the first Pong).
     pub rtt_p99_us: f64,
+    /// Pongs received: the round trips measured.
     pub pongs: u64,
 }
 

@@ -19,13 +19,24 @@ use thiserror::Error;
 pub enum CobsError {
     /// A code byte runs past the end of the input.
     #[error("the COBS code byte at offset {at} runs past the end of the input")]
-    Cobs { at: usize },
+    Cobs {
+        /// Offset of that code byte in the encoded input.
+        at: usize,
+    },
     /// A 0x00 in the encoded input.
     #[error("a 0x00 at offset {at} in COBS-encoded bytes")]
-    ZeroInFrame { at: usize },
+    ZeroInFrame {
+        /// Offset of the 0x00 in the encoded input.
+        at: usize,
+    },
     /// An output buffer too small.
     #[error("an output buffer of {got} bytes, {need} needed")]
-    BufferTooSmall { need: usize, got: usize },
+    BufferTooSmall {
+        /// Bytes the output needs: the longest encoding, or the input's length when decoding.
+        need: usize,
+        /// Bytes the output buffer holds.
+        got: usize,
+    },
 }
 
 /// The longest encoding of `n` bytes: one code byte per started run of 254 bytes. For

@@ -29,6 +29,7 @@ impl Default for FrameDecoder {
 }
 
 impl FrameDecoder {
+    /// A decoder at the start of a run, with every counter at zero.
     pub const fn new() -> Self {
         Self {
             buf: [0; MAX_FRAME_LEN - 1],

@@ -26,40 +26,86 @@ pub enum ErrorKind {
 pub enum CodecError {
     /// A COBS code byte runs past the end of the frame.
     #[error("COBS framing: the code byte at offset {at} runs past the end of the frame")]
-    Cobs { at: usize },
+    Cobs {
+        /// Offset of that code byte among the frame's encoded bytes.
+        at: usize,
+    },
     /// A 0x00 inside a frame (only a datagram can hold one: a stream splits there).
     #[error("a 0x00 at offset {at} inside the frame: a datagram carries exactly one frame")]
-    ZeroInFrame { at: usize },
+    ZeroInFrame {
+        /// Offset of the 0x00 among the frame's encoded bytes (the datagram without its final 0x00).
+        at: usize,
+    },
     /// A datagram that does not end with the 0x00 delimiter.
     #[error("the datagram does not end with the 0x00 delimiter")]
     NoDelimiter,
     /// The frame decodes to fewer bytes than a CRC.
     #[error("the frame decodes to {len} bytes, fewer than its 4-byte CRC")]
-    ShortFrame { len: usize },
+    ShortFrame {
+        /// Bytes the COBS decoding gave (0 to 3).
+        len: usize,
+    },
     /// The CRC carried by the frame is not the payload's.
     #[error("CRC mismatch: the frame carries 0x{received:08X}, its payload gives 0x{computed:08X}")]
-    Crc { received: u32, computed: u32 },
+    Crc {
+        /// The CRC the frame carries: its last four decoded bytes, little-endian.
+        received: u32,
+        /// The CRC-32 of the payload as it arrived.
+        computed: u32,
+    },
     /// A payload too short to hold a type and a version.
     #[error("a payload of {len} bytes, too short for a type and a version")]
-    TooShort { len: usize },
+    TooShort {
+        /// The payload's length \[bytes\] (0 or 1).
+        len: usize,
+    },
     /// A payload of another protocol version.
     #[error("{} of protocol version {got}; this console speaks version {PROTOCOL_VERSION}", type_name(.msg_type))]
-    Version { msg_type: u8, got: u8 },
+    Version {
+        /// The payload's type byte (byte 0), which names the message in the error.
+        msg_type: u8,
+        /// The version byte it carries (byte 1).
+        got: u8,
+    },
     /// A type byte this protocol version does not define.
     #[error("unknown message type 0x{0:02X}")]
     UnknownType(u8),
     /// A payload whose length is not its type's.
     #[error("{} payload of {got} bytes, expected {expected}", type_name(.msg_type))]
-    Length { msg_type: u8, got: usize, expected: usize },
+    Length {
+        /// The payload's type byte (byte 0).
+        msg_type: u8,
+        /// The payload's length \[bytes\].
+        got: usize,
+        /// Its type's length \[bytes\]: a Sample's from its channel byte (20 if too short to hold one).
+        expected: usize,
+    },
     /// A field outside its valid range, decoding or encoding.
     #[error("{}: `{field}` = {value}, valid: {valid}", type_name(.msg_type))]
-    Field { msg_type: u8, field: &'static str, value: u64, valid: &'static str },
+    Field {
+        /// The message's type byte.
+        msg_type: u8,
+        /// The field's name, as in the wire protocol's tables (`channels`, `flags`, …).
+        field: &'static str,
+        /// The value found, widened to `u64`.
+        value: u64,
+        /// Its valid range, in words (`1 to 3`).
+        valid: &'static str,
+    },
     /// A run of more than `MAX_FRAME_LEN − 1` bytes without a delimiter, discarded.
     #[error("{len} bytes without a 0x00 delimiter (a frame has at most {MAX_FRAME_LEN}): discarded")]
-    Overlong { len: usize },
+    Overlong {
+        /// Bytes of the run, or of the datagram without a final 0x00.
+        len: usize,
+    },
     /// An output buffer too small.
     #[error("an output buffer of {got} bytes, {need} needed")]
-    BufferTooSmall { need: usize, got: usize },
+    BufferTooSmall {
+        /// Bytes the output needs (the payload's or the frame's length, or its COBS encoding's).
+        need: usize,
+        /// Bytes the output buffer holds.
+        got: usize,
+    },
 }
 
 impl CodecError {

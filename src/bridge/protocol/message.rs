@@ -95,20 +95,30 @@ pub struct PongMsg {
 /// Error (bridge → console): a report, see [`error_code`](super::error_code).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ErrorMsg {
+    /// What happened: an [`error_code`](super::error_code) (0x0001 to 0x0006), or the bridge's own from 0x8000.
     pub code: u16,
+    /// Depends on `code`: a count of bad frames, a seq, µs since the last applied Command, or a refused field's offset.
     pub detail: u32,
 }
 
 /// Every message of protocol version 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Message {
+    /// Bridge → console: who the bridge is and how it samples.
     Hello(HelloMsg),
+    /// Bridge → console: the encoders latched at one sampling instant, once per period.
     Sample(SampleMsg),
+    /// Console → bridge: the DAC code answering one Sample.
     Command(CommandMsg),
+    /// Console → bridge: a probe of the link's round trip, answered by a Pong.
     Ping(PingMsg),
+    /// Bridge → console: the answer to a Ping, with the bridge's time.
     Pong(PongMsg),
+    /// Bridge → console: a report, counted and logged; the console acts on none.
     Error(ErrorMsg),
+    /// Console → bridge (1.1): how to brake the cart after a trip.
     Failsafe(FailsafeMsg),
+    /// Bridge → console (1.1): the echo of the Failsafe the bridge now holds.
     FailsafeAck(FailsafeMsg),
 }
 

@@ -51,6 +51,7 @@ pub struct SeqTracker {
 }
 
 impl SeqTracker {
+    /// A tracker with no seq accepted yet (the first Sample is `New`) and every counter at zero.
     pub const fn new() -> Self {
         Self { last: None, accepted: 0, missed: 0, duplicates: 0, stale: 0 }
     }

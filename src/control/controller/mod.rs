@@ -28,12 +28,16 @@ use stop_set::{barrier_bounds, brake_w, cart_law, sampled_hold};
 /// Why a controller could not be built or reconfigured.
 #[derive(Debug, Error)]
 pub enum ControlError {
+    /// A setting failed validation (named by its profile key).
     #[error(transparent)]
     Settings(#[from] SettingsError),
+    /// The CARE has no usable solution for the CLF weight `clf.q`.
     #[error("clf.q: {0}")]
     Care(#[from] CareError),
+    /// The QP solver could not be built for the QP's shape.
     #[error(transparent)]
     Solver(#[from] QpBuildError),
+    /// The model has no outputs or more than `MAX_OUTPUTS`; carries its output count.
     #[error("the model has {0} outputs; at most {MAX_OUTPUTS} are supported")]
     TooManyOutputs(usize),
 }
@@ -74,6 +78,8 @@ fn cross_checker(settings: &QpSettings, n: usize) -> Result<Option<Box<dyn QpSol
 }
 
 impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
+    /// Builds the controller for `model` and `barrier` once `settings` validate for the model's
+    /// outputs: solves the CARE for `Q` and `ε` and builds the solver for the QP's row count.
     pub fn new(model: M, barrier: B, settings: QpSettings) -> Result<Self, ControlError> {
         let m = model.n_outputs();
         if m == 0 || m > MAX_OUTPUTS {
@@ -106,12 +112,15 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         })
     }
 
+    /// The settings in force: the last ones `new` or `QpController::reconfigure` accepted.
     pub fn settings(&self) -> &QpSettings {
         &self.settings
     }
+    /// The nominal model the output dynamics and the pre-control law (42) come from.
     pub fn model(&self) -> &M {
         &self.model
     }
+    /// The barrier the rows keep non-negative (for the cart `h = x_max − x1`).
     pub fn barrier(&self) -> &B {
         &self.barrier
     }
@@ -119,9 +128,11 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
     pub fn barrier_mut(&mut self) -> &mut B {
         &mut self.barrier
     }
+    /// The RES-CLF built from the settings' `Q` and `ε`.
     pub fn clf(&self) -> &ResClf {
         &self.clf
     }
+    /// Number of outputs `m` (1 for the cart); the QP has `m + 1` variables `[μ, δ]`.
     pub fn n_outputs(&self) -> usize {
         self.m
     }
@@ -191,6 +202,8 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         self.history
     }
 
+    /// Takes over the forces sent, the enclosure and the residual of the controller this one
+    /// replaces, so that it starts from the ones in force (spec §9.2).
     pub fn adopt_history(&mut self, history: History) {
         self.history = history;
     }

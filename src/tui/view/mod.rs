@@ -31,7 +31,9 @@ use ratatui::widgets::{Paragraph, Wrap};
 use crate::tui::app::{App, Dialog, Mode};
 use crate::tui::decimation::Grid;
 
+/// Narrowest terminal the console draws in, in columns; a smaller one gets only a "too small" note.
 pub const MIN_WIDTH: u16 = 80;
+/// Lowest terminal the console draws in, in rows; a smaller one gets only a "too small" note.
 pub const MIN_HEIGHT: u16 = 24;
 
 /// The header's rows. Shared by the layout and [`table_top`], so a click lands where the
@@ -58,6 +60,8 @@ fn left_width(width: u16) -> u16 {
     if width >= 120 { 40 } else { 36 }
 }
 
+/// Draws the whole console for `app`: header, numbers, table, plots (or the scatter), log, status line, footer
+/// and any open dialog; below `MIN_WIDTH`×`MIN_HEIGHT` only a note that the terminal is too small.
 pub fn draw(f: &mut Frame, app: &App) {
     let area = f.area();
     if area.width < MIN_WIDTH || area.height < MIN_HEIGHT {

@@ -22,10 +22,13 @@ const MAX_POINTS: usize = 4000;
 /// margins.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScatterStats {
+    /// The residual ticks in the window with a finite margin.
     pub points: usize,
+    /// Of those, the ticks outside the bounds (negative margin).
     pub outside: usize,
     /// Smallest and median Δ1max − score over the points (negative: outside).
     pub least_margin: f64,
+    /// Median Δ1max − score \[m/s²\] (negative: outside).
     pub median_margin: f64,
 }
 
