@@ -29,15 +29,15 @@ use crate::vocab::{RecordMsg, Tap};
 /// Why a session could not be put together, or did not run to its end.
 #[derive(Debug, Error)]
 pub enum SessionError {
-    /// The engine could not be built (a controller, the loop rate, the simulated plant) or its
-    /// run failed (the backend's start, a panic in the loop).
+    /// The engine could not be built (a controller, the loop rate) or its run failed (the backend's start, a panic in the loop).
     #[error(transparent)]
     Engine(#[from] EngineError),
     /// The recording could not be created, written or finished.
     #[error(transparent)]
     Record(#[from] RecordError),
-    /// The rig's bridge backend could not be set up (no link table, no serial port, a failsafe
-    /// that cannot be put in the bridge's units).
+    /// The rig's backend could not be set up (a bridge rig without its link table or serial
+    /// port, a failsafe that cannot be put in the bridge's units, a simulated plant that cannot
+    /// be built from the rig's `[sim]` tables).
     #[error("rig `{rig}`: {reason}")]
     Backend {
         /// The rig's name.
@@ -346,15 +346,18 @@ pub fn assemble(
     Engine::new(backend, clock, rig, profile, opts)
 }
 
-/// The engine over the built-in simulator of `rig` (`--sim`, experiments, tests).
+/// The engine over the built-in simulator of `rig` (`--sim`, experiments, tests). A rig whose
+/// `[sim]` tables the plant cannot be built from is a backend that cannot be set up, named by
+/// the rig.
 pub fn sim_engine(
     rig: &Rig,
     profile: &Profile,
     opts: EngineOptions,
     clock: Box<dyn Clock>,
-) -> Result<(Engine, EngineHandle), EngineError> {
-    let backend = SimBackend::new(rig, opts.rate_hz, format!("SIM {}", rig.name))?;
-    assemble(Box::new(backend), clock, rig, profile, opts)
+) -> Result<(Engine, EngineHandle), SessionError> {
+    let backend = SimBackend::new(rig, opts.rate_hz, format!("SIM {}", rig.name))
+        .map_err(|e| SessionError::Backend { rig: rig.name.clone(), reason: format!("simulated plant: {e}") })?;
+    Ok(assemble(Box::new(backend), clock, rig, profile, opts)?)
 }
 
 impl SessionConfig {

@@ -58,7 +58,7 @@ fn the_scatter_shows_the_residuals_against_the_bounds_in_force() {
     // Δ2 = 0.77/2.77 − 1 = −0.722 and Δ1 only the friction (spec §7).
     let path = record("case2", 2, &EXCITE_SCRIPT_TOML.replace("duration_s = 60.0", "duration_s = 10.0"), 11.5);
     let mut app = review_app(&path).expect("review");
-    let res = app.residuals.clone().expect("residuals");
+    let res = app.review.as_ref().expect("a review").residuals.clone().expect("residuals");
     assert!(res.t_s.len() > 9000, "{} ticks", res.t_s.len());
     let n = res.mu.len() as f64;
     let (mu_mean, r_mean) = (res.mu.iter().sum::<f64>() / n, res.r.iter().sum::<f64>() / n);
@@ -71,8 +71,8 @@ fn the_scatter_shows_the_residuals_against_the_bounds_in_force() {
     // `s` swaps the time plots for the scatter, with the shipped bounds at the cursor.
     assert!(!render(&app).contains("residual r"));
     press(&mut app, 's');
-    assert!(app.scatter);
-    app.cursor_s = 6.0;
+    assert!(app.review.as_ref().is_some_and(|r| r.scatter));
+    app.set_cursor_s(6.0);
     let screen = render(&app);
     assert!(screen.contains("residual r = ÿ − μ"), "{screen}");
     assert!(screen.contains("Δ1max 4.000, Δ2 ∈ [-0.75, 0.75]"), "{screen}");
@@ -93,6 +93,6 @@ fn the_scatter_shows_the_residuals_against_the_bounds_in_force() {
     let idle = record("idle", 1, "", 1.0);
     let mut app = review_app(&idle).expect("review");
     press(&mut app, 's');
-    assert!(!app.scatter);
+    assert!(app.review.as_ref().is_some_and(|r| !r.scatter));
     assert!(app.status.as_deref().is_some_and(|s| s.starts_with("no residual scatter:")), "{:?}", app.status);
 }

@@ -14,7 +14,7 @@ use std::time::Duration;
 use cartlab::config::Profile;
 use cartlab::control::ControllerKind;
 use cartlab::engine::{Edits, Intent, Param};
-use cartlab::tui::app::{Action, App, Dialog, Header, Mode, Point, TABLE};
+use cartlab::tui::app::{Action, App, Dialog, Header, Mode, Point, Review, TABLE};
 use cartlab::tui::{input, view};
 use cartlab::vocab::{
     EventKind, EventRecord, IntentSource, LinkHealth, ParamRecord, RecordMsg, SafetyState, StatsRecord,
@@ -337,7 +337,7 @@ fn render_refused_edit_with_reason() {
 #[test]
 fn render_review_with_cursor_on_an_event() {
     let mut app = live_app();
-    app.mode = Mode::Review;
+    app.review = Some(Review::default());
     fill(&mut app, false);
     app.events.push_back(EventRecord { tick: 500, t_s: 0.5, kind: EventKind::Armed, message: "armed".into() });
     app.events.push_back(EventRecord {
@@ -346,10 +346,10 @@ fn render_review_with_cursor_on_an_event() {
         kind: EventKind::Refused,
         message: "set x_max = nan: refused".into(),
     });
-    app.cursor_s = 1.0;
+    app.set_cursor_s(1.0);
     // `{` `}` step through the events; `[` `]` through the edits and crossings.
     input::handle_key(&mut app, key(KeyCode::Char('}')));
-    assert_eq!(app.cursor_s, 6.0);
+    assert_eq!(app.cursor_s(), 6.0);
     insta::assert_snapshot!("review", render(&app, 120, 40));
 }
 
@@ -755,12 +755,12 @@ fn rehome_and_push_keys() {
     let restart = vec![Action::Intent(Intent::RestartScenario)];
     assert_eq!(input::handle_key(&mut app, KeyEvent::new(KeyCode::Char('S'), KeyModifiers::SHIFT)), restart);
     // In review they move nothing.
-    app.mode = Mode::Review;
+    app.review = Some(Review::default());
     assert!(input::handle_key(&mut app, key(KeyCode::Char('h'))).is_empty());
     assert!(input::handle_key(&mut app, key(KeyCode::Char('p'))).is_empty());
     assert!(input::handle_key(&mut app, key(KeyCode::Char('S'))).is_empty());
     // Documented in the help and the footer.
-    app.mode = Mode::Live;
+    app.review = None;
     let screen = render(&app, 200, 50);
     assert!(screen.contains("h re-home") && screen.contains("p/P push ±20 N"), "{screen}");
     app.dialog = Some(Dialog::Help);
@@ -917,7 +917,7 @@ fn plots_say_stale_when_no_tick_arrives() {
     app.clock = Some(t0 + Duration::from_millis(3000));
     assert!(render(&app, 120, 40).contains("STALE (no data for 0.7 s)"));
     // Never in review: a recording is not late.
-    app.mode = Mode::Review;
+    app.review = Some(Review::default());
     app.clock = Some(t0 + Duration::from_secs(60));
     assert!(!render(&app, 120, 40).contains("STALE"));
 }
@@ -1048,7 +1048,7 @@ fn quitting_while_armed_asks_first() {
 /// edits: delta2_max 0.75 → 0.5 at 4 s, x_max → 1.2 cm at 8 s (the ticks carry it).
 fn review_with_edits() -> App {
     let mut app = live_app();
-    app.mode = Mode::Review;
+    app.review = Some(Review::default());
     fill(&mut app, true);
     for p in app.series.iter_mut().filter(|p| p.t_s >= 8.0) {
         p.x_max = 0.012;
@@ -1059,7 +1059,7 @@ fn review_with_edits() -> App {
         applied(4.0, "set delta2_max = 0.5", 0.01, 0.5),
         applied(8.0, "set x_max = 0.012", 0.012, 0.5),
     ]);
-    app.cursor_s = 0.0;
+    app.set_cursor_s(0.0);
     app
 }
 
@@ -1069,30 +1069,30 @@ fn review_shows_the_values_in_force_at_the_cursor() {
     let value = |app: &App, p: Param| app.table_value(p).unwrap();
     assert_eq!(value(&app, Param::Delta2Max), 0.75, "the session's start value");
     assert_eq!(value(&app, Param::XMax), 1.0);
-    app.cursor_s = 5.0;
+    app.set_cursor_s(5.0);
     assert_eq!(value(&app, Param::Delta2Max), 0.5);
     assert_eq!(value(&app, Param::XMax), 1.0);
-    app.cursor_s = 9.0;
+    app.set_cursor_s(9.0);
     assert_eq!(value(&app, Param::XMax), 1.2);
-    app.cursor_s = 3.9;
+    app.set_cursor_s(3.9);
     assert_eq!(value(&app, Param::Delta2Max), 0.75, "before the edit");
     // `]` / `[`: the x_max crossing, then the edits (not the arm, not the refusal).
-    app.cursor_s = 0.0;
+    app.set_cursor_s(0.0);
     let crossing = app.series.iter().find(|p| p.x1 > p.x_max).unwrap().t_s;
     input::handle_key(&mut app, key(KeyCode::Char(']')));
-    assert_eq!(app.cursor_s, crossing);
+    assert_eq!(app.cursor_s(), crossing);
     assert!(app.status.as_deref().unwrap().contains("crosses x_max"), "{:?}", app.status);
     input::handle_key(&mut app, key(KeyCode::Char(']')));
-    assert_eq!(app.cursor_s, 4.0);
+    assert_eq!(app.cursor_s(), 4.0);
     assert_eq!(app.status.as_deref(), Some("at 4.000 s: set delta2_max = 0.5"));
     input::handle_key(&mut app, key(KeyCode::Char(']')));
-    assert_eq!(app.cursor_s, 8.0);
+    assert_eq!(app.cursor_s(), 8.0);
     // Under the raised x_max x1 stays below it: nothing further; the cursor stays.
     input::handle_key(&mut app, key(KeyCode::Char(']')));
-    assert_eq!(app.cursor_s, 8.0);
+    assert_eq!(app.cursor_s(), 8.0);
     assert!(app.status.as_deref().unwrap().starts_with("no further"), "{:?}", app.status);
     input::handle_key(&mut app, key(KeyCode::Char('[')));
-    assert_eq!(app.cursor_s, 4.0);
+    assert_eq!(app.cursor_s(), 4.0);
     let screen = render(&app, 120, 40);
     assert!(screen.contains("in force at cursor") && screen.contains("delta2_max    0.5000"), "{screen}");
     assert!(screen.contains("at cursor 4.000 s"), "{screen}");
@@ -1340,20 +1340,20 @@ fn review_at_the_cursor_shows_that_ticks_controller_and_qp_and_f_writes_a_figure
         .expect("runs");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let mut app = cartlab::tui::review_app(&rec).expect("review");
-    app.cursor_s = 0.5;
+    app.set_cursor_s(0.5);
     let screen = render(&app, 160, 48);
     let header = screen.lines().next().unwrap_or_default();
     assert!(header.contains("robust-cbf-clf-qp"), "the controller at 0.5 s: {header}");
     assert!(screen.contains("QP solved") && !screen.contains("solve —"), "{screen}");
     assert!(!screen.contains("v1 —"), "v1 at the cursor: {screen}");
-    app.cursor_s = 1.5;
+    app.set_cursor_s(1.5);
     let header = render(&app, 160, 48).lines().next().unwrap_or_default().to_string();
     assert!(header.contains(" cbf-clf-qp") && !header.contains("robust"), "the controller at 1.5 s: {header}");
     input::handle_key(&mut app, key(KeyCode::Char('.')));
-    assert!((app.cursor_s - 1.501).abs() < 1e-9, "one tick on: {}", app.cursor_s);
+    assert!((app.cursor_s() - 1.501).abs() < 1e-9, "one tick on: {}", app.cursor_s());
     input::handle_key(&mut app, key(KeyCode::Char(',')));
     input::handle_key(&mut app, key(KeyCode::Char(',')));
-    assert!((app.cursor_s - 1.499).abs() < 1e-9, "two ticks back: {}", app.cursor_s);
+    assert!((app.cursor_s() - 1.499).abs() < 1e-9, "two ticks back: {}", app.cursor_s());
     assert_eq!(input::handle_key(&mut app, key(KeyCode::Char('f'))), vec![Action::FigureWindow]);
     let (png, svg) = cartlab::tui::figure_window(&app, &rec).expect("figure");
     let png_bytes = std::fs::read(&png).expect("png written");

@@ -101,9 +101,6 @@ pub enum EngineError {
     /// The loop statistics' histograms could not be created.
     #[error("loop statistics: {0}")]
     Stats(#[from] hdrhistogram::CreationError),
-    /// The simulated rig's plant could not be built from the rig file.
-    #[error("simulated rig: {0}")]
-    Sim(#[from] crate::plant::PlantError),
     /// The backend could not start (a bridge's link down, an I/O error).
     #[error("starting the backend: {0}")]
     Start(#[from] LinkError),

@@ -1,5 +1,5 @@
 //! The live view's channels: the recording's seven topics with the recording's schemas and
-//! encodings (`record::convert::Topic`, `record::writer::{SCHEMA_ENCODING, MESSAGE_ENCODING}`),
+//! encodings (`record::topic::Topic`, `record::writer::{SCHEMA_ENCODING, MESSAGE_ENCODING}`),
 //! and [`LOG_TOPIC`] in `foxglove.Log`. A record becomes its messages here, on the server's
 //! publishing thread: the same conversion the recorder makes (`tick_messages`), the same log
 //! times (`log_time_ns` from the session's start), so a live plot and a recording's agree.
@@ -11,7 +11,7 @@ use serde::Serialize;
 
 use super::LiveError;
 use super::log::{LOG_SCHEMA_NAME, LogMsg};
-use crate::record::convert::{Topic, log_time_ns, tick_messages};
+use crate::record::topic::{Topic, log_time_ns, tick_messages};
 use crate::record::writer::{MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::vocab::RecordMsg;
 

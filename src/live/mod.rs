@@ -3,7 +3,7 @@
 //! the controller) watch it in Foxglove on their own screen (`cartlab run --foxglove [ADDR]`).
 //!
 //! It serves the recording's seven topics with the recording's JSON schemas
-//! (`record::convert::Topic`: the same names, the same schema records, the same message
+//! (`record::topic::Topic`: the same names, the same schema records, the same message
 //! bytes and log times as an MCAP file of the session), and every event a second time on
 //! [`LOG_TOPIC`] in Foxglove's well-known `foxglove.Log` schema, for its Log panel.
 //!

@@ -211,6 +211,9 @@ pub struct Disturbances {
 /// offending field.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum PlantError {
+    /// A simulated backend asked of a rig with no `[sim]` section (a bridge rig).
+    #[error("the rig has no [sim] section: it drives a bridge, not the simulator")]
+    NotSimulated,
     /// No cart, or more than [`MAX_CARTS`]: the number of carts given.
     #[error("carts: the rig has 1..={MAX_CARTS} carts, got {0}")]
     CartCount(usize),

@@ -15,9 +15,9 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use serde::ser::{self, Impossible};
 
-use super::convert::Topic;
 use super::error::{FlattenError, MessageError, RecordError};
 use super::reader::{Index, Recovery, TopicFilter};
+use super::topic::Topic;
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use crate::output::{OutputError, Overwrite, WholeFile};
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord};

@@ -1,7 +1,7 @@
 //! Which topics a reader decodes ([`TopicFilter`]).
 
-use super::convert::Topic;
 use super::error::RecordError;
+use super::topic::Topic;
 
 /// Which topics a reader decodes. Message counts are reported for every topic regardless.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -15,11 +15,11 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use super::convert::Topic;
 use super::digest::{Accumulator, TickDigest, TickFacts, TravelFigures};
 use super::error::{MessageError, RecordError};
 use super::mmap::FileBytes;
 use super::reader::{Index, Recovery, TopicFilter};
+use super::topic::Topic;
 use super::types::SessionInfo;
 use super::types::topics::{StateMsg, TickMsg, TruthMsg};
 use crate::control::ControllerKind;

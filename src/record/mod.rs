@@ -2,7 +2,7 @@
 //! blocking the loop), the reader with recovery of truncated files, `info` and CSV export.
 //!
 //! - [`types`]: the data the engine hands the recorder and the message of every topic;
-//! - [`convert`]: the topic set, schemas, and a tick → its per-topic messages;
+//! - [`topic`]: the topic set, schemas, and a tick → its per-topic messages;
 //! - [`writer`]: [`Recorder`] and [`RecorderTap`];
 //! - [`reader`]: [`read_recording`], complete or truncated;
 //! - [`digest`]: the per-flush tick digests the writer adds for a fast `info`;
@@ -11,7 +11,6 @@
 //! - [`export`]: CSV per topic, or merged at tick rate.
 
 mod chunk;
-pub mod convert;
 pub mod digest;
 pub mod error;
 pub mod export;
@@ -21,13 +20,14 @@ mod mmap;
 pub mod preview;
 pub mod reader;
 mod recovery;
+pub mod topic;
 pub mod types;
 pub mod writer;
 
-pub use convert::{TickMessages, Topic, active_rows_string, parse_active_rows, tick_messages};
 pub use error::RecordError;
 pub use export::export_csv;
 pub use info::{InfoOptions, InfoReport, info, info_with};
 pub use reader::{Recording, RecordingFile, RecordingIndex, Recovery, TopicCount, TopicFilter, read_recording};
+pub use topic::{TickMessages, Topic, active_rows_string, parse_active_rows, tick_messages};
 pub use types::*;
 pub use writer::{Recorder, RecorderOptions, RecorderTap, RecordingSummary};

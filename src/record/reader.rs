@@ -32,14 +32,14 @@ use super::chunk::{
     ChunkFailure, VisitError, check_summary, failure_reason, for_each_inner_record, metadata_name, parse_record,
     split_message, u16_at, u32_at, u64_at, verify_chunk,
 };
-use super::convert::Topic;
-use super::convert::log_time_ns;
 use super::digest::{DIGEST_METADATA, TickDigest};
 use super::error::{MessageError, RecordError};
 pub use super::filter::TopicFilter;
 use super::mmap::FileBytes;
 use super::preview::{PREVIEW_METADATA, Preview};
 pub use super::recovery::{DamagedChunk, Recovery};
+use super::topic::Topic;
+use super::topic::log_time_ns;
 use super::types::SessionInfo;
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use super::writer::SESSION_METADATA;

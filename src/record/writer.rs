@@ -33,10 +33,10 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 
-use super::convert::{Topic, log_time_ns, tick_messages};
 use super::digest::{Accumulator, DIGEST_METADATA, TickFacts};
 use super::error::{RecordError, Serialised};
 use super::preview::{PREVIEW_METADATA, PreviewAccumulator};
+use super::topic::{Topic, log_time_ns, tick_messages};
 use super::types::SessionInfo;
 use crate::vocab::{EventKind, EventRecord, RecordMsg, SafetyState};
 

@@ -28,7 +28,7 @@ pub struct SimRig {
 impl SimRig {
     /// Builds the rig's simulated plant. `rig.sim` must be present.
     pub fn new(rig: &Rig) -> Result<Self, PlantError> {
-        let spec: &SimSpec = rig.sim.as_ref().ok_or(PlantError::CartCount(0))?;
+        let spec: &SimSpec = rig.sim.as_ref().ok_or(PlantError::NotSimulated)?;
         let conv = &rig.conv;
         let actuator = DriveChain {
             n_per_volt: conv.n_per_volt,

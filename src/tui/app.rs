@@ -95,11 +95,30 @@ pub enum Dialog {
     ScriptArm(f64),
 }
 
+/// What only a review of a recording has: the cursor and the residual scatter.
+#[derive(Debug, Clone)]
+pub struct Review {
+    /// Cursor time \[s of session time\]: the tick the numbers, the table and the log show.
+    pub cursor_s: f64,
+    /// The recording's residuals (spec §10) for the scatter, or why there are none.
+    pub residuals: Result<Residuals, String>,
+    /// The right pane shows the residual scatter instead of the time plots.
+    pub scatter: bool,
+}
+
+impl Default for Review {
+    fn default() -> Self {
+        Self { cursor_s: 0.0, residuals: Err("the recording's residuals were not loaded".into()), scatter: false }
+    }
+}
+
 /// The console's whole state, live or in review.
 #[derive(Debug, Clone)]
 pub struct App {
     /// Live console or review of a recording.
-    pub mode: Mode,
+    /// What only a review of a recording has (its cursor, the residual scatter); `None` live.
+    /// The console's mode is which of the two this is (`App::mode`).
+    pub review: Option<Review>,
     /// The header's facts for the session (backend, tick rate, recording).
     pub header: Header,
     /// The plotted points, oldest first: about the last minute live, the whole recording in review.
@@ -133,10 +152,6 @@ pub struct App {
     pub recording_on: bool,
     /// Last refusal or notice, shown under the table.
     pub status: Option<String>,
-    /// Review: cursor time and the full recording's span.
-    pub cursor_s: f64,
-    /// Ticks ingested from the engine since the console started (live; review pushes its points directly).
-    pub ticks_seen: u64,
     /// The session times of the script's arming steps still to come: in the console a script
     /// does not arm by itself, it asks (issue 26).
     pub script_arms: VecDeque<f64>,
@@ -169,10 +184,6 @@ pub struct App {
     /// Where the parameter table was last drawn: its header row, its first shown row and how
     /// many rows it shows (for mouse clicks). A memo of the last frame, like `decimation`.
     pub table_view: Cell<(u16, usize, usize)>,
-    /// Review: the recording's residuals (spec §10) for the scatter, or why there are none.
-    pub residuals: Result<Residuals, String>,
-    /// Review: the right pane shows the residual scatter instead of the time plots.
-    pub scatter: bool,
     /// The plots' per-column min/max, kept between frames so a frame reads only the columns
     /// that changed. A memo, not state: it checks itself against `series` and the window, so
     /// nothing that changes the App has to invalidate it, and drawing stays a function of
@@ -185,7 +196,7 @@ impl App {
     /// on and the x_max row selected; `series` keeps at most `capacity` points.
     pub fn new(mode: Mode, header: Header, settings: QpSettings, x_max: f64, capacity: usize) -> Self {
         Self {
-            mode,
+            review: (mode == Mode::Review).then(Review::default),
             header,
             series: VecDeque::with_capacity(capacity),
             capacity,
@@ -201,8 +212,6 @@ impl App {
             window_s: 10.0,
             recording_on: true,
             status: None,
-            cursor_s: 0.0,
-            ticks_seen: 0,
             script_arms: VecDeque::new(),
             undo: Vec::new(),
             pending_undo: None,
@@ -217,8 +226,6 @@ impl App {
             log_filter: LogFilter::All,
             log_scroll: 0,
             table_view: Cell::new((0, 0, TABLE.len())),
-            residuals: Err("the residual scatter is a review of a recording".into()),
-            scatter: false,
             decimation: RefCell::default(),
             settings,
         }
@@ -230,6 +237,23 @@ impl App {
         self.params = params.iter().cloned().collect();
     }
 
+    /// Live over a running engine, or the review of a recording.
+    pub fn mode(&self) -> Mode {
+        if self.review.is_some() { Mode::Review } else { Mode::Live }
+    }
+
+    /// The review's cursor time \[s\] (0 live, where there is none).
+    pub fn cursor_s(&self) -> f64 {
+        self.review.as_ref().map_or(0.0, |r| r.cursor_s)
+    }
+
+    /// Moves the review's cursor to `t_s` \[s\]; live there is no cursor and nothing changes.
+    pub fn set_cursor_s(&mut self, t_s: f64) {
+        if let Some(r) = self.review.as_mut() {
+            r.cursor_s = t_s;
+        }
+    }
+
     /// "Now" for the STALE mark.
     pub fn now(&self) -> Instant {
         self.clock.unwrap_or_else(Instant::now)
@@ -238,7 +262,7 @@ impl App {
     /// Live: the wall time since the last tick when the data is stale (no tick for more than
     /// [`STALE_AFTER`], or the watchdog holds the rig), else `None`. Never in review.
     pub fn stale_for(&self) -> Option<Duration> {
-        if self.mode != Mode::Live {
+        if self.mode() != Mode::Live {
             return None;
         }
         let age = self.last_tick_wall.map(|w| self.now().saturating_duration_since(w));
@@ -312,7 +336,6 @@ impl App {
     }
 
     fn ingest_tick(&mut self, t: &TickRecord) {
-        self.ticks_seen += 1;
         self.safety = t.safety;
         self.controller = t.report.controller;
         self.last_tick = Some(*t);
@@ -489,10 +512,10 @@ impl App {
     /// A table value in display units: live, the value in force; in review, the value in
     /// force at the cursor.
     pub fn table_value(&self, p: Param) -> Option<f64> {
-        match self.mode {
+        match self.mode() {
             Mode::Live => self.display_value(p),
             Mode::Review => {
-                let (s, x_max) = self.settings_at(self.cursor_s);
+                let (s, x_max) = self.settings_at(self.cursor_s());
                 p.get(&s, x_max).map(|v| v * display_scale(p))
             }
         }
@@ -541,9 +564,9 @@ impl App {
     /// The controller the header names: the one in charge now (live), the one in charge at
     /// the cursor (review).
     pub fn shown_controller(&self) -> ControllerKind {
-        match self.mode {
+        match self.mode() {
             Mode::Live => self.controller,
-            Mode::Review => self.point_at(self.cursor_s).and_then(|p| p.controller).unwrap_or(self.controller),
+            Mode::Review => self.point_at(self.cursor_s()).and_then(|p| p.controller).unwrap_or(self.controller),
         }
     }
 
@@ -552,16 +575,16 @@ impl App {
         if self.series.is_empty() {
             return;
         }
-        let i = self.series.partition_point(|p| p.t_s < self.cursor_s - 1e-9);
+        let i = self.series.partition_point(|p| p.t_s < self.cursor_s() - 1e-9);
         let j = i.saturating_add_signed(ticks).min(self.series.len() - 1);
-        self.cursor_s = self.series[j].t_s;
+        self.set_cursor_s(self.series[j].t_s);
     }
 
     /// What the numbers pane shows: the newest tick live, the cursor's sample in review.
     pub fn shown_point(&self) -> Option<Point> {
-        match self.mode {
+        match self.mode() {
             Mode::Live => self.latest.or_else(|| self.series.back().copied()),
-            Mode::Review => self.point_at(self.cursor_s).copied(),
+            Mode::Review => self.point_at(self.cursor_s()).copied(),
         }
     }
 

@@ -45,7 +45,7 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     let dialog_open = dialog_open(app);
     app.status = None;
     if key.code == KeyCode::Char('!') || (key.code == KeyCode::Esc && !dialog_open) {
-        if app.mode == Mode::Live {
+        if app.mode() == Mode::Live {
             // Every question closes with the e-stop; a value being typed stays in its prompt.
             if !matches!(app.dialog, Some(Dialog::Edit(_))) {
                 app.dialog = None;
@@ -61,7 +61,7 @@ pub fn handle_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     }
     match app.dialog.take() {
         Some(dialog) => dialog_key(app, dialog, key),
-        None => match app.mode {
+        None => match app.mode() {
             Mode::Live => live_key(app, key),
             Mode::Review => review_key(app, key),
         },
@@ -247,23 +247,23 @@ fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
     let (t0, t1) = (app.series.front().map(|p| p.t_s).unwrap_or(0.0), app.t_end());
     let step = app.window_s / 100.0;
     match key.code {
-        KeyCode::Left => app.cursor_s = (app.cursor_s - step).max(t0),
-        KeyCode::Right => app.cursor_s = (app.cursor_s + step).min(t1),
-        KeyCode::PageUp => app.cursor_s = (app.cursor_s - app.window_s).max(t0),
-        KeyCode::PageDown => app.cursor_s = (app.cursor_s + app.window_s).min(t1),
-        KeyCode::Home => app.cursor_s = t0,
-        KeyCode::End => app.cursor_s = t1,
+        KeyCode::Left => app.set_cursor_s((app.cursor_s() - step).max(t0)),
+        KeyCode::Right => app.set_cursor_s((app.cursor_s() + step).min(t1)),
+        KeyCode::PageUp => app.set_cursor_s((app.cursor_s() - app.window_s).max(t0)),
+        KeyCode::PageDown => app.set_cursor_s((app.cursor_s() + app.window_s).min(t1)),
+        KeyCode::Home => app.set_cursor_s(t0),
+        KeyCode::End => app.set_cursor_s(t1),
         // The previous / next applied edit or x_max crossing.
         KeyCode::Char('[') | KeyCode::Char(']') => {
             let marks = app.marks();
             let found = if key.code == KeyCode::Char('[') {
-                marks.iter().rev().find(|m| m.0 < app.cursor_s - 1e-9)
+                marks.iter().rev().find(|m| m.0 < app.cursor_s() - 1e-9)
             } else {
-                marks.iter().find(|m| m.0 > app.cursor_s + 1e-9)
+                marks.iter().find(|m| m.0 > app.cursor_s() + 1e-9)
             };
             match found {
                 Some((t, what)) => {
-                    app.cursor_s = *t;
+                    app.set_cursor_s(*t);
                     app.status = Some(format!("at {t:.3} s: {what}"));
                 }
                 None => app.status = Some("no further edit or x_max crossing that way".into()),
@@ -271,20 +271,24 @@ fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
         }
         // The previous / next event.
         KeyCode::Char('{') => {
-            if let Some(e) = app.events.iter().rev().find(|e| e.t_s < app.cursor_s - 1e-9) {
-                app.cursor_s = e.t_s;
+            if let Some(e) = app.events.iter().rev().find(|e| e.t_s < app.cursor_s() - 1e-9) {
+                app.set_cursor_s(e.t_s);
             }
         }
         KeyCode::Char('}') => {
-            if let Some(e) = app.events.iter().find(|e| e.t_s > app.cursor_s + 1e-9) {
-                app.cursor_s = e.t_s;
+            if let Some(e) = app.events.iter().find(|e| e.t_s > app.cursor_s() + 1e-9) {
+                app.set_cursor_s(e.t_s);
             }
         }
         // The residual scatter (spec §10) in place of the time plots, and back.
-        KeyCode::Char('s') => match &app.residuals {
-            Ok(_) => app.scatter = !app.scatter,
-            Err(why) => app.status = Some(format!("no residual scatter: {why}")),
-        },
+        KeyCode::Char('s') => {
+            if let Some(review) = app.review.as_mut() {
+                match &review.residuals {
+                    Ok(_) => review.scatter = !review.scatter,
+                    Err(why) => app.status = Some(format!("no residual scatter: {why}")),
+                }
+            }
+        }
         // One recorded tick back / on.
         KeyCode::Char(',') => app.step_cursor_ticks(-1),
         KeyCode::Char('.') => app.step_cursor_ticks(1),

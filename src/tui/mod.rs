@@ -275,12 +275,13 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
     app.events = rec.events.iter().cloned().collect();
     // The residuals under the session's own model, for the scatter (`s`); a recording that
     // cannot give them says why when the key is pressed.
-    app.residuals = crate::identify::residual::session_residuals(path, &rec).map_err(|e| e.to_string()).and_then(|r| {
+    let residuals = crate::identify::residual::session_residuals(path, &rec).map_err(|e| e.to_string()).and_then(|r| {
         if r.t_s.is_empty() { Err("no armed, unsaturated ticks to compute them from".into()) } else { Ok(r) }
     });
+    let cursor_s = app.series.front().map_or(0.0, |p| p.t_s);
+    app.review = Some(app::Review { cursor_s, residuals, scatter: false });
     // The parameters in force at the cursor, rebuilt from every applied edit.
     app.load_params(&rec.params);
-    app.cursor_s = app.series.front().map(|p| p.t_s).unwrap_or(0.0);
     Ok(app)
 }
 

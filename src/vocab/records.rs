@@ -1,6 +1,6 @@
 //! What the engine hands its taps each tick and at every intent, event and second: plain
 //! data; a tick record is `Copy` and crosses a bounded channel without allocating. The
-//! recorder turns it into per-topic messages on its own thread (`record::convert`).
+//! recorder turns it into per-topic messages on its own thread (`record::topic`).
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};

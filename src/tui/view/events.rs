@@ -16,11 +16,11 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let n = area.height.saturating_sub(2) as usize;
     let width = area.width.saturating_sub(2) as usize;
     let lines = app.log_lines();
-    let near = if app.mode == Mode::Review {
+    let near = if app.mode() == Mode::Review {
         lines
             .iter()
             .enumerate()
-            .min_by(|a, b| (a.1.t_s - app.cursor_s).abs().total_cmp(&(b.1.t_s - app.cursor_s).abs()))
+            .min_by(|a, b| (a.1.t_s - app.cursor_s()).abs().total_cmp(&(b.1.t_s - app.cursor_s()).abs()))
             .map(|(i, _)| i)
     } else {
         None
@@ -64,7 +64,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         LogFilter::All => String::new(),
         other => format!(" [{}]", other.name()),
     };
-    let position = if app.mode == Mode::Live && scroll > 0 {
+    let position = if app.mode() == Mode::Live && scroll > 0 {
         format!(" — {scroll} newer below, End follows")
     } else {
         String::new()

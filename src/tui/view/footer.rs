@@ -60,7 +60,7 @@ pub(super) fn lines(app: &App, width: u16, max_lines: usize) -> Vec<Line<'static
         line.push(Span::styled(" [FROZEN] ", theme::WARNING));
         used = 10;
     }
-    for (key, what) in keys(app.mode) {
+    for (key, what) in keys(app.mode()) {
         let text_len = key.chars().count() + 1 + what.chars().count();
         let sep = if used == 0 { 0 } else { 2 };
         if used + sep + text_len > width {

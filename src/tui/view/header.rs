@@ -15,7 +15,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     // With the link down no tick arrives, so the last tick's ARMED would stand beside LINK
     // DOWN while zero commands go out: the badge says what the rig gets.
     let link_down = app.stats.as_ref().and_then(|s| s.link).is_some_and(|l| !l.up);
-    let badge = match app.mode {
+    let badge = match app.mode() {
         Mode::Live if link_down && app.safety != SafetyState::EStop => safety_span(SafetyState::Watchdog),
         Mode::Live => safety_span(app.safety),
         Mode::Review => Span::styled(" REVIEW ", theme::REVIEW),
@@ -33,7 +33,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let stats = health_spans(app);
     let rec = match (&app.header.recording, app.recording_on) {
         // Review reads a recording; nothing is being recorded.
-        (Some(p), _) if app.mode == Mode::Review => {
+        (Some(p), _) if app.mode() == Mode::Review => {
             format!("   {p} ({:.1} MB)", app.header.recording_bytes as f64 / 1e6)
         }
         (Some(p), _) if app.recording_failed => format!("   ✖ RECORDING FAILED {p}"),

@@ -54,7 +54,7 @@ pub(super) fn text(mode: Mode) -> &'static [&'static str] {
 }
 
 pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
-    let lines = text(app.mode);
+    let lines = text(app.mode());
     let r = centered(area, 72, lines.len() as u16 + 2);
     f.render_widget(Clear, r);
     let lines: Vec<Line> = lines.iter().map(|l| Line::raw(*l)).collect();

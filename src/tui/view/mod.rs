@@ -28,7 +28,7 @@ use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::Line;
 use ratatui::widgets::{Paragraph, Wrap};
 
-use crate::tui::app::{App, Dialog, Mode};
+use crate::tui::app::{App, Dialog, Mode, Review};
 use crate::tui::decimation::Grid;
 
 /// Narrowest terminal the console draws in, in columns; a smaller one gets only a "too small" note.
@@ -92,8 +92,8 @@ pub fn draw(f: &mut Frame, app: &App) {
     let [numbers_area, table] = Layout::vertical([Constraint::Length(numbers::HEIGHT), Constraint::Min(0)]).areas(left);
     numbers::draw(f, app, numbers_area);
     params::draw(f, app, table);
-    match (&app.residuals, app.scatter) {
-        (Ok(res), true) => scatter::draw(f, app, res, right),
+    match &app.review {
+        Some(Review { residuals: Ok(res), scatter: true, .. }) => scatter::draw(f, app, res, right),
         _ => plots::draw(f, app, right),
     }
     if events.height > 0 {
@@ -123,13 +123,13 @@ pub fn draw(f: &mut Frame, app: &App) {
 /// The time window: the last `window_s` live, centred on the cursor in review. The live plots
 /// show [`plot_grid`]'s window, this one's end rounded up to a whole column.
 pub fn time_window(app: &App) -> (f64, f64) {
-    match app.mode {
+    match app.mode() {
         Mode::Live => {
             let t1 = app.t_end().max(app.window_s);
             (t1 - app.window_s, t1)
         }
         Mode::Review => {
-            let t0 = (app.cursor_s - app.window_s / 2.0).max(app.series.front().map(|p| p.t_s).unwrap_or(0.0));
+            let t0 = (app.cursor_s() - app.window_s / 2.0).max(app.series.front().map(|p| p.t_s).unwrap_or(0.0));
             (t0, t0 + app.window_s)
         }
     }
@@ -139,7 +139,7 @@ pub fn time_window(app: &App) -> (f64, f64) {
 /// kept; in review, exactly [`time_window`], centred on the cursor as before (a moving cursor
 /// reads its window afresh, a still one reuses all of it).
 pub fn plot_grid(app: &App, columns: usize) -> Grid {
-    match app.mode {
+    match app.mode() {
         Mode::Live => Grid::live(app.t_end(), app.window_s, columns),
         Mode::Review => Grid::anchored(time_window(app).0, app.window_s, columns),
     }

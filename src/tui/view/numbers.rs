@@ -31,16 +31,16 @@ fn label(s: &str) -> Span<'static> {
 }
 
 pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
-    let title = match app.mode {
+    let title = match app.mode() {
         Mode::Live => " now ".to_string(),
-        Mode::Review => format!(" at cursor {:.3} s ", app.cursor_s),
+        Mode::Review => format!(" at cursor {:.3} s ", app.cursor_s()),
     };
     let block = Block::bordered().title(title);
     let Some(p) = app.shown_point() else {
         f.render_widget(Paragraph::new("no data yet").block(block), area);
         return;
     };
-    let tick = if app.mode == Mode::Live { app.last_tick } else { None };
+    let tick = if app.mode() == Mode::Live { app.last_tick } else { None };
     // What the tick (live) or the recording at the cursor (review) says.
     let v1 = p.v1;
     let margin_mm = (p.x_max - p.x1) * 1000.0;
@@ -48,7 +48,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
     let margin_style = if margin_mm < 0.0 { theme::ALARM } else { theme::EMPHASIS };
     // The limit the command is measured against: the profile's bounds live, the recording's
     // in review.
-    let (u_min, u_max) = match app.mode {
+    let (u_min, u_max) = match app.mode() {
         Mode::Live => (app.settings.u_min[0], app.settings.u_max[0]),
         Mode::Review => (p.u_min, p.u_max),
     };

@@ -22,7 +22,7 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         Row::new(vec![Cell::from(p.name()), Cell::from(value), Cell::from(display_unit(*p))]).style(style)
     });
     let more = if shown < TABLE.len() { format!(" {}/{}", app.selected + 1, TABLE.len()) } else { String::new() };
-    let title = match app.mode {
+    let title = match app.mode() {
         Mode::Live => format!(" parameters (↑↓ ←→ Enter){more} "),
         Mode::Review => format!(" in force at cursor{more} "),
     };

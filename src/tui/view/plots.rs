@@ -176,8 +176,8 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
         }
     }
 
-    if app.mode == Mode::Review && area.width > 12 {
-        let frac = ((app.cursor_s - t0) / (t1 - t0)).clamp(0.0, 1.0);
+    if app.mode() == Mode::Review && area.width > 12 {
+        let frac = ((app.cursor_s() - t0) / (t1 - t0)).clamp(0.0, 1.0);
         let left = area.x + 1 + Y_LABEL as u16 + 1;
         let width = area.width.saturating_sub(2 + Y_LABEL as u16 + 1).max(1);
         let x = left + ((width - 1) as f64 * frac) as u16;

@@ -53,7 +53,7 @@ pub fn stats(res: &Residuals, t0: f64, t1: f64, bounds: (f64, f64, f64)) -> Opti
 
 pub(super) fn draw(f: &mut Frame, app: &App, res: &Residuals, area: Rect) {
     let (t0, t1) = time_window(app);
-    let (settings, _) = app.settings_at(app.cursor_s);
+    let (settings, _) = app.settings_at(app.cursor_s());
     let u = &settings.uncertainty;
     let bounds = (u.delta1_max, u.delta2_min, u.delta2_max);
     let range = window(&res.t_s, t0, t1);
