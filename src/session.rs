@@ -361,7 +361,8 @@ pub fn sim_engine(
 }
 
 impl SessionConfig {
-    /// A session of `profile` on `rig` at `rate_hz`, recorded to `record` if given.
+    /// A session of `profile` on `rig` at `rate_hz`, real time, unrecorded and without a live
+    /// view (the fields say how to change each).
     pub fn new(rig: Rig, profile: Profile, rate_hz: f64) -> Self {
         Self {
             rig,

@@ -83,8 +83,8 @@ impl BridgeExpectations {
 /// How often the link's round trip is probed.
 const PING_INTERVAL: Duration = Duration::from_millis(100);
 
-/// Hellos answered by a Failsafe without a FailsafeAck before the console says the bridge
-/// seems to speak 1.0 (it goes on asking at every Hello).
+/// Failsafes left without a FailsafeAck after which the console stops offering one for this
+/// link-up and says the bridge seems to speak 1.0 (a 1.0 bridge is not asked at every Hello).
 const FAILSAFE_PATIENCE: u32 = 3;
 
 /// The failsafe negotiation with the bridge (rigs/README.md, "Failsafe braking").

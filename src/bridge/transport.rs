@@ -1,7 +1,7 @@
 //! Carrying frames: a serial byte stream (`serialport`) or UDP datagrams (`std::net`), the
 //! same on the console's side and on the emulator's. A transport turns bytes into decoded
 //! messages (or the reason they are not one) and counts what it saw; the protocol rules —
-//! Hello, sequence numbers, the watchdog — live above it (`console`, `emulator`).
+//! Hello, sequence numbers, the watchdog — live above it (`backend`, `emulator`).
 //!
 //! Neither transport allocates once built: reads go into a fixed buffer and the codec holds
 //! its own fixed frame buffer. Deadlines are read on the transport's [`Clock`] (the host's

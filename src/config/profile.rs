@@ -18,12 +18,12 @@ use crate::model::SpringCartModel;
 pub const DEFAULT_PROFILE_NAME: &str = "robust-cbf-clf-qp.toml";
 /// The text of the default profile, `profiles/robust-cbf-clf-qp.toml`, as compiled in.
 pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../profiles/robust-cbf-clf-qp.toml");
-/// The nominal CBF-CLF-QP profile with the same gains (the Fig. 7 comparison).
 /// How far above the rig's zero (the cart at rest where the encoder counts 0, where every
 /// session starts) `targets.x_max` must lie \[m\]: below it the cart starts outside the safe
 /// set or on its edge, and 1e-320 m is no length anyone means.
 pub const X_MAX_ABOVE_START_MIN_M: f64 = 0.5e-3;
-/// The text of the nominal CBF-CLF-QP profile, `profiles/cbf-clf-qp.toml`, as compiled in.
+/// The text of the nominal CBF-CLF-QP profile, `profiles/cbf-clf-qp.toml`, as compiled in: the
+/// robust profile's gains without the robust rows (the Fig. 7 comparison).
 pub const NOMINAL_PROFILE_TOML: &str = include_str!("../../profiles/cbf-clf-qp.toml");
 
 #[derive(Debug, Deserialize)]

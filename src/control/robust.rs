@@ -12,7 +12,7 @@
 //!
 //! * **mapped** (default): `v_true = cᵀ (μ + Δ1 + Δ2 μ) + c0`, so for every vertex
 //!   `d ∈ {Δ2min, Δ2max}^m` the row `σ (Σ_i c_i (1 + d_i) μ_i + c0) + e δ ≤ r − ‖c‖₁ Δ1max`
-//!   (2 rows for the cart: `1 + Δ2max` and `1 − Δ2max`);
+//!   (2 rows for the cart: `1 + Δ2min` and `1 + Δ2max`; `1 − Δ2max` for the first when symmetric);
 //! * **constant** (the paper's per-constraint constants Δv, Δb, Δc, an override):
 //!   `v_true = v + Δ1 + Δ2 v` with `|Δ1| ≤ d1`, `Δ2 ∈ [d2min, d2max]`, giving the two rows
 //!   `σ (1 + d) v + e δ ≤ r − d1`.

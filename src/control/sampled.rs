@@ -30,8 +30,8 @@ pub const MAX_DELAY_TICKS: usize = 4;
 pub struct SamplingSpec {
     /// Use the discrete, delay-aware barrier rows (spec §9) instead of the continuous ones.
     pub aware: bool,
-    /// Pole of the barrier's decay on the braking vertex \[1/s\] (spec §9, "the braking
-    /// side"); `None`: the same as the barrier's `p2`.
+    /// Pole of the barrier's decay on the braking vertex \[1/s\] (spec §9.4, the braking
+    /// vertex); `None`: the same as the barrier's `p2`.
     pub brake_pole: Option<f64>,
     /// The fastest `h1` may fall towards the limit \[m/s²\] (spec §9.5): far from the limit
     /// the decay `κ h1` per period is capped at `approach · T`; `None`: no cap.

@@ -42,13 +42,13 @@ pub fn segment_scores(res: &[Residual], d2_min: f64, d2_max: f64, keep: impl Fn(
 }
 
 /// Split conformal (spec §10): the `⌈(n + 1) C⌉`-th smallest of `n` calibration scores, a
-/// bound that a new exchangeable segment respects with probability at least `k / (n + 1) ≥ C`.
-/// `None` when `n` is too small for `C` (`k > n`).
+/// bound that a new exchangeable segment respects with probability at least `k / (n + 1) ≥ C`
+/// (`conformal_quantile` gives none when `n` is too small for `C`, `k > n`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Quantile {
     /// The `k`-th smallest calibration score: Δ1max before the error terms \[m/s²\].
     pub value: f64,
-    /// The rank taken and the number of calibration scores.
+    /// The rank taken, `⌈(n + 1) C⌉`.
     pub k: usize,
     /// The number `n` of calibration scores.
     pub n: usize,

@@ -316,8 +316,6 @@ impl TruePlant {
         v.copy_from_slice(velocities);
     }
 
-    /// A push starting now (the experimenter's hand, from the console): `force_n` on cart
-    /// `cart` for `duration_s`, on top of the scheduled disturbances.
     /// Starts the scripted pushes again from now (the console's scenario restart): those not
     /// yet begun are dropped, and every configured push is scheduled at its time after now.
     /// Pushes under way finish; the table and the random pushes run on, on the plant's clock.
@@ -327,7 +325,8 @@ impl TruePlant {
         self.pushes.extend(self.scripted.iter().map(|p| Push { start_s: now + p.start_s, ..*p }));
     }
 
-    /// Adds a push from the current plant time: `force_n` \[N\] on cart index `cart` for `duration_s` \[s\].
+    /// A push starting now (the experimenter's hand, from the console), on top of the scheduled
+    /// disturbances: `force_n` \[N\] on cart index `cart` for `duration_s` \[s\].
     /// `cart` is not checked here: an index past the last cart panics at the next `advance`.
     pub fn push_now(&mut self, cart: usize, force_n: f64, duration_s: f64) {
         self.pushes.push(Push { cart, start_s: self.time_s, duration_s, force_n });

@@ -1,6 +1,7 @@
 //! A recording's bytes, memory-mapped read-only: the top-level walk touches only the pages of
 //! the records it looks at, so `info` on a gigabyte file reads a few megabytes. Falls back to
-//! reading the file into memory where mapping is not possible (an empty file, a pipe).
+//! reading the file into memory where mapping is not possible (an empty file); anything but a
+//! regular file (a pipe, a FIFO) is refused before either.
 //!
 //! A mapping sees the file as it changes: a recording still being written only grows, which
 //! is safe (we map the length at open and the tail beyond a complete record is ignored);

@@ -37,7 +37,8 @@ pub struct SampleMsg {
     pub seq: u32,
     /// Bridge time at which the encoders were latched \[µs\].
     pub t_us: u64,
-    /// Status bits ([`status`]); bits 4–7 must be zero.
+    /// Status bits ([`status`]); bits 4 (failsafe ready) and 5 (braking) are protocol 1.1's,
+    /// bits 6–7 must be zero.
     pub status: u8,
     /// Encoder channels carried, 1 to 3.
     pub channels: u8,

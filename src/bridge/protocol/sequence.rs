@@ -11,7 +11,8 @@ pub enum SeqClass {
     Gap(u32),
     /// The same seq again.
     Duplicate,
-    /// Older than the last accepted one (2^31 or more behind it, modulo 2^32).
+    /// Older than the last accepted one: 1 to 2^31 behind it, modulo 2^32 (a wrapping
+    /// difference of 2^31 or more).
     Stale,
 }
 

@@ -190,8 +190,8 @@ impl<M: ControlAffineModel, B: OutputBarrier> QpController<M, B> {
         self.w_monitor = 0.0;
     }
 
-    /// The forces the last steps actually sent (spec §9.2): the engine reports each one after
-    /// the safety layer and the DAC, so the prediction uses what acts, not what was asked.
+    /// The force the last step actually sent (spec §9.2), in place of the one it asked for: the
+    /// engine reports it after the safety layer and the DAC, so the prediction uses what acts.
     pub fn commanded(&mut self, u_sent: f64) {
         self.history.sent.correct_last(u_sent);
     }
