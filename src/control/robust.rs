@@ -40,10 +40,13 @@ pub struct Uncertainty {
     /// Upper end of `Δ2` (dimensionless).
     pub delta2_max: f64,
     /// Override for the CLF virtual input `μ_v = L_G V μ` (paper's Δv1max, Δv2max).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clf_override: Option<ConstantBound>,
     /// Override for the barrier virtual input `μ_b` (paper's Δb1max, Δb2max).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cbf_override: Option<ConstantBound>,
     /// Override for the model constraint virtual inputs `μ_c` (paper's Δc1max, Δc2max).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub constraint_override: Option<ConstantBound>,
 }
 

@@ -32,20 +32,22 @@ pub struct SamplingSpec {
     pub aware: bool,
     /// Pole of the barrier's decay on the braking vertex \[1/s\] (spec §9.4, the braking
     /// vertex); `None`: the same as the barrier's `p2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub brake_pole: Option<f64>,
     /// The fastest `h1` may fall towards the limit \[m/s²\] (spec §9.5): far from the limit
     /// the decay `κ h1` per period is capped at `approach · T`; `None`: no cap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub approach: Option<f64>,
     /// The continuous barrier rows (spec §3, the controllers without the sampled form) run
     /// each pole at most `pole_period_max / T` (spec §9.8): poles chosen for 1 kHz do not
     /// chatter at 100 Hz. `None`: the profile's poles at every rate.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pole_period_max: Option<f64>,
     /// The sampled decay rows (spec §9.3) run the barrier's first pole `λ` at least
     /// `pole_period_min / T`: their resting margin falls with `λT` and stops falling near
     /// `λT ≈ 3`, so poles chosen for a 1 kHz approach do not hold the cart off at 100 Hz.
     /// `None`: `λ` as given.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pole_period_min: Option<f64>,
     /// Loop period T \[s\] (the session's).
     pub period_s: f64,

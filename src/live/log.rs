@@ -93,9 +93,11 @@ impl LogMsg {
         }
     }
 
-    /// The JSON schema of the message, serialised.
+    /// The JSON schema of the message in the subset the viewers parse (`record::schema`),
+    /// serialised.
     pub fn schema_json() -> Result<Vec<u8>, serde_json::Error> {
-        serde_json::to_vec(&schemars::schema_for!(LogMsg))
+        let schema = serde_json::to_value(schemars::schema_for!(LogMsg))?;
+        serde_json::to_vec(&crate::record::schema::for_viewers(&schema))
     }
 }
 

@@ -674,6 +674,11 @@ impl ser::SerializeStruct for Struct<'_> {
     fn serialize_field<T: ?Sized + Serialize>(&mut self, key: &'static str, v: &T) -> Result<(), FlattenError> {
         v.serialize(self.leaf.child(key))
     }
+    /// A field the message leaves out this tick (no value, a float with no number: module
+    /// `types`) keeps its column, empty, so every row has the columns of the first.
+    fn skip_field(&mut self, key: &'static str) -> Result<(), FlattenError> {
+        self.leaf.child(key).put(String::new())
+    }
     fn end(self) -> Result<(), FlattenError> {
         Ok(())
     }

@@ -20,6 +20,7 @@ mod mmap;
 pub mod preview;
 pub mod reader;
 mod recovery;
+pub mod schema;
 pub mod topic;
 pub mod types;
 pub mod writer;

@@ -438,14 +438,16 @@ impl<'a> Index<'a> {
         }
     }
 
-    /// Decodes, once, every chunk whose message indexes we lack or that has none (the
-    /// channel chunk at the start; the last chunk of a cut file): picks up the channels and
-    /// schemas inside, and counts its messages.
+    /// Decodes, once, every chunk whose message indexes we lack or that has none (the last
+    /// chunk of a cut file, a channel chunk of older recordings), or whose indexes name a
+    /// channel not yet known (the first chunk, which carries the schemas and channels when the
+    /// summary is missing): picks up the channels and schemas inside, and counts its messages.
     fn open_unindexed_chunks(&mut self) {
         let bytes = self.bytes;
         for i in 0..self.units.len() {
             let u = &self.units[i];
-            if u.kind != UnitKind::Chunk || (u.indexed && !u.spans.is_empty()) {
+            let unknown_channel = u.spans.iter().any(|s| !self.channels.contains_key(&s.channel));
+            if u.kind != UnitKind::Chunk || (u.indexed && !u.spans.is_empty() && !unknown_channel) {
                 continue;
             }
             let (start, end) = (u.start, u.end);

@@ -70,7 +70,8 @@ impl Topic {
         }
     }
 
-    /// The JSON schema (`schemars::schema_for!` of the topic's message type), serialised.
+    /// The JSON schema of the topic's message type (`schemars::schema_for!`) in the subset
+    /// Foxglove and Lichtblick parse (module `schema`), serialised.
     pub fn schema_json(self) -> Result<Vec<u8>, RecordError> {
         let schema = match self {
             Topic::Sample => schema_for!(SampleMsg),
@@ -81,7 +82,8 @@ impl Topic {
             Topic::Events => schema_for!(EventRecord),
             Topic::Stats => schema_for!(StatsRecord),
         };
-        serde_json::to_vec(&schema)
+        serde_json::to_value(&schema)
+            .and_then(|s| serde_json::to_vec(&super::schema::for_viewers(&s)))
             .map_err(|cause| RecordError::Serialise { what: Serialised::Schema(self.name()), cause })
     }
 
@@ -235,14 +237,17 @@ mod tests {
     }
 
     #[test]
-    fn schemas_are_json_objects_and_floats_are_nullable() {
+    fn schemas_are_json_objects_and_a_float_with_no_number_is_absent() {
         for t in Topic::ALL {
             let v: serde_json::Value = serde_json::from_slice(&t.schema_json().unwrap()).unwrap();
-            assert!(v.get("properties").is_some(), "{t}: {v}");
+            assert!(v.get("properties").is_some() && v["type"] == "object", "{t}: {v}");
         }
+        // One type per field (module `schema`), and a NaN h left out of the message, so the
+        // field is not required.
         let v: serde_json::Value = serde_json::from_slice(&Topic::Tick.schema_json().unwrap()).unwrap();
-        let h = &v["properties"]["h"]["type"];
-        assert_eq!(h, &serde_json::json!(["number", "null"]), "{v}");
+        assert_eq!(v["properties"]["h"]["type"], "number", "{v}");
+        let required = v["required"].as_array().unwrap();
+        assert!(!required.contains(&"h".into()) && required.contains(&"tick".into()), "{v}");
     }
 
     #[test]

@@ -103,10 +103,13 @@ impl SessionInfo {
 
 /// Message schemas of the per-topic JSON (built from a tick on the recorder thread).
 ///
-/// Non-finite floats in the per-tick messages (a NaN state, the report of a tick that solved
-/// nothing) are written as JSON `null` — JSON has no NaN — and read back as NaN: the float
-/// fields of [`topics::StateMsg`], [`topics::TruthMsg`] and [`topics::TickMsg`] (all but
-/// `t_s`) accept `null`, and their JSON schemas say `["number", "null"]`.
+/// JSON has no NaN. A scalar float with no number this tick (the report of a tick that solved
+/// nothing, a reciprocal term of the exponential barrier) is left out of the message and read
+/// back as NaN, and so is an optional field without a value: no field is ever `null`, which is
+/// what lets the schemas say one type per field (the viewers' subset, module `schema`). A
+/// non-finite element of a per-channel vector (a NaN state) cannot be left out: it is written
+/// `null` and read back as NaN. Older recordings wrote `null` for scalars too; they read the
+/// same.
 pub mod topics {
     use super::*;
 
@@ -123,9 +126,15 @@ pub mod topics {
             Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
         }
 
-        /// The value of a float field that older recordings lack: NaN, "not recorded".
+        /// The value of a float field that is absent: NaN, "no number this tick" (or "not
+        /// recorded", in older recordings).
         pub fn absent() -> f64 {
             f64::NAN
+        }
+
+        /// Whether a float has no JSON number (NaN, ±∞): then its field is left out.
+        pub fn no_number(x: &f64) -> bool {
+            !x.is_finite()
         }
     }
 
@@ -196,12 +205,20 @@ pub mod topics {
         pub v_m_s: Vec<f64>,
         /// Highest x1 during the hold \[m\]; NaN (absent) in recordings made before it was
         /// recorded.
-        #[serde(default = "nullable::absent", deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub x1_peak_m: f64,
         /// Time x1 spent above the x_max in force during the hold \[s\]; NaN (absent) in
         /// older recordings.
-        #[serde(default = "nullable::absent", deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub above_s: f64,
     }
@@ -224,63 +241,120 @@ pub mod topics {
         /// Whether the command is the full-braking fallback instead of the QP's answer (spec §5).
         pub fallback: bool,
         /// Set point x_d in force at this tick \[m\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub x_d_m: f64,
         /// `x_max` in force at this tick \[m\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub x_max_m: f64,
         /// RES-CLF value `V(η) = ηᵀ P_ε η`.
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub v: f64,
         /// Barrier `h = x_max − x1` as the controller saw it \[m\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub h: f64,
         /// Barrier rate `ḣ = −ẋ1` \[m/s\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub h_dot: f64,
-        /// Reciprocal barrier `B = 1/h1` \[s/m\]; `None` unless the reciprocal form is in use.
+        /// Reciprocal barrier `B = 1/h1` \[s/m\]; absent unless the reciprocal form is in use.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
         pub b_recip: Option<f64>,
         /// CLF slack δ (on a fallback tick: the CLF violation the command implies, at least 0).
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub delta_slack: f64,
         /// Virtual input μ, the commanded nominal `ẍ1` \[m/s²\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub mu: f64,
         /// Force from the pre-control law (42) before clipping to `u_min`, `u_max` \[N\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub u_qp_n: f64,
         /// Force from (42) after clipping to `u_min`, `u_max` \[N\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub u_n: f64,
         /// Force the DAC code sent stands for, after DAC rounding and the safety layer \[N\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub u_sent_n: f64,
         /// DAC code sent to the motor amplifier, after the safety layer.
         pub dac: i32,
         /// CLF virtual input `μ_v = L_G V μ`.
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub mu_v: f64,
         /// Barrier virtual input `μ_b`, the nominal `ḧ` \[m/s²\] (`−μ` for the cart).
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub mu_b: f64,
         /// Nominal CLF condition `L_F V + L_G V μ + (c3/ε) V`; at most δ when the CLF row holds.
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub clf_condition: f64,
         /// Nominal barrier condition `μ_b + bound` \[m/s²\]; non-negative when it holds.
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub barrier_condition: f64,
         /// Active QP rows, one `'1'` or `'0'` per row in `row_labels` order (see `active_rows_string`).
@@ -288,21 +362,37 @@ pub mod topics {
         /// Solver iterations this tick (clarabel's and the exact solver's when it answered instead).
         pub iterations: u32,
         /// Wall time of the QP solve \[µs\], the exact solver's re-solve included.
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub solve_time_us: f64,
         /// Theorem 1 monitor `w(t) = ∫ max(δ, 0)/V dt` (spec §6).
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub w_monitor: f64,
         /// The safety layer's state at this tick: disarmed, armed, e-stop or watchdog.
         pub safety: SafetyState,
         /// Sample → command latency, to just after the send \[µs\].
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub latency_us: f64,
         /// Lateness of the tick against its deadline \[µs\] (0 when backend-paced or lock-step).
-        #[serde(deserialize_with = "nullable::f64")]
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
         #[schemars(with = "Option<f64>")]
         pub period_error_us: f64,
     }

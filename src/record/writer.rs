@@ -308,6 +308,13 @@ impl Sink {
             .compression_threads(0)
             .library(format!("cartlab/{} {}", env!("CARGO_PKG_VERSION"), mcap::LIBRARY_IDENTIFIER));
         let mut mcap = opts.create(out).map_err(RecordError::mcap)?;
+        // The session's metadata first, on its own, and flushed: a file killed at once still
+        // says what ran. The schemas and channels then open the first chunk and travel with its
+        // messages: a chunk of schemas and channels alone would be indexed as starting at time
+        // 0, and the viewers take the least start over the chunk indexes as the timeline's.
+        mcap.write_metadata(&Metadata { name: SESSION_METADATA.into(), metadata: info.to_metadata() })
+            .map_err(RecordError::mcap)?;
+        mcap.flush().map_err(RecordError::mcap)?;
         let mut channel_ids = [0u16; 7];
         let no_metadata = BTreeMap::new();
         for topic in Topic::ALL {
@@ -317,9 +324,6 @@ impl Sink {
             channel_ids[topic.index()] =
                 mcap.add_channel(schema_id, topic.name(), MESSAGE_ENCODING, &no_metadata).map_err(RecordError::mcap)?;
         }
-        mcap.write_metadata(&Metadata { name: SESSION_METADATA.into(), metadata: info.to_metadata() })
-            .map_err(RecordError::mcap)?;
-        mcap.flush().map_err(RecordError::mcap)?;
         Ok(Sink {
             path: path.to_path_buf(),
             mcap,

@@ -97,6 +97,7 @@ pub struct ParamRecord {
     /// The intent took effect (else `reason` says why not).
     pub applied: bool,
     /// Why it was refused.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
     /// Controller and parameters in force after the intent.
     pub controller: ControllerKind,
@@ -112,7 +113,7 @@ pub struct ParamRecord {
     /// sampled-data fields), structured: with the session metadata's nominal model, what a
     /// reviewer needs to re-solve any tick from the recording alone. `None` in recordings made
     /// before cartlab recorded it.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settings: Option<crate::control::QpSettings>,
 }
 
