@@ -501,3 +501,41 @@ fn four_hundred_idle_connections_neither_keep_a_viewer_out_nor_grow_the_server()
     );
     eprintln!("RSS {before_kb} kB before, {with_idle_kb} kB with 400 idle connections; {live}");
 }
+
+#[test]
+fn the_official_npm_client_connects_offering_only_its_own_subprotocol() {
+    // `@foxglove/ws-protocol`'s FoxgloveClient over `ws`, offering only
+    // FoxgloveClient.SUPPORTED_SUBPROTOCOL ("foxglove.websocket.v1"), as Lichtblick and the
+    // client's own users connect. The SDK alone answered it HTTP 400; the relay renames the
+    // protocol in the handshake (module `live::subprotocol`), so the client connects, sees its
+    // own protocol named back, and gets the session's channels and messages. A client offering
+    // the SDK's name is the other tests' (`foxglove.sdk.v1`, negotiated as it is).
+    let script = common::foxglove_npm_client();
+    let mut serving = Serving::start(&["--sim", "--headless", "--duration", "8"]);
+    let out = Command::new("node")
+        .arg(script)
+        .args([serving.url.as_str(), "/control/tick", "200"])
+        .output()
+        .expect("node runs the npm client");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "the npm client failed: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+    let r: Value = serde_json::from_str(text.lines().last().unwrap_or("")).expect("the client's report");
+    assert_eq!(r["subprotocol"], "foxglove.websocket.v1", "{r}");
+    assert!(r["serverName"].as_str().is_some_and(|n| n.starts_with("cartlab")), "{r}");
+    let channels = r["channels"].as_array().expect("channels");
+    for topic in ["/control/tick", "/cart/state", "/events", "/events/log"] {
+        let c = channels.iter().find(|c| c["topic"] == topic).unwrap_or_else(|| panic!("{topic} advertised: {r}"));
+        assert_eq!((c["encoding"].as_str(), c["schemaEncoding"].as_str()), (Some("json"), Some("jsonschema")), "{c}");
+    }
+    assert_eq!(u64_of(&r["received"]), 200, "{r}");
+    // Messages decoded as the ticks they are, their log times a millisecond apart at 1 kHz.
+    let first = &r["firstMessage"];
+    assert!(first["tick"].is_u64() && first["x_max_m"].is_f64() && first["controller"].is_string(), "{first}");
+    let times: Vec<u64> =
+        r["logTimesNs"].as_array().unwrap().iter().map(|t| t.as_str().unwrap().parse().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[1] > w[0]), "log times increase");
+    let span_ms = (times[times.len() - 1] - times[0]) as f64 / 1e6;
+    assert!((150.0..=250.0).contains(&span_ms), "200 ticks over {span_ms} ms");
+    let done = serving.finish();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+}

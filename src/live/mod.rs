@@ -28,6 +28,7 @@ pub mod channels;
 pub mod log;
 pub mod relay;
 pub mod server;
+pub mod subprotocol;
 pub mod tap;
 
 use std::net::SocketAddr;

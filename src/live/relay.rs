@@ -26,6 +26,8 @@ use std::time::Duration;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 
+use super::subprotocol;
+
 /// Bytes the relay moves towards a client per write; a client that cannot take this much in
 /// the stall limit is stalled.
 const CHUNK_BYTES: usize = 64 * 1024;
@@ -157,17 +159,31 @@ enum Closed {
     NoHandshake,
 }
 
-/// One connection: client → server as it comes (subscriptions, the handshake), server →
-/// client under the stall limit, the first server bytes (the handshake's answer) within the
-/// handshake limit (`handshaken` is called then). Ends when either side closes, or on a stall
+/// One connection: the client's upgrade request read whole within the handshake limit and
+/// passed on offering the SDK's subprotocol (module `subprotocol`: a legacy client's request
+/// renamed), then client → server as it comes (subscriptions); server → client under the
+/// stall limit, the SDK's answer to the upgrade within the handshake limit (`handshaken` is
+/// called then; renamed back for a legacy client). Ends when either side closes, or on a stall
 /// or a handshake that never completes.
 async fn relay(
-    client: TcpStream,
+    mut client: TcpStream,
     upstream: SocketAddr,
     limits: RelayLimits,
     handshaken: impl FnOnce(),
 ) -> Result<(), Closed> {
-    let Ok(server) = TcpStream::connect(upstream).await else { return Ok(()) };
+    let request = match tokio::time::timeout(limits.handshake, read_head(&mut client)).await {
+        Ok(Some(r)) => r,
+        // Closed, or no HTTP head: nothing to relay.
+        Ok(None) => return Ok(()),
+        Err(_) => return Err(Closed::NoHandshake),
+    };
+    let (head, rest) = request.split_at(request.len() - request.rest);
+    let renamed = subprotocol::offer_to_sdk(head);
+    let legacy = renamed.is_some();
+    let Ok(mut server) = TcpStream::connect(upstream).await else { return Ok(()) };
+    if server.write_all(renamed.as_deref().unwrap_or(head)).await.is_err() || server.write_all(rest).await.is_err() {
+        return Ok(());
+    }
     // Messages are small and live: Nagle's delay would only add latency.
     let _ = client.set_nodelay(true);
     let _ = server.set_nodelay(true);
@@ -177,30 +193,26 @@ async fn relay(
     let inbound = tokio::io::copy(&mut client_rx, &mut server_tx);
     let outbound = async {
         let mut buf = vec![0u8; CHUNK_BYTES];
-        let mut handshaken = Some(handshaken);
+        // The SDK answers a complete upgrade request at once: nothing back within the limit is
+        // a server that never will.
+        let answer = match tokio::time::timeout(limits.handshake, read_answer(&mut server_rx, &mut buf, legacy)).await {
+            Ok(Some(a)) => a,
+            Ok(None) => return Ok::<(), Closed>(()),
+            Err(_) => return Err(Closed::NoHandshake),
+        };
+        handshaken();
+        let mut next: &[u8] = &answer;
         loop {
-            let read = server_rx.read(&mut buf);
-            let n = match handshaken.take() {
-                // The SDK answers a complete upgrade request at once: nothing back within the
-                // limit is a client that never sent one.
-                Some(done) => match tokio::time::timeout(limits.handshake, read).await {
-                    Ok(Ok(0) | Err(_)) => return Ok::<(), Closed>(()),
-                    Ok(Ok(n)) => {
-                        done();
-                        n
-                    }
-                    Err(_) => return Err(Closed::NoHandshake),
-                },
-                None => match read.await {
-                    Ok(0) | Err(_) => return Ok(()),
-                    Ok(n) => n,
-                },
-            };
-            match tokio::time::timeout(limits.stall, client_tx.write_all(&buf[..n])).await {
+            match tokio::time::timeout(limits.stall, client_tx.write_all(next)).await {
                 Ok(Ok(())) => {}
                 Ok(Err(_)) => return Ok(()),
                 Err(_) => return Err(Closed::Stalled),
             }
+            let n = match server_rx.read(&mut buf).await {
+                Ok(0) | Err(_) => return Ok(()),
+                Ok(n) => n,
+            };
+            next = &buf[..n];
         }
     };
     let outcome = tokio::select! {
@@ -213,6 +225,55 @@ async fn relay(
         let _ = AsRef::<TcpStream>::as_ref(&client_tx).set_zero_linger();
     }
     outcome
+}
+
+/// Bytes read up to and past the end of an HTTP head: the last `rest` of them follow it.
+struct Head {
+    bytes: Vec<u8>,
+    rest: usize,
+}
+
+impl std::ops::Deref for Head {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        &self.bytes
+    }
+}
+
+/// Reads from `from` until an HTTP head is whole; `None` if the stream ends first or the head
+/// grows past `subprotocol::MAX_HEAD_BYTES`.
+async fn read_head<R: tokio::io::AsyncRead + Unpin>(from: &mut R) -> Option<Head> {
+    let mut bytes = Vec::with_capacity(1024);
+    let mut buf = [0u8; 2048];
+    loop {
+        if let Some(end) = subprotocol::head_end(&bytes) {
+            let rest = bytes.len() - end;
+            return Some(Head { bytes, rest });
+        }
+        if bytes.len() > subprotocol::MAX_HEAD_BYTES {
+            return None;
+        }
+        match from.read(&mut buf).await {
+            Ok(0) | Err(_) => return None,
+            Ok(n) => bytes.extend_from_slice(&buf[..n]),
+        }
+    }
+}
+
+/// The SDK's first bytes, its answer to the upgrade: as they come (one read into `buf`), or for
+/// a legacy client the whole head renamed back (module `subprotocol`) and whatever followed it.
+async fn read_answer<R: tokio::io::AsyncRead + Unpin>(from: &mut R, buf: &mut [u8], legacy: bool) -> Option<Vec<u8>> {
+    if !legacy {
+        return match from.read(buf).await {
+            Ok(0) | Err(_) => None,
+            Ok(n) => Some(buf[..n].to_vec()),
+        };
+    }
+    let answer = read_head(from).await?;
+    let (head, rest) = answer.split_at(answer.len() - answer.rest);
+    let mut out = subprotocol::answer_legacy(head);
+    out.extend_from_slice(rest);
+    Some(out)
 }
 
 /// The listener of the public address, bound now (so a taken port is an error before the

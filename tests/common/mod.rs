@@ -101,6 +101,48 @@ pub fn python() -> &'static Path {
     })
 }
 
+/// The official Foxglove client under node (`tests/support/node/foxglove_npm_client.mjs`): the
+/// script, its `node_modules` installed from the lock file (`npm ci`, once, under a file lock)
+/// when missing. Fails — never skips — without node and npm.
+pub fn foxglove_npm_client() -> &'static Path {
+    static SCRIPT: OnceLock<PathBuf> = OnceLock::new();
+    SCRIPT.get_or_init(|| {
+        let dir = repo_path("tests/support/node");
+        let script = dir.join("foxglove_npm_client.mjs");
+        let ready = || {
+            dir.join("node_modules/@foxglove/ws-protocol/package.json").exists()
+                && dir.join("node_modules/ws/package.json").exists()
+        };
+        if ready() {
+            return script;
+        }
+        std::fs::create_dir_all(repo_path("target")).unwrap();
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(repo_path("target").join("node_modules.lock"))
+            .unwrap();
+        let _guard = FileLock::exclusive(&lock);
+        if ready() {
+            return script;
+        }
+        let out = Command::new("npm")
+            .args(["ci", "--no-audit", "--no-fund", "--silent"])
+            .current_dir(&dir)
+            .output()
+            .unwrap_or_else(|e| panic!("the live view's npm client test needs node and npm; running npm failed: {e}"));
+        assert!(
+            out.status.success(),
+            "npm ci in {} failed:\n{}{}",
+            dir.display(),
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        script
+    })
+}
+
 /// `flock(2)` on a file for the life of the guard.
 struct FileLock(i32);
 
