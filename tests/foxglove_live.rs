@@ -491,7 +491,9 @@ fn four_hundred_idle_connections_neither_keep_a_viewer_out_nor_grow_the_server()
     let out = serving.finish();
     let summary = common::json(&out);
     let live = &summary["live_view"];
-    assert_eq!(u64_of(&live["clients"]), 401, "{live}");
+    // Only the viewer is a client: the 400 never completed a handshake (issue 28: the count
+    // once included them).
+    assert_eq!(u64_of(&live["clients"]), 1, "{live}");
     assert!(u64_of(&live["handshakes_dropped"]) >= 400 - 16, "each idle one evicted or timed out: {live}");
     // Measured +1.7 MB; before the handshake limit each idle connection held ~31 kB (3000:
     // +92 MB), so 400 were +12 MB.

@@ -45,7 +45,8 @@ pub const MAX_PENDING: usize = 16;
 /// What the relay saw, for the session's summary.
 #[derive(Debug, Default)]
 pub struct RelayCounts {
-    /// Connections accepted.
+    /// Viewers: connections whose WebSocket handshake completed (a refused, evicted or
+    /// timed-out connection is counted apart, below).
     pub clients: AtomicU64,
     /// Connections closed because their client took nothing for the stall limit.
     pub stalled: AtomicU64,
@@ -80,7 +81,6 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, limits: RelayLim
             tokio::time::sleep(Duration::from_millis(100)).await;
             continue;
         };
-        counts.clients.fetch_add(1, Ordering::Relaxed);
         if counts.open.load(Ordering::Relaxed) >= MAX_CLIENTS {
             counts.refused.fetch_add(1, Ordering::Relaxed);
             let _ = client.set_zero_linger();
@@ -138,6 +138,7 @@ impl Relayed {
     fn begin(&self) {
         if !self.on.swap(true, Ordering::Relaxed) {
             self.counts.open.fetch_add(1, Ordering::Relaxed);
+            self.counts.clients.fetch_add(1, Ordering::Relaxed);
         }
     }
 }

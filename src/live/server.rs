@@ -31,7 +31,8 @@ const SHUTDOWN_GRACE: Duration = Duration::from_secs(1);
 pub struct LiveSummary {
     /// The public address it served on.
     pub addr: SocketAddr,
-    /// Connections accepted.
+    /// Viewers served: connections whose WebSocket handshake completed (those refused,
+    /// evicted or timed out before it are the counts below, not clients).
     pub clients: u64,
     /// Connections closed because their client took nothing for the stall limit.
     pub clients_stalled: u64,
