@@ -89,7 +89,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
         Command::Info(args) => {
             let report = cartlab::record::info::info(&args.file)?;
             if args.json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                print_report(true, &report, |_| String::new())?;
                 // The text says it in its first lines; a script reading JSON gets it on stderr.
                 if let Some(d) = report.recovery.damage_summary() {
                     let _ = writeln!(std::io::stderr(), "warning: {}: {d}", args.file.display());
@@ -136,7 +136,9 @@ fn sim_case(n: usize) -> Result<Rig> {
 /// Prints `report` as pretty JSON (`--json`) or as its text.
 fn print_report<T: serde::Serialize>(json: bool, report: &T, text: impl FnOnce(&T) -> String) -> Result<()> {
     if json {
-        println!("{}", serde_json::to_string_pretty(report)?);
+        let mut v = serde_json::to_value(report)?;
+        cartlab::vocab::json::ns_for_tools(&mut v);
+        println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         print!("{}", text(report));
     }
@@ -226,6 +228,7 @@ fn run(args: RunArgs) -> Result<()> {
         if let Some(l) = &live {
             v["live_view"] = serde_json::to_value(l)?;
         }
+        cartlab::vocab::json::ns_for_tools(&mut v);
         writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&v)?).context("writing the summary")?;
     } else {
         let mut text = summary.text();

@@ -13,6 +13,7 @@
 
 pub mod events;
 pub mod io;
+pub mod json;
 pub mod link;
 pub mod records;
 pub mod tap;
