@@ -326,3 +326,57 @@ fn ten_live_edits_rebuild_exactly_from_the_recording_alone() {
     assert!(report["ticks_checked"].as_u64().is_some_and(|n| n >= 3400), "{report}");
     assert_eq!(report["edits_checked"], 13, "every key of the ten steps' edits: {report}");
 }
+
+#[test]
+fn a_cut_lock_step_recording_loses_the_same_stretch_of_every_topic_and_its_chunks_stay_under_1_mib() {
+    // Lock-step runs a second of session in far less than the recorder's one-second flush, so
+    // the groups are cut by size: all of them together (issue 28: they were cut one by one,
+    // and a file cut at 60 % had lost every /events, /control/params and /loop/stats message,
+    // /sim/truth ending 5 s before /control/tick).
+    let dir = scratch("lockstep-cut");
+    let rec = dir.join("lockstep.mcap");
+    let out = common::cartlab()
+        .args(["run", "--sim", "--case", "3", "--headless", "--lock-step", "--duration", "30", "--record"])
+        .arg(&rec)
+        .output()
+        .expect("run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&rec).expect("recording");
+    // Every chunk under the 1 MiB Foxglove recommends, uncompressed and record headers counted.
+    let summary = mcap::Summary::read(&bytes).expect("summary").expect("a complete file has one");
+    let largest = summary.chunk_indexes.iter().map(|c| c.uncompressed_size).max().expect("chunks");
+    assert!(largest < 1 << 20, "a chunk of {largest} bytes uncompressed");
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).expect("cut copy");
+    let r = cartlab::record::read_recording(&cut, &cartlab::record::TopicFilter::all()).expect("a cut file reads");
+    assert!(!r.recovery.complete, "{:?}", r.recovery);
+    let last = |name: &'static str, t: Option<f64>| {
+        (name, t.unwrap_or_else(|| panic!("{name} lost entirely: {:?}", r.recovery)))
+    };
+    let ends = [
+        last("/cart/sample", r.samples.last().map(|m| m.t_s)),
+        last("/cart/state", r.states.last().map(|m| m.t_s)),
+        last("/sim/truth", r.truth.last().map(|m| m.t_s)),
+        last("/control/tick", r.ticks.last().map(|m| m.t_s)),
+        last("/loop/stats", r.stats.last().map(|m| m.t_s)),
+    ];
+    assert!(!r.events.is_empty(), "the table's scripted disturbance is an event at 0 s");
+    let latest = ends.iter().map(|e| e.1).fold(f64::MIN, f64::max);
+    // The groups of one cut are written one after another, so a file cut inside that write
+    // keeps some of them: the topics' ends may differ by one cut's span, no more (the largest
+    // chunk's span; /loop/stats, once a second, a second more).
+    let one_cut_s = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| (c.message_end_time - c.message_start_time) as f64 / 1e9)
+        .fold(0.0, f64::max);
+    assert!(one_cut_s < 2.0, "a chunk spans {one_cut_s:.2} s");
+    for (name, end) in &ends {
+        let limit = one_cut_s + if *name == "/loop/stats" { 1.0 } else { 0.01 };
+        assert!(
+            latest - end <= limit,
+            "{name} ends {:.2} s before the latest topic (one cut {one_cut_s:.2} s): {ends:?}",
+            latest - end
+        );
+    }
+}

@@ -2,15 +2,18 @@
 //! never block and never allocate for a tick.
 //!
 //! Layout of a recording (what the reader relies on):
-//! - a header, then one chunk holding the seven JSON-schema'd channels (`types::topics`),
-//!   then the metadata record `session` (every [`SessionInfo`] field as a string);
+//! - a header, then the metadata record `session` (every [`SessionInfo`] field as a string),
+//!   flushed at once; the seven JSON-schema'd channels (`types::topics`, in the viewers' subset,
+//!   module `schema`) open the first chunk of messages;
 //! - messages in chunks of **one group of topics each**: `/cart/sample`, `/cart/state`,
 //!   `/sim/truth`, `/control/tick`, and one chunk for the three slow topics (`/control/params`,
-//!   `/events`, `/loop/stats`). The thread batches each group in memory and writes all groups
-//!   as chunks at least once per second of wall time (or when a group reaches
-//!   [`CHUNK_TARGET_BYTES`]), then flushes the file — a SIGKILL loses at most about a second.
-//!   Grouping by topic lets `info` and export decompress only the topics they read; the MCAP
-//!   spec allows chunks to overlap in time, and indexed readers order by log time.
+//!   `/events`, `/loop/stats`). The thread batches each group in memory and writes **all groups
+//!   together** as chunks at least once per second of wall time, or as soon as one group nears
+//!   [`CHUNK_TARGET_BYTES`] (a lock-step session reaches that long before a second of wall
+//!   time), then flushes the file: a SIGKILL loses at most about a second, or one cut, of
+//!   every topic alike. Grouping by topic lets `info` and export decompress only the topics
+//!   they read; the MCAP spec allows chunks to overlap in time, and indexed readers order by
+//!   log time.
 //! - chunks are zstd-compressed ([`COMPRESSION`]) on the writer thread alone (no zstd worker
 //!   threads: the loop's CPU is not the recorder's to take);
 //! - after each flush's chunks, a metadata record `cartlab.digest` ([`super::digest`])
@@ -43,9 +46,14 @@ use crate::vocab::{EventKind, EventRecord, RecordMsg, SafetyState};
 /// Longest wall time between two flushes of the file (default of
 /// [`RecorderOptions::flush_interval`]).
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
-/// Uncompressed size at which a topic group is written as a chunk before the next flush
-/// (default of [`RecorderOptions::chunk_target_bytes`]).
-pub const CHUNK_TARGET_BYTES: usize = 1 << 20;
+/// Uncompressed size, record headers counted, at which the groups are cut into chunks before
+/// the next flush (default of [`RecorderOptions::chunk_target_bytes`]): Foxglove recommends
+/// chunks under 1 MiB, and this leaves room below it for the schemas and channels the first
+/// chunk carries and for the message that crosses the mark.
+pub const CHUNK_TARGET_BYTES: usize = 896 * 1024;
+/// An MCAP message record's bytes besides its payload: opcode, length, channel, sequence and
+/// the two times.
+const MESSAGE_RECORD_HEAD_BYTES: usize = 1 + 8 + 2 + 4 + 8 + 8;
 /// Chunk compression: zstd at its default level. About 4× on this JSON (~1.1 kB of JSON per
 /// tick → ~0.3–0.37 kB on disk; full-precision floats are mostly entropy), at well over
 /// 10 000 ticks/s on one core.
@@ -347,8 +355,10 @@ impl Sink {
         serde_json::to_writer(&mut batch.data, msg)
             .map_err(|cause| RecordError::Serialise { what: Serialised::Message(topic.name()), cause })?;
         batch.msgs.push((topic, log_time_ns(self.start_unix_ns, t_s), batch.data.len()));
-        if batch.data.len() >= self.chunk_target_bytes {
-            self.write_group(g)?;
+        if batch.data.len() + MESSAGE_RECORD_HEAD_BYTES * batch.msgs.len() >= self.chunk_target_bytes {
+            // Every group, not this one alone: a file cut later then holds the same stretch of
+            // session time on every topic.
+            self.write_groups()?;
         }
         Ok(())
     }
@@ -413,6 +423,18 @@ impl Sink {
         self.mcap.flush().map_err(RecordError::mcap)
     }
 
+    /// Writes every group's batch, each as one chunk, the largest first: a file cut inside
+    /// this write is most likely cut inside the largest chunk, and then every group of the
+    /// write is lost alike.
+    fn write_groups(&mut self) -> Result<(), RecordError> {
+        let mut order: [usize; GROUPS] = std::array::from_fn(|g| g);
+        order.sort_by_key(|&g| std::cmp::Reverse(self.batches[g].data.len()));
+        for g in order {
+            self.write_group(g)?;
+        }
+        Ok(())
+    }
+
     /// Notes new drops as an event, then writes every group.
     fn flush_all(&mut self, dropped: &AtomicU64) -> Result<(), RecordError> {
         let d = dropped.load(Ordering::Relaxed);
@@ -429,9 +451,7 @@ impl Sink {
             self.dropped_reported = d;
             self.queue(Topic::Events, e.t_s, &e)?;
         }
-        for g in 0..GROUPS {
-            self.write_group(g)?;
-        }
+        self.write_groups()?;
         // After the chunks it describes, so a digest present means its ticks are too.
         if self.digest.digest().ticks > 0 {
             let d = self.digest.take();
