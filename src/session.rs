@@ -24,7 +24,7 @@ use crate::live::{LiveError, LiveOptions, LiveServer, LiveSummary};
 use crate::record::{RecordError, Recorder, RecordingSummary, SessionInfo};
 use crate::rig::{BackendKind, LinkSpec, Rig};
 use crate::sim::SimBackend;
-use crate::vocab::{RecordMsg, Tap};
+use crate::vocab::{RecordMsg, SessionOrigin, Tap};
 
 /// Why a session could not be put together, or did not run to its end.
 #[derive(Debug, Error)]
@@ -408,10 +408,7 @@ impl SessionConfig {
             profile_text: self.profile.text.clone(),
             rig_text: self.rig.text.clone(),
             rate_hz: self.rate_hz,
-            start_unix_ns: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_nanos() as u64)
-                .unwrap_or(0),
+            start_unix_ns: crate::vocab::origin::unix_now_ns(),
         }
     }
 
@@ -529,20 +526,25 @@ impl SessionConfig {
             engine.share_stop_flag(&mut handle, stop);
         }
         let recording_gate = Arc::new(AtomicBool::new(true));
-        // One start time for the recording and the live view, so their log times agree.
+        // One time 0 for the recording and the live view, so their log times agree: estimated
+        // now, the loop's own start once the engine begins it (module `vocab::origin`).
         let info = (self.record.is_some() || self.live_view.is_some()).then(|| self.session_info());
+        let origin = info.as_ref().map(|i| SessionOrigin::new(i.start_unix_ns));
+        if let Some(origin) = &origin {
+            engine.share_origin(origin.clone());
+        }
         // The live view first: a taken port then fails before a recording file exists.
-        let live = match (self.live_view, &info) {
-            (Some(opts), Some(info)) => {
-                let (server, tap) = LiveServer::start(opts, &format!("cartlab {}", self.rig.name), info.start_unix_ns)?;
+        let live = match (self.live_view, &origin) {
+            (Some(opts), Some(origin)) => {
+                let (server, tap) = LiveServer::start(opts, &format!("cartlab {}", self.rig.name), origin.clone())?;
                 engine.add_tap(Box::new(tap));
                 Some(server)
             }
             _ => None,
         };
-        let recorder = match (&self.record, &info) {
-            (Some(path), Some(info)) => {
-                let r = Recorder::create(path, info, self.recorder_queue)?;
+        let recorder = match (&self.record, &info, &origin) {
+            (Some(path), Some(info), Some(origin)) => {
+                let r = Recorder::create_for_session(path, info, self.recorder_queue, origin.clone())?;
                 engine.add_tap(Box::new(GatedTap { inner: r.tap(), on: recording_gate.clone() }));
                 Some(r)
             }

@@ -169,6 +169,15 @@ fn a_client_gets_the_recordings_messages_live_and_a_client_that_stops_reading_is
     assert!(count >= 2000 && u64_of(&ticks["validated"]) >= 200, "{ticks}");
     assert_eq!(ticks["increasing"], true);
     assert!(u64_of(&ticks["offset_spread_ns"]) <= 1, "one session start for every message: {ticks}");
+    // And it is the recording's: the loop's own start, written into the recording's session
+    // metadata once the loop began (module `vocab::origin`).
+    let info = common::json(&common::cartlab().arg("info").arg(&rec).arg("--json").output().expect("info"));
+    let recorded_start: u64 = info["session"]["start_unix_ns"].as_str().expect("ns as text").parse().expect("ns");
+    assert!(
+        u64_of(&ticks["offset_ns"]).abs_diff(recorded_start) <= 1,
+        "live {} recorded {recorded_start}",
+        ticks["offset_ns"]
+    );
     // The watcher kept receiving through the other client's stall: at most a second missing
     // anywhere, most ticks received, and messages after the staller came back.
     assert!(u64_of(&ticks["max_gap_ticks"]) < 1000, "{ticks}");

@@ -380,3 +380,39 @@ fn a_cut_lock_step_recording_loses_the_same_stretch_of_every_topic_and_its_chunk
         );
     }
 }
+
+#[test]
+fn log_times_start_at_the_loops_own_start_not_at_the_sessions_setup() {
+    // Building the live view's server, the recorder and the controllers takes milliseconds
+    // (2.6–43 ms measured); log times taken from an instant before that ran early by as much.
+    // Time 0 is now the instant the engine starts its loop: after `build` returns.
+    use cartlab::engine::LoopMode;
+    use cartlab::rig::Rig;
+    use cartlab::session::SessionConfig;
+
+    let dir = scratch("origin");
+    let rec = dir.join("origin.mcap");
+    let cfg = SessionConfig {
+        mode: LoopMode::RealTime,
+        duration_s: Some(0.3),
+        record: Some(rec.clone()),
+        ..SessionConfig::new(Rig::sim_case(1).expect("case"), common::profile("robust-cbf-clf-qp.toml"), 1000.0)
+    };
+    let before_build = cartlab::vocab::origin::unix_now_ns();
+    let session = cfg.build(None).expect("builds");
+    let built = cartlab::vocab::origin::unix_now_ns();
+    session.run_to_end().expect("runs");
+    let done = cartlab::vocab::origin::unix_now_ns();
+    let r = cartlab::record::read_recording(&rec, &cartlab::record::TopicFilter::all()).expect("reads");
+    let start = r.session.as_ref().expect("session metadata").start_unix_ns;
+    assert!(
+        start >= built && start <= done,
+        "time 0 at {start}: built at {built} ({} ns after {before_build}), done at {done}",
+        built - before_build
+    );
+    // Each message's log time is that start plus its session time (the first tick at 0).
+    let ticks = cartlab::record::RecordingFile::open(&rec).expect("open");
+    let index = ticks.index().expect("index");
+    let first = index.span_s(cartlab::record::Topic::Tick).expect("ticks").0;
+    assert!(first.abs() < 1e-9, "the first tick at {first} s after time 0");
+}

@@ -119,6 +119,8 @@ pub struct Engine {
     taps: Vec<Box<dyn Tap>>,
     intents: Receiver<IntentMsg>,
     stop: Arc<AtomicBool>,
+    /// Session time 0 for the taps' log times, set when the loop starts (`share_origin`).
+    origin: Option<crate::vocab::SessionOrigin>,
     opts: EngineOptions,
     script_pos: usize,
     tick: u64,
@@ -164,6 +166,7 @@ impl Engine {
             taps: Vec::new(),
             intents: rx,
             stop: stop.clone(),
+            origin: None,
             opts,
             script_pos: 0,
             tick: 0,
@@ -185,6 +188,12 @@ impl Engine {
     pub fn share_stop_flag(&mut self, handle: &mut EngineHandle, stop: Arc<AtomicBool>) {
         self.stop = stop.clone();
         handle.stop = stop;
+    }
+
+    /// The session's origin the taps stamp messages with: the engine sets it to the wall
+    /// time its loop starts (module `vocab::origin`).
+    pub fn share_origin(&mut self, origin: crate::vocab::SessionOrigin) {
+        self.origin = Some(origin);
     }
 
     /// Adds a tap (recorder, live view, console UI): it is offered a copy of every record and
@@ -216,6 +225,10 @@ impl Engine {
         let wall0 = Instant::now();
         let cpu0 = cpu_time_s();
         self.backend.start()?;
+        // Session time 0 is now, for every tap's log times.
+        if let Some(origin) = &self.origin {
+            origin.start_now();
+        }
         let outcome = catch_unwind(AssertUnwindSafe(|| self.run_loop()));
         // Whatever happened, the motor is left undriven: the backend's stop contract.
         let last_seq = self.last_seq;

@@ -13,7 +13,7 @@ use super::LiveError;
 use super::log::{LOG_SCHEMA_NAME, LogMsg};
 use crate::record::topic::{Topic, log_time_ns, tick_messages};
 use crate::record::writer::{MESSAGE_ENCODING, SCHEMA_ENCODING};
-use crate::vocab::RecordMsg;
+use crate::vocab::{RecordMsg, SessionOrigin};
 
 /// Every event again, as `foxglove.Log`.
 pub const LOG_TOPIC: &str = "/events/log";
@@ -22,14 +22,16 @@ pub const LOG_TOPIC: &str = "/events/log";
 pub struct Channels {
     topics: Vec<Arc<RawChannel>>,
     log: Arc<RawChannel>,
-    start_unix_ns: u64,
+    /// Session time 0 (the recording's too), read at each message: the loop's own once it
+    /// has started.
+    origin: SessionOrigin,
     /// One message's JSON, reused.
     buf: Vec<u8>,
 }
 
 impl Channels {
-    /// Creates the channels in `ctx`; `start_unix_ns` is the session's start (its recording's).
-    pub fn new(ctx: &Arc<Context>, start_unix_ns: u64) -> Result<Self, LiveError> {
+    /// Creates the channels in `ctx`; `origin` is the session's time 0 (its recording's).
+    pub fn new(ctx: &Arc<Context>, origin: SessionOrigin) -> Result<Self, LiveError> {
         let topics = Topic::ALL
             .iter()
             .map(|&t| {
@@ -49,7 +51,7 @@ impl Channels {
             .message_encoding(MESSAGE_ENCODING)
             .schema(Schema::new(LOG_SCHEMA_NAME, SCHEMA_ENCODING, log_schema))
             .build_raw()?;
-        Ok(Self { topics, log, start_unix_ns, buf: Vec::with_capacity(4096) })
+        Ok(Self { topics, log, origin, buf: Vec::with_capacity(4096) })
     }
 
     fn subscribed(&self, topic: Topic) -> bool {
@@ -77,7 +79,7 @@ impl Channels {
             RecordMsg::Event(e) => {
                 let sent = self.send(Topic::Events, e.t_s, e);
                 if self.log.has_sinks() {
-                    let log_time = log_time_ns(self.start_unix_ns, e.t_s);
+                    let log_time = log_time_ns(self.origin.unix_ns(), e.t_s);
                     Self::log_json(&self.log, &mut self.buf, log_time, &LogMsg::of(e, log_time))?;
                 }
                 sent
@@ -91,7 +93,7 @@ impl Channels {
         if !channel.has_sinks() {
             return Ok(());
         }
-        Self::log_json(channel, &mut self.buf, log_time_ns(self.start_unix_ns, t_s), msg)
+        Self::log_json(channel, &mut self.buf, log_time_ns(self.origin.unix_ns(), t_s), msg)
     }
 
     fn log_json<T: Serialize>(

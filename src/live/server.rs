@@ -72,10 +72,14 @@ pub struct LiveServer {
 }
 
 impl LiveServer {
-    /// Listens on `opts.addr` and starts serving a session that started at `start_unix_ns`
-    /// (its recording's start, so log times agree); returns the server and the tap to add to
-    /// the session's engine.
-    pub fn start(opts: LiveOptions, server_name: &str, start_unix_ns: u64) -> Result<(Self, LiveTap), LiveError> {
+    /// Listens on `opts.addr` and starts serving a session whose time 0 is `origin` (the
+    /// recording's too, so log times agree: the loop's own start once it has begun); returns
+    /// the server and the tap to add to the session's engine.
+    pub fn start(
+        opts: LiveOptions,
+        server_name: &str,
+        origin: crate::vocab::SessionOrigin,
+    ) -> Result<(Self, LiveTap), LiveError> {
         let listener = relay::bind(opts.addr).map_err(|source| LiveError::Bind { addr: opts.addr, source })?;
         let addr = listener.local_addr().map_err(|source| LiveError::Bind { addr: opts.addr, source })?;
         let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -87,7 +91,7 @@ impl LiveServer {
             .map_err(|source| LiveError::Start { what: "the tokio runtime", source })?;
         // A context of its own: channels of two sessions in one process never mix.
         let ctx = foxglove::Context::new();
-        let mut channels = Channels::new(&ctx, start_unix_ns)?;
+        let mut channels = Channels::new(&ctx, origin)?;
         let subscriptions = Arc::new(AtomicUsize::new(0));
         let server = WebSocketServer::new()
             .name(server_name)

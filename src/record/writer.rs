@@ -41,7 +41,7 @@ use super::error::{RecordError, Serialised};
 use super::preview::{PREVIEW_METADATA, PreviewAccumulator};
 use super::topic::{Topic, log_time_ns, tick_messages};
 use super::types::SessionInfo;
-use crate::vocab::{EventKind, EventRecord, RecordMsg, SafetyState};
+use crate::vocab::{EventKind, EventRecord, RecordMsg, SafetyState, SessionOrigin};
 
 /// Longest wall time between two flushes of the file (default of
 /// [`RecorderOptions::flush_interval`]).
@@ -189,8 +189,30 @@ impl Recorder {
         Self::create_with(path, info, RecorderOptions { queue_capacity, ..RecorderOptions::default() })
     }
 
+    /// [`Recorder::create`] for a session whose time 0 is `origin` (module `vocab::origin`):
+    /// log times follow it, and once the loop's start has moved it from the estimate in `info`
+    /// the `session` metadata is written again with the loop's own start (readers take the
+    /// last one), after the chunks that first used it.
+    pub fn create_for_session(
+        path: &Path,
+        info: &SessionInfo,
+        queue_capacity: usize,
+        origin: SessionOrigin,
+    ) -> Result<Recorder, RecordError> {
+        Self::create_inner(path, info, RecorderOptions { queue_capacity, ..RecorderOptions::default() }, Some(origin))
+    }
+
     /// [`Recorder::create`] with every option.
     pub fn create_with(path: &Path, info: &SessionInfo, opts: RecorderOptions) -> Result<Recorder, RecordError> {
+        Self::create_inner(path, info, opts, None)
+    }
+
+    fn create_inner(
+        path: &Path,
+        info: &SessionInfo,
+        opts: RecorderOptions,
+        origin: Option<SessionOrigin>,
+    ) -> Result<Recorder, RecordError> {
         let file = OpenOptions::new().write(true).create_new(true).open(path).map_err(|e| {
             if e.kind() == ErrorKind::AlreadyExists {
                 RecordError::Exists { path: path.to_path_buf() }
@@ -198,7 +220,7 @@ impl Recorder {
                 RecordError::io(path, e)
             }
         })?;
-        let sink = match Sink::start(path, file, info, opts.chunk_target_bytes.max(1)) {
+        let sink = match Sink::start(path, file, info, opts.chunk_target_bytes.max(1), origin) {
             Ok(sink) => sink,
             Err(e) => {
                 // We created the file a moment ago (create_new), so removing the stub is safe.
@@ -295,6 +317,12 @@ struct Sink {
     written: [u64; 7],
     batches: [Batch; GROUPS],
     start_unix_ns: u64,
+    /// Where `start_unix_ns` comes from once the loop starts (a session's recorder).
+    origin: Option<SessionOrigin>,
+    /// The origin moved since the `session` metadata was last written.
+    origin_moved: bool,
+    /// The session, for writing its metadata again with the loop's own start.
+    info: SessionInfo,
     chunk_target_bytes: usize,
     /// Tick and time of the last tick seen, to place recorder events.
     last_tick: u64,
@@ -307,7 +335,13 @@ struct Sink {
 }
 
 impl Sink {
-    fn start(path: &Path, file: File, info: &SessionInfo, chunk_target_bytes: usize) -> Result<Sink, RecordError> {
+    fn start(
+        path: &Path,
+        file: File,
+        info: &SessionInfo,
+        chunk_target_bytes: usize,
+        origin: Option<SessionOrigin>,
+    ) -> Result<Sink, RecordError> {
         let out = BufWriter::with_capacity(256 * 1024, file);
         let opts = WriteOptions::new()
             .compression(Some(COMPRESSION))
@@ -340,6 +374,9 @@ impl Sink {
             written: [0; 7],
             batches: Default::default(),
             start_unix_ns: info.start_unix_ns,
+            origin,
+            origin_moved: false,
+            info: info.clone(),
             chunk_target_bytes,
             last_tick: 0,
             last_t_s: 0.0,
@@ -364,6 +401,7 @@ impl Sink {
     }
 
     fn push(&mut self, msg: RecordMsg) -> Result<(), RecordError> {
+        self.follow_origin();
         match msg {
             RecordMsg::Tick(r) => {
                 self.last_tick = r.tick;
@@ -423,6 +461,16 @@ impl Sink {
         self.mcap.flush().map_err(RecordError::mcap)
     }
 
+    /// Takes the session's time 0 as it is now (the loop's own once it started).
+    fn follow_origin(&mut self) {
+        if let Some(start) = self.origin.as_ref().map(SessionOrigin::unix_ns)
+            && start != self.start_unix_ns
+        {
+            self.start_unix_ns = start;
+            self.origin_moved = true;
+        }
+    }
+
     /// Writes every group's batch, each as one chunk, the largest first: a file cut inside
     /// this write is most likely cut inside the largest chunk, and then every group of the
     /// write is lost alike.
@@ -431,6 +479,15 @@ impl Sink {
         order.sort_by_key(|&g| std::cmp::Reverse(self.batches[g].data.len()));
         for g in order {
             self.write_group(g)?;
+        }
+        if self.origin_moved {
+            // The loop's own start, after the chunks whose log times use it.
+            self.origin_moved = false;
+            self.info.start_unix_ns = self.start_unix_ns;
+            self.mcap
+                .write_metadata(&Metadata { name: SESSION_METADATA.into(), metadata: self.info.to_metadata() })
+                .map_err(RecordError::mcap)?;
+            self.mcap.flush().map_err(RecordError::mcap)?;
         }
         Ok(())
     }

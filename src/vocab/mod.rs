@@ -15,11 +15,13 @@ pub mod events;
 pub mod io;
 pub mod json;
 pub mod link;
+pub mod origin;
 pub mod records;
 pub mod tap;
 
 pub use events::{EventKind, EventRecord, Notice, SafetyState};
 pub use io::{Command, MAX_CHANNELS, Sample};
 pub use link::LinkHealth;
+pub use origin::SessionOrigin;
 pub use records::{IntentSource, ParamRecord, RecordMsg, StatsRecord, TickRecord, Truth};
 pub use tap::{ChannelTap, Tap};

@@ -136,6 +136,7 @@ class Report:
                 "increasing": all(a < b for a, b in zip(ticks, ticks[1:])),
                 "max_gap_ticks": max((b - a for a, b in zip(ticks, ticks[1:])), default=0),
                 "offset_spread_ns": (max(t["offsets_ns"]) - min(t["offsets_ns"])) if t["offsets_ns"] else None,
+                "offset_ns": min(t["offsets_ns"]) if t["offsets_ns"] else None,
                 "last_log_time": t.get("last_log_time"),
                 "samples": t["samples"],
                 "raw": t["raw"],
