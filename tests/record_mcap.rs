@@ -20,11 +20,12 @@ use std::time::{Duration, Instant};
 use cartlab::config::Profile;
 use cartlab::control::{ControllerKind, QpStatus, TickReport};
 use cartlab::record::info::ENCODER_COUNT_M;
+use cartlab::record::topic::log_time_ns;
 use cartlab::record::writer::WriterFault;
 use cartlab::record::{InfoOptions, InfoReport, info_with};
 use cartlab::record::{
-    RecordError, Recorder, RecorderOptions, SessionInfo, Topic, TopicFilter, export_csv, info, read_recording,
-    tick_messages,
+    RecordError, Recorder, RecorderOptions, SessionInfo, Topic, TopicFilter, export_csv, info, parse_active_rows,
+    read_recording, tick_messages,
 };
 use cartlab::vocab::{
     EventKind, EventRecord, IntentSource, ParamRecord, RecordMsg, SafetyState, StatsRecord, TickRecord, Truth,
@@ -595,17 +596,21 @@ fn export_csv_round_trips_the_tick_data() {
             None => assert_eq!(row[col["b_recip"]], ""),
         }
         assert_eq!(row[col["controller"]], m.controller.name());
-        assert_eq!(row[col["active_rows"]], m.active_rows);
+        // Text a CSV reader keeps as text (leading zeros and all), and the absolute time.
+        assert_eq!(row[col["active_rows"]], format!("b{}", m.active_rows));
+        assert_eq!(parse_active_rows(&row[col["active_rows"]]), parse_active_rows(&m.active_rows));
+        assert_eq!(row[col["log_time_ns"]].parse::<u64>().unwrap(), log_time_ns(START_NS, m.t_s));
         assert_eq!(f(row, "dac") as i32, m.dac);
     }
     let (h, rows) = parse_csv(&dir.join("_sim_truth.csv"));
-    assert_eq!(h, ["tick", "t_s", "x_m_0", "x_m_1", "v_m_s_0", "v_m_s_1", "x1_peak_m", "above_s"]);
+    assert_eq!(h, ["tick", "t_s", "log_time_ns", "x_m_0", "x_m_1", "v_m_s_0", "v_m_s_1", "x1_peak_m", "above_s"]);
     for (row, t) in rows.iter().zip(&w.ticks) {
         let truth = t.truth.unwrap();
-        assert!(close(row[2].parse().unwrap(), truth.x_m[0]));
-        assert!(close(row[5].parse().unwrap(), truth.v_m_s[1]));
-        assert!(close(row[6].parse().unwrap(), truth.x1_peak_m));
-        assert!(close(row[7].parse().unwrap(), truth.above_s));
+        assert_eq!(row[2].parse::<u64>().unwrap(), log_time_ns(START_NS, t.t_s));
+        assert!(close(row[3].parse().unwrap(), truth.x_m[0]));
+        assert!(close(row[6].parse().unwrap(), truth.v_m_s[1]));
+        assert!(close(row[7].parse().unwrap(), truth.x1_peak_m));
+        assert!(close(row[8].parse().unwrap(), truth.above_s));
     }
 
     // Merged: one row per tick, state_ and truth_ columns joined on tick.
@@ -621,6 +626,7 @@ fn export_csv_round_trips_the_tick_data() {
         assert!(close(row[col["state_v_m_s_1"]].parse().unwrap(), t.v_m_s[1]));
         assert!(close(row[col["truth_x_m_0"]].parse().unwrap(), t.truth.unwrap().x_m[0]));
         assert!(close(row[col["h"]].parse().unwrap(), t.report.h));
+        assert_eq!(row[col["log_time_ns"]].parse::<u64>().unwrap(), log_time_ns(START_NS, t.t_s));
     }
     // A merged export names only joinable topics.
     let err = export_csv(path, &dir.join("m2.csv"), &["/events".into()], true).unwrap_err();

@@ -17,7 +17,7 @@ use serde::ser::{self, Impossible};
 
 use super::error::{FlattenError, MessageError, RecordError};
 use super::reader::{Index, Recovery, TopicFilter};
-use super::topic::Topic;
+use super::topic::{Topic, log_time_ns};
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
 use crate::output::{OutputError, Overwrite, WholeFile};
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
@@ -175,10 +175,24 @@ impl Msg {
     }
 }
 
-/// Per-unit accumulator: messages in file order.
+/// Per-unit accumulator: messages in file order, with their log times.
 #[derive(Default)]
 struct Batch {
-    msgs: Vec<(Topic, Msg)>,
+    msgs: Vec<(Topic, u64, Msg)>,
+}
+
+/// A row's columns as other tools read them (issue 28): `active_rows` as text, `b` and its
+/// bits (as a number a CSV reader drops the leading zeros: row 0 inactive looked like row 1's),
+/// and after `t_s` the message's absolute time, `log_time_ns` (Unix time \[ns\], exact in a
+/// 64-bit integer column).
+fn for_tools(fields: &mut Vec<(String, String)>, log_time_ns: u64) {
+    for (name, value) in fields.iter_mut() {
+        if name == "active_rows" {
+            value.insert(0, 'b');
+        }
+    }
+    let at = fields.iter().position(|(n, _)| n == "t_s").map_or(0, |i| i + 1);
+    fields.insert(at, ("log_time_ns".into(), log_time_ns.to_string()));
 }
 
 /// One CSV being written. The header is taken from the first row; a later row with other
@@ -288,17 +302,18 @@ fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<E
     let mut fields = Vec::new();
     for batch in units.chunks(UNITS_PER_BATCH) {
         check_interrupted(dir)?;
-        let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, _t, json| {
-            acc.msgs.push((topic, decode_msg(topic, json)?));
+        let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, log_time, json| {
+            acc.msgs.push((topic, log_time, decode_msg(topic, json)?));
             Ok(())
         })?;
         notes.append(&mut n);
         for part in parts {
-            for (topic, msg) in part.msgs {
+            for (topic, log_time, msg) in part.msgs {
                 if let Some(out) = outs[topic.index()].as_mut() {
                     fields.clear();
                     msg.flatten("", &mut fields)
                         .map_err(|cause| RecordError::Flatten { path: out.path.clone(), cause })?;
+                    for_tools(&mut fields, log_time);
                     out.row(&fields)?;
                 }
             }
@@ -381,10 +396,13 @@ fn export_merged(
     let mut truth_cols = if with_truth { first_columns(index, Topic::Truth, "truth_")? } else { None };
     let mut fields: Vec<(String, String)> = Vec::new();
     let mut part_fields: Vec<(String, String)> = Vec::new();
+    let origin = index.time_origin();
     let mut emit = |t: TickMsg, s: Option<StateMsg>, u: Option<TruthMsg>| -> Result<(), RecordError> {
         let bad = |cause| RecordError::Flatten { path: out.to_path_buf(), cause };
         fields.clear();
         flatten_into(&t, "", &mut fields).map_err(bad)?;
+        // The tick's log time, as the recorder stamped it (start + t_s).
+        for_tools(&mut fields, log_time_ns(origin, t.t_s));
         for (on, part, cols, prefix) in [
             (with_state, s.map(Msg::State), &mut state_cols, "state_"),
             (with_truth, u.map(Msg::Truth), &mut truth_cols, "truth_"),
@@ -411,13 +429,13 @@ fn export_merged(
     let mut notes = Vec::new();
     for batch in units.chunks(UNITS_PER_BATCH) {
         check_interrupted(out)?;
-        let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, _t, json| {
-            acc.msgs.push((topic, decode_msg(topic, json)?));
+        let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, log_time, json| {
+            acc.msgs.push((topic, log_time, decode_msg(topic, json)?));
             Ok(())
         })?;
         notes.append(&mut n);
         for part in parts {
-            for (_, msg) in part.msgs {
+            for (_, _, msg) in part.msgs {
                 match msg {
                     Msg::Tick(m) => join.ticks.push_back(m),
                     Msg::State(m) => join.states.push_back(m),
@@ -439,9 +457,9 @@ fn first_columns(index: &Index<'_>, topic: Topic, prefix: &str) -> Result<Option
     let filter = TopicFilter::only(&[topic]);
     let mut first = None;
     for unit in index.units_with(&filter) {
-        let (parts, _) = index.decode_units(&[unit], &filter, |acc: &mut Batch, t, _, json| {
+        let (parts, _) = index.decode_units(&[unit], &filter, |acc: &mut Batch, t, log_time, json| {
             if acc.msgs.is_empty() {
-                acc.msgs.push((t, decode_msg(t, json)?));
+                acc.msgs.push((t, log_time, decode_msg(t, json)?));
             }
             Ok(())
         })?;
@@ -450,7 +468,7 @@ fn first_columns(index: &Index<'_>, topic: Topic, prefix: &str) -> Result<Option
             break;
         }
     }
-    let Some((_, msg)) = first else { return Ok(None) };
+    let Some((_, _, msg)) = first else { return Ok(None) };
     let mut fields = Vec::new();
     msg.flatten(prefix, &mut fields).map_err(|cause| RecordError::Flatten { path: index_path(index), cause })?;
     Ok(Some(

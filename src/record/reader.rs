@@ -582,7 +582,7 @@ impl<'a> Index<'a> {
     }
 
     /// Log time of session time 0: the session's start, else the first message's log time.
-    fn time_origin(&self) -> u64 {
+    pub(crate) fn time_origin(&self) -> u64 {
         match self.session.as_ref().map(|s| s.start_unix_ns) {
             Some(t) if t > 0 => t,
             _ => self.units.iter().flat_map(|u| u.spans.iter()).map(|s| s.first).min().unwrap_or(0),

@@ -116,6 +116,8 @@ pub fn active_rows_string(active: u128, n_rows: usize) -> String {
 /// The bit mask back from [`active_rows_string`]; `None` for any other character or more
 /// than 128 rows.
 pub fn parse_active_rows(s: &str) -> Option<u128> {
+    // A CSV writes it after a `b` (module `export`), so a reader keeps it as text.
+    let s = s.strip_prefix('b').unwrap_or(s);
     if s.len() > 128 {
         return None;
     }
