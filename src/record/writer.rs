@@ -183,8 +183,9 @@ pub struct Recorder {
 
 impl Recorder {
     /// Creates `path` (never overwriting: an existing file is an error naming it), writes the
-    /// header, schemas, channels and the session metadata, and starts the writer thread with
-    /// a queue of `queue_capacity` records (at least 1).
+    /// header and the session metadata (the schemas and channels open the first chunk of
+    /// messages), and starts the writer thread with a queue of `queue_capacity` records (at
+    /// least 1).
     pub fn create(path: &Path, info: &SessionInfo, queue_capacity: usize) -> Result<Recorder, RecordError> {
         Self::create_with(path, info, RecorderOptions { queue_capacity, ..RecorderOptions::default() })
     }
