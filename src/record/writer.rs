@@ -20,7 +20,10 @@
 //!   summarising the ticks written since the previous one, for a fast `info`, and a
 //!   metadata record `cartlab.preview` ([`super::preview`]) of their min/max per 100 ms, for a
 //!   fast `plot`;
-//! - log time = publish time = `start_unix_ns + t_s·1e9`.
+//! - log time = publish time = `start_unix_ns + t_s·1e9`, with `start_unix_ns` session time 0
+//!   (`vocab::origin`): estimated when the session is built, the loop's own start once it
+//!   begins, and then the `session` metadata is written again with it, after the chunks that
+//!   first used it (a reader takes the last `session` record).
 
 use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
