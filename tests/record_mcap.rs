@@ -217,6 +217,7 @@ fn event(tick: u64, kind: EventKind, message: &str) -> EventRecord {
 
 fn stats(t_s: f64, ticks: u64) -> StatsRecord {
     StatsRecord {
+        tick: ticks,
         t_s,
         ticks,
         period_error_p50_us: 1.5,
@@ -601,6 +602,11 @@ fn export_csv_round_trips_the_tick_data() {
         assert_eq!(parse_active_rows(&row[col["active_rows"]]), parse_active_rows(&m.active_rows));
         assert_eq!(row[col["log_time_ns"]].parse::<u64>().unwrap(), log_time_ns(START_NS, m.t_s));
         assert_eq!(f(row, "dac") as i32, m.dac);
+    }
+    // Every file joins on `tick`, and carries the absolute time after `t_s`.
+    for t in Topic::ALL {
+        let (h, _) = parse_csv(&dir.join(t.csv_file_name()));
+        assert_eq!(h[..3], ["tick", "t_s", "log_time_ns"], "{t}: {h:?}");
     }
     let (h, rows) = parse_csv(&dir.join("_sim_truth.csv"));
     assert_eq!(h, ["tick", "t_s", "log_time_ns", "x_m_0", "x_m_1", "v_m_s_0", "v_m_s_1", "x1_peak_m", "above_s"]);

@@ -192,6 +192,7 @@ fn render_disarmed() {
 
 fn bridge_stats(link: LinkHealth) -> StatsRecord {
     StatsRecord {
+        tick: 12_000,
         t_s: 12.0,
         ticks: 12_000,
         period_error_p50_us: 0.0,

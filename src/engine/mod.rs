@@ -242,7 +242,7 @@ impl Engine {
         self.event(kind, if matches!(sent, Ok(Ok(()))) { message } else { format!("{message} (the send failed)") });
         self.drain_backend_events();
         let link = self.link_health();
-        let snapshot = self.stats.snapshot(self.t_s, self.tap_drops(), link);
+        let snapshot = self.stats.snapshot(self.tick, self.t_s, self.tap_drops(), link);
         self.emit(RecordMsg::Stats(snapshot));
         if let Err(p) = outcome {
             return Err(EngineError::Panicked(panic_text(&p)));
@@ -310,7 +310,7 @@ impl Engine {
         if self.t_s >= *next_stats_s {
             *next_stats_s = (self.t_s.floor() + 1.0).max(*next_stats_s + 1.0);
             let link = self.link_health();
-            let snap = self.stats.snapshot(self.t_s, self.tap_drops(), link);
+            let snap = self.stats.snapshot(self.tick, self.t_s, self.tap_drops(), link);
             self.emit(RecordMsg::Stats(snap));
         }
     }

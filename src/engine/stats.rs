@@ -80,8 +80,9 @@ impl LoopStats {
 
     /// The `/loop/stats` record at session time `t_s` \[s\]: the percentiles so far, the counts, the
     /// taps' drops and the link's health.
-    pub fn snapshot(&self, t_s: f64, dropped: TapDrops, link: Option<LinkHealth>) -> StatsRecord {
+    pub fn snapshot(&self, tick: u64, t_s: f64, dropped: TapDrops, link: Option<LinkHealth>) -> StatsRecord {
         StatsRecord {
+            tick,
             t_s,
             ticks: self.ticks,
             period_error_p50_us: us(&self.period_error_ns, 0.5),

@@ -120,6 +120,10 @@ pub struct ParamRecord {
 /// `/loop/stats` (1 Hz): cumulative loop health.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct StatsRecord {
+    /// Loop tick the snapshot was taken at (the next tick's number, as events carry it), so
+    /// the statistics join the other topics on `tick`; 0 in recordings made before it was.
+    #[serde(default)]
+    pub tick: u64,
     /// Session time of the snapshot \[s\].
     pub t_s: f64,
     /// Ticks run since the start (samples answered).
