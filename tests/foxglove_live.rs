@@ -550,3 +550,50 @@ fn the_official_npm_client_connects_offering_only_its_own_subprotocol() {
     let done = serving.finish();
     assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
 }
+
+#[test]
+fn a_viewer_that_joins_after_the_edits_gets_the_params_in_force_and_the_events_it_missed() {
+    // The npm client joins at 6 s, after the script's arm (3 s), x_max edit (4 s) and disarm
+    // (5 s): it is sent, on subscribing and to it alone, the last /control/params record (the
+    // edit's: x_max 12 mm) and the events so far on /events and /events/log, each at the log
+    // time it was published with; before, a late viewer saw no parameters and no earlier event.
+    let dir = scratch("foxglove-late");
+    let script = events_script(&dir);
+    let mut serving =
+        Serving::start(&["--sim", "--headless", "--duration", "10", "--script", script.to_str().unwrap()]);
+    std::thread::sleep(Duration::from_secs(6));
+    let npm = common::foxglove_npm_client();
+    let join = |topic: &str, count: &str| -> Value {
+        let out = Command::new("node")
+            .arg(npm.as_os_str())
+            .args([serving.url.as_str(), topic, count])
+            .output()
+            .expect("node");
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{topic}: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_str(text.lines().last().unwrap_or("")).expect("the client's report")
+    };
+    let params = join("/control/params", "1");
+    let p = &params["messages"][0];
+    assert_eq!(p["x_max_m"].as_f64(), Some(0.012), "the params in force: the edit's ({p})");
+    let events = join("/events", "3");
+    let kinds: Vec<&str> = events["messages"].as_array().unwrap().iter().filter_map(|e| e["kind"].as_str()).collect();
+    for kind in ["armed", "edited", "disarmed"] {
+        assert!(kinds.contains(&kind), "{kind} among the events sent to the late viewer: {kinds:?}");
+    }
+    let logs = join("/events/log", "3");
+    let texts: Vec<&str> = logs["messages"].as_array().unwrap().iter().filter_map(|l| l["message"].as_str()).collect();
+    assert!(texts.iter().any(|t| t.contains("x_max")), "the edit among the foxglove.Log messages: {texts:?}");
+    let done = serving.finish();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    // Sent at the times they were published with, in session order, the script's steps a
+    // second apart.
+    let times: Vec<u64> =
+        events["logTimesNs"].as_array().unwrap().iter().map(|t| t.as_str().unwrap().parse().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[1] >= w[0]), "in session order: {times:?}");
+    let armed_at = kinds.iter().position(|k| *k == "armed").unwrap();
+    let disarmed_at = kinds.iter().position(|k| *k == "disarmed").unwrap();
+    let apart_s = (times[disarmed_at] - times[armed_at]) as f64 / 1e9;
+    assert!((apart_s - 2.0).abs() < 0.01, "armed at 3 s, disarmed at 5 s: {apart_s} s apart");
+    let _ = std::fs::remove_dir_all(dir);
+}

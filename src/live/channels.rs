@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use super::LiveError;
 use super::log::{LOG_SCHEMA_NAME, LogMsg};
+use super::recent::{LateChannels, SharedRecent};
 use crate::record::topic::{Topic, log_time_ns, tick_messages};
 use crate::record::writer::{MESSAGE_ENCODING, SCHEMA_ENCODING};
 use crate::vocab::{RecordMsg, SessionOrigin};
@@ -25,6 +26,9 @@ pub struct Channels {
     /// Session time 0 (the recording's too), read at each message: the loop's own once it
     /// has started.
     origin: SessionOrigin,
+    /// What a viewer that subscribes late is sent (module `recent`): every params record
+    /// and event is kept there, watched or not.
+    recent: SharedRecent,
     /// One message's JSON, reused.
     buf: Vec<u8>,
 }
@@ -51,7 +55,18 @@ impl Channels {
             .message_encoding(MESSAGE_ENCODING)
             .schema(Schema::new(LOG_SCHEMA_NAME, SCHEMA_ENCODING, log_schema))
             .build_raw()?;
-        Ok(Self { topics, log, origin, buf: Vec::with_capacity(4096) })
+        Ok(Self { topics, log, origin, recent: SharedRecent::default(), buf: Vec::with_capacity(4096) })
+    }
+
+    /// What the subscribe callback needs to catch a late viewer up: the kept messages and
+    /// the channels they go out on.
+    pub fn late(&self) -> (SharedRecent, LateChannels) {
+        let late = LateChannels {
+            params: self.topics[Topic::Params.index()].clone(),
+            events: self.topics[Topic::Events.index()].clone(),
+            log: self.log.clone(),
+        };
+        (self.recent.clone(), late)
     }
 
     fn subscribed(&self, topic: Topic) -> bool {
@@ -75,13 +90,15 @@ impl Channels {
                 }
                 outcome.and(self.send(Topic::Tick, r.t_s, &m.tick))
             }
-            RecordMsg::Param(p) => self.send(Topic::Params, p.t_s, p),
+            RecordMsg::Param(p) => self.send_kept(Topic::Params, p.t_s, p),
             RecordMsg::Event(e) => {
-                let sent = self.send(Topic::Events, e.t_s, e);
-                if self.log.has_sinks() {
-                    let log_time = log_time_ns(self.origin.unix_ns(), e.t_s);
-                    Self::log_json(&self.log, &mut self.buf, log_time, &LogMsg::of(e, log_time))?;
-                }
+                let sent = self.send_kept(Topic::Events, e.t_s, e);
+                let log_time = log_time_ns(self.origin.unix_ns(), e.t_s);
+                self.buf.clear();
+                serde_json::to_writer(&mut self.buf, &LogMsg::of(e, log_time))?;
+                let mut recent = self.recent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                recent.keep_log(&self.buf, log_time);
+                self.log.log_with_meta(&self.buf, PartialMetadata::with_log_time(log_time));
                 sent
             }
             RecordMsg::Stats(s) => self.send(Topic::Stats, s.t_s, s),
@@ -94,6 +111,25 @@ impl Channels {
             return Ok(());
         }
         Self::log_json(channel, &mut self.buf, log_time_ns(self.origin.unix_ns(), t_s), msg)
+    }
+
+    /// Like `send`, and kept for late viewers (a params record or an event) whether or not
+    /// anyone is subscribed. The kept copy and the message go out under one lock, so a viewer
+    /// whose subscribe callback runs meanwhile gets it once, from one or the other (but for
+    /// the microseconds between the SDK subscribing its sink and calling the callback, when it
+    /// can get both).
+    fn send_kept<T: Serialize>(&mut self, topic: Topic, t_s: f64, msg: &T) -> Result<(), serde_json::Error> {
+        let log_time = log_time_ns(self.origin.unix_ns(), t_s);
+        self.buf.clear();
+        serde_json::to_writer(&mut self.buf, msg)?;
+        let mut recent = self.recent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if topic == Topic::Params {
+            recent.keep_params(&self.buf, log_time);
+        } else {
+            recent.keep_event(&self.buf, log_time);
+        }
+        self.topics[topic.index()].log_with_meta(&self.buf, PartialMetadata::with_log_time(log_time));
+        Ok(())
     }
 
     fn log_json<T: Serialize>(

@@ -8,10 +8,13 @@
 //! [`LOG_TOPIC`] in Foxglove's well-known `foxglove.Log` schema, for its Log panel.
 //!
 //! - [`tap`]: [`LiveTap`], the engine's tap: a bounded queue that drops and counts
-//!   (`/loop/stats` `live_dropped`), and offers nothing while nobody is subscribed;
+//!   (`/loop/stats` `live_dropped`), and offers per-tick records only while someone is
+//!   subscribed (params and events always, for late viewers);
 //! - [`channels`]: the channel set, and a record turned into its messages (on the server's
 //!   thread, never the loop's);
 //! - [`log`]: `foxglove.Log` messages from events;
+//! - [`recent`]: the params in force and the recent events, sent to a viewer that subscribes
+//!   late;
 //! - [`relay`]: the public socket: each client's bytes pass a guard that disconnects a client
 //!   that has taken nothing for [`LiveOptions::stall_limit`], closes a connection whose
 //!   handshake has not completed in [`LiveOptions::handshake_limit`] and bounds how many wait
@@ -26,6 +29,7 @@
 
 pub mod channels;
 pub mod log;
+pub mod recent;
 pub mod relay;
 pub mod server;
 pub mod subprotocol;

@@ -18,6 +18,7 @@ use foxglove::websocket::{ChannelView, Client, ServerListener};
 use serde::Serialize;
 
 use super::channels::Channels;
+use super::recent::{LateChannels, SharedRecent};
 use super::relay::{self, RelayCounts};
 use super::tap::LiveTap;
 use super::{LiveError, LiveOptions};
@@ -46,16 +47,26 @@ pub struct LiveSummary {
     pub unserialisable: u64,
 }
 
-/// Counts the clients' subscriptions: the tap offers only while there is one.
-struct Subscriptions(Arc<AtomicUsize>);
+/// Counts the clients' subscriptions (the tap offers the per-tick records only while there is
+/// one), and sends a viewer that subscribes to params or events what it missed (`recent`).
+struct Subscriptions {
+    count: Arc<AtomicUsize>,
+    recent: SharedRecent,
+    late: LateChannels,
+}
 
 impl ServerListener for Subscriptions {
-    fn on_subscribe(&self, _client: Client, _channel: ChannelView) {
-        self.0.fetch_add(1, Ordering::Relaxed);
+    /// Called after the SDK has subscribed the client's sink, so what is sent here reaches it.
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        self.count.fetch_add(1, Ordering::Relaxed);
+        if let Some(sink) = client.sink_id() {
+            let recent = self.recent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            recent.send_to(channel.topic(), sink, &self.late);
+        }
     }
     /// Also called for each subscription of a client that disconnected.
     fn on_unsubscribe(&self, _client: Client, _channel: ChannelView) {
-        let _ = self.0.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1));
+        let _ = self.count.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1));
     }
 }
 
@@ -93,12 +104,14 @@ impl LiveServer {
         let ctx = foxglove::Context::new();
         let mut channels = Channels::new(&ctx, origin)?;
         let subscriptions = Arc::new(AtomicUsize::new(0));
+        let (recent, late) = channels.late();
+        let watch = Subscriptions { count: subscriptions.clone(), recent, late };
         let server = WebSocketServer::new()
             .name(server_name)
             .bind("127.0.0.1", 0)
             .context(&ctx)
             .message_backlog_size(opts.client_backlog)
-            .listener(Arc::new(Subscriptions(subscriptions.clone())));
+            .listener(Arc::new(watch));
         // Started from inside our runtime, the SDK spawns its tasks on it (not a global one).
         let server = runtime.block_on(server.start())?;
         let upstream = SocketAddr::from(([127, 0, 0, 1], server.port()));

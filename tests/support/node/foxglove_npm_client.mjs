@@ -5,7 +5,8 @@
 // Usage: node foxglove_npm_client.mjs URL TOPIC COUNT
 // Subscribes to TOPIC, waits for COUNT of its messages (10 s at most), and prints one JSON line:
 // {subprotocol, serverName, channels: [{topic, encoding, schemaName, schemaEncoding}], topic,
-//  received, firstMessage (decoded JSON), logTimesNs: [...]}. Exits 1 on an error or a timeout.
+//  received, firstMessage (decoded JSON), messages (the first 100, decoded), logTimesNs: [...]}.
+// Exits 1 on an error or a timeout.
 import wsProtocol from "@foxglove/ws-protocol";
 import WebSocket from "ws";
 
@@ -15,7 +16,7 @@ const [url, topic, countText] = process.argv.slice(2);
 const wanted = Number(countText);
 const ws = new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
 const client = new FoxgloveClient({ ws });
-const report = { subprotocol: null, serverName: null, channels: [], topic, received: 0, firstMessage: null, logTimesNs: [] };
+const report = { subprotocol: null, serverName: null, channels: [], topic, received: 0, firstMessage: null, messages: [], logTimesNs: [] };
 let subscription = null;
 const decoder = new TextDecoder();
 
@@ -47,8 +48,12 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   if (subscriptionId !== subscription) return;
   report.received += 1;
   report.logTimesNs.push(timestamp.toString());
+  const decoded = JSON.parse(decoder.decode(data));
   if (report.firstMessage === null) {
-    report.firstMessage = JSON.parse(decoder.decode(data));
+    report.firstMessage = decoded;
+  }
+  if (report.messages.length < 100) {
+    report.messages.push(decoded);
   }
   if (report.received >= wanted) {
     clearTimeout(timer);
