@@ -106,7 +106,11 @@ fn damaged(src: &Path, name: &str, mutate: impl FnOnce(&mut Vec<u8>)) -> PathBuf
 struct ChunkAt {
     start: usize,
     data: std::ops::Range<usize>,
+    /// Messages of the seven topics, from the chunk's message indexes.
     messages: u64,
+    /// Messages of the well-known channels (`/events/log`, `/scene`, `/tf`), which cartlab's
+    /// reader does not decode.
+    well_known: u64,
 }
 
 /// The top-level records (start, opcode, end) up to the footer.
@@ -129,6 +133,19 @@ fn records(b: &[u8]) -> Vec<(usize, u8, usize)> {
 
 fn chunks(b: &[u8]) -> Vec<ChunkAt> {
     let recs = records(b);
+    // The summary's channel records: id, schema id, then the topic (u32 length, bytes).
+    let mut seven = std::collections::HashSet::new();
+    for &(start, op, _) in &recs {
+        if op == 0x04 {
+            let id = u16::from_le_bytes(b[start + 9..start + 11].try_into().unwrap());
+            let len = u32::from_le_bytes(b[start + 13..start + 17].try_into().unwrap()) as usize;
+            let topic = std::str::from_utf8(&b[start + 17..start + 17 + len]).unwrap();
+            if Topic::from_name(topic).is_some() {
+                seven.insert(id);
+            }
+        }
+    }
+    assert_eq!(seven.len(), 7, "the summary names the seven topics' channels");
     let mut out: Vec<ChunkAt> = Vec::new();
     for &(start, op, end) in &recs {
         match op {
@@ -139,12 +156,17 @@ fn chunks(b: &[u8]) -> Vec<ChunkAt> {
                 let csize = u64::from_le_bytes(b[size_at..size_at + 8].try_into().unwrap()) as usize;
                 let data = size_at + 8..size_at + 8 + csize;
                 assert!(data.end <= end);
-                out.push(ChunkAt { start, data, messages: 0 });
+                out.push(ChunkAt { start, data, messages: 0, well_known: 0 });
             }
             0x07 => {
+                let channel = u16::from_le_bytes(b[start + 9..start + 11].try_into().unwrap());
                 let entries = u32::from_le_bytes(b[start + 11..start + 15].try_into().unwrap()) as u64;
                 if let Some(c) = out.last_mut() {
-                    c.messages += entries / 16;
+                    if seven.contains(&channel) {
+                        c.messages += entries / 16;
+                    } else {
+                        c.well_known += entries / 16;
+                    }
                 }
             }
             _ => {}
@@ -217,7 +239,7 @@ fn a_flipped_byte_in_a_chunk_loses_that_chunk_only_and_is_reported_by_info_expor
     assert!(r.complete, "summary and footer are intact: {r:?}");
     assert_eq!(r.damaged_chunks, 1, "{r:?}");
     assert_eq!(r.damaged[0].at_byte, hit.start as u64);
-    assert_eq!(r.damaged_messages, hit.messages, "the chunk's messages, from its indexes");
+    assert_eq!(r.damaged_messages, hit.messages + hit.well_known, "the chunk's messages, from its indexes");
     assert!(r.damaged_s > 0.0 && r.damaged_s <= rep.duration_s + 1e-9, "{r:?}");
     let d = &r.damaged[0];
     assert!(!d.topics.is_empty() && !d.reason.is_empty(), "{d:?}");
@@ -243,7 +265,7 @@ fn a_flipped_byte_in_a_chunk_loses_that_chunk_only_and_is_reported_by_info_expor
     let clean_out = good.with_file_name("clean-csv");
     let s = export_csv(&bad, &out, &[], false).expect("export of a damaged file");
     let c = export_csv(&good, &clean_out, &[], false).expect("export");
-    assert_eq!((s.damaged_chunks, s.damaged_messages), (1, hit.messages), "{s:?}");
+    assert_eq!((s.damaged_chunks, s.damaged_messages), (1, hit.messages + hit.well_known), "{s:?}");
     assert!(s.warning().is_some_and(|w| w.contains("damaged: 1 chunk")), "{s:?}");
     assert_eq!(c.warning(), None);
     let lost_rows: u64 = Topic::ALL.iter().map(|&t| rows(&c.files, t) - rows(&s.files, t)).sum();
@@ -515,14 +537,20 @@ fn a_single_flipped_byte_in_a_chunks_data_loses_at_most_that_chunk_and_is_report
         let lost: usize = decoded(&full).iter().zip(decoded(&r)).map(|(a, b)| a - b).sum();
         match r.recovery.damaged.as_slice() {
             [] => {
-                // A flip zstd and the CRC cannot see would have to leave the data as it was.
+                // A flip zstd and the CRC cannot see would have to leave the data as it was;
+                // in a chunk of the scene alone, which a read does not decode, info (which
+                // verifies every chunk) still finds it.
                 assert_eq!(decoded(&full), decoded(&r), "{what}");
-                assert_eq!(rep.recovery.damaged_chunks, 0, "{what}");
+                if c.messages == 0 && rep.recovery.damaged_chunks == 1 {
+                    reported += 1;
+                } else {
+                    assert_eq!(rep.recovery.damaged_chunks, 0, "{what}");
+                }
             }
             [d] => {
                 reported += 1;
                 assert_eq!(d.at_byte, c.start as u64, "{what}");
-                assert_eq!(d.messages, c.messages, "{what}");
+                assert_eq!(d.messages, c.messages + c.well_known, "{what}");
                 assert_eq!(lost as u64, c.messages, "{what}: exactly that chunk's messages are lost");
                 assert_eq!(rep.recovery.damaged, r.recovery.damaged, "{what}");
             }

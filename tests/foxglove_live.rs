@@ -597,3 +597,48 @@ fn a_viewer_that_joins_after_the_edits_gets_the_params_in_force_and_the_events_i
     assert!((apart_s - 2.0).abs() < 0.01, "armed at 3 s, disarmed at 5 s: {apart_s} s apart");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn the_live_scene_is_the_recordings_byte_for_byte() {
+    // `/scene` (foxglove.SceneUpdate, protobuf) through the npm client, against the same
+    // session's recording: every message the viewer got is the recorded one at its log time.
+    let dir = scratch("foxglove-scene");
+    let rec = dir.join("r.mcap");
+    let mut serving =
+        Serving::start(&["--sim", "--case", "5", "--headless", "--duration", "6", "--record", rec.to_str().unwrap()]);
+    let out = Command::new("node")
+        .arg(common::foxglove_npm_client())
+        .args([serving.url.as_str(), "/scene", "40"])
+        .output()
+        .expect("node runs the npm client");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "the npm client failed: {text}\n{}", String::from_utf8_lossy(&out.stderr));
+    let r: Value = serde_json::from_str(text.lines().last().unwrap_or("")).expect("the client's report");
+    let c = r["channels"].as_array().unwrap().iter().find(|c| c["topic"] == "/scene").expect("/scene advertised");
+    assert_eq!((c["encoding"].as_str(), c["schemaName"].as_str()), (Some("protobuf"), Some("foxglove.SceneUpdate")));
+    let done = serving.finish();
+    assert!(done.status.success(), "{}", String::from_utf8_lossy(&done.stderr));
+    let bytes = std::fs::read(&rec).expect("recording");
+    let recorded: std::collections::BTreeMap<u64, Vec<u8>> = mcap::MessageStream::new(&bytes)
+        .expect("mcap")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.topic == "/scene")
+        .map(|m| (m.log_time, m.data.into_owned()))
+        .collect();
+    let hex = |s: &str| -> Vec<u8> {
+        (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+    };
+    let times = r["logTimesNs"].as_array().unwrap();
+    assert_eq!(times.len(), 40);
+    for (t, m) in times.iter().zip(r["messages"].as_array().unwrap()) {
+        let t: u64 = t.as_str().unwrap().parse().unwrap();
+        let got = hex(m["hex"].as_str().expect("protobuf bytes, not decoded"));
+        assert_eq!(
+            recorded.get(&t),
+            Some(&got),
+            "the live /scene message at {t} is the recorded one (recorded from {:?})",
+            recorded.keys().take(3).collect::<Vec<_>>()
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

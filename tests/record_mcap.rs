@@ -182,6 +182,7 @@ fn tick(k: u64, base: &TickReport) -> TickRecord {
             // its whole millisecond: info's figures are the tick-end ones.
             x1_peak_m: x1,
             above_s: if x1 > X_MAX { 1e-3 } else { 0.0 },
+            table_accel_m_s2: 0.0,
         }),
         x_d_m: 0.005,
         x_max_m: X_MAX,
@@ -337,8 +338,13 @@ fn read_recording_returns_what_was_written() {
     for t in Topic::ALL {
         assert_eq!(r.count(t.name()), w.summary.messages[t.name()], "{t}");
     }
+    // And the well-known channels: each event again as foxglove.Log, the scene at 50 Hz.
+    let scenes = w.summary.messages["/scene"];
+    assert_eq!(scenes, N_TICKS.div_ceil(20), "the first tick of every 20 ms");
+    assert_eq!(w.summary.messages["/tf"], scenes);
+    assert_eq!(w.summary.messages["/events/log"], w.summary.messages["/events"]);
     let total: u64 = w.summary.messages.values().sum();
-    assert_eq!(total, 4 * N_TICKS + 3 + 3 + 2);
+    assert_eq!(total, 4 * N_TICKS + 3 + 3 + 2 + 3 + 2 * scenes);
     assert_eq!(r.recovery.messages_recovered, total);
     assert_eq!(r.recovery.last_log_time_ns, Some(START_NS + (N_TICKS - 1) * 1_000_000));
 }
@@ -485,7 +491,10 @@ fn a_truncated_copy_recovers_every_complete_chunk() {
         + r.params.len()
         + r.events.len()
         + r.stats.len()) as u64;
-    assert_eq!(decoded, rec.messages_recovered);
+    // The well-known channels are recovered (counted from their indexes), not decoded.
+    let well_known: u64 = ["/events/log", "/scene", "/tf"].iter().map(|t| r.count(t)).sum();
+    assert!(well_known > 0, "the cut keeps scene chunks too");
+    assert_eq!(decoded + well_known, rec.messages_recovered);
     for m in &r.ticks {
         assert_eq!(m, &tick_messages(&w.ticks[m.tick as usize]).tick, "tick {}", m.tick);
     }
@@ -573,35 +582,36 @@ fn export_csv_round_trips_the_tick_data() {
             ("t_s", m.t_s),
             ("x_d_m", m.x_d_m),
             ("x_max_m", m.x_max_m),
-            ("v", m.v),
-            ("h", m.h),
-            ("h_dot", m.h_dot),
-            ("delta_slack", m.delta_slack),
-            ("mu", m.mu),
+            ("v_m2_s2", m.v),
+            ("h_m", m.h),
+            ("h_dot_m_s", m.h_dot),
+            ("delta_slack_m2_s3", m.delta_slack),
+            ("mu_m_s2", m.mu),
             ("u_qp_n", m.u_qp_n),
             ("u_n", m.u_n),
             ("u_sent_n", m.u_sent_n),
-            ("mu_v", m.mu_v),
-            ("mu_b", m.mu_b),
-            ("clf_condition", m.clf_condition),
-            ("barrier_condition", m.barrier_condition),
+            ("mu_v_m2_s3", m.mu_v),
+            ("mu_b_m_s2", m.mu_b),
+            ("clf_condition_m2_s3", m.clf_condition),
+            ("barrier_condition_m_s2", m.barrier_condition),
             ("solve_time_us", m.solve_time_us),
-            ("w_monitor", m.w_monitor),
+            ("w_monitor_unitless", m.w_monitor),
             ("latency_us", m.latency_us),
             ("period_error_us", m.period_error_us),
         ] {
             assert!(close(f(row, name), v), "tick {}: {name} {} vs {v}", m.tick, row[col[name]]);
         }
         match m.b_recip {
-            Some(b) => assert!(close(f(row, "b_recip"), b)),
-            None => assert_eq!(row[col["b_recip"]], ""),
+            Some(b) => assert!(close(f(row, "b_recip_s_m"), b)),
+            None => assert_eq!(row[col["b_recip_s_m"]], ""),
         }
         assert_eq!(row[col["controller"]], m.controller.name());
         // Text a CSV reader keeps as text (leading zeros and all), and the absolute time.
         assert_eq!(row[col["active_rows"]], format!("b{}", m.active_rows));
         assert_eq!(parse_active_rows(&row[col["active_rows"]]), parse_active_rows(&m.active_rows));
         assert_eq!(row[col["log_time_ns"]].parse::<u64>().unwrap(), log_time_ns(START_NS, m.t_s));
-        assert_eq!(f(row, "dac") as i32, m.dac);
+        assert_eq!(f(row, "dac_code") as i32, m.dac);
+        assert_eq!(f(row, "iterations_count") as u32, m.iterations);
     }
     // Every file joins on `tick`, and carries the absolute time after `t_s`.
     for t in Topic::ALL {
@@ -609,7 +619,21 @@ fn export_csv_round_trips_the_tick_data() {
         assert_eq!(h[..3], ["tick", "t_s", "log_time_ns"], "{t}: {h:?}");
     }
     let (h, rows) = parse_csv(&dir.join("_sim_truth.csv"));
-    assert_eq!(h, ["tick", "t_s", "log_time_ns", "x_m_0", "x_m_1", "v_m_s_0", "v_m_s_1", "x1_peak_m", "above_s"]);
+    assert_eq!(
+        h,
+        [
+            "tick",
+            "t_s",
+            "log_time_ns",
+            "x_m_0",
+            "x_m_1",
+            "v_m_s_0",
+            "v_m_s_1",
+            "x1_peak_m",
+            "above_s",
+            "table_accel_m_s2"
+        ]
+    );
     for (row, t) in rows.iter().zip(&w.ticks) {
         let truth = t.truth.unwrap();
         assert_eq!(row[2].parse::<u64>().unwrap(), log_time_ns(START_NS, t.t_s));
@@ -631,7 +655,7 @@ fn export_csv_round_trips_the_tick_data() {
         assert!(close(row[col["state_x_m_0"]].parse().unwrap(), t.x_m[0]));
         assert!(close(row[col["state_v_m_s_1"]].parse().unwrap(), t.v_m_s[1]));
         assert!(close(row[col["truth_x_m_0"]].parse().unwrap(), t.truth.unwrap().x_m[0]));
-        assert!(close(row[col["h"]].parse().unwrap(), t.report.h));
+        assert!(close(row[col["h_m"]].parse().unwrap(), t.report.h));
         assert_eq!(row[col["log_time_ns"]].parse::<u64>().unwrap(), log_time_ns(START_NS, t.t_s));
     }
     // A merged export names only joinable topics.

@@ -117,7 +117,7 @@ fn positive(key: &'static str, v: f64) -> Result<f64, SettingsError> {
 pub mod ranges {
     /// |Q| entries.
     pub const Q: f64 = 1e12;
-    /// ε of the CLF \[1/s\].
+    /// ε of the CLF \[s\] (spec §2: `E = diag(I/ε, I)` scales a position error to a velocity).
     pub const EPSILON: f64 = 1e3;
     /// Barrier poles, λ, the braking pole \[1/s\].
     pub const POLE_PER_S: f64 = 1e4;
@@ -173,7 +173,7 @@ impl QpSettings {
             Err(CareError::BadShape { .. }) => return Err(bad("clf.q", "must be symmetric")),
             Err(_) => return Err(bad("clf.q", "must be positive definite")),
         }
-        positive_upto("clf.epsilon", self.epsilon, ranges::EPSILON, "1/s")?;
+        positive_upto("clf.epsilon", self.epsilon, ranges::EPSILON, "s")?;
         match self.barrier {
             BarrierSpec::Exponential { p1, p2 } => {
                 positive_upto("barrier.poles", p1, ranges::POLE_PER_S, "1/s")?;

@@ -1,6 +1,7 @@
 //! The live view's channels: the recording's seven topics with the recording's schemas and
 //! encodings (`record::topic::Topic`, `record::writer::{SCHEMA_ENCODING, MESSAGE_ENCODING}`),
-//! and [`LOG_TOPIC`] in `foxglove.Log`. A record becomes its messages here, on the server's
+//! and its well-known ones (`record::wellknown`): [`LOG_TOPIC`] in `foxglove.Log` and the 3D
+//! scene. A record becomes its messages here, on the server's
 //! publishing thread: the same conversion the recorder makes (`tick_messages`), the same log
 //! times (`log_time_ns` from the session's start), so a live plot and a recording's agree.
 
@@ -10,19 +11,22 @@ use foxglove::{ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
 use serde::Serialize;
 
 use super::LiveError;
-use super::log::{LOG_SCHEMA_NAME, LogMsg};
 use super::recent::{LateChannels, SharedRecent};
 use crate::record::topic::{Topic, log_time_ns, tick_messages};
+use crate::record::wellknown::log::{LOG_SCHEMA_NAME, LogMsg};
+use crate::record::wellknown::scene::{self, SceneFrames};
+use crate::record::wellknown::{LOG_TOPIC, SCENE_TOPIC, TRANSFORMS_TOPIC};
 use crate::record::writer::{MESSAGE_ENCODING, SCHEMA_ENCODING};
-use crate::vocab::{RecordMsg, SessionOrigin};
-
-/// Every event again, as `foxglove.Log`.
-pub const LOG_TOPIC: &str = "/events/log";
+use crate::vocab::{RecordMsg, SessionOrigin, TickRecord};
 
 /// The channels of one session, in a context of their own.
 pub struct Channels {
     topics: Vec<Arc<RawChannel>>,
     log: Arc<RawChannel>,
+    /// `/scene` and `/tf`, and their decimation.
+    scene: Arc<RawChannel>,
+    transforms: Arc<RawChannel>,
+    frames: SceneFrames,
     /// Session time 0 (the recording's too), read at each message: the loop's own once it
     /// has started.
     origin: SessionOrigin,
@@ -55,7 +59,25 @@ impl Channels {
             .message_encoding(MESSAGE_ENCODING)
             .schema(Schema::new(LOG_SCHEMA_NAME, SCHEMA_ENCODING, log_schema))
             .build_raw()?;
-        Ok(Self { topics, log, origin, recent: SharedRecent::default(), buf: Vec::with_capacity(4096) })
+        let well_known = |topic: &str, schema: Option<Schema>| {
+            let mut channel = ChannelBuilder::new(topic).context(ctx).message_encoding(scene::message_encoding());
+            if let Some(schema) = schema {
+                channel = channel.schema(schema);
+            }
+            channel.build_raw()
+        };
+        let scene = well_known(SCENE_TOPIC, scene::scene_schema())?;
+        let transforms = well_known(TRANSFORMS_TOPIC, scene::transforms_schema())?;
+        Ok(Self {
+            topics,
+            log,
+            scene,
+            transforms,
+            frames: SceneFrames::new(),
+            origin,
+            recent: SharedRecent::default(),
+            buf: Vec::with_capacity(4096),
+        })
     }
 
     /// What the subscribe callback needs to catch a late viewer up: the kept messages and
@@ -78,6 +100,7 @@ impl Channels {
     pub fn publish(&mut self, msg: &RecordMsg) -> Result<(), serde_json::Error> {
         match msg {
             RecordMsg::Tick(r) => {
+                self.publish_scene(r);
                 let tick_topics = [Topic::Sample, Topic::State, Topic::Truth, Topic::Tick];
                 if !tick_topics.into_iter().any(|t| self.subscribed(t)) {
                     return Ok(());
@@ -102,6 +125,19 @@ impl Channels {
                 sent
             }
             RecordMsg::Stats(s) => self.send(Topic::Stats, s.t_s, s),
+        }
+    }
+
+    /// The tick's 3D scene when it opens a new slot of the scene's rate and anyone watches it
+    /// (a slot is a stretch of session time: the live scene's ticks are the recording's).
+    fn publish_scene(&mut self, r: &TickRecord) {
+        let log_time = log_time_ns(self.origin.unix_ns(), r.t_s);
+        let watched = self.scene.has_sinks() || self.transforms.has_sinks();
+        if let Some((scene, transforms)) = self.frames.on_tick(r, log_time)
+            && watched
+        {
+            self.scene.log_with_meta(scene, PartialMetadata::with_log_time(log_time));
+            self.transforms.log_with_meta(transforms, PartialMetadata::with_log_time(log_time));
         }
     }
 

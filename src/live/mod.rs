@@ -4,15 +4,15 @@
 //!
 //! It serves the recording's seven topics with the recording's JSON schemas
 //! (`record::topic::Topic`: the same names, the same schema records, the same message
-//! bytes and log times as an MCAP file of the session), and every event a second time on
-//! [`LOG_TOPIC`] in Foxglove's well-known `foxglove.Log` schema, for its Log panel.
+//! bytes and log times as an MCAP file of the session), and the recording's well-known
+//! channels (`record::wellknown`): every event a second time on [`LOG_TOPIC`] in
+//! `foxglove.Log`, for the Log panel, and the 3D scene on `/scene` and `/tf`.
 //!
 //! - [`tap`]: [`LiveTap`], the engine's tap: a bounded queue that drops and counts
 //!   (`/loop/stats` `live_dropped`), and offers per-tick records only while someone is
 //!   subscribed (params and events always, for late viewers);
 //! - [`channels`]: the channel set, and a record turned into its messages (on the server's
 //!   thread, never the loop's);
-//! - [`log`]: `foxglove.Log` messages from events;
 //! - [`recent`]: the params in force and the recent events, sent to a viewer that subscribes
 //!   late;
 //! - [`relay`]: the public socket: each client's bytes pass a guard that disconnects a client
@@ -28,7 +28,6 @@
 //! receiving end.
 
 pub mod channels;
-pub mod log;
 pub mod recent;
 pub mod relay;
 pub mod server;
@@ -40,8 +39,8 @@ use std::time::Duration;
 
 use thiserror::Error;
 
-pub use channels::LOG_TOPIC;
-pub use log::{LogLevel, LogMsg};
+pub use crate::record::wellknown::LOG_TOPIC;
+pub use crate::record::wellknown::log::{LogLevel, LogMsg};
 pub use server::{LiveServer, LiveSummary};
 pub use tap::LiveTap;
 

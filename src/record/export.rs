@@ -2,10 +2,12 @@
 //! tick rate joining `/control/tick`, `/cart/state` and `/sim/truth` on `tick`.
 //!
 //! Columns are the message's fields in declaration order, arrays flattened as `x_m_0`,
-//! `x_m_1`, …; floats are written with Rust's shortest round-trip formatting (`{:?}`: parsing
-//! a cell gives back the recorded `f64` exactly; `NaN` for a non-finite value), `None` as an
-//! empty cell, enums by their serde names. The recording is decoded a few chunks at a time,
-//! so memory stays bounded on long recordings. No file is ever overwritten.
+//! `x_m_1`, …, each column named with its unit (`h_m`, `dac_code`, `w_monitor_unitless`:
+//! module `units`; the recorded fields keep their names); floats are written with Rust's
+//! shortest round-trip formatting (`{:?}`: parsing a cell gives back the recorded `f64`
+//! exactly; `NaN` for a non-finite value), `None` as an empty cell, enums by their serde
+//! names. The recording is decoded a few chunks at a time, so memory stays bounded on long
+//! recordings. No file is ever overwritten.
 
 use std::collections::{HashMap, VecDeque};
 use std::fmt::{self, Write as _};
@@ -19,6 +21,7 @@ use super::error::{FlattenError, MessageError, RecordError};
 use super::reader::{Index, Recovery, TopicFilter};
 use super::topic::{Topic, log_time_ns};
 use super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
+use super::units::{csv_column, merged_column};
 use crate::output::{OutputError, Overwrite, WholeFile};
 use crate::vocab::{EventRecord, ParamRecord, StatsRecord};
 
@@ -195,12 +198,31 @@ fn for_tools(fields: &mut Vec<(String, String)>, log_time_ns: u64) {
     fields.insert(at, ("log_time_ns".into(), log_time_ns.to_string()));
 }
 
-/// One CSV being written. The header is taken from the first row; a later row with other
-/// columns (an array that grew) is mapped by name, new columns being an error because a CSV
-/// header cannot grow.
+/// Whose fields a CSV's columns are, for the units in its header (module `units`).
+#[derive(Clone, Copy)]
+enum Naming {
+    /// One topic's fields.
+    Topic(Topic),
+    /// The merged export's: the tick's, then `state_…` and `truth_…`.
+    Merged,
+}
+
+impl Naming {
+    fn column(self, field: &str) -> std::borrow::Cow<'_, str> {
+        match self {
+            Naming::Topic(t) => csv_column(t, field),
+            Naming::Merged => merged_column(field),
+        }
+    }
+}
+
+/// One CSV being written. The header is taken from the first row, each field under its
+/// column name with its unit; a later row with other fields (an array that grew) is mapped by
+/// field name, new fields being an error because a CSV header cannot grow.
 struct CsvOut {
     path: PathBuf,
     w: WholeFile,
+    naming: Naming,
     columns: Option<HashMap<String, usize>>,
     width: usize,
     rows: u64,
@@ -209,9 +231,9 @@ struct CsvOut {
 }
 
 impl CsvOut {
-    fn new(path: PathBuf) -> Result<Self, RecordError> {
+    fn new(path: PathBuf, naming: Naming) -> Result<Self, RecordError> {
         let w = create_new(&path)?;
-        Ok(CsvOut { path, w, columns: None, width: 0, rows: 0, line: String::new(), cells: Vec::new() })
+        Ok(CsvOut { path, w, naming, columns: None, width: 0, rows: 0, line: String::new(), cells: Vec::new() })
     }
 
     fn io(&self, e: std::io::Error) -> RecordError {
@@ -225,7 +247,7 @@ impl CsvOut {
                 if i > 0 {
                     self.line.push(',');
                 }
-                push_cell(&mut self.line, name);
+                push_cell(&mut self.line, &self.naming.column(name));
             }
             self.line.push('\n');
             self.w.write_all(self.line.as_bytes()).map_err(|e| self.io(e))?;
@@ -294,7 +316,7 @@ fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<E
     // decoding; an earlier one's temporary is removed with it.
     let mut outs: Vec<Option<CsvOut>> = vec![None, None, None, None, None, None, None];
     for (t, p) in topics.iter().zip(paths) {
-        outs[t.index()] = Some(CsvOut::new(p)?);
+        outs[t.index()] = Some(CsvOut::new(p, Naming::Topic(*t))?);
     }
     let filter = TopicFilter::only(topics);
     let units = index.units_with(&filter);
@@ -387,7 +409,7 @@ fn export_merged(
     // Columns for a stream absent from the recording would stay empty: leave them out.
     let has = |t: Topic| index.topic_counts().iter().any(|c| c.topic == t.name() && c.messages > 0);
     let (with_state, with_truth) = (with_state && has(Topic::State), with_truth && has(Topic::Truth));
-    let mut csv = CsvOut::new(out.to_path_buf())?;
+    let mut csv = CsvOut::new(out.to_path_buf(), Naming::Merged)?;
     let mut join =
         Join { ticks: VecDeque::new(), states: VecDeque::new(), truth: VecDeque::new(), with_state, with_truth };
     // The columns of the joined parts, from the first message of each, so a tick without its

@@ -23,6 +23,8 @@ mod recovery;
 pub mod schema;
 pub mod topic;
 pub mod types;
+pub mod units;
+pub mod wellknown;
 pub mod writer;
 
 pub use error::RecordError;

@@ -170,6 +170,7 @@ pub fn tick_messages(r: &TickRecord) -> TickMessages {
                 v_m_s: t.v_m_s[..n].to_vec(),
                 x1_peak_m: t.x1_peak_m,
                 above_s: t.above_s,
+                table_accel_m_s2: t.table_accel_m_s2,
             }
         }),
         tick: TickMsg {

@@ -221,6 +221,15 @@ pub mod topics {
         )]
         #[schemars(with = "Option<f64>")]
         pub above_s: f64,
+        /// The table's acceleration at the end of the hold \[m/s²\] (spec §7: 0 on a still
+        /// table); NaN (absent) in recordings made before it was recorded.
+        #[serde(
+            default = "nullable::absent",
+            deserialize_with = "nullable::f64",
+            skip_serializing_if = "nullable::no_number"
+        )]
+        #[schemars(with = "Option<f64>")]
+        pub table_accel_m_s2: f64,
     }
 
     /// `/control/tick`: the tick report (spec §6) and what was sent.

@@ -5,9 +5,12 @@
 //! - a header, then the metadata record `session` (every [`SessionInfo`] field as a string),
 //!   flushed at once; the seven JSON-schema'd channels (`types::topics`, in the viewers' subset,
 //!   module `schema`) open the first chunk of messages;
+//! - after them the well-known channels (module `wellknown`): `/events/log` (`foxglove.Log`,
+//!   JSON) and the 3D scene, `/scene` and `/tf` (`foxglove.SceneUpdate` and
+//!   `foxglove.FrameTransforms`, protobuf with the Foxglove SDK's descriptors, at 50 Hz);
 //! - messages in chunks of **one group of topics each**: `/cart/sample`, `/cart/state`,
-//!   `/sim/truth`, `/control/tick`, and one chunk for the three slow topics (`/control/params`,
-//!   `/events`, `/loop/stats`). The thread batches each group in memory and writes **all groups
+//!   `/sim/truth`, `/control/tick`, one chunk for the slow topics (`/control/params`,
+//!   `/events`, `/events/log`, `/loop/stats`) and one for the scene's two. The thread batches each group in memory and writes **all groups
 //!   together** as chunks at least once per second of wall time, or as soon as one group nears
 //!   [`CHUNK_TARGET_BYTES`] (a lock-step session reaches that long before a second of wall
 //!   time), then flushes the file: a SIGKILL loses at most about a second, or one cut, of
@@ -44,7 +47,10 @@ use super::error::{RecordError, Serialised};
 use super::preview::{PREVIEW_METADATA, PreviewAccumulator};
 use super::topic::{Topic, log_time_ns, tick_messages};
 use super::types::SessionInfo;
-use crate::vocab::{EventKind, EventRecord, RecordMsg, SafetyState, SessionOrigin};
+use super::wellknown::log::{LOG_SCHEMA_NAME, LogMsg};
+use super::wellknown::scene::{self, SceneFrames};
+use super::wellknown::{LOG_TOPIC, SCENE_TOPIC, TRANSFORMS_TOPIC};
+use crate::vocab::{EventKind, EventRecord, RecordMsg, SafetyState, SessionOrigin, TickRecord};
 
 /// Longest wall time between two flushes of the file (default of
 /// [`RecorderOptions::flush_interval`]).
@@ -68,15 +74,32 @@ pub const SCHEMA_ENCODING: &str = "jsonschema";
 /// Message encoding of every channel: compact JSON, one object per message.
 pub const MESSAGE_ENCODING: &str = "json";
 
+/// The recording's channels: the seven topics at their [`Topic::index`], then the
+/// well-known ones (module `wellknown`).
+const LOG_SLOT: usize = 7;
+const SCENE_SLOT: usize = 8;
+const TRANSFORMS_SLOT: usize = 9;
+const SLOTS: usize = 10;
+
+fn slot_name(slot: usize) -> &'static str {
+    match slot {
+        LOG_SLOT => LOG_TOPIC,
+        SCENE_SLOT => SCENE_TOPIC,
+        TRANSFORMS_SLOT => TRANSFORMS_TOPIC,
+        i => Topic::ALL.get(i).map_or("?", |t| t.name()),
+    }
+}
+
 /// Topic groups, one chunk each per flush.
-const GROUPS: usize = 5;
-fn group_of(topic: Topic) -> usize {
-    match topic {
-        Topic::Sample => 0,
-        Topic::State => 1,
-        Topic::Truth => 2,
-        Topic::Tick => 3,
-        Topic::Params | Topic::Events | Topic::Stats => 4,
+const GROUPS: usize = 6;
+fn group_of(slot: usize) -> usize {
+    match slot {
+        i if i == Topic::Sample.index() => 0,
+        i if i == Topic::State.index() => 1,
+        i if i == Topic::Truth.index() => 2,
+        i if i == Topic::Tick.index() => 3,
+        SCENE_SLOT | TRANSFORMS_SLOT => 5,
+        _ => 4,
     }
 }
 
@@ -304,22 +327,31 @@ impl Drop for Recorder {
     }
 }
 
-/// Messages of one topic group waiting for the next chunk: their JSON back to back.
+/// Messages of one topic group waiting for the next chunk: their bytes back to back.
 #[derive(Default)]
 struct Batch {
     data: Vec<u8>,
-    /// (topic, log time, end offset in `data`)
-    msgs: Vec<(Topic, u64, usize)>,
+    /// (channel slot, log time, end offset in `data`)
+    msgs: Vec<(usize, u64, usize)>,
+}
+
+impl Batch {
+    /// Whether the batch has reached `target` bytes of message records.
+    fn full(&self, target: usize) -> bool {
+        self.data.len() + MESSAGE_RECORD_HEAD_BYTES * self.msgs.len() >= target
+    }
 }
 
 /// The writer thread's state.
 struct Sink {
     path: PathBuf,
     mcap: mcap::Writer<BufWriter<File>>,
-    channel_ids: [u16; 7],
-    sequence: [u32; 7],
-    written: [u64; 7],
+    channel_ids: [u16; SLOTS],
+    sequence: [u32; SLOTS],
+    written: [u64; SLOTS],
     batches: [Batch; GROUPS],
+    /// The 3D scene's decimation and buffers.
+    scene: SceneFrames,
     start_unix_ns: u64,
     /// Where `start_unix_ns` comes from once the loop starts (a session's recorder).
     origin: Option<SessionOrigin>,
@@ -361,22 +393,15 @@ impl Sink {
         mcap.write_metadata(&Metadata { name: SESSION_METADATA.into(), metadata: info.to_metadata() })
             .map_err(RecordError::mcap)?;
         mcap.flush().map_err(RecordError::mcap)?;
-        let mut channel_ids = [0u16; 7];
-        let no_metadata = BTreeMap::new();
-        for topic in Topic::ALL {
-            let schema = topic.schema_json()?;
-            let schema_id =
-                mcap.add_schema(topic.schema_name(), SCHEMA_ENCODING, &schema).map_err(RecordError::mcap)?;
-            channel_ids[topic.index()] =
-                mcap.add_channel(schema_id, topic.name(), MESSAGE_ENCODING, &no_metadata).map_err(RecordError::mcap)?;
-        }
+        let channel_ids = add_channels(&mut mcap)?;
         Ok(Sink {
             path: path.to_path_buf(),
             mcap,
             channel_ids,
-            sequence: [0; 7],
-            written: [0; 7],
+            sequence: [0; SLOTS],
+            written: [0; SLOTS],
             batches: Default::default(),
+            scene: SceneFrames::new(),
             start_unix_ns: info.start_unix_ns,
             origin,
             origin_moved: false,
@@ -391,17 +416,43 @@ impl Sink {
     }
 
     fn queue<T: Serialize>(&mut self, topic: Topic, t_s: f64, msg: &T) -> Result<(), RecordError> {
-        let g = group_of(topic);
-        let batch = &mut self.batches[g];
+        self.queue_json(topic.index(), log_time_ns(self.start_unix_ns, t_s), msg)
+    }
+
+    /// `msg` as JSON on the channel of `slot`, at `log_time`.
+    fn queue_json<T: Serialize>(&mut self, slot: usize, log_time: u64, msg: &T) -> Result<(), RecordError> {
+        let batch = &mut self.batches[group_of(slot)];
         serde_json::to_writer(&mut batch.data, msg)
-            .map_err(|cause| RecordError::Serialise { what: Serialised::Message(topic.name()), cause })?;
-        batch.msgs.push((topic, log_time_ns(self.start_unix_ns, t_s), batch.data.len()));
-        if batch.data.len() + MESSAGE_RECORD_HEAD_BYTES * batch.msgs.len() >= self.chunk_target_bytes {
-            // Every group, not this one alone: a file cut later then holds the same stretch of
-            // session time on every topic.
-            self.write_groups()?;
+            .map_err(|cause| RecordError::Serialise { what: Serialised::Message(slot_name(slot)), cause })?;
+        batch.msgs.push((slot, log_time, batch.data.len()));
+        self.cut_if_full(slot)
+    }
+
+    /// When the group of `slot` nears the chunk target, writes every group, not that one
+    /// alone: a file cut later then holds the same stretch of session time on every topic.
+    fn cut_if_full(&mut self, slot: usize) -> Result<(), RecordError> {
+        if self.batches[group_of(slot)].full(self.chunk_target_bytes) { self.write_groups() } else { Ok(()) }
+    }
+
+    /// The tick's 3D scene, when it opens a new slot of the scene's rate.
+    fn queue_scene(&mut self, r: &TickRecord) -> Result<(), RecordError> {
+        let log_time = log_time_ns(self.start_unix_ns, r.t_s);
+        let Some((scene, transforms)) = self.scene.on_tick(r, log_time) else {
+            return Ok(());
+        };
+        let batch = &mut self.batches[group_of(SCENE_SLOT)];
+        for (slot, bytes) in [(SCENE_SLOT, scene), (TRANSFORMS_SLOT, transforms)] {
+            batch.data.extend_from_slice(bytes);
+            batch.msgs.push((slot, log_time, batch.data.len()));
         }
-        Ok(())
+        self.cut_if_full(SCENE_SLOT)
+    }
+
+    /// An event on `/events`, and again as `foxglove.Log` on `/events/log`.
+    fn queue_event(&mut self, e: &EventRecord) -> Result<(), RecordError> {
+        self.queue(Topic::Events, e.t_s, e)?;
+        let log_time = log_time_ns(self.start_unix_ns, e.t_s);
+        self.queue_json(LOG_SLOT, log_time, &LogMsg::of(e, log_time))
     }
 
     fn push(&mut self, msg: RecordMsg) -> Result<(), RecordError> {
@@ -431,10 +482,11 @@ impl Sink {
                 if let Some(truth) = &m.truth {
                     self.queue(Topic::Truth, r.t_s, truth)?;
                 }
-                self.queue(Topic::Tick, r.t_s, &m.tick)
+                self.queue(Topic::Tick, r.t_s, &m.tick)?;
+                self.queue_scene(&r)
             }
             RecordMsg::Param(p) => self.queue(Topic::Params, p.t_s, &p),
-            RecordMsg::Event(e) => self.queue(Topic::Events, e.t_s, &e),
+            RecordMsg::Event(e) => self.queue_event(&e),
             RecordMsg::Stats(s) => self.queue(Topic::Stats, s.t_s, &s),
         }
     }
@@ -446,8 +498,7 @@ impl Sink {
             return Ok(());
         }
         let mut start = 0;
-        for &(topic, log_time, end) in &batch.msgs {
-            let i = topic.index();
+        for &(i, log_time, end) in &batch.msgs {
             let header = MessageHeader {
                 channel_id: self.channel_ids[i],
                 sequence: self.sequence[i],
@@ -510,7 +561,7 @@ impl Sink {
                 ),
             };
             self.dropped_reported = d;
-            self.queue(Topic::Events, e.t_s, &e)?;
+            self.queue_event(&e)?;
         }
         self.write_groups()?;
         // After the chunks it describes, so a digest present means its ticks are too.
@@ -541,7 +592,7 @@ impl Sink {
     fn abandoned(self, error: String) -> RecordingSummary {
         let bytes = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         RecordingSummary {
-            messages: Topic::ALL.iter().map(|t| (t.name().to_string(), self.written[t.index()])).collect(),
+            messages: self.counts(),
             messages_total: self.written.iter().sum(),
             dropped: self.dropped_reported,
             bytes,
@@ -551,14 +602,18 @@ impl Sink {
         }
     }
 
+    /// Messages written per channel, by topic name.
+    fn counts(&self) -> BTreeMap<String, u64> {
+        (0..SLOTS).map(|i| (slot_name(i).to_string(), self.written[i])).collect()
+    }
+
     fn finish(mut self, dropped: &AtomicU64) -> Result<RecordingSummary, RecordError> {
         self.flush_all(dropped)?;
+        let messages = self.counts();
         let summary = self.mcap.finish().map_err(RecordError::mcap)?;
         let file = self.mcap.into_inner().into_inner().map_err(|e| RecordError::io(&self.path, e.into_error()))?;
         file.sync_all().map_err(|e| RecordError::io(&self.path, e))?;
         let bytes = file.metadata().map_err(|e| RecordError::io(&self.path, e))?.len();
-        let messages: BTreeMap<String, u64> =
-            Topic::ALL.iter().map(|t| (t.name().to_string(), self.written[t.index()])).collect();
         Ok(RecordingSummary {
             path: self.path,
             messages_total: self.written.iter().sum(),
@@ -569,6 +624,35 @@ impl Sink {
             error: None,
         })
     }
+}
+
+/// Adds every channel with its schema, in slot order: the seven topics (JSON schemas), then
+/// `/events/log` (JSON) and the scene's two (the SDK's protobuf descriptors).
+fn add_channels(mcap: &mut mcap::Writer<BufWriter<File>>) -> Result<[u16; SLOTS], RecordError> {
+    let mut channel_ids = [0u16; SLOTS];
+    let no_metadata = BTreeMap::new();
+    for topic in Topic::ALL {
+        let schema = topic.schema_json()?;
+        let schema_id = mcap.add_schema(topic.schema_name(), SCHEMA_ENCODING, &schema).map_err(RecordError::mcap)?;
+        channel_ids[topic.index()] =
+            mcap.add_channel(schema_id, topic.name(), MESSAGE_ENCODING, &no_metadata).map_err(RecordError::mcap)?;
+    }
+    let log_schema =
+        LogMsg::schema_json().map_err(|cause| RecordError::Serialise { what: Serialised::Schema(LOG_TOPIC), cause })?;
+    let log_id = mcap.add_schema(LOG_SCHEMA_NAME, SCHEMA_ENCODING, &log_schema).map_err(RecordError::mcap)?;
+    channel_ids[LOG_SLOT] =
+        mcap.add_channel(log_id, LOG_TOPIC, MESSAGE_ENCODING, &no_metadata).map_err(RecordError::mcap)?;
+    let encoding = scene::message_encoding();
+    for (slot, schema) in [(SCENE_SLOT, scene::scene_schema()), (TRANSFORMS_SLOT, scene::transforms_schema())] {
+        // The SDK ships both descriptors; without one the channel still records, schemaless.
+        let schema_id = match schema {
+            Some(s) => mcap.add_schema(&s.name, &s.encoding, &s.data).map_err(RecordError::mcap)?,
+            None => 0,
+        };
+        channel_ids[slot] =
+            mcap.add_channel(schema_id, slot_name(slot), &encoding, &no_metadata).map_err(RecordError::mcap)?;
+    }
+    Ok(channel_ids)
 }
 
 /// The writer thread. Returns on `Finish` (or when every sender is gone). A write error

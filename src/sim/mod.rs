@@ -197,6 +197,7 @@ impl GroundTruth for SimBackend {
             v_m_s: [0.0; MAX_CHANNELS],
             x1_peak_m: hold.peak_x0_m,
             above_s: hold.above_s,
+            table_accel_m_s2: p.table_accel_m_s2(p.time_s()),
         };
         t.x_m[..n].copy_from_slice(&p.positions_m()[..n]);
         t.v_m_s[..n].copy_from_slice(&p.velocities_m_s()[..n]);

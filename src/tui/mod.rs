@@ -292,7 +292,7 @@ pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Er
     // Whole or not at all (crate::output): nothing under the name until the last row is in.
     let mut w =
         crate::output::WholeFile::create(&out, crate::output::Overwrite::Refuse).map_err(std::io::Error::other)?;
-    writeln!(w, "t_s,tick,controller,x1_m,x2_m,x_d_m,x_max_m,delta,u_n,v,h_m,w")?;
+    writeln!(w, "t_s,tick,controller,x1_m,x2_m,x_d_m,x_max_m,delta_slack_m2_s3,u_n,v_m2_s2,h_m,w_monitor_unitless")?;
     let (lo, hi) = decimation::window(&app.series, t0, t1);
     for p in app.series.range(lo..hi) {
         writeln!(

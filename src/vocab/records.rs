@@ -65,6 +65,9 @@ pub struct Truth {
     pub x1_peak_m: f64,
     /// Time the true x1 spent above the watch level (the x_max in force) during the hold \[s\].
     pub above_s: f64,
+    /// The table's acceleration at the end of the hold \[m/s²\] (spec §7; 0 on a still table).
+    #[serde(default)]
+    pub table_accel_m_s2: f64,
 }
 
 /// Who asked for an intent.

@@ -38,9 +38,10 @@ pub fn profile(name: &str) -> Profile {
     Profile::load(&repo_path("profiles").join(name)).expect("shipped profile loads")
 }
 
-/// What the Python helpers import: the independent MCAP reader (`mcap`, `jsonschema`) and the
-/// Foxglove client (`websockets`). `.ci/run` installs the same list.
-const PY_PACKAGES: [&str; 3] = ["mcap", "jsonschema", "websockets"];
+/// What the Python helpers import: the independent MCAP reader (`mcap`, `jsonschema`, and
+/// `mcap-protobuf-support` for the 3D scene's protobuf, decoded from the descriptors in the
+/// file) and the Foxglove client (`websockets`). `.ci/run` installs the same list.
+const PY_PACKAGES: [&str; 4] = ["mcap", "jsonschema", "websockets", "mcap-protobuf-support"];
 
 /// A Python with [`PY_PACKAGES`]: `CARTLAB_PYTHON`, else `target/pyvenv` (created here, once,
 /// under a file lock, if missing; a venv made before a package joined the list gets it).

@@ -15,6 +15,10 @@ or object type), and the least `message_start_time` over the chunk indexes (the 
 timeline start) is the statistics' message start. JSON has no NaN: a `null` element of an
 array (a non-finite per-channel value) is read as NaN before validation, as cartlab reads it;
 a `null` anywhere else fails.
+
+A protobuf channel (the 3D scene's `foxglove.SceneUpdate` and `foxglove.FrameTransforms`)
+must carry a `protobuf` schema of a `foxglove.` type, and each of its messages must parse with
+the class `mcap-protobuf-support` builds from that schema's descriptor set.
 """
 
 import json
@@ -86,6 +90,12 @@ def main(argv):
         reader = make_reader(f, validate_crcs=True)
         for schema, channel, message in reader.iter_messages():
             topic = channel.topic
+            if channel.message_encoding == "protobuf":
+                check_protobuf(topic, schema, message, validators, channel.id)
+                schemas[topic] = schema.name
+                counts[topic] = counts.get(topic, 0) + 1
+                total += 1
+                continue
             if channel.message_encoding != "json":
                 raise SystemExit(f"{topic}: message encoding {channel.message_encoding!r}, expected 'json'")
             if schema is None or schema.encoding != "jsonschema":
@@ -133,6 +143,26 @@ def main(argv):
                 session = dict(m.metadata)
     print(json.dumps({"counts": counts, "messages": total, "schemas": schemas, "session": session}))
     return 0
+
+
+def check_protobuf(topic, schema, message, decoders, channel_id):
+    """Fails unless `message` parses as its schema's foxglove protobuf type."""
+    if schema is None or schema.encoding != "protobuf" or not schema.name.startswith("foxglove."):
+        raise SystemExit(f"{topic}: a protobuf channel needs a foxglove protobuf schema")
+    decode = decoders.get(channel_id)
+    if decode is None:
+        from mcap_protobuf.decoder import DecoderFactory
+
+        decode = DecoderFactory().decoder_for("protobuf", schema)
+        if decode is None:
+            raise SystemExit(f"{topic}: no protobuf decoder for {schema.name}")
+        decoders[channel_id] = decode
+    try:
+        decode(message.data)
+    except Exception as e:  # noqa: BLE001 - any parse failure is the finding
+        raise SystemExit(f"{topic} message at log time {message.log_time}: not a {schema.name}: {e}")
+    if message.log_time != message.publish_time:
+        raise SystemExit(f"{topic}: log time {message.log_time} != publish time {message.publish_time}")
 
 
 if __name__ == "__main__":

@@ -76,7 +76,8 @@ def main(argv):
             if rec.name == "session":
                 start = (json.loads(rec.metadata["settings"]), float(rec.metadata["x_max_m"]))
         f.seek(0)
-        for _schema, channel, message in make_reader(f).iter_messages():
+        topics = ["/control/params", "/control/tick", "/cart/state"]
+        for _schema, channel, message in make_reader(f).iter_messages(topics=topics):
             m = json.loads(message.data)
             if channel.topic == "/control/params" and m["applied"]:
                 params.append(m)

@@ -6,6 +6,8 @@
 // Subscribes to TOPIC, waits for COUNT of its messages (10 s at most), and prints one JSON line:
 // {subprotocol, serverName, channels: [{topic, encoding, schemaName, schemaEncoding}], topic,
 //  received, firstMessage (decoded JSON), messages (the first 100, decoded), logTimesNs: [...]}.
+// A channel whose encoding is not JSON (the 3D scene's protobuf) is not decoded: its messages
+// are reported as {hex: ...}, its bytes as received.
 // Exits 1 on an error or a timeout.
 import wsProtocol from "@foxglove/ws-protocol";
 import WebSocket from "ws";
@@ -18,13 +20,14 @@ const ws = new WebSocket(url, [FoxgloveClient.SUPPORTED_SUBPROTOCOL]);
 const client = new FoxgloveClient({ ws });
 const report = { subprotocol: null, serverName: null, channels: [], topic, received: 0, firstMessage: null, messages: [], logTimesNs: [] };
 let subscription = null;
+let subscribedEncoding = null;
 const decoder = new TextDecoder();
 
 const finish = (code, why) => {
   if (why) report.error = String(why);
-  process.stdout.write(JSON.stringify(report) + "\n");
   client.close();
-  process.exit(code);
+  // Exit once the report is written: a pipe takes 64 KiB at a time.
+  process.stdout.write(JSON.stringify(report) + "\n", () => process.exit(code));
 };
 const timer = setTimeout(() => finish(1, `timed out with ${report.received} of ${wanted} messages`), 10000);
 
@@ -41,6 +44,7 @@ client.on("advertise", (channels) => {
     report.channels.push({ topic: c.topic, encoding: c.encoding, schemaName: c.schemaName, schemaEncoding: c.schemaEncoding });
     if (c.topic === topic && subscription === null) {
       subscription = client.subscribe(c.id);
+      subscribedEncoding = c.encoding;
     }
   }
 });
@@ -48,7 +52,10 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   if (subscriptionId !== subscription) return;
   report.received += 1;
   report.logTimesNs.push(timestamp.toString());
-  const decoded = JSON.parse(decoder.decode(data));
+  const decoded =
+    subscribedEncoding === "json"
+      ? JSON.parse(decoder.decode(data))
+      : { hex: Buffer.from(data.buffer, data.byteOffset, data.byteLength).toString("hex") };
   if (report.firstMessage === null) {
     report.firstMessage = decoded;
   }
