@@ -229,7 +229,8 @@ fn a_client_gets_the_recordings_messages_live_and_a_client_that_stops_reading_is
     let cmp: Value = serde_json::from_slice(&cmp.stdout).expect("compare report");
     assert_eq!(cmp["mismatches"], serde_json::json!([]), "{cmp}");
     assert!(u64_of(&cmp["compared"]) >= 20 + 3, "ticks and events compared: {cmp}");
-    assert_eq!(cmp["recorded_topics"].as_array().map(Vec::len), Some(7), "{cmp}");
+    // The seven topics and /events/log (the scene's protobuf is compared in its own test).
+    assert_eq!(cmp["recorded_topics"].as_array().map(Vec::len), Some(8), "{cmp}");
 }
 
 /// Keys of a run summary that measure time, not behaviour.

@@ -191,6 +191,9 @@ def compare(report_path, mcap_path):
     schemas, messages = {}, {}
     with open(mcap_path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
+            if channel.message_encoding != "json":
+                # The 3D scene's protobuf: tests/foxglove_live.rs compares its bytes itself.
+                continue
             schemas[channel.topic] = (schema.name, schema.encoding, schema.data.decode(), channel.message_encoding)
             messages.setdefault((channel.topic, message.log_time), []).append(message.data.decode())
     mismatches, compared = [], 0

@@ -23,7 +23,10 @@ let subscription = null;
 let subscribedEncoding = null;
 const decoder = new TextDecoder();
 
+let finished = false;
 const finish = (code, why) => {
+  if (finished) return;
+  finished = true;
   if (why) report.error = String(why);
   client.close();
   // Exit once the report is written: a pipe takes 64 KiB at a time.
@@ -49,7 +52,7 @@ client.on("advertise", (channels) => {
   }
 });
 client.on("message", ({ subscriptionId, timestamp, data }) => {
-  if (subscriptionId !== subscription) return;
+  if (finished || subscriptionId !== subscription) return;
   report.received += 1;
   report.logTimesNs.push(timestamp.toString());
   const decoded =
