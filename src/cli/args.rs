@@ -50,9 +50,11 @@ pub struct IdentifyArgs {
     /// One JSON object: model, bounds, pareto, samples, warnings.
     #[arg(long)]
     pub json: bool,
-    /// Coverage of the bounds on a new segment, in (0, 1).
-    #[arg(long, default_value_t = cartlab::identify::DEFAULT_COVERAGE, value_parser = coverage, allow_negative_numbers = true)]
-    pub coverage: f64,
+    /// Write the split-conformal quantile of this coverage, in (0, 1), as Δ1max, instead of
+    /// the bound that covers every segment of the recording (the default; the report then names
+    /// the segments the quantile leaves out).
+    #[arg(long, value_parser = coverage, allow_negative_numbers = true)]
+    pub coverage: Option<f64>,
     /// Write the recorded profile with the identified model and bounds to this file (never
     /// overwritten).
     #[arg(long)]

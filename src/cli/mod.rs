@@ -57,7 +57,7 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             print_report(args.json, &report, |r| r.table())?;
         }
         Command::Identify(args) => {
-            let opts = cartlab::identify::IdentifyOptions { coverage: args.coverage, ..Default::default() };
+            let opts = cartlab::identify::IdentifyOptions::asking(args.coverage);
             let id = cartlab::identify::identify(&args.file, &opts)?;
             // The profile first: a refusal to write it (the file exists) comes before a report
             // that would otherwise look like success.

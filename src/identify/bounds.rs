@@ -30,6 +30,16 @@ pub struct Residual {
 /// The per-segment scores (the largest tick score of each segment, bias included) of the
 /// residuals whose segment `keep` accepts.
 pub fn segment_scores(res: &[Residual], d2_min: f64, d2_max: f64, keep: impl Fn(usize) -> bool) -> Vec<f64> {
+    scores_by_segment(res, d2_min, d2_max, keep).into_iter().map(|(_, s)| s).collect()
+}
+
+/// [`segment_scores`] with each score's segment index, in the residuals' order.
+pub fn scores_by_segment(
+    res: &[Residual],
+    d2_min: f64,
+    d2_max: f64,
+    keep: impl Fn(usize) -> bool,
+) -> Vec<(usize, f64)> {
     let mut out: Vec<(usize, f64)> = Vec::new();
     for r in res.iter().filter(|r| keep(r.segment)) {
         let s = score(r.r_m_s2, r.mu_m_s2, d2_min, d2_max) + r.bias_m_s2;
@@ -38,7 +48,7 @@ pub fn segment_scores(res: &[Residual], d2_min: f64, d2_max: f64, keep: impl Fn(
             _ => out.push((r.segment, s)),
         }
     }
-    out.into_iter().map(|(_, s)| s).collect()
+    out
 }
 
 /// Split conformal (spec §10): the `⌈(n + 1) C⌉`-th smallest of `n` calibration scores, a
@@ -88,18 +98,22 @@ pub struct ParetoPoint {
 }
 
 /// `Δ1max(Δ2max)` on a grid of `Δ2max` from 0 to 0.95, each the conformal quantile of the
-/// calibration segments' scores plus `extra` (the error terms), in m/s².
+/// calibration segments' scores plus `extra` (the error terms), in m/s²; with `covering`, at
+/// least the largest score of every segment (spec §10.4, as the written bound is chosen).
 pub fn pareto(
     res: &[Residual],
     coverage: f64,
     extra: f64,
     calibration: impl Fn(usize) -> bool + Copy,
+    covering: bool,
 ) -> Vec<ParetoPoint> {
     (0..=19)
         .filter_map(|i| {
             let d2 = 0.05 * i as f64;
             let q = conformal_quantile(&segment_scores(res, -d2, d2, calibration), coverage)?;
-            Some(ParetoPoint { delta2_max: d2, delta1_max: q.value + extra })
+            let all =
+                if covering { segment_scores(res, -d2, d2, |_| true).into_iter().fold(0.0, f64::max) } else { 0.0 };
+            Some(ParetoPoint { delta2_max: d2, delta1_max: q.value.max(all) + extra })
         })
         .collect()
 }
@@ -131,7 +145,7 @@ mod tests {
                 Residual { r_m_s2: 0.2 * mu + 0.5 * rng.symmetric_unit(), mu_m_s2: mu, bias_m_s2: 0.0, segment: k / 20 }
             })
             .collect();
-        let front = pareto(&res, 0.5, 0.0, |s| s % 2 == 1);
+        let front = pareto(&res, 0.5, 0.0, |s| s % 2 == 1, false);
         for w in front.windows(2) {
             assert!(w[1].delta1_max <= w[0].delta1_max + 1e-15);
         }

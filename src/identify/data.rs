@@ -17,6 +17,8 @@ use crate::vocab::SafetyState;
 pub struct Series {
     /// The loop period `T` the session ran at \[s\].
     pub period_s: f64,
+    /// Session time of the grid's first tick \[s\].
+    pub first_t_s: f64,
     /// Ticks between a sample and the period its command acts in (`[sim]
     /// compute_delay_ticks`, a bridge's `command_delay_ticks`).
     pub delay_ticks: usize,
@@ -117,8 +119,10 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
         return Err(IdentifyError::TickSpan { path: path.into(), first, last, ticks: rec.ticks.len() });
     }
     let n = n as usize;
+    let first_t_s = rec.ticks.iter().find(|t| t.tick == first).map_or(0.0, |t| t.t_s);
     let mut s = Series {
         period_s,
+        first_t_s,
         delay_ticks: settings.sampling.delay_ticks as usize,
         x_m: vec![f64::NAN; n],
         u_sent_n: vec![0.0; n],

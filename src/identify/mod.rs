@@ -1,11 +1,12 @@
 //! `cartlab identify`: the nominal model and the Δ bounds from a recording (spec §10). Owns
 //! the pipeline — the ticks taken from the recording ([`data`]), the smoothing differentiator
 //! ([`differentiator`]), the least-squares fit ([`fit`]), the bounds, the Pareto front and the
-//! conformal quantile ([`bounds`]), the refusals ([`error`]) and the profile written from the
+//! conformal quantile ([`bounds`]), the written Δ1max against every segment ([`cover`]), the refusals ([`error`]) and the profile written from the
 //! result ([`profile_out`]); and the residuals of a session under its own model, for review's
 //! scatter ([`residual`]).
 
 pub mod bounds;
+pub mod cover;
 pub mod data;
 pub mod differentiator;
 pub mod error;
@@ -54,15 +55,29 @@ pub const BATCHES: usize = 8;
 pub struct IdentifyOptions {
     /// Conformal coverage `C` in (0, 1).
     pub coverage: f64,
+    /// Δ1max covers every segment's score, not only the quantile (spec §10.4, the default;
+    /// `--coverage C` asks for the quantile alone).
+    pub covering: bool,
     /// Length of a segment, even ones fitting the model and odd ones held out \[s\] (spec §10.4).
     pub segment_s: f64,
     /// The differentiator's half-width `M T` \[s\], rounded to whole ticks (spec §10.2).
     pub half_width_s: f64,
 }
 
+impl IdentifyOptions {
+    /// The defaults, with `--coverage C` when given: the quantile of coverage `C` written as
+    /// Δ1max instead of the covering bound (spec §10.4).
+    pub fn asking(coverage: Option<f64>) -> Self {
+        match coverage {
+            Some(coverage) => Self { coverage, covering: false, ..Self::default() },
+            None => Self::default(),
+        }
+    }
+}
+
 impl Default for IdentifyOptions {
     fn default() -> Self {
-        Self { coverage: DEFAULT_COVERAGE, segment_s: SEGMENT_S, half_width_s: HALF_WIDTH_S }
+        Self { coverage: DEFAULT_COVERAGE, covering: true, segment_s: SEGMENT_S, half_width_s: HALF_WIDTH_S }
     }
 }
 
@@ -84,8 +99,16 @@ pub struct IdentifiedModel {
 /// split conformal guarantees for them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct IdentifiedBounds {
-    /// Δ1max \[m/s²\]: the conformal quantile plus the noise and lag terms, rounded up.
+    /// Δ1max \[m/s²\]: the largest segment score (or, with `--coverage`, the conformal
+    /// quantile) plus the noise and lag terms, rounded up (spec §10.4).
     pub delta1_max: f64,
+    /// The conformal quantile plus the error terms, rounded up \[m/s²\]: Δ1max with
+    /// `--coverage` (in the report and the warnings; the JSON keeps its shape).
+    #[serde(skip)]
+    pub quantile_delta1_max: f64,
+    /// Whether Δ1max covers the score of every segment of the recording.
+    #[serde(skip)]
+    pub covers_every_segment: bool,
     /// Δ2min (dimensionless), the low end of the mass interval, rounded down.
     pub delta2_min: f64,
     /// Δ2max (dimensionless), the high end of the mass interval, rounded up.
@@ -143,6 +166,10 @@ pub struct Identification {
     pub pareto: Vec<ParetoPoint>,
     /// Ticks whose residual entered the bounds.
     pub samples: usize,
+    /// The segments whose score lies above the quantile's Δ1max, with their times (spec §10.4;
+    /// in the JSON as the warning that names them).
+    #[serde(skip)]
+    pub beyond_quantile: Vec<cover::SegmentExcess>,
     /// What a reviewer should read: data the recording lost, a fit or an interval to distrust.
     pub warnings: Vec<String>,
     /// What the text report and the written profile's comment say beyond the JSON.
@@ -320,8 +347,12 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let scores = segment_scores(&terms.residuals, d2_min, d2_max, calibrating);
     let quantile = conformal_quantile(&scores, c).ok_or_else(|| seg.too_short(path, s, opts, scores.len()))?;
     let extra = terms.extra();
-    let delta1_max = up(quantile.value + extra);
     let (d2_min, d2_max) = (down(d2_min), up(d2_max));
+    let seg_s = seg.seg_ticks as f64 * t;
+    let span = |g: usize| (s.first_t_s + g as f64 * seg_s, s.first_t_s + (g + 1) as f64 * seg_s);
+    let cover = cover::choose(&terms.residuals, (d2_min, d2_max), quantile.value, extra, opts.covering, span);
+    let delta1_max = cover.delta1_max;
+    warnings.extend(cover.warning(c));
     let fit_scores = segment_scores(&terms.residuals, d2_min, d2_max, |g: usize| g.is_multiple_of(2));
     let fit_segments_covered =
         fit_scores.iter().filter(|&&v| v + extra <= delta1_max).count() as f64 / fit_scores.len().max(1) as f64;
@@ -342,9 +373,17 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
             coulomb_n: model.coulomb,
             stiffness_n_per_m: model.stiffness,
         },
-        bounds: IdentifiedBounds { delta1_max, delta2_min: d2_min, delta2_max: d2_max, coverage: quantile.coverage() },
-        pareto: pareto(&terms.residuals, c, extra, calibrating),
+        bounds: IdentifiedBounds {
+            delta1_max,
+            quantile_delta1_max: cover.quantile_delta1_max,
+            covers_every_segment: cover.covers_every_segment,
+            delta2_min: d2_min,
+            delta2_max: d2_max,
+            coverage: quantile.coverage(),
+        },
+        pareto: pareto(&terms.residuals, c, extra, calibrating, opts.covering),
         samples: terms.residuals.len(),
+        beyond_quantile: cover.beyond_quantile,
         warnings,
         details: Details {
             recording: path.to_path_buf(),
@@ -608,7 +647,7 @@ impl Identification {
             "recording      {} ({}, {:.0} Hz, command delay {} tick(s))\n\
              model          mass {:.4} ± {:.4} kg   damping {:.3} ± {:.3} N·s/m   Coulomb {:.3} ± {:.3} N   stiffness {:.2} ± {:.2} N/m\n\
              fit            {} moving ticks, condition number {:.1}, force residual RMS {:.3} N\n\
-             bounds         Δ1max {:.3} m/s²   Δ2 ∈ [{:.3}, {:.3}]   coverage {:.4} (asked {}; rank {} of {} held-out segments)\n\
+             bounds         Δ1max {:.3} m/s² ({})   Δ2 ∈ [{:.3}, {:.3}]   coverage {:.4} (asked {}; rank {} of {} held-out segments)\n\
              error terms    differentiator noise {:.4} m/s², estimator lag {:.4} m/s² (added); smoothing bias up to {:.4} m/s² (per tick)\n\
              check          {:.1} % of the fit's own {} segments inside the bounds\n\
              differentiator Savitzky–Golay quadratic, ±{} ticks; segments of {} ticks, {} fit / {} held out; {} samples\n\
@@ -629,6 +668,11 @@ impl Identification {
             d.fit.condition,
             d.fit.residual_rms_n,
             b.delta1_max,
+            if b.covers_every_segment {
+                format!("covers every segment; the quantile alone {:.3}", b.quantile_delta1_max)
+            } else {
+                "the quantile asked".to_string()
+            },
             b.delta2_min,
             b.delta2_max,
             b.coverage,

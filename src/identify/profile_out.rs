@@ -135,7 +135,7 @@ pub fn profile_text(id: &Identification, choice: WriteChoice) -> Result<WrittenP
          # (rig {}, {:.0} Hz, profile {}), {} samples:\n\
          #   mass {:.4} ± {:.4} kg, damping {:.3} ± {:.3} N·s/m, stiffness {:.2} ± {:.2} N/m (± one standard error)\n\
          #   Coulomb friction {:.3} ± {:.3} N: not in the model, counted in delta1_max\n\
-         #   delta1_max {:.3} m/s², delta2 in [{:.3}, {:.3}]: split conformal over {} held-out segments,\n\
+         #   delta1_max {:.3} m/s², delta2 in [{:.3}, {:.3}]: {}; split conformal over {} held-out segments,\n\
          #   coverage {:.4} (asked {}), differentiator noise {:.4} and estimator lag {:.4} m/s² included;\n\
          #   delta2 is the mass's ±{} standard errors (m̃/m − 1).\n",
         comment_safe(&d.recording.display().to_string()),
@@ -154,6 +154,11 @@ pub fn profile_text(id: &Identification, choice: WriteChoice) -> Result<WrittenP
         b.delta1_max,
         b.delta2_min,
         b.delta2_max,
+        if b.covers_every_segment {
+            format!("it covers every segment of the recording (the quantile alone: {:.3})", b.quantile_delta1_max)
+        } else {
+            "the quantile asked (--coverage), not every segment".to_string()
+        },
         d.quantile.n,
         b.coverage,
         d.coverage_asked,

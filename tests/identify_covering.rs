@@ -1,0 +1,123 @@
+//! Issue 23, item 1: an identified profile is safe on the data it came from. The finding: a
+//! loaded cart pushed (+6 N for 0.2 s at 3, 5 and 7 s) during a 60 s excitation at 100 Hz; the
+//! 0.99 quantile of the held-out segments dropped the pushes (all three fell in fitted
+//! segments), Δ1max came out at a third of what they need, and the written profile crossed
+//! x_max on that very plant. Now Δ1max covers every segment by default (spec §10.4) and the
+//! report names the segments above the quantile; `--coverage C` still writes the quantile, and
+//! says what it leaves out.
+
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use cartlab::config::Profile;
+use cartlab::engine::{LoopMode, RunSummary, Script};
+use cartlab::experiment::identify::EXCITE_SCRIPT_TOML;
+use cartlab::identify::profile_out::{self, WriteChoice};
+use cartlab::identify::{IdentifyOptions, identify};
+use cartlab::rig::Rig;
+use cartlab::session::{SessionConfig, run_headless};
+
+const RATE_HZ: f64 = 100.0;
+
+fn pushes() -> String {
+    [3.0, 5.0, 7.0]
+        .iter()
+        .map(|t| format!("[[step]]\nat = {t}\npush = {{ cart = 1, force_n = 6.0, duration_s = 0.2 }}\n"))
+        .collect()
+}
+
+fn rig(delay: u32) -> Rig {
+    let mut rig = Rig::sim_case(2).expect("case 2");
+    rig.sim.as_mut().expect("sim").compute_delay_ticks = delay;
+    rig
+}
+
+fn session(rig: Rig, profile: Profile, script: &str, duration_s: f64, record: Option<PathBuf>) -> RunSummary {
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(duration_s),
+        script: Script::parse(Path::new("s"), script).expect("script"),
+        record,
+        recorder_queue: (duration_s * RATE_HZ) as usize + 4096,
+        ..SessionConfig::new(rig, profile, RATE_HZ)
+    };
+    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session").0
+}
+
+/// The written profile pressed against x_max (x_d = 2 cm, the profile's) under the same three
+/// pushes on the same plant, armed from 0.1 s.
+fn pressed(delay: u32, profile: Profile) -> RunSummary {
+    session(rig(delay), profile, &format!("[[step]]\nat = 0.1\narm = true\n{}", pushes()), 9.0, None)
+}
+
+#[test]
+fn a_pushed_carts_profile_covers_the_pushes_and_is_safe_on_its_own_plant_at_100_hz() {
+    let dir = std::env::temp_dir().join(format!("cartlab-test-covering-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for delay in [0, 1] {
+        let rec = dir.join(format!("pushed-d{delay}.mcap"));
+        let excitation = format!("{EXCITE_SCRIPT_TOML}\n{}", pushes());
+        let shipped = Profile::embedded_default().unwrap();
+        let s = session(rig(delay), shipped, &excitation, 62.0, Some(rec.clone()));
+        assert_eq!(s.violations, 0, "d = {delay}: the excitation itself stays below x_max");
+
+        let id = identify(&rec, &IdentifyOptions::default()).expect("identifies");
+        let b = id.bounds;
+        assert!(b.covers_every_segment, "{b:?}");
+        // 6 N on the loaded cart (about 2.8 kg) is about 2.2 m/s²; the quantile is a third of it.
+        assert!(b.delta1_max >= 1.8 && b.quantile_delta1_max < 1.0, "d = {delay}: {b:?}");
+        let named: Vec<f64> = id.beyond_quantile.iter().map(|e| e.t_start_s).collect();
+        for push in [3.0, 5.0, 7.0] {
+            assert!(
+                id.beyond_quantile.iter().any(|e| e.t_start_s <= push + 0.1 && e.t_end_s > push && !e.held_out),
+                "d = {delay}: the push at {push} s named as a fitted segment above the quantile: {named:?}"
+            );
+        }
+        let w = id.warnings.iter().find(|w| w.contains("covers every segment")).expect("the report says so");
+        assert!(w.contains("none of them was held out"), "{w}");
+        let covering = Profile::parse(
+            Path::new("covering.toml"),
+            &profile_out::profile_text(&id, WriteChoice::default()).expect("text").text,
+        )
+        .expect("the written profile loads");
+        let run = pressed(delay, covering);
+        assert_eq!(run.violations, 0, "d = {delay}: the covering profile crosses on its own plant: {run:?}");
+
+        // The quantile, asked for: written as asked, the pushes it leaves out said — and on this
+        // plant it does cross (the finding), so the check above is one that can fail.
+        let asked = identify(&rec, &IdentifyOptions::asking(Some(0.99))).expect("identifies");
+        assert!(!asked.bounds.covers_every_segment);
+        assert_eq!(asked.bounds.delta1_max, b.quantile_delta1_max);
+        let w = asked.warnings.iter().find(|w| w.starts_with("--coverage 0.99 writes")).expect("said");
+        assert!(w.contains(&format!("{:.3} m/s² would cover them", b.delta1_max)), "{w}");
+        if delay == 0 {
+            let quantile = Profile::parse(
+                Path::new("quantile.toml"),
+                &profile_out::profile_text(&asked, WriteChoice::default()).expect("text").text,
+            )
+            .expect("loads");
+            let run = pressed(delay, quantile);
+            assert!(run.violations > 0, "the quantile's profile was expected to cross here: {run:?}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_cli_names_what_an_asked_coverage_leaves_out_and_refuses_one_out_of_range() {
+    // `--coverage` out of (0, 1) is refused with its range; without it, the default covers.
+    let out = common::cartlab().args(["identify", "missing.mcap", "--coverage", "1.5"]).output().expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("must be a number in (0, 1), got 1.5"));
+    let help = common::cartlab().args(["identify", "--help"]).output().expect("runs");
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(help.contains("covers every segment"), "{help}");
+}
