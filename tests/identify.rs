@@ -224,7 +224,7 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
         nominal.details.profile_text.replacen("controller = \"robust-cbf-clf-qp\"", "controller = \"cbf-clf-qp\"", 1);
     assert!(nominal.details.profile_text.contains("controller = \"cbf-clf-qp\""));
     let robust_out = dir.join("from-nominal.toml");
-    let (p_robust, warnings) =
+    let (p_robust, warnings, _) =
         profile_out::write_profile(&nominal, &robust_out, WriteChoice::default()).expect("writes");
     assert_eq!(p_robust.settings.kind, ControllerKind::RobustCbfClfQp);
     assert!(warnings.is_empty(), "{warnings:?}");
@@ -237,9 +237,12 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
     );
     let asked = WriteChoice { controller: Some(ControllerKind::CbfClfQp) };
     let nominal_out = dir.join("nominal.toml");
-    let (p_nominal, warnings) = profile_out::write_profile(&id, &nominal_out, asked).expect("writes");
+    let (p_nominal, warnings, _) = profile_out::write_profile(&id, &nominal_out, asked).expect("writes");
     assert_eq!(p_nominal.settings.kind, ControllerKind::CbfClfQp);
-    assert!(warnings.len() == 1 && warnings[0].contains("ignores the identified Δ bounds"), "{warnings:?}");
+    assert!(warnings[0].contains("ignores the identified Δ bounds"), "{warnings:?}");
+    // The replay check holds only a controller that uses the bounds to them: this one may
+    // cross on the recording's disturbance, and then it is said, not refused.
+    assert!(warnings.len() == 1 || warnings[1].contains("cbf-clf-qp crosses"), "{warnings:?}");
     assert!(
         std::fs::read_to_string(&nominal_out).expect("text").contains("warning: controller cbf-clf-qp: it ignores")
     );

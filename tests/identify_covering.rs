@@ -4,7 +4,8 @@
 //! segments), Δ1max came out at a third of what they need, and the written profile crossed
 //! x_max on that very plant. Now Δ1max covers every segment by default (spec §10.4) and the
 //! report names the segments above the quantile; `--coverage C` still writes the quantile, and
-//! says what it leaves out.
+//! says what it leaves out; and before any profile is written it is replayed on the recording's
+//! own disturbance (`identify::replay`), and one that crosses there is not written.
 
 // A test states what it expects with `expect`: its failure is the test's report (the crate forbids
 // them outside tests, Cargo.toml `[lints]`).
@@ -90,6 +91,13 @@ fn a_pushed_carts_profile_covers_the_pushes_and_is_safe_on_its_own_plant_at_100_
         .expect("the written profile loads");
         let run = pressed(delay, covering);
         assert_eq!(run.violations, 0, "d = {delay}: the covering profile crosses on its own plant: {run:?}");
+        // Written, after the replay check on the recording's own disturbance, which says so.
+        let out = dir.join(format!("covering-d{delay}.toml"));
+        let (_, _, replayed) = profile_out::write_profile(&id, &out, WriteChoice::default()).expect("written");
+        assert!(replayed.starts_with("replayed pressed against x_max"), "{replayed}");
+        let text = std::fs::read_to_string(&out).unwrap();
+        let header: Vec<&str> = text.lines().take_while(|l| l.starts_with('#')).collect();
+        assert!(header.last().is_some_and(|l| l.contains(&replayed)), "the header ends with it: {header:?}");
 
         // The quantile, asked for: written as asked, the pushes it leaves out said — and on this
         // plant it does cross (the finding), so the check above is one that can fail.
@@ -106,6 +114,17 @@ fn a_pushed_carts_profile_covers_the_pushes_and_is_safe_on_its_own_plant_at_100_
             .expect("loads");
             let run = pressed(delay, quantile);
             assert!(run.violations > 0, "the quantile's profile was expected to cross here: {run:?}");
+            // And the replay check sees it from the recording alone: not written, with why.
+            let out = dir.join("quantile.toml");
+            let e = profile_out::write_profile(&asked, &out, WriteChoice::default()).unwrap_err();
+            match &e {
+                cartlab::identify::IdentifyError::ReplayCrosses { x_max_mm, max_x1_mm, .. } => {
+                    assert!(*max_x1_mm > *x_max_mm && *max_x1_mm < *x_max_mm + 1.0, "{e}");
+                }
+                other => panic!("{other}"),
+            }
+            assert!(e.to_string().contains("its bounds do not hold the data they came from"), "{e}");
+            assert!(!out.exists(), "nothing written");
         }
     }
     let _ = std::fs::remove_dir_all(&dir);

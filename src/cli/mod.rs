@@ -63,10 +63,11 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             // that would otherwise look like success.
             if let Some(out) = &args.write_profile {
                 let choice = cartlab::identify::profile_out::WriteChoice { controller: args.controller };
-                let (_, warnings) = cartlab::identify::profile_out::write_profile(&id, out, choice)?;
+                let (_, warnings, replayed) = cartlab::identify::profile_out::write_profile(&id, out, choice)?;
                 for w in warnings {
                     eprintln!("warning: {}: {w}", out.display());
                 }
+                eprintln!("{}: {replayed}", out.display());
             }
             print_report(args.json, &id, |r| r.text())?;
             if let Some(out) = &args.write_profile {

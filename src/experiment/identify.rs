@@ -179,7 +179,7 @@ fn one_case(
         run_scripted(&rig, shipped, rate, excitation_s, script.clone(), Some(&recording), |_| {})?;
         let id = identify(&recording, &IdentifyOptions::default())
             .map_err(|source| IdentifyExperimentError::Identify { case, source })?;
-        let (profile, _) = profile_out::write_profile(&id, &written, profile_out::WriteChoice::default())
+        let (profile, _, _) = profile_out::write_profile(&id, &written, profile_out::WriteChoice::default())
             .map_err(|source| IdentifyExperimentError::Identify { case, source })?;
         let profile = Profile::load(&written).map(|p| Profile { text: profile.text, ..p })?;
         Ok::<_, IdentifyExperimentError>((id, profile))

@@ -124,6 +124,21 @@ pub enum IdentifyError {
         /// Which test failed, with the measured value and the threshold.
         reason: String,
     },
+    /// The profile would cross `x_max` on the recording's own disturbance (spec §10.4, the
+    /// replay check): not written.
+    #[error(
+        "{path}: not written: pressed against x_max {x_max_mm:.2} mm under this recording's own disturbance, the profile lets the cart reach {max_x1_mm:.2} mm at t = {at_t_s:.2} s (more than one encoder count over): its bounds do not hold the data they came from; identify from a longer or calmer session, or raise delta1_max"
+    )]
+    ReplayCrosses {
+        /// The profile that would have been written.
+        path: PathBuf,
+        /// The profile's x_max \[mm\].
+        x_max_mm: f64,
+        /// The highest position the replay reached \[mm\].
+        max_x1_mm: f64,
+        /// When \[s of the recording's session time\].
+        at_t_s: f64,
+    },
     /// The `--write-profile` target exists already: a profile is never overwritten.
     #[error("{path} already exists; refusing to overwrite it")]
     ProfileExists {

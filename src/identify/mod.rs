@@ -12,6 +12,7 @@ pub mod differentiator;
 pub mod error;
 pub mod fit;
 pub mod profile_out;
+pub mod replay;
 pub mod residual;
 
 use std::path::{Path, PathBuf};
@@ -153,6 +154,13 @@ pub struct Details {
     pub profile_text: String,
     /// The name of the rig the session ran on.
     pub rig_name: String,
+    /// The recorded rig file (where it came from, and its text): the encoder and DAC of the
+    /// replay check.
+    pub rig_source: String,
+    /// The rig file's text.
+    pub rig_text: String,
+    /// The recording's disturbance under the identified model, for the replay check.
+    pub disturbance: replay::Disturbance,
 }
 
 /// `cartlab identify --json` prints exactly this.
@@ -402,8 +410,21 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
             profile_source: info.profile_source.clone(),
             profile_text: info.profile_text.clone(),
             rig_name: info.rig_name.clone(),
+            rig_source: info.rig_source.clone(),
+            rig_text: info.rig_text.clone(),
+            disturbance: disturbance(s, &seg, &terms, &model),
         },
     })
+}
+
+/// The residual of every scored tick on the series' grid, 0 elsewhere: the recording's own
+/// disturbance under the identified model (module `replay`).
+fn disturbance(s: &Series, seg: &Segmented, terms: &ErrorTerms, model: &ModelFit) -> replay::Disturbance {
+    let mut r_m_s2 = vec![0.0; s.len()];
+    for ((k, _, _), res) in seg.ticks.iter().zip(&terms.residuals) {
+        r_m_s2[*k] = res.r_m_s2;
+    }
+    replay::Disturbance { r_m_s2, first_t_s: s.first_t_s, model: (model.mass, model.damping, model.stiffness) }
 }
 
 /// The refusals before any arithmetic (spec §10.5): a coverage outside (0, 1), a recording

@@ -1,15 +1,17 @@
 //! `--write-profile`: the profile the recording was made with (its text, from the session's
 //! metadata), with the identified model and bounds put in and a comment block saying where
-//! they came from; validated as a profile before the file is created, and never over an
-//! existing file (spec §10.6).
+//! they came from; validated as a profile and replayed on the recording's own disturbance
+//! (module `replay`: one that crosses is refused) before the file is created, and never over
+//! an existing file (spec §10.4, §10.6).
 
 use std::path::Path;
 
 use toml_edit::{DocumentMut, Item, Table, value};
 
-use super::{Identification, IdentifyError};
+use super::{Identification, IdentifyError, replay};
 use crate::config::Profile;
 use crate::control::ControllerKind;
+use crate::rig::Rig;
 
 /// What `--write-profile` writes besides the identified values.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -188,9 +190,14 @@ pub fn write_profile(
     id: &Identification,
     out: &Path,
     choice: WriteChoice,
-) -> Result<(Profile, Vec<String>), IdentifyError> {
-    let WrittenProfile { text, warnings } = profile_text(id, choice)?;
+) -> Result<(Profile, Vec<String>, String), IdentifyError> {
+    let WrittenProfile { text, mut warnings } = profile_text(id, choice)?;
     let profile = Profile::parse(out, &text)?;
+    let replayed = replay_check(id, &profile, out, &mut warnings)?;
+    // The replay's line ends the header (the leading comment block).
+    let header_end = text.lines().take_while(|l| l.starts_with('#')).map(|l| l.len() + 1).sum::<usize>();
+    let text =
+        format!("{}#   {replayed}\n{}", &text[..header_end.min(text.len())], &text[header_end.min(text.len())..]);
     // Whole or not at all (crate::output): never over an existing file, no half profile left
     // by a failed write or a signal (it would refuse every retry as "already exists").
     crate::output::write_whole(out, text.as_bytes(), crate::output::Overwrite::Refuse).map_err(|e| match e {
@@ -198,7 +205,56 @@ pub fn write_profile(
         crate::output::OutputError::Io { path, source } => IdentifyError::Write { path, cause: source },
         other => IdentifyError::Write { path: out.to_path_buf(), cause: std::io::Error::other(other) },
     })?;
-    Ok((profile, warnings))
+    Ok((profile, warnings, replayed))
+}
+
+/// The replay check (module `replay`, spec §10.4): the profile pressed against its x_max under
+/// the recording's own disturbance. A crossing refuses the write (a warning instead for a
+/// controller chosen explicitly that ignores the bounds); a rig file that no longer
+/// parses, or a controller that cannot be built, skips it with a warning. Returns the line
+/// that says what it found.
+fn replay_check(
+    id: &Identification,
+    profile: &Profile,
+    out: &Path,
+    warnings: &mut Vec<String>,
+) -> Result<String, IdentifyError> {
+    let d = &id.details;
+    let outcome = Rig::parse(Path::new(&d.rig_source), &d.rig_text)
+        .ok()
+        .and_then(|rig| replay::replay(profile, &rig, d.period_s, d.delay_ticks, &d.disturbance));
+    let Some(o) = outcome else {
+        let why = "replay check skipped: the recorded rig file or the profile's controller could not be built";
+        warnings.push(why.to_string());
+        return Ok(why.to_string());
+    };
+    if o.crossed() && !profile.settings.kind.is_robust() {
+        // An explicit choice of a controller that ignores the bounds (already warned about):
+        // the replay cannot hold it to them, so it says what it saw.
+        let seen = format!(
+            "replayed pressed against x_max under this recording's own disturbance (spec §10.4): {} crosses, x1 up to {:.3} mm against x_max {:.3} mm at t = {:.2} s",
+            profile.settings.kind.name(),
+            o.max_x1_m * 1e3,
+            o.x_max_m * 1e3,
+            o.at_t_s
+        );
+        warnings.push(seen.clone());
+        return Ok(seen);
+    }
+    if o.crossed() {
+        return Err(IdentifyError::ReplayCrosses {
+            path: out.to_path_buf(),
+            x_max_mm: o.x_max_m * 1e3,
+            max_x1_mm: o.max_x1_m * 1e3,
+            at_t_s: o.at_t_s,
+        });
+    }
+    Ok(format!(
+        "replayed pressed against x_max under this recording's own disturbance (spec §10.4): x1 at most {:.3} mm against x_max {:.3} mm, {} infeasible ticks",
+        o.max_x1_m * 1e3,
+        o.x_max_m * 1e3,
+        o.infeasible
+    ))
 }
 
 #[cfg(test)]
