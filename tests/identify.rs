@@ -111,6 +111,22 @@ fn a_recording_that_lacks_excitation_is_refused_with_its_reason() {
     let e = identify(&cut, &opts).unwrap_err();
     assert!(matches!(e, IdentifyError::NoPositions { ticks: 0, states: 0, .. }), "{e}");
     assert!(e.to_string().contains("the file is incomplete"), "{e}");
+
+    // An excitation ended by a travel-limit disarm (a 200 N shove at 3 s): the refusal says
+    // what ended it, from the recording's events (issue 23, item 4), and one without any
+    // disarm says nothing of the kind.
+    let shoved =
+        format!("{}\n[[step]]\nat = 3.0\npush = {{ cart = 1, force_n = -200.0, duration_s = 0.3 }}\n", excite(60.0));
+    let p = record(&dir, "shoved", 2, shipped(), &shoved, 20.0);
+    let e = identify(&p, &opts).unwrap_err();
+    assert!(matches!(e, IdentifyError::MostlyDisarmed { .. }), "{e}");
+    let text = e.to_string();
+    assert!(
+        text.contains("; the rig was disarmed at 3.0") && text.contains("travel-limit (travel limit: x1 ="),
+        "{text}"
+    );
+    let calm = record(&dir, "calm-short", 2, shipped(), &excite(10.0), 11.0);
+    assert!(!identify(&calm, &opts).unwrap_err().to_string().contains("disarmed at"));
     let _ = std::fs::remove_dir_all(&dir);
 }
 

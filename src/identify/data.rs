@@ -9,7 +9,7 @@ use super::error::IdentifyError;
 use crate::control::QpSettings;
 use crate::record::{Recording, SessionInfo, Topic, TopicFilter, read_recording};
 use crate::rig::Rig;
-use crate::vocab::SafetyState;
+use crate::vocab::{EventKind, EventRecord, SafetyState};
 
 /// Ticks on one grid from the first recorded tick; a tick missing from the recording is
 /// `present = false`.
@@ -43,6 +43,10 @@ pub struct Series {
     /// What the recording lost, for the report: cut short, damaged chunks, missing ticks
     /// (issue 23: identify printed bounds from damaged files without saying so).
     pub lost: Vec<String>,
+    /// What ended the armed time, from the recording's events, for a refusal to quote (issue
+    /// 23: excitations ended by a travel-limit disarm were refused without saying so); empty
+    /// when nothing did, else `"; …"`.
+    pub disarmed_by: String,
 }
 
 impl Series {
@@ -65,6 +69,43 @@ impl Series {
 /// damaged chunk), and a fixed allowance besides: past that the numbers are not a session's.
 const MAX_SPAN_PER_TICK: u64 = 4;
 const MAX_SPAN_SLACK: u64 = 100_000;
+
+/// Events that end the armed time (a request, or a fault the safety layer disarms on), as a
+/// refusal quotes them: `"; the rig was disarmed at 7.58 s: travel-limit (…)"`, the first few.
+fn disarmed_by(events: &[EventRecord]) -> String {
+    const QUOTED: usize = 4;
+    let ending: Vec<&EventRecord> = events
+        .iter()
+        .filter(|e| {
+            matches!(
+                e.kind,
+                EventKind::Disarmed
+                    | EventKind::EStop
+                    | EventKind::TravelLimit
+                    | EventKind::WatchdogTrip
+                    | EventKind::NonFinite
+                    | EventKind::BridgeAlarm
+                    | EventKind::LinkDown
+                    | EventKind::Stall
+                    | EventKind::RecorderFailed
+                    | EventKind::Panic
+            )
+        })
+        .collect();
+    if ending.is_empty() {
+        return String::new();
+    }
+    let name = |k: EventKind| serde_json::to_value(k).ok().and_then(|v| v.as_str().map(str::to_owned));
+    let mut said: Vec<String> = ending
+        .iter()
+        .take(QUOTED)
+        .map(|e| format!("at {:.2} s: {} ({})", e.t_s, name(e.kind).as_deref().unwrap_or("event"), e.message))
+        .collect();
+    if ending.len() > QUOTED {
+        said.push(format!("and {} more", ending.len() - QUOTED));
+    }
+    format!("; the rig was disarmed {}", said.join(", "))
+}
 
 /// What `rec` lost, each said with its size: the file cut short, damaged chunks, ticks
 /// missing between the first and the last.
@@ -91,7 +132,7 @@ fn data_lost(rec: &Recording, span_ticks: usize) -> Vec<String> {
 
 /// Reads `path`'s ticks and states.
 pub fn read(path: &Path) -> Result<Series, IdentifyError> {
-    let rec = read_recording(path, &TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params]))?;
+    let rec = read_recording(path, &TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params, Topic::Events]))?;
     from_recording(path, &rec)
 }
 
@@ -134,6 +175,7 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
         velocity_lag_s: settings.sampling.velocity_lag_s,
         session,
         lost: data_lost(rec, n),
+        disarmed_by: disarmed_by(&rec.events),
     };
     // The input bounds in force at each tick: the session's, then every applied edit's (each
     // parameter record carries the settings after it).

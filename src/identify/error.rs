@@ -59,12 +59,14 @@ pub enum IdentifyError {
     Coverage(f64),
     /// Armed less than half of the recorded ticks.
     #[error(
-        "{path}: armed in only {:.0} % of the {ticks} ticks: an identification needs the controller driving the cart most of the session",
+        "{path}: armed in only {:.0} % of the {ticks} ticks: an identification needs the controller driving the cart most of the session{disarmed_by}",
         armed_fraction * 100.0
     )]
     MostlyDisarmed {
         /// The recording.
         path: PathBuf,
+        /// What ended the armed time, from the recording's events (`"; the rig was disarmed …"`), or empty.
+        disarmed_by: String,
         /// Fraction of the recorded ticks that were armed, in \[0, 1\].
         armed_fraction: f64,
         /// Ticks recorded with a position and a force.
@@ -72,11 +74,13 @@ pub enum IdentifyError {
     },
     /// Too little usable data for the fit and the coverage asked.
     #[error(
-        "{path}: too short: {usable_s:.1} s of armed, unsaturated ticks give {segments} held-out segments of {segment_s} s; coverage {coverage} needs {needed} (about {needed_s:.0} s of excitation; see the README, \"Identifying Δ bounds\")"
+        "{path}: too short: {usable_s:.1} s of armed, unsaturated ticks give {segments} held-out segments of {segment_s} s; coverage {coverage} needs {needed} (about {needed_s:.0} s of excitation; see the README, \"Identifying Δ bounds\"){disarmed_by}"
     )]
     TooShort {
         /// The recording.
         path: PathBuf,
+        /// What ended the armed time, from the recording's events (`"; the rig was disarmed …"`), or empty.
+        disarmed_by: String,
         /// Time covered by the usable ticks (armed, unsaturated, their whole window recorded) \[s\].
         usable_s: f64,
         /// Held-out (calibration) segments the recording gives.
@@ -92,13 +96,15 @@ pub enum IdentifyError {
     },
     /// The command sat at an input bound too often: the force acting is not the controller's.
     #[error(
-        "{path}: saturated: the force sent was at an input bound in {:.1} % of the armed ticks (at most {:.0} %): lower the excitation's amplitude or band",
+        "{path}: saturated: the force sent was at an input bound in {:.1} % of the armed ticks (at most {:.0} %): lower the excitation's amplitude or band{disarmed_by}",
         fraction * 100.0,
         limit * 100.0
     )]
     Saturated {
         /// The recording.
         path: PathBuf,
+        /// What ended the armed time, from the recording's events (`"; the rig was disarmed …"`), or empty.
+        disarmed_by: String,
         /// Fraction of the armed ticks whose force sent sat at `u_min` or `u_max`.
         fraction: f64,
         /// The largest fraction accepted (`MAX_SATURATED_FRACTION`).
@@ -106,21 +112,25 @@ pub enum IdentifyError {
     },
     /// The regressors are nearly collinear: the law's terms cannot be told apart.
     #[error(
-        "{path}: ill-conditioned: the regressors (acceleration, velocity, position, sgn velocity) have condition number {condition:.3e} (at most {limit:e}): the motion does not separate mass, damping, stiffness and friction; excite a wider band"
+        "{path}: ill-conditioned: the regressors (acceleration, velocity, position, sgn velocity) have condition number {condition:.3e} (at most {limit:e}): the motion does not separate mass, damping, stiffness and friction; excite a wider band{disarmed_by}"
     )]
     IllConditioned {
         /// The recording.
         path: PathBuf,
+        /// What ended the armed time, from the recording's events (`"; the rig was disarmed …"`), or empty.
+        disarmed_by: String,
         /// Condition number of the unit-norm regressors (infinite when singular or too few rows).
         condition: f64,
         /// The largest condition number accepted (`MAX_CONDITION`).
         limit: f64,
     },
     /// The cart hardly moved, or its acceleration is lost in the differentiator's noise.
-    #[error("{path}: no excitation: {reason}")]
+    #[error("{path}: no excitation: {reason}{disarmed_by}")]
     Unexcited {
         /// The recording.
         path: PathBuf,
+        /// What ended the armed time, from the recording's events (`"; the rig was disarmed …"`), or empty.
+        disarmed_by: String,
         /// Which test failed, with the measured value and the threshold.
         reason: String,
     },

@@ -302,6 +302,7 @@ impl Segmented {
             coverage: opts.coverage,
             needed: self.needed,
             needed_s: 2.0 * self.needed as f64 * opts.segment_s,
+            disarmed_by: s.disarmed_by.clone(),
         }
     }
 }
@@ -437,12 +438,22 @@ fn check_gates(path: &Path, s: &Series, coverage: f64) -> Result<(), IdentifyErr
     let armed = (0..s.len()).filter(|&i| s.present[i] && s.armed[i]).count();
     let armed_fraction = if recorded > 0 { armed as f64 / recorded as f64 } else { 0.0 };
     if armed_fraction < MIN_ARMED_FRACTION {
-        return Err(IdentifyError::MostlyDisarmed { path: path.to_path_buf(), armed_fraction, ticks: recorded });
+        return Err(IdentifyError::MostlyDisarmed {
+            path: path.to_path_buf(),
+            armed_fraction,
+            ticks: recorded,
+            disarmed_by: s.disarmed_by.clone(),
+        });
     }
     let saturated = (0..s.len()).filter(|&i| s.present[i] && s.armed[i] && s.saturated[i]).count();
     let fraction = saturated as f64 / armed as f64;
     if fraction > MAX_SATURATED_FRACTION {
-        return Err(IdentifyError::Saturated { path: path.to_path_buf(), fraction, limit: MAX_SATURATED_FRACTION });
+        return Err(IdentifyError::Saturated {
+            path: path.to_path_buf(),
+            fraction,
+            limit: MAX_SATURATED_FRACTION,
+            disarmed_by: s.disarmed_by.clone(),
+        });
     }
     Ok(())
 }
@@ -510,14 +521,25 @@ fn fit_model(path: &Path, s: &Series, seg: &Segmented, sg: &SavitzkyGolay) -> Re
                 moving_fraction * 100.0,
                 MIN_MOVING_FRACTION * 100.0
             ),
+            disarmed_by: s.disarmed_by.clone(),
         });
     }
     let batch: Vec<usize> = moving.iter().map(|(k, _, _)| (k / seg.seg_ticks / 2) % BATCHES).collect();
     let Some(fit) = fit::fit(&rows, &batch, BATCHES) else {
-        return Err(IdentifyError::IllConditioned { path: path_buf(), condition: f64::INFINITY, limit: MAX_CONDITION });
+        return Err(IdentifyError::IllConditioned {
+            path: path_buf(),
+            condition: f64::INFINITY,
+            limit: MAX_CONDITION,
+            disarmed_by: s.disarmed_by.clone(),
+        });
     };
     if fit.condition.is_nan() || fit.condition > MAX_CONDITION {
-        return Err(IdentifyError::IllConditioned { path: path_buf(), condition: fit.condition, limit: MAX_CONDITION });
+        return Err(IdentifyError::IllConditioned {
+            path: path_buf(),
+            condition: fit.condition,
+            limit: MAX_CONDITION,
+            disarmed_by: s.disarmed_by.clone(),
+        });
     }
     let [mass, fitted_damping, stiffness, coulomb] = fit.theta;
     let mass_se = fit.std_error[0];
@@ -528,6 +550,7 @@ fn fit_model(path: &Path, s: &Series, seg: &Segmented, sg: &SavitzkyGolay) -> Re
                 "the mass comes out as {mass:.4} ± {mass_se:.4} kg (a relative standard error above {:.0} %): the acceleration is lost in the differentiator's noise",
                 MAX_MASS_RELATIVE_SE * 100.0
             ),
+            disarmed_by: s.disarmed_by.clone(),
         });
     }
     // The sampled barrier needs c̃ ≥ 0 (spec §9.7: braking must not weaken with speed). A
