@@ -140,3 +140,46 @@ fn the_cli_names_what_an_asked_coverage_leaves_out_and_refuses_one_out_of_range(
     let help = String::from_utf8_lossy(&help.stdout);
     assert!(help.contains("covers every segment"), "{help}");
 }
+
+#[test]
+fn a_table_shaken_inside_the_band_keeps_the_carts_own_mass_inside_the_interval() {
+    // Issue 23, item 2: a loaded cart on a table shaken at 5 Hz, 3 m/s² (inside the
+    // excitation's 0.5–8 Hz band): the unmeasured base force pulls the fitted mass far off
+    // (2.03 kg at 1 kHz, 2.38 at 100 Hz, for 2.77), and the plant's own Δ2 against the written
+    // mass, m̃/m − 1, must still lie inside the written interval (spec §10.4: the interval spans
+    // the stretches' and the sliding fit's masses).
+    let dir = std::env::temp_dir().join(format!("cartlab-test-shaken5-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for rate in [1000.0, 100.0] {
+        let mut rig = Rig::sim_case(3).expect("case 3");
+        let sim = rig.sim.as_mut().expect("sim");
+        let table = sim.disturbances.table.as_mut().expect("a shaken table");
+        table.sines[0].amplitude_m_s2 = 3.0;
+        table.sines[0].freq_hz = 5.0;
+        let cart = &sim.plant.carts[0];
+        let true_mass = cart.mass_kg + cart.load_kg;
+        let rec = dir.join(format!("shaken-{rate}.mcap"));
+        let cfg = SessionConfig {
+            mode: LoopMode::LockStep,
+            duration_s: Some(62.0),
+            script: Script::parse(Path::new("excite"), EXCITE_SCRIPT_TOML).expect("script"),
+            record: Some(rec.clone()),
+            recorder_queue: (62.0 * rate) as usize + 4096,
+            ..SessionConfig::new(rig, Profile::embedded_default().unwrap(), rate)
+        };
+        run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+        let id = identify(&rec, &IdentifyOptions::default()).expect("identifies");
+        let own = id.model.mass_kg / true_mass - 1.0;
+        let b = id.bounds;
+        assert!(
+            b.delta2_min <= own && own <= b.delta2_max,
+            "{rate} Hz: the cart's own Δ2 {own:.3} (mass {:.3} written, {true_mass} true) outside [{}, {}]",
+            id.model.mass_kg,
+            b.delta2_min,
+            b.delta2_max
+        );
+        assert!(own < -0.1, "{rate} Hz: the shake does bias the fit ({own:.3}), so the check has teeth");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
