@@ -7,9 +7,12 @@ use std::path::Path;
 
 use super::error::IdentifyError;
 use crate::control::QpSettings;
-use crate::record::{Recording, SessionInfo, Topic, TopicFilter, read_recording};
+use serde::Deserialize;
+
+use crate::record::types::topics::nullable;
+use crate::record::{Recording, RecordingFile, Recovery, SessionInfo, Topic, TopicFilter};
 use crate::rig::Rig;
-use crate::vocab::{EventKind, EventRecord, SafetyState};
+use crate::vocab::{EventKind, EventRecord, ParamRecord, SafetyState};
 
 /// Ticks on one grid from the first recorded tick; a tick missing from the recording is
 /// `present = false`.
@@ -107,10 +110,9 @@ fn disarmed_by(events: &[EventRecord]) -> String {
     format!("; the rig was disarmed {}", said.join(", "))
 }
 
-/// What `rec` lost, each said with its size: the file cut short, damaged chunks, ticks
-/// missing between the first and the last.
-fn data_lost(rec: &Recording, span_ticks: usize) -> Vec<String> {
-    let r = &rec.recovery;
+/// What the recording lost, each said with its size: the file cut short, damaged chunks,
+/// ticks missing between the first and the last.
+fn data_lost(r: &Recovery, ticks: usize, span_ticks: usize) -> Vec<String> {
     let mut lost = Vec::new();
     if !r.complete {
         lost.push(format!(
@@ -121,7 +123,7 @@ fn data_lost(rec: &Recording, span_ticks: usize) -> Vec<String> {
     if let Some(d) = r.damage_summary() {
         lost.push(format!("the recording is {d}; identified without them"));
     }
-    let missing = span_ticks.saturating_sub(rec.ticks.len());
+    let missing = span_ticks.saturating_sub(ticks);
     if missing > 0 {
         lost.push(format!(
             "{missing} of {span_ticks} ticks between the first and the last are missing (not recorded or lost): the windows across them are not used"
@@ -130,16 +132,96 @@ fn data_lost(rec: &Recording, span_ticks: usize) -> Vec<String> {
     lost
 }
 
-/// Reads `path`'s ticks and states.
+/// What identify reads of a `/control/tick` message.
+#[derive(Debug, Clone, Copy, Deserialize)]
+struct TickFacts {
+    tick: u64,
+    t_s: f64,
+    #[serde(default = "nullable::absent", deserialize_with = "nullable::f64")]
+    u_sent_n: f64,
+    safety: SafetyState,
+}
+
+/// What identify reads of a `/cart/state` message: its tick and cart 1's position.
+#[derive(Debug, Deserialize)]
+struct StateFacts {
+    tick: u64,
+    #[serde(deserialize_with = "nullable::vec_f64")]
+    x_m: Vec<f64>,
+}
+
+/// The parts of a recording identify uses: a few dozen bytes a tick, not the whole messages
+/// (issue 23: an hour at 1 kHz decoded whole took 3.7 GB).
+#[derive(Debug, Default)]
+struct Facts {
+    ticks: Vec<TickFacts>,
+    /// (tick, cart 1's estimated position \[m\]).
+    states: Vec<(u64, f64)>,
+    params: Vec<ParamRecord>,
+    events: Vec<EventRecord>,
+}
+
+impl Facts {
+    fn push(&mut self, topic: Topic, data: &[u8]) -> Result<(), serde_json::Error> {
+        match topic {
+            Topic::Tick => self.ticks.push(serde_json::from_slice(data)?),
+            Topic::State => {
+                let st: StateFacts = serde_json::from_slice(data)?;
+                self.states.push((st.tick, st.x_m.first().copied().unwrap_or(f64::NAN)));
+            }
+            Topic::Params => self.params.push(serde_json::from_slice(data)?),
+            Topic::Events => self.events.push(serde_json::from_slice(data)?),
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn append(&mut self, mut other: Facts) {
+        self.ticks.append(&mut other.ticks);
+        self.states.append(&mut other.states);
+        self.params.append(&mut other.params);
+        self.events.append(&mut other.events);
+    }
+}
+
+/// Reads `path`'s ticks, states, parameter records and events, streamed a few chunks at a
+/// time into what identify uses of them (memory a few dozen bytes a tick).
 pub fn read(path: &Path) -> Result<Series, IdentifyError> {
-    let rec = read_recording(path, &TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params, Topic::Events]))?;
-    from_recording(path, &rec)
+    let file = RecordingFile::open(path)?;
+    let ix = file.index()?;
+    let mut facts = Facts::default();
+    let filter = TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params, Topic::Events]);
+    let recovery = ix.stream(
+        &filter,
+        |acc: &mut Facts, topic, _log_time, data| Ok(acc.push(topic, data)?),
+        |part| facts.append(part),
+    )?;
+    series(path, ix.session().cloned(), &facts, &recovery)
 }
 
 /// The series of a recording already read: its ticks on one grid, the input bounds in force at each, and the
 /// session's period, delay and encoder; refused when it has no session, no readable settings or no position.
 pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyError> {
-    let session = rec.session.clone().ok_or_else(|| IdentifyError::NoSession { path: path.into() })?;
+    let facts = Facts {
+        ticks: rec
+            .ticks
+            .iter()
+            .map(|t| TickFacts { tick: t.tick, t_s: t.t_s, u_sent_n: t.u_sent_n, safety: t.safety })
+            .collect(),
+        states: rec.states.iter().map(|st| (st.tick, st.x_m.first().copied().unwrap_or(f64::NAN))).collect(),
+        params: rec.params.clone(),
+        events: rec.events.clone(),
+    };
+    series(path, rec.session.clone(), &facts, &rec.recovery)
+}
+
+fn series(
+    path: &Path,
+    session: Option<SessionInfo>,
+    rec: &Facts,
+    recovery: &Recovery,
+) -> Result<Series, IdentifyError> {
+    let session = session.ok_or_else(|| IdentifyError::NoSession { path: path.into() })?;
     let settings: QpSettings = serde_json::from_str(&session.settings)
         .map_err(|e| IdentifyError::Settings { path: path.into(), cause: e.to_string() })?;
     let period_s = if settings.sampling.period_s > 0.0 { settings.sampling.period_s } else { 1.0 / session.rate_hz };
@@ -174,7 +256,7 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
         noise_counts_rms,
         velocity_lag_s: settings.sampling.velocity_lag_s,
         session,
-        lost: data_lost(rec, n),
+        lost: data_lost(recovery, rec.ticks.len(), n),
         disarmed_by: disarmed_by(&rec.events),
     };
     // The input bounds in force at each tick: the session's, then every applied edit's (each
@@ -206,9 +288,8 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
         s.saturated[i] = t.u_sent_n >= u_max - tol || t.u_sent_n <= u_min + tol;
         s.present[i] = t.u_sent_n.is_finite();
     }
-    for st in &rec.states {
-        if let (Some(i), Some(&x)) = (st.tick.checked_sub(first).map(|i| i as usize).filter(|&i| i < n), st.x_m.first())
-        {
+    for &(tick, x) in &rec.states {
+        if let Some(i) = tick.checked_sub(first).map(|i| i as usize).filter(|&i| i < n) {
             s.x_m[i] = x;
         }
     }
@@ -218,7 +299,7 @@ pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyEr
     if !s.present.contains(&true) {
         // Said plainly rather than as "armed in 0 % of 0 ticks": usually a file cut short, its
         // positions in the chunk that was lost.
-        let r = &rec.recovery;
+        let r = recovery;
         let why = if !r.complete {
             format!(
                 ": the file is incomplete ({} bytes unreadable at its end); `cartlab info` shows what was recovered",

@@ -233,23 +233,31 @@ impl Terms {
     }
 }
 
-pub(super) fn estimates(sg: &SavitzkyGolay, x: &[f64], u_acting: &[f64], k: usize) -> Option<Terms> {
+/// The window's velocity estimate at every tick of `x` (NaN where the window leaves the data),
+/// computed once: [`estimates`] reads it for the `2M + 2` periods of each tick's window, which
+/// it had recomputed per tick — a cost of `M²` a tick, the rate cubed over a session (issue 23:
+/// a 20 kHz recording ran for minutes).
+pub(super) fn velocities(sg: &SavitzkyGolay, x: &[f64]) -> Vec<f64> {
+    (0..x.len()).map(|j| sg.estimate(x, j).map_or(f64::NAN, |e| e.1)).collect()
+}
+
+/// The terms of tick `k` (spec §10.2), `v_hat` being [`velocities`] of `x` under `sg`.
+pub(super) fn estimates(sg: &SavitzkyGolay, x: &[f64], v_hat: &[f64], u_acting: &[f64], k: usize) -> Option<Terms> {
     let m = sg.half_width;
     let (_, vel_here, acc) = sg.estimate(x, k)?;
     let (mut pos, mut sgn) = (0.0, 0.0);
     for (i, w) in sg.hold.iter().enumerate() {
         // Period k − M + i, from tick j to j + 1: its mean position and velocity.
         let j = (k + i).checked_sub(m)?;
-        let (_, v0, _) = sg.estimate(x, j)?;
-        let (_, v1, _) = sg.estimate(x, j + 1)?;
-        let v = 0.5 * (v0 + v1);
+        let v = 0.5 * (v_hat.get(j)? + v_hat.get(j + 1)?);
         pos += w * 0.5 * (x[j] + x[j + 1]);
         sgn += w * v.signum();
     }
     let vel = sg.held_velocity(x, k)?;
     let t = Terms { pos, vel, acc, force: sg.held_force(u_acting, k)?, sgn, vel_here };
     // A tick missing from the recording is a NaN position: any window that reaches one (the
-    // sign term reads the velocities up to 2M + 1 ticks away) gives no estimate.
+    // sign term reads the velocities up to 2M + 1 ticks away) gives no estimate; a window
+    // leaving the data is a NaN velocity.
     [t.pos, t.vel, t.acc, t.force, t.sgn, t.vel_here].iter().all(|v| v.is_finite()).then_some(t)
 }
 
@@ -263,7 +271,7 @@ fn residual_weights(sg: &SavitzkyGolay, mass: f64, damping: f64, stiffness: f64,
         .map(|i| {
             let mut x = vec![0.0; n];
             x[i] = 1.0;
-            estimates(sg, &x, &u, span).map_or(0.0, |e| e.residual(mass, damping, stiffness).0)
+            estimates(sg, &x, &velocities(sg, &x), &u, span).map_or(0.0, |e| e.residual(mass, damping, stiffness).0)
         })
         .collect()
 }
@@ -282,9 +290,15 @@ pub(super) fn slides_one_way(v_hat: &[f64], k: usize, m: usize) -> bool {
 /// The ticks the identification works on: the usable ticks of the kept segments, with their
 /// terms under the full and the half-width window (spec §10.2, §10.4).
 struct Segmented {
+    /// The full window's velocity estimate at every tick ([`velocities`]).
+    v_hat: Vec<f64>,
     seg_ticks: usize,
     usable: usize,
-    ticks: Vec<(usize, Terms, Terms)>,
+    /// The kept ticks and their terms under the full window (the half window's, which only
+    /// the bias needs, are computed again there: keeping both cost 48 B a tick).
+    ticks: Vec<(usize, Terms)>,
+    /// The half window's velocity estimate at every tick.
+    v_half: Vec<f64>,
     fit_segments: usize,
     calibration_segments: usize,
     /// Calibration segments the coverage needs.
@@ -422,7 +436,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
 /// disturbance under the identified model (module `replay`).
 fn disturbance(s: &Series, seg: &Segmented, terms: &ErrorTerms, model: &ModelFit) -> replay::Disturbance {
     let mut r_m_s2 = vec![0.0; s.len()];
-    for ((k, _, _), res) in seg.ticks.iter().zip(&terms.residuals) {
+    for ((k, _), res) in seg.ticks.iter().zip(&terms.residuals) {
         r_m_s2[*k] = res.r_m_s2;
     }
     replay::Disturbance { r_m_s2, first_t_s: s.first_t_s, model: (model.mass, model.damping, model.stiffness) }
@@ -469,6 +483,7 @@ fn segment(
     sg_half: &SavitzkyGolay,
 ) -> Result<Segmented, IdentifyError> {
     let u_acting = s.acting_force();
+    let (v_full, v_half) = (velocities(sg, &s.x_m), velocities(sg_half, &s.x_m));
     let seg_ticks = ((opts.segment_s / s.period_s).round() as usize).max(1);
     let usable = usable_ticks(s, sg.half_width);
     let mut per_segment = vec![0usize; s.len() / seg_ticks + 1];
@@ -476,12 +491,15 @@ fn segment(
         per_segment[k / seg_ticks] += 1;
     }
     let kept = |seg: usize| per_segment[seg] * 2 >= seg_ticks;
-    let ticks: Vec<(usize, Terms, Terms)> = usable
+    let ticks: Vec<(usize, Terms)> = usable
         .iter()
         .filter(|&&k| kept(k / seg_ticks))
-        .filter_map(|&k| Some((k, estimates(sg, &s.x_m, &u_acting, k)?, estimates(sg_half, &s.x_m, &u_acting, k)?)))
+        .filter(|&&k| estimates(sg_half, &s.x_m, &v_half, &u_acting, k).is_some())
+        .filter_map(|&k| Some((k, estimates(sg, &s.x_m, &v_full, &u_acting, k)?)))
         .collect();
     let seg = Segmented {
+        v_hat: v_full,
+        v_half,
         seg_ticks,
         usable: usable.len(),
         ticks,
@@ -502,15 +520,13 @@ fn segment(
 fn fit_model(path: &Path, s: &Series, seg: &Segmented, sg: &SavitzkyGolay) -> Result<ModelFit, IdentifyError> {
     let path_buf = || path.to_path_buf();
     let m = sg.half_width;
-    let fit_ticks: Vec<&(usize, _, _)> =
-        seg.ticks.iter().filter(|(k, _, _)| (k / seg.seg_ticks).is_multiple_of(2)).collect();
-    let v_hat: Vec<f64> = (0..s.len()).map(|j| sg.estimate(&s.x_m, j).map_or(f64::NAN, |e| e.1)).collect();
+    let fit_ticks: Vec<&(usize, _)> = seg.ticks.iter().filter(|(k, _)| (k / seg.seg_ticks).is_multiple_of(2)).collect();
+    let v_hat = &seg.v_hat;
     let row = |e: &Terms| Row { acc_m_s2: e.acc, vel_m_s: e.vel, pos_m: e.pos, sgn: e.sgn, force_n: e.force };
-    let moving: Vec<&&(usize, Terms, Terms)> =
-        fit_ticks.iter().filter(|(_, e, _)| e.vel_here.abs() > STICK_SPEED_M_S).collect();
-    let rows: Vec<Row> = moving.iter().map(|(_, e, _)| row(e)).collect();
+    let moving: Vec<&&(usize, Terms)> = fit_ticks.iter().filter(|(_, e)| e.vel_here.abs() > STICK_SPEED_M_S).collect();
+    let rows: Vec<Row> = moving.iter().map(|(_, e)| row(e)).collect();
     let sliding_rows: Vec<Row> =
-        fit_ticks.iter().filter(|(k, _, _)| slides_one_way(&v_hat, *k, m)).map(|(_, e, _)| row(e)).collect();
+        fit_ticks.iter().filter(|(k, _)| slides_one_way(v_hat, *k, m)).map(|(_, e)| row(e)).collect();
     let moving_fraction = rows.len() as f64 / fit_ticks.len().max(1) as f64;
     if moving_fraction < MIN_MOVING_FRACTION {
         return Err(IdentifyError::Unexcited {
@@ -524,7 +540,7 @@ fn fit_model(path: &Path, s: &Series, seg: &Segmented, sg: &SavitzkyGolay) -> Re
             disarmed_by: s.disarmed_by.clone(),
         });
     }
-    let batch: Vec<usize> = moving.iter().map(|(k, _, _)| (k / seg.seg_ticks / 2) % BATCHES).collect();
+    let batch: Vec<usize> = moving.iter().map(|(k, _)| (k / seg.seg_ticks / 2) % BATCHES).collect();
     let Some(fit) = fit::fit(&rows, &batch, BATCHES) else {
         return Err(IdentifyError::IllConditioned {
             path: path_buf(),
@@ -584,8 +600,8 @@ fn error_terms(
     let span = 2 * m + 2;
     let w_full = residual_weights(sg, mass, damping, stiffness, span);
     let noise_term = half_count * l1(&w_full) + 4.0 * sigma_x * l2(&w_full);
-    let max_acc = seg.ticks.iter().map(|(_, e, _)| e.acc.abs()).fold(0.0, f64::max);
-    let max_vel = seg.ticks.iter().map(|(_, e, _)| e.vel.abs()).fold(0.0, f64::max);
+    let max_acc = seg.ticks.iter().map(|(_, e)| e.acc.abs()).fold(0.0, f64::max);
+    let max_vel = seg.ticks.iter().map(|(_, e)| e.vel.abs()).fold(0.0, f64::max);
     let estimator_term = s.velocity_lag_s * (damping.abs() * max_acc + stiffness.abs() * max_vel) / mass;
 
     let mh = sg_half.half_width;
@@ -594,12 +610,14 @@ fn error_terms(
     let diff_noise = half_count * l1(&diff_weights) + 4.0 * sigma_x * l2(&diff_weights);
     let richardson = (m * m) as f64 / (m * m - mh * mh).max(1) as f64;
     let residual = |e: &Terms| e.residual(mass, damping, stiffness);
+    let u_acting = s.acting_force();
     let residuals: Vec<Residual> = seg
         .ticks
         .iter()
-        .map(|(k, e, eh)| {
+        .map(|(k, e)| {
             let (r, mu) = residual(e);
-            let (rh, _) = residual(eh);
+            // Kept only where the half window has an estimate (`segment`).
+            let rh = estimates(sg_half, &s.x_m, &seg.v_half, &u_acting, *k).map_or(r, |eh| residual(&eh).0);
             let bias = richardson * ((r - rh).abs() - diff_noise).max(0.0);
             Residual { r_m_s2: r, mu_m_s2: mu, bias_m_s2: bias, segment: k / seg.seg_ticks }
         })

@@ -34,6 +34,7 @@ pub fn session_residuals(path: &Path, rec: &Recording) -> Result<Residuals, Iden
     let (mass, damping, stiffness) = (get("mass_kg")?, get("damping_n_s_per_m")?, get("stiffness_n_per_m")?);
     let sg = SavitzkyGolay::for_half_width_s(HALF_WIDTH_S, s.period_s);
     let u_acting = s.acting_force();
+    let v_hat = super::velocities(&sg, &s.x_m);
     // Each tick's own time, on the series' grid (from the first recorded tick).
     let first = rec.ticks.iter().map(|t| t.tick).min().unwrap_or(0);
     let mut t_s = vec![f64::NAN; s.len()];
@@ -44,7 +45,7 @@ pub fn session_residuals(path: &Path, rec: &Recording) -> Result<Residuals, Iden
     }
     let mut out = Residuals::default();
     for k in usable_ticks(&s, sg.half_width) {
-        let Some(e) = estimates(&sg, &s.x_m, &u_acting, k) else { continue };
+        let Some(e) = estimates(&sg, &s.x_m, &v_hat, &u_acting, k) else { continue };
         let (r, mu) = e.residual(mass, damping, stiffness);
         out.t_s.push(t_s[k]);
         out.mu.push(mu);

@@ -68,6 +68,29 @@ impl FileBytes {
     }
 }
 
+impl FileBytes {
+    /// Gives the pages under `range` back to the kernel (`MADV_DONTNEED`) once a reader is
+    /// done with them: a streaming reader's resident memory then follows what it decodes, not
+    /// the file's size (the pages are the file's, clean: touched again, they are read again).
+    /// Nothing for a file read into memory.
+    pub(crate) fn release(&self, range: std::ops::Range<usize>) {
+        let Inner::Mapped { ptr, len } = self.inner else { return };
+        // SAFETY: sysconf has no preconditions.
+        let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).unwrap_or(4096).max(1);
+        // Whole pages inside the range only: a page shared with a record still in use stays.
+        let start = range.start.div_ceil(page) * page;
+        let end = (range.end.min(len) / page) * page;
+        if start < end {
+            // SAFETY: [start, end) lies inside the read-only private file mapping made in
+            // `open`; MADV_DONTNEED on it only drops clean file pages, which a later access
+            // faults in again from the file with the same bytes (no page of it was written).
+            unsafe {
+                libc::madvise((ptr as *mut u8).add(start).cast(), end - start, libc::MADV_DONTNEED);
+            }
+        }
+    }
+}
+
 impl Drop for FileBytes {
     fn drop(&mut self) {
         if let Inner::Mapped { ptr, len } = self.inner {

@@ -120,13 +120,19 @@ impl RecordingFile {
 
     /// The top-level walk (no decompression).
     pub fn index(&self) -> Result<RecordingIndex<'_>, RecordError> {
-        Ok(RecordingIndex { index: Index::build(&self.path, self.bytes.as_slice())? })
+        let index = Index::build(&self.path, self.bytes.as_slice())?;
+        // The walk touched every chunk's header and message indexes (on a 1 kHz recording,
+        // 40 % of the file): what it needed is parsed, so the pages go back to the kernel.
+        self.bytes.release(0..self.bytes.as_slice().len());
+        Ok(RecordingIndex { index, file: Some(&self.bytes) })
     }
 }
 
 /// The index of a [`RecordingFile`].
 pub struct RecordingIndex<'a> {
     index: Index<'a>,
+    /// The mapping the index reads, for a streaming reader to give pages back (`stream`).
+    file: Option<&'a FileBytes>,
 }
 
 impl RecordingIndex<'_> {
@@ -162,6 +168,37 @@ impl RecordingIndex<'_> {
     /// both ends included) when given — and only the chunks that hold some.
     pub fn read(&self, filter: &TopicFilter, window_s: Option<(f64, f64)>) -> Result<Recording, RecordError> {
         self.index.read(filter, window_s)
+    }
+
+    /// Visits every message of the topics in `filter` a few chunks at a time, so memory is
+    /// bounded by those chunks and whatever `merge` keeps, not by the file: each chunk's
+    /// messages go to `visit` (in parallel, one accumulator per chunk), the accumulators to
+    /// `merge` in file order. Returns the recovery, damaged chunks skipped as in `read`.
+    pub(crate) fn stream<A, F>(
+        &self,
+        filter: &TopicFilter,
+        visit: F,
+        mut merge: impl FnMut(A),
+    ) -> Result<Recovery, RecordError>
+    where
+        A: Default + Send,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
+    {
+        /// Chunks decoded at once: a few MiB of JSON, and both cores busy.
+        const UNITS_PER_BATCH: usize = 16;
+        let units = self.index.units_with(filter);
+        let mut skips = Vec::new();
+        for batch in units.chunks(UNITS_PER_BATCH) {
+            let (parts, mut s) = self.index.decode_units(batch, filter, &visit)?;
+            skips.append(&mut s);
+            parts.into_iter().for_each(&mut merge);
+            for &i in batch {
+                if let (Some(file), Some(u)) = (self.file, self.index.units.get(i)) {
+                    file.release(u.start..u.end);
+                }
+            }
+        }
+        Ok(self.index.recovery(&skips))
     }
 }
 

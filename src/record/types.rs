@@ -114,7 +114,7 @@ pub mod topics {
     use super::*;
 
     /// Deserializers that read the `null` serde_json writes for a non-finite float as NaN.
-    mod nullable {
+    pub(crate) mod nullable {
         use serde::{Deserialize, Deserializer};
 
         pub fn f64<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
