@@ -183,3 +183,48 @@ fn a_table_shaken_inside_the_band_keeps_the_carts_own_mass_inside_the_interval()
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn each_pick_writes_its_point_of_the_front_names_it_and_holds_on_its_plant() {
+    // Issue 23, item 10: `--pick balanced|tight` and `--delta2-max X` write a symmetric
+    // [−X, X] with the Δ1max the front gives for it (covering every segment), the choice named
+    // in the report and the profile; each is replayed before it is written and holds the
+    // pushed cart pressed against x_max on its own plant.
+    let dir = std::env::temp_dir().join(format!("cartlab-test-picks-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let rec = dir.join("pushed.mcap");
+    let excitation = format!("{EXCITE_SCRIPT_TOML}\n{}", pushes());
+    session(rig(0), Profile::embedded_default().unwrap(), &excitation, 62.0, Some(rec.clone()));
+    let default = identify(&rec, &IdentifyOptions::default()).expect("identifies");
+    assert!(default.details.pick.is_none());
+    use cartlab::identify::pick::Pick;
+    for pick in [Pick::Balanced, Pick::Tight, Pick::Delta2Max(0.5)] {
+        let id = identify(&rec, &IdentifyOptions::default().picking(pick)).expect("identifies");
+        let b = id.bounds;
+        assert_eq!(b.delta2_min, -b.delta2_max, "{pick:?}: symmetric: {b:?}");
+        assert!(!b.delta2_min.is_sign_negative() || b.delta2_min != 0.0, "{pick:?}: no −0 written");
+        if let Pick::Delta2Max(x) = pick {
+            assert_eq!(b.delta2_max, x);
+        } else {
+            let on_front = id.pareto.iter().find(|p| (p.delta2_max - b.delta2_max).abs() < 1e-9);
+            let p = on_front.unwrap_or_else(|| panic!("{pick:?}: Δ2max {} is a front point", b.delta2_max));
+            assert!(b.delta1_max + 1e-9 >= p.delta1_max, "{pick:?}: the front's Δ1max, rounded up: {b:?} {p:?}");
+        }
+        let named = id.details.pick.clone().expect("the pick is named");
+        assert!(id.text().contains(&format!("picked         {named}")));
+        let out = dir.join(format!("{pick:?}.toml").replace(['(', ')', '.'], "_"));
+        let (written, _, replayed) = profile_out::write_profile(&id, &out, WriteChoice::default()).expect("written");
+        assert!(replayed.starts_with("replayed"), "{replayed}");
+        assert!(std::fs::read_to_string(&out).unwrap().contains(&format!("#   picked: {named}")));
+        let run = pressed(0, written);
+        assert_eq!(run.violations, 0, "{pick:?}: the picked profile crosses on its own plant: {run:?}");
+    }
+    // Out of range, refused with it; the two ways of picking exclude each other.
+    let out = common::cartlab().arg("identify").arg(&rec).args(["--delta2-max", "0.96"]).output().expect("runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("must be a number in (0, 0.95], got 0.96"));
+    let both = common::cartlab().arg("identify").arg(&rec).args(["--pick", "tight", "--delta2-max", "0.2"]).output();
+    assert_eq!(both.expect("runs").status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -55,6 +55,14 @@ pub struct IdentifyArgs {
     /// the segments the quantile leaves out).
     #[arg(long, value_parser = coverage, allow_negative_numbers = true)]
     pub coverage: Option<f64>,
+    /// The point of the Pareto front to write: conservative (every mass the data support,
+    /// the default), balanced (the most guaranteed braking at the input bound) or tight (the
+    /// least uncertainty at the recording's typical input).
+    #[arg(long, value_parser = pick_name, conflicts_with = "delta2_max")]
+    pub pick: Option<cartlab::identify::pick::Pick>,
+    /// Write Δ2 ∈ [−X, X] with the Δ1max it needs on the same data, X in (0, 0.95].
+    #[arg(long, value_parser = delta2_max, allow_negative_numbers = true)]
+    pub delta2_max: Option<f64>,
     /// Write the recorded profile with the identified model and bounds to this file (never
     /// overwritten).
     #[arg(long)]
@@ -269,6 +277,21 @@ fn coverage(text: &str) -> Result<f64, String> {
         Ok(c) if c > 0.0 && c < 1.0 => Ok(c),
         Ok(c) => Err(format!("must be a number in (0, 1), got {c}")),
         Err(e) => Err(format!("must be a number in (0, 1): {e}")),
+    }
+}
+
+/// `--pick`: one of the three names.
+fn pick_name(text: &str) -> Result<cartlab::identify::pick::Pick, String> {
+    text.parse().map_err(|e: cartlab::identify::pick::UnknownPick| e.to_string())
+}
+
+/// `--delta2-max`: a Δ2max in (0, 0.95], refused with its range.
+fn delta2_max(text: &str) -> Result<f64, String> {
+    let limit = cartlab::identify::pick::DELTA2_MAX_LIMIT;
+    match text.parse::<f64>() {
+        Ok(x) if x > 0.0 && x <= limit => Ok(x),
+        Ok(x) => Err(format!("must be a number in (0, {limit}], got {x}")),
+        Err(e) => Err(format!("must be a number in (0, {limit}]: {e}")),
     }
 }
 

@@ -57,7 +57,12 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             print_report(args.json, &report, |r| r.table())?;
         }
         Command::Identify(args) => {
-            let opts = cartlab::identify::IdentifyOptions::asking(args.coverage);
+            let pick = match (args.pick, args.delta2_max) {
+                (_, Some(x)) => cartlab::identify::pick::Pick::Delta2Max(x),
+                (Some(p), None) => p,
+                (None, None) => cartlab::identify::pick::Pick::Conservative,
+            };
+            let opts = cartlab::identify::IdentifyOptions::asking(args.coverage).picking(pick);
             let id = cartlab::identify::identify(&args.file, &opts)?;
             // The profile first: a refusal to write it (the file exists) comes before a report
             // that would otherwise look like success.

@@ -22,6 +22,8 @@ pub struct Series {
     pub period_s: f64,
     /// Session time of the grid's first tick \[s\].
     pub first_t_s: f64,
+    /// The recorded upper input bound `u_max` \[N\] (the session's).
+    pub u_max_n: f64,
     /// Ticks between a sample and the period its command acts in (`[sim]
     /// compute_delay_ticks`, a bridge's `command_delay_ticks`).
     pub delay_ticks: usize,
@@ -246,6 +248,7 @@ fn series(
     let mut s = Series {
         period_s,
         first_t_s,
+        u_max_n: u_max,
         delay_ticks: settings.sampling.delay_ticks as usize,
         x_m: vec![f64::NAN; n],
         u_sent_n: vec![0.0; n],

@@ -11,8 +11,10 @@ pub mod data;
 pub mod differentiator;
 pub mod error;
 pub mod fit;
+pub mod pick;
 pub mod profile_out;
 pub mod replay;
+mod report;
 pub mod residual;
 
 use std::path::{Path, PathBuf};
@@ -59,6 +61,8 @@ pub struct IdentifyOptions {
     /// Δ1max covers every segment's score, not only the quantile (spec §10.4, the default;
     /// `--coverage C` asks for the quantile alone).
     pub covering: bool,
+    /// The point of the front written (`--pick`, `--delta2-max`; spec §10.4).
+    pub pick: pick::Pick,
     /// Length of a segment, even ones fitting the model and odd ones held out \[s\] (spec §10.4).
     pub segment_s: f64,
     /// The differentiator's half-width `M T` \[s\], rounded to whole ticks (spec §10.2).
@@ -74,11 +78,22 @@ impl IdentifyOptions {
             None => Self::default(),
         }
     }
+
+    /// These options writing the front point `pick` (spec §10.4).
+    pub fn picking(self, pick: pick::Pick) -> Self {
+        Self { pick, ..self }
+    }
 }
 
 impl Default for IdentifyOptions {
     fn default() -> Self {
-        Self { coverage: DEFAULT_COVERAGE, covering: true, segment_s: SEGMENT_S, half_width_s: HALF_WIDTH_S }
+        Self {
+            coverage: DEFAULT_COVERAGE,
+            covering: true,
+            pick: pick::Pick::Conservative,
+            segment_s: SEGMENT_S,
+            half_width_s: HALF_WIDTH_S,
+        }
     }
 }
 
@@ -161,6 +176,9 @@ pub struct Details {
     pub rig_text: String,
     /// The recording's disturbance under the identified model, for the replay check.
     pub disturbance: replay::Disturbance,
+    /// The front point written instead of the data's own interval, and why (`--pick`,
+    /// `--delta2-max`); `None` for the default.
+    pub pick: Option<String>,
 }
 
 /// `cartlab identify --json` prints exactly this.
@@ -370,7 +388,22 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let scores = segment_scores(&terms.residuals, d2_min, d2_max, calibrating);
     let quantile = conformal_quantile(&scores, c).ok_or_else(|| seg.too_short(path, s, opts, scores.len()))?;
     let extra = terms.extra();
-    let (d2_min, d2_max) = (down(d2_min), up(d2_max));
+    let front = pareto(&terms.residuals, c, extra, calibrating, opts.covering);
+    let supported = (down(d2_min), up(d2_max));
+    let picked = picked_delta2(opts.pick, &front, s, &model, &terms);
+    // 0 − x, not −x: a pick of 0 is written 0, not −0.
+    let (d2_min, d2_max) = picked.as_ref().map_or(supported, |(x, _)| (0.0 - x, *x));
+    let quantile = match picked {
+        Some(_) => conformal_quantile(&segment_scores(&terms.residuals, d2_min, d2_max, calibrating), c)
+            .ok_or_else(|| seg.too_short(path, s, opts, scores.len()))?,
+        None => quantile,
+    };
+    if picked.is_some() && (d2_min > supported.0 || d2_max < supported.1) {
+        warnings.push(format!(
+            "the picked Δ2 ∈ [{d2_min:.3}, {d2_max:.3}] leaves out masses the data support (Δ2 ∈ [{:.3}, {:.3}]): Δ1max carries them",
+            supported.0, supported.1
+        ));
+    }
     let seg_s = seg.seg_ticks as f64 * t;
     let span = |g: usize| (s.first_t_s + g as f64 * seg_s, s.first_t_s + (g + 1) as f64 * seg_s);
     let cover = cover::choose(&terms.residuals, (d2_min, d2_max), quantile.value, extra, opts.covering, span);
@@ -404,7 +437,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
             delta2_max: d2_max,
             coverage: quantile.coverage(),
         },
-        pareto: pareto(&terms.residuals, c, extra, calibrating, opts.covering),
+        pareto: front,
         samples: terms.residuals.len(),
         beyond_quantile: cover.beyond_quantile,
         warnings,
@@ -428,8 +461,25 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
             rig_source: info.rig_source.clone(),
             rig_text: info.rig_text.clone(),
             disturbance: disturbance(s, &seg, &terms, &model),
+            pick: picked.map(|(_, why)| why),
         },
     })
+}
+
+/// The symmetric Δ2max `pick` takes from the front (module `pick`), with why; `None` for the
+/// data's own interval. `|μ|` at the input bound is `u_max/m̃`, the typical one the 95th
+/// percentile of the scored ticks'.
+fn picked_delta2(
+    pick: pick::Pick,
+    front: &[ParetoPoint],
+    s: &Series,
+    model: &ModelFit,
+    terms: &ErrorTerms,
+) -> Option<(f64, String)> {
+    let mut mu: Vec<f64> = terms.residuals.iter().map(|r| r.mu_m_s2.abs()).collect();
+    mu.sort_by(f64::total_cmp);
+    let typical = mu.get(mu.len() * 95 / 100).copied().unwrap_or(0.0);
+    pick.delta2_max(front, s.u_max_n.abs() / model.mass, typical)
 }
 
 /// The residual of every scored tick on the series' grid, 0 elsewhere: the recording's own
@@ -698,69 +748,6 @@ fn model_warnings(model: &ModelFit, warnings: &mut Vec<String>) {
         "Coulomb friction {coulomb:.3} ± {:.3} N is not in the controller's model: it is part of Δ1",
         fit.std_error[3]
     ));
-}
-
-impl Identification {
-    /// The report `cartlab identify` prints.
-    pub fn text(&self) -> String {
-        let (m, b, d) = (&self.model, &self.bounds, &self.details);
-        let se = d.std_error;
-        let mut s = format!(
-            "recording      {} ({}, {:.0} Hz, command delay {} tick(s))\n\
-             model          mass {:.4} ± {:.4} kg   damping {:.3} ± {:.3} N·s/m   Coulomb {:.3} ± {:.3} N   stiffness {:.2} ± {:.2} N/m\n\
-             fit            {} moving ticks, condition number {:.1}, force residual RMS {:.3} N\n\
-             bounds         Δ1max {:.3} m/s² ({})   Δ2 ∈ [{:.3}, {:.3}]   coverage {:.4} (asked {}; rank {} of {} held-out segments)\n\
-             error terms    differentiator noise {:.4} m/s², estimator lag {:.4} m/s² (added); smoothing bias up to {:.4} m/s² (per tick)\n\
-             check          {:.1} % of the fit's own {} segments inside the bounds\n\
-             differentiator Savitzky–Golay quadratic, ±{} ticks; segments of {} ticks, {} fit / {} held out; {} samples\n\
-             pareto         Δ2max → Δ1max (m/s²):",
-            d.recording.display(),
-            d.rig_name,
-            1.0 / d.period_s,
-            d.delay_ticks,
-            m.mass_kg,
-            se[0],
-            m.damping_n_s_per_m,
-            se[1],
-            m.coulomb_n,
-            se[2],
-            m.stiffness_n_per_m,
-            se[3],
-            d.fit.rows,
-            d.fit.condition,
-            d.fit.residual_rms_n,
-            b.delta1_max,
-            if b.covers_every_segment {
-                format!("covers every segment; the quantile alone {:.3}", b.quantile_delta1_max)
-            } else {
-                "the quantile asked".to_string()
-            },
-            b.delta2_min,
-            b.delta2_max,
-            b.coverage,
-            d.coverage_asked,
-            d.quantile.k,
-            d.quantile.n,
-            d.noise_term,
-            d.estimator_term,
-            d.max_bias,
-            d.fit_segments_covered * 100.0,
-            d.segments.0,
-            d.half_width_ticks,
-            (SEGMENT_S / d.period_s).round(),
-            d.segments.0,
-            d.segments.1,
-            self.samples,
-        );
-        for p in &self.pareto {
-            s += &format!(" {:.2}→{:.3}", p.delta2_max, p.delta1_max);
-        }
-        s.push('\n');
-        for w in &self.warnings {
-            s += &format!("warning        {w}\n");
-        }
-        s
-    }
 }
 
 #[cfg(test)]

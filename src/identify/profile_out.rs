@@ -172,6 +172,9 @@ pub fn profile_text(id: &Identification, choice: WriteChoice) -> Result<WrittenP
         "#   identified at {} Hz: run it at that rate (the hold and the estimator lag are in the bounds); another rate needs its own session.\n",
         sig4(rate_hz)
     );
+    if let Some(pick) = &d.pick {
+        header += &format!("#   picked: {}\n", comment_safe(pick));
+    }
     for note in rate_note.iter().chain(&controller_note) {
         header += &format!("#   set: {}\n", comment_safe(note));
     }

@@ -5,6 +5,7 @@
 //! - [`topic`]: the topic set, schemas, and a tick → its per-topic messages;
 //! - [`writer`]: [`Recorder`] and [`RecorderTap`];
 //! - [`reader`]: [`read_recording`], complete or truncated;
+//! - [`file`]: [`RecordingFile`], one index read in several passes or streamed;
 //! - [`digest`]: the per-flush tick digests the writer adds for a fast `info`;
 //! - [`preview`]: the per-flush min/max buckets the writer adds for a fast `plot`;
 //! - [`info`](mod@info): the summary `cartlab info` prints;
@@ -14,6 +15,7 @@ mod chunk;
 pub mod digest;
 pub mod error;
 pub mod export;
+pub mod file;
 mod filter;
 pub mod info;
 mod mmap;
@@ -29,8 +31,9 @@ pub mod writer;
 
 pub use error::RecordError;
 pub use export::export_csv;
+pub use file::{RecordingFile, RecordingIndex};
 pub use info::{InfoOptions, InfoReport, info, info_with};
-pub use reader::{Recording, RecordingFile, RecordingIndex, Recovery, TopicCount, TopicFilter, read_recording};
+pub use reader::{Recording, Recovery, TopicCount, TopicFilter, read_recording};
 pub use topic::{TickMessages, Topic, active_rows_string, parse_active_rows, tick_messages};
 pub use types::*;
 pub use writer::{Recorder, RecorderOptions, RecorderTap, RecordingSummary};

@@ -36,7 +36,7 @@ use super::digest::{DIGEST_METADATA, TickDigest};
 use super::error::{MessageError, RecordError};
 pub use super::filter::TopicFilter;
 use super::mmap::FileBytes;
-use super::preview::{PREVIEW_METADATA, Preview};
+use super::preview::PREVIEW_METADATA;
 pub use super::recovery::{DamagedChunk, Recovery};
 use super::topic::Topic;
 use super::topic::log_time_ns;
@@ -102,104 +102,6 @@ pub fn read_recording(path: &Path, filter: &TopicFilter) -> Result<Recording, Re
 /// [`Recording::path`]).
 pub fn read_recording_bytes(path: &Path, bytes: &[u8], filter: &TopicFilter) -> Result<Recording, RecordError> {
     Index::build(path, bytes)?.read(filter, None)
-}
-
-/// An open recording, for a reader that decodes it in several passes over one index (a
-/// figure: the sparse topics whole, the dense ones only inside its window, or the preview
-/// instead of them).
-pub struct RecordingFile {
-    path: PathBuf,
-    bytes: FileBytes,
-}
-
-impl RecordingFile {
-    /// Opens the recording at `path`, memory-mapped; nothing is parsed until `RecordingFile::index`.
-    pub fn open(path: &Path) -> Result<RecordingFile, RecordError> {
-        Ok(RecordingFile { path: path.to_path_buf(), bytes: FileBytes::open(path)? })
-    }
-
-    /// The top-level walk (no decompression).
-    pub fn index(&self) -> Result<RecordingIndex<'_>, RecordError> {
-        let index = Index::build(&self.path, self.bytes.as_slice())?;
-        // The walk touched every chunk's header and message indexes (on a 1 kHz recording,
-        // 40 % of the file): what it needed is parsed, so the pages go back to the kernel.
-        self.bytes.release(0..self.bytes.as_slice().len());
-        Ok(RecordingIndex { index, file: Some(&self.bytes) })
-    }
-}
-
-/// The index of a [`RecordingFile`].
-pub struct RecordingIndex<'a> {
-    index: Index<'a>,
-    /// The mapping the index reads, for a streaming reader to give pages back (`stream`).
-    file: Option<&'a FileBytes>,
-}
-
-impl RecordingIndex<'_> {
-    /// The session metadata; `None` when the file lacks its `session` record.
-    pub fn session(&self) -> Option<&SessionInfo> {
-        self.index.session.as_ref()
-    }
-
-    /// The drawing preview (`super::preview`) when it covers every tick in the file — as
-    /// many ticks as `/control/tick` has messages; `None` otherwise (no preview, a file cut
-    /// before its last flush, an unreadable preview record).
-    pub fn preview(&self) -> Option<Preview> {
-        let mut whole = Preview::default();
-        for &(start, end) in &self.index.previews {
-            match parse_record(op::METADATA, &self.index.bytes[start..end]) {
-                Ok(Record::Metadata(m)) => whole.merge(Preview::from_metadata(&m.metadata)?),
-                _ => return None,
-            }
-        }
-        let ticks = self.index.topic_counts().iter().find(|t| t.topic == Topic::Tick.name()).map_or(0, |t| t.messages);
-        (ticks > 0 && whole.ticks() == ticks).then_some(whole)
-    }
-
-    /// Session times of the first and the last message of `topic` (from the message indexes).
-    pub fn span_s(&self, topic: Topic) -> Option<(f64, f64)> {
-        let c = self.index.topic_counts().into_iter().find(|t| t.topic == topic.name())?;
-        let origin = self.index.time_origin();
-        let s = |ns: u64| ns.saturating_sub(origin) as f64 * 1e-9;
-        Some((s(c.first_log_time_ns?), s(c.last_log_time_ns?)))
-    }
-
-    /// Decodes the topics in `filter`, only the messages inside `window_s` (session time,
-    /// both ends included) when given — and only the chunks that hold some.
-    pub fn read(&self, filter: &TopicFilter, window_s: Option<(f64, f64)>) -> Result<Recording, RecordError> {
-        self.index.read(filter, window_s)
-    }
-
-    /// Visits every message of the topics in `filter` a few chunks at a time, so memory is
-    /// bounded by those chunks and whatever `merge` keeps, not by the file: each chunk's
-    /// messages go to `visit` (in parallel, one accumulator per chunk), the accumulators to
-    /// `merge` in file order. Returns the recovery, damaged chunks skipped as in `read`.
-    pub(crate) fn stream<A, F>(
-        &self,
-        filter: &TopicFilter,
-        visit: F,
-        mut merge: impl FnMut(A),
-    ) -> Result<Recovery, RecordError>
-    where
-        A: Default + Send,
-        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
-    {
-        /// Chunks decoded at once: a few MiB of JSON, and both cores busy.
-        const UNITS_PER_BATCH: usize = 16;
-        let units = self.index.units_with(filter);
-        let mut skips = Vec::new();
-        for batch in units.chunks(UNITS_PER_BATCH) {
-            let (parts, mut s) = self.index.decode_units(batch, filter, &visit)?;
-            skips.append(&mut s);
-            parts.into_iter().for_each(&mut merge);
-            for &i in batch {
-                if let (Some(file), Some(u)) = (self.file, self.index.units.get(i)) {
-                    file.release(u.start..u.end);
-                }
-            }
-        }
-        Ok(self.index.recovery(&skips))
-    }
 }
 
 /// Per-chunk accumulator of [`read_recording`].
@@ -268,7 +170,7 @@ enum UnitKind {
 /// The result of the top-level walk of a file in memory.
 pub(crate) struct Index<'a> {
     path: PathBuf,
-    bytes: &'a [u8],
+    pub(super) bytes: &'a [u8],
     units: Vec<Unit>,
     /// Channel id → (topic name, known topic).
     channels: HashMap<u16, (String, Option<Topic>)>,
@@ -277,7 +179,7 @@ pub(crate) struct Index<'a> {
     pub(crate) digests: Vec<TickDigest>,
     /// Body ranges of the preview metadata records, in file order (parsed on demand: an
     /// hour's are megabytes of JSON that only a figure reads).
-    previews: Vec<(usize, usize)>,
+    pub(super) previews: Vec<(usize, usize)>,
     complete: bool,
     readable_end: usize,
     notes: Vec<String>,
@@ -537,7 +439,7 @@ impl<'a> Index<'a> {
     }
 
     /// See [`RecordingIndex::read`].
-    fn read(&self, filter: &TopicFilter, window_s: Option<(f64, f64)>) -> Result<Recording, RecordError> {
+    pub(super) fn read(&self, filter: &TopicFilter, window_s: Option<(f64, f64)>) -> Result<Recording, RecordError> {
         let origin = self.time_origin();
         // An open end (infinite) is the end of the file.
         let ns = |s: f64| if s == f64::INFINITY { u64::MAX } else { log_time_ns(origin, s) };
@@ -738,6 +640,11 @@ impl<'a> Index<'a> {
             .collect();
         skips.sort_by_key(|s| s.unit);
         skips
+    }
+
+    /// The bytes of unit `i` in the file.
+    pub(crate) fn unit_range(&self, i: usize) -> Option<std::ops::Range<usize>> {
+        self.units.get(i).map(|u| u.start..u.end)
     }
 
     /// Units (in file order) holding a message of a topic in `filter`.

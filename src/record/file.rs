@@ -1,0 +1,114 @@
+//! [`RecordingFile`]: a recording opened once and read in several passes over one index —
+//! a figure's (the sparse topics whole, the dense ones inside its window, or the preview), a
+//! streaming reader's (`RecordingIndex::stream`: a few chunks at a time, the mapped pages given
+//! back as it goes).
+
+use std::path::{Path, PathBuf};
+
+use mcap::records::{Record, op};
+
+use super::chunk::parse_record;
+use super::error::{MessageError, RecordError};
+use super::mmap::FileBytes;
+use super::preview::Preview;
+use super::reader::{Index, Recording, Recovery, TopicFilter};
+use super::topic::Topic;
+use super::types::SessionInfo;
+
+/// An open recording, for a reader that decodes it in several passes over one index (a
+/// figure: the sparse topics whole, the dense ones only inside its window, or the preview
+/// instead of them).
+pub struct RecordingFile {
+    path: PathBuf,
+    bytes: FileBytes,
+}
+
+impl RecordingFile {
+    /// Opens the recording at `path`, memory-mapped; nothing is parsed until `RecordingFile::index`.
+    pub fn open(path: &Path) -> Result<RecordingFile, RecordError> {
+        Ok(RecordingFile { path: path.to_path_buf(), bytes: FileBytes::open(path)? })
+    }
+
+    /// The top-level walk (no decompression).
+    pub fn index(&self) -> Result<RecordingIndex<'_>, RecordError> {
+        let index = Index::build(&self.path, self.bytes.as_slice())?;
+        // The walk touched every chunk's header and message indexes (on a 1 kHz recording,
+        // 40 % of the file): what it needed is parsed, so the pages go back to the kernel.
+        self.bytes.release(0..self.bytes.as_slice().len());
+        Ok(RecordingIndex { index, file: Some(&self.bytes) })
+    }
+}
+
+/// The index of a [`RecordingFile`].
+pub struct RecordingIndex<'a> {
+    index: Index<'a>,
+    /// The mapping the index reads, for a streaming reader to give pages back (`stream`).
+    file: Option<&'a FileBytes>,
+}
+
+impl RecordingIndex<'_> {
+    /// The session metadata; `None` when the file lacks its `session` record.
+    pub fn session(&self) -> Option<&SessionInfo> {
+        self.index.session.as_ref()
+    }
+
+    /// The drawing preview (`super::preview`) when it covers every tick in the file — as
+    /// many ticks as `/control/tick` has messages; `None` otherwise (no preview, a file cut
+    /// before its last flush, an unreadable preview record).
+    pub fn preview(&self) -> Option<Preview> {
+        let mut whole = Preview::default();
+        for &(start, end) in &self.index.previews {
+            match parse_record(op::METADATA, &self.index.bytes[start..end]) {
+                Ok(Record::Metadata(m)) => whole.merge(Preview::from_metadata(&m.metadata)?),
+                _ => return None,
+            }
+        }
+        let ticks = self.index.topic_counts().iter().find(|t| t.topic == Topic::Tick.name()).map_or(0, |t| t.messages);
+        (ticks > 0 && whole.ticks() == ticks).then_some(whole)
+    }
+
+    /// Session times of the first and the last message of `topic` (from the message indexes).
+    pub fn span_s(&self, topic: Topic) -> Option<(f64, f64)> {
+        let c = self.index.topic_counts().into_iter().find(|t| t.topic == topic.name())?;
+        let origin = self.index.time_origin();
+        let s = |ns: u64| ns.saturating_sub(origin) as f64 * 1e-9;
+        Some((s(c.first_log_time_ns?), s(c.last_log_time_ns?)))
+    }
+
+    /// Decodes the topics in `filter`, only the messages inside `window_s` (session time,
+    /// both ends included) when given — and only the chunks that hold some.
+    pub fn read(&self, filter: &TopicFilter, window_s: Option<(f64, f64)>) -> Result<Recording, RecordError> {
+        self.index.read(filter, window_s)
+    }
+
+    /// Visits every message of the topics in `filter` a few chunks at a time, so memory is
+    /// bounded by those chunks and whatever `merge` keeps, not by the file: each chunk's
+    /// messages go to `visit` (in parallel, one accumulator per chunk), the accumulators to
+    /// `merge` in file order. Returns the recovery, damaged chunks skipped as in `read`.
+    pub(crate) fn stream<A, F>(
+        &self,
+        filter: &TopicFilter,
+        visit: F,
+        mut merge: impl FnMut(A),
+    ) -> Result<Recovery, RecordError>
+    where
+        A: Default + Send,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
+    {
+        /// Chunks decoded at once: a few MiB of JSON, and both cores busy.
+        const UNITS_PER_BATCH: usize = 16;
+        let units = self.index.units_with(filter);
+        let mut skips = Vec::new();
+        for batch in units.chunks(UNITS_PER_BATCH) {
+            let (parts, mut s) = self.index.decode_units(batch, filter, &visit)?;
+            skips.append(&mut s);
+            parts.into_iter().for_each(&mut merge);
+            for &i in batch {
+                if let (Some(file), Some(range)) = (self.file, self.index.unit_range(i)) {
+                    file.release(range);
+                }
+            }
+        }
+        Ok(self.index.recovery(&skips))
+    }
+}
