@@ -63,6 +63,7 @@ fn a_pushed_carts_profile_covers_the_pushes_and_is_safe_on_its_own_plant_at_100_
     let dir = std::env::temp_dir().join(format!("cartlab-test-covering-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
+    let mut negative_springs = 0;
     for delay in [0, 1] {
         let rec = dir.join(format!("pushed-d{delay}.mcap"));
         let excitation = format!("{EXCITE_SCRIPT_TOML}\n{}", pushes());
@@ -71,6 +72,13 @@ fn a_pushed_carts_profile_covers_the_pushes_and_is_safe_on_its_own_plant_at_100_
         assert_eq!(s.violations, 0, "d = {delay}: the excitation itself stays below x_max");
 
         let id = identify(&rec, &IdentifyOptions::default()).expect("identifies");
+        // Item 3: a physical model only: no negative damping or spring is ever written.
+        let m = id.model;
+        assert!(m.mass_kg > 0.0 && m.damping_n_s_per_m >= 0.0 && m.stiffness_n_per_m >= 0.0, "{m:?}");
+        if id.details.fit.theta[2] < 0.0 {
+            negative_springs += 1;
+            assert!(id.warnings.iter().any(|w| w.starts_with("the stiffness fits as -")), "{:?}", id.warnings);
+        }
         let b = id.bounds;
         assert!(b.covers_every_segment, "{b:?}");
         // 6 N on the loaded cart (about 2.8 kg) is about 2.2 m/s²; the quantile is a third of it.
@@ -127,6 +135,7 @@ fn a_pushed_carts_profile_covers_the_pushes_and_is_safe_on_its_own_plant_at_100_
             assert!(!out.exists(), "nothing written");
         }
     }
+    assert!(negative_springs > 0, "the pushed cart fits a negative spring: the clamp is exercised");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -107,7 +107,7 @@ pub struct IdentifiedModel {
     pub damping_n_s_per_m: f64,
     /// Coulomb friction `F_c` \[N\]: reported, left in Δ1.
     pub coulomb_n: f64,
-    /// Nominal spring to the wall k̃ \[N/m\].
+    /// Nominal spring to the wall k̃ \[N/m\], never below 0 (a negative fit is written as 0).
     pub stiffness_n_per_m: f64,
 }
 
@@ -349,6 +349,8 @@ struct ModelFit {
     /// As fitted, and as written (never below 0, spec §9.7).
     fitted_damping: f64,
     damping: f64,
+    /// As fitted, and as written (never below 0: a spring to the wall pushes back).
+    fitted_stiffness: f64,
     stiffness: f64,
     coulomb: f64,
     mass_se: f64,
@@ -607,7 +609,7 @@ fn fit_model(path: &Path, s: &Series, seg: &Segmented, sg: &SavitzkyGolay) -> Re
             disarmed_by: s.disarmed_by.clone(),
         });
     }
-    let [mass, fitted_damping, stiffness, coulomb] = fit.theta;
+    let [mass, fitted_damping, fitted_stiffness, coulomb] = fit.theta;
     let mass_se = fit.std_error[0];
     if !(mass > 0.0 && mass_se / mass <= MAX_MASS_RELATIVE_SE) {
         return Err(IdentifyError::Unexcited {
@@ -623,7 +625,19 @@ fn fit_model(path: &Path, s: &Series, seg: &Segmented, sg: &SavitzkyGolay) -> Re
     // negative fit (an apparent mass's phase, a friction the law lacks) is written as 0, and
     // every bound is computed against the model as written, so the difference lands in Δ1.
     let damping = fitted_damping.max(0.0);
-    Ok(ModelFit { fit, rows, sliding_rows, mass, fitted_damping, damping, stiffness, coulomb, mass_se })
+    let stiffness = fitted_stiffness.max(0.0);
+    Ok(ModelFit {
+        fit,
+        rows,
+        sliding_rows,
+        mass,
+        fitted_damping,
+        damping,
+        fitted_stiffness,
+        stiffness,
+        coulomb,
+        mass_se,
+    })
 }
 
 /// Error terms (spec §10.2). The residual's dependence on the positions is linear —
@@ -740,7 +754,18 @@ fn model_warnings(model: &ModelFit, warnings: &mut Vec<String>) {
             ),
         );
     }
-    if stiffness.abs() < 2.0 * fit.std_error[2] {
+    let fitted_stiffness = model.fitted_stiffness;
+    if fitted_stiffness < 0.0 {
+        // Issue 23, item 3: never a negative spring in [model] (a wall that pulls the cart
+        // away is no rig's); the residuals are taken against the 0 written.
+        warnings.insert(
+            0,
+            format!(
+                "the stiffness fits as {fitted_stiffness:.2} ± {:.2} N/m, below zero (no spring to the wall pulls): written as 0, and Δ1 carries the difference",
+                fit.std_error[2]
+            ),
+        );
+    } else if stiffness.abs() < 2.0 * fit.std_error[2] {
         warnings
             .push(format!("stiffness {stiffness:.2} ± {:.2} N/m is within two standard errors of 0", fit.std_error[2]));
     }
