@@ -195,6 +195,15 @@ fn the_written_profile_loads_validates_and_is_never_overwritten() {
         gappy.x_m[i] = f64::NAN;
     }
     let g = cartlab::identify::identify_series(&p, &gappy, &IdentifyOptions::default()).expect("a gap is no refusal");
+    // But a recording that lost most of its ticks is refused, saying so (issue 23, item 4).
+    let mut lost = gappy.clone();
+    let n = lost.len();
+    for i in (0..n).filter(|i| i % 5 < 3) {
+        lost.present[i] = false;
+    }
+    let e = cartlab::identify::identify_series(&p, &lost, &IdentifyOptions::default()).unwrap_err();
+    assert!(matches!(e, IdentifyError::MostlyLost { .. }), "{e}");
+    assert!(e.to_string().contains(&format!("only 40 % of the {n} ticks")), "{e}");
     assert!(
         (g.model.mass_kg - id.model.mass_kg).abs() < 3e-3 * id.model.mass_kg,
         "{} vs {}",

@@ -259,7 +259,7 @@ fn series(
         noise_counts_rms,
         velocity_lag_s: settings.sampling.velocity_lag_s,
         session,
-        lost: data_lost(recovery, rec.ticks.len(), n),
+        lost: Vec::new(),
         disarmed_by: disarmed_by(&rec.events),
     };
     // The input bounds in force at each tick: the session's, then every applied edit's (each
@@ -320,5 +320,53 @@ fn series(
             why,
         });
     }
+    s.lost = data_lost(recovery, rec.ticks.len(), n);
+    if let Some(gaps) = gaps_said(&s.present, s.first_t_s, s.period_s) {
+        s.lost.push(gaps);
+    }
     Ok(s)
+}
+
+/// Where the grid has no recorded tick with a position and a force: the first few stretches
+/// with their session times, for the report (issue 23: how many, and when).
+fn gaps_said(present: &[bool], first_t_s: f64, period_s: f64) -> Option<String> {
+    const NAMED: usize = 3;
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (i, &p) in present.iter().enumerate() {
+        match (p, runs.last_mut()) {
+            (false, Some((_, end))) if *end == i => *end = i + 1,
+            (false, _) => runs.push((i, i + 1)),
+            _ => {}
+        }
+    }
+    if runs.is_empty() {
+        return None;
+    }
+    let at = |i: usize| first_t_s + i as f64 * period_s;
+    let mut named: Vec<String> =
+        runs.iter().take(NAMED).map(|&(a, b)| format!("{} at {:.2}–{:.2} s", b - a, at(a), at(b))).collect();
+    if runs.len() > NAMED {
+        named.push(format!("and {} more stretches", runs.len() - NAMED));
+    }
+    let total: usize = runs.iter().map(|(a, b)| b - a).sum();
+    Some(format!("{total} of {} ticks have no recorded position and force: {}", present.len(), named.join(", ")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::gaps_said;
+
+    #[test]
+    fn gaps_are_counted_and_placed_in_session_time() {
+        let mut present = vec![true; 100];
+        for i in (10..20).chain(50..51).chain(70..72).chain(90..91) {
+            present[i] = false;
+        }
+        let said = gaps_said(&present, 2.0, 0.01).unwrap();
+        assert_eq!(
+            said,
+            "14 of 100 ticks have no recorded position and force: 10 at 2.10–2.20 s, 1 at 2.50–2.51 s, 2 at 2.70–2.72 s, and 1 more stretches"
+        );
+        assert_eq!(gaps_said(&[true; 5], 0.0, 0.01), None);
+    }
 }

@@ -57,6 +57,25 @@ pub enum IdentifyError {
     /// The `--coverage` asked is not a number strictly between 0 and 1.
     #[error("--coverage must be a number in (0, 1), got {0}")]
     Coverage(f64),
+    /// Fewer than half the ticks between the first and the last recorded with a position and
+    /// a force (damaged chunks, a recorder that dropped, a file cut short).
+    #[error(
+        "{path}: only {:.0} % of the {span} ticks between the first and the last were recorded with a position and a force (at least {:.0} %): {lost}",
+        *recorded as f64 / (*span).max(1) as f64 * 100.0,
+        min_share * 100.0
+    )]
+    MostlyLost {
+        /// The recording.
+        path: PathBuf,
+        /// Ticks recorded with a position and a force.
+        recorded: usize,
+        /// Ticks between the first and the last.
+        span: usize,
+        /// The least share accepted (`MIN_RECORDED_FRACTION`).
+        min_share: f64,
+        /// What the recording lost, as the report says it.
+        lost: String,
+    },
     /// Armed less than half of the recorded ticks.
     #[error(
         "{path}: armed in only {:.0} % of the {ticks} ticks: an identification needs the controller driving the cart most of the session{disarmed_by}",

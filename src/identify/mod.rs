@@ -37,6 +37,9 @@ pub const SEGMENT_S: f64 = 0.25;
 pub const HALF_WIDTH_S: f64 = 0.015;
 /// Refusal thresholds (spec §10.5).
 pub const MIN_ARMED_FRACTION: f64 = 0.5;
+/// The least share of the ticks between the first and the last recorded with a position and
+/// a force (spec §10.5).
+pub const MIN_RECORDED_FRACTION: f64 = 0.5;
 /// The largest fraction of the armed ticks whose force may sit at an input bound.
 pub const MAX_SATURATED_FRACTION: f64 = 0.05;
 /// The largest condition number of the fit's unit-norm regressors.
@@ -501,6 +504,15 @@ fn check_gates(path: &Path, s: &Series, coverage: f64) -> Result<(), IdentifyErr
         return Err(IdentifyError::Coverage(coverage));
     }
     let recorded = s.present.iter().filter(|p| **p).count();
+    if (recorded as f64) < MIN_RECORDED_FRACTION * s.len() as f64 {
+        return Err(IdentifyError::MostlyLost {
+            path: path.to_path_buf(),
+            recorded,
+            span: s.len(),
+            min_share: MIN_RECORDED_FRACTION,
+            lost: s.lost.join("; "),
+        });
+    }
     let armed = (0..s.len()).filter(|&i| s.present[i] && s.armed[i]).count();
     let armed_fraction = if recorded > 0 { armed as f64 / recorded as f64 } else { 0.0 };
     if armed_fraction < MIN_ARMED_FRACTION {
