@@ -133,6 +133,14 @@ fn a_pushed_carts_profile_covers_the_pushes_and_is_safe_on_its_own_plant_at_100_
             }
             assert!(e.to_string().contains("its bounds do not hold the data they came from"), "{e}");
             assert!(!out.exists(), "nothing written");
+            // Without --write-profile the report still says whether the asked quantile matters.
+            let cli = common::cartlab().arg("identify").arg(&rec).args(["--coverage", "0.99"]).output().expect("runs");
+            assert!(cli.status.success());
+            let said = String::from_utf8_lossy(&cli.stderr);
+            assert!(
+                said.contains("these bounds let the cart reach") && said.contains("--write-profile refuses them"),
+                "{said}"
+            );
         }
     }
     assert!(negative_springs > 0, "the pushed cart fits a negative spring: the clamp is exercised");

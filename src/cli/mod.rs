@@ -77,6 +77,10 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             print_report(args.json, &id, |r| r.text())?;
             if let Some(out) = &args.write_profile {
                 eprintln!("profile written to {}", out.display());
+            } else if args.coverage.is_some() && !id.beyond_quantile.is_empty() {
+                // The quantile asked for leaves segments out: say whether that matters.
+                let choice = cartlab::identify::profile_out::WriteChoice { controller: args.controller };
+                eprintln!("{}", cartlab::identify::profile_out::replay_verdict(&id, choice)?);
             }
         }
         Command::Experiment(ExperimentCommand::Rates(args)) => {

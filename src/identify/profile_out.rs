@@ -211,6 +211,23 @@ pub fn write_profile(
     Ok((profile, warnings, replayed))
 }
 
+/// Whether the profile `--write-profile` would write is safe on the recording's own
+/// disturbance, without writing it: for `--coverage C`, which leaves segments out, the
+/// report says whether that mattered (spec §10.4). The replay's line, or why it would be
+/// refused.
+pub fn replay_verdict(id: &Identification, choice: WriteChoice) -> Result<String, IdentifyError> {
+    let WrittenProfile { text, mut warnings } = profile_text(id, choice)?;
+    let unwritten = Path::new("(not written)");
+    let profile = Profile::parse(unwritten, &text)?;
+    match replay_check(id, &profile, unwritten, &mut warnings) {
+        Ok(line) => Ok(line),
+        Err(IdentifyError::ReplayCrosses { x_max_mm, max_x1_mm, at_t_s, .. }) => Ok(format!(
+            "replayed pressed against x_max under this recording's own disturbance (spec §10.4): these bounds let the cart reach {max_x1_mm:.3} mm at t = {at_t_s:.2} s against x_max {x_max_mm:.3} mm; --write-profile refuses them"
+        )),
+        Err(e) => Err(e),
+    }
+}
+
 /// The replay check (module `replay`, spec §10.4): the profile pressed against its x_max under
 /// the recording's own disturbance. A crossing refuses the write (a warning instead for a
 /// controller chosen explicitly that ignores the bounds); a rig file that no longer
