@@ -90,7 +90,9 @@ pub fn export_csv(path: &Path, out: &Path, topics: &[String], merged: bool) -> R
         t.parse::<Topic>()?;
     }
     let bytes = super::mmap::FileBytes::open(path)?;
-    export_csv_bytes(path, bytes.as_slice(), out, topics, merged)
+    // The mapped pages go back to the kernel once read (the index walk, each batch): the
+    // export's memory follows a batch of chunks, not the file (issue 30).
+    export_streaming(path, bytes.as_slice(), out, topics, merged, &|range| bytes.release(range))
 }
 
 /// [`export_csv`] of a recording already in memory; `path` only names it.
@@ -101,8 +103,23 @@ pub fn export_csv_bytes(
     topics: &[String],
     merged: bool,
 ) -> Result<ExportSummary, RecordError> {
+    export_streaming(path, bytes, out, topics, merged, &|_| {})
+}
+
+/// Gives a range of the recording's bytes back once read (a mapping's pages), or nothing.
+type Release<'r> = &'r dyn Fn(std::ops::Range<usize>);
+
+fn export_streaming(
+    path: &Path,
+    bytes: &[u8],
+    out: &Path,
+    topics: &[String],
+    merged: bool,
+    release: Release<'_>,
+) -> Result<ExportSummary, RecordError> {
     let requested: Vec<Topic> = topics.iter().map(|t| t.parse()).collect::<Result<_, _>>()?;
-    let index = Index::build(path, bytes)?;
+    let index = Index::build_releasing(path, bytes, release)?;
+    release(0..bytes.len());
     if merged {
         let joinable = [Topic::Tick, Topic::State, Topic::Truth];
         if let Some(t) = requested.iter().find(|t| !joinable.contains(t)) {
@@ -115,10 +132,10 @@ pub fn export_csv_bytes(
         }
         let with_state = requested.is_empty() || requested.contains(&Topic::State);
         let with_truth = requested.is_empty() || requested.contains(&Topic::Truth);
-        export_merged(&index, out, with_state, with_truth)
+        export_merged(&index, out, with_state, with_truth, release)
     } else {
         let topics = if requested.is_empty() { Topic::ALL.to_vec() } else { requested };
-        export_per_topic(&index, out, &topics)
+        export_per_topic(&index, out, &topics, release)
     }
 }
 
@@ -309,7 +326,12 @@ fn push_cell(line: &mut String, v: &str) {
     }
 }
 
-fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<ExportSummary, RecordError> {
+fn export_per_topic(
+    index: &Index<'_>,
+    dir: &Path,
+    topics: &[Topic],
+    release: Release<'_>,
+) -> Result<ExportSummary, RecordError> {
     std::fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
     let paths: Vec<PathBuf> = topics.iter().map(|t| dir.join(t.csv_file_name())).collect();
     // Each CSV's temporary refuses an existing target (a dangling link too) before any
@@ -329,6 +351,7 @@ fn export_per_topic(index: &Index<'_>, dir: &Path, topics: &[Topic]) -> Result<E
             Ok(())
         })?;
         notes.append(&mut n);
+        batch.iter().filter_map(|&i| index.unit_range(i)).for_each(release);
         for part in parts {
             for (topic, log_time, msg) in part.msgs {
                 if let Some(out) = outs[topic.index()].as_mut() {
@@ -395,6 +418,7 @@ fn export_merged(
     out: &Path,
     with_state: bool,
     with_truth: bool,
+    release: Release<'_>,
 ) -> Result<ExportSummary, RecordError> {
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| RecordError::io(parent, e))?;
@@ -456,6 +480,7 @@ fn export_merged(
             Ok(())
         })?;
         notes.append(&mut n);
+        batch.iter().filter_map(|&i| index.unit_range(i)).for_each(release);
         for part in parts {
             for (_, _, msg) in part.msgs {
                 match msg {

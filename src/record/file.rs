@@ -31,9 +31,10 @@ impl RecordingFile {
 
     /// The top-level walk (no decompression).
     pub fn index(&self) -> Result<RecordingIndex<'_>, RecordError> {
-        let index = Index::build(&self.path, self.bytes.as_slice())?;
-        // The walk touched every chunk's header and message indexes (on a 1 kHz recording,
-        // 40 % of the file): what it needed is parsed, so the pages go back to the kernel.
+        // The walk touches every chunk's header and message indexes (on a 1 kHz recording,
+        // 40 % of the file): what it needs is parsed, so the pages go back to the kernel
+        // behind it, and the rest after it.
+        let index = Index::build_releasing(&self.path, self.bytes.as_slice(), &|r| self.bytes.release(r))?;
         self.bytes.release(0..self.bytes.as_slice().len());
         Ok(RecordingIndex { index, file: Some(&self.bytes) })
     }

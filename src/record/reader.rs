@@ -247,6 +247,20 @@ const PLAUSIBLE_CHUNK_SPAN_NS: u64 = 24 * 3600 * 1_000_000_000;
 impl<'a> Index<'a> {
     /// Walks the top-level records of `bytes` (the whole file).
     pub(crate) fn build(path: &Path, bytes: &'a [u8]) -> Result<Index<'a>, RecordError> {
+        Self::build_releasing(path, bytes, &|_| {})
+    }
+
+    /// [`Index::build`], giving the bytes behind the walk back every few MiB through
+    /// `release` (a mapping's pages: the walk reads every chunk's header and message indexes,
+    /// 40 % of a 1 kHz recording, and keeps only what it parsed of them).
+    pub(crate) fn build_releasing(
+        path: &Path,
+        bytes: &'a [u8],
+        release: &dyn Fn(std::ops::Range<usize>),
+    ) -> Result<Index<'a>, RecordError> {
+        /// Bytes walked between two releases.
+        const RELEASE_STEP: usize = 8 << 20;
+        let mut released = 0;
         if bytes.len() < MAGIC_LEN || &bytes[..MAGIC_LEN] != mcap::MAGIC {
             return Err(RecordError::NotMcap { path: path.to_path_buf() });
         }
@@ -329,6 +343,10 @@ impl<'a> Index<'a> {
                 _ => {}
             }
             pos = end;
+            if pos - released >= RELEASE_STEP {
+                release(released..pos);
+                released = pos;
+            }
         }
         ix.readable_end = pos;
         // Complete: footer, then exactly the end magic, and a summary whose CRC checks.
