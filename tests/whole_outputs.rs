@@ -1,7 +1,8 @@
 //! Outputs are whole or absent, and never written over what they should not be (issue 27):
 //! on the real binary, with real signals, on real recordings. A file under its final name
 //! is always complete; an interrupted command leaves nothing under that name (and, where it
-//! caught the signal, no temporary either); `plot` never overwrites a recording.
+//! caught the signal, no temporary either); a write that fails midway (a full disk) leaves
+//! nothing either; `plot` never overwrites a recording.
 
 // A test states what it expects with `expect`: its failure is the test's report (the crate forbids
 // them outside tests, Cargo.toml `[lints]`).
@@ -193,4 +194,46 @@ fn an_experiment_interrupted_at_1_5_s_finishes_every_recording_it_began() {
             assert_eq!(info["recovery"]["complete"], true, "SIG{name}: {r} is finished: {}", info["recovery"]);
         }
     }
+}
+
+#[test]
+fn a_plot_whose_write_fails_midway_leaves_no_figure_and_no_temporary() {
+    // A full disk, as the process meets it: writes past a limit fail (RLIMIT_FSIZE gives
+    // EFBIG; SIGXFSZ, which would kill the process instead, is ignored as a daemon would).
+    // The finding: a plot write that failed on a full disk reported an error but left a
+    // 20 000-byte partial figure under the final name. Now the error is reported and nothing
+    // is left: not the figure, not its temporary.
+    use std::os::unix::process::CommandExt;
+    let dir = scratch("plot-full");
+    let rec = record(&dir, "r", "3");
+    let before = names(&dir);
+    for ext in ["png", "svg"] {
+        let out = dir.join(format!("figure.{ext}"));
+        let mut c = common::cartlab();
+        c.arg("plot").arg(&rec).arg("-o").arg(&out);
+        // SAFETY: between fork and exec only async-signal-safe calls (setrlimit, signal),
+        // changing the child alone.
+        unsafe {
+            c.pre_exec(|| {
+                let limit = libc::rlimit { rlim_cur: 16 * 1024, rlim_max: 16 * 1024 };
+                libc::setrlimit(libc::RLIMIT_FSIZE, &limit);
+                libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                Ok(())
+            });
+        }
+        let done = c.output().expect("plot runs");
+        let err = String::from_utf8_lossy(&done.stderr);
+        assert_eq!(done.status.code(), Some(1), "{ext}: the write fails, and says so: {err}");
+        assert!(
+            err.contains(&format!("figure.{ext}")) && err.contains("too large"),
+            "{ext}: names the file and why: {err}"
+        );
+        assert_eq!(names(&dir), before, "{ext}: nothing left behind: {err}");
+        // Without the limit the same command writes the whole figure.
+        let ok = common::cartlab().arg("plot").arg(&rec).arg("-o").arg(&out).output().expect("plot runs");
+        assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+        assert!(std::fs::metadata(&out).expect("written").len() > 16 * 1024, "{ext}: larger than the limit");
+        std::fs::remove_file(&out).unwrap();
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
