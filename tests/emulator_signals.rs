@@ -76,40 +76,52 @@ fn check(took: Duration, report: &str, link: &Path, label: &str) {
 
 #[test]
 fn sigterm_with_no_console_ends_it_and_removes_the_link() {
-    let link = link_path("alone");
-    let (child, out) = start(&link);
-    std::thread::sleep(Duration::from_millis(300));
-    let (took, report) = stop_with(child, out, libc::SIGTERM);
-    check(took, &report, &link, "no console");
+    // Real time: judged against the host's own lateness in the same run (a busy host may
+    // delay the exit past 1 s or the first frames past 2 s; then the attempt runs again).
+    common::realtime::judged_against_host("sigterm with no console", || {
+        let link = link_path("alone");
+        let (child, out) = start(&link);
+        std::thread::sleep(Duration::from_millis(300));
+        let (took, report) = stop_with(child, out, libc::SIGTERM);
+        check(took, &report, &link, "no console");
+    });
 }
 
 #[test]
 fn sigint_with_a_console_reading_ends_it_and_removes_the_link() {
-    let link = link_path("reading");
-    let (child, out) = start(&link);
-    let mut console = SerialLink::open(&link, 921_600).expect("open the link like a serial port");
-    // The console hears the bridge.
-    let deadline = Instant::now() + Duration::from_secs(2);
-    let mut frames = 0;
-    while frames < 5 && Instant::now() < deadline {
-        if let Ok(Some(Ok(_))) = console.recv(Instant::now() + Duration::from_millis(50)) {
-            frames += 1;
+    // Real time: judged against the host's own lateness in the same run (a busy host may
+    // delay the exit past 1 s or the first frames past 2 s; then the attempt runs again).
+    common::realtime::judged_against_host("sigint with a console reading", || {
+        let link = link_path("reading");
+        let (child, out) = start(&link);
+        let mut console = SerialLink::open(&link, 921_600).expect("open the link like a serial port");
+        // The console hears the bridge.
+        let deadline = Instant::now() + Duration::from_secs(2);
+        let mut frames = 0;
+        while frames < 5 && Instant::now() < deadline {
+            if let Ok(Some(Ok(_))) = console.recv(Instant::now() + Duration::from_millis(50)) {
+                frames += 1;
+            }
         }
-    }
-    assert!(frames >= 5, "the console heard {frames} frames");
-    let (took, report) = stop_with(child, out, libc::SIGINT);
-    check(took, &report, &link, "console reading");
+        assert!(frames >= 5, "the console heard {frames} frames");
+        let (took, report) = stop_with(child, out, libc::SIGINT);
+        check(took, &report, &link, "console reading");
+    });
 }
 
 #[test]
 fn sigterm_after_a_console_left_ends_it_and_removes_the_link() {
-    let link = link_path("left");
-    let (child, out) = start(&link);
-    {
-        let mut console = SerialLink::open(&link, 921_600).expect("open");
-        let _ = console.recv(Instant::now() + Duration::from_millis(100));
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    let (took, report) = stop_with(child, out, libc::SIGTERM);
-    check(took, &report, &link, "console left");
+    // Real time: judged against the host's own lateness in the same run (a busy host may
+    // delay the exit past 1 s or the first frames past 2 s; then the attempt runs again).
+    common::realtime::judged_against_host("sigterm after a console left", || {
+        let link = link_path("left");
+        let (child, out) = start(&link);
+        {
+            let mut console = SerialLink::open(&link, 921_600).expect("open");
+            let _ = console.recv(Instant::now() + Duration::from_millis(100));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        let (took, report) = stop_with(child, out, libc::SIGTERM);
+        check(took, &report, &link, "console left");
+    });
 }

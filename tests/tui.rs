@@ -475,184 +475,206 @@ fn console_in_tmux_with(name: &str, w: &str, h: &str, args: &str) -> (PathBuf, S
 /// `?` then Esc closes the help and leaves it armed.
 #[test]
 fn case_3_arms_and_comes_back_from_an_e_stop_in_tmux() {
-    let (_rec, socket, _server) = console_in_tmux_with("case3", "160", "48", "--case 3");
-    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "case3", "-p"]);
-    let keys = |k: &[&str]| {
-        let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "case3"];
-        a.extend_from_slice(k);
-        tmux(&a);
-        std::thread::sleep(Duration::from_millis(400));
-    };
-    let wait_for = |needle: &str| wait_for_pane(&pane, needle);
-    let header = || pane().lines().next().unwrap_or_default().to_string();
-    assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
-    std::thread::sleep(Duration::from_secs(3));
-    // Arms, with a retry: on a loaded host a `stall` (the loop held ≥ 50 ms) disarms by rule.
-    let arm = || {
-        for _ in 0..3 {
-            keys(&["Space"]);
-            for _ in 0..20 {
-                if header().contains(" ARMED ") {
+    // A real terminal in real time: judged against the host's own lateness in the same run
+    // (on a late host a failed attempt runs again, up to four; common::realtime).
+    common::realtime::judged_against_host("case_3_arms_and_comes_back_from_an_e_stop_in_tmux", || {
+        let (_rec, socket, _server) = console_in_tmux_with("case3", "160", "48", "--case 3");
+        let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "case3", "-p"]);
+        let keys = |k: &[&str]| {
+            let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "case3"];
+            a.extend_from_slice(k);
+            tmux(&a);
+            std::thread::sleep(Duration::from_millis(400));
+        };
+        let wait_for = |needle: &str| wait_for_pane(&pane, needle);
+        let header = || pane().lines().next().unwrap_or_default().to_string();
+        assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
+        std::thread::sleep(Duration::from_secs(3));
+        // Arms, with a retry: on a loaded host a `stall` (the loop held ≥ 50 ms) disarms by rule.
+        let arm = || {
+            for _ in 0..3 {
+                keys(&["Space"]);
+                for _ in 0..20 {
+                    if header().contains(" ARMED ") {
+                        return true;
+                    }
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+            }
+            false
+        };
+        assert!(arm(), "case 3 not armed after 3 s:\n{}", pane());
+        assert!(!pane().contains("arming refused"), "{}", pane());
+        keys(&["!"]);
+        assert!(wait_for("E-STOP"), "no e-stop:\n{}", pane());
+        keys(&["R"]);
+        assert!(wait_for("e-stop reset"), "no reset:\n{}", pane());
+        keys(&["h"]);
+        assert!(wait_for("re-homed"), "no re-home:\n{}", pane());
+        // On a loaded host the disarmed cart on the shaken table can drift past x_max before the
+        // Space lands, and arming there is refused by rule (outside the safe set): re-home and
+        // arm again, as an operator would.
+        let rearm = || {
+            for _ in 0..3 {
+                if arm() {
                     return true;
                 }
-                std::thread::sleep(Duration::from_millis(100));
+                keys(&["h"]);
             }
-        }
-        false
-    };
-    assert!(arm(), "case 3 not armed after 3 s:\n{}", pane());
-    assert!(!pane().contains("arming refused"), "{}", pane());
-    keys(&["!"]);
-    assert!(wait_for("E-STOP"), "no e-stop:\n{}", pane());
-    keys(&["R"]);
-    assert!(wait_for("e-stop reset"), "no reset:\n{}", pane());
-    keys(&["h"]);
-    assert!(wait_for("re-homed"), "no re-home:\n{}", pane());
-    // On a loaded host the disarmed cart on the shaken table can drift past x_max before the
-    // Space lands, and arming there is refused by rule (outside the safe set): re-home and
-    // arm again, as an operator would.
-    let rearm = || {
-        for _ in 0..3 {
-            if arm() {
-                return true;
-            }
-            keys(&["h"]);
-        }
-        false
-    };
-    assert!(rearm(), "not armed again:\n{}", pane());
-    keys(&["?"]);
-    keys(&["Escape"]);
-    std::thread::sleep(Duration::from_millis(500));
-    assert!(!header().contains("E-STOP"), "Esc closing the help e-stopped:\n{}", pane());
-    keys(&["q"]);
-    keys(&["y"]);
-    assert!(wait_for("CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
-    tmux(&["-L", &socket, "kill-server"]);
+            false
+        };
+        assert!(rearm(), "not armed again:\n{}", pane());
+        keys(&["?"]);
+        keys(&["Escape"]);
+        std::thread::sleep(Duration::from_millis(500));
+        assert!(!header().contains("E-STOP"), "Esc closing the help e-stopped:\n{}", pane());
+        keys(&["q"]);
+        keys(&["y"]);
+        assert!(wait_for("CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+        tmux(&["-L", &socket, "kill-server"]);
+    });
 }
 
 #[test]
 fn end_to_end_in_tmux() {
-    let (rec, socket, _server) = console_in_tmux("e2e", "160", "48");
-    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "e2e", "-p"]);
-    let keys = |k: &[&str]| {
-        let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "e2e"];
-        a.extend_from_slice(k);
-        tmux(&a);
-        std::thread::sleep(Duration::from_millis(400));
-    };
-    let wait_for = |needle: &str| wait_for_pane(&pane, needle);
-    assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
-    keys(&["Space"]);
-    assert!(wait_for("ARMED "), "not armed:\n{}", pane());
-    // The robust controller is the default; pick the one above it (robust-clf-qp, no barrier:
-    // armed, that takes a confirmation), then back to the robust one.
-    keys(&["c", "Up", "Enter"]);
-    assert!(wait_for("robust-clf-qp has no barrier"), "no confirmation asked:\n{}", pane());
-    keys(&["y"]);
-    assert!(wait_for(" robust-clf-qp "), "picker did not switch:\n{}", pane());
-    keys(&["c", "Down", "Enter"]);
-    assert!(wait_for("robust-cbf-clf-qp "), "not back on the robust controller:\n{}", pane());
-    // x_max is the selected row: Enter, 0.5, Enter is refused (the cart rests near 0.9 cm, it
-    // would be outside the safe set); Enter, 1.2, Enter is applied.
-    keys(&["Enter", "0.5", "Enter"]);
-    assert!(wait_for("below the cart"), "the refusal is not on screen:\n{}", pane());
-    keys(&["Enter", "1.2", "Enter"]);
-    assert!(wait_for("1.2000"), "x_max not shown as 1.2 cm:\n{}", pane());
-    let screen = pane();
-    assert!(screen.contains("robust-cbf-clf-qp") && screen.contains("ARMED"), "{screen}");
-    // Armed, `q` asks first: Esc keeps the console running (and is no e-stop there), `q` `y`
-    // quits. (Re-armed first if a host stall disarmed it by rule meanwhile.)
-    if !pane().lines().next().unwrap_or_default().contains(" ARMED ") {
+    // A real terminal in real time: judged against the host's own lateness in the same run
+    // (on a late host a failed attempt runs again, up to four; common::realtime).
+    common::realtime::judged_against_host("end_to_end_in_tmux", || {
+        let (rec, socket, _server) = console_in_tmux("e2e", "160", "48");
+        let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "e2e", "-p"]);
+        let keys = |k: &[&str]| {
+            let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "e2e"];
+            a.extend_from_slice(k);
+            tmux(&a);
+            std::thread::sleep(Duration::from_millis(400));
+        };
+        let wait_for = |needle: &str| wait_for_pane(&pane, needle);
+        assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
         keys(&["Space"]);
-        assert!(wait_for(" ARMED "), "not re-armed:\n{}", pane());
-    }
-    keys(&["q"]);
-    assert!(wait_for("Quit now?"), "no quit confirmation while armed:\n{}", pane());
-    keys(&["Escape"]);
-    assert!(wait_for("quit cancelled"), "Esc did not cancel the quit:\n{}", pane());
-    // (A host stall may disarm the rig meanwhile: that is the stall rule, not Esc.)
-    let top = pane().lines().next().unwrap_or_default().to_string();
-    assert!(!top.contains("E-STOP"), "Esc in the quit dialog must not e-stop:\n{}", pane());
-    keys(&["q", "y"]);
-    assert!(wait_for("CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
-    // The terminal was restored: the shell's output is on a normal screen, no UI left.
-    let after = pane();
-    assert!(!after.contains("parameters (↑↓"), "UI still on screen after quit:\n{after}");
-    tmux(&["-L", &socket, "kill-server"]);
+        assert!(wait_for("ARMED "), "not armed:\n{}", pane());
+        // The robust controller is the default; pick the one above it (robust-clf-qp, no barrier:
+        // armed, that takes a confirmation), then back to the robust one.
+        keys(&["c", "Up", "Enter"]);
+        assert!(wait_for("robust-clf-qp has no barrier"), "no confirmation asked:\n{}", pane());
+        keys(&["y"]);
+        assert!(wait_for(" robust-clf-qp "), "picker did not switch:\n{}", pane());
+        keys(&["c", "Down", "Enter"]);
+        assert!(wait_for("robust-cbf-clf-qp "), "not back on the robust controller:\n{}", pane());
+        // x_max is the selected row: Enter, 0.5, Enter is refused (the cart rests near 0.9 cm, it
+        // would be outside the safe set); Enter, 1.2, Enter is applied.
+        keys(&["Enter", "0.5", "Enter"]);
+        assert!(wait_for("below the cart"), "the refusal is not on screen:\n{}", pane());
+        keys(&["Enter", "1.2", "Enter"]);
+        assert!(wait_for("1.2000"), "x_max not shown as 1.2 cm:\n{}", pane());
+        let screen = pane();
+        assert!(screen.contains("robust-cbf-clf-qp") && screen.contains("ARMED"), "{screen}");
+        // Armed, `q` asks first: Esc keeps the console running (and is no e-stop there), `q` `y`
+        // quits. (Re-armed first if a host stall disarmed it by rule meanwhile.)
+        if !pane().lines().next().unwrap_or_default().contains(" ARMED ") {
+            keys(&["Space"]);
+            assert!(wait_for(" ARMED "), "not re-armed:\n{}", pane());
+        }
+        keys(&["q"]);
+        assert!(wait_for("Quit now?"), "no quit confirmation while armed:\n{}", pane());
+        keys(&["Escape"]);
+        assert!(wait_for("quit cancelled"), "Esc did not cancel the quit:\n{}", pane());
+        // (A host stall may disarm the rig meanwhile: that is the stall rule, not Esc.)
+        let top = pane().lines().next().unwrap_or_default().to_string();
+        assert!(!top.contains("E-STOP"), "Esc in the quit dialog must not e-stop:\n{}", pane());
+        keys(&["q", "y"]);
+        assert!(wait_for("CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+        // The terminal was restored: the shell's output is on a normal screen, no UI left.
+        let after = pane();
+        assert!(!after.contains("parameters (↑↓"), "UI still on screen after quit:\n{after}");
+        tmux(&["-L", &socket, "kill-server"]);
 
-    let info = Command::new(env!("CARGO_BIN_EXE_cartlab")).arg("info").arg(&rec).arg("--json").output().expect("info");
-    assert!(info.status.success(), "{}", String::from_utf8_lossy(&info.stderr));
-    let rec_read =
-        cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
-    assert!(rec_read.recovery.complete, "the recording was finalised");
-    let intents: Vec<String> = rec_read.params.iter().filter(|p| p.applied).map(|p| p.intent.clone()).collect();
-    assert!(intents.iter().any(|i| i == "arm"), "{intents:?}");
-    assert!(intents.iter().any(|i| i == "controller = robust-clf-qp (forced)"), "{intents:?}");
-    assert!(intents.iter().any(|i| i == "controller = robust-cbf-clf-qp"), "{intents:?}");
-    assert!(intents.iter().any(|i| i == "set x_max = 0.012"), "{intents:?}");
-    let refused = rec_read.params.iter().find(|p| !p.applied).expect("the refused edit is recorded");
-    assert_eq!(refused.intent, "set x_max = 0.005");
-    assert!(rec_read.params.iter().all(|p| p.source == IntentSource::Operator));
+        let info =
+            Command::new(env!("CARGO_BIN_EXE_cartlab")).arg("info").arg(&rec).arg("--json").output().expect("info");
+        assert!(info.status.success(), "{}", String::from_utf8_lossy(&info.stderr));
+        let rec_read =
+            cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
+        assert!(rec_read.recovery.complete, "the recording was finalised");
+        let intents: Vec<String> = rec_read.params.iter().filter(|p| p.applied).map(|p| p.intent.clone()).collect();
+        assert!(intents.iter().any(|i| i == "arm"), "{intents:?}");
+        assert!(intents.iter().any(|i| i == "controller = robust-clf-qp (forced)"), "{intents:?}");
+        assert!(intents.iter().any(|i| i == "controller = robust-cbf-clf-qp"), "{intents:?}");
+        assert!(intents.iter().any(|i| i == "set x_max = 0.012"), "{intents:?}");
+        let refused = rec_read.params.iter().find(|p| !p.applied).expect("the refused edit is recorded");
+        assert_eq!(refused.intent, "set x_max = 0.005");
+        assert!(rec_read.params.iter().all(|p| p.source == IntentSource::Operator));
+    });
 }
 
 #[test]
 fn sigterm_restores_the_terminal_and_finalises_the_recording() {
-    let (rec, socket, _server) = console_in_tmux("t", "120", "40");
-    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "t", "-p"]);
-    let alternate = || tmux(&["-L", &socket, "display-message", "-p", "-t", "t", "#{alternate_on}"]);
-    let wait_for = |needle: &str| wait_for_pane(&pane, needle);
-    assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
-    assert_eq!(alternate().trim(), "1", "the console draws on the alternate screen");
-    tmux(&["-L", &socket, "send-keys", "-t", "t", "Space"]);
-    assert!(wait_for("ARMED "), "not armed:\n{}", pane());
-    // SIGTERM, as a service manager or `kill` would send it.
-    // Anchored on the binary: the tmux server's and the shell's command lines hold the same
-    // words, and killing either would take the pane with it.
-    let pattern = format!("^{} run --sim --record {}", env!("CARGO_BIN_EXE_cartlab"), rec.display());
-    let pid = Command::new("pgrep").arg("-f").arg(pattern).output().expect("pgrep");
-    let pid = String::from_utf8_lossy(&pid.stdout).lines().next().map(str::to_string).expect("the console's pid");
-    let killed = Command::new("kill").args(["-TERM", &pid]).status().expect("kill");
-    assert!(killed.success());
-    assert!(wait_for("CARTLAB-EXITED-0"), "did not end cleanly on SIGTERM:\n{}", pane());
-    assert_eq!(alternate().trim(), "0", "the terminal is back on the normal screen");
-    assert!(!pane().contains("parameters (↑↓"), "UI left on screen:\n{}", pane());
-    tmux(&["-L", &socket, "kill-server"]);
-    let r = cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
-    assert!(r.recovery.complete, "the recording was finalised");
-    assert!(r.events.iter().any(|e| e.kind == EventKind::Shutdown), "the zero command on the way out is recorded");
+    // A real terminal in real time: judged against the host's own lateness in the same run
+    // (on a late host a failed attempt runs again, up to four; common::realtime).
+    common::realtime::judged_against_host("sigterm_restores_the_terminal_and_finalises_the_recording", || {
+        let (rec, socket, _server) = console_in_tmux("t", "120", "40");
+        let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "t", "-p"]);
+        let alternate = || tmux(&["-L", &socket, "display-message", "-p", "-t", "t", "#{alternate_on}"]);
+        let wait_for = |needle: &str| wait_for_pane(&pane, needle);
+        assert!(wait_for("DISARMED"), "console did not start:\n{}", pane());
+        assert_eq!(alternate().trim(), "1", "the console draws on the alternate screen");
+        tmux(&["-L", &socket, "send-keys", "-t", "t", "Space"]);
+        assert!(wait_for("ARMED "), "not armed:\n{}", pane());
+        // SIGTERM, as a service manager or `kill` would send it.
+        // Anchored on the binary: the tmux server's and the shell's command lines hold the same
+        // words, and killing either would take the pane with it.
+        let pattern = format!("^{} run --sim --record {}", env!("CARGO_BIN_EXE_cartlab"), rec.display());
+        let pid = Command::new("pgrep").arg("-f").arg(pattern).output().expect("pgrep");
+        let pid = String::from_utf8_lossy(&pid.stdout).lines().next().map(str::to_string).expect("the console's pid");
+        let killed = Command::new("kill").args(["-TERM", &pid]).status().expect("kill");
+        assert!(killed.success());
+        assert!(wait_for("CARTLAB-EXITED-0"), "did not end cleanly on SIGTERM:\n{}", pane());
+        assert_eq!(alternate().trim(), "0", "the terminal is back on the normal screen");
+        assert!(!pane().contains("parameters (↑↓"), "UI left on screen:\n{}", pane());
+        tmux(&["-L", &socket, "kill-server"]);
+        let r =
+            cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
+        assert!(r.recovery.complete, "the recording was finalised");
+        assert!(r.events.iter().any(|e| e.kind == EventKind::Shutdown), "the zero command on the way out is recorded");
+    });
 }
 
 #[test]
 fn a_console_whose_terminal_goes_away_still_stops_the_cart_and_finishes_the_recording() {
-    // `tmux kill-session` (or an ssh session dropped at the rig): the console gets SIGHUP and
-    // its terminal is gone. The engine still sends its zero command and the recording is
-    // finished, although nothing can be drawn any more.
-    let (rec, socket, _server) = console_in_tmux("hup", "120", "40");
-    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "hup", "-p"]);
-    assert!(wait_for_pane(&pane, "DISARMED"), "console did not start:\n{}", pane());
-    tmux(&["-L", &socket, "send-keys", "-t", "hup", "Space"]);
-    assert!(wait_for_pane(&pane, "ARMED "), "not armed:\n{}", pane());
-    let pattern = format!("^{} run --sim --record {}", env!("CARGO_BIN_EXE_cartlab"), rec.display());
-    let before = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
-    assert!(!before.stdout.is_empty(), "the console runs before its terminal goes");
-    tmux(&["-L", &socket, "kill-server"]);
-    // The console finishes on its own after losing its terminal.
-    let deadline = std::time::Instant::now() + Duration::from_secs(10);
-    while std::time::Instant::now() < deadline {
-        let alive = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
-        if alive.stdout.is_empty() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    let alive = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
-    assert!(alive.stdout.is_empty(), "the console outlived its terminal");
-    let r = cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all()).expect("reads");
-    assert!(r.recovery.complete, "the recording was finalised");
-    let last = r.events.last().expect("events");
-    assert_eq!(last.kind, EventKind::Shutdown, "{:?}", r.events);
-    assert!(last.message.contains("zero command sent"), "{}", last.message);
+    // A real terminal in real time: judged against the host's own lateness in the same run
+    // (on a late host a failed attempt runs again, up to four; common::realtime).
+    common::realtime::judged_against_host(
+        "a_console_whose_terminal_goes_away_still_stops_the_cart_and_finishes_the_recording",
+        || {
+            // `tmux kill-session` (or an ssh session dropped at the rig): the console gets SIGHUP and
+            // its terminal is gone. The engine still sends its zero command and the recording is
+            // finished, although nothing can be drawn any more.
+            let (rec, socket, _server) = console_in_tmux("hup", "120", "40");
+            let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "hup", "-p"]);
+            assert!(wait_for_pane(&pane, "DISARMED"), "console did not start:\n{}", pane());
+            tmux(&["-L", &socket, "send-keys", "-t", "hup", "Space"]);
+            assert!(wait_for_pane(&pane, "ARMED "), "not armed:\n{}", pane());
+            let pattern = format!("^{} run --sim --record {}", env!("CARGO_BIN_EXE_cartlab"), rec.display());
+            let before = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
+            assert!(!before.stdout.is_empty(), "the console runs before its terminal goes");
+            tmux(&["-L", &socket, "kill-server"]);
+            // The console finishes on its own after losing its terminal.
+            let deadline = std::time::Instant::now() + Duration::from_secs(10);
+            while std::time::Instant::now() < deadline {
+                let alive = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
+                if alive.stdout.is_empty() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            let alive = Command::new("pgrep").arg("-f").arg(&pattern).output().expect("pgrep");
+            assert!(alive.stdout.is_empty(), "the console outlived its terminal");
+            let r = cartlab::record::reader::read_recording(&rec, &cartlab::record::reader::TopicFilter::all())
+                .expect("reads");
+            assert!(r.recovery.complete, "the recording was finalised");
+            let last = r.events.last().expect("events");
+            assert_eq!(last.kind, EventKind::Shutdown, "{:?}", r.events);
+            assert!(last.message.contains("zero command sent"), "{}", last.message);
+        },
+    );
 }
 
 /// A recording whose writes fail is an alarm on the screen, not a quiet `● REC`.
@@ -1161,24 +1183,28 @@ fn a_scripts_arming_step_asks_the_operator() {
 /// disarmed until `y`, and arms on it.
 #[test]
 fn a_scripts_arm_asks_in_tmux() {
-    let dir = std::env::temp_dir().join(format!("cartlab-tmux-script-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let script = dir.join("arm.toml");
-    std::fs::write(&script, "[[step]]\nat = 0.5\narm = true\n").expect("script");
-    let (_rec, socket, _server) =
-        console_in_tmux_with("scriptarm", "160", "48", &format!("--script {}", script.display()));
-    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "scriptarm", "-p"]);
-    let header = || pane().lines().next().unwrap_or_default().to_string();
-    assert!(wait_for_pane(&pane, "The script arms the rig at 0.50 s"), "no question:\n{}", pane());
-    std::thread::sleep(Duration::from_millis(500));
-    assert!(header().contains("DISARMED"), "armed without the operator:\n{}", pane());
-    tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
-    assert!(wait_for_pane(&|| header(), " ARMED "), "y did not arm:\n{}", pane());
-    // Armed, `q` asks first and `y` quits.
-    tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "q"]);
-    std::thread::sleep(Duration::from_millis(400));
-    tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
-    assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+    // A real terminal in real time: judged against the host's own lateness in the same run
+    // (on a late host a failed attempt runs again, up to four; common::realtime).
+    common::realtime::judged_against_host("a_scripts_arm_asks_in_tmux", || {
+        let dir = std::env::temp_dir().join(format!("cartlab-tmux-script-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let script = dir.join("arm.toml");
+        std::fs::write(&script, "[[step]]\nat = 0.5\narm = true\n").expect("script");
+        let (_rec, socket, _server) =
+            console_in_tmux_with("scriptarm", "160", "48", &format!("--script {}", script.display()));
+        let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "scriptarm", "-p"]);
+        let header = || pane().lines().next().unwrap_or_default().to_string();
+        assert!(wait_for_pane(&pane, "The script arms the rig at 0.50 s"), "no question:\n{}", pane());
+        std::thread::sleep(Duration::from_millis(500));
+        assert!(header().contains("DISARMED"), "armed without the operator:\n{}", pane());
+        tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
+        assert!(wait_for_pane(&|| header(), " ARMED "), "y did not arm:\n{}", pane());
+        // Armed, `q` asks first and `y` quits.
+        tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "q"]);
+        std::thread::sleep(Duration::from_millis(400));
+        tmux(&["-L", &socket, "send-keys", "-t", "scriptarm", "y"]);
+        assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+    });
 }
 
 /// Issue 26, in a real terminal: an arm with the cart outside the safe set is refused with the
@@ -1189,81 +1215,90 @@ fn a_scripts_arm_asks_in_tmux() {
 /// figure beside the recording.
 #[test]
 fn the_operators_truth_in_tmux() {
-    let (rec, socket, server) = console_in_tmux("truth", "160", "48");
-    let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "truth", "-p"]);
-    let keys = |k: &[&str]| {
-        let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "truth"];
-        a.extend_from_slice(k);
-        tmux(&a);
-        std::thread::sleep(Duration::from_millis(400));
-    };
-    let header = || pane().lines().next().unwrap_or_default().to_string();
-    assert!(wait_for_pane(&pane, "DISARMED"), "console did not start:\n{}", pane());
-    // +20 N for 0.2 s sends the resting cart far past x_max: the arm is refused, with the way out.
-    keys(&["p"]);
-    std::thread::sleep(Duration::from_millis(1200));
-    keys(&["Space"]);
-    assert!(wait_for_pane(&pane, "move the cart back"), "no refusal with the way out:\n{}", pane());
-    assert!(header().contains("DISARMED"), "armed outside the safe set:\n{}", pane());
-    keys(&["h"]);
-    assert!(wait_for_pane(&pane, "re-homed"), "no re-home:\n{}", pane());
-    let arm = || {
-        for _ in 0..3 {
-            keys(&["Space"]);
-            if wait_for_pane(&|| header(), " ARMED ") {
-                return true;
+    // A real terminal in real time: judged against the host's own lateness in the same run
+    // (on a late host a failed attempt runs again, up to four; common::realtime).
+    common::realtime::judged_against_host("the_operators_truth_in_tmux", || {
+        let (rec, socket, server) = console_in_tmux("truth", "160", "48");
+        let pane = || tmux(&["-L", &socket, "capture-pane", "-t", "truth", "-p"]);
+        let keys = |k: &[&str]| {
+            let mut a = vec!["-L", socket.as_str(), "send-keys", "-t", "truth"];
+            a.extend_from_slice(k);
+            tmux(&a);
+            std::thread::sleep(Duration::from_millis(400));
+        };
+        let header = || pane().lines().next().unwrap_or_default().to_string();
+        assert!(wait_for_pane(&pane, "DISARMED"), "console did not start:\n{}", pane());
+        // +20 N for 0.2 s sends the resting cart far past x_max: the arm is refused, with the way out.
+        keys(&["p"]);
+        std::thread::sleep(Duration::from_millis(1200));
+        keys(&["Space"]);
+        assert!(wait_for_pane(&pane, "move the cart back"), "no refusal with the way out:\n{}", pane());
+        assert!(header().contains("DISARMED"), "armed outside the safe set:\n{}", pane());
+        keys(&["h"]);
+        assert!(wait_for_pane(&pane, "re-homed"), "no re-home:\n{}", pane());
+        let arm = || {
+            for _ in 0..3 {
+                keys(&["Space"]);
+                if wait_for_pane(&|| header(), " ARMED ") {
+                    return true;
+                }
             }
-        }
-        false
-    };
-    assert!(arm(), "not armed after the re-home:\n{}", pane());
-    // Up on the first row stays there (it used to wrap to a_max); Enter opens x_d's prompt in cm.
-    keys(&["Up", "Up", "Enter"]);
-    keys(&["1", ".", "5"]);
-    assert!(wait_for_pane(&pane, "x_d [cm] = 1.5"), "the prompt does not name key and unit:\n{}", pane());
-    assert!(pane().contains("0.015 m"), "the prompt shows the SI value:\n{}", pane());
-    keys(&["Enter"]);
-    assert!(wait_for_pane(&pane, "x_d 0.02 → 0.015 m"), "the edit was not applied:\n{}", pane());
-    keys(&["u"]);
-    assert!(wait_for_pane(&pane, "x_d 0.015 → 0.02 m"), "u did not undo it:\n{}", pane());
-    keys(&["q"]);
-    keys(&["y"]);
-    assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
-    drop(server);
+            false
+        };
+        assert!(arm(), "not armed after the re-home:\n{}", pane());
+        // Up on the first row stays there (it used to wrap to a_max); Enter opens x_d's prompt in cm.
+        keys(&["Up", "Up", "Enter"]);
+        keys(&["1", ".", "5"]);
+        assert!(wait_for_pane(&pane, "x_d [cm] = 1.5"), "the prompt does not name key and unit:\n{}", pane());
+        assert!(pane().contains("0.015 m"), "the prompt shows the SI value:\n{}", pane());
+        keys(&["Enter"]);
+        assert!(wait_for_pane(&pane, "x_d 0.02 → 0.015 m"), "the edit was not applied:\n{}", pane());
+        keys(&["u"]);
+        assert!(wait_for_pane(&pane, "x_d 0.015 → 0.02 m"), "u did not undo it:\n{}", pane());
+        keys(&["q"]);
+        keys(&["y"]);
+        assert!(wait_for_pane(&pane, "CARTLAB-EXITED-0"), "did not quit cleanly:\n{}", pane());
+        drop(server);
 
-    // A profile whose x_max is below the cart's start: refused at load, naming the key.
-    let dir = rec.parent().expect("dir").to_path_buf();
-    let bad = dir.join("below.toml");
-    std::fs::write(&bad, cartlab::config::profile::DEFAULT_PROFILE_TOML.replacen("x_max = 0.01 ", "x_max = -0.01 ", 1))
+        // A profile whose x_max is below the cart's start: refused at load, naming the key.
+        let dir = rec.parent().expect("dir").to_path_buf();
+        let bad = dir.join("below.toml");
+        std::fs::write(
+            &bad,
+            cartlab::config::profile::DEFAULT_PROFILE_TOML.replacen("x_max = 0.01 ", "x_max = -0.01 ", 1),
+        )
         .expect("profile");
-    let (_r, socket, server) = console_in_tmux_with("badprofile", "160", "48", &format!("--profile {}", bad.display()));
-    let pane_bad = || tmux(&["-L", &socket, "capture-pane", "-t", "badprofile", "-p"]);
-    assert!(wait_for_pane(&pane_bad, "CARTLAB-EXITED-"), "no exit:\n{}", pane_bad());
-    let text = pane_bad();
-    assert!(text.contains("targets.x_max") && !text.contains("CARTLAB-EXITED-0"), "{text}");
-    drop(server);
+        let (_r, socket, server) =
+            console_in_tmux_with("badprofile", "160", "48", &format!("--profile {}", bad.display()));
+        let pane_bad = || tmux(&["-L", &socket, "capture-pane", "-t", "badprofile", "-p"]);
+        assert!(wait_for_pane(&pane_bad, "CARTLAB-EXITED-"), "no exit:\n{}", pane_bad());
+        let text = pane_bad();
+        assert!(text.contains("targets.x_max") && !text.contains("CARTLAB-EXITED-0"), "{text}");
+        drop(server);
 
-    // Review: the controller at the cursor, a tick step, and `f` writes the figure.
-    let socket = format!("cartlab-review-{}", std::process::id());
-    let cmd = format!("{} review {}; echo CARTLAB-EXITED-$?; sleep 120", env!("CARGO_BIN_EXE_cartlab"), rec.display());
-    let turn = ONE_CONSOLE.lock().unwrap_or_else(|p| p.into_inner());
-    tmux(&["-L", &socket, "new-session", "-d", "-s", "review", "-x", "160", "-y", "48", &cmd]);
-    let _server = TmuxServer(socket.clone(), turn);
-    let pane_review = || tmux(&["-L", &socket, "capture-pane", "-t", "review", "-p"]);
-    assert!(wait_for_pane(&pane_review, "robust-cbf-clf-qp"), "no controller at the cursor:\n{}", pane_review());
-    for k in ["Home", ".", "f"] {
-        tmux(&["-L", &socket, "send-keys", "-t", "review", k]);
-        std::thread::sleep(Duration::from_millis(400));
-    }
-    assert!(wait_for_pane(&pane_review, "figure written to"), "f wrote no figure:\n{}", pane_review());
-    let figures: Vec<_> = std::fs::read_dir(&dir)
-        .expect("dir")
-        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
-        .filter(|n| n.contains("window-") && (n.ends_with(".png") || n.ends_with(".svg")))
-        .collect();
-    assert_eq!(figures.len(), 2, "a PNG and an SVG beside the recording: {figures:?}");
-    tmux(&["-L", &socket, "send-keys", "-t", "review", "q"]);
-    assert!(wait_for_pane(&pane_review, "CARTLAB-EXITED-0"), "review did not quit cleanly:\n{}", pane_review());
+        // Review: the controller at the cursor, a tick step, and `f` writes the figure.
+        let socket = format!("cartlab-review-{}", std::process::id());
+        let cmd =
+            format!("{} review {}; echo CARTLAB-EXITED-$?; sleep 120", env!("CARGO_BIN_EXE_cartlab"), rec.display());
+        let turn = ONE_CONSOLE.lock().unwrap_or_else(|p| p.into_inner());
+        tmux(&["-L", &socket, "new-session", "-d", "-s", "review", "-x", "160", "-y", "48", &cmd]);
+        let _server = TmuxServer(socket.clone(), turn);
+        let pane_review = || tmux(&["-L", &socket, "capture-pane", "-t", "review", "-p"]);
+        assert!(wait_for_pane(&pane_review, "robust-cbf-clf-qp"), "no controller at the cursor:\n{}", pane_review());
+        for k in ["Home", ".", "f"] {
+            tmux(&["-L", &socket, "send-keys", "-t", "review", k]);
+            std::thread::sleep(Duration::from_millis(400));
+        }
+        assert!(wait_for_pane(&pane_review, "figure written to"), "f wrote no figure:\n{}", pane_review());
+        let figures: Vec<_> = std::fs::read_dir(&dir)
+            .expect("dir")
+            .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+            .filter(|n| n.contains("window-") && (n.ends_with(".png") || n.ends_with(".svg")))
+            .collect();
+        assert_eq!(figures.len(), 2, "a PNG and an SVG beside the recording: {figures:?}");
+        tmux(&["-L", &socket, "send-keys", "-t", "review", "q"]);
+        assert!(wait_for_pane(&pane_review, "CARTLAB-EXITED-0"), "review did not quit cleanly:\n{}", pane_review());
+    });
 }
 
 /// Issue 26: the table does not wrap; the edit prompt names the key and its unit, shows what
