@@ -237,3 +237,56 @@ fn a_plot_whose_write_fails_midway_leaves_no_figure_and_no_temporary() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_plot_killed_or_interrupted_at_any_moment_never_leaves_a_partial_figure_under_its_name() {
+    // The finding: INT or KILL during a PNG write left partial files under the final name (3
+    // of 10 tries). A figure is written in milliseconds, too short to aim at, so signals land
+    // at spread moments across whole runs (decoding, drawing, encoding, renaming): after each,
+    // the final name holds either nothing or a whole PNG (its IEND chunk last), and after a
+    // caught INT no temporary is left either (a KILL's may stay, named `.partial`).
+    let dir = scratch("plot-kill");
+    let rec = record(&dir, "r", "20");
+    let out = dir.join("figure.png");
+    let plot = || {
+        let mut c = common::cartlab();
+        c.arg("plot").arg(&rec).arg("--exact").arg("-o").arg(&out).stdout(Stdio::null()).stderr(Stdio::null());
+        c.spawn().expect("plot runs")
+    };
+    // How long a whole plot takes here, to spread the signals over it.
+    let t0 = Instant::now();
+    assert!(plot().wait().expect("wait").success());
+    let whole = t0.elapsed();
+    std::fs::remove_file(&out).unwrap();
+    let (mut written, mut absent) = (0, 0);
+    for i in 0..24u32 {
+        let sig = if i % 2 == 0 { libc::SIGINT } else { libc::SIGKILL };
+        let mut child = plot();
+        std::thread::sleep(whole.mul_f64(f64::from(i % 12) / 11.0 * 1.2));
+        if child.try_wait().expect("try_wait").is_none() {
+            signal(&child, sig);
+        }
+        let _ = child.wait();
+        match std::fs::read(&out) {
+            Ok(png) => {
+                assert!(
+                    png.starts_with(b"\x89PNG") && png.ends_with(&[0xAE, 0x42, 0x60, 0x82]),
+                    "try {i}: a whole PNG"
+                );
+                written += 1;
+                std::fs::remove_file(&out).unwrap();
+            }
+            Err(_) => absent += 1,
+        }
+        let partials: Vec<String> = names(&dir).into_iter().filter(|n| n.contains(".partial")).collect();
+        if sig == libc::SIGINT {
+            assert!(partials.is_empty(), "try {i}: a caught INT leaves no temporary: {partials:?}");
+        }
+        for p in partials {
+            std::fs::remove_file(dir.join(p)).unwrap();
+        }
+    }
+    eprintln!("24 signalled plots: {written} whole figures, {absent} none (a whole plot takes {whole:?})");
+    assert!(absent > 0, "some signals landed before the figure was in place");
+    let _ = std::fs::remove_dir_all(&dir);
+}
