@@ -5,7 +5,7 @@
 //! - [`topic`]: the topic set, schemas, and a tick → its per-topic messages;
 //! - [`writer`]: [`Recorder`] and [`RecorderTap`];
 //! - [`reader`]: [`read_recording`], complete or truncated;
-//! - [`file`]: [`RecordingFile`], one index read in several passes or streamed;
+//! - [`file`](mod@file): [`RecordingFile`], one index read in several passes or streamed;
 //! - [`digest`]: the per-flush tick digests the writer adds for a fast `info`;
 //! - [`preview`]: the per-flush min/max buckets the writer adds for a fast `plot`;
 //! - [`info`](mod@info): the summary `cartlab info` prints;
