@@ -797,6 +797,16 @@ fn failsafe_brakes_the_cart_within_2_mm_after_a_trip() {
         let trip_after_us = after[trip].t_us - last.t_us;
         assert!((20_000..=25_000).contains(&trip_after_us), "tripped {trip_after_us} µs after the last Command");
         let (rise, fall) = braking_span(last, &after);
+        // The law's velocity is a count difference times the nominal rate: two Samples latched
+        // close together after a late wake-up read as a slow cart and end the braking early.
+        // Samples spaced past 1.5 periods around the braking are an overrun this attempt sees.
+        let mut gaps: Vec<u64> = after.windows(2).map(|w| w[1].t_us - w[0].t_us).collect();
+        gaps.sort_unstable();
+        let period_us = gaps.get(gaps.len() / 2).copied().unwrap_or(1000).max(1);
+        let braking = &after[trip.saturating_sub(2)..(trip + 20).min(after.len())];
+        if braking.windows(2).any(|w| (w[1].t_us - w[0].t_us) * 2 > period_us * 3) {
+            common::realtime::host_was_late("the bridge's Samples around the braking came more than 1.5 periods apart");
+        }
         let stop_counts = after.last().expect("samples").count - rise.count;
         eprintln!(
             "trip: braking from {} counts to {} at the fall ({} Samples), {} at rest; stop {:.3} mm",

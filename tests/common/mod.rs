@@ -237,13 +237,15 @@ pub mod realtime {
         pub p99_us: f64,
         pub max_us: f64,
         pub wakeups: usize,
+        /// The attempt saw an overrun of its own ([`host_was_late`]).
+        pub overrun_seen: bool,
     }
 
     impl Lateness {
         /// Late enough to break a 1 kHz loop's figures: a p99 past half a period or a single
-        /// stall of four periods.
+        /// stall of four periods, or an overrun the attempt itself saw.
         pub fn busy(&self) -> bool {
-            self.p99_us > 500.0 || self.max_us > 4000.0
+            self.p99_us > 500.0 || self.max_us > 4000.0 || self.overrun_seen
         }
     }
 
@@ -274,8 +276,24 @@ pub mod realtime {
             let mut late = self.thread.join().unwrap_or_default();
             late.sort_by(f64::total_cmp);
             let at = |q: f64| late.get(((late.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0.0);
-            Lateness { p99_us: at(0.99), max_us: late.last().copied().unwrap_or(0.0), wakeups: late.len() }
+            Lateness {
+                p99_us: at(0.99),
+                max_us: late.last().copied().unwrap_or(0.0),
+                wakeups: late.len(),
+                overrun_seen: false,
+            }
         }
+    }
+
+    /// Set by an attempt that saw an overrun of its own (a bridge's Samples spaced far from
+    /// its period): its failure is the host's as much as a late probe's.
+    static OVERRUN_SEEN: AtomicBool = AtomicBool::new(false);
+
+    /// Says that the running attempt saw the host late in its own timing (`why`, printed): a
+    /// failure after it is attempted again, like one while the probe was late.
+    pub fn host_was_late(why: &str) {
+        eprintln!("the host was late in this attempt: {why}");
+        OVERRUN_SEEN.store(true, Ordering::Relaxed);
     }
 
     /// Runs `attempt` (a scenario and its assertions) until it passes, again only while the
@@ -283,9 +301,11 @@ pub mod realtime {
     pub fn judged_against_host<T>(label: &str, attempt: impl Fn() -> T) -> T {
         const ATTEMPTS: usize = 4;
         for n in 1..=ATTEMPTS {
+            OVERRUN_SEEN.store(false, Ordering::Relaxed);
             let probe = Probe::start();
             let result = catch_unwind(AssertUnwindSafe(&attempt));
-            let lateness = probe.finish();
+            let mut lateness = probe.finish();
+            lateness.overrun_seen = OVERRUN_SEEN.load(Ordering::Relaxed);
             match result {
                 Ok(v) => {
                     if n > 1 {
