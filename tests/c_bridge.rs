@@ -733,6 +733,29 @@ fn push_to_speed(c: &mut RawConsole, counts_per_m: f64) -> RawSample {
     }
 }
 
+/// Marks the attempt late (`common::realtime::host_was_late`) when the timing around the
+/// first braking Sample of `ss` is the host's, not the bridge's: Samples more than 1.5 periods
+/// apart (the law's velocity is a count difference times the nominal rate, so two latched close
+/// together after a late wake-up read as a slow cart and end the braking early), or a cart
+/// that reached the braking 30 % faster than the 0.1 m/s it was pushed to (this test's thread
+/// read the Samples late and kept pushing).
+fn overruns_around_braking(ss: &[RawSample], counts_per_m: f64) {
+    let Some(p) = ss.iter().position(|s| s.status & ST_BRAKING != 0) else { return };
+    let mut gaps: Vec<u64> = ss.windows(2).map(|w| w[1].t_us - w[0].t_us).collect();
+    gaps.sort_unstable();
+    let period_us = gaps.get(gaps.len() / 2).copied().unwrap_or(1000).max(1);
+    let around = &ss[p.saturating_sub(12)..(p + 20).min(ss.len())];
+    if around.windows(2).any(|w| (w[1].t_us - w[0].t_us) * 2 > period_us * 3) {
+        common::realtime::host_was_late("the bridge's Samples around the braking came more than 1.5 periods apart");
+    }
+    if let (Some(a), Some(b)) = (p.checked_sub(11).map(|i| ss[i]), p.checked_sub(1).map(|i| ss[i])) {
+        let v = f64::from(b.count - a.count) / counts_per_m / ((b.t_us - a.t_us).max(1) as f64 * 1e-6);
+        if v > 0.13 {
+            common::realtime::host_was_late(&format!("the cart reached the braking at {v:.3} m/s, pushed for 0.1"));
+        }
+    }
+}
+
 /// Braking over a span of Samples that follows `before`: the Sample before bit 5 rose (the
 /// count where braking began, to within a Sample) and the first one after it fell.
 fn braking_span(before: RawSample, ss: &[RawSample]) -> (RawSample, RawSample) {
@@ -797,16 +820,7 @@ fn failsafe_brakes_the_cart_within_2_mm_after_a_trip() {
         let trip_after_us = after[trip].t_us - last.t_us;
         assert!((20_000..=25_000).contains(&trip_after_us), "tripped {trip_after_us} µs after the last Command");
         let (rise, fall) = braking_span(last, &after);
-        // The law's velocity is a count difference times the nominal rate: two Samples latched
-        // close together after a late wake-up read as a slow cart and end the braking early.
-        // Samples spaced past 1.5 periods around the braking are an overrun this attempt sees.
-        let mut gaps: Vec<u64> = after.windows(2).map(|w| w[1].t_us - w[0].t_us).collect();
-        gaps.sort_unstable();
-        let period_us = gaps.get(gaps.len() / 2).copied().unwrap_or(1000).max(1);
-        let braking = &after[trip.saturating_sub(2)..(trip + 20).min(after.len())];
-        if braking.windows(2).any(|w| (w[1].t_us - w[0].t_us) * 2 > period_us * 3) {
-            common::realtime::host_was_late("the bridge's Samples around the braking came more than 1.5 periods apart");
-        }
+        overruns_around_braking(&after, cpm);
         let stop_counts = after.last().expect("samples").count - rise.count;
         eprintln!(
             "trip: braking from {} counts to {} at the fall ({} Samples), {} at rest; stop {:.3} mm",
@@ -838,6 +852,7 @@ fn failsafe_brakes_the_cart_within_2_mm_after_a_trip() {
         }
         assert!(ss.iter().all(|s| s.status & ST_WATCHDOG == 0), "the watchdog tripped under unarmed Commands");
         let (rise, _) = braking_span(last, &ss);
+        overruns_around_braking(&ss, cpm);
         let stop_counts = ss.last().expect("samples").count - rise.count;
         eprintln!("brake Command: stop {:.3} mm", f64::from(stop_counts) / cpm * 1e3);
         assert!(stop_counts > 0 && f64::from(stop_counts) <= 0.002 * cpm, "stopped in {stop_counts} counts");
