@@ -395,7 +395,7 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
     let extra = terms.extra();
     let front = pareto(&terms.residuals, c, extra, calibrating, opts.covering);
     let supported = (down(d2_min), up(d2_max));
-    let picked = picked_delta2(opts.pick, &front, s, &model, &terms);
+    let picked = pick::for_series(opts.pick, &front, s, &model, &terms);
     // 0 − x, not −x: a pick of 0 is written 0, not −0.
     let (d2_min, d2_max) = picked.as_ref().map_or(supported, |(x, _)| (0.0 - x, *x));
     let quantile = match picked {
@@ -465,36 +465,10 @@ pub fn identify_series(path: &Path, s: &Series, opts: &IdentifyOptions) -> Resul
             rig_name: info.rig_name.clone(),
             rig_source: info.rig_source.clone(),
             rig_text: info.rig_text.clone(),
-            disturbance: disturbance(s, &seg, &terms, &model),
+            disturbance: replay::recorded(s, &seg, &terms, &model),
             pick: picked.map(|(_, why)| why),
         },
     })
-}
-
-/// The symmetric Δ2max `pick` takes from the front (module `pick`), with why; `None` for the
-/// data's own interval. `|μ|` at the input bound is `u_max/m̃`, the typical one the 95th
-/// percentile of the scored ticks'.
-fn picked_delta2(
-    pick: pick::Pick,
-    front: &[ParetoPoint],
-    s: &Series,
-    model: &ModelFit,
-    terms: &ErrorTerms,
-) -> Option<(f64, String)> {
-    let mut mu: Vec<f64> = terms.residuals.iter().map(|r| r.mu_m_s2.abs()).collect();
-    mu.sort_by(f64::total_cmp);
-    let typical = mu.get(mu.len() * 95 / 100).copied().unwrap_or(0.0);
-    pick.delta2_max(front, s.u_max_n.abs() / model.mass, typical)
-}
-
-/// The residual of every scored tick on the series' grid, 0 elsewhere: the recording's own
-/// disturbance under the identified model (module `replay`).
-fn disturbance(s: &Series, seg: &Segmented, terms: &ErrorTerms, model: &ModelFit) -> replay::Disturbance {
-    let mut r_m_s2 = vec![0.0; s.len()];
-    for ((k, _), res) in seg.ticks.iter().zip(&terms.residuals) {
-        r_m_s2[*k] = res.r_m_s2;
-    }
-    replay::Disturbance { r_m_s2, first_t_s: s.first_t_s, model: (model.mass, model.damping, model.stiffness) }
 }
 
 /// The refusals before any arithmetic (spec §10.5): a coverage outside (0, 1), a recording

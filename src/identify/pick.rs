@@ -13,6 +13,8 @@
 use std::str::FromStr;
 
 use super::bounds::ParetoPoint;
+use super::data::Series;
+use super::{ErrorTerms, ModelFit};
 
 /// The largest `Δ2max` of a pick (the front's last point; `|Δ2| < 1`, spec §4).
 pub const DELTA2_MAX_LIMIT: f64 = 0.95;
@@ -69,6 +71,22 @@ impl Pick {
             Pick::Delta2Max(x) => Some((x, format!("--delta2-max {x}"))),
         }
     }
+}
+
+/// The symmetric Δ2max `pick` takes from the front ([`Pick::delta2_max`]), with why; `None` for the
+/// data's own interval. `|μ|` at the input bound is `u_max/m̃`, the typical one the 95th
+/// percentile of the scored ticks'.
+pub(super) fn for_series(
+    pick: Pick,
+    front: &[ParetoPoint],
+    s: &Series,
+    model: &ModelFit,
+    terms: &ErrorTerms,
+) -> Option<(f64, String)> {
+    let mut mu: Vec<f64> = terms.residuals.iter().map(|r| r.mu_m_s2.abs()).collect();
+    mu.sort_by(f64::total_cmp);
+    let typical = mu.get(mu.len() * 95 / 100).copied().unwrap_or(0.0);
+    pick.delta2_max(front, s.u_max_n.abs() / model.mass, typical)
 }
 
 #[cfg(test)]

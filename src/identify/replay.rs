@@ -7,8 +7,11 @@
 //! `x_max` by more than one encoder count is not written: its bounds do not hold the data they
 //! came from.
 
+use super::data::Series;
+use super::{ErrorTerms, ModelFit, Segmented};
 use crate::config::Profile;
 use crate::estimator::Estimator;
+use crate::model::{Rk4, SpringCartModel};
 use crate::rig::Rig;
 use crate::session::profile_on_rig;
 
@@ -19,14 +22,14 @@ const SUBSTEPS: usize = 10;
 
 /// The recorded disturbance: `r` at each tick of the grid from the first (0 where unscored),
 /// and the identified model it is the residual of.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Disturbance {
     /// Residual acceleration per tick \[m/s²\].
     pub r_m_s2: Vec<f64>,
     /// Session time of the first \[s\].
     pub first_t_s: f64,
-    /// The identified mass m̃ \[kg\], damping c̃ \[N·s/m\] and stiffness k̃ \[N/m\], as fitted.
-    pub model: (f64, f64, f64),
+    /// The identified model the residual is of (mass, damping and stiffness as written).
+    pub model: SpringCartModel,
 }
 
 /// What the replay saw.
@@ -72,15 +75,17 @@ pub fn replay(
     }
     let mut ctl = p.controller().ok()?;
     let mut est = Estimator::new(rig.conv, rig.velocity_cutoff_hz);
-    let (m, c, k) = disturbance.model;
+    // The identified model is the plant; the residual enters as the force m̃ r it stands for.
+    let plant = disturbance.model;
+    let mut rk4 = Rk4::new(&plant);
     let h = period_s / SUBSTEPS as f64;
-    let (mut y, mut v) = (0.0f64, 0.0f64);
+    let mut x = [0.0f64, 0.0];
     let mut queue = vec![0.0f64; delay];
     let count_m = 1.0 / rig.conv.counts_per_m[0];
     let mut out =
         ReplayOutcome { max_x1_m: 0.0, at_t_s: disturbance.first_t_s, x_max_m: p.x_max, count_m, infeasible: 0 };
     for (i, &r) in disturbance.r_m_s2.iter().enumerate() {
-        let counts = rig.conv.m_to_counts(0, y);
+        let counts = rig.conv.m_to_counts(0, x[0]);
         let e = est.update(&[counts], if i == 0 { 0.0 } else { period_s });
         let report = ctl.step(&[e.x_m[0], e.v_m_s[0]], period_s);
         out.infeasible += usize::from(report.fallback);
@@ -89,19 +94,32 @@ pub fn replay(
         ctl.commanded(sent);
         queue.push(sent);
         let u = queue.remove(0);
-        let f = |y: f64, v: f64| (u - c * v - k * y) / m + r;
+        let force = [u + plant.mass_kg * r];
         for _ in 0..SUBSTEPS {
-            let (k1y, k1v) = (v, f(y, v));
-            let (k2y, k2v) = (v + 0.5 * h * k1v, f(y + 0.5 * h * k1y, v + 0.5 * h * k1v));
-            let (k3y, k3v) = (v + 0.5 * h * k2v, f(y + 0.5 * h * k2y, v + 0.5 * h * k2v));
-            let (k4y, k4v) = (v + h * k3v, f(y + h * k3y, v + h * k3v));
-            y += h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y);
-            v += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
-            if y > out.max_x1_m {
-                out.max_x1_m = y;
+            rk4.step(&mut x, &force, h);
+            if x[0] > out.max_x1_m {
+                out.max_x1_m = x[0];
                 out.at_t_s = disturbance.first_t_s + i as f64 * period_s;
             }
         }
     }
     Some(out)
+}
+
+/// The residual of every scored tick on the series' grid, 0 elsewhere: the recording's own
+/// disturbance under the identified model, for [`replay`].
+pub(super) fn recorded(s: &Series, seg: &Segmented, terms: &ErrorTerms, model: &ModelFit) -> Disturbance {
+    let mut r_m_s2 = vec![0.0; s.len()];
+    for ((k, _), res) in seg.ticks.iter().zip(&terms.residuals) {
+        r_m_s2[*k] = res.r_m_s2;
+    }
+    Disturbance {
+        r_m_s2,
+        first_t_s: s.first_t_s,
+        model: SpringCartModel {
+            mass_kg: model.mass,
+            damping_n_s_per_m: model.damping,
+            stiffness_n_per_m: model.stiffness,
+        },
+    }
 }
