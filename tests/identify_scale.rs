@@ -45,35 +45,11 @@ fn excitation(dir: &Path, rate_hz: u32, duration_s: f64) -> PathBuf {
     out
 }
 
-/// `cartlab identify FILE --json`: wall time \[s\] and the child's peak resident set \[MB\]
-/// (`wait4`'s `ru_maxrss`).
+/// `cartlab identify FILE --json`: wall time \[s\], the child's peak resident set \[MB\] and
+/// its report.
 fn identify_measured(rec: &Path) -> (f64, f64, serde_json::Value) {
-    let started = Instant::now();
-    let mut child = common::cartlab()
-        .arg("identify")
-        .arg(rec)
-        .arg("--json")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    let pid = child.id() as libc::pid_t;
-    // SAFETY: plain structs for wait4 to fill; `pid` is our own child, waited for once here.
-    let (status, usage) = unsafe {
-        let mut status = 0;
-        let mut usage: libc::rusage = std::mem::zeroed();
-        let r = libc::wait4(pid, &mut status, 0, &mut usage);
-        assert_eq!(r, pid, "wait4");
-        (status, usage)
-    };
-    let wall = started.elapsed().as_secs_f64();
-    assert!(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0, "identify failed: status {status}");
-    let mut out = String::new();
-    std::io::Read::read_to_string(&mut child.stdout.take().expect("stdout"), &mut out).unwrap();
-    // Reaped by wait4 already: this only tells std so (ECHILD, ignored). The report is a few
-    // kB, well inside a pipe's buffer, so the child never waited on us to read it.
-    let _ = child.wait();
-    (wall, usage.ru_maxrss as f64 / 1024.0, serde_json::from_str(&out).expect("json"))
+    let (wall, peak_mb, out) = common::run_measured(common::cartlab().arg("identify").arg(rec).arg("--json"));
+    (wall, peak_mb, serde_json::from_str(&out).expect("json"))
 }
 
 #[test]

@@ -14,10 +14,12 @@ use std::sync::atomic::AtomicBool;
 use cartlab::config::Profile;
 use cartlab::engine::{LoopMode, Script};
 use cartlab::experiment::identify::EXCITE_SCRIPT_TOML;
+use cartlab::record::RecordingFile;
 use cartlab::rig::Rig;
 use cartlab::session::{SessionConfig, run_headless};
+use cartlab::tui::review::Reviewer;
 use cartlab::tui::view::scatter::stats;
-use cartlab::tui::{input, review_app, view};
+use cartlab::tui::{input, view};
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
@@ -57,7 +59,14 @@ fn the_scatter_shows_the_residuals_against_the_bounds_in_force() {
     // Case 2: cart 1 carries 2 kg, the model says 0.77 kg — r = Δ2·μ + Δ1 with
     // Δ2 = 0.77/2.77 − 1 = −0.722 and Δ1 only the friction (spec §7).
     let path = record("case2", 2, &EXCITE_SCRIPT_TOML.replace("duration_s = 60.0", "duration_s = 10.0"), 11.5);
-    let mut app = review_app(&path).expect("review");
+    let file = RecordingFile::open(&path).expect("open");
+    let index = file.index().expect("index");
+    let (mut reviewer, mut app) = Reviewer::open(&index, &path).expect("review");
+    // `s` asks for the scatter; the reviewer computes the loaded span's residuals (here the
+    // whole 11.5 s) before the next draw.
+    assert!(!render(&app).contains("residual r"));
+    press(&mut app, 's');
+    reviewer.refresh(&mut app).expect("refresh");
     let res = app.review.as_ref().expect("a review").residuals.clone().expect("residuals");
     assert!(res.t_s.len() > 9000, "{} ticks", res.t_s.len());
     let n = res.mu.len() as f64;
@@ -69,10 +78,9 @@ fn the_scatter_shows_the_residuals_against_the_bounds_in_force() {
     assert!((slope - delta2).abs() < 0.05, "slope {slope} against the true Δ2 {delta2}");
 
     // `s` swaps the time plots for the scatter, with the shipped bounds at the cursor.
-    assert!(!render(&app).contains("residual r"));
-    press(&mut app, 's');
     assert!(app.review.as_ref().is_some_and(|r| r.scatter));
     app.set_cursor_s(6.0);
+    reviewer.refresh(&mut app).expect("refresh");
     let screen = render(&app);
     assert!(screen.contains("residual r = ÿ − μ"), "{screen}");
     assert!(screen.contains("Δ1max 4.000, Δ2 ∈ [-0.75, 0.75]"), "{screen}");
@@ -91,8 +99,11 @@ fn the_scatter_shows_the_residuals_against_the_bounds_in_force() {
 
     // A session never armed has no residuals: the key says why instead.
     let idle = record("idle", 1, "", 1.0);
-    let mut app = review_app(&idle).expect("review");
+    let file = RecordingFile::open(&idle).expect("open");
+    let index = file.index().expect("index");
+    let (mut reviewer, mut app) = Reviewer::open(&index, &idle).expect("review");
     press(&mut app, 's');
+    reviewer.refresh(&mut app).expect("refresh");
     assert!(app.review.as_ref().is_some_and(|r| !r.scatter));
     assert!(app.status.as_deref().is_some_and(|s| s.starts_with("no residual scatter:")), "{:?}", app.status);
 }

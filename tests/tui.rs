@@ -1083,6 +1083,17 @@ fn review_with_edits() -> App {
     for p in app.series.iter_mut().filter(|p| p.t_s >= 8.0) {
         p.x_max = 0.012;
     }
+    // What `tui::review` reads from a recording's preview: its span and every up-crossing of
+    // x_max at its own tick.
+    let span_s = (app.series[0].t_s, app.series[app.series.len() - 1].t_s);
+    let crossings = app
+        .series
+        .iter()
+        .zip(app.series.iter().skip(1))
+        .filter(|(a, b)| a.x1 <= a.x_max && b.x1 > b.x_max)
+        .map(|(_, b)| (b.t_s, format!("x1 {:.3} cm crosses x_max {:.3} cm", b.x1 * 100.0, b.x_max * 100.0)))
+        .collect();
+    app.review = Some(Review { span_s, crossings, ..Review::default() });
     app.load_params(&[
         ParamRecord { applied: false, reason: Some("no".into()), ..applied(1.0, "set delta2_max = 1.5", 0.01, 0.75) },
         applied(2.0, "arm", 0.01, 0.75),

@@ -138,7 +138,9 @@ pub struct EmulateArgs {
 /// are those the recording says were in force there.
 #[derive(Debug, Args)]
 #[command(
-    after_help = "A truncated or damaged recording is reviewed as far as it reads; the header says what was lost."
+    after_help = "A truncated or damaged recording is reviewed as far as it reads; the header says what was lost \
+                  (every chunk is checked beside the screen). Only the chunks around the visible window are decoded: \
+                  an hour's recording opens in a fraction of a second."
 )]
 pub struct ReviewArgs {
     /// A recording made by cartlab (.mcap), complete, truncated or damaged.

@@ -1,7 +1,7 @@
 //! The command line: one dispatch function per command (the clap definitions are in
 //! `args.rs`). Library calls only; errors become `anyhow` here, at the application edge.
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
@@ -122,19 +122,36 @@ pub fn dispatch(cli: Cli) -> Result<()> {
             figure::plot_recording(&args.file, &args.out, &opts, existing)?;
             println!("{}", args.out.display());
         }
-        Command::Export(args) => {
-            let summary = cartlab::record::export::export_csv(&args.file, &args.csv, &args.topics, args.merged)?;
-            // Everything readable is exported; what was lost is said on stderr (exit 0).
-            if let Some(w) = summary.warning() {
-                let _ = writeln!(std::io::stderr(), "warning: {}: {w}", args.file.display());
-            }
-            println!("{}", serde_json::to_string(&summary)?);
-        }
+        Command::Export(args) => export(&args)?,
         Command::Sweep(args) => {
             let report = sweep::run_sweep(args.runs, args.seed, args.duration, !args.json)?;
             print_report(args.json, &report, |r| r.summary())?;
         }
     }
+    Ok(())
+}
+
+/// `cartlab export`: the CSVs, with a progress line on a terminal (an hour's export takes
+/// half a minute; none in a pipe), what was lost on stderr (exit 0) and the summary on stdout.
+fn export(args: &ExportArgs) -> Result<()> {
+    let tty = std::io::stderr().is_terminal();
+    let progress = |done: usize, total: usize| {
+        if tty {
+            let share = 100.0 * done as f64 / total.max(1) as f64;
+            let _ = write!(std::io::stderr(), "\rexporting {}: {share:3.0} %", args.file.display());
+        }
+    };
+    let summary =
+        cartlab::record::export::export_csv_reporting(&args.file, &args.csv, &args.topics, args.merged, &progress);
+    if tty {
+        let _ = writeln!(std::io::stderr());
+    }
+    let summary = summary?;
+    // Everything readable is exported; what was lost is said on stderr (exit 0).
+    if let Some(w) = summary.warning() {
+        let _ = writeln!(std::io::stderr(), "warning: {}: {w}", args.file.display());
+    }
+    println!("{}", serde_json::to_string(&summary)?);
     Ok(())
 }
 

@@ -85,6 +85,19 @@ impl ExportSummary {
 /// A damaged chunk loses only its own rows: it is skipped and reported in the summary
 /// ([`ExportSummary::warning`]); a message that does not decode in an intact chunk is an error.
 pub fn export_csv(path: &Path, out: &Path, topics: &[String], merged: bool) -> Result<ExportSummary, RecordError> {
+    export_csv_reporting(path, out, topics, merged, &|_, _| {})
+}
+
+/// [`export_csv`], telling `progress` after each batch of chunks how many of the chunks to
+/// read are done, of how many (for a progress line on a terminal: an hour's export takes
+/// half a minute).
+pub fn export_csv_reporting(
+    path: &Path,
+    out: &Path,
+    topics: &[String],
+    merged: bool,
+    progress: Progress<'_>,
+) -> Result<ExportSummary, RecordError> {
     // An unknown topic is named before the file is opened.
     for t in topics {
         t.parse::<Topic>()?;
@@ -92,7 +105,7 @@ pub fn export_csv(path: &Path, out: &Path, topics: &[String], merged: bool) -> R
     let bytes = super::mmap::FileBytes::open(path)?;
     // The mapped pages go back to the kernel once read (the index walk, each batch): the
     // export's memory follows a batch of chunks, not the file (issue 30).
-    export_streaming(path, bytes.as_slice(), out, topics, merged, &|range| bytes.release(range))
+    export_streaming(path, bytes.as_slice(), out, topics, merged, &|range| bytes.release(range), progress)
 }
 
 /// [`export_csv`] of a recording already in memory; `path` only names it.
@@ -103,11 +116,14 @@ pub fn export_csv_bytes(
     topics: &[String],
     merged: bool,
 ) -> Result<ExportSummary, RecordError> {
-    export_streaming(path, bytes, out, topics, merged, &|_| {})
+    export_streaming(path, bytes, out, topics, merged, &|_| {}, &|_, _| {})
 }
 
 /// Gives a range of the recording's bytes back once read (a mapping's pages), or nothing.
 type Release<'r> = &'r dyn Fn(std::ops::Range<usize>);
+
+/// Told (chunks done, chunks to read) after each batch.
+pub type Progress<'r> = &'r dyn Fn(usize, usize);
 
 fn export_streaming(
     path: &Path,
@@ -116,6 +132,7 @@ fn export_streaming(
     topics: &[String],
     merged: bool,
     release: Release<'_>,
+    progress: Progress<'_>,
 ) -> Result<ExportSummary, RecordError> {
     let requested: Vec<Topic> = topics.iter().map(|t| t.parse()).collect::<Result<_, _>>()?;
     let index = Index::build_releasing(path, bytes, release)?;
@@ -132,10 +149,10 @@ fn export_streaming(
         }
         let with_state = requested.is_empty() || requested.contains(&Topic::State);
         let with_truth = requested.is_empty() || requested.contains(&Topic::Truth);
-        export_merged(&index, out, with_state, with_truth, release)
+        export_merged(&index, out, with_state, with_truth, release, progress)
     } else {
         let topics = if requested.is_empty() { Topic::ALL.to_vec() } else { requested };
-        export_per_topic(&index, out, &topics, release)
+        export_per_topic(&index, out, &topics, release, progress)
     }
 }
 
@@ -331,6 +348,7 @@ fn export_per_topic(
     dir: &Path,
     topics: &[Topic],
     release: Release<'_>,
+    progress: Progress<'_>,
 ) -> Result<ExportSummary, RecordError> {
     std::fs::create_dir_all(dir).map_err(|e| RecordError::io(dir, e))?;
     let paths: Vec<PathBuf> = topics.iter().map(|t| dir.join(t.csv_file_name())).collect();
@@ -344,7 +362,8 @@ fn export_per_topic(
     let units = index.units_with(&filter);
     let mut notes = Vec::new();
     let mut fields = Vec::new();
-    for batch in units.chunks(UNITS_PER_BATCH) {
+    for (k, batch) in units.chunks(UNITS_PER_BATCH).enumerate() {
+        progress(k * UNITS_PER_BATCH, units.len());
         check_interrupted(dir)?;
         let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, log_time, json| {
             acc.msgs.push((topic, log_time, decode_msg(topic, json)?));
@@ -364,6 +383,7 @@ fn export_per_topic(
             }
         }
     }
+    progress(units.len(), units.len());
     let mut files = Vec::new();
     for t in topics {
         if let Some(out) = outs[t.index()].take() {
@@ -419,6 +439,7 @@ fn export_merged(
     with_state: bool,
     with_truth: bool,
     release: Release<'_>,
+    progress: Progress<'_>,
 ) -> Result<ExportSummary, RecordError> {
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| RecordError::io(parent, e))?;
@@ -473,7 +494,8 @@ fn export_merged(
     };
     let units = index.units_with(&filter);
     let mut notes = Vec::new();
-    for batch in units.chunks(UNITS_PER_BATCH) {
+    for (k, batch) in units.chunks(UNITS_PER_BATCH).enumerate() {
+        progress(k * UNITS_PER_BATCH, units.len());
         check_interrupted(out)?;
         let (parts, mut n) = index.decode_units(batch, &filter, |acc: &mut Batch, topic, log_time, json| {
             acc.msgs.push((topic, log_time, decode_msg(topic, json)?));
@@ -494,6 +516,7 @@ fn export_merged(
         join.ready(false, &mut emit)?;
     }
     join.ready(true, &mut emit)?;
+    progress(units.len(), units.len());
     let file = csv.finish()?;
     Ok(ExportSummary::new(vec![file], index.recovery(&notes)))
 }

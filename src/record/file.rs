@@ -11,9 +11,13 @@ use super::chunk::parse_record;
 use super::error::{MessageError, RecordError};
 use super::mmap::FileBytes;
 use super::preview::Preview;
-use super::reader::{Index, Recording, Recovery, TopicFilter};
+use super::reader::{Index, Recording, Recovery, Skip, TopicFilter};
 use super::topic::Topic;
 use super::types::SessionInfo;
+
+/// What [`RecordingIndex::decode_units`] gives back: each decoded unit's number and
+/// accumulator, in order, and the damaged units apart.
+pub(crate) type Decoded<A> = (Vec<(usize, A)>, Vec<Skip>);
 
 /// An open recording, for a reader that decodes it in several passes over one index (a
 /// figure: the sparse topics whole, the dense ones only inside its window, or the preview
@@ -111,5 +115,56 @@ impl RecordingIndex<'_> {
             }
         }
         Ok(self.index.recovery(&skips))
+    }
+
+    /// The units (chunks, or messages outside any chunk), in file order, that hold a message
+    /// of a topic in `filter` logged inside `window_s` (session time, both ends included), by
+    /// their message indexes: nothing is decompressed to find them.
+    pub(crate) fn units_in(&self, filter: &TopicFilter, window_s: (f64, f64)) -> Vec<usize> {
+        let origin = self.index.time_origin();
+        let ns = |s: f64| if s == f64::INFINITY { u64::MAX } else { super::topic::log_time_ns(origin, s) };
+        let (a, b) = (ns(window_s.0), ns(window_s.1));
+        self.index.units_where(|topic, first, last| filter.contains(topic) && first <= b && last >= a)
+    }
+
+    /// Decodes `units` (from [`RecordingIndex::units_in`]) as `RecordingIndex::stream` does one
+    /// batch: each unit's messages of the topics in `filter` to `visit`, in parallel, one
+    /// accumulator per unit, back in the order of `units` with the unit's number; a damaged
+    /// unit is left out and returned apart (for [`RecordingIndex::recovery`]). The units'
+    /// mapped pages are given back afterwards.
+    pub(crate) fn decode_units<A, F>(
+        &self,
+        units: &[usize],
+        filter: &TopicFilter,
+        visit: F,
+    ) -> Result<Decoded<A>, RecordError>
+    where
+        A: Default + Send,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
+    {
+        let (parts, skips) = self.index.decode_units(units, filter, &visit)?;
+        let damaged: Vec<usize> = skips.iter().map(Skip::unit).collect();
+        let decoded = units.iter().copied().filter(|u| !damaged.contains(u)).zip(parts).collect();
+        for &i in units {
+            if let (Some(file), Some(range)) = (self.file, self.index.unit_range(i)) {
+                file.release(range);
+            }
+        }
+        Ok((decoded, skips))
+    }
+
+    /// Verifies every chunk (decompression, CRC, framing), the pages given back as it goes:
+    /// the damaged ones, for [`RecordingIndex::recovery`].
+    pub(crate) fn verify_chunks(&self) -> Vec<Skip> {
+        match self.file {
+            Some(file) => self.index.verify_chunks_releasing(&[], &|r| file.release(r)),
+            None => self.index.verify_chunks(&[]),
+        }
+    }
+
+    /// How much of the file reads, with the units in `skips` damaged besides those the walk
+    /// found.
+    pub(crate) fn recovery(&self, skips: &[Skip]) -> Recovery {
+        self.index.recovery(skips)
     }
 }

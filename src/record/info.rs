@@ -308,7 +308,9 @@ pub fn info(path: &Path) -> Result<InfoReport, RecordError> {
 /// [`info`] with options.
 pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordError> {
     let bytes = FileBytes::open(path)?;
-    info_bytes(path, bytes.as_slice(), opts)
+    // The mapped pages go back behind the walk and each verified chunk: `info`'s memory
+    // follows what it keeps, not the file's size (an hour's 1.2 GB file had peaked at 1.16 GB).
+    info_releasing(path, bytes.as_slice(), opts, &|r| bytes.release(r))
 }
 
 /// [`info_with`] of a file already in memory; `path` only names it.
@@ -317,7 +319,18 @@ pub fn info_with(path: &Path, opts: &InfoOptions) -> Result<InfoReport, RecordEr
 /// whose ticks the digests cover: a damaged chunk is found without decoding a message, and
 /// reported in [`InfoReport::recovery`].
 pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoReport, RecordError> {
-    let index = Index::build(path, bytes)?;
+    info_releasing(path, bytes, opts, &|_| {})
+}
+
+/// [`info_bytes`], handing each range of `bytes` it is done with to `release`.
+fn info_releasing(
+    path: &Path,
+    bytes: &[u8],
+    opts: &InfoOptions,
+    release: &(dyn Fn(std::ops::Range<usize>) + Sync),
+) -> Result<InfoReport, RecordError> {
+    let index = Index::build_releasing(path, bytes, release)?;
+    release(0..bytes.len());
     let counts = index.topic_counts();
     let digests: &[TickDigest] = if opts.use_digests { &index.digests } else { &[] };
     let coverage = Coverage::new(digests);
@@ -347,7 +360,7 @@ pub fn info_bytes(path: &Path, bytes: &[u8], opts: &InfoOptions) -> Result<InfoR
     })?;
     // The chunks not decoded (those the digests cover, /cart/sample, /loop/stats) are verified
     // all the same; the decoded ones were as they were decoded.
-    skips.extend(index.verify_chunks(&units));
+    skips.extend(index.verify_chunks_releasing(&units, release));
     let mut all = Acc::default();
     for mut p in parts {
         all.ticks.append(&mut p.ticks);

@@ -236,10 +236,19 @@ pub(crate) struct Skip {
 }
 
 impl Skip {
+    /// The unit skipped.
+    pub(crate) fn unit(&self) -> usize {
+        self.unit
+    }
+
     fn new(unit: usize, u: &Unit, failure: &ChunkFailure) -> Skip {
         Skip { unit, start: u.start, spans: u.spans.clone(), times: u.times, reason: failure_reason(failure) }
     }
 }
+
+/// The kernel's fault-around window (`fault_around_bytes`, 64 KiB by default): what a read
+/// of one mapped page may map of the cached pages around it.
+const FAULT_AROUND: usize = 64 << 10;
 
 /// Longest a chunk header's time range may be to be believed for a chunk without indexes.
 const PLAUSIBLE_CHUNK_SPAN_NS: u64 = 24 * 3600 * 1_000_000_000;
@@ -645,6 +654,16 @@ impl<'a> Index<'a> {
     /// decompression, CRC, sizes and the framing inside. The damaged ones, for
     /// [`Index::recovery`].
     pub(crate) fn verify_chunks(&self, done: &[usize]) -> Vec<Skip> {
+        self.verify_chunks_releasing(done, &|_| {})
+    }
+
+    /// [`Index::verify_chunks`], each chunk's bytes handed to `release` once verified (a
+    /// mapping's pages: a reader beside a screen must not hold the whole file).
+    pub(crate) fn verify_chunks_releasing(
+        &self,
+        done: &[usize],
+        release: &(dyn Fn(std::ops::Range<usize>) + Sync),
+    ) -> Vec<Skip> {
         let todo: Vec<usize> = (0..self.units.len())
             .filter(|&i| self.units[i].kind == UnitKind::Chunk)
             .filter(|i| done.binary_search(i).is_err() && !self.skips.iter().any(|s| s.unit == *i))
@@ -653,16 +672,26 @@ impl<'a> Index<'a> {
             .par_iter()
             .filter_map(|&i| {
                 let u = &self.units[i];
-                verify_chunk(&self.bytes[u.start..u.end]).err().map(|f| Skip::new(i, u, &f))
+                let verdict = verify_chunk(&self.bytes[u.start..u.end]);
+                if let Some(range) = self.unit_range(i) {
+                    release(range);
+                }
+                verdict.err().map(|f| Skip::new(i, u, &f))
             })
             .collect();
         skips.sort_by_key(|s| s.unit);
         skips
     }
 
-    /// The bytes of unit `i` in the file.
+    /// The bytes to give back once unit `i` is read: the unit, the message indexes after it
+    /// (up to the next unit), and [`FAULT_AROUND`] before it. Reading a mapped page maps its
+    /// cached neighbours too (the kernel's fault-around, 64 KiB): released only the unit's own
+    /// bytes, an hour's verification kept 300 MB of those neighbours mapped. Handing back a
+    /// page still being read costs a fault, never a byte (the mapping is a clean file's).
     pub(crate) fn unit_range(&self, i: usize) -> Option<std::ops::Range<usize>> {
-        self.units.get(i).map(|u| u.start..u.end)
+        let u = self.units.get(i)?;
+        let end = self.units.get(i + 1).map_or(u.end, |next| next.start.max(u.end));
+        Some(u.start.saturating_sub(FAULT_AROUND)..end)
     }
 
     /// Units (in file order) holding a message of a topic in `filter`.

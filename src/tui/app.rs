@@ -39,7 +39,8 @@ pub use crate::identify::residual::Residuals;
 pub enum Mode {
     /// Live: records come from the engine's tap and keys send intents to it.
     Live,
-    /// Review: a recording is loaded whole and a cursor moves through it; nothing is sent.
+    /// Review: a cursor moves through a recording (the points around the window loaded as
+    /// it goes, `tui::review`); nothing is sent.
     Review,
 }
 
@@ -95,20 +96,34 @@ pub enum Dialog {
     ScriptArm(f64),
 }
 
-/// What only a review of a recording has: the cursor and the residual scatter.
+/// What only a review of a recording has: the cursor, the recording's span and jump marks,
+/// and the residual scatter. `App::series` holds only the points around the visible window
+/// (`tui::review` loads them); what concerns the whole recording is here.
 #[derive(Debug, Clone)]
 pub struct Review {
     /// Cursor time \[s of session time\]: the tick the numbers, the table and the log show.
     pub cursor_s: f64,
-    /// The recording's residuals (spec §10) for the scatter, or why there are none.
+    /// Session times of the recording's first and last tick \[s\] (the cursor's range).
+    pub span_s: (f64, f64),
+    /// Every tick where x1 goes above x_max, with its mark's text, in time order (from the
+    /// recording's preview, so without decoding the recording).
+    pub crossings: Vec<(f64, String)>,
+    /// The residuals (spec §10) of the loaded span for the scatter, or why there are none.
     pub residuals: Result<Residuals, String>,
-    /// The right pane shows the residual scatter instead of the time plots.
+    /// The right pane shows the residual scatter instead of the time plots (asked for with
+    /// `s`; `tui::review` computes the residuals, or ends it saying why there are none).
     pub scatter: bool,
 }
 
 impl Default for Review {
     fn default() -> Self {
-        Self { cursor_s: 0.0, residuals: Err("the recording's residuals were not loaded".into()), scatter: false }
+        Self {
+            cursor_s: 0.0,
+            span_s: (0.0, 0.0),
+            crossings: Vec::new(),
+            residuals: Err("the recording's residuals were not loaded".into()),
+            scatter: false,
+        }
     }
 }
 
@@ -121,7 +136,8 @@ pub struct App {
     pub review: Option<Review>,
     /// The header's facts for the session (backend, tick rate, recording).
     pub header: Header,
-    /// The plotted points, oldest first: about the last minute live, the whole recording in review.
+    /// The plotted points, oldest first: about the last minute live; in review, those around
+    /// the visible window (`tui::review` replaces them as the window moves).
     pub series: VecDeque<Point>,
     /// Most points `series` keeps; beyond it the oldest is dropped.
     pub capacity: usize,
@@ -504,9 +520,21 @@ impl App {
         p.get(&self.settings, self.x_max).map(|v| v * display_scale(p))
     }
 
-    /// Latest time in the series.
+    /// Latest time in the series (live); the recording's last tick (review).
     pub fn t_end(&self) -> f64 {
-        self.series.back().map(|p| p.t_s).unwrap_or(0.0)
+        match &self.review {
+            Some(r) => r.span_s.1,
+            None => self.series.back().map(|p| p.t_s).unwrap_or(0.0),
+        }
+    }
+
+    /// The earliest time there is: the series' first point (live), the recording's first
+    /// tick (review).
+    pub fn t_start(&self) -> f64 {
+        match &self.review {
+            Some(r) => r.span_s.0,
+            None => self.series.front().map(|p| p.t_s).unwrap_or(0.0),
+        }
     }
 
     /// A table value in display units: live, the value in force; in review, the value in
@@ -593,14 +621,7 @@ impl App {
     pub fn marks(&self) -> Vec<(f64, String)> {
         let mut marks: Vec<(f64, String)> =
             self.params.iter().filter(|p| p.applied && is_edit(&p.intent)).map(|p| (p.t_s, p.intent.clone())).collect();
-        let mut above = false;
-        for p in &self.series {
-            let now = p.x1 > p.x_max;
-            if now && !above {
-                marks.push((p.t_s, format!("x1 {:.3} cm crosses x_max {:.3} cm", p.x1 * 100.0, p.x_max * 100.0)));
-            }
-            above = now;
-        }
+        marks.extend(self.review.iter().flat_map(|r| r.crossings.iter().cloned()));
         marks.sort_by(|a, b| a.0.total_cmp(&b.0));
         marks
     }

@@ -244,7 +244,7 @@ fn common_key(app: &mut App, c: char) -> Vec<Action> {
 }
 
 fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
-    let (t0, t1) = (app.series.front().map(|p| p.t_s).unwrap_or(0.0), app.t_end());
+    let (t0, t1) = (app.t_start(), app.t_end());
     let step = app.window_s / 100.0;
     match key.code {
         KeyCode::Left => app.set_cursor_s((app.cursor_s() - step).max(t0)),
@@ -283,10 +283,9 @@ fn review_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
         // The residual scatter (spec §10) in place of the time plots, and back.
         KeyCode::Char('s') => {
             if let Some(review) = app.review.as_mut() {
-                match &review.residuals {
-                    Ok(_) => review.scatter = !review.scatter,
-                    Err(why) => app.status = Some(format!("no residual scatter: {why}")),
-                }
+                // The review's source computes the window's residuals before the next
+                // draw, or ends the scatter saying why there are none.
+                review.scatter = !review.scatter;
             }
         }
         // One recorded tick back / on.

@@ -6,6 +6,7 @@ pub mod app;
 pub mod decimation;
 pub mod input;
 pub mod log;
+pub mod review;
 pub mod view;
 
 use std::io::Write;
@@ -18,15 +19,13 @@ use ratatui::crossterm::event::{self, DisableMouseCapture, EnableMouseCapture, E
 use ratatui::crossterm::execute;
 use thiserror::Error;
 
-use crate::config::Profile;
-use crate::engine::{Intent, Param, RunSummary};
-use crate::record::reader::{TopicFilter, read_recording};
+use crate::engine::{Intent, RunSummary};
 use crate::record::{RecordError, RecordingSummary};
 use crate::rig::LinkSpec;
 use crate::session::{SessionConfig, SessionError};
 use crate::vocab::ChannelTap;
 use crate::vocab::IntentSource;
-use app::{Action, App, Header, Mode, Point};
+use app::{Action, App, Header, Mode};
 
 /// Why the console (live or review) could not start or ended in error.
 #[derive(Debug, Error)]
@@ -194,94 +193,16 @@ pub fn run_live(
     Ok((summary, recording?))
 }
 
-/// Loads a recording (complete or truncated) into a review-mode app.
+/// The review's first screen of a recording (complete, cut or damaged), every chunk
+/// verified so the header says what was lost: the state `run_review` shows first, for a
+/// caller without a terminal. Its points are those around the first window; moving the
+/// cursor beyond them needs the [`review::Reviewer`] itself, which `run_review` keeps.
 pub fn review_app(path: &Path) -> Result<App, TuiError> {
-    let rec = read_recording(path, &TopicFilter::all())?;
-    let profile = Profile::embedded_default().map_err(|e| TuiError::Engine(e.to_string()))?;
-    let header = Header {
-        backend: rec.session.as_ref().map(|s| s.rig_name.clone()).unwrap_or_else(|| "recording".into()),
-        rate_hz: rec.session.as_ref().map(|s| s.rate_hz).unwrap_or(0.0),
-        // A cut file and damaged chunks both show: what is on screen is not the whole session.
-        recording: Some(format!(
-            "{}{}{}",
-            path.display(),
-            rec.recovery.damage_summary().map(|d| format!(" ({d})")).unwrap_or_default(),
-            if rec.recovery.complete { String::new() } else { format!(" (truncated: {})", rec.recovery.note) }
-        )),
-        recording_bytes: rec.recovery.bytes_total,
-    };
-    // The settings the recording says the session started with; today's embedded profile only
-    // for a recording made before cartlab recorded them.
-    let recorded = rec.session.as_ref().and_then(|s| {
-        let settings = serde_json::from_str::<crate::control::QpSettings>(&s.settings).ok()?;
-        Some((settings, if s.x_max_m.is_finite() { s.x_max_m } else { profile.x_max }))
-    });
-    let (settings, x_max) = recorded.unwrap_or_else(|| (profile.settings.clone(), profile.x_max));
-    let mut app = App::new(Mode::Review, header, settings, x_max, rec.ticks.len().max(1));
-    // The input bounds are the recording's, not today's profile's: those in force at the
-    // start, then every applied live edit of them at its tick.
-    let (mut u_min, mut u_max) = rec
-        .session
-        .as_ref()
-        .and_then(|s| s.input_bounds_n())
-        .unwrap_or((profile.settings.u_min[0], profile.settings.u_max[0]));
-    let mut edits = rec
-        .params
-        .iter()
-        .filter(|p| p.applied)
-        .filter_map(|p| app::parse_set(&p.intent).map(|(param, v)| (p.tick, param, v)))
-        .filter(|(_, param, _)| matches!(param, Param::UMin | Param::UMax))
-        .peekable();
-    let truth: std::collections::HashMap<u64, &crate::record::topics::TruthMsg> =
-        rec.truth.iter().map(|t| (t.tick, t)).collect();
-    let state: std::collections::HashMap<u64, &crate::record::topics::StateMsg> =
-        rec.states.iter().map(|t| (t.tick, t)).collect();
-    for t in &rec.ticks {
-        while let Some((_, param, v)) = edits.next_if(|(tick, _, _)| *tick <= t.tick) {
-            match param {
-                Param::UMin => u_min = v,
-                _ => u_max = v,
-            }
-        }
-        let tr = truth.get(&t.tick);
-        let x1_truth = tr.and_then(|m| m.x_m.first().copied());
-        let x1 = x1_truth.or_else(|| state.get(&t.tick).and_then(|s| s.x_m.first().copied()));
-        app.push(Point {
-            t_s: t.t_s,
-            x1: x1.unwrap_or(f64::NAN),
-            x2: tr.and_then(|m| m.x_m.get(1).copied()),
-            x_max: t.x_max_m,
-            x_d: t.x_d_m,
-            delta: t.delta_slack,
-            u: t.u_sent_n,
-            u_min,
-            u_max,
-            v: t.v,
-            h: t.h,
-            w: t.w_monitor,
-            tick: t.tick,
-            controller: Some(t.controller),
-            armed: t.safety == crate::vocab::SafetyState::Armed,
-            x1_true: x1_truth.is_some(),
-            v1: tr
-                .and_then(|m| m.v_m_s.first().copied())
-                .or_else(|| state.get(&t.tick).and_then(|s| s.v_m_s.first().copied()))
-                .unwrap_or(f64::NAN),
-            status: Some(t.status),
-            solve_us: t.solve_time_us,
-        });
-        app.controller = t.controller;
-    }
-    app.events = rec.events.iter().cloned().collect();
-    // The residuals under the session's own model, for the scatter (`s`); a recording that
-    // cannot give them says why when the key is pressed.
-    let residuals = crate::identify::residual::session_residuals(path, &rec).map_err(|e| e.to_string()).and_then(|r| {
-        if r.t_s.is_empty() { Err("no armed, unsaturated ticks to compute them from".into()) } else { Ok(r) }
-    });
-    let cursor_s = app.series.front().map_or(0.0, |p| p.t_s);
-    app.review = Some(app::Review { cursor_s, residuals, scatter: false });
-    // The parameters in force at the cursor, rebuilt from every applied edit.
-    app.load_params(&rec.params);
+    let file = crate::record::RecordingFile::open(path)?;
+    let index = file.index()?;
+    let (mut reviewer, mut app) = review::Reviewer::open(&index, path)?;
+    reviewer.checked(review::verify_chunks(&index));
+    app.header.recording = Some(reviewer.header_line());
     Ok(app)
 }
 
@@ -320,7 +241,7 @@ pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Er
 /// figure as `cartlab plot --from --to`), as PNG and SVG beside the recording.
 pub fn figure_window(app: &App, recording: &Path) -> Result<(PathBuf, PathBuf), crate::figure::FigureError> {
     let (t0, t1) = view::time_window(app);
-    let first = app.series.front().map_or(t0, |p| p.t_s);
+    let first = app.t_start();
     let last = app.t_end();
     let opts = crate::figure::PlotOptions {
         from_s: Some(t0.max(first)),
@@ -335,44 +256,83 @@ pub fn figure_window(app: &App, recording: &Path) -> Result<(PathBuf, PathBuf), 
     Ok((png, svg))
 }
 
-/// Runs review mode on a recording until `q`.
+/// Runs review mode on a recording until `q`. The screen comes up from the recording's
+/// index, preview and sparse topics (`review`); every chunk is verified beside it, on a
+/// thread of its own, and the header says what was lost when that ends.
 pub fn run_review(path: &Path) -> Result<(), TuiError> {
-    let mut app = review_app(path)?;
-    with_terminal(|terminal| {
-        loop {
-            terminal.draw(|f| view::draw(f, &app))?;
-            // As in the live console: a terminal that went away ends the review.
-            match crate::host::wait_for_terminal(FRAME) {
-                crate::host::TerminalWait::Gone => return Ok(()),
-                crate::host::TerminalWait::Quiet => continue,
-                crate::host::TerminalWait::Input => {}
-            }
-            if !event::poll(Duration::ZERO)? {
-                continue;
-            }
-            let actions = match event::read()? {
-                Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(&mut app, k),
-                Event::Mouse(m) => input::handle_mouse(&mut app, m, 0),
-                _ => vec![],
+    let file = crate::record::RecordingFile::open(path)?;
+    let index = file.index()?;
+    let (mut reviewer, mut app) = review::Reviewer::open(&index, path)?;
+    let index = &index;
+    std::thread::scope(|scope| {
+        let (tx, verified) = std::sync::mpsc::channel();
+        let _ = std::thread::Builder::new().name("cartlab-verify".into()).spawn_scoped(scope, move || {
+            // A pool of one: the window's decoding (the global pool) never waits behind it.
+            let damaged = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                Ok(pool) => pool.install(|| review::verify_chunks(index)),
+                Err(_) => review::verify_chunks(index),
             };
-            for a in actions {
-                match a {
-                    Action::Quit => return Ok(()),
-                    Action::ExportWindow => {
-                        app.status = Some(match export_window(&app, path) {
-                            Ok(p) => format!("exported {}", p.display()),
-                            Err(e) => format!("export failed: {e}"),
-                        })
-                    }
-                    Action::FigureWindow => {
-                        app.status = Some(match figure_window(&app, path) {
-                            Ok((png, svg)) => format!("figure written to {} and {}", png.display(), svg.display()),
-                            Err(e) => format!("figure failed: {e}"),
-                        })
-                    }
-                    Action::Intent(_) | Action::ToggleRecording => {}
-                }
+            let _ = tx.send(damaged);
+        });
+        with_terminal(|terminal| review_loop(terminal, &mut app, &mut reviewer, path, &verified))
+    })
+}
+
+fn review_loop(
+    terminal: &mut ratatui::DefaultTerminal,
+    app: &mut App,
+    reviewer: &mut review::Reviewer<'_>,
+    path: &Path,
+    verified: &std::sync::mpsc::Receiver<Vec<crate::record::reader::Skip>>,
+) -> Result<(), TuiError> {
+    let mut checked = false;
+    loop {
+        if !checked {
+            // The check's verdict (or its thread gone without one: nothing more will come).
+            let damaged = match verified.try_recv() {
+                Ok(damaged) => Some(damaged),
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => Some(Vec::new()),
+                Err(std::sync::mpsc::TryRecvError::Empty) => None,
+            };
+            if let Some(damaged) = damaged {
+                reviewer.checked(damaged);
+                app.header.recording = Some(reviewer.header_line());
+                checked = true;
             }
         }
-    })
+        reviewer.refresh(app)?;
+        terminal.draw(|f| view::draw(f, app))?;
+        // As in the live console: a terminal that went away ends the review.
+        match crate::host::wait_for_terminal(FRAME) {
+            crate::host::TerminalWait::Gone => return Ok(()),
+            crate::host::TerminalWait::Quiet => continue,
+            crate::host::TerminalWait::Input => {}
+        }
+        if !event::poll(Duration::ZERO)? {
+            continue;
+        }
+        let actions = match event::read()? {
+            Event::Key(k) if k.kind != KeyEventKind::Release => input::handle_key(app, k),
+            Event::Mouse(m) => input::handle_mouse(app, m, 0),
+            _ => vec![],
+        };
+        for a in actions {
+            match a {
+                Action::Quit => return Ok(()),
+                Action::ExportWindow => {
+                    app.status = Some(match export_window(app, path) {
+                        Ok(p) => format!("exported {}", p.display()),
+                        Err(e) => format!("export failed: {e}"),
+                    })
+                }
+                Action::FigureWindow => {
+                    app.status = Some(match figure_window(app, path) {
+                        Ok((png, svg)) => format!("figure written to {} and {}", png.display(), svg.display()),
+                        Err(e) => format!("figure failed: {e}"),
+                    })
+                }
+                Action::Intent(_) | Action::ToggleRecording => {}
+            }
+        }
+    }
 }

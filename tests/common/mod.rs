@@ -170,6 +170,36 @@ pub fn cartlab() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cartlab"))
 }
 
+/// Runs `cmd` to its end, its stdout captured (stderr to /dev/null): the wall time \[s\], the
+/// child's peak resident set \[MB\] (`wait4`'s `ru_maxrss`) and its stdout. Panics unless it
+/// exits 0.
+pub fn run_measured(cmd: &mut Command) -> (f64, f64, String) {
+    use std::process::Stdio;
+    let started = std::time::Instant::now();
+    let mut child = cmd.stdout(Stdio::piped()).stderr(Stdio::null()).spawn().expect("spawn");
+    let pid = child.id() as libc::pid_t;
+    // The report is read while the child runs, so a long one never fills the pipe.
+    let mut stdout = child.stdout.take().expect("stdout");
+    let reader = std::thread::spawn(move || {
+        let mut out = String::new();
+        let _ = std::io::Read::read_to_string(&mut stdout, &mut out);
+        out
+    });
+    // SAFETY: plain structs for wait4 to fill; `pid` is our own child, waited for once here.
+    let (status, usage) = unsafe {
+        let mut status = 0;
+        let mut usage: libc::rusage = std::mem::zeroed();
+        let r = libc::wait4(pid, &mut status, 0, &mut usage);
+        assert_eq!(r, pid, "wait4");
+        (status, usage)
+    };
+    let wall = started.elapsed().as_secs_f64();
+    assert!(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0, "{cmd:?} failed: status {status}");
+    // Reaped by wait4 already: this only tells std so (ECHILD, ignored).
+    let _ = child.wait();
+    (wall, usage.ru_maxrss as f64 / 1024.0, reader.join().expect("reader"))
+}
+
 /// The JSON a successful command printed; the whole output if it failed.
 pub fn json(out: &std::process::Output) -> serde_json::Value {
     assert!(

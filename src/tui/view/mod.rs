@@ -129,7 +129,7 @@ pub fn time_window(app: &App) -> (f64, f64) {
             (t1 - app.window_s, t1)
         }
         Mode::Review => {
-            let t0 = (app.cursor_s() - app.window_s / 2.0).max(app.series.front().map(|p| p.t_s).unwrap_or(0.0));
+            let t0 = (app.cursor_s() - app.window_s / 2.0).max(app.t_start());
             (t0, t0 + app.window_s)
         }
     }

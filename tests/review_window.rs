@@ -1,0 +1,301 @@
+//! Review at any length (issue 30): the review decodes only the chunks around the visible
+//! window, yet shows exactly what a full decode of the recording shows — every tick of the
+//! window with its truth or estimate and the input bounds in force, the jump marks of every
+//! x_max crossing, the worst x1 — on a complete recording and on one cut before its last
+//! flush (no whole preview: one is built by streaming). Paging back to a window seen before
+//! decodes nothing again.
+
+// A test states what it expects with `expect`: its failure is the test's report (the crate forbids
+// them outside tests, Cargo.toml `[lints]`).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use cartlab::config::Profile;
+use cartlab::engine::{LoopMode, Script};
+use cartlab::record::RecordingFile;
+use cartlab::record::reader::{Recording, TopicFilter, read_recording};
+use cartlab::rig::Rig;
+use cartlab::session::{SessionConfig, run_headless};
+use cartlab::tui::app::{App, Point};
+use cartlab::tui::review::Reviewer;
+use cartlab::tui::view;
+
+/// Case 3 (the shaken table) for `duration_s` at 1 kHz: armed under the robust controller,
+/// then twice set to a goal past x_max under the CLF-QP (no barrier), so x1 crosses x_max,
+/// and an edit of u_min on the way. The recording's path.
+fn record(name: &str, duration_s: f64) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cartlab-review-window-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let path = dir.join(format!("{name}.mcap"));
+    let _ = std::fs::remove_file(&path);
+    let script = "[[step]]\nat = 0.1\narm = true\n\
+                  [[step]]\nat = 5.0\ncontroller = \"clf-qp\"\nforce = true\n\
+                  [[step]]\nat = 9.0\nset = { u_min = -30.0 }\n\
+                  [[step]]\nat = 12.0\nset = { x_d = 0.0 }\n\
+                  [[step]]\nat = 24.0\nset = { x_d = 0.02 }\n\
+                  [[step]]\nat = 30.0\nset = { x_d = 0.0 }\n";
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(duration_s),
+        script: Script::parse(Path::new(name), script).expect("script"),
+        record: Some(path.clone()),
+        recorder_queue: (duration_s * 1000.0) as usize + 4096,
+        ..SessionConfig::new(Rig::sim_case(3).expect("rig"), Profile::embedded_default().expect("profile"), 1000.0)
+    };
+    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
+    path
+}
+
+/// The points of a full decode, joined here from the recorded messages alone: x1 (and v1)
+/// from the truth where recorded, else the estimate; the input bounds from the session's
+/// start values and every applied edit of them up to the tick.
+fn reference(rec: &Recording) -> Vec<Point> {
+    let truth: HashMap<u64, _> = rec.truth.iter().map(|t| (t.tick, t)).collect();
+    let state: HashMap<u64, _> = rec.states.iter().map(|s| (s.tick, s)).collect();
+    let (mut u_min, mut u_max) = rec.session.as_ref().and_then(|s| s.input_bounds_n()).expect("bounds");
+    let mut out = Vec::new();
+    for t in &rec.ticks {
+        for p in rec.params.iter().filter(|p| p.applied && p.tick == t.tick) {
+            if let Some(v) = p.intent.strip_prefix("set u_min = ") {
+                u_min = v.parse().unwrap();
+            }
+            if let Some(v) = p.intent.strip_prefix("set u_max = ") {
+                u_max = v.parse().unwrap();
+            }
+        }
+        let tr = truth.get(&t.tick);
+        let st = state.get(&t.tick);
+        out.push(Point {
+            t_s: t.t_s,
+            x1: tr.map(|m| m.x_m[0]).or_else(|| st.map(|s| s.x_m[0])).unwrap_or(f64::NAN),
+            x2: tr.and_then(|m| m.x_m.get(1).copied()),
+            x_max: t.x_max_m,
+            x_d: t.x_d_m,
+            delta: t.delta_slack,
+            u: t.u_sent_n,
+            u_min,
+            u_max,
+            v: t.v,
+            h: t.h,
+            w: t.w_monitor,
+            tick: t.tick,
+            controller: Some(t.controller),
+            armed: t.safety == cartlab::vocab::SafetyState::Armed,
+            x1_true: tr.is_some(),
+            v1: tr.map(|m| m.v_m_s[0]).or_else(|| st.map(|s| s.v_m_s[0])).unwrap_or(f64::NAN),
+            status: Some(t.status),
+            solve_us: t.solve_time_us,
+        });
+    }
+    out
+}
+
+/// Same values, NaN equal to NaN.
+fn same(a: &Point, b: &Point) -> bool {
+    let f = |x: f64, y: f64| x == y || (x.is_nan() && y.is_nan());
+    f(a.t_s, b.t_s)
+        && f(a.x1, b.x1)
+        && a.x2.zip(b.x2).is_none_or(|(x, y)| f(x, y))
+        && a.x2.is_some() == b.x2.is_some()
+        && f(a.x_max, b.x_max)
+        && f(a.x_d, b.x_d)
+        && f(a.delta, b.delta)
+        && f(a.u, b.u)
+        && f(a.u_min, b.u_min)
+        && f(a.u_max, b.u_max)
+        && f(a.v, b.v)
+        && f(a.h, b.h)
+        && f(a.w, b.w)
+        && a.tick == b.tick
+        && a.controller == b.controller
+        && a.armed == b.armed
+        && a.x1_true == b.x1_true
+        && f(a.v1, b.v1)
+        && a.status == b.status
+}
+
+/// The visible window's points in the app are the reference's, every one of them.
+fn check_window(app: &App, by_tick: &HashMap<u64, &Point>, all: &[Point], at: &str) {
+    let (t0, t1) = view::time_window(app);
+    let shown: Vec<&Point> = app.series.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
+    let expected = all.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).count();
+    assert_eq!(shown.len(), expected, "{at}: ticks in the window [{t0}, {t1}]");
+    assert!(expected > 0, "{at}: an empty window tests nothing");
+    for p in &app.series {
+        let r = by_tick.get(&p.tick).unwrap_or_else(|| panic!("{at}: tick {} is not in the recording", p.tick));
+        assert!(same(p, r), "{at}: tick {}:\n review    {p:?}\n reference {r:?}", p.tick);
+    }
+    let ticks: Vec<u64> = app.series.iter().map(|p| p.tick).collect();
+    assert!(ticks.windows(2).all(|w| w[0] < w[1]), "{at}: the series is in tick order, without repeats");
+}
+
+/// The up-crossings of x_max in the reference: x1 above x_max at a tick, at or below at the one before.
+fn crossings(all: &[Point]) -> Vec<f64> {
+    all.windows(2).filter(|w| w[0].x1 <= w[0].x_max && w[1].x1 > w[1].x_max).map(|w| w[1].t_s).collect()
+}
+
+/// Reviews `path` as the console does, walking the cursor over the recording, and checks every
+/// window, the marks and the worst x1 against the full decode.
+fn review_matches_full_decode(path: &Path) -> usize {
+    let rec = read_recording(path, &TopicFilter::all()).expect("full decode");
+    let all = reference(&rec);
+    let by_tick: HashMap<u64, &Point> = all.iter().map(|p| (p.tick, p)).collect();
+    let file = RecordingFile::open(path).expect("open");
+    let index = file.index().expect("index");
+    let (mut reviewer, mut app) = Reviewer::open(&index, path).expect("review");
+    let (first, last) = app.review.as_ref().expect("review").span_s;
+    assert_eq!((first, last), (all[0].t_s, all[all.len() - 1].t_s), "the cursor's range is the recording's");
+    check_window(&app, &by_tick, &all, "first screen");
+
+    // The marks: every crossing the preview kept is a true up-crossing at its own tick, and
+    // no crossing of the full decode is more than one preview bucket (0.1 s) from a mark.
+    let truth = crossings(&all);
+    assert!(!truth.is_empty(), "the script makes x1 cross x_max: {truth:?}");
+    let marks: Vec<f64> =
+        app.marks().into_iter().filter(|(_, what)| what.contains("crosses x_max")).map(|(t, _)| t).collect();
+    for t in &marks {
+        assert!(truth.contains(t), "mark at {t} s is no up-crossing of the full decode ({truth:?})");
+    }
+    for t in &truth {
+        assert!(marks.iter().any(|m| (m - t).abs() <= 0.1 + 1e-9), "the crossing at {t} s has no mark near it");
+    }
+    // The edits are marks too, from the recorded params.
+    assert!(app.marks().iter().any(|(_, what)| what.contains("set u_min = -30")), "{:?}", app.marks());
+
+    // The worst x1 over the armed ticks, exactly the full decode's.
+    let worst = all
+        .iter()
+        .filter(|p| p.armed && (p.x_max - p.x1).is_finite())
+        .min_by(|a, b| (a.x_max - a.x1).total_cmp(&(b.x_max - b.x1)))
+        .expect("armed ticks");
+    let shown = app.worst.expect("a worst x1");
+    assert_eq!((shown.t_s, shown.x1, shown.x_max), (worst.t_s, worst.x1, worst.x_max));
+
+    // A walk: the middle, each mark, the end, back to the start; every window exact.
+    let mut at = vec![(first + last) / 2.0];
+    at.extend(marks.iter().copied());
+    at.extend([last, first + 7.0, first]);
+    for t in at {
+        app.set_cursor_s(t);
+        reviewer.refresh(&mut app).expect("refresh");
+        check_window(&app, &by_tick, &all, &format!("cursor at {t} s"));
+    }
+    // The window edited (the u_min edit at 9 s inside it): its bounds are the recording's.
+    app.set_cursor_s(9.0);
+    reviewer.refresh(&mut app).expect("refresh");
+    assert!(app.series.iter().any(|p| p.u_min == -30.0) && app.series.iter().any(|p| p.u_min != -30.0));
+    marks.len()
+}
+
+#[test]
+fn every_window_of_a_review_is_the_full_decode_of_it() {
+    let path = record("complete", 36.0);
+    assert!(review_matches_full_decode(&path) >= 2, "both goals past x_max are marked");
+
+    // Paging back to windows seen before decodes no chunk again; the cache holds at most its
+    // bound beyond the span on screen.
+    let file = RecordingFile::open(&path).expect("open");
+    let index = file.index().expect("index");
+    let (mut reviewer, mut app) = Reviewer::open(&index, &path).expect("review");
+    for t in [5.0, 20.0, 33.0] {
+        app.set_cursor_s(t);
+        reviewer.refresh(&mut app).expect("refresh");
+    }
+    let decoded = reviewer.chunks_decoded;
+    assert!(decoded > 3, "{decoded} chunks for three windows of a 36 s recording");
+    for t in [33.0, 20.0, 5.0, 20.0] {
+        app.set_cursor_s(t);
+        reviewer.refresh(&mut app).expect("refresh");
+    }
+    assert_eq!(reviewer.chunks_decoded, decoded, "windows seen before come from the cache");
+    assert!(reviewer.cached_ticks() <= 36_001, "{}", reviewer.cached_ticks());
+    drop(index);
+    let _ = std::fs::remove_file(&path);
+}
+
+#[test]
+fn a_recording_cut_before_its_last_flush_is_reviewed_as_far_as_it_reads() {
+    let path = record("whole", 30.0);
+    let bytes = std::fs::read(&path).expect("read");
+    let cut = path.with_file_name("cut.mcap");
+    // Cut in the last third: the preview records before the cut cover less than the ticks
+    // the file still holds, so review builds its own by streaming.
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).expect("write the cut file");
+    let file = RecordingFile::open(&cut).expect("open");
+    assert!(file.index().expect("index").preview().is_none(), "the cut file has no whole preview");
+    review_matches_full_decode(&cut);
+    let app = cartlab::tui::review_app(&cut).expect("review");
+    assert!(app.header.recording.unwrap_or_default().contains("(truncated:"), "the header says so");
+    let _ = (std::fs::remove_file(&path), std::fs::remove_file(&cut));
+}
+
+#[test]
+fn export_tells_its_progress_to_the_end() {
+    let path = record("progress", 12.0);
+    let out = path.with_file_name("progress-csv");
+    let _ = std::fs::remove_dir_all(&out);
+    let seen = std::sync::Mutex::new(Vec::new());
+    let summary = cartlab::record::export::export_csv_reporting(&path, &out, &[], false, &|done, total| {
+        seen.lock().unwrap().push((done, total))
+    })
+    .expect("export");
+    let seen = seen.into_inner().unwrap();
+    let total = seen[0].1;
+    assert!(total > 16, "{total} chunks: more than one batch, so there is a middle to report");
+    assert!(seen.iter().all(|&(_, t)| t == total), "{seen:?}");
+    assert!(seen.windows(2).all(|w| w[0].0 < w[1].0), "each report further on: {seen:?}");
+    assert_eq!(seen.first(), Some(&(0, total)));
+    assert_eq!(seen.last(), Some(&(total, total)), "the last report is the whole");
+    assert_eq!(summary.files.iter().find(|f| f.0.ends_with("_control_tick.csv")).map(|f| f.1), Some(12_000));
+    let _ = (std::fs::remove_file(&path), std::fs::remove_dir_all(&out));
+}
+
+#[test]
+fn the_console_checks_every_chunk_beside_the_screen_and_says_what_was_lost() {
+    // The real binary in tmux: the header names the damaged chunk that no window decoded,
+    // once the check beside the screen has read it.
+    // 40 s: the first screen loads [0, 20 s]; the damage is in the last tenth, which only the
+    // check reads.
+    let path = record("flipped", 40.0);
+    let mut bytes = std::fs::read(&path).expect("read");
+    // A chunk near the end, by a walk of the top-level records (opcode u8, length u64 LE, body):
+    // a byte in the middle of its body is in its compressed records.
+    let mut chunks = Vec::new();
+    let mut pos = 8;
+    while pos + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[pos + 1..pos + 9].try_into().unwrap()) as usize;
+        if bytes[pos] == 0x06 {
+            chunks.push(pos + 9..pos + 9 + len);
+        }
+        pos += 9 + len;
+    }
+    let hit = chunks[chunks.len() * 19 / 20].clone();
+    bytes[(hit.start + hit.end) / 2] ^= 0x5A;
+    let bad = path.with_file_name("flipped-bad.mcap");
+    std::fs::write(&bad, &bytes).expect("write");
+    let socket = format!("cartlab-review-window-{}", std::process::id());
+    let tmux = |args: &[&str]| {
+        let out = std::process::Command::new("tmux").arg("-L").arg(&socket).args(args).output().expect("tmux");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let command = format!("{} review {}; sleep 30", env!("CARGO_BIN_EXE_cartlab"), bad.display());
+    tmux(&["new-session", "-d", "-x", "160", "-y", "48", &command]);
+    let started = std::time::Instant::now();
+    let mut header = String::new();
+    while started.elapsed() < std::time::Duration::from_secs(20) {
+        header = tmux(&["capture-pane", "-p"]).lines().take(3).collect::<Vec<_>>().join("\n");
+        if header.contains("damaged: 1 chunk") && !header.contains("checking every chunk") {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    tmux(&["send-keys", "q"]);
+    tmux(&["kill-server"]);
+    assert!(header.contains("damaged: 1 chunk") && header.contains("s lost"), "{header}");
+    assert!(!header.contains("checking every chunk"), "the check has ended: {header}");
+    let _ = (std::fs::remove_file(&path), std::fs::remove_file(&bad));
+}
