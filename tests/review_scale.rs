@@ -2,8 +2,10 @@
 //! 10-minute and a 60-minute recording at 1 kHz (case 3, the shaken table, armed), the real
 //! `cartlab review` in tmux — its time to the first screen and its peak resident set then,
 //! after the background check of every chunk, and after a walk over the recording (End, ten
-//! pages back, the residual scatter, Home) — and `cartlab export --csv` (per topic and
-//! merged): wall time and peak resident set.
+//! pages back, the residual scatter, Home), and zoomed out to the whole recording (the
+//! overview: `End` to its screen) — and `cartlab export --csv` (per topic and
+//! merged): wall time and peak resident set; and review of the hour cut at two thirds (no
+//! whole preview).
 //!
 //!     cargo test --release --test review_scale -- --ignored --nocapture
 //!
@@ -61,12 +63,15 @@ fn peak_mb(pid: &str) -> f64 {
 }
 
 /// Review's figures: time to the first screen \[s\]; the peak \[MB\] at it, once the header
-/// has the verdict of the check of every chunk, and after a walk.
+/// has the verdict of the check of every chunk, and after a walk; the overview's.
 struct ReviewFigures {
     first_screen_s: f64,
     peak_first_mb: f64,
     peak_checked_mb: f64,
     peak_walked_mb: f64,
+    /// In the overview of the whole recording: `End` to its screen \[s\], and the peak after.
+    overview_end_s: f64,
+    peak_overview_mb: f64,
 }
 
 fn review_measured(rec: &Path) -> ReviewFigures {
@@ -98,9 +103,25 @@ fn review_measured(rec: &Path) -> ReviewFigures {
     std::thread::sleep(Duration::from_millis(500));
     let peak_walked_mb = peak_mb(&pid);
     assert!(pane().contains("at cursor 0.000 s"), "Home went back to the start:\n{}", pane());
+    // Zoomed out to the whole recording: the overview from the preview.
+    let mut tries = 0;
+    while !pane().contains("overview: min/max") {
+        tmux(&socket, &["send-keys", "-"]);
+        tries += 1;
+        assert!(tries < 40, "no overview:\n{}", pane());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let zoomed = Instant::now();
+    tmux(&socket, &["send-keys", "End"]);
+    while !pane().contains("at cursor") || pane().contains("at cursor 0.000 s") {
+        assert!(zoomed.elapsed() < Duration::from_secs(30), "End in the overview:\n{}", pane());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let overview_end_s = zoomed.elapsed().as_secs_f64();
+    let peak_overview_mb = peak_mb(&pid);
     tmux(&socket, &["send-keys", "q"]);
     drop(server);
-    ReviewFigures { first_screen_s, peak_first_mb, peak_checked_mb, peak_walked_mb }
+    ReviewFigures { first_screen_s, peak_first_mb, peak_checked_mb, peak_walked_mb, overview_end_s, peak_overview_mb }
 }
 
 #[test]
@@ -117,8 +138,14 @@ fn review_and_export_are_bounded_by_what_they_show() {
         let r = review_measured(&rec);
         eprintln!(
             "{minutes:2} min ({mb:.0} MB, recorded in {recorded_s:.0} s): review first screen {:.3} s, \
-             peak {:.0} MB at it, {:.0} MB after the chunk check, {:.0} MB after a walk",
-            r.first_screen_s, r.peak_first_mb, r.peak_checked_mb, r.peak_walked_mb
+             peak {:.0} MB at it, {:.0} MB after the chunk check, {:.0} MB after a walk; \
+             overview of the whole: End in {:.3} s, peak {:.0} MB",
+            r.first_screen_s,
+            r.peak_first_mb,
+            r.peak_checked_mb,
+            r.peak_walked_mb,
+            r.overview_end_s,
+            r.peak_overview_mb
         );
         for merged in [false, true] {
             let out = dir.join(if merged { "merged.csv" } else { "csv" });
@@ -138,8 +165,21 @@ fn review_and_export_are_bounded_by_what_they_show() {
         }
         if minutes == 60 {
             assert!(r.first_screen_s <= 1.0, "first screen of the hour in {:.2} s", r.first_screen_s);
+            // The hour cut at two thirds, as a killed session leaves it: no whole preview, so
+            // review reads the preview records before the cut and streams only what follows.
+            let cut = dir.join("cut.mcap");
+            let bytes = std::fs::read(&rec).unwrap();
+            std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+            drop(bytes);
+            let c = review_measured(&cut);
+            eprintln!(
+                "60 min cut at 2/3: review first screen {:.3} s, peak {:.0} / {:.0} / {:.0} MB",
+                c.first_screen_s, c.peak_first_mb, c.peak_checked_mb, c.peak_walked_mb
+            );
+            assert!(c.first_screen_s <= 2.0 && c.peak_walked_mb < 200.0, "the cut hour");
+            let _ = std::fs::remove_file(&cut);
         }
-        let peak = r.peak_first_mb.max(r.peak_checked_mb).max(r.peak_walked_mb);
+        let peak = r.peak_first_mb.max(r.peak_checked_mb).max(r.peak_walked_mb).max(r.peak_overview_mb);
         assert!(peak < 200.0, "review of {minutes} min peaked at {peak:.0} MB");
         let _ = std::fs::remove_file(&rec);
     }

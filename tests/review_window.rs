@@ -3,7 +3,8 @@
 //! window with its truth or estimate and the input bounds in force, the jump marks of every
 //! x_max crossing, the worst x1 — on a complete recording and on one cut before its last
 //! flush (no whole preview: one is built by streaming). Paging back to a window seen before
-//! decodes nothing again.
+//! decodes nothing again. Zoomed out past a minute, the review is an overview drawn from the
+//! preview with real ticks at the cursor.
 
 // A test states what it expects with `expect`: its failure is the test's report (the crate forbids
 // them outside tests, Cargo.toml `[lints]`).
@@ -23,6 +24,7 @@ use cartlab::session::{SessionConfig, run_headless};
 use cartlab::tui::app::{App, Point};
 use cartlab::tui::review::Reviewer;
 use cartlab::tui::view;
+use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
 /// Case 3 (the shaken table) for `duration_s` at 1 kHz: armed under the robust controller,
 /// then twice set to a goal past x_max under the CLF-QP (no barrier), so x1 crosses x_max,
@@ -298,4 +300,84 @@ fn the_console_checks_every_chunk_beside_the_screen_and_says_what_was_lost() {
     assert!(header.contains("damaged: 1 chunk") && header.contains("s lost"), "{header}");
     assert!(!header.contains("checking every chunk"), "the check has ended: {header}");
     let _ = (std::fs::remove_file(&path), std::fs::remove_file(&bad));
+}
+
+#[test]
+fn zoomed_out_past_a_minute_the_review_is_an_overview_from_the_preview_with_ticks_at_the_cursor() {
+    let path = record("long", 100.0);
+    let rec = read_recording(&path, &TopicFilter::all()).expect("full decode");
+    let all = reference(&rec);
+    let by_tick: HashMap<u64, &Point> = all.iter().map(|p| (p.tick, p)).collect();
+    let file = RecordingFile::open(&path).expect("open");
+    let index = file.index().expect("index");
+    let (mut reviewer, mut app) = Reviewer::open(&index, &path).expect("review");
+    let press = |app: &mut App, c: char| {
+        cartlab::tui::input::handle_key(app, KeyEvent::new(KeyCode::Char(c), KeyModifiers::NONE))
+    };
+    // `-` zooms out to the whole recording, no further.
+    for _ in 0..12 {
+        press(&mut app, '-');
+    }
+    app.set_cursor_s(50.0);
+    reviewer.refresh(&mut app).expect("refresh");
+    let span = app.review.as_ref().unwrap().span_s;
+    assert!((app.window_s - (span.1 - span.0)).abs() < 1e-9, "window {} s", app.window_s);
+    assert!(app.is_overview());
+    let screen = render(&app);
+    assert!(screen.contains("overview: min/max per 0.1 s"), "{screen}");
+    // Every quantity's extremes over the recording are the full decode's (the preview keeps
+    // them as f32), from about two points per 100 ms instead of a point per tick.
+    assert!(app.series.len() < all.len() / 20, "{} points for {} ticks", app.series.len(), all.len());
+    let extremes = |pts: &mut dyn Iterator<Item = f64>| {
+        pts.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+    };
+    type Get = fn(&Point) -> f64;
+    let quantities: [(&str, Get); 5] =
+        [("x1", |p| p.x1), ("u", |p| p.u), ("delta", |p| p.delta), ("h", |p| p.h), ("w", |p| p.w)];
+    for (name, get) in quantities {
+        let (lo, hi) = extremes(&mut app.series.iter().map(get));
+        let (rlo, rhi) = extremes(&mut all.iter().map(get));
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs().max(1e-3);
+        assert!(close(lo, rlo) && close(hi, rhi), "{name}: overview [{lo}, {hi}], full decode [{rlo}, {rhi}]");
+    }
+    // At the cursor: real ticks, exactly the full decode's.
+    let at = app.shown_point().expect("a point at the cursor");
+    assert!(same(&at, by_tick[&at.tick]), "{at:?}");
+    assert!((at.t_s - 50.0).abs() < 2e-3, "the tick at the cursor: {}", at.t_s);
+    // `]` jumps to the first crossing, and the ticks there are real: x1 above x_max.
+    app.set_cursor_s(0.0);
+    reviewer.refresh(&mut app).expect("refresh");
+    // (The controller switch at 5 s comes first: an edit.)
+    while !app.status.as_deref().unwrap_or_default().contains("crosses x_max") {
+        assert!(app.cursor_s() < 20.0, "no crossing mark: {:?}", app.status);
+        press(&mut app, ']');
+    }
+    reviewer.refresh(&mut app).expect("refresh");
+    let at = app.shown_point().expect("point");
+    assert!(at.x1 > at.x_max && same(&at, by_tick[&at.tick]), "the crossing's tick: {at:?}");
+    // No CSV and no residual scatter of preview points: each says why.
+    let refused = cartlab::tui::export_window(&app, &path).expect_err("the overview is not ticks");
+    assert!(refused.to_string().contains("zoom to 60 s or less"), "{refused}");
+    press(&mut app, 's');
+    reviewer.refresh(&mut app).expect("refresh");
+    assert!(!app.review.as_ref().unwrap().scatter);
+    assert!(app.status.as_deref().unwrap_or_default().contains("full rate"), "{:?}", app.status);
+    // `+` back to a minute or less: full rate again, every tick of the window.
+    while app.is_overview() {
+        press(&mut app, '+');
+    }
+    app.set_cursor_s(70.0);
+    reviewer.refresh(&mut app).expect("refresh");
+    check_window(&app, &by_tick, &all, "zoomed back in");
+    drop(index);
+    let _ = std::fs::remove_file(&path);
+}
+
+fn render(app: &App) -> String {
+    let mut t = ratatui::Terminal::new(ratatui::backend::TestBackend::new(160, 48)).expect("terminal");
+    t.draw(|f| view::draw(f, app)).expect("draw");
+    let buf = t.backend().buffer().clone();
+    (0..buf.area.height)
+        .map(|y| (0..buf.area.width).map(|x| buf[(x, y)].symbol().to_string()).collect::<String>() + "\n")
+        .collect()
 }

@@ -134,7 +134,8 @@ pub struct EmulateArgs {
 }
 
 /// Keys in review: ←/→ move the cursor (Shift ×10), `[`/`]` the previous/next applied edit or
-/// x_max crossing, `+`/`-` the window, `?` help, `q` quit. The parameters shown at the cursor
+/// x_max crossing, `+`/`-` the window (2 s to the whole recording: past 60 s an overview drawn
+/// from the preview, with the ticks around the cursor decoded), `?` help, `q` quit. The parameters shown at the cursor
 /// are those the recording says were in force there.
 #[derive(Debug, Args)]
 #[command(

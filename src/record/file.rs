@@ -63,13 +63,45 @@ impl RecordingIndex<'_> {
     pub fn preview(&self) -> Option<Preview> {
         let mut whole = Preview::default();
         for &(start, end) in &self.index.previews {
-            match parse_record(op::METADATA, &self.index.bytes[start..end]) {
+            let record = parse_record(op::METADATA, &self.index.bytes[start..end]);
+            self.release_around(start..end);
+            match record {
                 Ok(Record::Metadata(m)) => whole.merge(Preview::from_metadata(&m.metadata)?),
                 _ => return None,
             }
         }
         let ticks = self.index.topic_counts().iter().find(|t| t.topic == Topic::Tick.name()).map_or(0, |t| t.messages);
         (ticks > 0 && whole.ticks() == ticks).then_some(whole)
+    }
+
+    /// The preview records the file holds, merged in file order up to the first that does not
+    /// read: on a file cut before its last flush, the ticks up to the last whole flush (the
+    /// rest are after its last bucket). Empty without any.
+    pub fn preview_prefix(&self) -> Preview {
+        let mut whole = Preview::default();
+        for &(start, end) in &self.index.previews {
+            let record = parse_record(op::METADATA, &self.index.bytes[start..end]);
+            self.release_around(start..end);
+            match record {
+                Ok(Record::Metadata(m)) => match Preview::from_metadata(&m.metadata) {
+                    Some(p) => whole.merge(p),
+                    None => break,
+                },
+                _ => break,
+            }
+        }
+        whole
+    }
+
+    /// Gives back the mapped pages of a record read (a preview's, between chunks all over the
+    /// file), with the neighbours the kernel maps around each page read (`Index::unit_range`):
+    /// an hour's previews had otherwise kept 80 MB of the file resident.
+    fn release_around(&self, range: std::ops::Range<usize>) {
+        if let Some(file) = self.file {
+            file.release(
+                range.start.saturating_sub(super::reader::FAULT_AROUND)..range.end + super::reader::FAULT_AROUND,
+            );
+        }
     }
 
     /// Session times of the first and the last message of `topic` (from the message indexes).
@@ -94,6 +126,21 @@ impl RecordingIndex<'_> {
         &self,
         filter: &TopicFilter,
         visit: F,
+        merge: impl FnMut(A),
+    ) -> Result<Recovery, RecordError>
+    where
+        A: Default + Send,
+        F: Fn(&mut A, Topic, u64, &[u8]) -> Result<(), MessageError> + Sync,
+    {
+        self.stream_units(&self.index.units_with(filter), filter, visit, merge)
+    }
+
+    /// [`RecordingIndex::stream`] over `units` only (from [`RecordingIndex::units_in`]).
+    pub(crate) fn stream_units<A, F>(
+        &self,
+        units: &[usize],
+        filter: &TopicFilter,
+        visit: F,
         mut merge: impl FnMut(A),
     ) -> Result<Recovery, RecordError>
     where
@@ -102,7 +149,6 @@ impl RecordingIndex<'_> {
     {
         /// Chunks decoded at once: a few MiB of JSON, and both cores busy.
         const UNITS_PER_BATCH: usize = 16;
-        let units = self.index.units_with(filter);
         let mut skips = Vec::new();
         for batch in units.chunks(UNITS_PER_BATCH) {
             let (parts, mut s) = self.index.decode_units(batch, filter, &visit)?;

@@ -179,6 +179,12 @@ struct Open {
     crossing: Option<(f64, f32)>,
 }
 
+/// A tick's x1 (module doc) and whether it is the truth's.
+fn x1_of(state: &StateMsg, truth: Option<&TruthMsg>) -> (f64, Option<f64>) {
+    let from_truth = truth.and_then(|t| t.x_m.first().copied());
+    (from_truth.or_else(|| state.x_m.first().copied()).unwrap_or(f64::NAN), from_truth)
+}
+
 /// Accumulates ticks into a [`Preview`] (the writer's thread; it allocates a bucket per
 /// [`BUCKET_S`], never per tick).
 #[derive(Debug, Clone, Default)]
@@ -190,10 +196,15 @@ pub struct PreviewAccumulator {
 }
 
 impl PreviewAccumulator {
+    /// Takes one tick as the tick before the next one added, without adding it: a preview of
+    /// the ticks after those another preview covers then marks an up-crossing at its first tick.
+    pub fn follow(&mut self, tick: &TickMsg, state: &StateMsg, truth: Option<&TruthMsg>) {
+        self.prev = Some((x1_of(state, truth).0, tick.x_max_m));
+    }
+
     /// Adds one tick's recorded messages.
     pub fn add(&mut self, tick: &TickMsg, state: &StateMsg, truth: Option<&TruthMsg>) {
-        let from_truth = truth.and_then(|t| t.x_m.first().copied());
-        let x1 = from_truth.or_else(|| state.x_m.first().copied()).unwrap_or(f64::NAN);
+        let (x1, from_truth) = x1_of(state, truth);
         self.done.x1_truth |= from_truth.is_some();
         let t = tick.t_s;
         let slot = (t / BUCKET_S).floor() as i64;
@@ -297,6 +308,29 @@ mod tests {
 
     fn state(k: u64, t_s: f64, x: f64) -> StateMsg {
         StateMsg { tick: k, t_s, x_m: vec![x], v_m_s: vec![0.0] }
+    }
+
+    #[test]
+    fn a_preview_that_follows_another_marks_a_crossing_at_its_first_tick() {
+        // The tick before (covered by another preview) at x_max, the first one after above it.
+        let rob = ControllerKind::RobustCbfClfQp;
+        let (before, first) =
+            ((tick_msg(9, 0.009, 0.01, 0.0, rob), state(9, 0.009, 0.01)), tick_msg(10, 0.01, 0.01, 0.0, rob));
+        let mut followed = PreviewAccumulator::default();
+        followed.follow(&before.0, &before.1, None);
+        followed.add(&first, &state(10, 0.01, 0.0101), None);
+        let p = followed.take();
+        assert_eq!(p.ticks(), 1, "the tick it follows is not added");
+        assert_eq!(p.buckets[0].crossing, Some((0.01, 0.0101f32)));
+        // Without it, nothing says x1 was at or below x_max the tick before.
+        let mut alone = PreviewAccumulator::default();
+        alone.add(&first, &state(10, 0.01, 0.0101), None);
+        assert_eq!(alone.take().buckets[0].crossing, None);
+        // Following a tick already above: no new crossing.
+        let mut above = PreviewAccumulator::default();
+        above.follow(&before.0, &state(9, 0.009, 0.0102), None);
+        above.add(&first, &state(10, 0.01, 0.0101), None);
+        assert_eq!(above.take().buckets[0].crossing, None);
     }
 
     #[test]

@@ -248,7 +248,7 @@ impl Skip {
 
 /// The kernel's fault-around window (`fault_around_bytes`, 64 KiB by default): what a read
 /// of one mapped page may map of the cached pages around it.
-const FAULT_AROUND: usize = 64 << 10;
+pub(crate) const FAULT_AROUND: usize = 64 << 10;
 
 /// Longest a chunk header's time range may be to be believed for a chunk without indexes.
 const PLAUSIBLE_CHUNK_SPAN_NS: u64 = 24 * 3600 * 1_000_000_000;

@@ -10,6 +10,8 @@ use super::decimation::Decimation;
 /// The series' element. It lives in `decimation`, which reads it, so that `decimation` needs nothing
 /// from here; re-exported so the state's own types are all found in one place.
 pub use super::decimation::Point;
+/// The log's filter, re-exported beside the state that holds it.
+pub use super::log_filter::LogFilter;
 
 use crate::control::{ControllerKind, QpSettings};
 use crate::engine::{Edits, Intent, Param};
@@ -33,6 +35,11 @@ pub const PUSH_S: f64 = 0.2;
 
 /// Review's residual scatter data (spec §10), per tick of the recording.
 pub use crate::identify::residual::Residuals;
+
+/// The widest window drawn from decoded ticks \[s\] (the live window's limit). In review a
+/// wider one — up to the whole recording — is an overview drawn from the recording's preview
+/// (min/max per 100 ms), with the ticks around the cursor decoded (`tui::review`).
+pub const FULL_RATE_WINDOW_S: f64 = 60.0;
 
 /// Which screen the console is: the live one over a running engine, or the review of a recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -528,6 +535,21 @@ impl App {
         }
     }
 
+    /// The widest window `+`/`-` reach: [`FULL_RATE_WINDOW_S`] live; in review, the whole
+    /// recording (and at least that).
+    pub fn max_window_s(&self) -> f64 {
+        match &self.review {
+            Some(r) => (r.span_s.1 - r.span_s.0).max(FULL_RATE_WINDOW_S),
+            None => FULL_RATE_WINDOW_S,
+        }
+    }
+
+    /// Review with a window wider than [`FULL_RATE_WINDOW_S`]: the plots show the preview's
+    /// min/max per 100 ms, and only the ticks around the cursor are decoded.
+    pub fn is_overview(&self) -> bool {
+        self.review.is_some() && self.window_s > FULL_RATE_WINDOW_S
+    }
+
     /// The earliest time there is: the series' first point (live), the recording's first
     /// tick (review).
     pub fn t_start(&self) -> f64 {
@@ -648,86 +670,6 @@ impl Worst {
 /// Whether an intent's record is an edit (the review's `[` `]` stop there).
 fn is_edit(intent: &str) -> bool {
     intent.starts_with("set ") || intent.starts_with("controller ")
-}
-
-/// Which events the log shows (`l` cycles).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LogFilter {
-    /// Every event and applied edit.
-    All,
-    /// Alarms and the safety layer: e-stops, limits, trips, refusals, arming.
-    Alarms,
-    /// The link to a bridge.
-    Link,
-    /// Edits: applied parameter changes, controller switches, refusals, re-homes, pushes.
-    Edits,
-}
-
-impl LogFilter {
-    /// The filter `l` moves to: all → alarms/safety → link → edits → all.
-    pub fn next(self) -> Self {
-        match self {
-            LogFilter::All => LogFilter::Alarms,
-            LogFilter::Alarms => LogFilter::Link,
-            LogFilter::Link => LogFilter::Edits,
-            LogFilter::Edits => LogFilter::All,
-        }
-    }
-
-    /// The filter's name as the event log's title shows it.
-    pub fn name(self) -> &'static str {
-        match self {
-            LogFilter::All => "all",
-            LogFilter::Alarms => "alarms/safety",
-            LogFilter::Link => "link",
-            LogFilter::Edits => "edits",
-        }
-    }
-
-    /// Whether a line of this kind (`None`: an applied edit) is shown.
-    pub fn admits(self, kind: Option<EventKind>) -> bool {
-        use EventKind as K;
-        match (self, kind) {
-            (LogFilter::All, _) => true,
-            (LogFilter::Edits, None) => true,
-            (_, None) => false,
-            (LogFilter::Alarms, Some(k)) => matches!(
-                k,
-                K::Armed
-                    | K::Disarmed
-                    | K::EStop
-                    | K::Reset
-                    | K::TravelLimit
-                    | K::WatchdogTrip
-                    | K::WatchdogClear
-                    | K::NonFinite
-                    | K::Infeasible
-                    | K::Refused
-                    | K::RecorderDropped
-                    | K::RecorderFailed
-                    | K::Panic
-                    | K::Shutdown
-                    | K::BridgeAlarm
-                    | K::BridgeBraking
-                    | K::Stall
-            ),
-            (LogFilter::Link, Some(k)) => matches!(
-                k,
-                K::LinkDown
-                    | K::LinkUp
-                    | K::BridgeHello
-                    | K::BridgeError
-                    | K::BridgeAlarm
-                    | K::BridgeBraking
-                    | K::Failsafe
-                    | K::WatchdogTrip
-                    | K::WatchdogClear
-            ),
-            (LogFilter::Edits, Some(k)) => {
-                matches!(k, K::ControllerChanged | K::Refused | K::Rehomed | K::Push)
-            }
-        }
-    }
 }
 
 /// `INTENT: REASON` (a Refused event's message, a refused record) as the status line says

@@ -229,8 +229,8 @@ fn live_key(app: &mut App, key: KeyEvent) -> Vec<Action> {
 fn common_key(app: &mut App, c: char) -> Vec<Action> {
     match c {
         'f' => app.frozen = !app.frozen,
-        '+' | '=' => app.window_s = (app.window_s / 1.5).clamp(2.0, 60.0),
-        '-' => app.window_s = (app.window_s * 1.5).clamp(2.0, 60.0),
+        '+' | '=' => app.window_s = (app.window_s / 1.5).clamp(2.0, app.max_window_s()),
+        '-' => app.window_s = (app.window_s * 1.5).clamp(2.0, app.max_window_s()),
         '?' => app.dialog = Some(Dialog::Help),
         'q' => return vec![Action::Quit],
         'e' => return vec![Action::ExportWindow],
@@ -306,8 +306,8 @@ pub fn handle_mouse(app: &mut App, ev: MouseEvent, table_top: u16) -> Vec<Action
     let (drawn_top, offset, shown) = app.table_view.get();
     let top = if drawn_top > 0 { drawn_top } else { table_top };
     match ev.kind {
-        MouseEventKind::ScrollUp => app.window_s = (app.window_s / 1.25).clamp(2.0, 60.0),
-        MouseEventKind::ScrollDown => app.window_s = (app.window_s * 1.25).clamp(2.0, 60.0),
+        MouseEventKind::ScrollUp => app.window_s = (app.window_s / 1.25).clamp(2.0, app.max_window_s()),
+        MouseEventKind::ScrollDown => app.window_s = (app.window_s * 1.25).clamp(2.0, app.max_window_s()),
         MouseEventKind::Down(_) if ev.row > top => {
             let row = (ev.row - top - 1) as usize;
             if row < shown && offset + row < TABLE.len() {

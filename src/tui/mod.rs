@@ -6,6 +6,7 @@ pub mod app;
 pub mod decimation;
 pub mod input;
 pub mod log;
+pub mod log_filter;
 pub mod review;
 pub mod view;
 
@@ -209,6 +210,13 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
 /// Writes the points of the visible window to a CSV beside the recording; returns its path.
 pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Error> {
     let (t0, t1) = view::time_window(app);
+    if app.is_overview() {
+        // The overview's points are the preview's extremes, not ticks: no CSV of them.
+        return Err(std::io::Error::other(format!(
+            "the overview is not ticks: zoom to {:.0} s or less (+) to export the window, or use cartlab export",
+            app::FULL_RATE_WINDOW_S
+        )));
+    }
     let out = recording.with_extension(format!("window-{t0:.3}-{t1:.3}.csv"));
     // Whole or not at all (crate::output): nothing under the name until the last row is in.
     let mut w =

@@ -7,10 +7,11 @@
 //!   them) and the writer's preview (`record::preview`) give the header, the table in force
 //!   at any time, the log, the jump marks (every x_max up-crossing is kept at its own tick in
 //!   the preview) and the worst x1 (the preview's worst armed bucket, decoded to its tick).
-//!   A recording without a whole preview — cut before its last flush — has one built by
-//!   streaming its ticks a few chunks at a time, with a progress line, never all at once.
+//!   A recording without a whole preview — cut before its last flush — has the preview
+//!   records it holds merged, and the ticks after them streamed a few chunks at a time
+//!   through the writer's own accumulator, with a progress line, never all at once.
 //! - **Per window**: the points of `[t0 − W, t1 + W]` around the visible `[t0, t1]` (W its
-//!   width) are assembled from the chunks whose message indexes say they hold ticks there;
+//!   width, less where the span would pass [`SPAN_TICKS`]) are assembled from the chunks whose message indexes say they hold ticks there;
 //!   decoded chunks stay in an LRU of at most [`CACHED_TICKS`] ticks (beyond what the span
 //!   itself needs), so paging back and forth decodes nothing twice and memory is bounded by
 //!   the window, not by the file.
@@ -23,10 +24,10 @@ use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
 use super::TuiError;
-use super::app::{self, App, Header, Mode, Point, Worst};
+use super::app::{self, App, FULL_RATE_WINDOW_S, Header, Mode, Point, Worst};
 use crate::config::Profile;
 use crate::engine::Param;
-use crate::record::preview::{Preview, PreviewAccumulator, Quantity};
+use crate::record::preview::{Bucket, Preview, PreviewAccumulator, Quantity};
 use crate::record::reader::{Recovery, Skip, TopicFilter};
 use crate::record::types::topics::{StateMsg, TickMsg, TruthMsg};
 use crate::record::{RecordError, RecordingIndex, Topic};
@@ -37,6 +38,9 @@ pub const CACHED_TICKS: usize = 500_000;
 
 /// Most ticks the loaded span holds beyond the visible window (about 85 MB of points).
 pub const SPAN_TICKS: usize = 600_000;
+
+/// In the overview, the ticks of the preview buckets this close to the cursor are decoded \[s\].
+pub const EXACT_AROUND_CURSOR_S: f64 = 1.0;
 
 /// The dense topics a plotted point is made of.
 fn dense() -> TopicFilter {
@@ -102,9 +106,14 @@ impl ChunkTicks {
 pub struct Reviewer<'i> {
     path: PathBuf,
     index: &'i RecordingIndex<'i>,
-    /// The input bounds in force at the start, and every applied edit of them (tick, which, value).
+    /// The input bounds in force at the start, and every applied edit of them (tick, session
+    /// time, which, value).
     start_bounds: (f64, f64),
-    bound_edits: Vec<(u64, Param, f64)>,
+    bound_edits: Vec<(u64, f64, Param, f64)>,
+    /// The recording's preview (whole, or built at open): the overview's points.
+    preview: Preview,
+    /// The overview last built: its window and the cursor \[s\].
+    overview_at: Option<(f64, f64, f64)>,
     /// Decoded chunks, least recently used first.
     cache: VecDeque<(usize, ChunkTicks)>,
     /// The span whose points `App::series` holds \[s\]; `None` before the first.
@@ -153,8 +162,8 @@ impl<'i> Reviewer<'i> {
             .params
             .iter()
             .filter(|p| p.applied)
-            .filter_map(|p| app::parse_set(&p.intent).map(|(param, v)| (p.tick, param, v)))
-            .filter(|(_, param, _)| matches!(param, Param::UMin | Param::UMax))
+            .filter_map(|p| app::parse_set(&p.intent).map(|(param, v)| (p.tick, p.t_s, param, v)))
+            .filter(|(_, _, param, _)| matches!(param, Param::UMin | Param::UMax))
             .collect();
         app.events = sparse.events.iter().cloned().collect();
         app.load_params(&sparse.params);
@@ -176,6 +185,8 @@ impl<'i> Reviewer<'i> {
             index,
             start_bounds,
             bound_edits,
+            preview: Preview::default(),
+            overview_at: None,
             cache: VecDeque::new(),
             loaded: None,
             residuals_for: None,
@@ -185,6 +196,7 @@ impl<'i> Reviewer<'i> {
         };
         app.header.recording = Some(reviewer.header_line());
         app.worst = reviewer.worst(&preview)?;
+        reviewer.preview = preview;
         reviewer.refresh(&mut app)?;
         Ok((reviewer, app))
     }
@@ -196,6 +208,17 @@ impl<'i> Reviewer<'i> {
         let Some(review) = app.review.as_ref() else { return Ok(()) };
         let (first, last) = review.span_s;
         let (t0, t1) = super::view::time_window(app);
+        if app.is_overview() {
+            let cursor = app.cursor_s();
+            if self.overview_at != Some((t0, t1, cursor)) {
+                app.series = self.overview_points((t0, t1), cursor, (first, last))?.into();
+                self.overview_at = Some((t0, t1, cursor));
+                self.loaded = None;
+                app.header.recording = Some(self.header_line());
+            }
+            return self.refresh_residuals(app);
+        }
+        self.overview_at = None;
         let covered = self.loaded.is_some_and(|(a, b)| (a <= t0 || a <= first) && (b >= t1 || b >= last));
         if !covered {
             // One window-width either side, so scrubbing and paging stay inside it; less at
@@ -214,7 +237,15 @@ impl<'i> Reviewer<'i> {
     /// The scatter's residuals for the loaded span, when it is shown; a span without any
     /// ends the scatter with the reason on the status line.
     fn refresh_residuals(&mut self, app: &mut App) -> Result<(), TuiError> {
+        let overview = app.is_overview();
         let Some(review) = app.review.as_mut() else { return Ok(()) };
+        if review.scatter && overview {
+            review.scatter = false;
+            app.status = Some(format!(
+                "the residual scatter is computed at full rate: zoom to {FULL_RATE_WINDOW_S:.0} s or less (+)"
+            ));
+            return Ok(());
+        }
         if !review.scatter || self.residuals_for == self.loaded {
             return Ok(());
         }
@@ -283,6 +314,40 @@ impl<'i> Reviewer<'i> {
         Ok(points)
     }
 
+    /// The overview of `window`: two points per preview bucket (its minimum and maximum of
+    /// every quantity, in the order they occurred — a pixel column's extremes are exact), and
+    /// the decoded ticks of the buckets within [`EXACT_AROUND_CURSOR_S`] of the cursor, so
+    /// the numbers, the table and `,` `.` at the cursor read real ticks.
+    fn overview_points(
+        &mut self,
+        window: (f64, f64),
+        cursor: f64,
+        span: (f64, f64),
+    ) -> Result<Vec<Point>, RecordError> {
+        let near = |b: &Bucket| b.t1 >= cursor - EXACT_AROUND_CURSOR_S && b.t0 <= cursor + EXACT_AROUND_CURSOR_S;
+        let exact_from = self.preview.buckets.iter().find(|b| near(b)).map_or(cursor, |b| b.t0).max(span.0);
+        let exact_to = self.preview.buckets.iter().rev().find(|b| near(b)).map_or(cursor, |b| b.t1).min(span.1);
+        let exact = self.points((exact_from, exact_to))?;
+        let (mut u_min, mut u_max) = self.start_bounds;
+        let mut edits = self.bound_edits.iter().peekable();
+        let mut out = Vec::new();
+        let mut exact = Some(exact);
+        for b in self.preview.buckets.iter().filter(|b| b.t1 >= window.0 && b.t0 <= window.1) {
+            while let Some((_, _, param, v)) = edits.next_if(|(_, t, _, _)| *t <= b.t1) {
+                match param {
+                    Param::UMin => u_min = *v,
+                    _ => u_max = *v,
+                }
+            }
+            if near(b) {
+                out.extend(exact.take().into_iter().flatten());
+                continue;
+            }
+            out.extend(bucket_points(b, self.preview.x1_truth, (u_min, u_max)));
+        }
+        Ok(out)
+    }
+
     /// The worst x1 over the armed ticks: the armed preview bucket with the least margin
     /// (its lowest x_max less its highest x1), decoded to the tick.
     fn worst(&mut self, preview: &Preview) -> Result<Option<Worst>, RecordError> {
@@ -316,9 +381,42 @@ pub(crate) fn verify_chunks(index: &RecordingIndex<'_>) -> Vec<Skip> {
     index.verify_chunks()
 }
 
+/// A preview bucket as the two points the overview draws (one for a bucket of one tick):
+/// every quantity's extremes in the order they occurred. x_max is the bucket's highest for
+/// both, so a point is above it only where x1 rose above every x_max of the bucket (the
+/// overview never shows a crossing that was not; one under an x_max lowered inside a 0.1 s
+/// bucket shows at full rate).
+fn bucket_points(b: &Bucket, x1_true: bool, (u_min, u_max): (f64, f64)) -> impl Iterator<Item = Point> {
+    let q = |k: Quantity, i: usize| b.q[k.index()].map_or(f64::NAN, |p| f64::from(p[i]));
+    let x_max = b.q[Quantity::XMax.index()].map_or(f64::NAN, |p| f64::from(p[0].max(p[1])));
+    let point = move |i: usize, t_s: f64| Point {
+        t_s,
+        x1: q(Quantity::X1, i),
+        x2: None,
+        x_max,
+        x_d: q(Quantity::XD, i),
+        delta: q(Quantity::Delta, i),
+        u: q(Quantity::U, i),
+        u_min,
+        u_max,
+        v: q(Quantity::V, i),
+        h: q(Quantity::H, i),
+        w: q(Quantity::W, i),
+        tick: 0,
+        controller: Some(b.controller),
+        armed: b.safety == SafetyState::Armed,
+        x1_true,
+        v1: f64::NAN,
+        status: None,
+        solve_us: f64::NAN,
+    };
+    let second = (b.n > 1).then(|| point(1, b.t1));
+    std::iter::once(point(0, b.t0)).chain(second)
+}
+
 /// The chunks' ticks in file order, each joined with its truth (x1, x2, v1) or else its
 /// estimate, and the input bounds in force at it.
-fn join(parts: &[&ChunkTicks], start_bounds: (f64, f64), edits: &[(u64, Param, f64)]) -> Vec<Point> {
+fn join(parts: &[&ChunkTicks], start_bounds: (f64, f64), edits: &[(u64, f64, Param, f64)]) -> Vec<Point> {
     let truth: HashMap<u64, (f64, Option<f64>, f64)> =
         parts.iter().flat_map(|c| c.truth.iter()).map(|&(k, x1, x2, v1)| (k, (x1, x2, v1))).collect();
     let states: HashMap<u64, (f64, f64)> =
@@ -327,7 +425,7 @@ fn join(parts: &[&ChunkTicks], start_bounds: (f64, f64), edits: &[(u64, Param, f
     let mut edits = edits.iter().peekable();
     let mut out = Vec::with_capacity(parts.iter().map(|c| c.ticks.len()).sum());
     for p in parts.iter().flat_map(|c| c.ticks.iter()) {
-        while let Some((_, param, v)) = edits.next_if(|(tick, _, _)| *tick <= p.tick) {
+        while let Some((_, _, param, v)) = edits.next_if(|(tick, _, _, _)| *tick <= p.tick) {
             match param {
                 Param::UMin => u_min = *v,
                 _ => u_max = *v,
@@ -370,17 +468,27 @@ fn recording_line(path: &Path, recovery: &Recovery) -> String {
     )
 }
 
-/// A preview for a recording that has none covering it (cut before its last flush): its ticks
-/// streamed a few chunks at a time through the writer's own accumulator, with a progress line
-/// on stderr when it is a terminal.
+/// A preview for a recording that has none covering it (cut before its last flush): the
+/// preview records it holds, then the ticks after their last bucket streamed a few chunks at
+/// a time through the writer's own accumulator, with a progress line on stderr when it is a
+/// terminal.
 fn preview_by_streaming(index: &RecordingIndex<'_>, path: &Path) -> Result<Preview, RecordError> {
+    let mut preview = index.preview_prefix();
+    let after = preview.buckets.last().map_or(f64::NEG_INFINITY, |b| b.t1);
+    preview.merge(stream_preview(index, path, after)?);
+    Ok(preview)
+}
+
+/// The preview of the ticks after `after_s` (session time), streamed.
+fn stream_preview(index: &RecordingIndex<'_>, path: &Path, after_s: f64) -> Result<Preview, RecordError> {
     #[derive(Default)]
     struct Part {
         ticks: Vec<TickMsg>,
         states: Vec<StateMsg>,
         truth: Vec<TruthMsg>,
     }
-    let total = index.units_in(&dense(), (f64::NEG_INFINITY, f64::INFINITY)).len().max(1);
+    let units = index.units_in(&dense(), (after_s, f64::INFINITY));
+    let total = units.len().max(1);
     let tty = std::io::stderr().is_terminal();
     let mut acc = PreviewAccumulator::default();
     let (mut pending, mut states, mut truth) = (VecDeque::<TickMsg>::new(), HashMap::new(), HashMap::new());
@@ -398,14 +506,22 @@ fn preview_by_streaming(index: &RecordingIndex<'_>, path: &Path) -> Result<Previ
             let Some(t) = pending.pop_front() else { break };
             let st =
                 states.remove(&t.tick).unwrap_or(StateMsg { tick: t.tick, t_s: t.t_s, x_m: vec![], v_m_s: vec![] });
-            acc.add(&t, &st, truth.remove(&t.tick).as_ref());
+            let tr = truth.remove(&t.tick);
+            if t.t_s > after_s { acc.add(&t, &st, tr.as_ref()) } else { acc.follow(&t, &st, tr.as_ref()) }
         }
     };
-    index.stream(
+    index.stream_units(
+        &units,
         &dense(),
         |p: &mut Part, topic, _, data| {
             match topic {
-                Topic::Tick => p.ticks.push(serde_json::from_slice(data)?),
+                Topic::Tick => {
+                    let t: TickMsg = serde_json::from_slice(data)?;
+                    // The last tick the prefix covers is taken too, as the one before.
+                    if t.t_s >= after_s {
+                        p.ticks.push(t);
+                    }
+                }
                 Topic::State => p.states.push(serde_json::from_slice(data)?),
                 Topic::Truth => p.truth.push(serde_json::from_slice(data)?),
                 _ => {}

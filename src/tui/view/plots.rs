@@ -143,6 +143,9 @@ pub(super) fn draw(f: &mut Frame, app: &App, area: Rect) {
                 if has_x2 {
                     title.extend(legend(&[("x2", theme::X2_TRACE)]));
                 }
+                if app.is_overview() {
+                    title.push(Span::styled(" overview: min/max per 0.1 s, ticks at the cursor ", theme::STATUS));
+                }
                 chart(f, r, title, sets, [t0, t1], bounds(&[x1, xmax, xd, x2], 0.1), time_axis);
             }
             Panel::Delta => {
