@@ -10,7 +10,7 @@ use crate::control::QpSettings;
 use serde::Deserialize;
 
 use crate::record::types::topics::nullable;
-use crate::record::{Recording, RecordingFile, Recovery, SessionInfo, Topic, TopicFilter};
+use crate::record::{RecordingFile, RecordingIndex, Recovery, SessionInfo, Topic, TopicFilter};
 use crate::rig::Rig;
 use crate::vocab::{EventKind, EventRecord, ParamRecord, SafetyState};
 
@@ -201,20 +201,30 @@ pub fn read(path: &Path) -> Result<Series, IdentifyError> {
     series(path, ix.session().cloned(), &facts, &recovery)
 }
 
-/// The series of a recording already read: its ticks on one grid, the input bounds in force at each, and the
-/// session's period, delay and encoder; refused when it has no session, no readable settings or no position.
-pub fn from_recording(path: &Path, rec: &Recording) -> Result<Series, IdentifyError> {
-    let facts = Facts {
-        ticks: rec
-            .ticks
-            .iter()
-            .map(|t| TickFacts { tick: t.tick, t_s: t.t_s, u_sent_n: t.u_sent_n, safety: t.safety })
-            .collect(),
-        states: rec.states.iter().map(|st| (st.tick, st.x_m.first().copied().unwrap_or(f64::NAN))).collect(),
-        params: rec.params.clone(),
-        events: rec.events.clone(),
-    };
-    series(path, rec.session.clone(), &facts, &rec.recovery)
+/// The series of the messages of an open recording inside `window_s` (session time), only the
+/// chunks that hold them decoded, with each tick's (number, time): what review's residual
+/// scatter needs of the window it shows. Refused as [`read`] is.
+pub fn read_window(
+    index: &RecordingIndex<'_>,
+    path: &Path,
+    window_s: (f64, f64),
+) -> Result<(Series, Vec<(u64, f64)>), IdentifyError> {
+    let filter = TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params, Topic::Events]);
+    let mut facts = Facts::default();
+    let recovery = index.stream_units(
+        &index.units_in(&filter, window_s),
+        &filter,
+        |acc: &mut Facts, topic, _log_time, data| Ok(acc.push(topic, data)?),
+        |part| facts.append(part),
+    )?;
+    let inside = |t: f64| t >= window_s.0 && t <= window_s.1;
+    facts.ticks.retain(|t| inside(t.t_s));
+    let (first, last) = (facts.ticks.first().map_or(0, |t| t.tick), facts.ticks.last().map_or(0, |t| t.tick));
+    facts.states.retain(|(tick, _)| (first..=last).contains(tick));
+    facts.params.retain(|p| inside(p.t_s));
+    facts.events.retain(|e| inside(e.t_s));
+    let times = facts.ticks.iter().map(|t| (t.tick, t.t_s)).collect();
+    Ok((series(path, index.session().cloned(), &facts, &recovery)?, times))
 }
 
 fn series(

@@ -6,11 +6,11 @@
 
 use std::path::Path;
 
-use super::data::from_recording;
+use super::data::read_window;
 use super::differentiator::SavitzkyGolay;
 use super::error::IdentifyError;
 use super::{HALF_WIDTH_S, estimates, usable_ticks};
-use crate::record::Recording;
+use crate::record::RecordingIndex;
 
 /// Per tick, in time order.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -23,10 +23,14 @@ pub struct Residuals {
     pub r: Vec<f64>,
 }
 
-/// The residuals of `rec` (its ticks and states decoded) under the model its session
-/// recorded.
-pub fn session_residuals(path: &Path, rec: &Recording) -> Result<Residuals, IdentifyError> {
-    let s = from_recording(path, rec)?;
+/// The residuals of the ticks of an open recording inside `window_s` (session time) under
+/// the model its session recorded, decoding only the chunks that hold them.
+pub fn window_residuals(
+    index: &RecordingIndex<'_>,
+    path: &Path,
+    window_s: (f64, f64),
+) -> Result<Residuals, IdentifyError> {
+    let (s, ticks) = read_window(index, path, window_s)?;
     let bad = |cause: &str| IdentifyError::Settings { path: path.to_path_buf(), cause: cause.to_string() };
     let model: serde_json::Value = serde_json::from_str(&s.session.model).map_err(|e| bad(&e.to_string()))?;
     let get =
@@ -36,11 +40,11 @@ pub fn session_residuals(path: &Path, rec: &Recording) -> Result<Residuals, Iden
     let u_acting = s.acting_force();
     let v_hat = super::velocities(&sg, &s.x_m);
     // Each tick's own time, on the series' grid (from the first recorded tick).
-    let first = rec.ticks.iter().map(|t| t.tick).min().unwrap_or(0);
+    let first = ticks.iter().map(|t| t.0).min().unwrap_or(0);
     let mut t_s = vec![f64::NAN; s.len()];
-    for t in &rec.ticks {
-        if let Some(slot) = usize::try_from(t.tick - first).ok().and_then(|i| t_s.get_mut(i)) {
-            *slot = t.t_s;
+    for &(tick, at) in &ticks {
+        if let Some(slot) = usize::try_from(tick - first).ok().and_then(|i| t_s.get_mut(i)) {
+            *slot = at;
         }
     }
     let mut out = Residuals::default();

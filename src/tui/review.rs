@@ -33,11 +33,14 @@ use crate::record::types::topics::{StateMsg, TickMsg, TruthMsg};
 use crate::record::{RecordError, RecordingIndex, Topic};
 use crate::vocab::SafetyState;
 
-/// Decoded ticks the chunk cache keeps beyond those of the loaded span (about 70 MB of points).
-pub const CACHED_TICKS: usize = 500_000;
+/// Decoded ticks the chunk cache keeps beyond those of the loaded span (about 40 MB: a point
+/// and its truth and estimate rows are about 200 B). Zooming out to a minute at 1 kHz had
+/// reached 240 MB with 500 000.
+pub const CACHED_TICKS: usize = 200_000;
 
-/// Most ticks the loaded span holds beyond the visible window (about 85 MB of points).
-pub const SPAN_TICKS: usize = 600_000;
+/// Most ticks the loaded span holds (about 30 MB of points): a minute's window at 1 kHz and
+/// a window-width either side; less margin at higher rates.
+pub const SPAN_TICKS: usize = 200_000;
 
 /// In the overview, the ticks of the preview buckets this close to the cursor are decoded \[s\].
 pub const EXACT_AROUND_CURSOR_S: f64 = 1.0;
@@ -250,10 +253,11 @@ impl<'i> Reviewer<'i> {
             return Ok(());
         }
         let Some(span) = self.loaded else { return Ok(()) };
-        let filter = TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params, Topic::Events]);
-        let rec = self.index.read(&filter, Some(span))?;
-        review.residuals =
-            crate::identify::residual::session_residuals(&self.path, &rec).map_err(|e| e.to_string()).and_then(|r| {
+        // Decoded into what the residuals use (a few dozen bytes a tick), not whole messages:
+        // a minute's span of whole ticks had reached 240 MB.
+        review.residuals = crate::identify::residual::window_residuals(self.index, &self.path, span)
+            .map_err(|e| e.to_string())
+            .and_then(|r| {
                 if r.t_s.is_empty() { Err("no armed, unsaturated ticks to compute them from".into()) } else { Ok(r) }
             });
         self.residuals_for = self.loaded;
