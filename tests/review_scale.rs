@@ -91,9 +91,11 @@ fn review_measured(rec: &Path) -> ReviewFigures {
     // `exec`: the pane's process is the review itself.
     let pid = tmux(&socket, &["display", "-p", "#{pane_pid}"]).trim().to_string();
     let peak_first_mb = peak_mb(&pid);
-    // The check of every chunk ends with the header's recording line followed by its size;
-    // give it the time a whole read takes.
-    std::thread::sleep(Duration::from_secs(6));
+    // The check of every chunk beside the screen: the header says so until it ends.
+    while pane().contains("checking every chunk") {
+        assert!(started.elapsed() < Duration::from_secs(120), "the chunk check did not end:\n{}", pane());
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let peak_checked_mb = peak_mb(&pid);
     let keys: &[&str] = &["End", "PageUp", "PageUp", "PageUp", "PageUp", "PageUp", "PageUp", "PageUp", "PageUp"];
     for k in keys.iter().chain(&["PageUp", "PageUp", "s", "Home"]) {

@@ -214,7 +214,27 @@ fn every_window_of_a_review_is_the_full_decode_of_it() {
         reviewer.refresh(&mut app).expect("refresh");
     }
     assert_eq!(reviewer.chunks_decoded, decoded, "windows seen before come from the cache");
-    assert!(reviewer.cached_ticks() <= 36_001, "{}", reviewer.cached_ticks());
+    // A cache bound of 2 000 ticks beyond the span: after three windows only the last span's
+    // chunks and about that many more stay, and the first window is decoded again.
+    reviewer.set_cache_ticks(2000);
+    let all = reference(&read_recording(&path, &TopicFilter::all()).expect("full decode"));
+    let by_tick: HashMap<u64, &Point> = all.iter().map(|p| (p.tick, p)).collect();
+    for t in [5.0, 20.0, 33.0] {
+        app.set_cursor_s(t);
+        reviewer.refresh(&mut app).expect("refresh");
+        check_window(&app, &by_tick, &all, &format!("small cache, cursor at {t} s"));
+    }
+    let span_ticks = app.series.len();
+    // Chunks are whole: the bound may be passed by the ticks of one chunk per topic.
+    assert!(
+        reviewer.cached_ticks() <= span_ticks + 2000 + 3 * 3000,
+        "{} cached, span {span_ticks}",
+        reviewer.cached_ticks()
+    );
+    let before = reviewer.chunks_decoded;
+    app.set_cursor_s(5.0);
+    reviewer.refresh(&mut app).expect("refresh");
+    assert!(reviewer.chunks_decoded > before, "the evicted first window is decoded again");
     drop(index);
     let _ = std::fs::remove_file(&path);
 }
@@ -284,7 +304,7 @@ fn the_console_checks_every_chunk_beside_the_screen_and_says_what_was_lost() {
         let out = std::process::Command::new("tmux").arg("-L").arg(&socket).args(args).output().expect("tmux");
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
-    let command = format!("{} review {}; sleep 30", env!("CARGO_BIN_EXE_cartlab"), bad.display());
+    let command = format!("{} review {}; echo exited=$?; sleep 30", env!("CARGO_BIN_EXE_cartlab"), bad.display());
     tmux(&["new-session", "-d", "-x", "160", "-y", "48", &command]);
     let started = std::time::Instant::now();
     let mut header = String::new();
@@ -295,7 +315,13 @@ fn the_console_checks_every_chunk_beside_the_screen_and_says_what_was_lost() {
         }
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
+    // `q` ends it at once (the check beside it stops with the screen).
     tmux(&["send-keys", "q"]);
+    let quit = std::time::Instant::now();
+    while !tmux(&["capture-pane", "-p"]).contains("exited=0") {
+        assert!(quit.elapsed() < std::time::Duration::from_secs(5), "review did not exit on q");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
     tmux(&["kill-server"]);
     assert!(header.contains("damaged: 1 chunk") && header.contains("s lost"), "{header}");
     assert!(!header.contains("checking every chunk"), "the check has ended: {header}");
@@ -340,6 +366,11 @@ fn zoomed_out_past_a_minute_the_review_is_an_overview_from_the_preview_with_tick
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * b.abs().max(1e-3);
         assert!(close(lo, rlo) && close(hi, rhi), "{name}: overview [{lo}, {hi}], full decode [{rlo}, {rhi}]");
     }
+    // In time order (`,` `.` and the cursor's point rely on it), with the recording's input
+    // bounds: u_min −30 N from the edit at 9 s on, the session's −50 N before.
+    assert!(app.series.iter().zip(app.series.iter().skip(1)).all(|(a, b)| a.t_s <= b.t_s), "time order");
+    assert!(app.series.iter().filter(|p| p.t_s < 8.9).all(|p| p.u_min == -50.0));
+    assert!(app.series.iter().filter(|p| p.t_s > 9.1).all(|p| p.u_min == -30.0));
     // At the cursor: real ticks, exactly the full decode's.
     let at = app.shown_point().expect("a point at the cursor");
     assert!(same(&at, by_tick[&at.tick]), "{at:?}");
@@ -380,4 +411,41 @@ fn render(app: &App) -> String {
     (0..buf.area.height)
         .map(|y| (0..buf.area.width).map(|x| buf[(x, y)].symbol().to_string()).collect::<String>() + "\n")
         .collect()
+}
+
+#[test]
+fn export_on_a_terminal_shows_its_progress_line_and_in_a_pipe_does_not() {
+    let path = record("progress-tty", 12.0);
+    let (tty_out, pipe_out) = (path.with_file_name("tty-csv"), path.with_file_name("pipe-csv"));
+    let socket = format!("cartlab-review-window-export-{}", std::process::id());
+    let tmux = |args: &[&str]| {
+        let out = std::process::Command::new("tmux").arg("-L").arg(&socket).args(args).output().expect("tmux");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let command = format!(
+        "{} export {} --csv {} > /dev/null; echo exit=$?; sleep 30",
+        env!("CARGO_BIN_EXE_cartlab"),
+        path.display(),
+        tty_out.display()
+    );
+    tmux(&["new-session", "-d", "-x", "200", "-y", "10", &command]);
+    let started = std::time::Instant::now();
+    let mut pane = String::new();
+    while started.elapsed() < std::time::Duration::from_secs(30) && !pane.contains("exit=") {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        pane = tmux(&["capture-pane", "-p"]);
+    }
+    tmux(&["kill-server"]);
+    assert!(pane.contains("exit=0"), "{pane}");
+    assert!(pane.contains(&format!("exporting {}: 100 %", path.display())), "{pane}");
+    // In a pipe: the JSON summary on stdout and nothing on stderr.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cartlab"))
+        .arg("export")
+        .arg(&path)
+        .arg("--csv")
+        .arg(&pipe_out)
+        .output()
+        .expect("export");
+    assert!(out.status.success() && out.stderr.is_empty(), "{out:?}");
+    let _ = (std::fs::remove_file(&path), std::fs::remove_dir_all(&tty_out), std::fs::remove_dir_all(&pipe_out));
 }

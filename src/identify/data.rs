@@ -203,13 +203,16 @@ pub fn read(path: &Path) -> Result<Series, IdentifyError> {
 
 /// The series of the messages of an open recording inside `window_s` (session time), only the
 /// chunks that hold them decoded, with each tick's (number, time): what review's residual
-/// scatter needs of the window it shows. Refused as [`read`] is.
+/// scatter needs of the window it shows. `params` are the recording's parameter records
+/// (sparse, read once by the caller): every one up to the window's end counts, so an input
+/// bound edited before the window is in force in it. Refused as [`read`] is.
 pub fn read_window(
     index: &RecordingIndex<'_>,
     path: &Path,
     window_s: (f64, f64),
+    params: &[ParamRecord],
 ) -> Result<(Series, Vec<(u64, f64)>), IdentifyError> {
-    let filter = TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Params, Topic::Events]);
+    let filter = TopicFilter::only(&[Topic::Tick, Topic::State, Topic::Events]);
     let mut facts = Facts::default();
     let recovery = index.stream_units(
         &index.units_in(&filter, window_s),
@@ -221,7 +224,7 @@ pub fn read_window(
     facts.ticks.retain(|t| inside(t.t_s));
     let (first, last) = (facts.ticks.first().map_or(0, |t| t.tick), facts.ticks.last().map_or(0, |t| t.tick));
     facts.states.retain(|(tick, _)| (first..=last).contains(tick));
-    facts.params.retain(|p| inside(p.t_s));
+    facts.params = params.iter().filter(|p| p.t_s <= window_s.1).cloned().collect();
     facts.events.retain(|e| inside(e.t_s));
     let times = facts.ticks.iter().map(|t| (t.tick, t.t_s)).collect();
     Ok((series(path, index.session().cloned(), &facts, &recovery)?, times))

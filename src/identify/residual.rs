@@ -11,6 +11,7 @@ use super::differentiator::SavitzkyGolay;
 use super::error::IdentifyError;
 use super::{HALF_WIDTH_S, estimates, usable_ticks};
 use crate::record::RecordingIndex;
+use crate::vocab::ParamRecord;
 
 /// Per tick, in time order.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -24,13 +25,15 @@ pub struct Residuals {
 }
 
 /// The residuals of the ticks of an open recording inside `window_s` (session time) under
-/// the model its session recorded, decoding only the chunks that hold them.
+/// the model its session recorded, decoding only the chunks that hold them; `params` are the
+/// recording's parameter records (the input bounds in force come from every edit before).
 pub fn window_residuals(
     index: &RecordingIndex<'_>,
     path: &Path,
     window_s: (f64, f64),
+    params: &[ParamRecord],
 ) -> Result<Residuals, IdentifyError> {
-    let (s, ticks) = read_window(index, path, window_s)?;
+    let (s, ticks) = read_window(index, path, window_s, params)?;
     let bad = |cause: &str| IdentifyError::Settings { path: path.to_path_buf(), cause: cause.to_string() };
     let model: serde_json::Value = serde_json::from_str(&s.session.model).map_err(|e| bad(&e.to_string()))?;
     let get =

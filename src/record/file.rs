@@ -4,6 +4,7 @@
 //! back as it goes).
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use mcap::records::{Record, op};
 
@@ -200,12 +201,15 @@ impl RecordingIndex<'_> {
     }
 
     /// Verifies every chunk (decompression, CRC, framing), the pages given back as it goes:
-    /// the damaged ones, for [`RecordingIndex::recovery`].
-    pub(crate) fn verify_chunks(&self) -> Vec<Skip> {
-        match self.file {
-            Some(file) => self.index.verify_chunks_releasing(&[], &|r| file.release(r)),
-            None => self.index.verify_chunks(&[]),
-        }
+    /// the damaged ones, for [`RecordingIndex::recovery`]; `None` when `stop` was raised
+    /// before the last chunk (the check was cut short: its verdict would be partial).
+    pub(crate) fn verify_chunks(&self, stop: &AtomicBool) -> Option<Vec<Skip>> {
+        let keep_going = || !stop.load(Ordering::Relaxed);
+        let skips = match self.file {
+            Some(file) => self.index.verify_chunks_releasing(&[], &|r| file.release(r), &keep_going),
+            None => self.index.verify_chunks_releasing(&[], &|_| {}, &keep_going),
+        };
+        keep_going().then_some(skips)
     }
 
     /// How much of the file reads, with the units in `skips` damaged besides those the walk

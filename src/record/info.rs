@@ -360,7 +360,7 @@ fn info_releasing(
     })?;
     // The chunks not decoded (those the digests cover, /cart/sample, /loop/stats) are verified
     // all the same; the decoded ones were as they were decoded.
-    skips.extend(index.verify_chunks_releasing(&units, release));
+    skips.extend(index.verify_chunks_releasing(&units, release, &|| true));
     let mut all = Acc::default();
     for mut p in parts {
         all.ticks.append(&mut p.ticks);

@@ -586,7 +586,7 @@ impl<'a> Index<'a> {
     }
 
     /// The recovery block, with the chunks `extra` skipped (from [`Index::decode`] and
-    /// [`Index::verify_chunks`]; one unit reported once however often it was skipped).
+    /// [`Index::verify_chunks_releasing`]; one unit reported once however often it was skipped).
     pub(crate) fn recovery(&self, extra: &[Skip]) -> Recovery {
         let spans = self.units.iter().flat_map(|u| u.spans.iter());
         let messages: u64 = spans.clone().map(|s| s.messages).sum();
@@ -652,17 +652,14 @@ impl<'a> Index<'a> {
     /// Verifies, in parallel, every chunk not in `done` (sorted unit indices already decoded
     /// — and so verified, or skipped — by [`Index::decode_units`]) nor skipped by the walk:
     /// decompression, CRC, sizes and the framing inside. The damaged ones, for
-    /// [`Index::recovery`].
-    pub(crate) fn verify_chunks(&self, done: &[usize]) -> Vec<Skip> {
-        self.verify_chunks_releasing(done, &|_| {})
-    }
-
-    /// [`Index::verify_chunks`], each chunk's bytes handed to `release` once verified (a
-    /// mapping's pages: a reader beside a screen must not hold the whole file).
+    /// [`Index::recovery`]. Each chunk's bytes are handed to `release` once verified (a mapping's pages: a reader
+    /// beside a screen must not hold the whole file), and no chunk is verified once
+    /// `keep_going` says no (the screen it ran beside has ended: the result is then partial).
     pub(crate) fn verify_chunks_releasing(
         &self,
         done: &[usize],
         release: &(dyn Fn(std::ops::Range<usize>) + Sync),
+        keep_going: &(dyn Fn() -> bool + Sync),
     ) -> Vec<Skip> {
         let todo: Vec<usize> = (0..self.units.len())
             .filter(|&i| self.units[i].kind == UnitKind::Chunk)
@@ -671,6 +668,9 @@ impl<'a> Index<'a> {
         let mut skips: Vec<Skip> = todo
             .par_iter()
             .filter_map(|&i| {
+                if !keep_going() {
+                    return None;
+                }
                 let u = &self.units[i];
                 let verdict = verify_chunk(&self.bytes[u.start..u.end]);
                 if let Some(range) = self.unit_range(i) {

@@ -112,9 +112,13 @@ pub struct Review {
     pub cursor_s: f64,
     /// Session times of the recording's first and last tick \[s\] (the cursor's range).
     pub span_s: (f64, f64),
-    /// Every tick where x1 goes above x_max, with its mark's text, in time order (from the
-    /// recording's preview, so without decoding the recording).
+    /// The first tick of each 0.1 s preview bucket where x1 goes above x_max, with its mark's
+    /// text, in time order (from the recording's preview, so without decoding the recording;
+    /// `App::marks` adds every crossing inside the loaded window).
     pub crossings: Vec<(f64, String)>,
+    /// The widest window drawn from decoded ticks \[s\]: [`FULL_RATE_WINDOW_S`], less at rates
+    /// where its span would hold too many ticks; wider is the overview.
+    pub full_rate_window_s: f64,
     /// The residuals (spec §10) of the loaded span for the scatter, or why there are none.
     pub residuals: Result<Residuals, String>,
     /// The right pane shows the residual scatter instead of the time plots (asked for with
@@ -128,6 +132,7 @@ impl Default for Review {
             cursor_s: 0.0,
             span_s: (0.0, 0.0),
             crossings: Vec::new(),
+            full_rate_window_s: FULL_RATE_WINDOW_S,
             residuals: Err("the recording's residuals were not loaded".into()),
             scatter: false,
         }
@@ -544,10 +549,10 @@ impl App {
         }
     }
 
-    /// Review with a window wider than [`FULL_RATE_WINDOW_S`]: the plots show the preview's
-    /// min/max per 100 ms, and only the ticks around the cursor are decoded.
+    /// Review with a window wider than `Review::full_rate_window_s`: the plots show the
+    /// preview's min/max per 100 ms, and only the ticks around the cursor are decoded.
     pub fn is_overview(&self) -> bool {
-        self.review.is_some() && self.window_s > FULL_RATE_WINDOW_S
+        self.review.as_ref().is_some_and(|r| self.window_s > r.full_rate_window_s)
     }
 
     /// The earliest time there is: the series' first point (live), the recording's first
@@ -644,6 +649,18 @@ impl App {
         let mut marks: Vec<(f64, String)> =
             self.params.iter().filter(|p| p.applied && is_edit(&p.intent)).map(|p| (p.t_s, p.intent.clone())).collect();
         marks.extend(self.review.iter().flat_map(|r| r.crossings.iter().cloned()));
+        // Inside the loaded window every crossing, not only each bucket's first (the
+        // overview's points are extremes, not ticks: none from them).
+        if !self.is_overview() {
+            let mut above: Option<bool> = None;
+            for p in &self.series {
+                let now = p.x1 > p.x_max;
+                if now && above == Some(false) && !marks.iter().any(|m| m.0 == p.t_s) {
+                    marks.push((p.t_s, format!("x1 {:.3} cm crosses x_max {:.3} cm", p.x1 * 100.0, p.x_max * 100.0)));
+                }
+                above = Some(now);
+            }
+        }
         marks.sort_by(|a, b| a.0.total_cmp(&b.0));
         marks
     }

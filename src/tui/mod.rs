@@ -202,7 +202,10 @@ pub fn review_app(path: &Path) -> Result<App, TuiError> {
     let file = crate::record::RecordingFile::open(path)?;
     let index = file.index()?;
     let (mut reviewer, mut app) = review::Reviewer::open(&index, path)?;
-    reviewer.checked(review::verify_chunks(&index));
+    match index.verify_chunks(&AtomicBool::new(false)) {
+        Some(damaged) => reviewer.checked(damaged),
+        None => reviewer.not_checked("the chunk check ended without a verdict"),
+    }
     app.header.recording = Some(reviewer.header_line());
     Ok(app)
 }
@@ -212,9 +215,9 @@ pub fn export_window(app: &App, recording: &Path) -> Result<PathBuf, std::io::Er
     let (t0, t1) = view::time_window(app);
     if app.is_overview() {
         // The overview's points are the preview's extremes, not ticks: no CSV of them.
+        let widest = app.review.as_ref().map_or(app::FULL_RATE_WINDOW_S, |r| r.full_rate_window_s);
         return Err(std::io::Error::other(format!(
-            "the overview is not ticks: zoom to {:.0} s or less (+) to export the window, or use cartlab export",
-            app::FULL_RATE_WINDOW_S
+            "the overview is not ticks: zoom to {widest:.0} s or less (+) to export the window, or use cartlab export"
         )));
     }
     let out = recording.with_extension(format!("window-{t0:.3}-{t1:.3}.csv"));
@@ -272,16 +275,30 @@ pub fn run_review(path: &Path) -> Result<(), TuiError> {
     let index = file.index()?;
     let (mut reviewer, mut app) = review::Reviewer::open(&index, path)?;
     let index = &index;
+    let stop = AtomicBool::new(false);
+    let stop = &stop;
     std::thread::scope(|scope| {
         let (tx, verified) = std::sync::mpsc::channel();
-        let _ = std::thread::Builder::new().name("cartlab-verify".into()).spawn_scoped(scope, move || {
+        let spawned = std::thread::Builder::new().name("cartlab-verify".into()).spawn_scoped(scope, move || {
             // A pool of one: the window's decoding (the global pool) never waits behind it.
             let damaged = match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
-                Ok(pool) => pool.install(|| review::verify_chunks(index)),
-                Err(_) => review::verify_chunks(index),
+                Ok(pool) => pool.install(|| index.verify_chunks(stop)),
+                Err(_) => index.verify_chunks(stop),
             };
             let _ = tx.send(damaged);
         });
+        if let Err(e) = spawned {
+            reviewer.not_checked(&format!("the chunk check could not start: {e}"));
+        }
+        /// Ends the check however the screen ends (`q`, an error, a panic unwinding): the
+        /// scope joins its thread, which must not keep the process for the rest of the file.
+        struct StopOnDrop<'a>(&'a AtomicBool);
+        impl Drop for StopOnDrop<'_> {
+            fn drop(&mut self) {
+                self.0.store(true, Ordering::Relaxed);
+            }
+        }
+        let _stop = StopOnDrop(stop);
         with_terminal(|terminal| review_loop(terminal, &mut app, &mut reviewer, path, &verified))
     })
 }
@@ -291,21 +308,22 @@ fn review_loop(
     app: &mut App,
     reviewer: &mut review::Reviewer<'_>,
     path: &Path,
-    verified: &std::sync::mpsc::Receiver<Vec<crate::record::reader::Skip>>,
+    verified: &std::sync::mpsc::Receiver<Option<Vec<crate::record::reader::Skip>>>,
 ) -> Result<(), TuiError> {
-    let mut checked = false;
+    let mut waiting = true;
     loop {
-        if !checked {
-            // The check's verdict (or its thread gone without one: nothing more will come).
-            let damaged = match verified.try_recv() {
-                Ok(damaged) => Some(damaged),
-                Err(std::sync::mpsc::TryRecvError::Disconnected) => Some(Vec::new()),
-                Err(std::sync::mpsc::TryRecvError::Empty) => None,
-            };
-            if let Some(damaged) = damaged {
-                reviewer.checked(damaged);
+        if waiting {
+            match verified.try_recv() {
+                Ok(Some(damaged)) => reviewer.checked(damaged),
+                // Cut short (not while the screen runs), or its thread gone without a verdict.
+                Ok(None) | Err(std::sync::mpsc::TryRecvError::Disconnected) => {
+                    reviewer.not_checked("the chunk check ended without a verdict")
+                }
+                Err(std::sync::mpsc::TryRecvError::Empty) => {}
+            }
+            if !reviewer.checking() {
                 app.header.recording = Some(reviewer.header_line());
-                checked = true;
+                waiting = false;
             }
         }
         reviewer.refresh(app)?;

@@ -5,8 +5,8 @@
 //! - **At open**, nothing dense is decoded: the index walk (no decompression), the `session`
 //!   metadata, the sparse topics (`/control/params`, `/events`: only the chunks that hold
 //!   them) and the writer's preview (`record::preview`) give the header, the table in force
-//!   at any time, the log, the jump marks (every x_max up-crossing is kept at its own tick in
-//!   the preview) and the worst x1 (the preview's worst armed bucket, decoded to its tick).
+//!   at any time, the log, the jump marks (the first x_max up-crossing of each 0.1 s bucket is
+//!   kept at its own tick in the preview; every one inside the loaded window is marked too) and the worst x1 (the preview's worst armed bucket, decoded to its tick).
 //!   A recording without a whole preview — cut before its last flush — has the preview
 //!   records it holds merged, and the ticks after them streamed a few chunks at a time
 //!   through the writer's own accumulator, with a progress line, never all at once.
@@ -41,6 +41,9 @@ pub const CACHED_TICKS: usize = 200_000;
 /// Most ticks the loaded span holds (about 30 MB of points): a minute's window at 1 kHz and
 /// a window-width either side; less margin at higher rates.
 pub const SPAN_TICKS: usize = 200_000;
+
+/// Preview buckets decoded at most to find the worst x1 (a first screen's bound).
+pub const WORST_BUCKETS: usize = 64;
 
 /// In the overview, the ticks of the preview buckets this close to the cursor are decoded \[s\].
 pub const EXACT_AROUND_CURSOR_S: f64 = 1.0;
@@ -105,6 +108,15 @@ impl ChunkTicks {
     }
 }
 
+/// Where the check of every chunk beside the screen stands (the header says it).
+#[derive(Debug, Clone, PartialEq)]
+enum ChunkCheck {
+    Running,
+    Done,
+    /// It could not start or was cut short, and why.
+    NotRun(String),
+}
+
 /// A review's source: the recording's index, what was read of it at open, and the chunk cache.
 pub struct Reviewer<'i> {
     path: PathBuf,
@@ -125,8 +137,14 @@ pub struct Reviewer<'i> {
     residuals_for: Option<(f64, f64)>,
     /// Damaged chunks met while decoding windows, and those the check of every chunk found.
     skips: Vec<Skip>,
-    /// The check of every chunk has ended (`Reviewer::checked`).
-    checked: bool,
+    /// Where the check of every chunk stands.
+    check: ChunkCheck,
+    /// Damaged units met while decoding windows: not decoded again.
+    damaged_units: Vec<usize>,
+    /// The recording's parameter records (for the residuals' input bounds).
+    params: Vec<crate::vocab::ParamRecord>,
+    /// Ticks the chunk cache keeps beyond the loaded span's ([`CACHED_TICKS`]).
+    cache_ticks: usize,
     /// Chunks decoded since open (for tests and the benchmark: paging back decodes none).
     pub chunks_decoded: usize,
 }
@@ -181,8 +199,17 @@ impl<'i> Reviewer<'i> {
         if let Some(last) = preview.buckets.last() {
             app.controller = last.controller;
         }
-        app.review =
-            Some(app::Review { cursor_s: span_s.0, span_s, crossings: crossings(&preview), ..app::Review::default() });
+        // The widest window decoded at full rate: a minute, less where a minute's span (a
+        // window-width either side) would pass SPAN_TICKS (above about 1.1 kHz).
+        let rate = session.as_ref().map_or(1000.0, |s| s.rate_hz).max(1.0);
+        let full_rate_window_s = (SPAN_TICKS as f64 / rate / 3.0).clamp(2.0, FULL_RATE_WINDOW_S);
+        app.review = Some(app::Review {
+            cursor_s: span_s.0,
+            span_s,
+            full_rate_window_s,
+            crossings: crossings(&preview),
+            ..app::Review::default()
+        });
         let mut reviewer = Reviewer {
             path: path.to_path_buf(),
             index,
@@ -194,7 +221,10 @@ impl<'i> Reviewer<'i> {
             loaded: None,
             residuals_for: None,
             skips: Vec::new(),
-            checked: false,
+            check: ChunkCheck::Running,
+            damaged_units: Vec::new(),
+            params: sparse.params.clone(),
+            cache_ticks: CACHED_TICKS,
             chunks_decoded: 0,
         };
         app.header.recording = Some(reviewer.header_line());
@@ -245,17 +275,26 @@ impl<'i> Reviewer<'i> {
         if review.scatter && overview {
             review.scatter = false;
             app.status = Some(format!(
-                "the residual scatter is computed at full rate: zoom to {FULL_RATE_WINDOW_S:.0} s or less (+)"
+                "the residual scatter is computed at full rate: zoom to {:.0} s or less (+)",
+                review.full_rate_window_s
             ));
             return Ok(());
         }
-        if !review.scatter || self.residuals_for == self.loaded {
+        if !review.scatter {
+            return Ok(());
+        }
+        if self.residuals_for == self.loaded {
+            // Asked again where there are none: the reason again, not a silent time plot.
+            if let Err(why) = &review.residuals {
+                review.scatter = false;
+                app.status = Some(format!("no residual scatter: {why}"));
+            }
             return Ok(());
         }
         let Some(span) = self.loaded else { return Ok(()) };
         // Decoded into what the residuals use (a few dozen bytes a tick), not whole messages:
         // a minute's span of whole ticks had reached 240 MB.
-        review.residuals = crate::identify::residual::window_residuals(self.index, &self.path, span)
+        review.residuals = crate::identify::residual::window_residuals(self.index, &self.path, span, &self.params)
             .map_err(|e| e.to_string())
             .and_then(|r| {
                 if r.t_s.is_empty() { Err("no armed, unsaturated ticks to compute them from".into()) } else { Ok(r) }
@@ -272,13 +311,34 @@ impl<'i> Reviewer<'i> {
     /// whether the check of every chunk is still running.
     pub fn header_line(&self) -> String {
         let line = recording_line(&self.path, &self.index.recovery(&self.skips));
-        if self.checked { line } else { line + " · checking every chunk…" }
+        match &self.check {
+            ChunkCheck::Running => line + " · checking every chunk…",
+            ChunkCheck::Done => line,
+            ChunkCheck::NotRun(why) => format!("{line} · chunks not checked: {why}"),
+        }
     }
 
-    /// The check of every chunk ended (`verify_chunks`) and found `damaged`.
+    /// The check of every chunk (`RecordingIndex::verify_chunks`) ended and found `damaged`.
     pub(crate) fn checked(&mut self, damaged: Vec<Skip>) {
         self.skips.extend(damaged);
-        self.checked = true;
+        self.check = ChunkCheck::Done;
+    }
+
+    /// The check of every chunk did not run to its end, and why: the header says so (a
+    /// damaged chunk no window read may then go unreported).
+    pub fn not_checked(&mut self, why: &str) {
+        self.check = ChunkCheck::NotRun(why.to_string());
+    }
+
+    /// The check of every chunk is still running.
+    pub fn checking(&self) -> bool {
+        self.check == ChunkCheck::Running
+    }
+
+    /// Sets the chunk cache's bound beyond the loaded span \[ticks\] (tests: eviction on a
+    /// short recording).
+    pub fn set_cache_ticks(&mut self, ticks: usize) {
+        self.cache_ticks = ticks;
     }
 
     /// Ticks the chunk cache holds now (the loaded span's and up to [`CACHED_TICKS`] more).
@@ -290,11 +350,17 @@ impl<'i> Reviewer<'i> {
     /// their truth and estimate, the input bounds in force at each.
     fn points(&mut self, span: (f64, f64)) -> Result<Vec<Point>, RecordError> {
         let units = self.index.units_in(&dense(), span);
-        let missing: Vec<usize> = units.iter().copied().filter(|u| !self.cache.iter().any(|(c, _)| c == u)).collect();
+        // A damaged chunk is decoded once: it stays skipped (and reported) after that.
+        let missing: Vec<usize> = units
+            .iter()
+            .copied()
+            .filter(|u| !self.cache.iter().any(|(c, _)| c == u) && !self.damaged_units.contains(u))
+            .collect();
         let (decoded, skips) =
             self.index
                 .decode_units(&missing, &dense(), |acc: &mut ChunkTicks, topic, _, data| acc.visit(topic, data))?;
         self.chunks_decoded += decoded.len();
+        self.damaged_units.extend(skips.iter().map(Skip::unit));
         self.skips.extend(skips);
         self.cache.extend(decoded);
         // The span's chunks to the back (most recently used), the oldest others out.
@@ -306,7 +372,7 @@ impl<'i> Reviewer<'i> {
             }
         }
         let needed: usize = self.cache.iter().filter(|(c, _)| units.contains(c)).map(|(_, t)| t.ticks.len()).sum();
-        while self.cache.iter().map(|(_, t)| t.ticks.len()).sum::<usize>() > needed + CACHED_TICKS {
+        while self.cache.iter().map(|(_, t)| t.ticks.len()).sum::<usize>() > needed + self.cache_ticks {
             self.cache.pop_front();
         }
         let parts: Vec<&ChunkTicks> =
@@ -337,52 +403,64 @@ impl<'i> Reviewer<'i> {
         let mut out = Vec::new();
         let mut exact = Some(exact);
         for b in self.preview.buckets.iter().filter(|b| b.t1 >= window.0 && b.t0 <= window.1) {
-            while let Some((_, _, param, v)) = edits.next_if(|(_, t, _, _)| *t <= b.t1) {
-                match param {
-                    Param::UMin => u_min = *v,
-                    _ => u_max = *v,
+            // Each point with the bounds in force at its own time: an edit inside the bucket
+            // shows at its second point.
+            let mut at = |t: f64| {
+                while let Some((_, _, param, v)) = edits.next_if(|(_, at, _, _)| *at <= t) {
+                    match param {
+                        Param::UMin => u_min = *v,
+                        _ => u_max = *v,
+                    }
                 }
-            }
+                (u_min, u_max)
+            };
+            let bounds = [at(b.t0), at(b.t1)];
             if near(b) {
                 out.extend(exact.take().into_iter().flatten());
                 continue;
             }
-            out.extend(bucket_points(b, self.preview.x1_truth, (u_min, u_max)));
+            out.extend(bucket_points(b, self.preview.x1_truth, bounds));
         }
         Ok(out)
     }
 
-    /// The worst x1 over the armed ticks: the armed preview bucket with the least margin
-    /// (its lowest x_max less its highest x1), decoded to the tick.
+    /// The worst x1 over the armed ticks, exactly: the armed preview buckets in the order of
+    /// their least possible margin (lowest x_max less highest x1: no tick of the bucket has
+    /// less), each decoded to its ticks, until the next one's least possible margin is above
+    /// the least found (x_max edited inside a bucket makes its bound loose, so the first
+    /// bucket is not always the worst). At most [`WORST_BUCKETS`] are decoded.
     fn worst(&mut self, preview: &Preview) -> Result<Option<Worst>, RecordError> {
-        let bound = |b: &crate::record::preview::Bucket| {
+        let bound = |b: &Bucket| {
             let x1 = b.q[Quantity::X1.index()]?;
             let x_max = b.q[Quantity::XMax.index()]?;
             Some(f64::from(x_max[0].min(x_max[1])) - f64::from(x1[0].max(x1[1])))
         };
-        let Some(bucket) = preview
+        let mut candidates: Vec<(f64, f64, f64)> = preview
             .buckets
             .iter()
             .filter(|b| b.safety == SafetyState::Armed)
-            .filter_map(|b| Some((bound(b)?, b)))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map(|(_, b)| b)
-        else {
-            return Ok(None);
-        };
-        let points = self.points((bucket.t0, bucket.t1))?;
-        Ok(points
-            .iter()
-            .filter(|p| p.armed && p.t_s >= bucket.t0 && p.t_s <= bucket.t1 && (p.x_max - p.x1).is_finite())
-            .min_by(|a, b| (a.x_max - a.x1).total_cmp(&(b.x_max - b.x1)))
-            .map(|p| Worst { t_s: p.t_s, x1: p.x1, x_max: p.x_max }))
+            .filter_map(|b| Some((bound(b)?, b.t0, b.t1)))
+            .collect();
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut worst: Option<Worst> = None;
+        for &(least, t0, t1) in candidates.iter().take(WORST_BUCKETS) {
+            // The bound is in f32: within a few of its ulps of the best, the bucket is read too.
+            if worst.is_some_and(|w| least > w.margin_m() + 1e-8) {
+                break;
+            }
+            let points = self.points((t0, t1))?;
+            let here = points
+                .iter()
+                .filter(|p| p.armed && p.t_s >= t0 && p.t_s <= t1 && (p.x_max - p.x1).is_finite())
+                .min_by(|a, b| (a.x_max - a.x1).total_cmp(&(b.x_max - b.x1)));
+            if let Some(p) = here
+                && worst.is_none_or(|w| p.x_max - p.x1 < w.margin_m())
+            {
+                worst = Some(Worst { t_s: p.t_s, x1: p.x1, x_max: p.x_max });
+            }
+        }
+        Ok(worst)
     }
-}
-
-/// Verifies every chunk of the recording (slow on a long one: run it beside the screen):
-/// the damaged ones, for `Reviewer::checked`.
-pub(crate) fn verify_chunks(index: &RecordingIndex<'_>) -> Vec<Skip> {
-    index.verify_chunks()
 }
 
 /// A preview bucket as the two points the overview draws (one for a bucket of one tick):
@@ -390,7 +468,7 @@ pub(crate) fn verify_chunks(index: &RecordingIndex<'_>) -> Vec<Skip> {
 /// both, so a point is above it only where x1 rose above every x_max of the bucket (the
 /// overview never shows a crossing that was not; one under an x_max lowered inside a 0.1 s
 /// bucket shows at full rate).
-fn bucket_points(b: &Bucket, x1_true: bool, (u_min, u_max): (f64, f64)) -> impl Iterator<Item = Point> {
+fn bucket_points(b: &Bucket, x1_true: bool, bounds: [(f64, f64); 2]) -> impl Iterator<Item = Point> {
     let q = |k: Quantity, i: usize| b.q[k.index()].map_or(f64::NAN, |p| f64::from(p[i]));
     let x_max = b.q[Quantity::XMax.index()].map_or(f64::NAN, |p| f64::from(p[0].max(p[1])));
     let point = move |i: usize, t_s: f64| Point {
@@ -401,8 +479,8 @@ fn bucket_points(b: &Bucket, x1_true: bool, (u_min, u_max): (f64, f64)) -> impl 
         x_d: q(Quantity::XD, i),
         delta: q(Quantity::Delta, i),
         u: q(Quantity::U, i),
-        u_min,
-        u_max,
+        u_min: bounds[i].0,
+        u_max: bounds[i].1,
         v: q(Quantity::V, i),
         h: q(Quantity::H, i),
         w: q(Quantity::W, i),
@@ -543,18 +621,16 @@ fn stream_preview(index: &RecordingIndex<'_>, path: &Path, after_s: f64) -> Resu
             drain(&mut pending, &mut states, &mut truth, upto);
             done += 1;
             if tty {
-                eprint!(
-                    "\rreading {} (it has no whole preview): {:3.0} %",
-                    path.display(),
-                    100.0 * done as f64 / total as f64
-                );
+                // A terminal gone (an ssh session dropped) must not end the review here.
+                let share = 100.0 * done as f64 / total as f64;
+                let _ =
+                    write!(std::io::stderr(), "\rreading {} (it has no whole preview): {share:3.0} %", path.display());
             }
         },
     )?;
     drain(&mut pending, &mut states, &mut truth, u64::MAX);
     if tty {
-        eprintln!();
-        let _ = std::io::stderr().flush();
+        let _ = writeln!(std::io::stderr());
     }
     Ok(acc.take())
 }
