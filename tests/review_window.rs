@@ -30,16 +30,21 @@ use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 /// then twice set to a goal past x_max under the CLF-QP (no barrier), so x1 crosses x_max,
 /// and an edit of u_min on the way. The recording's path.
 fn record(name: &str, duration_s: f64) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cartlab-review-window-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    let path = dir.join(format!("{name}.mcap"));
-    let _ = std::fs::remove_file(&path);
     let script = "[[step]]\nat = 0.1\narm = true\n\
                   [[step]]\nat = 5.0\ncontroller = \"clf-qp\"\nforce = true\n\
                   [[step]]\nat = 9.0\nset = { u_min = -30.0 }\n\
                   [[step]]\nat = 12.0\nset = { x_d = 0.0 }\n\
                   [[step]]\nat = 24.0\nset = { x_d = 0.02 }\n\
                   [[step]]\nat = 30.0\nset = { x_d = 0.0 }\n";
+    record_with(name, duration_s, script)
+}
+
+/// [`record`] with its own script.
+fn record_with(name: &str, duration_s: f64, script: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("cartlab-review-window-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let path = dir.join(format!("{name}.mcap"));
+    let _ = std::fs::remove_file(&path);
     let cfg = SessionConfig {
         mode: LoopMode::LockStep,
         duration_s: Some(duration_s),
@@ -448,4 +453,37 @@ fn export_on_a_terminal_shows_its_progress_line_and_in_a_pipe_does_not() {
         .expect("export");
     assert!(out.status.success() && out.stderr.is_empty(), "{out:?}");
     let _ = (std::fs::remove_file(&path), std::fs::remove_dir_all(&tty_out), std::fs::remove_dir_all(&pipe_out));
+}
+
+#[test]
+fn the_scatter_of_a_window_takes_the_input_bounds_edited_before_it() {
+    // u_min goes to −8 N at 9 s; at 12 s the goal drops to −1 cm and the controller, holding
+    // the loaded cart on the shaken table, pulls at that bound now and then. A window from 10 s
+    // must leave out the ticks at −8 N (saturated, their force says nothing of the plant), which
+    // it would keep under the start bound −50 N (the DAC sends −7.9996 N for −8: a code).
+    // (Under the CLF-QP: the robust controller refuses bounds no state is safe under.)
+    let script = "[[step]]\nat = 0.1\narm = true\n\
+                  [[step]]\nat = 1.0\nset = { x_d = 0.0 }\n\
+                  [[step]]\nat = 5.0\ncontroller = \"clf-qp\"\nforce = true\n\
+                  [[step]]\nat = 9.0\nset = { u_min = -8.0 }\n\
+                  [[step]]\nat = 12.0\nset = { x_d = -0.01 }\n";
+    let path = record_with("bounds", 16.0, script);
+    let rec = read_recording(&path, &TopicFilter::all()).expect("full decode");
+    assert!(rec.params.iter().any(|p| p.applied && p.intent == "set u_min = -8"), "{:?}", rec.params);
+    let at_bound: Vec<f64> =
+        rec.ticks.iter().filter(|t| t.t_s > 10.5 && t.u_sent_n <= -8.0 + 0.01).map(|t| t.t_s).collect();
+    assert!(at_bound.len() > 5, "the pull at 12 s saturates at the edited bound: {at_bound:?}");
+    let file = RecordingFile::open(&path).expect("open");
+    let index = file.index().expect("index");
+    let res =
+        cartlab::identify::residual::window_residuals(&index, &path, (10.0, 16.0), &rec.params).expect("residuals");
+    assert!(!res.t_s.is_empty(), "armed, unsaturated ticks in the window");
+    for t in &at_bound {
+        assert!(!res.t_s.iter().any(|r| (r - t).abs() < 1e-9), "the tick at {t} s sat at u_min = −8 N");
+    }
+    // Without the edit (the start bounds only), those ticks would count as unsaturated.
+    let none = cartlab::identify::residual::window_residuals(&index, &path, (10.0, 16.0), &[]).expect("residuals");
+    assert!(at_bound.iter().any(|t| none.t_s.iter().any(|r| (r - t).abs() < 1e-9)), "the test can tell");
+    drop(index);
+    let _ = std::fs::remove_file(&path);
 }
