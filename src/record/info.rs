@@ -340,7 +340,7 @@ fn info_releasing(
     });
     let filter =
         TopicFilter::only(&[Topic::Tick, Topic::Truth, Topic::State, Topic::Params, Topic::Events, Topic::Stats]);
-    let (parts, mut skips) = index.decode_units(&units, &filter, |acc: &mut Acc, topic, log_time, json| {
+    let visit = |acc: &mut Acc, topic: Topic, log_time: u64, json: &[u8]| -> Result<(), MessageError> {
         if per_tick(topic) && coverage.covers(log_time, log_time) {
             return Ok(());
         }
@@ -357,7 +357,16 @@ fn info_releasing(
             Topic::Sample => {}
         }
         Ok(())
-    })?;
+    };
+    // A batch at a time, its pages given back after it: the slow topics have a small chunk
+    // in every flush, thousands in an hour, and each read maps its neighbours too.
+    let (mut parts, mut skips) = (Vec::new(), Vec::new());
+    for batch in units.chunks(64) {
+        let (mut p, mut s) = index.decode_units(batch, &filter, visit)?;
+        parts.append(&mut p);
+        skips.append(&mut s);
+        batch.iter().filter_map(|&i| index.unit_range(i)).for_each(release);
+    }
     // The chunks not decoded (those the digests cover, /cart/sample, /loop/stats) are verified
     // all the same; the decoded ones were as they were decoded.
     skips.extend(index.verify_chunks_releasing(&units, release, &|| true));
