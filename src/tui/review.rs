@@ -199,10 +199,10 @@ impl<'i> Reviewer<'i> {
         if let Some(last) = preview.buckets.last() {
             app.controller = last.controller;
         }
-        // The widest window decoded at full rate: a minute, less where a minute's span (a
-        // window-width either side) would pass SPAN_TICKS (above about 1.1 kHz).
+        // The widest window decoded at full rate: a minute, less where a minute would pass
+        // SPAN_TICKS (above about 3.3 kHz; the margins either side shrink first).
         let rate = session.as_ref().map_or(1000.0, |s| s.rate_hz).max(1.0);
-        let full_rate_window_s = (SPAN_TICKS as f64 / rate / 3.0).clamp(2.0, FULL_RATE_WINDOW_S);
+        let full_rate_window_s = (SPAN_TICKS as f64 / rate).clamp(2.0, FULL_RATE_WINDOW_S);
         app.review = Some(app::Review {
             cursor_s: span_s.0,
             span_s,
