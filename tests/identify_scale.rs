@@ -15,7 +15,6 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::Stdio;
 use std::time::Instant;
 
 /// Records `cartlab run --sim --case 2 --rate RATE --lock-step` of a chirp excitation lasting
@@ -32,16 +31,8 @@ fn excitation(dir: &Path, rate_hz: u32, duration_s: f64) -> PathBuf {
     )
     .unwrap();
     let out = dir.join(format!("excite-{rate_hz}-{duration_s}.mcap"));
-    let run = common::cartlab()
-        .args(["run", "--sim", "--case", "2", "--headless", "--lock-step"])
-        .args(["--rate", &rate_hz.to_string(), "--duration", &duration_s.to_string(), "--script"])
-        .arg(&script)
-        .arg("--record")
-        .arg(&out)
-        .stdout(Stdio::null())
-        .output()
-        .expect("run");
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let (rate, duration) = (rate_hz.to_string(), duration_s.to_string());
+    common::record_run(&["--case", "2", "--rate", &rate, "--duration", &duration], &script, &out);
     out
 }
 

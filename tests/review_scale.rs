@@ -20,7 +20,7 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// `cartlab run --sim --case 3 --headless --lock-step --duration D`, armed at 0.1 s, to `out`.
@@ -28,16 +28,7 @@ fn recording(dir: &Path, duration_s: u32) -> PathBuf {
     let script = dir.join("arm.toml");
     std::fs::write(&script, "[[step]]\nat = 0.1\narm = true\n").unwrap();
     let out = dir.join(format!("r{duration_s}.mcap"));
-    let run = common::cartlab()
-        .args(["run", "--sim", "--case", "3", "--headless", "--lock-step", "--duration", &duration_s.to_string()])
-        .arg("--script")
-        .arg(&script)
-        .arg("--record")
-        .arg(&out)
-        .stdout(Stdio::null())
-        .output()
-        .expect("run");
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    common::record_run(&["--case", "3", "--duration", &duration_s.to_string()], &script, &out);
     out
 }
 

@@ -7,16 +7,12 @@
 // them outside tests, Cargo.toml `[lints]`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+mod common;
 
-use cartlab::config::Profile;
-use cartlab::engine::{LoopMode, Script};
+use std::path::PathBuf;
+
 use cartlab::experiment::identify::EXCITE_SCRIPT_TOML;
 use cartlab::record::RecordingFile;
-use cartlab::rig::Rig;
-use cartlab::session::{SessionConfig, run_headless};
 use cartlab::tui::review::Reviewer;
 use cartlab::tui::view::scatter::stats;
 use cartlab::tui::{input, view};
@@ -25,20 +21,7 @@ use ratatui::backend::TestBackend;
 use ratatui::crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 
 fn record(name: &str, case: usize, script: &str, duration_s: f64) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cartlab-scatter-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    let path = dir.join(format!("{name}.mcap"));
-    let _ = std::fs::remove_file(&path);
-    let cfg = SessionConfig {
-        mode: LoopMode::LockStep,
-        duration_s: Some(duration_s),
-        script: Script::parse(Path::new(name), script).expect("script"),
-        record: Some(path.clone()),
-        recorder_queue: (duration_s * 1000.0) as usize + 4096,
-        ..SessionConfig::new(Rig::sim_case(case).expect("rig"), Profile::embedded_default().expect("profile"), 1000.0)
-    };
-    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
-    path
+    common::record_lock_step("scatter", name, case, script, duration_s)
 }
 
 fn render(app: &cartlab::tui::app::App) -> String {

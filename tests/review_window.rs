@@ -10,17 +10,13 @@
 // them outside tests, Cargo.toml `[lints]`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 
-use cartlab::config::Profile;
-use cartlab::engine::{LoopMode, Script};
 use cartlab::record::RecordingFile;
 use cartlab::record::reader::{Recording, TopicFilter, read_recording};
-use cartlab::rig::Rig;
-use cartlab::session::{SessionConfig, run_headless};
 use cartlab::tui::app::{App, Point};
 use cartlab::tui::review::Reviewer;
 use cartlab::tui::view;
@@ -41,20 +37,7 @@ fn record(name: &str, duration_s: f64) -> PathBuf {
 
 /// [`record`] with its own script.
 fn record_with(name: &str, duration_s: f64, script: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("cartlab-review-window-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    let path = dir.join(format!("{name}.mcap"));
-    let _ = std::fs::remove_file(&path);
-    let cfg = SessionConfig {
-        mode: LoopMode::LockStep,
-        duration_s: Some(duration_s),
-        script: Script::parse(Path::new(name), script).expect("script"),
-        record: Some(path.clone()),
-        recorder_queue: (duration_s * 1000.0) as usize + 4096,
-        ..SessionConfig::new(Rig::sim_case(3).expect("rig"), Profile::embedded_default().expect("profile"), 1000.0)
-    };
-    run_headless(&cfg, Arc::new(AtomicBool::new(false))).expect("session");
-    path
+    common::record_lock_step("review-window", name, 3, script, duration_s)
 }
 
 /// The points of a full decode, joined here from the recorded messages alone: x1 (and v1)

@@ -17,6 +17,7 @@ pub mod error;
 pub mod export;
 pub mod file;
 mod filter;
+mod flatten;
 pub mod info;
 mod mmap;
 pub mod preview;

@@ -232,7 +232,7 @@ fn split_index(name: &str) -> (&str, &str) {
 
 #[cfg(test)]
 mod tests {
-    use super::super::export::flatten_into;
+    use super::super::flatten::flatten_into;
     use super::super::types::topics::{SampleMsg, StateMsg, TickMsg, TruthMsg};
     use super::*;
     use crate::control::{BarrierSpec, ConstantBound};

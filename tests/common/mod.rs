@@ -170,6 +170,49 @@ pub fn cartlab() -> Command {
     Command::new(env!("CARGO_BIN_EXE_cartlab"))
 }
 
+/// `cartlab run --sim --headless --lock-step ARGS --script SCRIPT --record OUT` on the real
+/// binary (a recording for a benchmark), its stdout discarded; panics with its stderr unless
+/// it exits 0.
+pub fn record_run(args: &[&str], script: &Path, out: &Path) {
+    let run = cartlab()
+        .args(["run", "--sim", "--headless", "--lock-step"])
+        .args(args)
+        .arg("--script")
+        .arg(script)
+        .arg("--record")
+        .arg(out)
+        .stdout(std::process::Stdio::null())
+        .output()
+        .expect("run");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+}
+
+/// A lock-step 1 kHz session of simulated `case` running `script` for `duration_s`, recorded
+/// in-process to `NAME.mcap` in a scratch directory of this test process named after `tag`;
+/// the recording's path.
+pub fn record_lock_step(tag: &str, name: &str, case: usize, script: &str, duration_s: f64) -> PathBuf {
+    use cartlab::engine::{LoopMode, Script};
+    use cartlab::session::{SessionConfig, run_headless};
+    let dir = std::env::temp_dir().join(format!("cartlab-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    let path = dir.join(format!("{name}.mcap"));
+    let _ = std::fs::remove_file(&path);
+    let cfg = SessionConfig {
+        mode: LoopMode::LockStep,
+        duration_s: Some(duration_s),
+        script: Script::parse(Path::new(name), script).expect("script"),
+        record: Some(path.clone()),
+        recorder_queue: (duration_s * 1000.0) as usize + 4096,
+        ..SessionConfig::new(
+            cartlab::rig::Rig::sim_case(case).expect("rig"),
+            Profile::embedded_default().expect("profile"),
+            1000.0,
+        )
+    };
+    run_headless(&cfg, std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false))).expect("session");
+    path
+}
+
 /// Runs `cmd` to its end, its stdout captured (stderr to /dev/null): the wall time \[s\], the
 /// child's peak resident set \[MB\] (`wait4`'s `ru_maxrss`) and its stdout. Panics unless it
 /// exits 0.
